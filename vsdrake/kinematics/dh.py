@@ -1,0 +1,242 @@
+"""Denavit-Hartenberg model of the ABB IRB 4600-45/2.05 (dissertation section 3.3).
+
+All functions are pure numpy, take radians, and broadcast over leading batch
+dimensions: ``q`` has shape ``(..., 6)``; poses have shape ``(..., 4, 4)``.
+
+Frames (monogram notation):
+
+- ``0``: D-H base frame on the floor, z up along joint 1 (the dissertation's
+  inertial frame V-bar or T-bar).
+- ``E``: D-H frame 6 of Table 3.1, i.e. the flange frame offset by ``L_t``
+  along the approach axis ``a``; this is the model's ``ee`` frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+__all__ = [
+    "RobotParameters",
+    "IRB4600",
+    "JOINT_LIMITS",
+    "InvalidJointError",
+    "validate_q",
+    "dh_table",
+    "link_transforms",
+    "forward_kinematics",
+    "geometric_jacobian",
+    "wrist_center",
+]
+
+
+class InvalidJointError(ValueError):
+    """Raised for a joint vector of the wrong shape or with non-finite entries."""
+
+
+#: Table A.2 axis working ranges (radians), rows are joints 1..6, columns
+#: (lower, upper).
+JOINT_LIMITS = np.deg2rad(
+    np.array(
+        [
+            [-180.0, 180.0],
+            [-90.0, 150.0],
+            [-180.0, 75.0],
+            [-400.0, 400.0],
+            [-125.0, 120.0],
+            [-400.0, 400.0],
+        ]
+    )
+)
+
+
+@dataclass(frozen=True)
+class RobotParameters:
+    """Geometric parameters P_a_robot of Table A.1 (metres).
+
+    Attributes
+    ----------
+    a1, L1, L2, L3, L4, Lt : float
+        D-H lengths of Table 3.1 with the values of Table A.1.
+    joint_limits : ndarray (6, 2)
+        Table A.2 limits in radians.
+    """
+
+    a1: float = 0.175
+    L1: float = 0.495
+    L2: float = 0.9
+    L3: float = 0.175
+    L4: float = 0.96
+    Lt: float = 0.135
+    joint_limits: np.ndarray = field(default_factory=lambda: JOINT_LIMITS.copy(), compare=False)
+
+    def scaled(self, **factors: float) -> "RobotParameters":
+        """Return a copy with lengths multiplied, e.g. ``scaled(L2=1.1)``."""
+        valid = {"a1", "L1", "L2", "L3", "L4", "Lt"}
+        unknown = set(factors) - valid
+        if unknown:
+            raise ValueError(f"unknown length(s) {sorted(unknown)}; valid names are {sorted(valid)}")
+        return replace(self, **{k: getattr(self, k) * v for k, v in factors.items()})
+
+    @property
+    def forearm(self) -> float:
+        """Distance elbow -> wrist centre, sqrt(L3^2 + L4^2)."""
+        return float(np.hypot(self.L3, self.L4))
+
+    @property
+    def forearm_angle(self) -> float:
+        """gamma = atan(L4/L3), the constant angle in eqs. (3.61)-(3.62)."""
+        return float(np.arctan2(self.L4, self.L3))
+
+    @property
+    def max_reach(self) -> float:
+        """Radius of W_o(H), eq. (4.48): L2 + sqrt(L3^2 + L4^2)."""
+        return self.L2 + self.forearm
+
+
+IRB4600 = RobotParameters()
+
+
+def validate_q(q, name: str = "q") -> np.ndarray:
+    """Return ``q`` as a float array of shape (..., 6), or raise InvalidJointError."""
+    q = np.asarray(q, dtype=float)
+    if q.ndim == 0 or q.shape[-1] != 6:
+        raise InvalidJointError(
+            f"{name} must have shape (..., 6) (six joint angles in radians); got shape {q.shape}"
+        )
+    if not np.all(np.isfinite(q)):
+        bad = np.argwhere(~np.isfinite(q))
+        raise InvalidJointError(
+            f"{name} contains {len(bad)} non-finite value(s) (NaN or inf), first at index "
+            f"{tuple(int(i) for i in bad[0])}; all joint angles must be finite radians"
+        )
+    return q
+
+
+def dh_table(params: RobotParameters = IRB4600) -> np.ndarray:
+    """Table 3.1 as rows (a_i, alpha_i, d_i, theta_offset_i)."""
+    p = params
+    return np.array(
+        [
+            [p.a1, -np.pi / 2, p.L1, 0.0],
+            [p.L2, 0.0, 0.0, -np.pi / 2],
+            [p.L3, -np.pi / 2, 0.0, 0.0],
+            [0.0, np.pi / 2, p.L4, 0.0],
+            [0.0, -np.pi / 2, 0.0, 0.0],
+            [0.0, 0.0, p.Lt, np.pi],
+        ]
+    )
+
+
+def _dh_matrix(theta, a, alpha, d) -> np.ndarray:
+    """Eq. (3.35): A = Rot_z(theta) Trans_z(d) Trans_x(a) Rot_x(alpha), batched in theta."""
+    theta = np.asarray(theta, dtype=float)
+    ct, st = np.cos(theta), np.sin(theta)
+    ca, sa = np.cos(alpha), np.sin(alpha)
+    A = np.zeros(theta.shape + (4, 4))
+    A[..., 0, 0] = ct
+    A[..., 0, 1] = -st * ca
+    A[..., 0, 2] = st * sa
+    A[..., 0, 3] = a * ct
+    A[..., 1, 0] = st
+    A[..., 1, 1] = ct * ca
+    A[..., 1, 2] = -ct * sa
+    A[..., 1, 3] = a * st
+    A[..., 2, 1] = sa
+    A[..., 2, 2] = ca
+    A[..., 2, 3] = d
+    A[..., 3, 3] = 1.0
+    return A
+
+
+def link_transforms(q, params: RobotParameters = IRB4600) -> np.ndarray:
+    """Cumulative transforms X_0i for i = 0..6, shape (..., 7, 4, 4) (eq. 3.37)."""
+    q = validate_q(q)
+    table = dh_table(params)
+    out = np.empty(q.shape[:-1] + (7, 4, 4))
+    out[..., 0, :, :] = np.eye(4)
+    X = np.broadcast_to(np.eye(4), q.shape[:-1] + (4, 4))
+    for i in range(6):
+        a, alpha, d, offset = table[i]
+        X = X @ _dh_matrix(q[..., i] + offset, a, alpha, d)
+        out[..., i + 1, :, :] = X
+    return out
+
+
+def forward_kinematics(q, params: RobotParameters = IRB4600) -> np.ndarray:
+    """X_0E: pose of D-H frame 6 (the ``ee`` frame) in the base frame, eq. (3.48).
+
+    Parameters
+    ----------
+    q : array_like (..., 6)
+        Joint angles in radians (ABB's own sign and zero, see docs/errata.md).
+
+    Returns
+    -------
+    ndarray (..., 4, 4)
+        Homogeneous transform [[n s a d], [0 0 0 1]].
+    """
+    q = validate_q(q)
+    p = params
+    c = np.cos(q)
+    s = np.sin(q)
+    c1, c2, c4, c5, c6 = c[..., 0], c[..., 1], c[..., 3], c[..., 4], c[..., 5]
+    s1, s2, s4, s5, s6 = s[..., 0], s[..., 1], s[..., 3], s[..., 4], s[..., 5]
+    c23 = np.cos(q[..., 1] + q[..., 2])
+    s23 = np.sin(q[..., 1] + q[..., 2])
+    # Eqs. (3.49)-(3.52), regrouped. Intermediate: R_03 columns and R_36.
+    # R_03 = [[c1 s23, s1, c1 c23], [s1 s23, -c1, s1 c23], [c23, 0, -s23]]
+    # R_36 = Rz(q4) Ry(-q5) Rz(q6 + pi)  (see kinematics.ik)
+    # a = R_03 @ [-c4 s5, -s4 s5, c5]
+    u = -c4 * s5
+    w = -s4 * s5
+    ax = c1 * s23 * u + s1 * w + c1 * c23 * c5
+    ay = s1 * s23 * u - c1 * w + s1 * c23 * c5
+    az = c23 * u - s23 * c5
+    # R_36 first two columns: Rz(q4) Ry(-q5) Rz(q6+pi)[:, :2]
+    # Rz(q6+pi) = -Rz(q6) in its xy block.
+    m00 = -(c4 * c5 * c6 - s4 * s6)
+    m10 = -(s4 * c5 * c6 + c4 * s6)
+    m20 = -(s5 * c6)
+    m01 = -(-c4 * c5 * s6 - s4 * c6)
+    m11 = -(-s4 * c5 * s6 + c4 * c6)
+    m21 = -(-s5 * s6)
+    nx = c1 * s23 * m00 + s1 * m10 + c1 * c23 * m20
+    ny = s1 * s23 * m00 - c1 * m10 + s1 * c23 * m20
+    nz = c23 * m00 - s23 * m20
+    sx = c1 * s23 * m01 + s1 * m11 + c1 * c23 * m21
+    sy = s1 * s23 * m01 - c1 * m11 + s1 * c23 * m21
+    sz = c23 * m01 - s23 * m21
+    reach = p.L4 * c23 + p.L3 * s23 + p.L2 * s2 + p.a1
+    X = np.zeros(q.shape[:-1] + (4, 4))
+    X[..., 0, 0], X[..., 1, 0], X[..., 2, 0] = nx, ny, nz
+    X[..., 0, 1], X[..., 1, 1], X[..., 2, 1] = sx, sy, sz
+    X[..., 0, 2], X[..., 1, 2], X[..., 2, 2] = ax, ay, az
+    X[..., 0, 3] = p.Lt * ax + c1 * reach
+    X[..., 1, 3] = p.Lt * ay + s1 * reach
+    X[..., 2, 3] = p.Lt * az - p.L4 * s23 + p.L3 * c23 + p.L2 * c2 + p.L1
+    X[..., 3, 3] = 1.0
+    return X
+
+
+def wrist_center(X_0E, params: RobotParameters = IRB4600) -> np.ndarray:
+    """Wrist centre P = d - L_t a, eqs. (3.57)-(3.59); shape (..., 3)."""
+    X_0E = np.asarray(X_0E, dtype=float)
+    return X_0E[..., :3, 3] - params.Lt * X_0E[..., :3, 2]
+
+
+def geometric_jacobian(q, params: RobotParameters = IRB4600) -> np.ndarray:
+    """Geometric Jacobian J_0^6 of eq. (3.87), shape (..., 6, 6).
+
+    Rows are [v; w]: the translational velocity of the ``ee`` origin and the
+    angular velocity of the ``ee`` frame, both expressed in the base frame.
+    (Drake's ``CalcJacobianSpatialVelocity`` orders rows [w; v].)
+    """
+    X = link_transforms(q, params)
+    z = X[..., :-1, :3, 2]  # z_{i-1}, (..., 6, 3)
+    o = X[..., :-1, :3, 3]  # d_0^{i-1}
+    d_end = X[..., -1:, :3, 3]
+    Jv = np.cross(z, d_end - o)
+    J = np.concatenate([Jv, z], axis=-1)  # (..., 6 cols, 6 rows)
+    return np.swapaxes(J, -1, -2)
