@@ -1,0 +1,341 @@
+"""MIMO camera maps of section 3.6: camera-on-robot Psi/phi and camera-and-tool H/hbar.
+
+All forward maps and Jacobians are pure numpy and broadcast over leading batch
+dimensions of ``q``. Image features are stacked per marker as
+``[u_l, u_r, v]`` in the convention of :mod:`vsdrake.camera` (pixels, left lens
+at x = -b/2).
+
+Frames (monogram notation): ``V`` camera-robot base (V-bar), ``T`` tool-robot
+base (T-bar), ``E`` a robot's ``ee`` frame (D-H frame 6), ``C`` the stereo
+camera frame, ``R_k`` reference markers, ``I_k`` tool markers.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from vsdrake.camera.stereo import ZED2, StereoCamera
+from vsdrake.kinematics import (
+    IRB4600,
+    RobotParameters,
+    forward_kinematics,
+    geometric_jacobian,
+    inverse_kinematics,
+    validate_q,
+)
+
+__all__ = [
+    "VisualModel",
+    "ToolModel",
+    "FeatureError",
+    "psi",
+    "psi_jacobian",
+    "phi",
+    "camera_pose_from_features",
+    "h_map",
+    "h_jacobian",
+    "hbar",
+    "tool_pose_from_features",
+    "rigid_registration",
+]
+
+
+class FeatureError(ValueError):
+    """Raised for an image-feature vector of the wrong size or with non-finite entries."""
+
+
+def _skew(v):
+    v = np.asarray(v)
+    S = np.zeros(v.shape[:-1] + (3, 3))
+    S[..., 0, 1], S[..., 0, 2] = -v[..., 2], v[..., 1]
+    S[..., 1, 0], S[..., 1, 2] = v[..., 2], -v[..., 0]
+    S[..., 2, 0], S[..., 2, 1] = -v[..., 1], v[..., 0]
+    return S
+
+
+def _inv(X):
+    Xi = np.zeros_like(X)
+    R = np.swapaxes(X[..., :3, :3], -1, -2)
+    Xi[..., :3, :3] = R
+    Xi[..., :3, 3] = -(R @ X[..., :3, 3:4])[..., 0]
+    Xi[..., 3, 3] = 1.0
+    return Xi
+
+
+def _features(features, n_points: int) -> np.ndarray:
+    f = np.asarray(features, dtype=float)
+    if f.shape not in ((3 * n_points,), (n_points, 3)):
+        raise FeatureError(
+            f"expected {3 * n_points} image features ([u_l, u_r, v] for {n_points} markers); got shape {f.shape}"
+        )
+    if not np.all(np.isfinite(f)):
+        raise FeatureError("image features contain non-finite values (NaN or inf): a marker was not measured")
+    return f.reshape(n_points, 3)
+
+
+def rigid_registration(p_A, p_B):
+    """X_AB minimising sum |p_A - X_AB p_B|^2 (Kabsch/Umeyama without scale).
+
+    Replaces the pseudo-inverse of eqs. (3.139)/(3.163), which does not return a
+    rotation (docs/errata.md). Uses :func:`scipy.spatial.transform.Rotation.align_vectors`.
+
+    Returns
+    -------
+    X_AB : ndarray (4, 4)
+    rms : float
+        RMS residual of the registered points (m).
+    """
+    p_A = np.asarray(p_A, float)
+    p_B = np.asarray(p_B, float)
+    cA, cB = p_A.mean(axis=0), p_B.mean(axis=0)
+    R, _ = Rotation.align_vectors(p_A - cA, p_B - cB)
+    X = np.eye(4)
+    X[:3, :3] = R.as_matrix()
+    X[:3, 3] = cA - X[:3, :3] @ cB
+    resid = p_A - (p_B @ X[:3, :3].T + X[:3, 3])
+    return X, float(np.sqrt(np.mean(np.sum(resid**2, axis=1))))
+
+
+# ----------------------------------------------------------------------------
+# Camera-on-robot model (section 3.6.1-3.6.2)
+# ----------------------------------------------------------------------------
+@dataclass
+class VisualModel:
+    """P_a_visual of eq. (3.130) plus the reference points P_R^V.
+
+    Attributes
+    ----------
+    p_VR : ndarray (3, 3)
+        Reference markers R1..R3 in V-bar (rows).
+    X_EC : ndarray (4, 4)
+        Camera frame in the ee frame (eq. 3.120).
+    camera : StereoCamera
+    params : RobotParameters
+    """
+
+    p_VR: np.ndarray
+    X_EC: np.ndarray
+    camera: StereoCamera = ZED2
+    params: RobotParameters = IRB4600
+
+    @classmethod
+    def from_scene(cls, scene, camera: StereoCamera = ZED2, params: RobotParameters = IRB4600):
+        return cls(p_VR=scene.p_VR, X_EC=scene.X_EC, camera=camera, params=params)
+
+    @property
+    def n_points(self) -> int:
+        return int(np.asarray(self.p_VR).shape[0])
+
+
+def camera_pose(q_V, model: VisualModel) -> np.ndarray:
+    """X_VC(q_V) = X_VE(q_V) X_EC, shape (..., 4, 4)."""
+    return forward_kinematics(q_V, model.params) @ model.X_EC
+
+
+def points_in_camera_visual(q_V, model: VisualModel) -> np.ndarray:
+    """P_R^{Vc} of eqs. (3.121)-(3.123), shape (..., n, 3)."""
+    X_CV = _inv(camera_pose(q_V, model))
+    return np.einsum("...ij,nj->...ni", X_CV[..., :3, :3], np.asarray(model.p_VR)) + X_CV[..., None, :3, 3]
+
+
+def psi(q_V, model: VisualModel, *, allow_behind: bool = False) -> np.ndarray:
+    """Psi: q_V -> p_R, the stacked stereo features of R1..R3, shape (..., 9) (eqs. 3.125-3.129)."""
+    p_C = points_in_camera_visual(q_V, model)
+    f = model.camera.project(p_C, allow_behind=allow_behind)
+    return f.reshape(f.shape[:-2] + (-1,))
+
+
+def psi_jacobian(q_V, model: VisualModel) -> np.ndarray:
+    """J_Psi = dPsi/dq_V, shape (..., 9, 6)."""
+    q_V = validate_q(q_V)
+    X_VE = forward_kinematics(q_V, model.params)
+    J = geometric_jacobian(q_V, model.params)
+    Jv, Jw = J[..., :3, :], J[..., 3:, :]
+    X_VC = X_VE @ model.X_EC
+    R_VC, o_C = X_VC[..., :3, :3], X_VC[..., :3, 3]
+    r_EC = o_C - X_VE[..., :3, 3]
+    Jv_C = Jv - _skew(r_EC) @ Jw  # v_C = v_E + w x r_EC
+    p_VR = np.asarray(model.p_VR)
+    rel = p_VR - o_C[..., None, :]  # (..., n, 3)
+    R_CV = np.swapaxes(R_VC, -1, -2)
+    # d p_C / dq = R_CV ([p - o_C]x Jw - Jv_C)  (fixed point seen from a moving camera)
+    dp = R_CV[..., None, :, :] @ (_skew(rel) @ Jw[..., None, :, :] - Jv_C[..., None, :, :])
+    p_C = np.einsum("...ij,...nj->...ni", R_CV, rel)
+    Jp = model.camera.projection_jacobian(p_C)  # (..., n, 3, 3)
+    Jf = Jp @ dp  # (..., n, 3, 6)
+    return Jf.reshape(Jf.shape[:-3] + (-1, 6))
+
+
+def camera_pose_from_features(features, model: VisualModel):
+    """Triangulate R1..R3 and register them: X_VC and the registration RMS (m)."""
+    f = _features(features, model.n_points)
+    p_C = model.camera.triangulate(f)
+    return rigid_registration(np.asarray(model.p_VR), p_C)
+
+
+def phi(features, model: VisualModel, q_prev=None) -> np.ndarray:
+    """phi = Psi^-1: stereo features of R1..R3 -> q_V (eqs. 3.134-3.140).
+
+    Triangulates the three reference points (eqs. 3.28-3.30), registers them
+    rigidly against P_R^V (Kabsch; not eq. 3.139's pseudo-inverse), then solves
+    IK with the Table 3.2 selection (``q_prev`` gives continuity).
+
+    Raises
+    ------
+    FeatureError, InvalidDisparityError, UnreachablePoseError
+    """
+    X_VC, _ = camera_pose_from_features(features, model)
+    X_VE = X_VC @ _inv(model.X_EC)
+    return inverse_kinematics(X_VE, q_prev=q_prev, params=model.params)
+
+
+# ----------------------------------------------------------------------------
+# Camera-and-tool combined model (section 3.6.3-3.6.4)
+# ----------------------------------------------------------------------------
+@dataclass
+class ToolModel:
+    """P_a_tool of eq. (3.155) plus the tool markers P_I^{Te}.
+
+    Attributes
+    ----------
+    p_TeI : ndarray (k, 3)
+        Tool markers in the tool ee frame (k = 2 as in section 6.1, or 3 with the
+        optional off-axis marker).
+    X_VC : ndarray (4, 4)
+        The static camera pose, X_VE(q-bar_V) X_EC.
+    X_VT : ndarray (4, 4)
+        Tool-robot base in V-bar (eq. 3.145).
+    """
+
+    p_TeI: np.ndarray
+    X_VC: np.ndarray
+    X_VT: np.ndarray = field(default_factory=lambda: np.eye(4))
+    camera: StereoCamera = ZED2
+    params: RobotParameters = IRB4600
+
+    @classmethod
+    def from_scene(
+        cls,
+        scene,
+        q_V=None,
+        camera: StereoCamera = ZED2,
+        params: RobotParameters = IRB4600,
+        camera_params: RobotParameters = IRB4600,
+    ):
+        """Build from a :class:`~vsdrake.scenarios.scene.Scene`; ``q_V`` defaults to q-bar_V."""
+        q_V = scene.q_V_nominal(camera_params) if q_V is None else validate_q(q_V)
+        X_VC = forward_kinematics(q_V, camera_params) @ scene.X_EC
+        return cls(p_TeI=scene.tool.p_TeI, X_VC=X_VC, X_VT=scene.X_VT, camera=camera, params=params)
+
+    @property
+    def n_points(self) -> int:
+        return int(np.asarray(self.p_TeI).shape[0])
+
+    @property
+    def X_CT(self) -> np.ndarray:
+        """Constant part T_E^C T_0^6{visual} T_T^V of eq. (3.150)."""
+        return _inv(self.X_VC) @ self.X_VT
+
+    @property
+    def observable_rank(self) -> int:
+        """Generic rank of J_H: 5 if the markers are collinear (rotation about their line is unseen), else 6."""
+        p = np.asarray(self.p_TeI, float)
+        return 6 if np.linalg.matrix_rank(p[1:] - p[0], tol=1e-9) >= 2 else 5
+
+
+def tool_points_in_camera(q_T, model: ToolModel) -> np.ndarray:
+    """P_I^{Vc} of eqs. (3.146)-(3.149), shape (..., k, 3)."""
+    X_CE = model.X_CT @ forward_kinematics(q_T, model.params)
+    return np.einsum("...ij,nj->...ni", X_CE[..., :3, :3], np.asarray(model.p_TeI)) + X_CE[..., None, :3, 3]
+
+
+def h_map(q_T, model: ToolModel, *, allow_behind: bool = False) -> np.ndarray:
+    """H: q_T -> p_I, the stacked stereo features of the tool markers, shape (..., 3k) (eqs. 3.151-3.154)."""
+    p_C = tool_points_in_camera(q_T, model)
+    f = model.camera.project(p_C, allow_behind=allow_behind)
+    return f.reshape(f.shape[:-2] + (-1,))
+
+
+def h_jacobian(q_T, model: ToolModel) -> np.ndarray:
+    """J_H = dH/dq_T, shape (..., 3k, 6).
+
+    With the two on-axis markers of section 6.1 the column of joint 6 is zero
+    (rank 5; docs/errata.md).
+    """
+    q_T = validate_q(q_T)
+    X_TE = forward_kinematics(q_T, model.params)
+    J = geometric_jacobian(q_T, model.params)
+    Jv, Jw = J[..., :3, :], J[..., 3:, :]
+    r = np.einsum("...ij,nj->...ni", X_TE[..., :3, :3], np.asarray(model.p_TeI))  # (..., k, 3) in T
+    # v_I = v_E + w x r  =>  dp_I/dq = Jv - [r]x Jw   (in T), then rotate to C.
+    dp_T = Jv[..., None, :, :] - _skew(r) @ Jw[..., None, :, :]
+    R_CT = model.X_CT[:3, :3]
+    dp_C = R_CT @ dp_T
+    p_C = tool_points_in_camera(q_T, model)
+    Jf = model.camera.projection_jacobian(p_C) @ dp_C
+    return Jf.reshape(Jf.shape[:-3] + (-1, 6))
+
+
+def _min_rotation(a, b) -> np.ndarray:
+    """Smallest rotation taking unit vector a to unit vector b."""
+    R, _ = Rotation.align_vectors(np.atleast_2d(b), np.atleast_2d(a))
+    return R.as_matrix()
+
+
+def tool_pose_from_features(features, model: ToolModel, R_prior=None):
+    """Triangulate the tool markers and recover X_TE (ee pose in T-bar) and the fit RMS (m).
+
+    With three non-collinear markers the pose is a Kabsch registration. With
+    collinear markers (the section 6.1 layout) the rotation about the marker
+    line is unobservable; it is taken from ``R_prior`` (the rotation nearest
+    ``R_prior`` whose marker-line direction matches the measurement), or from
+    the minimal rotation of the identity if ``R_prior`` is None.
+    """
+    f = _features(features, model.n_points)
+    p_C = model.camera.triangulate(f)
+    X_TC = _inv(model.X_CT)
+    p_T = p_C @ X_TC[:3, :3].T + X_TC[:3, 3]
+    m = np.asarray(model.p_TeI, float)
+    if model.observable_rank == 6:
+        return rigid_registration(p_T, m)
+    # Collinear markers: fit the line direction (least squares) in both frames.
+    e = m[-1] - m[0]
+    e /= np.linalg.norm(e)
+    s_m = (m - m.mean(0)) @ e
+    d = (p_T - p_T.mean(0)).T @ s_m
+    d /= np.linalg.norm(d)
+    R0 = np.eye(3) if R_prior is None else np.asarray(R_prior, float)
+    R = _min_rotation(R0 @ e, d) @ R0
+    X = np.eye(4)
+    X[:3, :3] = R
+    X[:3, 3] = p_T.mean(0) - R @ m.mean(0)
+    resid = p_T - (m @ R.T + X[:3, 3])
+    return X, float(np.sqrt(np.mean(np.sum(resid**2, axis=1))))
+
+
+def hbar(features, model: ToolModel, q_prior=None) -> np.ndarray:
+    """hbar = H^-1: stereo features of the tool markers -> q_T (eqs. 3.158-3.164).
+
+    Rank-5 case (section 6.1's two markers on the tool axis): joint 6 turns the
+    tool about that axis and moves no marker, so q6 cannot be measured. It is
+    kept from the prior: ``q_T[5] = q_prior[5]`` (0 if ``q_prior`` is None), and
+    the other five joints are solved exactly from the measured tool axis and
+    flange position. ``q_prior`` also selects the IK branch (Table 3.2
+    continuity rules). With a third, off-axis marker all six joints are measured.
+
+    Raises
+    ------
+    FeatureError, InvalidDisparityError, UnreachablePoseError
+    """
+    prior = None if q_prior is None else validate_q(q_prior, "q_prior")
+    R_prior = None if prior is None else forward_kinematics(prior, model.params)[:3, :3]
+    X_TE, _ = tool_pose_from_features(features, model, R_prior=R_prior)
+    q = inverse_kinematics(X_TE, q_prev=prior, params=model.params)
+    m = np.asarray(model.p_TeI, float)
+    if model.observable_rank == 5 and np.allclose(m[:, :2], 0.0, atol=1e-12):
+        # Markers on the joint-6 axis: setting q6 leaves every marker where it is.
+        q[5] = 0.0 if prior is None else prior[5]
+    return q

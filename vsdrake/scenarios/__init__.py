@@ -1,0 +1,1 @@
+"""Scenario and scene schemas and loaders."""

@@ -1,0 +1,196 @@
+"""The reference scene: both robots, the stereo camera, tool and markers (docs/scene.md).
+
+Pure numpy (no Drake). Frames, in monogram notation:
+
+- ``W`` = ``V``: the camera robot's D-H base frame (V-bar), floor level, z up.
+- ``T``: the tool robot's D-H base frame (T-bar); X_VT = translation(L_VT, 0, 0), eq. (3.145).
+- ``E``: a robot's ``ee`` frame (D-H frame 6).
+- ``C``: the stereo camera frame (baseline centre, z optical axis), X_EC =
+  translation(0, 0, L_CE) (eq. 3.120, see docs/errata.md for the sign).
+- ``Te``: the tool robot's ``ee`` frame, in which the tool markers I_k are fixed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from vsdrake.config import ConfigError, load_yaml
+
+__all__ = [
+    "CameraPlacement",
+    "ToolConfig",
+    "Scene",
+    "load_scene",
+    "DEFAULT_SCENE_PATH",
+    "look_at",
+    "translation",
+]
+
+DEFAULT_SCENE_PATH = Path(__file__).resolve().parents[2] / "models" / "scene.yaml"
+
+
+def translation(p) -> np.ndarray:
+    X = np.eye(4)
+    X[:3, 3] = p
+    return X
+
+
+def look_at(p_WC, p_WT) -> np.ndarray:
+    """X_WC of a camera at ``p_WC`` whose optical axis (+z) passes through ``p_WT``.
+
+    The camera x axis (baseline) is horizontal, y = z x x points downward in the image.
+    """
+    p_WC = np.asarray(p_WC, float)
+    z = np.asarray(p_WT, float) - p_WC
+    n = np.linalg.norm(z)
+    if n == 0:
+        raise ValueError("look_at target coincides with the camera position")
+    z /= n
+    x = np.cross(z, [0.0, 0.0, 1.0])
+    if np.linalg.norm(x) < 1e-9:  # looking straight down/up: baseline along +y of W
+        x = np.array([0.0, 1.0, 0.0]) if z[2] < 0 else np.array([0.0, -1.0, 0.0])
+        x = x - z * (x @ z)
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    X = np.eye(4)
+    X[:3, :3] = np.column_stack([x, y, z])
+    X[:3, 3] = p_WC
+    return X
+
+
+def _vec3(v, name):
+    a = np.asarray(v, float)
+    if a.shape != (3,) or not np.all(np.isfinite(a)):
+        raise ConfigError(f"{name} must be three finite numbers; got {v!r}")
+    return a
+
+
+@dataclass
+class CameraPlacement:
+    """Nominal camera pose q-bar_V, given as camera centre and a look-at point (V frame)."""
+
+    position: list[float] = field(default_factory=lambda: [1.6, 0.0, 1.45])
+    look_at: list[float] = field(default_factory=lambda: [2.83, 0.0, 0.05])
+
+    def __post_init__(self):
+        _vec3(self.position, "camera.position")
+        _vec3(self.look_at, "camera.look_at")
+
+
+@dataclass
+class ToolConfig:
+    """Screwdriver of length L_tool along the ee approach axis, with fiducials (section 6.1)."""
+
+    length: float = 0.127
+    markers: list[list[float]] = field(default_factory=lambda: [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0635]])
+    third_marker: list[float] = field(default_factory=lambda: [0.04, 0.0, 0.0635])
+    use_third_marker: bool = False
+    target_rotation: list[list[float]] = field(
+        default_factory=lambda: [[0, -1, 0], [-1, 0, 0], [0, 0, -1]]
+    )
+
+    def __post_init__(self):
+        if not self.length > 0:
+            raise ConfigError(f"tool.length must be > 0 m; got {self.length}")
+        if len(self.markers) != 2:
+            raise ConfigError(f"tool.markers must list exactly two points (I1, I2); got {len(self.markers)}")
+        for i, m in enumerate(self.markers):
+            _vec3(m, f"tool.markers[{i}]")
+        _vec3(self.third_marker, "tool.third_marker")
+        R = np.asarray(self.target_rotation, float)
+        if R.shape != (3, 3) or np.abs(R.T @ R - np.eye(3)).max() > 1e-9 or np.linalg.det(R) < 0:
+            raise ConfigError("tool.target_rotation must be a 3x3 proper rotation matrix [n s a]")
+
+    @property
+    def p_TeI(self) -> np.ndarray:
+        """Tool marker positions in the tool ee frame, (2, 3) or (3, 3) with the third marker."""
+        pts = [list(m) for m in self.markers]
+        if self.use_third_marker:
+            pts.append(list(self.third_marker))
+        return np.asarray(pts, float)
+
+
+@dataclass
+class Scene:
+    """The two-robot cell. See docs/scene.md for how each number follows from chapter 4."""
+
+    L_VT: float = 4.2
+    L_CE: float = 0.017
+    marker_diameter: float = 0.012
+    bolt: list[float] = field(default_factory=lambda: [2.83, 0.0, 0.0])
+    bolt_head_height: float = 0.02
+    reference_markers: list[list[float]] = field(
+        default_factory=lambda: [[2.73, -0.10, 0.001], [2.93, -0.10, 0.001], [2.83, 0.12, 0.001]]
+    )
+    camera: CameraPlacement = field(default_factory=CameraPlacement)
+    tool: ToolConfig = field(default_factory=ToolConfig)
+
+    def __post_init__(self):
+        if not self.L_VT > 0:
+            raise ConfigError(f"L_VT must be > 0 m; got {self.L_VT}")
+        if not self.marker_diameter > 0:
+            raise ConfigError(f"marker_diameter must be > 0 m; got {self.marker_diameter}")
+        if len(self.reference_markers) != 3:
+            raise ConfigError(
+                f"reference_markers must list exactly three points R1..R3; got {len(self.reference_markers)}"
+            )
+        for i, m in enumerate(self.reference_markers):
+            _vec3(m, f"reference_markers[{i}]")
+        _vec3(self.bolt, "bolt")
+        P = self.p_VR
+        if np.linalg.matrix_rank(P[1:] - P[0], tol=1e-6) < 2:
+            raise ConfigError("reference_markers R1..R3 must not be collinear")
+
+    # -- derived poses -----------------------------------------------------
+    @property
+    def p_VR(self) -> np.ndarray:
+        """Reference markers R1..R3 in V-bar, (3, 3)."""
+        return np.asarray(self.reference_markers, float)
+
+    @property
+    def X_VT(self) -> np.ndarray:
+        """T-bar_T^V of eq. (3.145)."""
+        return translation([self.L_VT, 0.0, 0.0])
+
+    @property
+    def X_EC(self) -> np.ndarray:
+        """Camera frame in the camera robot's ee frame (eq. 3.120)."""
+        return translation([0.0, 0.0, self.L_CE])
+
+    @property
+    def X_VC_nominal(self) -> np.ndarray:
+        """Nominal camera pose (camera frame in V-bar)."""
+        return look_at(self.camera.position, self.camera.look_at)
+
+    @property
+    def X_VE_camera_nominal(self) -> np.ndarray:
+        """Camera robot ee pose that puts the camera at its nominal pose."""
+        return self.X_VC_nominal @ np.linalg.inv(self.X_EC)
+
+    def q_V_nominal(self, params=None) -> np.ndarray:
+        """q-bar_V: camera-robot joints of the nominal camera pose (Table 3.2 selection)."""
+        from vsdrake.kinematics import IRB4600, inverse_kinematics
+
+        return inverse_kinematics(self.X_VE_camera_nominal, params=params or IRB4600)
+
+    @property
+    def X_TTe_target(self) -> np.ndarray:
+        """Tool-robot ee target in T-bar: tool vertical, tip on the bolt head."""
+        X = np.eye(4)
+        X[:3, :3] = np.asarray(self.tool.target_rotation, float)
+        tip = np.asarray(self.bolt, float) + [0.0, 0.0, self.bolt_head_height]
+        X[:3, 3] = tip - X[:3, 2] * self.tool.length - [self.L_VT, 0.0, 0.0]
+        return X
+
+    def q_T_target(self, params=None) -> np.ndarray:
+        from vsdrake.kinematics import IRB4600, inverse_kinematics
+
+        return inverse_kinematics(self.X_TTe_target, params=params or IRB4600)
+
+
+def load_scene(path=None) -> Scene:
+    """Load a scene YAML (default: ``models/scene.yaml``), validated."""
+    return load_yaml(Scene, path or DEFAULT_SCENE_PATH)

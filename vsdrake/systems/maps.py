@@ -1,0 +1,111 @@
+"""LeafSystems for the analytic camera maps (the blue "model" blocks of Figs. 2.7-2.9).
+
+Their ports match the rendered-image path (``FeaturesFromImages``), so a
+diagram can switch between analytic and rendered features.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from vsdrake.maps.mimo import (
+    ToolModel,
+    VisualModel,
+    h_map,
+    points_in_camera_visual,
+    psi,
+    tool_points_in_camera,
+)
+
+__all__ = ["CameraOnRobotMap", "CameraAndToolMap"]
+
+
+class _FeatureMap(LeafSystem):
+    def __init__(self, n_points: int):
+        super().__init__()
+        self._n = n_points
+        self._q_port = self.DeclareVectorInputPort(name="q", size=6)
+        self.DeclareVectorOutputPort(
+            "image_features", BasicVector(3 * n_points), self._calc_image_features
+        )
+        self.DeclareVectorOutputPort("features_valid", BasicVector(n_points), self._calc_features_valid)
+
+    def _points(self, q):  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def _features(self, q):  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def _camera(self):  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def _calc_image_features(self, context, output):
+        q = self._q_port.Eval(context)
+        # Markers behind the camera have no image: NaN, with features_valid = 0.
+        output.SetFromVector(self._features(q))
+
+    def _calc_features_valid(self, context, output):
+        q = self._q_port.Eval(context)
+        output.SetFromVector(self._camera().visible(self._points(q)).astype(float))
+
+
+class CameraOnRobotMap(_FeatureMap):
+    """Psi of eq. (3.129): camera-robot joints -> stereo features of R1..R3.
+
+    .. pydrake_system::
+
+        name: CameraOnRobotMap
+        input_ports:
+        - q
+        output_ports:
+        - image_features
+        - features_valid
+
+    ``image_features`` is [u_l, u_r, v] per reference marker (9 values, pixels);
+    ``features_valid`` is 1 per marker that is in front of the camera, inside
+    both images and within the depth range, else 0 (a marker behind the camera
+    has NaN features).
+    """
+
+    def __init__(self, model: VisualModel):
+        self._model = model
+        super().__init__(model.n_points)
+
+    def _points(self, q):
+        return points_in_camera_visual(q, self._model)
+
+    def _features(self, q):
+        return psi(q, self._model, allow_behind=True)
+
+    def _camera(self):
+        return self._model.camera
+
+
+class CameraAndToolMap(_FeatureMap):
+    """H of eq. (3.154): tool-robot joints -> stereo features of the tool markers.
+
+    .. pydrake_system::
+
+        name: CameraAndToolMap
+        input_ports:
+        - q
+        output_ports:
+        - image_features
+        - features_valid
+
+    The camera is static at the pose stored in the :class:`ToolModel`.
+    """
+
+    def __init__(self, model: ToolModel):
+        self._model = model
+        super().__init__(model.n_points)
+
+    def _points(self, q):
+        return tool_points_in_camera(q, self._model)
+
+    def _features(self, q):
+        return h_map(q, self._model, allow_behind=True)
+
+    def _camera(self):
+        return self._model.camera
