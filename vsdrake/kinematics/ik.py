@@ -32,7 +32,7 @@ import math
 
 import numpy as np
 
-from vsdrake.kinematics.dh import IRB4600, RobotParameters, forward_kinematics, validate_q
+from vsdrake.kinematics.dh import IRB4600, InvalidJointError, RobotParameters, forward_kinematics, validate_q
 
 __all__ = [
     "UnreachablePoseError",
@@ -331,10 +331,13 @@ def inverse_kinematics(X_0E, q_prev=None, params: RobotParameters = IRB4600) -> 
                 return np.array(q)
         raise UnreachablePoseError(_unreachable_message(np.asarray(X, dtype=float), params))
 
-    q_prev = validate_q(q_prev, "q_prev")
-    if q_prev.shape != (6,):
-        raise InvalidPoseError(f"q_prev must have shape (6,); got {q_prev.shape}")
-    qp = q_prev.tolist()
+    try:
+        qp = [float(v) for v in q_prev]
+    except (TypeError, ValueError):
+        qp = None
+    if qp is None or len(qp) != 6 or not all(math.isfinite(v) for v in qp):
+        q_prev = validate_q(q_prev, "q_prev")  # raises with a specific message
+        raise InvalidJointError(f"q_prev must have shape (6,); got {q_prev.shape}")
     # Wrist singularity: q4 = q4_prev, q6 = delta - q4_prev (eqs. 3.79-3.80).
     branches, shoulder_singular = _branches_scalar(rows, params, q4_singular=qp[3])
     if shoulder_singular:
@@ -437,12 +440,15 @@ def _fold_scalar(q, limits):
 
 
 def _nearest_equivalent_scalar(value, prev, lo, hi):
-    k = round((prev - value) / _TWO_PI)
+    cand = value + round((prev - value) / _TWO_PI) * _TWO_PI
+    if lo - _LIMIT_TOL <= cand <= hi + _LIMIT_TOL:
+        return cand
+    # The nearest equivalent is outside the limits: take the nearest one inside.
     best, best_d = value, math.inf
-    for dk in (-1, 0, 1):
-        cand = value + (k + dk) * _TWO_PI
-        if lo - _LIMIT_TOL <= cand <= hi + _LIMIT_TOL and abs(cand - prev) < best_d:
-            best, best_d = cand, abs(cand - prev)
+    for dk in (-1, 1):
+        c = cand + dk * _TWO_PI
+        if lo - _LIMIT_TOL <= c <= hi + _LIMIT_TOL and abs(c - prev) < best_d:
+            best, best_d = c, abs(c - prev)
     return best
 
 

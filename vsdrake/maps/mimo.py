@@ -20,6 +20,7 @@ from scipy.spatial.transform import Rotation
 from vsdrake.camera.stereo import ZED2, StereoCamera
 from vsdrake.kinematics import (
     IRB4600,
+    UnreachablePoseError,
     RobotParameters,
     forward_kinematics,
     geometric_jacobian,
@@ -176,20 +177,72 @@ def camera_pose_from_features(features, model: VisualModel):
     return rigid_registration(np.asarray(model.p_VR), p_C)
 
 
-def phi(features, model: VisualModel, q_prev=None) -> np.ndarray:
+def _initial_ik(X, q_prev, params, refine):
+    """IK of the registered pose; with refinement and a previous estimate, a noisy
+    pose just outside the workspace falls back to starting from ``q_prev``."""
+    try:
+        return inverse_kinematics(X, q_prev=q_prev, params=params)
+    except UnreachablePoseError:
+        if refine and q_prev is not None:
+            return np.array(q_prev, float)
+        raise
+
+
+def _refine(f, q0, fun, jac, free, iterations):
+    """Levenberg-Marquardt on the image residual |fun(q) - f|^2 over the joints in ``free``.
+
+    Pixel noise is isotropic in the image, so this is the maximum-likelihood
+    estimate; triangulation + registration alone weights the (poor) stereo depth
+    as much as the (good) image-plane directions. A step is accepted only if it
+    lowers the residual, so the result is never worse than the initial guess.
+    """
+    q = np.array(q0, float)
+    r = f - fun(q)
+    cost = r @ r
+    lam = 1e-3
+    for _ in range(iterations):
+        J = jac(q)[:, free]
+        A = J.T @ J
+        g = J.T @ r
+        while True:
+            dq = np.linalg.solve(A + lam * np.diag(np.diag(A) + 1e-12), g)
+            trial = q.copy()
+            trial[free] += dq
+            r_trial = f - fun(trial, allow_behind=True)
+            cost_trial = r_trial @ r_trial if np.all(np.isfinite(r_trial)) else np.inf
+            if cost_trial < cost:
+                q, r, cost = trial, r_trial, cost_trial
+                lam = max(lam / 10, 1e-9)
+                break
+            lam *= 10
+            if lam > 1e8:
+                return q
+        if np.max(np.abs(dq)) < 1e-12:
+            break
+    return q
+
+
+def phi(features, model: VisualModel, q_prev=None, *, refine: bool = True, iterations: int = 10) -> np.ndarray:
     """phi = Psi^-1: stereo features of R1..R3 -> q_V (eqs. 3.134-3.140).
 
     Triangulates the three reference points (eqs. 3.28-3.30), registers them
-    rigidly against P_R^V (Kabsch; not eq. 3.139's pseudo-inverse), then solves
-    IK with the Table 3.2 selection (``q_prev`` gives continuity).
+    rigidly against P_R^V (Kabsch; not eq. 3.139's pseudo-inverse), solves IK
+    with the Table 3.2 selection (``q_prev`` gives continuity), and by default
+    refines q_V by Gauss-Newton on the 9 image residuals (the maximum-likelihood
+    estimate under i.i.d. pixel noise). With noise-free features both steps
+    give the same answer.
 
     Raises
     ------
     FeatureError, InvalidDisparityError, UnreachablePoseError
     """
-    X_VC, _ = camera_pose_from_features(features, model)
+    f = _features(features, model.n_points).ravel()
+    X_VC, _ = camera_pose_from_features(f, model)
     X_VE = X_VC @ _inv(model.X_EC)
-    return inverse_kinematics(X_VE, q_prev=q_prev, params=model.params)
+    q = _initial_ik(X_VE, q_prev, model.params, refine)
+    if refine:
+        q = _refine(f, q, lambda x, **kw: psi(x, model, **kw), lambda x: psi_jacobian(x, model), np.arange(6), iterations)
+    return q
 
 
 # ----------------------------------------------------------------------------
@@ -316,7 +369,7 @@ def tool_pose_from_features(features, model: ToolModel, R_prior=None):
     return X, float(np.sqrt(np.mean(np.sum(resid**2, axis=1))))
 
 
-def hbar(features, model: ToolModel, q_prior=None) -> np.ndarray:
+def hbar(features, model: ToolModel, q_prior=None, *, refine: bool = True, iterations: int = 10) -> np.ndarray:
     """hbar = H^-1: stereo features of the tool markers -> q_T (eqs. 3.158-3.164).
 
     Rank-5 case (section 6.1's two markers on the tool axis): joint 6 turns the
@@ -325,17 +378,24 @@ def hbar(features, model: ToolModel, q_prior=None) -> np.ndarray:
     the other five joints are solved exactly from the measured tool axis and
     flange position. ``q_prior`` also selects the IK branch (Table 3.2
     continuity rules). With a third, off-axis marker all six joints are measured.
+    By default the observable joints are refined by Gauss-Newton on the image
+    residuals (maximum likelihood under pixel noise).
 
     Raises
     ------
     FeatureError, InvalidDisparityError, UnreachablePoseError
     """
+    f = _features(features, model.n_points).ravel()
     prior = None if q_prior is None else validate_q(q_prior, "q_prior")
     R_prior = None if prior is None else forward_kinematics(prior, model.params)[:3, :3]
-    X_TE, _ = tool_pose_from_features(features, model, R_prior=R_prior)
-    q = inverse_kinematics(X_TE, q_prev=prior, params=model.params)
+    X_TE, _ = tool_pose_from_features(f, model, R_prior=R_prior)
+    q = _initial_ik(X_TE, prior, model.params, refine)
     m = np.asarray(model.p_TeI, float)
-    if model.observable_rank == 5 and np.allclose(m[:, :2], 0.0, atol=1e-12):
+    on_axis = model.observable_rank == 5 and np.allclose(m[:, :2], 0.0, atol=1e-12)
+    if on_axis:
         # Markers on the joint-6 axis: setting q6 leaves every marker where it is.
         q[5] = 0.0 if prior is None else prior[5]
+    if refine:
+        free = np.arange(5) if on_axis else np.arange(6)
+        q = _refine(f, q, lambda x, **kw: h_map(x, model, **kw), lambda x: h_jacobian(x, model), free, iterations)
     return q

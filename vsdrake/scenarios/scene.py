@@ -118,12 +118,13 @@ class Scene:
     """The two-robot cell. See docs/scene.md for how each number follows from chapter 4."""
 
     L_VT: float = 4.2
+    tool_robot_yaw_deg: float = 180.0
     L_CE: float = 0.017
     marker_diameter: float = 0.012
     bolt: list[float] = field(default_factory=lambda: [2.83, 0.0, 0.0])
     bolt_head_height: float = 0.02
     reference_markers: list[list[float]] = field(
-        default_factory=lambda: [[2.73, -0.10, 0.001], [2.93, -0.10, 0.001], [2.83, 0.12, 0.001]]
+        default_factory=lambda: [[2.58, -0.25, 0.006], [3.08, -0.25, 0.006], [2.83, 0.30, 0.006]]
     )
     camera: CameraPlacement = field(default_factory=CameraPlacement)
     tool: ToolConfig = field(default_factory=ToolConfig)
@@ -152,8 +153,16 @@ class Scene:
 
     @property
     def X_VT(self) -> np.ndarray:
-        """T-bar_T^V of eq. (3.145)."""
-        return translation([self.L_VT, 0.0, 0.0])
+        """T-bar_T^V: eq. (3.145)'s translation by L_VT along x, then a yaw of the tool robot.
+
+        Eq. (3.145) has no rotation (yaw 0): the tool robot then faces away from
+        the workpiece and reaches it with q1 at its +-180 deg limit. The reference
+        scene turns it to face the workpiece (yaw 180 deg); see docs/errata.md.
+        """
+        c, s = np.cos(np.deg2rad(self.tool_robot_yaw_deg)), np.sin(np.deg2rad(self.tool_robot_yaw_deg))
+        X = translation([self.L_VT, 0.0, 0.0])
+        X[:2, :2] = [[c, -s], [s, c]]
+        return X
 
     @property
     def X_EC(self) -> np.ndarray:
@@ -178,12 +187,15 @@ class Scene:
 
     @property
     def X_TTe_target(self) -> np.ndarray:
-        """Tool-robot ee target in T-bar: tool vertical, tip on the bolt head."""
-        X = np.eye(4)
-        X[:3, :3] = np.asarray(self.tool.target_rotation, float)
+        """Tool-robot ee target in T-bar: tool vertical, tip on the bolt head.
+
+        ``tool.target_rotation`` is [n s a] in V-bar (section 7.1.1 gives it in V-bar).
+        """
+        X_VE = np.eye(4)
+        X_VE[:3, :3] = np.asarray(self.tool.target_rotation, float)
         tip = np.asarray(self.bolt, float) + [0.0, 0.0, self.bolt_head_height]
-        X[:3, 3] = tip - X[:3, 2] * self.tool.length - [self.L_VT, 0.0, 0.0]
-        return X
+        X_VE[:3, 3] = tip - X_VE[:3, 2] * self.tool.length
+        return np.linalg.inv(self.X_VT) @ X_VE
 
     def q_T_target(self, params=None) -> np.ndarray:
         from vsdrake.kinematics import IRB4600, inverse_kinematics
