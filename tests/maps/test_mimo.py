@@ -153,13 +153,30 @@ def test_round_trip_with_half_pixel_noise(record_property):
         print(f"0.5 px, {tag}: camera {e[0]:.1f} mm / {e[1]:.3f} deg; tool {e[2]:.2f} mm / axis {e[3]:.3f} deg")
     # Refinement (maximum likelihood) beats triangulation + registration for the camera pose.
     assert errors[0] < 0.5 * kabsch[0] and errors[1] < 0.5 * kabsch[1]
-    # The tool's two markers are only L_tool/2 = 63.5 mm apart at ~1.8 m: at 0.5 px the
-    # tool-axis estimate is poor (tens of degrees RMS) with either method; that is physics
-    # (sigma_Z = Z^2 sigma_d / (f b) ~ 19 mm per marker), not a solver problem.
-    Z = tool_points_in_camera(Q_T, TM)[:, 2].mean()
-    sigma_Z = Z**2 * np.sqrt(2) * sigma / (TM.camera.f_u * TM.camera.baseline)
-    predicted_axis_deg = np.rad2deg(np.arctan(np.sqrt(2) * sigma_Z / 0.0635))
-    assert 0.5 * predicted_axis_deg < errors[3] < 1.5 * predicted_axis_deg
+    # The tool's two on-axis markers are ~5 cm apart at ~1.8 m, and each marker's stereo depth
+    # noise is sigma_Z = Z^2 sigma_d / (f b) ~ 19 mm: the tool axis is poorly observed. The
+    # median axis error follows the first-order prediction (axis covariance J_a Sigma_q J_a^T with
+    # Sigma_q = sigma^2 (J_H^T J_H)^-1 over the five observable joints; median ~ 0.83 RMS for a
+    # two-dimensional error); a minority of draws flips the axis (the noisy depths reverse which
+    # marker is nearer), which dominates the RMS.
+    X_true = forward_kinematics(Q_T)
+    J = h_jacobian(Q_T, TM)[:, :5]
+    Sigma_q = sigma**2 * np.linalg.inv(J.T @ J)
+    J_a = _fd(lambda x: forward_kinematics(x)[..., :3, 2], Q_T)[:, :5]
+    predicted_median_deg = 0.83 * np.rad2deg(np.sqrt(np.trace(J_a @ Sigma_q @ J_a.T)))
+    axis_deg = np.rad2deg(np.arccos(np.clip(forward_kinematics(qt)[:, :3, 2] @ X_true[:3, 2], -1, 1)))
+    flipped = float(np.mean(axis_deg > 20))
+    record_property("tool_axis_median_deg", float(np.median(axis_deg)))
+    record_property("tool_axis_flipped_fraction", flipped)
+    print(f"tool axis: median {np.median(axis_deg):.2f} deg (first-order {predicted_median_deg:.2f}), {100 * flipped:.0f}% > 20 deg")
+    assert 0.7 * predicted_median_deg < np.median(axis_deg) < 1.4 * predicted_median_deg
+    assert flipped < 0.15
+    # Every estimate fits the noisy image at least as well as the true joints (no local minima).
+    g = np.random.default_rng(0)
+    for _ in range(100):
+        f = h_map(Q_T, TM) + sigma * g.standard_normal(6)
+        r_est, r_true = f - h_map(hbar(f, TM, q_prior=Q_T), TM), f - h_map(Q_T, TM)
+        assert r_est @ r_est <= r_true @ r_true + 1e-9
 
 
 def test_noise_free_estimates_are_exact_and_q6_stays_at_prior():
@@ -169,6 +186,7 @@ def test_noise_free_estimates_are_exact_and_q6_stays_at_prior():
     assert np.all(qt[:, 5] == Q_T[5])  # the unobservable joint stays at the prior
 
 
+@pytest.mark.slow
 def test_noise_spread_matches_cramer_rao_in_the_linear_regime():
     # Independent check: at small noise the first-order covariance sigma^2 (J^T J)^-1 of the
     # maximum-likelihood estimate predicts the Monte-Carlo spread joint by joint (within the

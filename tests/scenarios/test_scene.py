@@ -41,9 +41,14 @@ def test_chapter_4_workspace_radii():
 
 def test_reference_scene_satisfies_chapter_4():
     s = load_scene()
-    assert s.L_VT >= 4.182
+    # Chapter 4's L_VT is between the shoulders (sphere centres), eq. 3.145's between the bases
+    # (docs/errata.md G6): for robots facing each other shoulders = bases - 2 a1.
+    shoulder_distance = s.L_VT - 2 * P.a1
+    assert abs(s.tool_robot_yaw_deg) == 180.0
+    assert shoulder_distance >= 4.182  # eq. (4.57)
     L_M = s.bolt[0]
-    assert 2.829 <= L_M < 2.925
+    theta2 = np.arcsin(P.L1 / 1.606)
+    assert P.a1 + shoulder_distance - 1.606 * np.cos(theta2) <= L_M < 2.925  # eqs. (4.58), (4.70)
     # Camera centre inside the sphere (eq. 4.77) and the detectable cone (eq. 4.78).
     C = np.asarray(s.camera.position)
     r_V = P.L2 + P.forearm - P.Lt - PC

@@ -188,6 +188,35 @@ def _initial_ik(X, q_prev, params, refine):
         raise
 
 
+def _refine_multistart(f, q0, q_prev, fun, jac, free, iterations, flip_q6=True):
+    """Refine from the registration's IK solution, its other wrist branch and ``q_prev``;
+    return the candidate with the smallest image residual.
+
+    The image residual has local minima near the wrist singularity (q4 flipped by
+    ~pi, q5 near 0) when the marker depths are noisy; restarting from the other
+    wrist set {q4 + pi, -q5, q6 + pi} (eqs. 3.63.B-3.65.B) and from the previous
+    estimate removes most of them.
+    """
+    starts = [np.array(q0, float)]
+    other = starts[0].copy()
+    other[3] += np.pi if other[3] <= 0 else -np.pi
+    other[4] = -other[4]
+    if flip_q6:
+        other[5] += np.pi if other[5] <= 0 else -np.pi
+    starts.append(other)
+    if q_prev is not None:
+        starts.append(np.array(q_prev, float))
+    best, best_cost = None, np.inf
+    for q in starts:
+        q = _refine(f, q, fun, jac, free, iterations)
+        r = f - fun(q, allow_behind=True)
+        cost = r @ r if np.all(np.isfinite(r)) else np.inf
+        # Equivalent branches give the same image: keep the earlier (Table 3.2 / q_prev) choice on ties.
+        if best is None or cost < best_cost - 1e-12 - 1e-9 * best_cost:
+            best, best_cost = q, cost
+    return best
+
+
 def _refine(f, q0, fun, jac, free, iterations):
     """Levenberg-Marquardt on the image residual |fun(q) - f|^2 over the joints in ``free``.
 
@@ -241,7 +270,9 @@ def phi(features, model: VisualModel, q_prev=None, *, refine: bool = True, itera
     X_VE = X_VC @ _inv(model.X_EC)
     q = _initial_ik(X_VE, q_prev, model.params, refine)
     if refine:
-        q = _refine(f, q, lambda x, **kw: psi(x, model, **kw), lambda x: psi_jacobian(x, model), np.arange(6), iterations)
+        q = _refine_multistart(
+            f, q, q_prev, lambda x, **kw: psi(x, model, **kw), lambda x: psi_jacobian(x, model), np.arange(6), iterations
+        )
     return q
 
 
@@ -397,5 +428,8 @@ def hbar(features, model: ToolModel, q_prior=None, *, refine: bool = True, itera
         q[5] = 0.0 if prior is None else prior[5]
     if refine:
         free = np.arange(5) if on_axis else np.arange(6)
-        q = _refine(f, q, lambda x, **kw: h_map(x, model, **kw), lambda x: h_jacobian(x, model), free, iterations)
+        q = _refine_multistart(
+            f, q, prior, lambda x, **kw: h_map(x, model, **kw), lambda x: h_jacobian(x, model), free, iterations,
+            flip_q6=not on_axis,
+        )
     return q

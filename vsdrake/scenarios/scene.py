@@ -73,7 +73,7 @@ class CameraPlacement:
     """Nominal camera pose q-bar_V, given as camera centre and a look-at point (V frame)."""
 
     position: list[float] = field(default_factory=lambda: [1.6, 0.0, 1.45])
-    look_at: list[float] = field(default_factory=lambda: [2.83, 0.0, 0.05])
+    look_at: list[float] = field(default_factory=lambda: [2.87, 0.0, 0.05])
 
     def __post_init__(self):
         _vec3(self.position, "camera.position")
@@ -85,7 +85,7 @@ class ToolConfig:
     """Screwdriver of length L_tool along the ee approach axis, with fiducials (section 6.1)."""
 
     length: float = 0.127
-    markers: list[list[float]] = field(default_factory=lambda: [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0635]])
+    markers: list[list[float]] = field(default_factory=lambda: [[0.0, 0.0, 0.0635], [0.0, 0.0, 0.115]])
     third_marker: list[float] = field(default_factory=lambda: [0.04, 0.0, 0.0635])
     use_third_marker: bool = False
     target_rotation: list[list[float]] = field(
@@ -115,16 +115,21 @@ class ToolConfig:
 
 @dataclass
 class Scene:
-    """The two-robot cell. See docs/scene.md for how each number follows from chapter 4."""
+    """The two-robot cell. See docs/scene.md for how each number follows from chapter 4.
 
-    L_VT: float = 4.2
+    ``L_VT`` is eq. (3.145)'s base-to-base distance; chapter 4 measures its L_VT
+    between the shoulders (workspace-sphere centres), which for robots facing
+    each other is ``L_VT - 2 a1``.
+    """
+
+    L_VT: float = 4.55
     tool_robot_yaw_deg: float = 180.0
     L_CE: float = 0.017
     marker_diameter: float = 0.012
-    bolt: list[float] = field(default_factory=lambda: [2.83, 0.0, 0.0])
+    bolt: list[float] = field(default_factory=lambda: [2.87, 0.0, 0.0])
     bolt_head_height: float = 0.02
     reference_markers: list[list[float]] = field(
-        default_factory=lambda: [[2.58, -0.25, 0.006], [3.08, -0.25, 0.006], [2.83, 0.30, 0.006]]
+        default_factory=lambda: [[2.62, -0.25, 0.006], [3.12, -0.25, 0.006], [2.87, 0.30, 0.006]]
     )
     camera: CameraPlacement = field(default_factory=CameraPlacement)
     tool: ToolConfig = field(default_factory=ToolConfig)

@@ -1,0 +1,95 @@
+"""The `vsdrake` command: list, view (headless, never blocking), errors."""
+
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from pydrake.geometry import Meshcat
+
+from vsdrake import cli
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def meshcat():
+    return Meshcat()
+
+
+def test_list_prints_commands_and_scenarios(capsys):
+    assert cli.main(["list"]) == 0
+    out = capsys.readouterr().out
+    assert "commands:" in out and "scenarios:" in out
+    for name in ("list", "view", "scene", "models/scene.yaml"):
+        assert name in out
+
+
+def test_view_runs_headless_and_writes_html(tmp_path, capsys, meshcat):
+    html = tmp_path / "scene.html"
+    start = time.monotonic()
+    assert cli.main(["view", "--duration", "0.5", "--html", str(html)], meshcat=meshcat) == 0
+    assert time.monotonic() - start < 10  # returns without a browser
+    out = capsys.readouterr().out
+    assert f"Meshcat: {meshcat.web_url()}" in out
+    assert "recorded 16 frames over 0.5 s" in out
+    text = html.read_text()
+    assert text.lstrip().lower().startswith("<!doctype html") or "<html" in text[:2000].lower()
+    assert "set_animation" in text
+
+
+def test_view_starts_its_own_meshcat(capsys):
+    # No Meshcat passed: the command starts one on localhost, prints its URL and returns.
+    assert cli.main(["view", "--duration", "0.5", "--third-marker"]) == 0
+    assert "Meshcat: http://" in capsys.readouterr().out
+
+
+def test_view_wait_serves_until_ctrl_c(monkeypatch, capsys, meshcat):
+    def interrupt(_):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli.time, "sleep", interrupt)
+    assert cli.main(["view", "--duration", "0.2", "--wait"], meshcat=meshcat) == 0
+    assert "press Ctrl-C" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    "argv, match",
+    [
+        (["view", "--duration", "0"], "--duration must be > 0 s; got 0.0"),
+        (["view", "--fps", "-3"], "--fps must be > 0"),
+        (["view", "--scene", "no/such/scene.yaml"], "no such file"),
+        (["view", "--duration", "abc"], "invalid float value: 'abc'"),
+        (["frobnicate"], "invalid choice: 'frobnicate'"),
+        ([], "the following arguments are required: COMMAND"),
+    ],
+)
+def test_bad_arguments_exit_2_with_a_message(argv, match, capsys, meshcat):
+    with pytest.raises(SystemExit) as e:
+        cli.main(argv, meshcat=meshcat)
+    assert e.value.code == 2
+    assert match in capsys.readouterr().err
+
+
+def test_bad_scene_file_is_reported(tmp_path, capsys, meshcat):
+    bad = tmp_path / "scene.yaml"
+    bad.write_text("L_VT: -1\n")
+    with pytest.raises(SystemExit) as e:
+        cli.main(["view", "--scene", str(bad)], meshcat=meshcat)
+    assert e.value.code == 2
+    assert "L_VT must be > 0 m" in capsys.readouterr().err
+
+
+def test_subcommands_are_registered_once():
+    assert list(cli.SUBCOMMANDS)[:2] == ["list", "view"]
+    with pytest.raises(ValueError, match="already registered"):
+        cli.subcommand("view", "again")(lambda args: 0)
+
+
+def test_python_dash_m_vsdrake():
+    result = subprocess.run(
+        [sys.executable, "-m", "vsdrake", "list"], cwd=REPO, capture_output=True, text=True, timeout=120
+    )
+    assert result.returncode == 0, result.stderr
+    assert "view" in result.stdout

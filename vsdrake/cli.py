@@ -1,0 +1,201 @@
+"""The ``vsdrake`` command.
+
+Subcommands are registered with :func:`subcommand`; each one is a function
+that takes the parsed ``argparse.Namespace`` and returns an exit status, plus
+an optional ``configure(parser)`` that adds its arguments::
+
+    vsdrake list                       # commands and scenarios
+    vsdrake view --duration 4 --html scene.html [--wait]
+
+``python -m vsdrake`` runs the same :func:`main`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+__all__ = ["Subcommand", "Scenario", "SUBCOMMANDS", "SCENARIOS", "subcommand", "build_parser", "main", "run_view"]
+
+
+@dataclass(frozen=True)
+class Subcommand:
+    """One ``vsdrake`` subcommand: its help line, argument setup and action."""
+
+    name: str
+    help: str
+    run: Callable[[argparse.Namespace], int]
+    configure: Callable[[argparse.ArgumentParser], None] | None = None
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A runnable demo or scenario listed by ``vsdrake list``."""
+
+    name: str
+    description: str
+    command: str
+    path: str | None = None
+
+
+#: Registered subcommands, in the order ``vsdrake --help`` lists them.
+SUBCOMMANDS: dict[str, Subcommand] = {}
+
+#: Available scenarios (later issues add the chapter-5/6/7 scenarios here).
+SCENARIOS: dict[str, Scenario] = {
+    "scene": Scenario(
+        name="scene",
+        description="the reference two-robot cell (docs/scene.md): camera robot to q-bar_V, tool robot to the bolt",
+        command="vsdrake view",
+        path="models/scene.yaml",
+    ),
+}
+
+
+def subcommand(name: str, help: str, configure: Callable[[argparse.ArgumentParser], None] | None = None):
+    """Decorator registering ``run(args) -> int`` as ``vsdrake <name>``."""
+
+    def register(run: Callable[[argparse.Namespace], int]):
+        if name in SUBCOMMANDS:
+            raise ValueError(f"subcommand {name!r} is already registered")
+        SUBCOMMANDS[name] = Subcommand(name, help, run, configure)
+        return run
+
+    return register
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``vsdrake`` argument parser with every registered subcommand."""
+    parser = argparse.ArgumentParser(prog="vsdrake", description="Multi-robot visual servoing on Drake.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    for cmd in SUBCOMMANDS.values():
+        p = sub.add_parser(cmd.name, help=cmd.help, description=cmd.help)
+        if cmd.configure is not None:
+            cmd.configure(p)
+        p.set_defaults(_run=cmd.run)
+    return parser
+
+
+def main(argv=None, *, meshcat=None) -> int:
+    """Entry point of ``vsdrake`` (``pyproject.toml``: ``vsdrake.cli:main``).
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Arguments without the program name (default: ``sys.argv[1:]``).
+    meshcat : Meshcat, optional
+        Used by ``view`` instead of starting a new server (tests, notebooks).
+    """
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    args._meshcat = meshcat
+    try:
+        return int(args._run(args))
+    except (ValueError, OSError) as e:  # bad scene, unwritable --html, ...
+        parser.exit(2, f"vsdrake {args.command}: error: {e}\n")
+    return 2  # pragma: no cover
+
+
+# -- list -------------------------------------------------------------------------------
+@subcommand("list", "list the available commands and scenarios")
+def _cmd_list(args) -> int:
+    print("commands:")
+    width = max(len(n) for n in SUBCOMMANDS)
+    for cmd in SUBCOMMANDS.values():
+        print(f"  {cmd.name:<{width}}  {cmd.help}")
+    print("scenarios:")
+    width = max(len(n) for n in SCENARIOS)
+    for sc in SCENARIOS.values():
+        where = f" [{sc.path}]" if sc.path else ""
+        print(f"  {sc.name:<{width}}  {sc.description}{where}  (run: {sc.command})")
+    return 0
+
+
+# -- view -------------------------------------------------------------------------------
+def _configure_view(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scene", type=Path, default=None, help="scene YAML (default: models/scene.yaml)")
+    p.add_argument("--duration", type=float, default=4.0, help="animation length in seconds (default 4)")
+    p.add_argument("--fps", type=float, default=30.0, help="animation frames per second (default 30)")
+    p.add_argument("--html", type=Path, default=None, help="also save the recording as a static HTML file")
+    p.add_argument("--wait", action="store_true", help="keep serving Meshcat until Ctrl-C")
+    p.add_argument("--port", type=int, default=None, help="Meshcat port (default: the first free one from 7000)")
+    marker = p.add_mutually_exclusive_group()
+    marker.add_argument("--third-marker", dest="third_marker", action="store_true", default=None, help="show I3")
+    marker.add_argument("--no-third-marker", dest="third_marker", action="store_false", help="hide I3")
+
+
+def run_view(
+    scene=None,
+    meshcat=None,
+    *,
+    duration: float = 4.0,
+    fps: float = 30.0,
+    html: Path | str | None = None,
+    wait: bool = False,
+    third_marker: bool | None = None,
+    port: int | None = None,
+    out=None,
+) -> int:
+    """Animate the reference scene in Meshcat and return 0.
+
+    Builds :func:`vsdrake.diagrams.scene.build_scene`, records
+    :func:`~vsdrake.diagrams.scene.demo_trajectory` (camera robot to q-bar_V,
+    tool robot from out of view to q_T_target), publishes the recording,
+    optionally writes it as static HTML, and returns unless ``wait``.
+    """
+    from pydrake.geometry import Meshcat, StartMeshcat
+
+    from vsdrake.diagrams.scene import build_scene, demo_trajectory, record_scene_animation
+    from vsdrake.scenarios.scene import load_scene
+
+    out = sys.stdout if out is None else out
+    if not (duration > 0):
+        raise ValueError(f"--duration must be > 0 s; got {duration}")
+    if not (fps > 0):
+        raise ValueError(f"--fps must be > 0; got {fps}")
+    scene = load_scene(scene) if (scene is None or isinstance(scene, (str, Path))) else scene
+    if meshcat is None:
+        meshcat = Meshcat(port) if port is not None else StartMeshcat()
+    print(f"Meshcat: {meshcat.web_url()}", file=out, flush=True)
+    meshcat.Delete()
+    meshcat.DeleteRecording()
+    diagram = build_scene(scene, meshcat, third_marker=third_marker)
+    times, q_V, q_T = demo_trajectory(scene, duration=duration, fps=fps)
+    n = record_scene_animation(diagram, meshcat, times, q_V, q_T)
+    print(f"recorded {n} frames over {duration:g} s (replay: Animations > play)", file=out, flush=True)
+    if html is not None:
+        html = Path(html)
+        html.parent.mkdir(parents=True, exist_ok=True)
+        html.write_text(meshcat.StaticHtml())
+        print(f"wrote {html}", file=out, flush=True)
+    if wait:
+        print("serving Meshcat; press Ctrl-C to exit", file=out, flush=True)
+        try:
+            while True:
+                time.sleep(0.5)
+        except KeyboardInterrupt:
+            pass
+    return 0
+
+
+@subcommand("view", "animate the reference scene in Meshcat (prints the URL)", _configure_view)
+def _cmd_view(args) -> int:
+    return run_view(
+        args.scene,
+        args._meshcat,
+        duration=args.duration,
+        fps=args.fps,
+        html=args.html,
+        wait=args.wait,
+        third_marker=args.third_marker,
+        port=args.port,
+    )
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
