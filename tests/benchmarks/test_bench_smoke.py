@@ -1,0 +1,27 @@
+"""The benchmark scripts run (tiny sizes). Speed itself is measured by running them, not in tests."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.mark.slow
+def test_bench_ik_runs(tmp_path):
+    out = tmp_path / "bench.json"
+    subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "bench_ik.py"), "--n", "200", "--n-single", "50",
+         "--n-drake", "3", "--repeat", "1", "--json", str(out)],
+        check=True, cwd=ROOT, capture_output=True, timeout=300,
+    )
+    result = json.loads(out.read_text())
+    assert result["drake_cold_us"] > 0
+    # The accuracy rows are real checks: every branch reproduces its pose.
+    residuals = {k: v for k, v in result.items() if "resid" in k and "vsdrake" in k}
+    assert residuals and max(residuals.values()) < 1e-9
+    # Independent check: py-opw-kinematics finds exactly the same in-limit branch sets.
+    assert result["opw_vs_vsdrake_branch_set_mismatch_poses"] == 0
