@@ -1,5 +1,6 @@
 """The benchmark scripts run (tiny sizes). Speed itself is measured by running them, not in tests."""
 
+import importlib.util
 import json
 import subprocess
 import sys
@@ -23,5 +24,6 @@ def test_bench_ik_runs(tmp_path):
     # The accuracy rows are real checks: every branch reproduces its pose.
     residuals = {k: v for k, v in result.items() if "resid" in k and "vsdrake" in k}
     assert residuals and max(residuals.values()) < 1e-9
-    # Independent check: py-opw-kinematics finds exactly the same in-limit branch sets.
-    assert result["opw_vs_vsdrake_branch_set_mismatch_poses"] == 0
+    # Independent check: py-opw-kinematics (Python >= 3.11 only) finds exactly the same in-limit branch sets.
+    if importlib.util.find_spec("py_opw_kinematics") is not None:
+        assert result["opw_vs_vsdrake_branch_set_mismatch_poses"] == 0

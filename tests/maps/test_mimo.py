@@ -235,3 +235,17 @@ def test_phi_unreachable_camera_pose():
     p_C = SCENE.p_VR @ X_CV[:3, :3].T + X_CV[:3, 3]
     with pytest.raises(UnreachablePoseError, match="outside the workspace"):
         phi(VM.camera.project(p_C).ravel(), VM)
+
+
+def test_min_rotation_is_the_smallest_rotation():
+    from vsdrake.maps.mimo import _min_rotation
+
+    g = np.random.default_rng(11)
+    for _ in range(20):
+        a, b = g.normal(size=(2, 3))
+        a, b = a / np.linalg.norm(a), b / np.linalg.norm(b)
+        R = _min_rotation(a, b)
+        assert_allclose(R @ a, b, atol=1e-12)
+        assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
+        assert np.arccos(np.clip((np.trace(R) - 1) / 2, -1, 1)) == pytest.approx(np.arccos(a @ b), abs=1e-9)
+    assert_allclose(_min_rotation([0, 0, 1.0], [0, 0, -1.0]) @ [0, 0, 1.0], [0, 0, -1.0], atol=1e-12)

@@ -364,9 +364,21 @@ def h_jacobian(q_T, model: ToolModel) -> np.ndarray:
 
 
 def _min_rotation(a, b) -> np.ndarray:
-    """Smallest rotation taking unit vector a to unit vector b."""
-    R, _ = Rotation.align_vectors(np.atleast_2d(b), np.atleast_2d(a))
-    return R.as_matrix()
+    """Smallest rotation taking unit vector a to unit vector b (Rodrigues' formula).
+
+    Written out because ``Rotation.align_vectors`` with a single vector pair is
+    version-dependent (SciPy < 1.11 warns and need not return the minimal rotation).
+    """
+    a = np.asarray(a, float) / np.linalg.norm(a)
+    b = np.asarray(b, float) / np.linalg.norm(b)
+    v = np.cross(a, b)
+    c = float(a @ b)
+    if c < -1 + 1e-12:  # opposite: rotate by pi about any axis perpendicular to a
+        axis = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
+        axis /= np.linalg.norm(axis)
+        return 2 * np.outer(axis, axis) - np.eye(3)
+    K = _skew(v)
+    return np.eye(3) + K + K @ K / (1 + c)
 
 
 def tool_pose_from_features(features, model: ToolModel, R_prior=None):
