@@ -108,11 +108,16 @@ def _cmd_list(args) -> int:
     width = max(len(n) for n in SUBCOMMANDS)
     for cmd in SUBCOMMANDS.values():
         print(f"  {cmd.name:<{width}}  {cmd.help}")
+    from vsdrake.scenarios.registry import scenarios
+
+    runnable = scenarios()
     print("scenarios:")
-    width = max(len(n) for n in SCENARIOS)
+    width = max(len(n) for n in [*SCENARIOS, *runnable])
     for sc in SCENARIOS.values():
         where = f" [{sc.path}]" if sc.path else ""
         print(f"  {sc.name:<{width}}  {sc.description}{where}  (run: {sc.command})")
+    for entry in runnable.values():
+        print(f"  {entry.name:<{width}}  {entry.description}  (run: vsdrake run {entry.name})")
     return 0
 
 
@@ -195,6 +200,54 @@ def _cmd_view(args) -> int:
         third_marker=args.third_marker,
         port=args.port,
     )
+
+
+# -- run --------------------------------------------------------------------------------
+def _configure_run(p: argparse.ArgumentParser) -> None:
+    p.add_argument("name", help="scenario name (see `vsdrake list`)")
+    p.add_argument("--out", type=Path, default=None, help="output directory (default: results/<name>)")
+    p.add_argument("--meshcat", action="store_true", help="visualise in Meshcat and publish a recording")
+    p.add_argument("--zeta", type=float, nargs="+", default=None, help="outer-loop damping ratio(s)")
+    p.add_argument("--method", default=None, help="controller variant (SISO scenarios)")
+    p.add_argument("--duration", type=float, default=None, help="simulated time (s)")
+    p.add_argument("--scenario-file", type=Path, default=None, help="scenario YAML instead of the shipped one")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scenario field, e.g. --set controller_mass_scale=0.8")
+
+
+def run_scenario(name, *, out=None, meshcat=None, zetas=None, method=None, duration=None, overrides=None,
+                 scenario_file=None, stream=None) -> dict:
+    """Run one registered scenario; write its outputs to ``out``; print a summary; return its metrics."""
+    from vsdrake.scenarios.registry import get_scenario
+
+    stream = sys.stdout if stream is None else stream
+    entry = get_scenario(name)
+    out = Path(out) if out is not None else Path("results") / name
+    if zetas is not None and any(not (z > 0) for z in zetas):
+        raise ValueError(f"--zeta values must be > 0; got {zetas}")
+    metrics = entry.run(out, meshcat=meshcat, zetas=zetas, method=method, duration=duration,
+                        overrides=overrides, scenario_file=scenario_file)
+    keys = ("settling_time_s", "overshoot_pct", "steady_state_error", "stable", "wall_time_s", "sim_time_s")
+    print(f"{name}: " + ", ".join(f"{k}={metrics[k]:.4g}" if isinstance(metrics.get(k), float) else f"{k}={metrics.get(k)}"
+                                   for k in keys if k in metrics), file=stream)
+    print(f"wrote {out}/metrics.json", file=stream)
+    return metrics
+
+
+@subcommand("run", "run a scenario and write metrics.json, time series and plots to --out", _configure_run)
+def _cmd_run(args) -> int:
+    from vsdrake.scenarios.registry import parse_set
+
+    meshcat = args._meshcat
+    if args.meshcat and meshcat is None:
+        from pydrake.geometry import StartMeshcat
+
+        meshcat = StartMeshcat()
+        print(f"Meshcat: {meshcat.web_url()}", flush=True)
+    run_scenario(args.name, out=args.out, meshcat=meshcat if args.meshcat or args._meshcat else None,
+                 zetas=args.zeta, method=args.method, duration=args.duration,
+                 overrides=parse_set(args.overrides), scenario_file=args.scenario_file)
+    return 0
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -1,0 +1,222 @@
+"""The inner joint loop of Fig. 5.1 around the two-robot MultibodyPlant.
+
+q_ref --(+)--> e --[Youla Gc (x) I]--> v --[FeedbackLinearization]--> u --> plant --> [q; q_dot]
+         ^-(-)-- q + d_q <----------------------------------------------------'
+
+Both robots are controlled by one 12-channel loop (camera robot joints first).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Role
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.controllers import InverseDynamics
+from pydrake.systems.primitives import Adder, Demultiplexer, Gain, MatrixGain, Multiplexer
+
+from vsdrake.diagrams.scene import CAMERA_ROBOT, TOOL_ROBOT, add_cell
+from vsdrake.kinematics import IRB4600, RobotParameters
+from vsdrake.models.irb4600 import IRB4600_ACTUATOR, IRB4600_INERTIA, ActuatorParameters, InertialParameters
+from vsdrake.models.loading import add_irb4600, add_screwdriver, add_zed2, as_rigid_transform
+from vsdrake.scenarios.scene import Scene, load_scene
+from vsdrake.systems.inner_loop import ActuatorModel, FeedbackLinearization
+
+__all__ = ["scaled_inertia", "controller_model", "inner_controller", "build_inner_loop"]
+
+
+def scaled_inertia(mass_scale: float, inertia: InertialParameters = IRB4600_INERTIA) -> InertialParameters:
+    """Table A.1 inertial data with every link mass (and so every rotational inertia) scaled."""
+    if not (np.isfinite(mass_scale) and mass_scale > 0):
+        raise ValueError(f"mass_scale must be a positive number; got {mass_scale}")
+    return dataclasses.replace(
+        inertia,
+        masses=tuple(m * mass_scale for m in inertia.masses),
+        moments=tuple(tuple(v * mass_scale for v in I) for I in inertia.moments),
+    )
+
+
+def controller_model(
+    scene: Scene,
+    *,
+    camera_robot_params: RobotParameters = IRB4600,
+    tool_robot_params: RobotParameters = IRB4600,
+    mass_scale: float = 1.0,
+    third_marker: bool | None = None,
+) -> MultibodyPlant:
+    """The controller's own model of both robots and their payloads (finalized, continuous).
+
+    With the defaults it equals the true plant's dynamics; ``mass_scale`` and the
+    D-H parameters give a *perturbed* model for robustness tests.
+    """
+    plant = MultibodyPlant(0.0)
+    parser = Parser(plant)
+    inertia = scaled_inertia(mass_scale)
+    cam = add_irb4600(plant, parser, name=CAMERA_ROBOT, params=camera_robot_params, inertia=inertia)
+    tool = add_irb4600(
+        plant, parser, name=TOOL_ROBOT, X_WB=as_rigid_transform(scene.X_VT), params=tool_robot_params, inertia=inertia
+    )
+    add_zed2(plant, parser, parent_frame=plant.GetFrameByName("ee", cam), X_PC=scene.X_EC)
+    add_screwdriver(
+        plant,
+        parser,
+        parent_frame=plant.GetFrameByName("ee", tool),
+        tool=scene.tool,
+        third_marker=third_marker,
+        marker_diameter=scene.marker_diameter,
+    )
+    plant.Finalize()
+    return plant
+
+
+def inner_controller(tau: float, n_channels: int):
+    """The corrected inner Youla controller Gc = (3 tau s + 1)/(tau^3 s + 3 tau^2) (x) I_n.
+
+    See docs/errata.md: the printed eq. (5.17) is unstable.
+    """
+    from vsdrake.control.youla import inner_loop_design, to_linear_system
+
+    return to_linear_system(inner_loop_design(tau).Gc, n_channels=n_channels)
+
+
+def build_inner_loop(
+    scene: Scene | None = None,
+    meshcat=None,
+    *,
+    tau: float = 0.01,
+    time_step: float = 0.0,
+    plant_camera_robot_params: RobotParameters = IRB4600,
+    plant_tool_robot_params: RobotParameters = IRB4600,
+    controller_mass_scale: float = 1.0,
+    actuator: ActuatorParameters = IRB4600_ACTUATOR,
+    feedback_linearization: str = "drake",
+):
+    """Both IRB 4600s, each joint under the feedback-linearised Youla loop of Fig. 5.1.
+
+    .. pydrake_system::
+
+        name: inner_loop
+        input_ports:
+        - camera_robot.q_ref
+        - tool_robot.q_ref
+        - camera_robot.d_q
+        - tool_robot.d_q
+        output_ports:
+        - camera_robot.state
+        - tool_robot.state
+        - actuation
+        - voltage
+        - current
+        - electrical_power
+        - q_measured
+
+    Parameters
+    ----------
+    scene : Scene, optional
+        Default ``models/scene.yaml``.
+    meshcat : Meshcat, optional
+        Adds a ``MeshcatVisualizer``.
+    tau : float
+        Inner-loop time constant tau_in (s); section 5.1 uses 0.01.
+    time_step : float
+        0 for a continuous plant (error-controlled integration, most accurate),
+        or a discrete plant period.
+    plant_camera_robot_params, plant_tool_robot_params : RobotParameters
+        The *true* robots' D-H lengths; the controller always uses the nominal lengths.
+    controller_mass_scale : float
+        The controller model's link masses relative to the true ones (robustness).
+    actuator : ActuatorParameters
+        Motor data for the :class:`ActuatorModel` outputs.
+    feedback_linearization : {"drake", "python"}
+        ``"drake"`` uses Drake's C++ ``InverseDynamics`` (M(q) v + C q_dot - tau_g +
+        joint damping, equal to :class:`FeedbackLinearization` to 1e-12; tested),
+        ``"python"`` the reference :class:`FeedbackLinearization` LeafSystem (about
+        10x slower to simulate: a Python callback per derivative evaluation).
+
+    Returns
+    -------
+    Diagram
+        Named ``"inner_loop"``. Every input must be connected or fixed; fix the
+        ``*.d_q`` inputs to zeros when there is no disturbance.
+    """
+    if not (np.isfinite(tau) and tau > 0):
+        raise ValueError(f"tau must be > 0 s; got {tau}")
+    scene = load_scene() if scene is None else scene
+    builder = DiagramBuilder()
+    plant, scene_graph, handles = add_cell(
+        builder,
+        scene,
+        time_step=time_step,
+        camera_robot_params=plant_camera_robot_params,
+        tool_robot_params=plant_tool_robot_params,
+    )
+    n = plant.num_positions()
+    model = controller_model(scene, mass_scale=controller_mass_scale)
+    if model.num_positions() != n:
+        raise ValueError("controller model and plant disagree on the number of joints")
+
+    if feedback_linearization not in ("drake", "python"):
+        raise ValueError(f"feedback_linearization must be 'drake' or 'python'; got {feedback_linearization!r}")
+    # e = q_ref - (q + d_q), all in C++ primitives (no Python callback in the loop).
+    select_q = np.hstack([np.eye(n), np.zeros((n, n))])
+    neg_q = builder.AddNamedSystem("negative_q", MatrixGain(-select_q))
+    neg_dq = builder.AddNamedSystem("negative_d_q", Gain(-1.0, n))
+    error = builder.AddNamedSystem("joint_error", Adder(3, n))
+    measured = builder.AddNamedSystem("q_measured", Adder(2, n))
+    pos_q = builder.AddNamedSystem("q", MatrixGain(select_q))
+    gc = builder.AddNamedSystem("youla_controller", inner_controller(tau, n))
+    if feedback_linearization == "drake":
+        fl = builder.AddNamedSystem(
+            "feedback_linearization", InverseDynamics(model, InverseDynamics.InverseDynamicsMode.kInverseDynamics)
+        )
+        fl_state, fl_v, fl_u = fl.get_input_port(0), fl.get_input_port(1), fl.get_output_port(0)
+    else:
+        fl = builder.AddNamedSystem("feedback_linearization", FeedbackLinearization(model))
+        fl_state, fl_v, fl_u = fl.GetInputPort("state"), fl.GetInputPort("virtual_input"), fl.GetOutputPort("actuation")
+    motors = builder.AddNamedSystem("actuator_model", ActuatorModel(n, actuator))
+    q_ref = builder.AddNamedSystem("q_ref_mux", Multiplexer([6, 6]))
+    d_q = builder.AddNamedSystem("d_q_mux", Multiplexer([6, 6]))
+    split = builder.AddNamedSystem("actuation_split", Demultiplexer([6, 6]))
+    state = plant.get_state_output_port()
+
+    builder.Connect(q_ref.get_output_port(0), error.get_input_port(0))
+    builder.Connect(state, neg_q.get_input_port())
+    builder.Connect(neg_q.get_output_port(), error.get_input_port(1))
+    builder.Connect(d_q.get_output_port(0), neg_dq.get_input_port())
+    builder.Connect(neg_dq.get_output_port(), error.get_input_port(2))
+    builder.Connect(state, pos_q.get_input_port())
+    builder.Connect(pos_q.get_output_port(), measured.get_input_port(0))
+    builder.Connect(d_q.get_output_port(0), measured.get_input_port(1))
+    builder.Connect(error.get_output_port(), gc.get_input_port())
+    builder.Connect(gc.get_output_port(), fl_v)
+    builder.Connect(state, fl_state)
+    # The plant's actuation order equals its velocity order here (one actuator per joint,
+    # camera robot first), which FeedbackLinearization checks and the tests confirm.
+    builder.Connect(fl_u, split.get_input_port(0))
+    for k, instance in enumerate((handles.camera_robot, handles.tool_robot)):
+        builder.Connect(split.get_output_port(k), plant.get_actuation_input_port(instance))
+    builder.Connect(fl_u, motors.GetInputPort("actuation"))
+    builder.Connect(state, motors.GetInputPort("state"))
+
+    for k, name in enumerate((CAMERA_ROBOT, TOOL_ROBOT)):
+        builder.ExportInput(q_ref.get_input_port(k), f"{name}.q_ref")
+        builder.ExportInput(d_q.get_input_port(k), f"{name}.d_q")
+    builder.ExportOutput(plant.get_state_output_port(handles.camera_robot), f"{CAMERA_ROBOT}.state")
+    builder.ExportOutput(plant.get_state_output_port(handles.tool_robot), f"{TOOL_ROBOT}.state")
+    builder.ExportOutput(fl_u, "actuation")
+    for name in ("voltage", "current", "electrical_power"):
+        builder.ExportOutput(motors.GetOutputPort(name), name)
+    builder.ExportOutput(measured.get_output_port(), "q_measured")
+    if meshcat is not None:
+        MeshcatVisualizer.AddToBuilder(
+            builder, scene_graph, meshcat, MeshcatVisualizerParams(role=Role.kIllustration)
+        ).set_name("meshcat_visualizer")
+    diagram = builder.Build()
+    diagram.set_name("inner_loop")
+    # InverseDynamics / FeedbackLinearization hold a pointer to the controller model,
+    # which the diagram does not own: keep it alive as long as the diagram.
+    diagram._controller_model = model
+    return diagram

@@ -1,0 +1,79 @@
+"""What every ``vsdrake run`` writes to ``--out``: metrics.json, time series (CSV) and plots."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["write_metrics", "write_timeseries", "save_figure", "json_safe"]
+
+
+def json_safe(value):
+    """Convert numpy scalars/arrays and non-finite floats to JSON (inf -> "inf", nan -> null)."""
+    if isinstance(value, dict):
+        return {str(k): json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return json_safe(value.tolist())
+    if isinstance(value, (np.bool_, bool)):
+        return bool(value)
+    if isinstance(value, (np.integer,)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        v = float(value)
+        if math.isnan(v):
+            return None
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        return v
+    return value
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def write_metrics(out, metrics: dict, name: str = "metrics.json") -> Path:
+    """Write ``metrics`` as JSON (atomically) to ``out/name``."""
+    path = Path(out) / name
+    _atomic_write(path, json.dumps(json_safe(metrics), indent=2, sort_keys=True) + "\n")
+    return path
+
+
+def write_timeseries(out, t, columns: dict, name: str = "timeseries.csv") -> Path:
+    """Write a CSV with a ``t`` column and one column per entry of ``columns`` (1-D or 2-D arrays)."""
+    t = np.asarray(t, float)
+    header, data = ["t"], [t[:, None]]
+    for key, arr in columns.items():
+        a = np.asarray(arr, float)
+        if a.ndim == 1:
+            a = a[:, None]
+        if a.shape[0] != t.shape[0]:
+            raise ValueError(f"column {key!r} has {a.shape[0]} rows, t has {t.shape[0]}")
+        header += [key] if a.shape[1] == 1 else [f"{key}[{i}]" for i in range(a.shape[1])]
+        data.append(a)
+    path = Path(out) / name
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".csv.tmp")
+    np.savetxt(tmp, np.hstack(data), delimiter=",", header=",".join(header), comments="", fmt="%.10g")
+    os.replace(tmp, path)
+    return path
+
+
+def save_figure(out, fig, name: str) -> Path:
+    """Save a matplotlib figure as PNG in ``out`` and close it."""
+    import matplotlib.pyplot as plt
+
+    path = Path(out) / name
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return path

@@ -1,0 +1,170 @@
+"""Inner joint loop blocks of Fig. 5.1: feedback linearisation, joint error, DC-motor model.
+
+The feedback linearisation takes M(q) and h(q, q_dot) from a MultibodyPlant
+(``CalcMassMatrix``, ``CalcBiasTerm``, ``CalcGravityGeneralizedForces`` and the
+plant's joint damping), never retyped. The plant it uses may be a *perturbed*
+model of the true one (robustness tests).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from vsdrake.models.irb4600 import IRB4600_ACTUATOR, ActuatorParameters
+
+__all__ = ["FeedbackLinearization", "JointError", "ActuatorModel", "joint_damping_vector", "motor_electrics"]
+
+
+def joint_damping_vector(plant) -> np.ndarray:
+    """Viscous damping per generalized velocity, read from the plant's joints (N m s/rad)."""
+    d = np.zeros(plant.num_velocities())
+    for index in plant.GetJointIndices():
+        joint = plant.get_joint(index)
+        if joint.num_velocities() == 0:
+            continue
+        d[joint.velocity_start() : joint.velocity_start() + joint.num_velocities()] = joint.default_damping_vector()
+    return d
+
+
+class FeedbackLinearization(LeafSystem):
+    """u = M(q) v + h(q, q_dot), eq. (5.5), so that q_ddot = v (eq. 5.6) on the nominal model.
+
+    .. pydrake_system::
+
+        name: FeedbackLinearization
+        input_ports:
+        - state
+        - virtual_input
+        output_ports:
+        - actuation
+
+    ``state`` is the plant state [q; v] (all generalized coordinates of
+    ``model``), ``virtual_input`` the commanded joint accelerations v, and
+    ``actuation`` the plant's actuation vector (ordered like the plant's
+    actuation input port). M includes the actuators' reflected inertia
+    (``JointActuator`` rotor inertia x gear ratio^2, eq. 3.112's J), and h the
+    Coriolis/centrifugal term, gravity and the joint damping (B N^2, eq. 3.112's
+    B/r; docs/errata.md D3).
+
+    Parameters
+    ----------
+    model : MultibodyPlant
+        Finalized plant used as the controller's model: the true plant or a
+        perturbed copy with the same generalized coordinates and actuators.
+    """
+
+    def __init__(self, model):
+        super().__init__()
+        if not model.is_finalized():
+            raise ValueError("FeedbackLinearization needs a finalized MultibodyPlant as its model")
+        self._model = model
+        self._model_context = model.CreateDefaultContext()
+        nq, nv, nu = model.num_positions(), model.num_velocities(), model.num_actuators()
+        if nq != nv:
+            raise ValueError(f"the model must have nq == nv (revolute joints only); got nq={nq}, nv={nv}")
+        B = model.MakeActuationMatrix()
+        if B.shape != (nv, nu) or not np.allclose(np.abs(B).sum(axis=1), 1.0):
+            raise ValueError("every generalized velocity of the model needs exactly one actuator")
+        self._B_pinv = np.linalg.pinv(B)
+        self._damping = joint_damping_vector(model)
+        self._nq = nq
+        self._state_port = self.DeclareVectorInputPort("state", 2 * nq)
+        self._v_port = self.DeclareVectorInputPort("virtual_input", nv)
+        self.DeclareVectorOutputPort("actuation", BasicVector(nu), self._calc_actuation)
+
+    def _calc_actuation(self, context, output):
+        x = self._state_port.Eval(context)
+        v_cmd = self._v_port.Eval(context)
+        m, mc = self._model, self._model_context
+        m.SetPositionsAndVelocities(mc, x)
+        M = m.CalcMassMatrix(mc)
+        Cv = m.CalcBiasTerm(mc)
+        tau_g = m.CalcGravityGeneralizedForces(mc)
+        # h = C(q, q_dot) q_dot + g(q) + D q_dot (eq. 5.4); Drake's tau_g is the *applied* gravity force.
+        tau = M @ v_cmd + Cv - tau_g + self._damping * x[self._nq :]
+        output.SetFromVector(self._B_pinv @ tau)
+
+
+class JointError(LeafSystem):
+    """e = q_ref - q_tilde with the disturbed joint measurement q_tilde = q + d_q (Fig. 2.5).
+
+    .. pydrake_system::
+
+        name: JointError
+        input_ports:
+        - q_ref
+        - state
+        - d_q
+        output_ports:
+        - error
+        - q_measured
+
+    ``d_q`` models the dissertation's joint disturbance (encoder offset or
+    compliance). ``state`` is [q; v] with ``n`` positions.
+    """
+
+    def __init__(self, n: int):
+        super().__init__()
+        self._n = n
+        self._q_ref_port = self.DeclareVectorInputPort("q_ref", n)
+        self._state_port = self.DeclareVectorInputPort("state", 2 * n)
+        self._d_q_port = self.DeclareVectorInputPort("d_q", n)
+        self.DeclareVectorOutputPort("error", BasicVector(n), self._calc_error)
+        self.DeclareVectorOutputPort("q_measured", BasicVector(n), self._calc_q_measured)
+
+    def _q_measured(self, context):
+        return self._state_port.Eval(context)[: self._n] + self._d_q_port.Eval(context)
+
+    def _calc_error(self, context, output):
+        output.SetFromVector(self._q_ref_port.Eval(context) - self._q_measured(context))
+
+    def _calc_q_measured(self, context, output):
+        output.SetFromVector(self._q_measured(context))
+
+
+def motor_electrics(u, q_dot, actuator: ActuatorParameters = IRB4600_ACTUATOR):
+    """Armature voltage, current and electrical power per joint (eqs. 3.100-3.112, 4.24-4.27).
+
+    The plant input is u = (N K_m / R) V (eq. 3.112 with the dissertation's
+    r = 1/N), so V = R u / (N K_m) (eq. 4.24). With L/R = 3.3 us neglected (as
+    eq. 3.108 does), the armature current is i = (V - K_m N q_dot) / R and the
+    power drawn is P = V i.
+    """
+    a = actuator
+    u = np.asarray(u, float)
+    q_dot = np.asarray(q_dot, float)
+    V = a.R * u / (a.N * a.K_m)
+    i = (V - a.K_m * a.N * q_dot) / a.R
+    return V, i, V * i
+
+
+class ActuatorModel(LeafSystem):
+    """DC motor voltage, current and electrical power of every joint (Table A.4).
+
+    .. pydrake_system::
+
+        name: ActuatorModel
+        input_ports:
+        - actuation
+        - state
+        output_ports:
+        - voltage
+        - current
+        - electrical_power
+
+    Integrate ``electrical_power`` for chapter 4's energy E = sum int V I dt (eq. 4.19).
+    """
+
+    def __init__(self, n: int, actuator: ActuatorParameters = IRB4600_ACTUATOR):
+        super().__init__()
+        self._n = n
+        self._actuator = actuator
+        self._u_port = self.DeclareVectorInputPort("actuation", n)
+        self._state_port = self.DeclareVectorInputPort("state", 2 * n)
+        for name, k in (("voltage", 0), ("current", 1), ("electrical_power", 2)):
+            self.DeclareVectorOutputPort(name, BasicVector(n), lambda c, o, k=k: self._calc(c, o, k))
+
+    def _calc(self, context, output, k):
+        q_dot = self._state_port.Eval(context)[self._n :]
+        output.SetFromVector(motor_electrics(self._u_port.Eval(context), q_dot, self._actuator)[k])
