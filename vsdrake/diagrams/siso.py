@@ -1,0 +1,199 @@
+"""The chapter-5 SISO cascades as Drake diagrams (Figs. 5.4-5.8, 5.11-5.14).
+
+Every variant has the same skeleton::
+
+    target (v-bar) --(+)--> outer controller --> [nonlinear interface] --(+)--> inner loop --> q --(+ d)--> plant --> v^
+                    (-)                                                  ^ feedforward                       |
+                     '------------------------- fed-back feature y <----------------------------------------'
+
+* the closed inner joint loop is T_inner = (3 tau s + 1)/(tau s + 1)^3
+  (``inner_loop_model_system``, tau_in = 0.01 s), the joint disturbance d is
+  added to its output (q~ = q + d, eq. 5.28);
+* ``ml``: model linearisation, Gc of eq. 5.55 (visual) / 5.76 (tool);
+* ``ml_ff``: the same plus the feedforward: inverse camera model of the
+  target (eq. 5.20 inverted / corrected eq. 5.66) through T_forward (eq. 5.22);
+* ``fl``: feedback linearisation, Gc of eq. 5.43/5.72 acting on the
+  linearised plant 1/s^2 through the nonlinear interface (eq. 5.47) and the
+  state transformation (eqs. 5.44-5.46);
+* ``fl_ff``: feedback linearisation plus the same feedforward (section 5.4
+  says it is unstable; the tests check it).
+
+In the tool loop the fed-back feature comes from a :class:`BumplessSwitch`
+between the camera measurement and the :class:`FeatureEstimator` (Fig. 5.11).
+
+Exported ports (all outputs, ``<instance>.<signal>``): ``target.desired_features``,
+``camera.image_features`` / ``camera.bearing`` / ``camera.view_margin`` (tool:
+``camera_and_tool.*`` and ``camera_and_tool.p_VI``), ``inner_loop.q``,
+``inner_loop.q_dot``, ``disturbed_joint.q``, ``outer_controller.q_feedback``,
+``feedback.image_features`` (what the controller sees); with feedforward
+``feedforward.q_ff``; with feedback linearisation
+``nonlinear_interface.disturbance_estimate``; in the tool loop
+``switch.active_source``, ``switch.transfer_offset`` and
+``estimator.estimated_features``.
+"""
+
+from __future__ import annotations
+
+import math
+
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import Adder, ConstantVectorSource, Demultiplexer, Gain
+
+from vsdrake.control.feedback_linearization import ToolFLModel, VisualFLModel, state_transformation_system
+from vsdrake.control.youla import (
+    feedback_linearization_design,
+    feedforward_filter,
+    inner_loop_model_system,
+    model_linearization_tool_design,
+    model_linearization_visual_design,
+    to_linear_system,
+)
+from vsdrake.maps.siso import siso_camera_and_tool, siso_camera_on_robot
+from vsdrake.scenarios.siso import METHODS, SisoToolConfig, SisoVisualConfig
+from vsdrake.systems.siso import (
+    BumplessSwitch,
+    FeatureEstimator,
+    FeedbackLinearizationInterface,
+    SisoCameraAndTool,
+    SisoCameraAndToolInverse,
+    SisoCameraOnRobot,
+    SisoCameraOnRobotInverse,
+)
+
+__all__ = ["build_siso_visual", "build_siso_tool", "outer_controller_design"]
+
+
+def _check_method(method: str) -> str:
+    if method not in METHODS:
+        raise ValueError(f"unknown SISO method {method!r}; valid methods: {', '.join(METHODS)}")
+    return method
+
+
+def outer_controller_design(config: SisoVisualConfig | SisoToolConfig, method: str, zeta: float):
+    """The Youla design of the outer loop for ``method`` (``ml*``: eq. 5.55/5.76; ``fl*``: eq. 5.43/5.72)."""
+    _check_method(method)
+    if method.startswith("fl"):
+        return feedback_linearization_design(zeta, config.omega_n, config.tau_ext)
+    if isinstance(config, SisoVisualConfig):
+        return model_linearization_visual_design(zeta, math.radians(config.phi_deg), F=config.F,
+                                                 tau_in=config.tau_in, omega_n=config.omega_n)
+    return model_linearization_tool_design(zeta, math.radians(config.q_V_bar_deg), L_VT=config.L_VT, L_t=config.L_t,
+                                           F=config.F, tau_in=config.tau_in, omega_n=config.omega_n)
+
+
+def _build(config, method, zeta, fl_disturbance, plant, plant_name, inverse, fl_model, v_bar, tool):
+    method = _check_method(method)
+    design = outer_controller_design(config, method, zeta)
+    fl = method.startswith("fl")
+    ff = method.endswith("_ff")
+    b = DiagramBuilder()
+    target = b.AddNamedSystem("target", ConstantVectorSource([v_bar]))
+    sign = b.AddNamedSystem("feedback_sign", Gain(-1.0, 1))
+    error = b.AddNamedSystem("error", Adder(2, 1))
+    ctrl = b.AddNamedSystem("outer_controller", to_linear_system(design.Gc))
+    inner = b.AddNamedSystem("inner_loop", inner_loop_model_system(config.tau_in, with_rate=True))
+    split = b.AddNamedSystem("inner_loop_outputs", Demultiplexer([1, 1]))
+    dist = b.AddNamedSystem("disturbance", ConstantVectorSource([math.radians(config.d_deg)]))
+    disturbed = b.AddNamedSystem("disturbed_joint", Adder(2, 1))
+    plant = b.AddNamedSystem(plant_name, plant)
+
+    b.Connect(target.get_output_port(), error.get_input_port(0))
+    b.Connect(sign.get_output_port(), error.get_input_port(1))
+    b.Connect(error.get_output_port(), ctrl.get_input_port())
+    b.Connect(inner.get_output_port(), split.get_input_port())
+    b.Connect(split.get_output_port(0), disturbed.get_input_port(0))
+    b.Connect(dist.get_output_port(), disturbed.get_input_port(1))
+    b.Connect(disturbed.get_output_port(), plant.GetInputPort("q"))
+
+    # fed-back feature: the measurement (visual) or the bumpless switch (tool)
+    if tool:
+        est = b.AddNamedSystem("estimator", FeatureEstimator(math.radians(config.q_V_bar_deg), config.L_VT,
+                                                             config.L_t, config.F))
+        switch = b.AddNamedSystem("switch", BumplessSwitch(1, config.switch_time_constant))
+        b.Connect(split.get_output_port(0), est.GetInputPort("q"))
+        b.Connect(plant.GetOutputPort("image_features"), switch.GetInputPort("measured_features"))
+        b.Connect(est.GetOutputPort("estimated_features"), switch.GetInputPort("estimated_features"))
+        b.Connect(plant.GetOutputPort("view_margin"), switch.GetInputPort("view_margin"))
+        feature = switch.GetOutputPort("image_features")
+    else:
+        feature = plant.GetOutputPort("image_features")
+    b.Connect(feature, sign.get_input_port())
+
+    if fl:
+        st = b.AddNamedSystem("state_transformation", state_transformation_system(config.tau_in))
+        nli = b.AddNamedSystem("nonlinear_interface", FeedbackLinearizationInterface(fl_model, fl_disturbance))
+        b.Connect(inner.get_output_port(), st.get_input_port())
+        b.Connect(st.get_output_port(), nli.GetInputPort("w_states"))
+        b.Connect(ctrl.get_output_port(), nli.GetInputPort("virtual_input"))
+        b.Connect(feature, nli.GetInputPort("image_features"))
+        q_feedback = nli.GetOutputPort("q_feedback")
+        b.ExportOutput(nli.GetOutputPort("disturbance_estimate"), "nonlinear_interface.disturbance_estimate")
+    else:
+        q_feedback = ctrl.get_output_port()
+    if ff:
+        inv = b.AddNamedSystem("feedforward_inverse", inverse)
+        fwd = b.AddNamedSystem("feedforward", to_linear_system(feedforward_filter(config.tau_in, config.tau_forward)))
+        ref = b.AddNamedSystem("reference_sum", Adder(2, 1))
+        b.Connect(target.get_output_port(), inv.GetInputPort("desired_features"))
+        b.Connect(inv.GetOutputPort("q"), fwd.get_input_port())
+        b.Connect(q_feedback, ref.get_input_port(0))
+        b.Connect(fwd.get_output_port(), ref.get_input_port(1))
+        b.Connect(ref.get_output_port(), inner.get_input_port())
+        b.ExportOutput(fwd.get_output_port(), "feedforward.q_ff")
+    else:
+        b.Connect(q_feedback, inner.get_input_port())
+
+    b.ExportOutput(target.get_output_port(), "target.desired_features")
+    for port in ("image_features", "bearing", "view_margin", "features_valid") + (("p_VI",) if tool else ()):
+        b.ExportOutput(plant.GetOutputPort(port), f"{plant_name}.{port}")
+    b.ExportOutput(split.get_output_port(0), "inner_loop.q")
+    b.ExportOutput(split.get_output_port(1), "inner_loop.q_dot")
+    b.ExportOutput(disturbed.get_output_port(), "disturbed_joint.q")
+    b.ExportOutput(q_feedback, "outer_controller.q_feedback")
+    b.ExportOutput(feature, "feedback.image_features")
+    if tool:
+        b.ExportOutput(switch.GetOutputPort("active_source"), "switch.active_source")
+        b.ExportOutput(switch.GetOutputPort("transfer_offset"), "switch.transfer_offset")
+        b.ExportOutput(est.GetOutputPort("estimated_features"), "estimator.estimated_features")
+    diagram = b.Build()
+    diagram.set_name(f"{config.name}[{method}, zeta={zeta:g}]")
+    return diagram
+
+
+def build_siso_visual(config: SisoVisualConfig, meshcat=None, *, method: str = "ml", zeta: float = 1.0,
+                      fl_disturbance: str | None = None):
+    """The SISO camera-movement-adjustment cascade (Figs. 5.4, 5.7, 5.8) as a Diagram.
+
+    Parameters
+    ----------
+    config : SisoVisualConfig
+        phi, d and the loop parameters (section 5.4).
+    meshcat : optional
+        Accepted for the uniform builder signature; the SISO loops have no
+        geometry to draw, so it is not used.
+    method : {"ml", "ml_ff", "fl", "fl_ff"}
+    zeta : float
+        Outer-loop damping ratio (> 0).
+    fl_disturbance : {"measured", "zero"}, optional
+        How the nonlinear interface gets d (default ``config.fl_disturbance``).
+    """
+    phi = math.radians(config.phi_deg)
+    plant = SisoCameraOnRobot(phi, config.F, math.radians(config.alpha_deg))
+    v_bar = float(siso_camera_on_robot(-phi, phi, config.F))  # target O_z = 0: q_V-bar = -phi, v-bar = 0
+    return _build(config, method, zeta, fl_disturbance or config.fl_disturbance, plant, "camera",
+                  SisoCameraOnRobotInverse(phi, config.F), VisualFLModel(phi, config.F, config.tau_in), v_bar, False)
+
+
+def build_siso_tool(config: SisoToolConfig, meshcat=None, *, method: str = "ml", zeta: float = 1.0,
+                    fl_disturbance: str | None = None):
+    """The SISO tool-manipulation cascade with feature estimation (Figs. 5.11-5.14) as a Diagram.
+
+    Parameters as :func:`build_siso_visual`; the target image coordinate is
+    v-bar = H(q_T-bar) (eq. 3.188 at the target tool angle).
+    """
+    qV = math.radians(config.q_V_bar_deg)
+    plant = SisoCameraAndTool(qV, config.L_VT, config.L_t, config.F, math.radians(config.alpha_deg))
+    v_bar = float(siso_camera_and_tool(math.radians(config.q_T_target_deg), qV, config.L_VT, config.L_t, config.F))
+    return _build(config, method, zeta, fl_disturbance or config.fl_disturbance, plant, "camera_and_tool",
+                  SisoCameraAndToolInverse(qV, config.L_VT, config.L_t, config.F),
+                  ToolFLModel(qV, config.L_VT, config.L_t, config.F, config.tau_in), v_bar, True)
