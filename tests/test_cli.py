@@ -93,3 +93,52 @@ def test_python_dash_m_vsdrake():
     )
     assert result.returncode == 0, result.stderr
     assert "view" in result.stdout
+
+
+# -- vsdrake run ---------------------------------------------------------------------------
+def test_run_inner_loop_step_writes_outputs(tmp_path, capsys):
+    import json
+
+    from vsdrake.cli import main
+
+    out = tmp_path / "inner"
+    assert main(["run", "inner-loop-step", "--duration", "0.05", "--out", str(out)]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    for key in ("settling_time_s", "overshoot_pct", "steady_state_error", "stable", "wall_time_s", "sim_time_s"):
+        assert key in metrics
+    assert metrics["sim_time_s"] == 0.05
+    assert (out / "timeseries.csv").is_file() and (out / "joints.png").is_file()
+    assert "inner-loop-step:" in capsys.readouterr().out
+
+
+def test_run_siso_scenario_with_zeta_family(tmp_path):
+    import json
+
+    from vsdrake.cli import main
+
+    out = tmp_path / "siso"
+    assert main(["run", "siso-visual-case1", "--zeta", "0.5", "1.0", "--method", "ml", "--duration", "1.0",
+                 "--out", str(out)]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["stable"] is True
+
+
+@pytest.mark.parametrize(
+    "argv, match",
+    [
+        (["run", "no-such-scenario"], "unknown scenario 'no-such-scenario'; available"),
+        (["run", "inner-loop-step", "--set", "bogus=1"], r"unknown scenario key\(s\) \['bogus'\]; valid keys"),
+        (["run", "inner-loop-step", "--zeta", "1"], "--zeta and --method do not apply"),
+        (["run", "inner-loop-step", "--set", "tau=-1"], "tau must be a positive number"),
+        (["run", "siso-visual-case1", "--zeta", "-1"], "--zeta values must be > 0"),
+    ],
+)
+def test_run_bad_input_exits_2_with_message(argv, match, tmp_path, capsys):
+    import re
+
+    from vsdrake.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main([*argv, "--out", str(tmp_path / "x")])
+    assert exc.value.code == 2
+    assert re.search(match, capsys.readouterr().err)
