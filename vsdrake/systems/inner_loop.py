@@ -1,4 +1,4 @@
-"""Inner joint loop blocks of Fig. 5.1: feedback linearisation, joint error, DC-motor model.
+"""Inner joint loop blocks of Fig. 5.1: feedback linearisation and the DC-motor model.
 
 The feedback linearisation takes M(q) and h(q, q_dot) from a MultibodyPlant
 (``CalcMassMatrix``, ``CalcBiasTerm``, ``CalcGravityGeneralizedForces`` and the
@@ -13,7 +13,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from vsdrake.models.irb4600 import IRB4600_ACTUATOR, ActuatorParameters
 
-__all__ = ["FeedbackLinearization", "JointError", "ActuatorModel", "joint_damping_vector", "motor_electrics"]
+__all__ = ["FeedbackLinearization", "ActuatorModel", "joint_damping_vector", "motor_electrics"]
 
 
 def joint_damping_vector(plant) -> np.ndarray:
@@ -84,43 +84,6 @@ class FeedbackLinearization(LeafSystem):
         # h = C(q, q_dot) q_dot + g(q) + D q_dot (eq. 5.4); Drake's tau_g is the *applied* gravity force.
         tau = M @ v_cmd + Cv - tau_g + self._damping * x[self._nq :]
         output.SetFromVector(self._B_pinv @ tau)
-
-
-class JointError(LeafSystem):
-    """e = q_ref - q_tilde with the disturbed joint measurement q_tilde = q + d_q (Fig. 2.5).
-
-    .. pydrake_system::
-
-        name: JointError
-        input_ports:
-        - q_ref
-        - state
-        - d_q
-        output_ports:
-        - error
-        - q_measured
-
-    ``d_q`` models the dissertation's joint disturbance (encoder offset or
-    compliance). ``state`` is [q; v] with ``n`` positions.
-    """
-
-    def __init__(self, n: int):
-        super().__init__()
-        self._n = n
-        self._q_ref_port = self.DeclareVectorInputPort("q_ref", n)
-        self._state_port = self.DeclareVectorInputPort("state", 2 * n)
-        self._d_q_port = self.DeclareVectorInputPort("d_q", n)
-        self.DeclareVectorOutputPort("error", BasicVector(n), self._calc_error)
-        self.DeclareVectorOutputPort("q_measured", BasicVector(n), self._calc_q_measured)
-
-    def _q_measured(self, context):
-        return self._state_port.Eval(context)[: self._n] + self._d_q_port.Eval(context)
-
-    def _calc_error(self, context, output):
-        output.SetFromVector(self._q_ref_port.Eval(context) - self._q_measured(context))
-
-    def _calc_q_measured(self, context, output):
-        output.SetFromVector(self._q_measured(context))
 
 
 def motor_electrics(u, q_dot, actuator: ActuatorParameters = IRB4600_ACTUATOR):
