@@ -1,0 +1,326 @@
+"""The ZED 2 stereo rig: two ``RgbdSensor``s rendering the cell with VTK (the HIL camera).
+
+The dissertation's red "HIL" blocks (Figs. 2.4-2.8) replace the mathematical
+camera model with real images. Here a pair of Drake ``RgbdSensor``s, one per
+lens, renders the scene headless with ``MakeRenderEngineVtk``:
+
+- the sensors are mounted with the identity pose on the ZED 2 model's lens
+  frames ``camera_left`` and ``camera_right`` (at x = -b/2 and +b/2 in the
+  camera frame C; Drake's sensor convention +x right, +y down, +z forward is
+  the convention of :mod:`vsdrake.camera`);
+- their ``CameraInfo`` is built from a :class:`~vsdrake.camera.StereoCamera`
+  (``ZED2`` at 1920 x 1080, or ``ZED2.scaled(960, 540)``), principal point
+  included, so a rendered marker centre lands on ``StereoCamera.project`` of
+  the marker centre.
+
+:func:`add_stereo_rig` adds the rig to the caller's ``DiagramBuilder`` (and by
+default exports ``camera_left.rgb_image`` and ``camera_right.rgb_image``);
+:func:`build_stereo_rig` is the stand-alone diagram (cell + rig) and
+:func:`add_feature_source` switches a diagram between analytic
+(``features="model"``) and rendered (``features="rendered"``) image features.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.geometry import (
+    ClippingRange,
+    ColorRenderCamera,
+    DepthRange,
+    DepthRenderCamera,
+    MakeRenderEngineVtk,
+    RenderCameraCore,
+    RenderEngineVtkParams,
+)
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import MatrixGain
+from pydrake.systems.sensors import CameraInfo, RgbdSensor
+
+from vsdrake.camera.stereo import ZED2, StereoCamera
+from vsdrake.diagrams.scene import CAMERA_ROBOT, TOOL_ROBOT, add_cell
+from vsdrake.scenarios.scene import Scene, load_scene
+
+__all__ = [
+    "LENSES",
+    "VTK_PRINCIPAL_POINT_SHIFT",
+    "StereoRig",
+    "camera_info",
+    "add_stereo_rig",
+    "build_stereo_rig",
+    "add_feature_source",
+    "stereo_images",
+]
+
+#: Lens frame names of the ZED 2 model, left first; also the exported port prefixes.
+LENSES = ("camera_left", "camera_right")
+
+#: Near/far clipping planes (m) of the colour camera; the markers are 0.5 ... 2.5 m away.
+_CLIPPING = (0.05, 20.0)
+
+
+@dataclass
+class StereoRig:
+    """Handles of a rig added by :func:`add_stereo_rig`.
+
+    Attributes
+    ----------
+    left, right : RgbdSensor
+        The sensors on ``camera_left`` and ``camera_right`` (named
+        ``camera_left`` and ``camera_right`` in the diagram).
+    camera : StereoCamera
+        The intrinsics both sensors use.
+    renderer_name : str
+    exported : tuple of str
+        Names of the exported output ports (empty if ``export=False``).
+    """
+
+    left: RgbdSensor
+    right: RgbdSensor
+    camera: StereoCamera
+    renderer_name: str
+    exported: tuple = ()
+
+    @property
+    def sensors(self) -> dict:
+        return {LENSES[0]: self.left, LENSES[1]: self.right}
+
+
+#: Half-pixel shift between vsdrake's pixel convention and Drake's VTK renderer (docs/errata.md V1).
+#: vsdrake (and OpenCV) put pixel centres at integer coordinates, so the image centre is
+#: (W/2 - 1/2, H/2 - 1/2), the value Drake's own ``CameraInfo(width, height, fov_y)`` uses.
+#: RenderEngineVtk, however, renders the principal point at (c_x - 1/2, c_y - 1/2) in that
+#: convention (measured: a sphere on the optical axis lands 0.500 px up and left of (c_x, c_y)).
+#: Passing c + 1/2 makes rendered images obey ``StereoCamera.project`` exactly.
+VTK_PRINCIPAL_POINT_SHIFT = 0.5
+
+
+def camera_info(camera: StereoCamera = ZED2) -> CameraInfo:
+    """Drake ``CameraInfo`` for ``camera`` such that VTK renders obey ``camera.project``.
+
+    The principal point is shifted by :data:`VTK_PRINCIPAL_POINT_SHIFT` (see there).
+    """
+    if not isinstance(camera, StereoCamera):
+        raise TypeError(f"camera must be a vsdrake StereoCamera; got {type(camera).__name__}")
+    shift = VTK_PRINCIPAL_POINT_SHIFT
+    return CameraInfo(
+        int(camera.width), int(camera.height), camera.f_u, camera.f_v, camera.c_u + shift, camera.c_v + shift
+    )
+
+
+def add_stereo_rig(
+    builder,
+    plant,
+    scene_graph,
+    camera: StereoCamera = ZED2,
+    *,
+    renderer_name: str = "vtk",
+    lens_frames=None,
+    export: bool = True,
+    export_label_images: bool = False,
+) -> StereoRig:
+    """Add a VTK renderer (if missing) and one ``RgbdSensor`` per lens to ``builder``.
+
+    Parameters
+    ----------
+    builder : DiagramBuilder
+        The builder that holds ``plant`` and ``scene_graph`` (from
+        :func:`vsdrake.diagrams.scene.add_cell`).
+    plant : MultibodyPlant
+    scene_graph : SceneGraph
+    camera : StereoCamera
+        Intrinsics and resolution (``ZED2`` = 1920 x 1080; ``ZED2.scaled(960, 540)``).
+    renderer_name : str
+        Name of the ``RenderEngineVtk`` in ``scene_graph``; added if it does not exist yet.
+    lens_frames : (Frame, Frame), optional
+        Left and right lens frames (default: the ZED 2's ``camera_left``, ``camera_right``).
+    export : bool
+        Export ``camera_left.rgb_image`` and ``camera_right.rgb_image`` (ImageRgba8U).
+    export_label_images : bool
+        Also export ``camera_left.label_image`` and ``camera_right.label_image``
+        (ImageLabel16I; MultibodyPlant labels each geometry with its body index).
+
+    Returns
+    -------
+    StereoRig
+    """
+    info = camera_info(camera)
+    if not scene_graph.HasRenderer(renderer_name):
+        scene_graph.AddRenderer(renderer_name, MakeRenderEngineVtk(RenderEngineVtkParams()))
+    if lens_frames is None:
+        lens_frames = tuple(plant.GetFrameByName(name) for name in LENSES)
+    if len(lens_frames) != 2:
+        raise ValueError(f"lens_frames must be (left, right); got {len(lens_frames)} frames")
+    core = RenderCameraCore(renderer_name, info, ClippingRange(*_CLIPPING), RigidTransform())
+    color = ColorRenderCamera(core, False)
+    depth = DepthRenderCamera(core, DepthRange(_CLIPPING[0] + 0.01, _CLIPPING[1] - 0.1))
+    sensors = []
+    exported = []
+    for name, frame in zip(LENSES, lens_frames):
+        body_id = plant.GetBodyFrameIdOrThrow(frame.body().index())
+        X_BS = RigidTransform(frame.GetFixedPoseInBodyFrame())  # sensor = lens frame (identity)
+        sensor = builder.AddSystem(RgbdSensor(body_id, X_BS, color, depth))
+        sensor.set_name(name)
+        builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
+        if export:
+            builder.ExportOutput(sensor.color_image_output_port(), f"{name}.rgb_image")
+            exported.append(f"{name}.rgb_image")
+            if export_label_images:
+                builder.ExportOutput(sensor.label_image_output_port(), f"{name}.label_image")
+                exported.append(f"{name}.label_image")
+        sensors.append(sensor)
+    return StereoRig(sensors[0], sensors[1], camera, renderer_name, tuple(exported))
+
+
+def build_stereo_rig(
+    scene: Scene | None = None,
+    meshcat=None,
+    *,
+    camera: StereoCamera = ZED2,
+    third_marker: bool | None = None,
+    export_label_images: bool = False,
+):
+    """The cell with the stereo rig, as a Diagram named ``"stereo_rig"``.
+
+    .. pydrake_system::
+
+        name: stereo_rig
+        input_ports:
+        - camera_robot.actuation
+        - tool_robot.actuation
+        output_ports:
+        - camera_robot.state
+        - tool_robot.state
+        - camera_left.rgb_image
+        - camera_right.rgb_image
+
+    The plant (subsystem ``"plant"``) is continuous, so
+    :func:`vsdrake.diagrams.scene.set_scene_positions` poses both robots for
+    a render. ``meshcat`` adds a ``MeshcatVisualizer``.
+    """
+    from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Role
+
+    builder = DiagramBuilder()
+    plant, scene_graph, handles = add_cell(builder, scene, time_step=0.0, third_marker=third_marker)
+    for name, instance in ((CAMERA_ROBOT, handles.camera_robot), (TOOL_ROBOT, handles.tool_robot)):
+        builder.ExportInput(plant.get_actuation_input_port(instance), f"{name}.actuation")
+        builder.ExportOutput(plant.get_state_output_port(instance), f"{name}.state")
+    add_stereo_rig(
+        builder,
+        plant,
+        scene_graph,
+        camera,
+        lens_frames=(handles.camera_left, handles.camera_right),
+        export_label_images=export_label_images,
+    )
+    if meshcat is not None:
+        MeshcatVisualizer.AddToBuilder(
+            builder, scene_graph, meshcat, MeshcatVisualizerParams(role=Role.kIllustration)
+        ).set_name("meshcat_visualizer")
+    diagram = builder.Build()
+    diagram.set_name("stereo_rig")
+    return diagram
+
+
+def stereo_images(diagram, context, *, labels: bool = False):
+    """Evaluate the exported images of a :func:`build_stereo_rig` diagram as numpy arrays.
+
+    Returns ``(left_rgb, right_rgb)``, each (H, W, 3) uint8, or with
+    ``labels=True`` also ``(left_label, right_label)`` (H, W) int16.
+    """
+    rgb = tuple(
+        np.array(diagram.GetOutputPort(f"{lens}.rgb_image").Eval(context).data[:, :, :3]) for lens in LENSES
+    )
+    if not labels:
+        return rgb
+    lab = tuple(
+        np.array(diagram.GetOutputPort(f"{lens}.label_image").Eval(context).data[:, :, 0]) for lens in LENSES
+    )
+    return rgb, lab
+
+
+def _select_q(builder, state_port, name):
+    """[q; v] (12) -> q (6) with a MatrixGain."""
+    gain = builder.AddSystem(MatrixGain(np.hstack([np.eye(6), np.zeros((6, 6))])))
+    gain.set_name(name)
+    builder.Connect(state_port, gain.get_input_port())
+    return gain.get_output_port()
+
+
+def add_feature_source(
+    builder,
+    plant,
+    scene_graph,
+    scene: Scene | None = None,
+    *,
+    markers: str = "tool",
+    features: str = "model",
+    camera: StereoCamera = ZED2,
+    rig: StereoRig | None = None,
+    detector_options: dict | None = None,
+):
+    """Add the system that produces ``image_features`` and ``features_valid`` for one marker set.
+
+    The one option ``features`` switches between the analytic map
+    (``"model"``: :class:`~vsdrake.systems.CameraAndToolMap` on the tool
+    robot's q, or :class:`~vsdrake.systems.CameraOnRobotMap` on the camera
+    robot's q) and the rendered images (``"rendered"``: the stereo rig and
+    :class:`~vsdrake.systems.vision.FeaturesFromImages`). Both systems have the
+    output ports ``image_features`` and ``features_valid`` in the same order
+    (R1..R3 or I1, I2 (, I3)).
+
+    Parameters
+    ----------
+    builder, plant, scene_graph
+        From :func:`vsdrake.diagrams.scene.add_cell` (plant finalized).
+    scene : Scene, optional
+    markers : {"tool", "reference"}
+    features : {"model", "rendered"}
+    camera : StereoCamera
+    rig : StereoRig, optional
+        Reuse an existing rig (``"rendered"``); default: add one (not exported).
+    detector_options : dict, optional
+        Keyword arguments of ``FeaturesFromImages`` (e.g. ``roi_half_size``).
+
+    Returns
+    -------
+    System
+        Its ports ``image_features`` and ``features_valid`` are the features.
+    """
+    from vsdrake.maps import ToolModel, VisualModel
+    from vsdrake.systems.maps import CameraAndToolMap, CameraOnRobotMap
+    from vsdrake.systems.vision import FeaturesFromImages
+
+    if markers not in ("tool", "reference"):
+        raise ValueError(f"markers must be one of ['reference', 'tool']; got {markers!r}")
+    if features not in ("model", "rendered"):
+        raise ValueError(f"features must be one of ['model', 'rendered']; got {features!r}")
+    scene = load_scene() if scene is None else scene
+    n_tool = sum(1 for k in (1, 2, 3) if plant.HasFrameNamed(f"I{k}", plant.GetModelInstanceByName("screwdriver")))
+    if scene.tool.use_third_marker != (n_tool == 3):
+        from dataclasses import replace
+
+        scene = replace(scene, tool=replace(scene.tool, use_third_marker=n_tool == 3))
+    if features == "model":
+        if markers == "tool":
+            system = builder.AddSystem(CameraAndToolMap(ToolModel.from_scene(scene, camera=camera)))
+            robot = TOOL_ROBOT
+        else:
+            system = builder.AddSystem(CameraOnRobotMap(VisualModel.from_scene(scene, camera=camera)))
+            robot = CAMERA_ROBOT
+        system.set_name(f"{markers}_feature_map")
+        q = _select_q(builder, plant.get_state_output_port(plant.GetModelInstanceByName(robot)), f"{robot}_q")
+        builder.Connect(q, system.GetInputPort("q"))
+        return system
+    if rig is None:
+        rig = add_stereo_rig(builder, plant, scene_graph, camera, export=False)
+    if rig.camera != camera:
+        raise ValueError("rig.camera differs from camera: the detector must use the rig's intrinsics")
+    factory = FeaturesFromImages.for_tool if markers == "tool" else FeaturesFromImages.for_reference
+    system = builder.AddSystem(factory(scene, camera=camera, **(detector_options or {})))
+    system.set_name(f"{markers}_feature_detector")
+    builder.Connect(rig.left.color_image_output_port(), system.GetInputPort("left_rgb_image"))
+    builder.Connect(rig.right.color_image_output_port(), system.GetInputPort("right_rgb_image"))
+    return system

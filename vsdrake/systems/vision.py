@@ -1,0 +1,300 @@
+"""LeafSystems of the HIL camera path (the red blocks of Figs. 2.4-2.8).
+
+- :class:`ImageNoise`: eqs. (1.1)-(1.2) on a rendered image, sigma from a
+  :class:`~vsdrake.vision.NoiseField` at the camera position.
+- :class:`ImageAverager`: the mean of N frames taken at one pose (eqs. 1.4-1.5).
+- :class:`FeaturesFromImages`: marker detection in the stereo pair, with the
+  output ports of the analytic map systems (``image_features``,
+  ``features_valid``), so a diagram switches between ``features="model"`` and
+  ``features="rendered"`` (:func:`vsdrake.diagrams.stereo_rig.add_feature_source`).
+
+Each is a thin shell over a pure function of :mod:`vsdrake.vision`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+from pydrake.systems.sensors import ImageRgba8U
+
+from vsdrake.camera.stereo import ZED2, StereoCamera
+from vsdrake.vision.averaging import average_images
+from vsdrake.vision.detection import (
+    REFERENCE_MARKERS,
+    TOOL_MARKERS,
+    DetectorParams,
+    MarkerSpec,
+    as_rgb,
+    detect_stereo_features,
+)
+from vsdrake.vision.noise import NoiseField, add_image_noise
+
+__all__ = ["ImageNoise", "ImageAverager", "FeaturesFromImages"]
+
+
+def _image_value(camera: StereoCamera):
+    return AbstractValue.Make(ImageRgba8U(int(camera.width), int(camera.height)))
+
+
+def _to_rgba8(rgb, out: ImageRgba8U) -> None:
+    """Write an (H, W, 3) array (uint8 or float, rounded and clipped) into an ImageRgba8U."""
+    if rgb.dtype != np.uint8:
+        rgb = np.clip(np.rint(rgb), 0, 255).astype(np.uint8)
+    out.mutable_data[:, :, :3] = rgb
+    out.mutable_data[:, :, 3] = 255
+
+
+class ImageNoise(LeafSystem):
+    """Additive Gaussian (eq. 1.1) and optional Poisson (eq. 1.2) noise on an RGBA image, 8-bit output.
+
+    .. pydrake_system::
+
+        name: ImageNoise
+        input_ports:
+        - rgb_image
+        - camera_position (optional)
+        output_ports:
+        - rgb_image
+        - noise_sigma
+
+    sigma = ``noise_field(p_WC)`` with p_WC from the ``camera_position`` input
+    (3, world frame, m); if that port is not connected, ``default_position``
+    is used. The noise realisation is a function of the seed and the context
+    time only, so the same seed and time give the same image (and frames at
+    different times are independent).
+
+    Parameters
+    ----------
+    noise_field : NoiseField or float
+        sigma in 8-bit grey levels (a float means a constant field).
+    camera : StereoCamera
+        Image size.
+    seed : int
+        Use different seeds for the two lenses.
+    poisson_gain : float, optional
+        Signal-dependent part a (variance a w), eq. (1.2).
+    default_position : (3,) array
+        Camera position used when ``camera_position`` is not connected.
+    """
+
+    def __init__(
+        self,
+        noise_field,
+        camera: StereoCamera = ZED2,
+        *,
+        seed: int = 0,
+        poisson_gain: float | None = None,
+        default_position=(0.0, 0.0, 0.0),
+    ):
+        super().__init__()
+        self._field = noise_field if isinstance(noise_field, NoiseField) else NoiseField.constant(float(noise_field))
+        if int(seed) != seed or seed < 0:
+            raise ValueError(f"seed must be an integer >= 0; got {seed!r}")
+        self._seed = int(seed)
+        self._gain = poisson_gain
+        self._default_position = np.asarray(default_position, float)
+        self._field.sigma(self._default_position)  # validates the position
+        self._camera = camera
+        self._image_port = self.DeclareAbstractInputPort("rgb_image", _image_value(camera))
+        self._position_port = self.DeclareVectorInputPort(name="camera_position", size=3)
+        self.DeclareAbstractOutputPort(
+            "rgb_image", lambda: _image_value(camera), self._calc_noisy_image,
+            prerequisites_of_calc={self.all_input_ports_ticket(), self.time_ticket()},
+        )
+        self.DeclareVectorOutputPort("noise_sigma", BasicVector(1), self._calc_noise_sigma)
+
+    def _sigma(self, context) -> float:
+        p = self._position_port.Eval(context) if self._position_port.HasValue(context) else self._default_position
+        return float(self._field.sigma(p))
+
+    def _calc_noise_sigma(self, context, output):
+        output.SetFromVector([self._sigma(context)])
+
+    def _calc_noisy_image(self, context, output):
+        rgb = as_rgb(self._image_port.Eval(context), self._camera)
+        rng = np.random.default_rng([self._seed, int(round(context.get_time() * 1e6))])
+        noisy = add_image_noise(rgb, self._sigma(context), rng, poisson_gain=self._gain)
+        _to_rgba8(noisy, output.get_mutable_value())
+
+
+class ImageAverager(LeafSystem):
+    """The mean of N frames taken at one pose, eqs. (1.4)-(1.5).
+
+    .. pydrake_system::
+
+        name: ImageAverager
+        input_ports:
+        - rgb_image
+        output_ports:
+        - rgb_image
+        - frames_averaged
+
+    Every ``period`` seconds the input frame is added to a running sum (abstract
+    state). When N frames have been taken, their mean (rounded to 8 bits) is
+    latched on ``rgb_image`` and the sum restarts. Before the first N frames
+    the output is the mean of the frames taken so far; ``frames_averaged``
+    says how many frames the output holds (0 before the first update).
+    Rounding to 8 bits adds 1/sqrt(12) = 0.29 grey levels of noise:
+    sigma_out^2 = sigma^2 / N + 1/12.
+    """
+
+    def __init__(self, num_frames: int, period: float, camera: StereoCamera = ZED2):
+        super().__init__()
+        if int(num_frames) != num_frames or num_frames < 1:
+            raise ValueError(f"num_frames must be an integer >= 1; got {num_frames!r}")
+        if not (np.isfinite(period) and period > 0):
+            raise ValueError(f"period must be > 0 s; got {period!r}")
+        self._n = int(num_frames)
+        self._camera = camera
+        self._image_port = self.DeclareAbstractInputPort("rgb_image", _image_value(camera))
+        shape = (int(camera.height), int(camera.width), 3)
+        self._state = self.DeclareAbstractState(
+            AbstractValue.Make({"sum": np.zeros(shape), "count": 0, "mean": np.zeros(shape), "held": 0})
+        )
+        self.DeclarePeriodicUnrestrictedUpdateEvent(float(period), 0.0, self._take_frame)
+        self.DeclareAbstractOutputPort(
+            "rgb_image", lambda: _image_value(camera), self._calc_average,
+            prerequisites_of_calc={self.abstract_state_ticket(self._state)},
+        )
+        self.DeclareVectorOutputPort(
+            "frames_averaged", BasicVector(1), self._calc_frames_averaged,
+            prerequisites_of_calc={self.abstract_state_ticket(self._state)},
+        )
+
+    @property
+    def num_frames(self) -> int:
+        return self._n
+
+    def _take_frame(self, context, state):
+        old = context.get_abstract_state(self._state).get_value()
+        frame = as_rgb(self._image_port.Eval(context), self._camera)
+        total = old["sum"] + frame
+        count = old["count"] + 1
+        new = {"sum": total, "count": count, "mean": old["mean"], "held": old["held"]}
+        if count >= self._n:  # eq. (1.5): N frames taken, latch their mean and start again
+            new = {"sum": np.zeros_like(total), "count": 0, "mean": average_images([total / count]), "held": count}
+        elif old["held"] < self._n:  # still filling the first batch: show the running mean
+            new["mean"], new["held"] = total / count, count
+        state.get_mutable_abstract_state(self._state).set_value(new)
+
+    def _calc_average(self, context, output):
+        _to_rgba8(context.get_abstract_state(self._state).get_value()["mean"], output.get_mutable_value())
+
+    def _calc_frames_averaged(self, context, output):
+        output.SetFromVector([float(context.get_abstract_state(self._state).get_value()["held"])])
+
+
+class FeaturesFromImages(LeafSystem):
+    """Stereo features of markers detected in the rendered (or noisy, or averaged) images.
+
+    .. pydrake_system::
+
+        name: FeaturesFromImages
+        input_ports:
+        - left_rgb_image
+        - right_rgb_image
+        - predicted_features (optional)
+        output_ports:
+        - image_features
+        - features_valid
+
+    ``image_features`` is [u_l, u_r, v] per marker in the given order (3n
+    values, pixels, :mod:`vsdrake.camera`'s convention; NaN where invalid) and
+    ``features_valid`` 1 per detected marker, else 0: the ports of
+    :class:`~vsdrake.systems.CameraOnRobotMap` / ``CameraAndToolMap``.
+
+    Identities are assigned against ``predicted_features`` (3n; e.g. the
+    previous output through a delay, or an estimator's model features; NaN
+    entries are not searched) or, if that port is not connected, against
+    ``nominal_features``. With ``roi=True`` only windows around the
+    predictions are searched (tracking; the full frame if a marker is lost).
+
+    Parameters
+    ----------
+    markers : sequence of MarkerSpec
+    nominal_features : array (3n,)
+        Default prediction, e.g. the analytic map at the nominal poses.
+    camera : StereoCamera
+        Intrinsics of the rig (the images must have its size).
+    params : DetectorParams
+    roi : bool
+    """
+
+    def __init__(
+        self,
+        markers,
+        nominal_features,
+        camera: StereoCamera = ZED2,
+        params: DetectorParams = DetectorParams(),
+        *,
+        roi: bool = False,
+    ):
+        super().__init__()
+        self._markers = tuple(markers)
+        if not self._markers or not all(isinstance(m, MarkerSpec) for m in self._markers):
+            raise ValueError("markers must be a non-empty sequence of MarkerSpec")
+        n = len(self._markers)
+        nominal = np.asarray(nominal_features, float).reshape(-1)
+        if nominal.size != 3 * n:
+            raise ValueError(f"nominal_features must have {3 * n} entries; got {nominal.size}")
+        self._nominal = nominal
+        self._camera = camera
+        self._params = params
+        self._roi = bool(roi)
+        self._left_port = self.DeclareAbstractInputPort("left_rgb_image", _image_value(camera))
+        self._right_port = self.DeclareAbstractInputPort("right_rgb_image", _image_value(camera))
+        self._predicted_port = self.DeclareVectorInputPort(name="predicted_features", size=3 * n)
+        self._detection = self.DeclareCacheEntry(
+            description="stereo detection",
+            value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(None), calc=self._calc_detection),
+            prerequisites_of_calc={self.all_input_ports_ticket()},
+        )
+        self.DeclareVectorOutputPort(
+            "image_features", BasicVector(3 * n), self._calc_image_features,
+            prerequisites_of_calc={self._detection.ticket()},
+        )
+        self.DeclareVectorOutputPort(
+            "features_valid", BasicVector(n), self._calc_features_valid,
+            prerequisites_of_calc={self._detection.ticket()},
+        )
+
+    @classmethod
+    def for_tool(cls, scene, camera: StereoCamera = ZED2, *, q_V=None, q_T=None, **kwargs) -> "FeaturesFromImages":
+        """I1, I2 (I3 if ``scene.tool.use_third_marker``), predicted by H at q_T (default q_T_target)."""
+        from vsdrake.maps import ToolModel, h_map
+
+        model = ToolModel.from_scene(scene, q_V=q_V, camera=camera)
+        q_T = scene.q_T_target() if q_T is None else q_T
+        kwargs.setdefault("params", DetectorParams(marker_diameter=float(scene.marker_diameter)))
+        return cls(TOOL_MARKERS[: model.n_points], h_map(q_T, model, allow_behind=True), camera, **kwargs)
+
+    @classmethod
+    def for_reference(cls, scene, camera: StereoCamera = ZED2, *, q_V=None, **kwargs) -> "FeaturesFromImages":
+        """R1..R3, predicted by Psi at q_V (default q-bar_V)."""
+        from vsdrake.maps import VisualModel, psi
+
+        model = VisualModel.from_scene(scene, camera=camera)
+        q_V = scene.q_V_nominal() if q_V is None else q_V
+        kwargs.setdefault("params", DetectorParams(marker_diameter=float(scene.marker_diameter)))
+        return cls(REFERENCE_MARKERS, psi(q_V, model, allow_behind=True), camera, **kwargs)
+
+    @property
+    def markers(self) -> tuple:
+        return self._markers
+
+    def _calc_detection(self, context, value):
+        predicted = (
+            self._predicted_port.Eval(context) if self._predicted_port.HasValue(context) else self._nominal
+        )
+        detection = detect_stereo_features(
+            self._left_port.Eval(context), self._right_port.Eval(context), self._markers, predicted,
+            self._camera, self._params, roi=self._roi,
+        )
+        value.set_value(detection)
+
+    def _calc_image_features(self, context, output):
+        output.SetFromVector(self._detection.Eval(context).flat_features)
+
+    def _calc_features_valid(self, context, output):
+        output.SetFromVector(self._detection.Eval(context).valid.astype(float))
