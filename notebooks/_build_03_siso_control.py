@@ -6,21 +6,10 @@ Regenerate with ``.venv/bin/python notebooks/_build_03_siso_control.py``.
 """
 
 from pathlib import Path
-from textwrap import dedent
 
-import nbformat
-from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
+from _nbbuild import code, md, write_notebook
 
 NOTEBOOK = Path(__file__).resolve().with_name("03_siso_control.ipynb")
-
-
-def md(text):
-    return new_markdown_cell(dedent(text).strip())
-
-
-def code(text):
-    return new_code_cell(dedent(text).strip())
-
 
 CELLS = [
     md(
@@ -287,13 +276,5 @@ CELLS = [
 ]
 
 
-def main():
-    nb = new_notebook(cells=CELLS)
-    nb.metadata["kernelspec"] = {"display_name": "Python 3", "language": "python", "name": "python3"}
-    nb.metadata["language_info"] = {"name": "python"}
-    nbformat.write(nb, NOTEBOOK)
-    print(f"wrote {NOTEBOOK}")
-
-
 if __name__ == "__main__":
-    main()
+    write_notebook(CELLS, NOTEBOOK)
