@@ -210,13 +210,15 @@ def _configure_run(p: argparse.ArgumentParser) -> None:
     p.add_argument("--zeta", type=float, nargs="+", default=None, help="outer-loop damping ratio(s)")
     p.add_argument("--method", default=None, help="controller variant (SISO scenarios)")
     p.add_argument("--duration", type=float, default=None, help="simulated time (s)")
+    p.add_argument("--features", choices=("model", "rendered"), default=None,
+                   help="image features from the analytic model or from rendered images (camera scenarios)")
     p.add_argument("--scenario-file", type=Path, default=None, help="scenario YAML instead of the shipped one")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scenario field, e.g. --set controller_mass_scale=0.8")
 
 
 def run_scenario(name, *, out=None, meshcat=None, zetas=None, method=None, duration=None, overrides=None,
-                 scenario_file=None, stream=None) -> dict:
+                 scenario_file=None, features=None, stream=None) -> dict:
     """Run one registered scenario; write its outputs to ``out``; print a summary; return its metrics."""
     from vsdrake.scenarios.registry import get_scenario
 
@@ -226,7 +228,7 @@ def run_scenario(name, *, out=None, meshcat=None, zetas=None, method=None, durat
     if zetas is not None and any(not (z > 0) for z in zetas):
         raise ValueError(f"--zeta values must be > 0; got {zetas}")
     metrics = entry.run(out, meshcat=meshcat, zetas=zetas, method=method, duration=duration,
-                        overrides=overrides, scenario_file=scenario_file)
+                        overrides=overrides, scenario_file=scenario_file, features=features)
     keys = ("settling_time_s", "overshoot_pct", "steady_state_error", "stable", "wall_time_s", "sim_time_s")
     print(f"{name}: " + ", ".join(f"{k}={metrics[k]:.4g}" if isinstance(metrics.get(k), float) else f"{k}={metrics.get(k)}"
                                    for k in keys if k in metrics), file=stream)
@@ -246,7 +248,7 @@ def _cmd_run(args) -> int:
         print(f"Meshcat: {meshcat.web_url()}", flush=True)
     run_scenario(args.name, out=args.out, meshcat=meshcat if args.meshcat or args._meshcat else None,
                  zetas=args.zeta, method=args.method, duration=args.duration,
-                 overrides=parse_set(args.overrides), scenario_file=args.scenario_file)
+                 overrides=parse_set(args.overrides), scenario_file=args.scenario_file, features=args.features)
     return 0
 
 

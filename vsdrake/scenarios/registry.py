@@ -40,11 +40,14 @@ def apply_overrides(config, overrides: dict):
 
 
 def _inner_loop_entry() -> ScenarioEntry:
-    def run(out, *, meshcat=None, zetas=None, method=None, duration=None, overrides=None, scenario_file=None):
+    def run(out, *, meshcat=None, zetas=None, method=None, duration=None, overrides=None, scenario_file=None,
+            features=None):
         from vsdrake.scenarios.inner_loop import load_inner_loop_scenario, run_inner_loop_step
 
         if zetas or method:
             raise ConfigError("inner-loop-step has no outer loop: --zeta and --method do not apply")
+        if features is not None:
+            raise ConfigError("inner-loop-step has no camera: --features does not apply")
         config = load_inner_loop_scenario(scenario_file)
         overrides = dict(overrides or {})
         if duration is not None:
@@ -69,18 +72,46 @@ def _siso_entries() -> list[ScenarioEntry]:
     entries = []
     for name, description in siso.SISO_SCENARIOS.items():
 
-        def run(out, *, meshcat=None, zetas=None, method=None, duration=None, overrides=None, scenario_file=None, _n=name):
-            if overrides or scenario_file:
-                raise ConfigError(f"{_n} takes --zeta, --method and --duration, not --set or --scenario-file")
+        def run(out, *, meshcat=None, zetas=None, method=None, duration=None, overrides=None, scenario_file=None,
+                features=None, _n=name):
+            if overrides or scenario_file or features is not None:
+                raise ConfigError(f"{_n} takes --zeta, --method and --duration, not --set, --scenario-file or --features")
             return siso.run(_n, out=Path(out), zetas=zetas, method=method, duration=duration)
 
         entries.append(ScenarioEntry(name, description, run, ("zeta", "method", "duration")))
     return entries
 
 
+def _module_entries(module_name: str, table_name: str, options: tuple[str, ...]) -> list[ScenarioEntry]:
+    """Entries of a scenario module exposing ``<TABLE>: dict[name, description]`` and ``run(name, *, out, **kw)``."""
+    import importlib
+
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError:  # pragma: no cover - optional during development
+        return []
+    entries = []
+    for name, description in getattr(module, table_name).items():
+
+        def run(out, *, meshcat=None, zetas=None, method=None, duration=None, overrides=None, scenario_file=None,
+                features=None, _n=name, _m=module):
+            if overrides or scenario_file or zetas or method:
+                raise ConfigError(f"{_n} takes only --duration and --features")
+            kw = {"features": features} if features is not None else {}
+            return _m.run(_n, out=Path(out), duration=duration, **kw)
+
+        entries.append(ScenarioEntry(name, description, run, options))
+    return entries
+
+
 def scenarios() -> dict[str, ScenarioEntry]:
     """All registered scenarios, by name."""
-    entries = [_inner_loop_entry(), *_siso_entries()]
+    entries = [
+        _inner_loop_entry(),
+        *_siso_entries(),
+        *_module_entries("vsdrake.scenarios.mimo", "MIMO_SCENARIOS", ("duration", "features")),
+        *_module_entries("vsdrake.scenarios.search", "SEARCH_SCENARIOS", ("duration",)),
+    ]
     return {e.name: e for e in entries}
 
 
