@@ -1,0 +1,229 @@
+"""The MIMO tool-manipulation diagram (Figs. 2.6, 6.3) and its AdaptiveYoulaController."""
+
+import json
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from vsdrake.diagrams.tool_system import TargetError, ToolScenario, build_tool_system, view_margin_px
+from vsdrake.maps.mimo import ToolModel, h_jacobian, h_map, tool_points_in_camera
+from vsdrake.scenarios.scene import load_scene
+from vsdrake.systems.adaptive import AdaptiveYoulaController
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return load_scene()
+
+
+@pytest.fixture(scope="module")
+def model(scene):
+    return ToolModel.from_scene(scene)
+
+
+# ----------------------------------------------------------------------------- the LeafSystem
+
+
+def _update(dut, context):
+    state = dut.AllocateDiscreteVariables()
+    dut.CalcForcedDiscreteVariableUpdate(context, state)
+    context.SetDiscreteState(state)
+
+
+def test_controller_update_matches_gain_times_filter(scene, model):
+    q_target = scene.q_T_target()
+    q = q_target + np.deg2rad([1.0, -0.5, 0.5, 1.0, 0.5, 3.0])
+    dut = AdaptiveYoulaController(model, q_initial=q_target, period=0.002)
+    context = dut.CreateDefaultContext()
+    f, f_des = h_map(q, model), h_map(q_target, model)
+    dut.GetInputPort("image_features").FixValue(context, f)
+    dut.GetInputPort("desired_features").FixValue(context, f_des)
+    dut.GetInputPort("features_valid").FixValue(context, np.ones(2))
+    _update(dut, context)
+    q_est = dut.GetOutputPort("q_estimate").Eval(context)
+    # hbar recovers the five observable joints exactly; q6 comes from the prior (q_initial)
+    assert_allclose(q_est[:5], q[:5], atol=1e-9)
+    assert q_est[5] == pytest.approx(q_target[5])
+    inv = dut.law.gain(h_jacobian(q_est, model), rank=5)
+    expected = dut.law.D @ (inv.J_pinv @ (f_des - f))  # zero filter state: y = D u
+    assert_allclose(dut.GetOutputPort("q_feedback").Eval(context), expected, rtol=1e-10, atol=1e-15)
+    assert dut.GetOutputPort("sigma_min").Eval(context)[0] == pytest.approx(inv.sigma_min)
+    assert dut.GetOutputPort("damping").Eval(context)[0] == pytest.approx(inv.lam)
+    assert dut.GetOutputPort("features_lost").Eval(context)[0] == 0.0
+    # second update: y = C x1 + D u
+    x1 = dut.law.B @ (inv.J_pinv @ (f_des - f))
+    _update(dut, context)
+    assert_allclose(dut.GetOutputPort("q_feedback").Eval(context), dut.law.C @ x1 + expected, rtol=1e-9, atol=1e-15)
+
+
+def test_controller_holds_when_features_are_lost(scene, model):
+    q_target = scene.q_T_target()
+    dut = AdaptiveYoulaController(model, q_initial=q_target)
+    context = dut.CreateDefaultContext()
+    dut.GetInputPort("image_features").FixValue(context, np.full(6, np.nan))
+    dut.GetInputPort("desired_features").FixValue(context, h_map(q_target, model))
+    dut.GetInputPort("features_valid").FixValue(context, np.zeros(2))
+    _update(dut, context)
+    assert dut.GetOutputPort("features_lost").Eval(context)[0] == 1.0
+    assert_allclose(dut.GetOutputPort("q_feedback").Eval(context), 0.0)
+    assert_allclose(dut.GetOutputPort("q_estimate").Eval(context), q_target)
+
+
+def test_controller_encoder_option(scene, model):
+    q_target = scene.q_T_target()
+    q = q_target + np.deg2rad([0.5, 0.5, 0.5, 0.5, 0.5, 0.5])
+    dut = AdaptiveYoulaController(model, q_initial=q_target, estimate="encoders")
+    context = dut.CreateDefaultContext()
+    dut.GetInputPort("image_features").FixValue(context, h_map(q, model))
+    dut.GetInputPort("desired_features").FixValue(context, h_map(q_target, model))
+    dut.GetInputPort("features_valid").FixValue(context, np.ones(2))
+    dut.GetInputPort("q").FixValue(context, q)
+    _update(dut, context)
+    assert_allclose(dut.GetOutputPort("q_estimate").Eval(context), q)
+
+
+def test_controller_bad_options(model):
+    with pytest.raises(ValueError, match="estimate must be"):
+        AdaptiveYoulaController(model, np.zeros(6), estimate="magic")
+    with pytest.raises(TypeError, match="ToolModel or a VisualModel"):
+        AdaptiveYoulaController(object(), np.zeros(6))
+    with pytest.raises(ValueError, match="q_initial"):
+        AdaptiveYoulaController(model, np.zeros(5))
+
+
+# ----------------------------------------------------------------------------- the diagram (fast checks)
+
+
+def _scenario(scene, **kw):
+    q_start = np.rad2deg(scene.q_T_target()) + [20, -10, 10, 20, 10, 20]
+    return ToolScenario(q_start_deg=list(q_start), scene=scene, **kw)
+
+
+def test_build_reports_unobservable_joint(scene):
+    dut = build_tool_system(_scenario(scene))
+    assert dut.unobservable_joints == [5]
+    assert dut.tool_model.observable_rank == 5
+    for name in ("tool_robot.state", "q_feedback", "image_features", "active_source", "sigma_min"):
+        dut.GetOutputPort(name)
+
+
+def test_target_outside_workspace_is_a_clear_error(scene):
+    X = np.eye(4)
+    X[:3, 3] = [5.0, 0.0, 1.0]  # 5 m from the base: beyond the 2.5 m reach
+    with pytest.raises(TargetError, match="outside the tool robot's workspace"):
+        build_tool_system(_scenario(scene, X_TTe_target=X))
+
+
+def test_target_the_camera_cannot_see_is_a_clear_error(scene):
+    X = scene.X_TTe_target.copy()
+    X[:3, 3] += [0.0, 0.0, 1.2]  # reachable, but 1.2 m up: the markers leave the image
+    with pytest.raises(TargetError, match="cannot see the tool markers"):
+        build_tool_system(_scenario(scene, X_TTe_target=X))
+
+
+def test_rendered_features_not_wired_yet(scene):
+    with pytest.raises(NotImplementedError, match="FeaturesFromImages"):
+        build_tool_system(_scenario(scene), features="rendered")
+    with pytest.raises(ValueError, match="'model' or 'rendered'"):
+        build_tool_system(_scenario(scene), features="bogus")
+
+
+def test_view_margin_sign_and_continuity(scene, model):
+    q = scene.q_T_target()
+    p = tool_points_in_camera(q, model)
+    m = view_margin_px(p, model.camera)
+    assert m > 0
+    assert view_margin_px(p * [1, 1, -1], model.camera) < 0  # behind the camera
+
+
+def test_scenario_bad_names_and_options():
+    from vsdrake.scenarios.mimo import MIMO_SCENARIOS, run, tool_scenario
+
+    assert "tool-scenario-1" in MIMO_SCENARIOS
+    with pytest.raises(ValueError, match="valid names: \\['tool-scenario-1', 'tool-scenario-2'"):
+        tool_scenario("tool-scenario-9")
+    with pytest.raises(ValueError, match="unknown option\\(s\\) \\['zetta'\\]"):
+        run("tool-scenario-1", zetta=2.0)
+
+
+# ----------------------------------------------------------------------------- closed-loop run (slow)
+
+
+@pytest.fixture(scope="module")
+def scenario_1(tmp_path_factory):
+    from vsdrake.scenarios.mimo import run
+
+    out = tmp_path_factory.mktemp("tool-scenario-1")
+    metrics = run("tool-scenario-1", out=out, duration=2.0)
+    return out, metrics
+
+
+@pytest.mark.slow
+def test_tool_scenario_1_converges(scenario_1):
+    out, m = scenario_1
+    print(
+        f"\ntool-scenario-1 (model features): settling {m['settling_time_s']:.3f} s (dissertation: < 0.3 s), "
+        f"overshoot {m['overshoot_pct']:.2f} %, final position error {m['final_position_error_mm']:.4f} mm, "
+        f"tool-axis error {m['final_orientation_error_deg']:.4f} deg (full {m['final_orientation_error_full_deg']:.3f}"
+        f" deg incl. unobservable q6), feature error {m['final_feature_error_px']:.4f} px, "
+        f"sim/wall {m['real_time_factor']:.2f}"
+    )
+    assert m["stable"]
+    assert m["final_position_error_mm"] <= 1.0
+    assert m["final_orientation_error_deg"] <= 0.1
+    assert m["settling_time_s"] < 0.3
+    assert m["features_out_of_view_s"] == 0.0 and m["switches"] == 0
+    assert m["estimation_failures"] == 0
+    # joint 6 is unobservable: feedforward only, so it keeps the disturbance d_q6 = 0.3 deg
+    assert m["unobservable_joints"] == ["q6"]
+    assert m["final_joint_error_deg"][5] == pytest.approx(-0.3, abs=1e-6)
+    assert_allclose(m["final_joint_error_deg"][:5], 0.0, atol=0.01)
+    on_disk = json.loads((out / "metrics.json").read_text())
+    for key in ("settling_time_s", "overshoot_pct", "final_position_error_mm", "final_orientation_error_deg",
+                "final_feature_error_px", "features_out_of_view_s", "stable", "wall_time_s", "sim_time_s"):
+        assert key in on_disk
+    assert (out / "timeseries.csv").exists() and (out / "tool_pose.png").exists()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["tool-scenario-2", "tool-scenario-3"])
+def test_start_out_of_view_near_wrist_singularity(name):
+    """Table 7.1's scenario 2/3 start (IK: q5 ~ 0.01 deg), markers out of view, bumpless hand-over."""
+    from vsdrake.scenarios.mimo import run
+
+    m = run(name, duration=1.5)
+    sw = m["switch_log"]
+    print(f"\n{name}: settling {m['settling_time_s']:.3f} s (dissertation: < 1 s), overshoot {m['overshoot_pct']:.2f} %, "
+          f"out of view {m['features_out_of_view_s']:.3f} s, switches {sw}, final position error "
+          f"{m['final_position_error_mm']:.4f} mm, tool-axis error {m['final_orientation_error_deg']:.4f} deg, "
+          f"sigma_min/sigma_1 min {m['sigma_min_normalised']['min']:.2e}, max DLS lambda {m['dls_damping']['max']}, "
+          f"max q_feedback step {m['max_q_feedback_step_deg_per_log_sample']:.4f} deg/2 ms")
+    assert m["stable"]
+    assert m["features_out_of_view_s"] > 0
+    assert len(sw) == 1 and sw[0]["from"] == "estimated" and sw[0]["to"] == "measured"
+    assert sw[0]["output_jump_px"] < 1e-9  # no step at the switch
+    assert m["dls_damping"]["max"] == 0.01  # the start is inside sigma_th: fully damped
+    assert m["max_q_feedback_step_deg_per_log_sample"] < 1.0
+    assert m["settling_time_s"] < 1.0
+    assert m["final_position_error_mm"] <= 1.0
+    assert m["final_orientation_error_deg"] <= 0.1
+
+
+@pytest.mark.slow
+def test_model_mismatch_l2_90_percent():
+    """Section 7.1.2: true L2 = 90 % of nominal, controller nominal: X steady-state error < 1 %."""
+    from vsdrake.scenarios.mimo import run
+
+    m = run("tool-scenario-1", duration=2.0, plots=False, plant_tool_robot_scale={"L2": 0.9})
+    print(f"\nL2 = 90 %: X error {m['steady_state_error_x_pct']:.4f} % (dissertation: < 1 % over 50-110 %), "
+          f"position error {m['final_position_error_mm']:.3f} mm at 2 s")
+    assert m["stable"]
+    assert m["steady_state_error_x_pct"] < 1.0
+
+
+def test_unknown_length_in_sweep_is_rejected():
+    from vsdrake.scenarios.mimo import robustness_sweep
+
+    with pytest.raises(ValueError, match="unknown length 'L9'"):
+        robustness_sweep(lengths=("L9",))

@@ -1,0 +1,280 @@
+"""Adaptive MIMO outer-loop Youla controller (chapter 6), pure numpy.
+
+Design (eqs. 6.5-6.19, 6.30-6.33): the linearised outer plant is
+G(s) = J T_in(s), J = U Sigma V^T (6x6 tool J_H, 9x6 visual J_Psi). Per
+decoupled channel i the plant is sigma_i T_in(s); the Youla target is the
+Butterworth-like T2(s) = wn^2 / (s^2 + 2 zeta wn s + wn^2) (eq. 6.14), padded
+with zeros for the outputs no input reaches (eq. 6.33). Eqs. (6.16)-(6.19) give
+
+    Gc(s) = V diag(1/sigma_i) U_r^T  *  C(s),
+    C(s)  = T2 / (T_in (1 - T2)) = wn^2 (tau s + 1)^3 / ((3 tau s + 1) s (s + 2 zeta wn)),
+
+i.e. **one fixed LTI filter C(s) times a time-varying matrix gain** (the
+pseudo-inverse of J). Section 6.3 replaces each 1/sigma_i in the control law by
+the damped least-squares gain sigma_i / (sigma_i^2 + lambda^2) (eqs. 6.32-6.33)
+with the smooth damping of eq. (6.34) (lambda_max = delta = 0.01, eq. 6.35).
+
+Choices the dissertation leaves open (docs/errata_mimo_draft.md):
+
+* Units of sigma_th, delta and lambda_max: J is in px/rad, so the printed 0.01 has
+  no meaning until a scale is fixed. vsdrake applies eq. (6.34) to the
+  *normalised* singular values sigma_i / sigma_1 (sigma_min / sigma_1 = 1/cond J),
+  with sigma_th = 1e-3 (stated default) and lambda_max = delta = 0.01 as printed.
+* Structural rank: with the two on-axis tool markers J_H has rank 5 at every pose
+  (docs/errata.md M2). The structurally zero singular value is excluded from
+  sigma_min (otherwise eq. 6.34 would damp every channel all the time) and its
+  direction (joint 6) gets zero feedback gain: it is driven by feedforward only.
+* Where the DLS acts: in the control law (the gain in front of C(s)), which keeps
+  the integral action of every channel. Applying it inside M_Y (eq. 6.15) and then
+  evaluating (6.17)-(6.19) literally changes each damped channel's *filter* to
+  1/(s^2 + 2 zeta wn s + (1 - rho_i) wn^2), rho_i = sigma_i^2/(sigma_i^2 + lambda^2),
+  which removes the integrator (finite DC gain, steady-state error); both readings
+  coincide when lambda = 0. Both are implemented in :func:`direct_controller_response`
+  and compared in the tests.
+* Order of gain and filter for a time-varying J: gain first, q_fb = C(s)[J_DLS^+(t) e],
+  so the filter (with its integrator) lives in joint space, and the unobservable
+  joint's integrator never charges.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import control
+import numpy as np
+
+__all__ = [
+    "DEFAULT_LAMBDA_MAX",
+    "DEFAULT_DELTA",
+    "DEFAULT_SIGMA_TH",
+    "smooth_damping",
+    "DlsInverse",
+    "dls_inverse",
+    "outer_loop_filter",
+    "outer_loop_filter_polynomials",
+    "AdaptiveYoulaLaw",
+    "gain_filter_response",
+    "direct_controller_response",
+]
+
+#: eq. (6.35)
+DEFAULT_LAMBDA_MAX = 0.01
+#: eq. (6.35)
+DEFAULT_DELTA = 0.01
+#: sigma_th on the normalised scale sigma/sigma_1 (not given in the dissertation; stated here)
+DEFAULT_SIGMA_TH = 1e-3
+
+
+def _check_positive(name, value, allow_zero=False):
+    v = float(value)
+    if not np.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
+        raise ValueError(f"{name} must be a finite number {'>=' if allow_zero else '>'} 0; got {value!r}")
+    return v
+
+
+def smooth_damping(sigma_min: float, *, lambda_max: float = DEFAULT_LAMBDA_MAX, delta: float = DEFAULT_DELTA,
+                   sigma_th: float = DEFAULT_SIGMA_TH) -> float:
+    """Eq. (6.34): 0 above sigma_th + delta, lambda_max below sigma_th, linear in between."""
+    lambda_max = _check_positive("lambda_max", lambda_max, allow_zero=True)
+    delta = _check_positive("delta", delta)
+    sigma_th = _check_positive("sigma_th", sigma_th, allow_zero=True)
+    s = float(sigma_min)
+    if not np.isfinite(s):
+        raise ValueError(f"sigma_min must be finite; got {sigma_min!r}")
+    if s > sigma_th + delta:
+        return 0.0
+    if s <= sigma_th:
+        return lambda_max
+    return lambda_max * (1.0 - (s - sigma_th) / delta)
+
+
+@dataclass(frozen=True)
+class DlsInverse:
+    """The regularised inverse of J and what it was built from.
+
+    Attributes
+    ----------
+    J_pinv : (n_in, n_out) the DLS inverse V_r diag(g_i) U_r^T (eq. 6.33)
+    U, singular_values, Vt : full SVD of J
+    rank : structural rank used (directions beyond it get zero gain)
+    sigma_min : smallest of the first ``rank`` singular values, normalised by the scale
+    lam : damping lambda of eq. (6.34) (normalised scale)
+    scale : the singular-value scale (sigma_1 by default), px/rad
+    gains : g_i = sigma_i / (sigma_i^2 + (lam scale)^2), length rank
+    rho : sigma_i g_i (1 = undamped), length rank
+    """
+
+    J_pinv: np.ndarray
+    U: np.ndarray
+    singular_values: np.ndarray
+    Vt: np.ndarray
+    rank: int
+    sigma_min: float
+    lam: float
+    scale: float
+    gains: np.ndarray
+    rho: np.ndarray
+
+    @property
+    def unobserved_directions(self) -> np.ndarray:
+        """Joint-space directions with zero feedback gain (columns), (n_in, n_in - rank)."""
+        return self.Vt[self.rank:].T
+
+
+def dls_inverse(J, *, rank: int | None = None, lambda_max: float = DEFAULT_LAMBDA_MAX, delta: float = DEFAULT_DELTA,
+                sigma_th: float = DEFAULT_SIGMA_TH, sigma_scale: float | None = None) -> DlsInverse:
+    """SVD of J (eq. 6.30) and the smooth DLS inverse (eqs. 6.32-6.34).
+
+    Parameters
+    ----------
+    J : (n_out, n_in) with n_out >= n_in
+    rank : int, optional
+        Structural rank (5 for the two on-axis tool markers). Default: n_in.
+    sigma_scale : float, optional
+        Scale for eq. (6.34)'s thresholds; default sigma_1 of this J.
+    """
+    J = np.asarray(J, float)
+    if J.ndim != 2 or J.shape[0] < J.shape[1]:
+        raise ValueError(f"J must be a 2-D (n_out, n_in) matrix with n_out >= n_in; got shape {J.shape}")
+    if not np.all(np.isfinite(J)):
+        raise ValueError("J has non-finite entries")
+    n_in = J.shape[1]
+    r = n_in if rank is None else int(rank)
+    if not 1 <= r <= n_in:
+        raise ValueError(f"rank must be in 1..{n_in}; got {rank!r}")
+    U, s, Vt = np.linalg.svd(J, full_matrices=True)
+    scale = float(s[0]) if sigma_scale is None else _check_positive("sigma_scale", sigma_scale)
+    if scale == 0:
+        raise ValueError("J is zero: no direction is observable")
+    s_r = s[:r]
+    sigma_min = float(s_r[-1] / scale)
+    lam = smooth_damping(sigma_min, lambda_max=lambda_max, delta=delta, sigma_th=sigma_th)
+    lam_abs = lam * scale
+    with np.errstate(divide="ignore", invalid="ignore"):
+        gains = np.where(s_r > 0, s_r / (s_r**2 + lam_abs**2), 0.0)  # eq. (6.32); 0/0 -> 0
+    J_pinv = Vt[:r].T @ (gains[:, None] * U[:, :r].T)
+    return DlsInverse(J_pinv, U, s, Vt, r, sigma_min, lam, scale, gains, s_r * gains)
+
+
+def outer_loop_filter_polynomials(zeta: float, omega_n: float, tau_in: float):
+    """(num, den) of C(s) = wn^2 (tau s + 1)^3 / ((3 tau s + 1) s (s + 2 zeta wn)), highest power first."""
+    zeta = _check_positive("zeta", zeta)
+    wn = _check_positive("omega_n", omega_n)
+    tau = _check_positive("tau_in", tau_in)
+    if not 1.0 / wn > tau:
+        raise ValueError(f"the outer loop must be slower than the inner one: 1/omega_n = {1/wn:g} s <= tau_in = {tau:g} s")
+    num = wn**2 * np.polymul(np.polymul([tau, 1.0], [tau, 1.0]), [tau, 1.0])
+    den = np.polymul([3 * tau, 1.0], [1.0, 2 * zeta * wn, 0.0])
+    return num, den
+
+
+def outer_loop_filter(zeta: float, omega_n: float, tau_in: float) -> control.TransferFunction:
+    """The common channel filter C(s) (unit plant gain) as a python-control transfer function."""
+    return control.tf(*outer_loop_filter_polynomials(zeta, omega_n, tau_in))
+
+
+class AdaptiveYoulaLaw:
+    """Discrete-time gain x filter controller: q_fb = C_d(z)[J_DLS^+(q) (p_des - p)].
+
+    The filter C(s) is discretised by zero-order hold at ``period`` and realised
+    once (block diagonal over the ``n_in`` joint channels); only the matrix gain
+    changes with the operating point.
+    """
+
+    def __init__(self, *, zeta: float = 1.5, omega_n: float = 10.0, tau_in: float = 0.01, period: float = 0.002,
+                 n_in: int = 6, lambda_max: float = DEFAULT_LAMBDA_MAX, delta: float = DEFAULT_DELTA,
+                 sigma_th: float = DEFAULT_SIGMA_TH, sigma_scale: float | None = None):
+        self.period = _check_positive("period", period)
+        if self.period > 0.1 / omega_n:
+            raise ValueError(f"period {period} s is too long for omega_n = {omega_n} rad/s (need <= {0.1/omega_n:g} s)")
+        self.zeta, self.omega_n, self.tau_in = float(zeta), float(omega_n), float(tau_in)
+        self.n_in = int(n_in)
+        self.dls_options = dict(lambda_max=lambda_max, delta=delta, sigma_th=sigma_th, sigma_scale=sigma_scale)
+        num, den = outer_loop_filter_polynomials(zeta, omega_n, tau_in)
+        ss = control.tf2ss(control.tf(num, den))
+        ssd = control.c2d(ss, self.period, method="zoh")
+        A, B, C, D = (np.atleast_2d(np.asarray(M, float)) for M in (ssd.A, ssd.B, ssd.C, ssd.D))
+        self.filter_siso = (A, B, C, D)
+        eye = np.eye(self.n_in)
+        self.A, self.B, self.C, self.D = (np.kron(eye, M) for M in (A, B, C, D))
+        self.n_states = self.A.shape[0]
+
+    def gain(self, J, rank: int | None = None) -> DlsInverse:
+        J = np.asarray(J, float)
+        if J.shape[1] != self.n_in:
+            raise ValueError(f"J must have {self.n_in} columns; got {J.shape}")
+        return dls_inverse(J, rank=rank, **self.dls_options)
+
+    def step(self, x, J, error, rank: int | None = None):
+        """One update: returns (x_next, q_feedback, DlsInverse)."""
+        inv = self.gain(J, rank)
+        u = inv.J_pinv @ np.asarray(error, float)
+        y = self.C @ x + self.D @ u
+        return self.A @ x + self.B @ u, y, inv
+
+
+# ----------------------------------------------------------------------------- frequency responses
+
+
+def _polyval(p, s):
+    return np.polyval(p, s)
+
+
+def gain_filter_response(J, s_points, *, zeta, omega_n, tau_in, rank=None, **dls):
+    """Gc(s) = J_DLS^+ C(s) at complex frequencies, shape (len(s), n_in, n_out)."""
+    inv = dls_inverse(J, rank=rank, **dls)
+    num, den = outer_loop_filter_polynomials(zeta, omega_n, tau_in)
+    c = _polyval(num, np.asarray(s_points)) / _polyval(den, np.asarray(s_points))
+    return c[:, None, None] * inv.J_pinv[None]
+
+
+def direct_controller_response(J, s_points, *, zeta, omega_n, tau_in, rank=None, damping: str = "control_law",
+                               **dls):
+    """Gc(s) from SVD -> per-channel Youla -> eqs. (6.16)-(6.19), evaluated at complex ``s_points``.
+
+    Independent of :func:`gain_filter_response`: every channel is designed with
+    ``vsdrake.control.youla.model_linearization_design`` (python-control, the
+    SISO Youla machinery of chapter 5) for the plant sigma_i T_in(s), and the
+    matrices U, V of eqs. (6.10)-(6.12) are recombined frequency by frequency.
+
+    damping : {"control_law", "youla"}
+        ``"control_law"``: the DLS gain replaces 1/sigma_i in each channel's
+        controller. ``"youla"``: it replaces 1/sigma_i in M_Y (eq. 6.15), and
+        T, S and Gc follow literally from (6.16)-(6.19) (S = I - T is n_out x n_out,
+        invertible because the padded channels have T = 0, S = 1).
+    """
+    from vsdrake.control.youla import inner_loop_T, model_linearization_design, second_order_T
+
+    if damping not in ("control_law", "youla"):
+        raise ValueError(f"damping must be 'control_law' or 'youla'; got {damping!r}")
+    J = np.asarray(J, float)
+    n_out, n_in = J.shape
+    inv = dls_inverse(J, rank=rank, **dls)
+    U, s, Vt, r = inv.U, inv.singular_values, inv.Vt, inv.rank
+    s_points = np.asarray(s_points, complex)
+    T_in = inner_loop_T(tau_in)
+
+    def ev(tf, x):
+        return np.asarray(tf(x), complex).reshape(())
+
+    out = np.zeros((len(s_points), n_in, n_out), complex)
+    T2 = second_order_T(zeta, omega_n)
+    for k, x in enumerate(s_points):
+        Gp = J * ev(T_in, x)  # eq. (6.5) / (6.30)
+        if damping == "control_law":
+            Mc = np.zeros((n_in, n_out), complex)
+            for i in range(r):
+                if s[i] == 0:
+                    continue
+                Gc_i = model_linearization_design(zeta, s[i], tau_in=tau_in, omega_n=omega_n).Gc
+                Mc[i, i] = ev(Gc_i, x) * s[i] * inv.gains[i]  # 1/sigma_i -> sigma_i/(sigma_i^2 + lambda^2)
+            out[k] = Vt.T @ Mc @ U.T
+        else:
+            M_Y = np.zeros((n_in, n_out), complex)  # eq. (6.15), padded (eq. 6.33)
+            for i in range(r):
+                M_Y[i, i] = inv.gains[i] * ev(T2, x) / ev(T_in, x)
+            Y = Vt.T @ M_Y @ U.T  # eq. (6.16) with U_R^T = V, U_L^T = U^T
+            T = Gp @ Y  # eq. (6.17)
+            S = np.eye(n_out) - T  # eq. (6.18)
+            out[k] = Y @ np.linalg.inv(S)  # eq. (6.19)
+    return out

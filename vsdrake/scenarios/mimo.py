@@ -1,0 +1,430 @@
+"""MIMO tool-manipulation scenarios (section 7.1.1, Table 7.1) in the reference scene.
+
+``run(name, out=..., features="model")`` builds :func:`vsdrake.diagrams.tool_system.build_tool_system`,
+simulates it, and writes ``metrics.json``, ``timeseries.csv`` and Fig. 7.1-style plots.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from vsdrake.control.metrics import is_stable, overshoot_pct, settling_time
+from vsdrake.diagrams.tool_system import ToolScenario, build_tool_system, set_initial_conditions
+from vsdrake.kinematics import forward_kinematics
+from vsdrake.scenarios.output import save_figure, write_metrics, write_timeseries
+from vsdrake.scenarios.scene import load_scene
+
+__all__ = ["MIMO_SCENARIOS", "DISSERTATION_CLAIMS", "tool_scenario", "simulate_tool", "tool_metrics", "run"]
+
+#: Start of tool-scenario-1 in the reference scene, relative to the target joints (deg).
+#: Table 7.1's printed start ([9.09, 10.43, 8.55, 9.70, 8.63, 8.79] deg) belongs to the
+#: dissertation's own scene (tool robot base and camera elsewhere; docs/errata.md); this
+#: offset keeps its intent: both markers in view for the whole run, a large pose change.
+SCENARIO_1_START_OFFSET_DEG = (20.0, -10.0, 10.0, 20.0, 10.0, 20.0)
+
+#: Table 7.1's scenario 2/3 start pose [[0,0,1,1.285],[0,1,0,0],[-1,0,0,1.57]] (tool-robot base frame);
+#: its printed joints (q5 = 177.01 deg) are out of range (docs/errata.md K6), so vsdrake starts from the
+#: IK of the printed pose, q ~ [0, 0.96, -0.96, 0, 0.01, 0] deg: next to the wrist singularity (q5 ~ 0)
+#: and, in the reference scene, with both markers out of view (they enter it on the way).
+SCENARIO_2_START_POSE = ((0.0, 0.0, 1.0, 1.285), (0.0, 1.0, 0.0, 0.0), (-1.0, 0.0, 0.0, 1.57), (0.0, 0.0, 0.0, 1.0))
+
+_TABLE_7_1_D_Q = [0.1, 0.5, 0.2, 0.3, -0.1, 0.3]
+
+MIMO_SCENARIOS: dict[str, str] = {
+    "tool-scenario-1": (
+        "Table 7.1 scenario 1 in the reference scene: tool starts in view (q_T_target + "
+        f"{list(SCENARIO_1_START_OFFSET_DEG)} deg), target = the scene's tool target (tool vertical on the "
+        "bolt), d_q = [0.1, 0.5, 0.2, 0.3, -0.1, 0.3] deg, zeta = 1.5, omega_n = 10 rad/s, tau_in = 0.01 s; "
+        "adaptive SVD/DLS Youla feedback + IK/T_forward feedforward on the MultibodyPlant inner loops."
+    ),
+    "tool-scenario-2": (
+        "Table 7.1 scenario 2 in the reference scene: start at the IK of the printed start pose (q5 ~ 0.01 deg, "
+        "markers out of view, estimated features eq. 6.24 until the bumpless switch hands over), no disturbance."
+    ),
+    "tool-scenario-3": "As tool-scenario-2 with the Table 7.1 disturbance d_q = [0.1, 0.5, 0.2, 0.3, -0.1, 0.3] deg.",
+    "visual-scenario-1": (
+        "Section 7.2 in the reference scene: camera robot starts at q-bar_V + [10, -5, 5, 10, -10, 10] deg (R1..R3 "
+        "in view; Table 7.2's points are not, docs/errata.md), target q-bar_V, 9x6 adaptive loop, no disturbance; "
+        "option feedforward=False for the feedback-only variant."
+    ),
+    "visual-scenario-2": "As visual-scenario-1 with a 1 deg step disturbance on every camera-robot joint (Table 7.2).",
+}
+
+VISUAL_START_OFFSET_DEG = (10.0, -5.0, 5.0, 10.0, -10.0, 10.0)
+
+DISSERTATION_CLAIMS = {
+    "tool-scenario-1": {
+        "settling_time_s": "< 0.3 (section 7.1.1, 'response times under 0.3 seconds')",
+        "overshoot_pct": "minimal",
+        "final_position_error_mm": "<= 1 (issue 5)",
+        "final_orientation_error_deg": "<= 0.1 on the observable axes (issue 5)",
+    },
+    "tool-scenario-2": {"settling_time_s": "< 1 (section 7.1.1)", "overshoot_pct": "larger in some axes",
+                        "switch": "no step (issue 5)"},
+    "tool-scenario-3": {"settling_time_s": "< 1 (section 7.1.1)", "overshoot_pct": "larger in some axes",
+                        "switch": "no step (issue 5)"},
+    "visual-scenario-1": {"settling_time_s": "< 2 with feedforward, < 3 feedback only (section 7.2)",
+                          "final_feature_error_px": "feedforward+feedback: all nine <= 0.5 px; feedback only: R3 "
+                                                    "unmatched (local minimum, section 7.2.1)"},
+}
+DISSERTATION_CLAIMS["visual-scenario-2"] = DISSERTATION_CLAIMS["visual-scenario-1"]
+
+
+def tool_scenario(name: str, *, duration: float | None = None, **overrides) -> ToolScenario:
+    if name not in MIMO_SCENARIOS or not name.startswith("tool-"):
+        raise ValueError(f"unknown MIMO scenario {name!r}; valid names: {sorted(MIMO_SCENARIOS)}")
+    valid = set(ToolScenario.__dataclass_fields__) - {"q_start_deg"}
+    bad = sorted(set(overrides) - valid)
+    if bad:
+        raise ValueError(f"unknown option(s) {bad} for {name}; valid options: {sorted(valid)}")
+    kw = dict(overrides)
+    scene = kw.pop("scene", None) or load_scene()
+    if name == "tool-scenario-1":
+        q_start = np.rad2deg(scene.q_T_target()) + np.asarray(SCENARIO_1_START_OFFSET_DEG)
+    else:
+        from vsdrake.kinematics import inverse_kinematics
+
+        q_start = np.rad2deg(inverse_kinematics(np.asarray(SCENARIO_2_START_POSE)))
+        kw.setdefault("d_q_deg", [0.0] * 6 if name == "tool-scenario-2" else list(_TABLE_7_1_D_Q))
+    if duration is not None:
+        kw["duration"] = duration
+    return ToolScenario(q_start_deg=list(q_start), scene=scene, **kw)
+
+
+def simulate_tool(scenario: ToolScenario, *, meshcat=None, features: str = "model", log_period: float = 0.002,
+                  accuracy: float = 1e-4):
+    """Simulate; return (diagram, series dict of arrays with key 't', wall time s)."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import LogVectorOutput
+
+    dut = build_tool_system(scenario, meshcat, features=features)
+    builder = DiagramBuilder()
+    sys = builder.AddNamedSystem("tool_system", dut)
+    names = ("tool_robot.state", "tool_robot.q_ref", "q_feedback", "q_estimate", "image_features",
+             "desired_features", "sigma_min", "damping", "active_source", "view_margin")
+    logs = {n: LogVectorOutput(sys.GetOutputPort(n), builder, log_period) for n in names}
+    root = builder.Build()
+    context = root.CreateDefaultContext()
+    set_initial_conditions(dut, context)
+    context.SetAccuracy(accuracy)  # the bumpless switch's witness isolation needs it
+    simulator = Simulator(root, context)
+    simulator.get_mutable_integrator().set_target_accuracy(accuracy)
+    if meshcat is not None:
+        meshcat.StartRecording()
+    simulator.Initialize()
+    wall0 = time.perf_counter()
+    simulator.AdvanceTo(scenario.duration)
+    wall = time.perf_counter() - wall0
+    if meshcat is not None:
+        meshcat.StopRecording()
+        meshcat.PublishRecording()
+    data = {n: log.FindLog(context) for n, log in logs.items()}
+    series = {"t": data["tool_robot.state"].sample_times().copy()}
+    for n, d in data.items():
+        series[n] = d.data().T.copy()
+    return dut, series, wall
+
+
+def _tool_poses(q, X_VT, params=None):
+    """ee poses in V-bar of the (true) tool robot, (N, 4, 4)."""
+    return X_VT @ (forward_kinematics(q) if params is None else forward_kinematics(q, params))
+
+
+def _angle(a, b):
+    return np.rad2deg(np.arccos(np.clip(np.sum(a * b, axis=-1), -1.0, 1.0)))
+
+
+def tool_metrics(dut, series, scenario: ToolScenario, wall: float) -> dict:
+    t = series["t"]
+    q = series["tool_robot.state"][:, :6]
+    scene = scenario.scene or load_scene()
+    X = _tool_poses(q, scene.X_VT, dut.plant_tool_params)
+    X_target = scene.X_VT @ dut.X_TTe_target
+    p, p_target = X[:, :3, 3], X_target[:3, 3]
+    err = np.linalg.norm(p - p_target, axis=1)
+    x_ss_pct = float(abs(p[-1, 0] - p_target[0]) / abs(p_target[0]) * 100.0)
+    dist0 = float(np.linalg.norm(p[0] - p_target))
+    # Position settling: the error norm stays within 2% of the initial distance.
+    settle = settling_time(t, err, 0.0, dist0)
+    per_axis = {}
+    overshoots = []
+    for k, axis in enumerate("xyz"):
+        step = p_target[k] - p[0, k]
+        if abs(step) > 0.01:
+            per_axis[axis] = {"step_m": float(step),
+                              "settling_time_s": settling_time(t, p[:, k], p_target[k], p[0, k]),
+                              "overshoot_pct": overshoot_pct(p[:, k], p_target[k], p[0, k])}
+            overshoots.append(per_axis[axis]["overshoot_pct"])
+        else:  # a (near-)zero step has no meaningful relative settling/overshoot: report the excursion
+            per_axis[axis] = {"step_m": float(step), "settling_time_s": None, "overshoot_pct": None,
+                              "max_excursion_mm": float(np.abs(p[:, k] - p_target[k]).max() * 1e3)}
+    a, a_target = X[:, :3, 2], X_target[:3, 2]  # tool axis: the observable orientation (rotation about it is not)
+    R_err = np.einsum("ji,njk->nik", X_target[:3, :3], X[:, :3, :3])
+    full_angle = np.rad2deg(np.arccos(np.clip((np.trace(R_err, axis1=1, axis2=2) - 1) / 2, -1, 1)))
+    feat_err = np.abs(series["image_features"] - series["desired_features"]).max(axis=1)
+    margin = series["view_margin"][:, 0]
+    dt = np.diff(t, append=t[-1])
+    q_ref = series["tool_robot.q_ref"]
+    dq_ref_step = np.rad2deg(np.abs(np.diff(q_ref, axis=0))).max() if len(t) > 1 else 0.0
+    q_err_final = np.rad2deg(q[-1] - dut.q_T_target)
+    q_fb = series["q_feedback"]
+    dq_fb_step = np.rad2deg(np.abs(np.diff(q_fb, axis=0))).max() if len(t) > 1 else 0.0
+    switch_log = [{"t_s": float(s[0]), "from": "measured" if s[1] == 1.0 else "estimated",
+                   "to": "measured" if s[2] == 1.0 else "estimated", "output_jump_px": float(s[3])}
+                  for s in dut.switch.switch_log]
+    return {
+        "scenario": scenario.__class__.__name__,
+        "settling_time_s": settle,
+        "settling_definition": "position error norm stays within 2% of the initial distance to the target",
+        "overshoot_pct": float(max(overshoots) if overshoots else 0.0),
+        "per_axis": per_axis,
+        "initial_distance_m": dist0,
+        "final_position_error_mm": float(err[-1] * 1e3),
+        "steady_state_error_x_pct": x_ss_pct,
+        "steady_state_error_x_note": "|X_final - X_target| / |X_target| in V-bar (section 7.1.2's measure)",
+        "final_position_error_xyz_mm": ((p[-1] - p_target) * 1e3).tolist(),
+        "final_orientation_error_deg": float(_angle(a[-1], a_target)),
+        "final_orientation_error_full_deg": float(full_angle[-1]),
+        "orientation_note": "final_orientation_error_deg is the tool-axis (observable) error; the full error adds "
+                            "the rotation about the tool axis (joint 6, unobservable: feedforward only, so it "
+                            "keeps the joint disturbance d_q6)",
+        "final_feature_error_px": float(feat_err[-1]),
+        "features_out_of_view_s": float(np.sum(dt[margin < 0])),
+        "min_view_margin_px": float(margin.min()),
+        "unobservable_joints": [f"q{j + 1}" for j in dut.unobservable_joints],
+        "final_joint_error_deg": q_err_final.tolist(),
+        "max_q_ref_step_deg_per_log_sample": float(dq_ref_step),
+        "max_q_ref_step_note": "dominated by T_forward of a step: its high-frequency gain is "
+                               "tau_in^2/(3 tau_forward^2) = 33, so q_ref first overshoots by ~33x the step",
+        "max_q_feedback_step_deg_per_log_sample": float(dq_fb_step),
+        "switch_log": switch_log,
+        "sigma_min_normalised": {"min": float(series["sigma_min"][1:, 0].min()),
+                                 "final": float(series["sigma_min"][-1, 0])},
+        "dls_damping": {"max": float(series["damping"][:, 0].max()), "final": float(series["damping"][-1, 0])},
+        "estimation_failures": int(dut.controller.estimation_failures),
+        "switches": len(dut.switch.switch_log),
+        "stable": bool(is_stable(q) and is_stable(series["q_feedback"]) and np.all(np.isfinite(feat_err))),
+        "wall_time_s": float(wall),
+        "sim_time_s": float(scenario.duration),
+        "real_time_factor": float(scenario.duration / wall) if wall > 0 else None,
+        "parameters": {"zeta": scenario.zeta, "omega_n": scenario.omega_n, "tau_in": scenario.tau_in,
+                       "controller_period_s": scenario.controller_period, "d_q_deg": list(scenario.d_q_deg),
+                       "q_start_deg": list(scenario.q_start_deg),
+                       "q_target_deg": np.rad2deg(dut.q_T_target).tolist()},
+    }
+
+
+def _plot(out, series, dut, scenario):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    scene = scenario.scene or load_scene()
+    t = series["t"]
+    X = _tool_poses(series["tool_robot.state"][:, :6], scene.X_VT, dut.plant_tool_params)
+    X_target = scene.X_VT @ dut.X_TTe_target
+    fig = plt.figure(figsize=(11, 8))
+    for k, axis in enumerate("XYZ"):
+        ax = fig.add_subplot(2, 2, k + 1)
+        ax.plot(t, X[:, k, 3], "b-", label="end effector")
+        ax.axhline(X_target[k, 3], color="r", label="target")
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel(f"{axis} (m, V-bar)")
+        ax.grid(True)
+        ax.legend()
+    ax = fig.add_subplot(2, 2, 4, projection="3d")
+    p = X[:, :3, 3]
+    ax.plot(p[:, 0], p[:, 1], p[:, 2], "b-")
+    ax.scatter(*p[0], marker="o", color="b")
+    ax.scatter(*X_target[:3, 3], marker="*", s=120, color="r")
+    step = max(1, len(t) // 15)
+    a = X[::step, :3, 2] * 0.1
+    ax.quiver(p[::step, 0], p[::step, 1], p[::step, 2], a[:, 0], a[:, 1], a[:, 2], color="k")
+    at = X_target[:3, 2] * 0.1
+    ax.quiver(*X_target[:3, 3], *at, color="r")
+    ax.set_title("tool pose (Fig. 7.1 d)")
+    fig.suptitle("tool-scenario-1: end-effector pose response (cf. Fig. 7.1)")
+    save_figure(out, fig, "tool_pose.png")
+
+    fig, axs = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    axs[0].plot(t, np.rad2deg(series["tool_robot.state"][:, :6] - dut.q_T_target))
+    axs[0].set_ylabel("q - q_target (deg)")
+    axs[0].set_ylim(-2, 2)
+    axs[0].grid(True)
+    axs[1].plot(t, series["image_features"] - series["desired_features"])
+    axs[1].set_ylabel("feature error (px)")
+    axs[1].set_xlabel("t (s)")
+    axs[1].set_ylim(-20, 20)
+    axs[1].grid(True)
+    save_figure(out, fig, "joints_and_features.png")
+
+
+def visual_scenario(name: str, *, duration: float | None = None, **overrides):
+    from vsdrake.diagrams.visual_system import VisualScenario
+
+    valid = set(VisualScenario.__dataclass_fields__) - {"q_start_offset_deg"}
+    bad = sorted(set(overrides) - valid)
+    if bad:
+        raise ValueError(f"unknown option(s) {bad} for {name}; valid options: {sorted(valid)}")
+    kw = dict(overrides)
+    kw.setdefault("d_q_deg", [1.0] * 6 if name == "visual-scenario-2" else [0.0] * 6)
+    if duration is not None:
+        kw["duration"] = duration
+    return VisualScenario(q_start_offset_deg=list(VISUAL_START_OFFSET_DEG), **kw)
+
+
+def _plot_visual(out, series, name, scenario):
+    """Feature trajectories of R1..R3 against their targets (cf. Figs. 7.5-7.8)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = series["t"]
+    f = series["image_features"].reshape(len(t), 3, 3)
+    f_des = series["desired_features"][-1].reshape(3, 3)
+    fig, axs = plt.subplots(3, 3, figsize=(12, 8), sharex=True)
+    for i in range(3):
+        for j, coord in enumerate(("u_l", "u_r", "v")):
+            ax = axs[i, j]
+            ax.plot(t, f[:, i, j], "b-")
+            ax.axhline(f_des[i, j], color="r")
+            ax.set_title(f"R{i + 1} {coord} (px)")
+            ax.grid(True)
+    for ax in axs[-1]:
+        ax.set_xlabel("t (s)")
+    mode = "feedforward + feedback" if scenario.feedforward else "feedback only"
+    fig.suptitle(f"{name} ({mode}): reference-point features (blue) and targets (red)")
+    save_figure(out, fig, "features.png")
+
+
+def _projected_overshoot_pct(p, p_target) -> float:
+    d0 = p[0] - p_target
+    n0 = float(np.linalg.norm(d0))
+    if n0 == 0:
+        return 0.0
+    proj = (p - p_target) @ (d0 / n0)
+    return float(max(0.0, -proj.min()) / n0 * 100.0)
+
+
+def visual_metrics(dut, series, scenario, wall) -> dict:
+    t = series["t"]
+    e = (series["image_features"] - series["desired_features"]).reshape(len(t), 3, 3)
+    e_norm = np.linalg.norm(e.reshape(len(t), 9), axis=1)
+    per_point = np.abs(e[-1]).max(axis=1)
+    q = series["camera_robot.state"][:, :6]
+    q_err = np.rad2deg(q[-1] - dut.q_V_target)
+    X = forward_kinematics(q) @ dut.visual_model.X_EC
+    X_t = forward_kinematics(dut.q_V_target) @ dut.visual_model.X_EC
+    pos_err = np.linalg.norm(X[:, :3, 3] - X_t[:3, 3], axis=1)
+    R_err = np.einsum("ji,njk->nik", X_t[:3, :3], X[:, :3, :3])
+    ang = np.rad2deg(np.arccos(np.clip((np.trace(R_err, axis1=1, axis2=2) - 1) / 2, -1, 1)))
+    valid = series["features_valid"]
+    dt = np.diff(t, append=t[-1])
+    return {
+        "settling_time_s": settling_time(t, e_norm, 0.0, e_norm[0]),
+        "settling_definition": "norm of the 9 feature errors stays within 2% of its initial value",
+        "overshoot_pct": _projected_overshoot_pct(X[:, :3, 3], X_t[:3, 3]),
+        "overshoot_definition": "camera position's excursion past the target along the initial offset direction, "
+                                "% of the initial distance",
+        "final_position_error_mm": float(pos_err[-1] * 1e3),
+        "final_orientation_error_deg": float(ang[-1]),
+        "final_feature_error_px": float(np.abs(e[-1]).max()),
+        "final_feature_error_px_per_point": {f"R{i + 1}": float(v) for i, v in enumerate(per_point)},
+        "features_out_of_view_s": float(np.sum(dt[np.any(valid < 0.5, axis=1)])),
+        "final_joint_error_deg": q_err.tolist(),
+        "feedforward": bool(scenario.feedforward),
+        "sigma_min_normalised_final": float(series["sigma_min"][-1, 0]),
+        "dls_damping": {"max": float(series["damping"][:, 0].max()), "final": float(series["damping"][-1, 0])},
+        "stable": bool(is_stable(q) and np.all(np.isfinite(e_norm))),
+        "wall_time_s": float(wall),
+        "sim_time_s": float(scenario.duration),
+        "real_time_factor": float(scenario.duration / wall) if wall > 0 else None,
+    }
+
+
+def run(name: str, *, out=None, features: str = "model", duration: float | None = None, meshcat=None,
+        plots: bool = True, **kw) -> dict:
+    """Run a MIMO scenario; write metrics.json, timeseries.csv and plots to ``out`` (if given)."""
+    if name.startswith("visual-") and name in MIMO_SCENARIOS:
+        from vsdrake.diagrams.visual_system import simulate_visual
+
+        if features != "model":
+            raise NotImplementedError("visual scenarios: features='rendered' is not wired yet; use 'model'")
+        if meshcat is not None:
+            raise NotImplementedError("visual scenarios: meshcat recording is not wired yet")
+        scenario = visual_scenario(name, duration=duration, **kw)
+        dut, series, wall = simulate_visual(scenario)
+        metrics = visual_metrics(dut, series, scenario, wall)
+        metrics.update(scenario=name, features=features, dissertation_claims=DISSERTATION_CLAIMS.get(name, {}))
+        if out is not None:
+            out = Path(out)
+            out.mkdir(parents=True, exist_ok=True)
+            write_metrics(out, metrics)
+            write_timeseries(out, series["t"], {k: v for k, v in series.items() if k != "t"})
+            if plots:
+                _plot_visual(out, series, name, scenario)
+        return metrics
+    scenario = tool_scenario(name, duration=duration, **kw)
+    dut, series, wall = simulate_tool(scenario, meshcat=meshcat, features=features)
+    metrics = tool_metrics(dut, series, scenario, wall)
+    metrics["scenario"] = name
+    metrics["features"] = features
+    metrics["dissertation_claims"] = DISSERTATION_CLAIMS.get(name, {})
+    if out is not None:
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        write_metrics(out, metrics)
+        cols = {k: v for k, v in series.items() if k != "t"}
+        write_timeseries(out, series["t"], cols)
+        if plots:
+            _plot(out, series, dut, scenario)
+        if meshcat is not None:
+            (out / "recording.html").write_text(meshcat.StaticHtml())
+    return metrics
+
+
+def _sweep_point(args):
+    length, scale, duration = args
+    m = run("tool-scenario-1", duration=duration, plots=False, plant_tool_robot_scale={length: scale})
+    half = run("tool-scenario-1", duration=duration / 2, plots=False, plant_tool_robot_scale={length: scale})
+    return {
+        "length": length,
+        "scale": scale,
+        "steady_state_error_x_pct": m["steady_state_error_x_pct"],
+        "final_position_error_mm": m["final_position_error_mm"],
+        "final_position_error_mm_at_half_duration": half["final_position_error_mm"],
+        "converging": bool(m["final_position_error_mm"] <= half["final_position_error_mm"]),
+        "final_feature_error_px": m["final_feature_error_px"],
+        "stable": m["stable"],
+    }
+
+
+def robustness_sweep(lengths=("L2", "L4"), scales=(0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3), *,
+                     duration: float = 6.0, workers: int | None = None, out=None) -> dict:
+    """Section 7.1.2: steady-state X error (%) with the true L2/L4 varied, the controller nominal.
+
+    A simple local parallel loop (processes). ``converging`` compares the error at ``duration``
+    with the error at ``duration / 2``: a run whose error still grows is not at steady state.
+    """
+    from concurrent.futures import ProcessPoolExecutor
+
+    for length in lengths:
+        if length not in ("a1", "L1", "L2", "L3", "L4", "Lt"):
+            raise ValueError(f"unknown length {length!r}; valid names: ['L1', 'L2', 'L3', 'L4', 'Lt', 'a1']")
+    jobs = [(length, float(s), duration) for length in lengths for s in scales]
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        points = list(pool.map(_sweep_point, jobs))
+    result = {"points": points, "duration_s": duration, "dissertation": "tool: 50-110% keeps < 1% (section 7.1.2)"}
+    for length in lengths:
+        ok = [p["scale"] for p in points if p["length"] == length and p["steady_state_error_x_pct"] < 1.0
+              and p["converging"] and p["stable"]]
+        result[f"{length}_scales_below_1pct"] = ok
+    if out is not None:
+        write_metrics(Path(out), result, name="robustness.json")
+    return result

@@ -1,0 +1,117 @@
+"""The adaptive MIMO outer-loop controller of Figs. 6.3 / 6.7 as a discrete LeafSystem."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from vsdrake.control.adaptive import AdaptiveYoulaLaw
+from vsdrake.maps.mimo import ToolModel, VisualModel, h_jacobian, hbar, phi, psi_jacobian
+
+__all__ = ["AdaptiveYoulaController"]
+
+
+class AdaptiveYoulaController(LeafSystem):
+    """q_feedback = C_d(z) [J_DLS^+(q~) (desired_features - image_features)] (chapter 6).
+
+    At every periodic update (``period`` s): estimate q~ from the features (eq. 6.20
+    ``hbar`` for a :class:`ToolModel`, eq. 6.28 ``phi`` for a :class:`VisualModel`)
+    or read the encoders (``estimate="encoders"``), linearise (J_H 6x6 / J_Psi 9x6),
+    SVD + smooth DLS (eqs. 6.30-6.35), and advance the fixed filter C(s)
+    (see :mod:`vsdrake.control.adaptive`). With the two on-axis tool markers J_H has
+    rank 5: joint 6 gets no feedback (its estimate is kept from ``q_initial``).
+
+    If any ``features_valid`` entry is < 0.5 or a feature is NaN, the error is set to
+    zero (the filter holds its integral) and ``features_lost`` reports it.
+
+    .. pydrake_system::
+
+        name: AdaptiveYoulaController
+        input_ports:
+        - image_features
+        - desired_features
+        - features_valid
+        - q
+        output_ports:
+        - q_feedback
+        - q_estimate
+        - sigma_min
+        - damping
+        - features_lost
+
+    ``q`` (6) is read only with ``estimate="encoders"``.
+    """
+
+    def __init__(self, model, q_initial, *, period: float = 0.002, zeta: float = 1.5, omega_n: float = 10.0,
+                 tau_in: float = 0.01, estimate: str = "features", refine: bool = False, **dls):
+        super().__init__()
+        if isinstance(model, ToolModel):
+            self._rank = model.observable_rank
+            self._estimate_fn = lambda f, q_prev: hbar(f, model, q_prev, refine=refine)
+            self._jacobian_fn = lambda q: h_jacobian(q, model)
+        elif isinstance(model, VisualModel):
+            self._rank = 6
+            self._estimate_fn = lambda f, q_prev: phi(f, model, q_prev, refine=refine)
+            self._jacobian_fn = lambda q: psi_jacobian(q, model)
+        else:
+            raise TypeError(f"model must be a ToolModel or a VisualModel; got {type(model).__name__}")
+        if estimate not in ("features", "encoders"):
+            raise ValueError(f"estimate must be 'features' or 'encoders'; got {estimate!r}")
+        self._estimate = estimate
+        q_initial = np.asarray(q_initial, float)
+        if q_initial.shape != (6,) or not np.all(np.isfinite(q_initial)):
+            raise ValueError(f"q_initial must be 6 finite joint angles; got {q_initial!r}")
+        self.law = AdaptiveYoulaLaw(zeta=zeta, omega_n=omega_n, tau_in=tau_in, period=period, **dls)
+        self.period = float(period)
+        n_f = 3 * model.n_points
+        self._features_port = self.DeclareVectorInputPort(name="image_features", size=n_f)
+        self._desired_port = self.DeclareVectorInputPort(name="desired_features", size=n_f)
+        self._valid_port = self.DeclareVectorInputPort(name="features_valid", size=model.n_points)
+        self._q_port = self.DeclareVectorInputPort(name="q", size=6)
+        nx = self.law.n_states
+        # state layout: [filter x (nx) | q_feedback (6) | q_estimate (6) | sigma_min | lambda | lost]
+        self._sl = {"x": slice(0, nx), "y": slice(nx, nx + 6), "q": slice(nx + 6, nx + 12),
+                    "smin": nx + 12, "lam": nx + 13, "lost": nx + 14}
+        x0 = np.zeros(nx + 15)
+        x0[self._sl["q"]] = q_initial
+        self._state = self.DeclareDiscreteState(x0)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update_controller)
+        self.DeclareForcedDiscreteUpdateEvent(self._update_controller)  # for tests and single steps
+        for name, key, size in (("q_feedback", "y", 6), ("q_estimate", "q", 6), ("sigma_min", "smin", 1),
+                                ("damping", "lam", 1), ("features_lost", "lost", 1)):
+            self.DeclareVectorOutputPort(name, BasicVector(size), self._make_calc(key),
+                                         prerequisites_of_calc={self.xd_ticket()})
+        #: number of failed estimates (estimate kept from the previous update)
+        self.estimation_failures = 0
+
+    def _make_calc(self, key):
+        sl = self._sl[key]
+
+        def calc(context, output):
+            v = context.get_discrete_state(self._state).get_value()
+            output.SetFromVector(np.atleast_1d(v[sl]))
+
+        return calc
+
+    def _update_controller(self, context, discrete_state):
+        v = context.get_discrete_state(self._state).get_value().copy()
+        sl = self._sl
+        f = self._features_port.Eval(context)
+        valid = self._valid_port.Eval(context)
+        q_prev = v[sl["q"]]
+        lost = bool(np.any(valid < 0.5) or not np.all(np.isfinite(f)))
+        if self._estimate == "encoders":
+            q_est = np.array(self._q_port.Eval(context), float)
+        elif lost:
+            q_est = q_prev
+        else:
+            try:
+                q_est = self._estimate_fn(f, q_prev)
+            except ValueError:  # FeatureError, InvalidDisparityError, UnreachablePoseError
+                self.estimation_failures += 1
+                q_est = q_prev
+        error = np.zeros_like(f) if lost else self._desired_port.Eval(context) - f
+        x_next, y, inv = self.law.step(v[sl["x"]], self._jacobian_fn(q_est), error, rank=self._rank)
+        v[sl["x"]], v[sl["y"]], v[sl["q"]] = x_next, y, q_est
+        v[sl["smin"]], v[sl["lam"]], v[sl["lost"]] = inv.sigma_min, inv.lam, float(lost)
+        discrete_state.set_value(self._state, v)
