@@ -215,6 +215,11 @@ def _configure_run(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenario-file", type=Path, default=None, help="scenario YAML instead of the shipped one")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scenario field, e.g. --set controller_mass_scale=0.8")
+    search = p.add_argument_group("camera-search options (shorthands for --set)")
+    search.add_argument("--energy-threshold", type=float, default=None, help="E_T (W s), eqs. 4.7-4.10")
+    search.add_argument("--k-est", type=float, default=None, help="K_est of eq. 4.1")
+    search.add_argument("--k-sd", type=float, default=None, help="K_sd (1/m) of eqs. 4.11-4.16")
+    search.add_argument("--seed", type=int, default=None, help="random seed")
 
 
 def run_scenario(name, *, out=None, meshcat=None, zetas=None, method=None, duration=None, overrides=None,
@@ -246,9 +251,13 @@ def _cmd_run(args) -> int:
 
         meshcat = StartMeshcat()
         print(f"Meshcat: {meshcat.web_url()}", flush=True)
+    overrides = parse_set(args.overrides)
+    for key in ("energy_threshold", "k_est", "k_sd", "seed"):
+        if getattr(args, key) is not None:
+            overrides[key] = getattr(args, key)
     run_scenario(args.name, out=args.out, meshcat=meshcat if args.meshcat or args._meshcat else None,
                  zetas=args.zeta, method=args.method, duration=args.duration,
-                 overrides=parse_set(args.overrides), scenario_file=args.scenario_file, features=args.features)
+                 overrides=overrides, scenario_file=args.scenario_file, features=args.features)
     return 0
 
 

@@ -95,9 +95,19 @@ def _module_entries(module_name: str, table_name: str, options: tuple[str, ...])
 
         def run(out, *, meshcat=None, zetas=None, method=None, duration=None, overrides=None, scenario_file=None,
                 features=None, _n=name, _m=module):
-            if overrides or scenario_file or zetas or method:
-                raise ConfigError(f"{_n} takes only --duration and --features")
-            kw = {"features": features} if features is not None else {}
+            if scenario_file or zetas or method:
+                raise ConfigError(f"{_n} takes --duration, --features and --set KEY=VALUE (its run() keywords)")
+            kw = dict(overrides or {})
+            if features is not None:
+                kw["features"] = features
+            import inspect
+
+            params = inspect.signature(_m.run).parameters
+            if not any(p.kind is p.VAR_KEYWORD for p in params.values()):
+                unknown = sorted(set(kw) - set(params))
+                if unknown:
+                    valid = sorted(k for k in params if k not in ("name", "out", "duration"))
+                    raise ConfigError(f"{_n}: unknown option(s) {unknown}; valid options are {valid}")
             return _m.run(_n, out=Path(out), duration=duration, **kw)
 
         entries.append(ScenarioEntry(name, description, run, options))

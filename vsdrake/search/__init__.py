@@ -1,0 +1,1 @@
+"""Camera-location search (chapter 4)."""
