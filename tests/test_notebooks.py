@@ -1,6 +1,5 @@
 """Every notebook executes headless (short durations via VSDRAKE_SMOKE=1)."""
 
-import os
 from pathlib import Path
 
 import pytest

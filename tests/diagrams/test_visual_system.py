@@ -1,6 +1,5 @@
 """The MIMO visual (camera-adjustment) diagram: 9x6 adaptive loop, feedback-only vs feedforward+feedback."""
 
-import numpy as np
 import pytest
 
 from vsdrake.diagrams.visual_system import VisualScenario, build_visual_system

@@ -1,4 +1,3 @@
-import numpy as np
 import pytest
 
 from vsdrake.search.energy import EnergyModel, calibrated_scale, energy_matrix, mass_matrix_diagonals

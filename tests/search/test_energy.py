@@ -11,7 +11,6 @@ from vsdrake.search.energy import (
     energy_matrix,
     mass_matrix_diagonals,
     response_integrals,
-    settling_time,
     simulate_move_energy,
     table_4_1,
     table_4_1_move,

@@ -18,10 +18,9 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.controllers import InverseDynamics
 from pydrake.systems.primitives import Adder, Demultiplexer, Gain, MatrixGain, Multiplexer
 
-from vsdrake.diagrams.scene import CAMERA_ROBOT, TOOL_ROBOT, add_cell
+from vsdrake.diagrams.scene import CAMERA_ROBOT, TOOL_ROBOT, add_cell, add_robots_and_payloads
 from vsdrake.kinematics import IRB4600, RobotParameters
 from vsdrake.models.irb4600 import IRB4600_ACTUATOR, IRB4600_INERTIA, ActuatorParameters, InertialParameters
-from vsdrake.models.loading import add_irb4600, add_screwdriver, add_zed2, as_rigid_transform
 from vsdrake.scenarios.scene import Scene, load_scene
 from vsdrake.systems.inner_loop import ActuatorModel, FeedbackLinearization
 
@@ -53,20 +52,14 @@ def controller_model(
     D-H parameters give a *perturbed* model for robustness tests.
     """
     plant = MultibodyPlant(0.0)
-    parser = Parser(plant)
-    inertia = scaled_inertia(mass_scale)
-    cam = add_irb4600(plant, parser, name=CAMERA_ROBOT, params=camera_robot_params, inertia=inertia)
-    tool = add_irb4600(
-        plant, parser, name=TOOL_ROBOT, X_WB=as_rigid_transform(scene.X_VT), params=tool_robot_params, inertia=inertia
-    )
-    add_zed2(plant, parser, parent_frame=plant.GetFrameByName("ee", cam), X_PC=scene.X_EC)
-    add_screwdriver(
+    add_robots_and_payloads(
         plant,
-        parser,
-        parent_frame=plant.GetFrameByName("ee", tool),
-        tool=scene.tool,
+        Parser(plant),
+        scene,
+        camera_robot_params=camera_robot_params,
+        tool_robot_params=tool_robot_params,
         third_marker=third_marker,
-        marker_diameter=scene.marker_diameter,
+        inertia=scaled_inertia(mass_scale),
     )
     plant.Finalize()
     return plant

@@ -36,6 +36,7 @@ __all__ = [
     "CAMERA_ROBOT",
     "TOOL_ROBOT",
     "CellHandles",
+    "add_robots_and_payloads",
     "add_cell",
     "build_scene",
     "scene_plant",
@@ -116,6 +117,42 @@ class CellHandles:
         )
 
 
+def add_robots_and_payloads(
+    plant,
+    parser,
+    scene: Scene,
+    *,
+    camera_robot_params: RobotParameters = IRB4600,
+    tool_robot_params: RobotParameters = IRB4600,
+    third_marker: bool | None = None,
+    **irb4600_options,
+):
+    """Add both IRB 4600s with their payloads (ZED 2 on the camera robot, screwdriver on the tool robot).
+
+    The parts of the cell that have dynamics; :func:`add_cell` adds the fixtures and
+    markers around them, and the inner loop's controller model uses this alone.
+    ``irb4600_options`` (e.g. ``inertia=...``) go to :func:`add_irb4600` for both robots.
+
+    Returns
+    -------
+    (camera_robot, tool_robot) : ModelInstanceIndex
+    """
+    camera_robot = add_irb4600(plant, parser, name=CAMERA_ROBOT, params=camera_robot_params, **irb4600_options)
+    tool_robot = add_irb4600(
+        plant, parser, name=TOOL_ROBOT, X_WB=as_rigid_transform(scene.X_VT), params=tool_robot_params, **irb4600_options
+    )
+    add_zed2(plant, parser, parent_frame=plant.GetFrameByName("ee", camera_robot), X_PC=scene.X_EC)
+    add_screwdriver(
+        plant,
+        parser,
+        parent_frame=plant.GetFrameByName("ee", tool_robot),
+        tool=scene.tool,
+        third_marker=third_marker,
+        marker_diameter=scene.marker_diameter,
+    )
+    return camera_robot, tool_robot
+
+
 def add_cell(
     builder,
     scene: Scene | None = None,
@@ -160,18 +197,13 @@ def add_cell(
     plant.set_name("plant")
     scene_graph.set_name("scene_graph")
     parser = Parser(plant)
-    camera_robot = add_irb4600(plant, parser, name=CAMERA_ROBOT, params=camera_robot_params)
-    tool_robot = add_irb4600(
-        plant, parser, name=TOOL_ROBOT, X_WB=as_rigid_transform(scene.X_VT), params=tool_robot_params
-    )
-    add_zed2(plant, parser, parent_frame=plant.GetFrameByName("ee", camera_robot), X_PC=scene.X_EC)
-    add_screwdriver(
+    camera_robot, tool_robot = add_robots_and_payloads(
         plant,
         parser,
-        parent_frame=plant.GetFrameByName("ee", tool_robot),
-        tool=scene.tool,
+        scene,
+        camera_robot_params=camera_robot_params,
+        tool_robot_params=tool_robot_params,
         third_marker=third_marker,
-        marker_diameter=scene.marker_diameter,
     )
     add_reference_markers(plant, parser, scene=scene)
     add_cell_fixtures(plant, parser, scene=scene)

@@ -6,7 +6,6 @@ diagram can switch between analytic and rendered features.
 
 from __future__ import annotations
 
-import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from vsdrake.maps.mimo import (
