@@ -122,11 +122,25 @@ def test_target_the_camera_cannot_see_is_a_clear_error(scene):
         build_tool_system(_scenario(scene, X_TTe_target=X))
 
 
-def test_rendered_features_not_wired_yet(scene):
-    with pytest.raises(NotImplementedError, match="FeaturesFromImages"):
-        build_tool_system(_scenario(scene), features="rendered")
+def test_rendered_features_options(scene):
+    from vsdrake.camera import ZED2
+
     with pytest.raises(ValueError, match="'model' or 'rendered'"):
         build_tool_system(_scenario(scene), features="bogus")
+    with pytest.raises(ValueError, match="features='rendered' only"):
+        build_tool_system(_scenario(scene), camera=ZED2.scaled(960, 540))
+    with pytest.raises(ValueError, match="model camera at another resolution"):
+        build_tool_system(_scenario(scene), features="rendered", camera=ZED2.scaled(960, 540).__class__(
+            **{**ZED2.scaled(960, 540).__dict__, "f_u": 500.0}))
+    with pytest.raises(TypeError, match="StereoCamera"):
+        build_tool_system(_scenario(scene), features="rendered", camera="zed2")
+    dut = build_tool_system(_scenario(scene), features="rendered")
+    assert dut.rig_camera == ZED2.scaled(960, 540)
+    for name in ("camera_left", "camera_right", "tool_feature_detector", "plant"):
+        dut.GetSubsystemByName(name)
+    outputs = [dut.get_output_port(i).get_name() for i in range(dut.num_output_ports())]
+    assert outputs == [build_tool_system(_scenario(scene)).get_output_port(i).get_name()
+                       for i in range(len(outputs))]
 
 
 def test_view_margin_sign_and_continuity(scene, model):
@@ -227,3 +241,51 @@ def test_unknown_length_in_sweep_is_rejected():
 
     with pytest.raises(ValueError, match="unknown length 'L9'"):
         robustness_sweep(lengths=("L9",))
+
+
+@pytest.mark.slow
+def test_tool_scenario_1_rendered_features_converge_like_model_features(scene):
+    """features="rendered": the loop closes through VTK renders (960 x 540) of the inner loop's SceneGraph.
+
+    A short horizon (0.3 s, ~12 s wall: one stereo render + detection per 2 ms update). Longer runs
+    converge to a biased pose: the detector's ~0.5 px bias through J_H's weak direction gives ~1 deg
+    of tool-axis error at 1 s (docs/errata.md X11), so the tool axis is not checked here.
+    """
+    from vsdrake.scenarios.mimo import simulate_tool, tool_metrics, tool_scenario
+
+    duration = 0.3
+    runs = {}
+    for features in ("model", "rendered"):
+        scenario = tool_scenario("tool-scenario-1", duration=duration, scene=scene)
+        try:
+            dut, series, wall = simulate_tool(scenario, features=features)
+        except RuntimeError as e:  # no usable OpenGL for VTK on this machine
+            pytest.skip(f"VTK rendering unavailable: {e}")
+        runs[features] = (dut, series, tool_metrics(dut, series, scenario, wall))
+    dut, series, m = runs["rendered"]
+    _, series_model, m_model = runs["model"]
+    # rendered vs analytic features at the logged true joints (model camera pixels, both markers)
+    q = series["tool_robot.state"][:, :6]
+    true_model = ToolModel.from_scene(scene, q_V=dut.q_V, params=dut.plant_tool_params)
+    analytic = np.array([h_map(qk, true_model) for qk in q])
+    rendered = series["image_features"]
+    feature_gap = np.abs(rendered - analytic)
+    position_gap_mm = 1e3 * np.abs(series["tool_robot.state"][:, :6] - series_model["tool_robot.state"][:, :6]).max()
+    print(f"\ntool-scenario-1, {duration} s, rendered features ({dut.rig_camera.width}x{dut.rig_camera.height}): "
+          f"final position error {m['final_position_error_mm']:.3f} mm (model features "
+          f"{m_model['final_position_error_mm']:.3f} mm), settling {m['settling_time_s']:.3f} s (model "
+          f"{m_model['settling_time_s']:.3f} s), rendered - analytic features max {feature_gap.max():.3f} px, "
+          f"rms {np.sqrt(np.mean(feature_gap ** 2)):.3f} px, max joint gap to model run {position_gap_mm:.4f} mrad, "
+          f"sim/wall {m['real_time_factor']:.3f} (model {m_model['real_time_factor']:.2f})")
+    assert m["stable"] and m["estimation_failures"] == 0
+    assert m["switches"] == 0 and m["features_out_of_view_s"] == 0.0
+    assert np.all(np.isfinite(rendered))
+    # The detector matches the analytic map along the whole run. Gaps are in model (1920 x 1080) pixels,
+    # i.e. twice the rig's 960 x 540 pixels; measured: max 1.24, rms 0.47 (the static 1920 x 1080 check in
+    # test_stereo_rig is 0.35).
+    assert feature_gap.max() < 1.6
+    assert np.sqrt(np.mean(feature_gap ** 2)) < 0.7
+    # and the closed loop follows the model-features run: same settling, same error after 0.3 s
+    assert m["settling_time_s"] < 0.3
+    assert m["final_position_error_mm"] == pytest.approx(m_model["final_position_error_mm"], abs=0.5)
+    assert m["final_position_error_mm"] < 0.05 * 1e3 * m["initial_distance_m"]

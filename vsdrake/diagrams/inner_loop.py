@@ -24,7 +24,7 @@ from vsdrake.models.irb4600 import IRB4600_ACTUATOR, IRB4600_INERTIA, ActuatorPa
 from vsdrake.scenarios.scene import Scene, load_scene
 from vsdrake.systems.inner_loop import ActuatorModel, FeedbackLinearization
 
-__all__ = ["scaled_inertia", "controller_model", "inner_controller", "build_inner_loop"]
+__all__ = ["scaled_inertia", "controller_model", "inner_controller", "InnerLoop", "add_inner_loop", "build_inner_loop"]
 
 
 def scaled_inertia(mass_scale: float, inertia: InertialParameters = IRB4600_INERTIA) -> InertialParameters:
@@ -73,6 +73,118 @@ def inner_controller(tau: float, n_channels: int):
     from vsdrake.control.youla import inner_loop_design, to_linear_system
 
     return to_linear_system(inner_loop_design(tau).Gc, n_channels=n_channels)
+
+
+@dataclasses.dataclass
+class InnerLoop:
+    """Handles of the inner loops added by :func:`add_inner_loop`.
+
+    ``inputs`` and ``outputs`` map the port names of :func:`build_inner_loop`'s
+    diagram (``camera_robot.q_ref``, ..., ``q_measured``) to the ports in the
+    caller's builder. ``controller_model`` is the controller's own plant: the
+    feedback linearisation holds a pointer to it, so the caller must keep it alive
+    as long as the built diagram (e.g. as an attribute of the diagram).
+    """
+
+    plant: MultibodyPlant
+    scene_graph: object
+    handles: object
+    controller_model: MultibodyPlant
+    inputs: dict
+    outputs: dict
+
+
+def add_inner_loop(
+    builder,
+    scene: Scene | None = None,
+    meshcat=None,
+    *,
+    tau: float = 0.01,
+    time_step: float = 0.0,
+    plant_camera_robot_params: RobotParameters = IRB4600,
+    plant_tool_robot_params: RobotParameters = IRB4600,
+    controller_mass_scale: float = 1.0,
+    actuator: ActuatorParameters = IRB4600_ACTUATOR,
+    feedback_linearization: str = "drake",
+) -> InnerLoop:
+    """Add the cell and both inner loops of :func:`build_inner_loop` to ``builder`` (nothing exported).
+
+    Same parameters as :func:`build_inner_loop`. Use it to put more systems on the
+    same SceneGraph (e.g. the stereo rig's RgbdSensors). Returns :class:`InnerLoop`.
+    """
+    if not (np.isfinite(tau) and tau > 0):
+        raise ValueError(f"tau must be > 0 s; got {tau}")
+    scene = load_scene() if scene is None else scene
+    plant, scene_graph, handles = add_cell(
+        builder,
+        scene,
+        time_step=time_step,
+        camera_robot_params=plant_camera_robot_params,
+        tool_robot_params=plant_tool_robot_params,
+    )
+    n = plant.num_positions()
+    model = controller_model(scene, mass_scale=controller_mass_scale)
+    if model.num_positions() != n:
+        raise ValueError("controller model and plant disagree on the number of joints")
+
+    if feedback_linearization not in ("drake", "python"):
+        raise ValueError(f"feedback_linearization must be 'drake' or 'python'; got {feedback_linearization!r}")
+    # e = q_ref - (q + d_q), all in C++ primitives (no Python callback in the loop).
+    select_q = np.hstack([np.eye(n), np.zeros((n, n))])
+    neg_q = builder.AddNamedSystem("negative_q", MatrixGain(-select_q))
+    neg_dq = builder.AddNamedSystem("negative_d_q", Gain(-1.0, n))
+    error = builder.AddNamedSystem("joint_error", Adder(3, n))
+    measured = builder.AddNamedSystem("q_measured", Adder(2, n))
+    pos_q = builder.AddNamedSystem("q", MatrixGain(select_q))
+    gc = builder.AddNamedSystem("youla_controller", inner_controller(tau, n))
+    if feedback_linearization == "drake":
+        fl = builder.AddNamedSystem(
+            "feedback_linearization", InverseDynamics(model, InverseDynamics.InverseDynamicsMode.kInverseDynamics)
+        )
+        fl_state, fl_v, fl_u = fl.get_input_port(0), fl.get_input_port(1), fl.get_output_port(0)
+    else:
+        fl = builder.AddNamedSystem("feedback_linearization", FeedbackLinearization(model))
+        fl_state, fl_v, fl_u = fl.GetInputPort("state"), fl.GetInputPort("virtual_input"), fl.GetOutputPort("actuation")
+    motors = builder.AddNamedSystem("actuator_model", ActuatorModel(n, actuator))
+    q_ref = builder.AddNamedSystem("q_ref_mux", Multiplexer([6, 6]))
+    d_q = builder.AddNamedSystem("d_q_mux", Multiplexer([6, 6]))
+    split = builder.AddNamedSystem("actuation_split", Demultiplexer([6, 6]))
+    state = plant.get_state_output_port()
+
+    builder.Connect(q_ref.get_output_port(0), error.get_input_port(0))
+    builder.Connect(state, neg_q.get_input_port())
+    builder.Connect(neg_q.get_output_port(), error.get_input_port(1))
+    builder.Connect(d_q.get_output_port(0), neg_dq.get_input_port())
+    builder.Connect(neg_dq.get_output_port(), error.get_input_port(2))
+    builder.Connect(state, pos_q.get_input_port())
+    builder.Connect(pos_q.get_output_port(), measured.get_input_port(0))
+    builder.Connect(d_q.get_output_port(0), measured.get_input_port(1))
+    builder.Connect(error.get_output_port(), gc.get_input_port())
+    builder.Connect(gc.get_output_port(), fl_v)
+    builder.Connect(state, fl_state)
+    # The plant's actuation order equals its velocity order here (one actuator per joint,
+    # camera robot first), which FeedbackLinearization checks and the tests confirm.
+    builder.Connect(fl_u, split.get_input_port(0))
+    for k, instance in enumerate((handles.camera_robot, handles.tool_robot)):
+        builder.Connect(split.get_output_port(k), plant.get_actuation_input_port(instance))
+    builder.Connect(fl_u, motors.GetInputPort("actuation"))
+    builder.Connect(state, motors.GetInputPort("state"))
+
+    inputs, outputs = {}, {}
+    for k, name in enumerate((CAMERA_ROBOT, TOOL_ROBOT)):
+        inputs[f"{name}.q_ref"] = q_ref.get_input_port(k)
+        inputs[f"{name}.d_q"] = d_q.get_input_port(k)
+    outputs[f"{CAMERA_ROBOT}.state"] = plant.get_state_output_port(handles.camera_robot)
+    outputs[f"{TOOL_ROBOT}.state"] = plant.get_state_output_port(handles.tool_robot)
+    outputs["actuation"] = fl_u
+    for name in ("voltage", "current", "electrical_power"):
+        outputs[name] = motors.GetOutputPort(name)
+    outputs["q_measured"] = measured.get_output_port()
+    if meshcat is not None:
+        MeshcatVisualizer.AddToBuilder(
+            builder, scene_graph, meshcat, MeshcatVisualizerParams(role=Role.kIllustration)
+        ).set_name("meshcat_visualizer")
+    return InnerLoop(plant, scene_graph, handles, model, inputs, outputs)
 
 
 def build_inner_loop(
@@ -135,81 +247,26 @@ def build_inner_loop(
         Named ``"inner_loop"``. Every input must be connected or fixed; fix the
         ``*.d_q`` inputs to zeros when there is no disturbance.
     """
-    if not (np.isfinite(tau) and tau > 0):
-        raise ValueError(f"tau must be > 0 s; got {tau}")
-    scene = load_scene() if scene is None else scene
     builder = DiagramBuilder()
-    plant, scene_graph, handles = add_cell(
+    loop = add_inner_loop(
         builder,
         scene,
+        meshcat,
+        tau=tau,
         time_step=time_step,
-        camera_robot_params=plant_camera_robot_params,
-        tool_robot_params=plant_tool_robot_params,
+        plant_camera_robot_params=plant_camera_robot_params,
+        plant_tool_robot_params=plant_tool_robot_params,
+        controller_mass_scale=controller_mass_scale,
+        actuator=actuator,
+        feedback_linearization=feedback_linearization,
     )
-    n = plant.num_positions()
-    model = controller_model(scene, mass_scale=controller_mass_scale)
-    if model.num_positions() != n:
-        raise ValueError("controller model and plant disagree on the number of joints")
-
-    if feedback_linearization not in ("drake", "python"):
-        raise ValueError(f"feedback_linearization must be 'drake' or 'python'; got {feedback_linearization!r}")
-    # e = q_ref - (q + d_q), all in C++ primitives (no Python callback in the loop).
-    select_q = np.hstack([np.eye(n), np.zeros((n, n))])
-    neg_q = builder.AddNamedSystem("negative_q", MatrixGain(-select_q))
-    neg_dq = builder.AddNamedSystem("negative_d_q", Gain(-1.0, n))
-    error = builder.AddNamedSystem("joint_error", Adder(3, n))
-    measured = builder.AddNamedSystem("q_measured", Adder(2, n))
-    pos_q = builder.AddNamedSystem("q", MatrixGain(select_q))
-    gc = builder.AddNamedSystem("youla_controller", inner_controller(tau, n))
-    if feedback_linearization == "drake":
-        fl = builder.AddNamedSystem(
-            "feedback_linearization", InverseDynamics(model, InverseDynamics.InverseDynamicsMode.kInverseDynamics)
-        )
-        fl_state, fl_v, fl_u = fl.get_input_port(0), fl.get_input_port(1), fl.get_output_port(0)
-    else:
-        fl = builder.AddNamedSystem("feedback_linearization", FeedbackLinearization(model))
-        fl_state, fl_v, fl_u = fl.GetInputPort("state"), fl.GetInputPort("virtual_input"), fl.GetOutputPort("actuation")
-    motors = builder.AddNamedSystem("actuator_model", ActuatorModel(n, actuator))
-    q_ref = builder.AddNamedSystem("q_ref_mux", Multiplexer([6, 6]))
-    d_q = builder.AddNamedSystem("d_q_mux", Multiplexer([6, 6]))
-    split = builder.AddNamedSystem("actuation_split", Demultiplexer([6, 6]))
-    state = plant.get_state_output_port()
-
-    builder.Connect(q_ref.get_output_port(0), error.get_input_port(0))
-    builder.Connect(state, neg_q.get_input_port())
-    builder.Connect(neg_q.get_output_port(), error.get_input_port(1))
-    builder.Connect(d_q.get_output_port(0), neg_dq.get_input_port())
-    builder.Connect(neg_dq.get_output_port(), error.get_input_port(2))
-    builder.Connect(state, pos_q.get_input_port())
-    builder.Connect(pos_q.get_output_port(), measured.get_input_port(0))
-    builder.Connect(d_q.get_output_port(0), measured.get_input_port(1))
-    builder.Connect(error.get_output_port(), gc.get_input_port())
-    builder.Connect(gc.get_output_port(), fl_v)
-    builder.Connect(state, fl_state)
-    # The plant's actuation order equals its velocity order here (one actuator per joint,
-    # camera robot first), which FeedbackLinearization checks and the tests confirm.
-    builder.Connect(fl_u, split.get_input_port(0))
-    for k, instance in enumerate((handles.camera_robot, handles.tool_robot)):
-        builder.Connect(split.get_output_port(k), plant.get_actuation_input_port(instance))
-    builder.Connect(fl_u, motors.GetInputPort("actuation"))
-    builder.Connect(state, motors.GetInputPort("state"))
-
-    for k, name in enumerate((CAMERA_ROBOT, TOOL_ROBOT)):
-        builder.ExportInput(q_ref.get_input_port(k), f"{name}.q_ref")
-        builder.ExportInput(d_q.get_input_port(k), f"{name}.d_q")
-    builder.ExportOutput(plant.get_state_output_port(handles.camera_robot), f"{CAMERA_ROBOT}.state")
-    builder.ExportOutput(plant.get_state_output_port(handles.tool_robot), f"{TOOL_ROBOT}.state")
-    builder.ExportOutput(fl_u, "actuation")
-    for name in ("voltage", "current", "electrical_power"):
-        builder.ExportOutput(motors.GetOutputPort(name), name)
-    builder.ExportOutput(measured.get_output_port(), "q_measured")
-    if meshcat is not None:
-        MeshcatVisualizer.AddToBuilder(
-            builder, scene_graph, meshcat, MeshcatVisualizerParams(role=Role.kIllustration)
-        ).set_name("meshcat_visualizer")
+    for name, port in loop.inputs.items():
+        builder.ExportInput(port, name)
+    for name, port in loop.outputs.items():
+        builder.ExportOutput(port, name)
     diagram = builder.Build()
     diagram.set_name("inner_loop")
     # InverseDynamics / FeedbackLinearization hold a pointer to the controller model,
     # which the diagram does not own: keep it alive as long as the diagram.
-    diagram._controller_model = model
+    diagram._controller_model = loop.controller_model
     return diagram

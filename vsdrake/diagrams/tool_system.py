@@ -8,8 +8,11 @@ tool robot:   q_ref = q_T0 + T_forward(s)[q_ff - q_T0] + q_feedback          (se
 both robots:  the inner loops of build_inner_loop (MultibodyPlant + feedback linearisation + Youla),
               with the joint disturbance d_q on the tool robot.
 
-Features: ``"model"`` uses the analytic map H (CameraAndToolMap). ``"rendered"``
-(FeaturesFromImages of the Vision issue) is not wired yet.
+Features: ``"model"`` uses the analytic map H (CameraAndToolMap). ``"rendered"`` puts the
+ZED 2 stereo rig (two VTK RgbdSensors, default 960 x 540) on the inner loop's SceneGraph and
+feeds FeaturesFromImages (identities predicted by the analytic estimate eq. 6.24) into the
+switch's ``measured_features``, rescaled to the model camera's pixels. The images are rendered
+only when the features are evaluated: at the controller's periodic update (and by loggers).
 """
 
 from __future__ import annotations
@@ -21,13 +24,14 @@ from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Adder, ConstantVectorSource, MatrixGain
 
 from vsdrake.control.youla import feedforward_filter, to_linear_system
-from vsdrake.diagrams.inner_loop import build_inner_loop
+from vsdrake.camera.stereo import ZED2, StereoCamera
+from vsdrake.diagrams.inner_loop import add_inner_loop, build_inner_loop
 from vsdrake.kinematics import IRB4600, UnreachablePoseError, inverse_kinematics
 from vsdrake.maps.mimo import ToolModel, h_map, tool_points_in_camera
 from vsdrake.scenarios.scene import Scene, load_scene
 from vsdrake.systems.adaptive import AdaptiveYoulaController
 from vsdrake.systems.maps import CameraAndToolMap
-from vsdrake.systems.switch import BumplessSwitch
+from vsdrake.systems.switch import MEASURED, BumplessSwitch
 
 __all__ = ["ToolScenario", "TargetError", "build_tool_system", "set_initial_conditions", "view_margin_px"]
 
@@ -109,6 +113,41 @@ class _ViewMargin(LeafSystem):
         output.SetAtIndex(0, view_margin_px(p, self._model.camera))
 
 
+class _FedBackValid(LeafSystem):
+    """features_valid of the fed-back features: the detector's while measuring, all ones while estimating.
+
+    The detector's input is evaluated only while ``active_source`` is ``MEASURED`` (no render
+    for nothing while the switch feeds the estimate back).
+    """
+
+    def __init__(self, n_points: int):
+        super().__init__()
+        self._n = int(n_points)
+        self._active = self.DeclareVectorInputPort(name="active_source", size=1)
+        self._detected = self.DeclareVectorInputPort(name="detected_valid", size=self._n)
+        self.DeclareVectorOutputPort("features_valid", BasicVector(self._n), self._calc)
+
+    def _calc(self, context, output):
+        if self._active.Eval(context)[0] == MEASURED:
+            output.SetFromVector(self._detected.Eval(context))
+        else:
+            output.SetFromVector(np.ones(self._n))
+
+
+def _pixel_rescale(rig_camera: StereoCamera, model_camera: StereoCamera, n_points: int):
+    """(D, y0) with model pixels = D rig pixels + y0 ([u_l, u_r, v] per point; NaN stays NaN)."""
+    expected = model_camera.scaled(rig_camera.width, rig_camera.height)
+    if not all(np.isclose(getattr(expected, f), getattr(rig_camera, f), rtol=1e-12, atol=1e-9)
+               for f in expected.__dataclass_fields__):
+        raise ValueError("camera must be the model camera at another resolution, e.g. ZED2.scaled(960, 540); got "
+                         f"{rig_camera!r}")
+    su, sv = rig_camera.width / model_camera.width, rig_camera.height / model_camera.height
+    # rig u' = (u + 1/2) s - 1/2  <=>  u = (u' + 1/2) / s - 1/2 (StereoCamera.scaled)
+    scale = np.tile([1 / su, 1 / su, 1 / sv], n_points)
+    offset = np.tile([0.5 / su - 0.5, 0.5 / su - 0.5, 0.5 / sv - 0.5], n_points)
+    return np.diag(scale), offset
+
+
 def _target_joints(X_TTe, q_start, params):
     try:
         return inverse_kinematics(X_TTe, q_prev=q_start, params=params)
@@ -118,7 +157,8 @@ def _target_joints(X_TTe, q_start, params):
                           f"tool robot's workspace: {exc}") from exc
 
 
-def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "model", inner_loop: str = "plant"):
+def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "model", inner_loop: str = "plant",
+                      camera: StereoCamera | None = None, detector_options: dict | None = None):
     """Build the closed tool-manipulation system.
 
     .. pydrake_system::
@@ -143,8 +183,18 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
     scenario : ToolScenario
     meshcat : Meshcat, optional
     features : {"model", "rendered"}
+        ``"rendered"``: the stereo rig renders the inner loop's SceneGraph and
+        FeaturesFromImages measures the features (subsystems ``camera_left``,
+        ``camera_right``, ``tool_feature_detector``); the cell and inner loops are then
+        in the tool system's own builder (no nested ``inner_loop`` diagram).
     inner_loop : {"plant"}
         The MultibodyPlant inner loops of :func:`build_inner_loop` (the only option so far).
+    camera : StereoCamera, optional
+        ``"rendered"`` only: the rig's intrinsics, the model camera at another resolution
+        (default ``ZED2.scaled(960, 540)``). Detected features are rescaled to the model
+        camera's pixels, so every port has the same units as with ``"model"``.
+    detector_options : dict, optional
+        ``"rendered"`` only: keyword arguments of ``FeaturesFromImages.for_tool`` (e.g. ``roi=True``).
 
     Returns
     -------
@@ -157,16 +207,11 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
     ------
     TargetError
         The target is outside the workspace, or no target marker is in view.
-    NotImplementedError
-        ``features="rendered"``.
     """
-    if features == "rendered":
-        raise NotImplementedError(
-            "features='rendered' is not wired yet: it needs vsdrake.systems.vision.FeaturesFromImages "
-            "(Vision issue) behind the same image_features/features_valid ports, and RgbdSensors on the inner "
-            "loop's SceneGraph (build_inner_loop does not export its query port yet); use features='model'")
-    if features != "model":
+    if features not in ("model", "rendered"):
         raise ValueError(f"features must be 'model' or 'rendered'; got {features!r}")
+    if features == "model" and (camera is not None or detector_options is not None):
+        raise ValueError("camera and detector_options apply to features='rendered' only")
     if inner_loop != "plant":
         raise ValueError(f"inner_loop must be 'plant'; got {inner_loop!r}")
     scene = scenario.scene or load_scene()
@@ -185,29 +230,67 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
     true_params = scenario.plant_tool_params
     true_model = ToolModel.from_scene(scene, q_V=q_V, params=true_params)
 
+    if features == "rendered":
+        rig_camera = ZED2.scaled(960, 540) if camera is None else camera
+        if not isinstance(rig_camera, StereoCamera):
+            raise TypeError(f"camera must be a vsdrake StereoCamera; got {type(rig_camera).__name__}")
+        D, y0 = _pixel_rescale(rig_camera, model.camera, model.n_points)
+
     builder = DiagramBuilder()
-    inner = builder.AddNamedSystem(
-        "inner_loop", build_inner_loop(scene, meshcat, tau=scenario.tau_in, plant_tool_robot_params=true_params))
+    if features == "model":
+        inner = builder.AddNamedSystem(
+            "inner_loop", build_inner_loop(scene, meshcat, tau=scenario.tau_in, plant_tool_robot_params=true_params))
+        inner_in, inner_out = inner.GetInputPort, inner.GetOutputPort
+        loop = None
+    else:  # one builder, so the RgbdSensors see the inner loop's SceneGraph
+        loop = add_inner_loop(builder, scene, meshcat, tau=scenario.tau_in, plant_tool_robot_params=true_params)
+        inner_in, inner_out = loop.inputs.__getitem__, loop.outputs.__getitem__
     src = lambda name, v: builder.AddNamedSystem(name, ConstantVectorSource(np.asarray(v, float)))  # noqa: E731
-    builder.Connect(src("camera_q_ref", q_V).get_output_port(), inner.GetInputPort("camera_robot.q_ref"))
-    builder.Connect(src("camera_d_q", np.zeros(6)).get_output_port(), inner.GetInputPort("camera_robot.d_q"))
-    builder.Connect(src("tool_d_q", d_q).get_output_port(), inner.GetInputPort("tool_robot.d_q"))
+    builder.Connect(src("camera_q_ref", q_V).get_output_port(), inner_in("camera_robot.q_ref"))
+    builder.Connect(src("camera_d_q", np.zeros(6)).get_output_port(), inner_in("camera_robot.d_q"))
+    builder.Connect(src("tool_d_q", d_q).get_output_port(), inner_in("tool_robot.d_q"))
 
     select_q = np.hstack([np.eye(6), np.zeros((6, 6))])
     q_true = builder.AddNamedSystem("tool_q", MatrixGain(select_q))
-    builder.Connect(inner.GetOutputPort("tool_robot.state"), q_true.get_input_port())
+    builder.Connect(inner_out("tool_robot.state"), q_true.get_input_port())
     q_enc = builder.AddNamedSystem("tool_q_encoder", MatrixGain(np.hstack([np.zeros((6, 6)), np.eye(6)])))
-    builder.Connect(inner.GetOutputPort("q_measured"), q_enc.get_input_port())
+    builder.Connect(inner_out("q_measured"), q_enc.get_input_port())
 
-    measured = builder.AddNamedSystem("camera_and_tool_map", CameraAndToolMap(true_model))
-    builder.Connect(q_true.get_output_port(), measured.GetInputPort("q"))
     estimated = builder.AddNamedSystem("feature_estimator", CameraAndToolMap(model))  # eq. (6.24)
     builder.Connect(q_enc.get_output_port(), estimated.GetInputPort("q"))
+    if features == "model":
+        measured = builder.AddNamedSystem("camera_and_tool_map", CameraAndToolMap(true_model))
+        builder.Connect(q_true.get_output_port(), measured.GetInputPort("q"))
+        measured_port = measured.GetOutputPort("image_features")
+    else:
+        from vsdrake.diagrams.stereo_rig import add_stereo_rig
+        from vsdrake.systems.vision import FeaturesFromImages
+
+        rig = add_stereo_rig(builder, loop.plant, loop.scene_graph, rig_camera,
+                             lens_frames=(loop.handles.camera_left, loop.handles.camera_right), export=False)
+        detector = builder.AddNamedSystem("tool_feature_detector", FeaturesFromImages.for_tool(
+            scene, camera=rig_camera, q_V=q_V, q_T=q_target, **(detector_options or {})))
+        builder.Connect(rig.left.color_image_output_port(), detector.GetInputPort("left_rgb_image"))
+        builder.Connect(rig.right.color_image_output_port(), detector.GetInputPort("right_rgb_image"))
+        # identity tracking: predict the markers with the analytic estimate (in rig pixels)
+        to_rig = builder.AddNamedSystem("predicted_features_in_rig_pixels", MatrixGain(np.linalg.inv(D)))
+        rig_offset = builder.AddNamedSystem("predicted_features_offset", Adder(2, 3 * model.n_points))
+        builder.Connect(estimated.GetOutputPort("image_features"), to_rig.get_input_port())
+        builder.Connect(to_rig.get_output_port(), rig_offset.get_input_port(0))
+        builder.Connect(src("rig_pixel_offset", -np.linalg.inv(D) @ y0).get_output_port(),
+                        rig_offset.get_input_port(1))
+        builder.Connect(rig_offset.get_output_port(), detector.GetInputPort("predicted_features"))
+        to_model = builder.AddNamedSystem("rendered_features_in_model_pixels", MatrixGain(D))
+        measured = builder.AddNamedSystem("rendered_features", Adder(2, 3 * model.n_points))
+        builder.Connect(detector.GetOutputPort("image_features"), to_model.get_input_port())
+        builder.Connect(to_model.get_output_port(), measured.get_input_port(0))
+        builder.Connect(src("model_pixel_offset", y0).get_output_port(), measured.get_input_port(1))
+        measured_port = measured.get_output_port()
     margin = builder.AddNamedSystem("view_margin", _ViewMargin(true_model))
     builder.Connect(q_true.get_output_port(), margin.GetInputPort("q"))
     switch = builder.AddNamedSystem("bumpless_switch",
                                     BumplessSwitch(3 * model.n_points, scenario.switch_time_constant))
-    builder.Connect(measured.GetOutputPort("image_features"), switch.GetInputPort("measured_features"))
+    builder.Connect(measured_port, switch.GetInputPort("measured_features"))
     builder.Connect(estimated.GetOutputPort("image_features"), switch.GetInputPort("estimated_features"))
     builder.Connect(margin.GetOutputPort("view_margin"), switch.GetInputPort("view_margin"))
 
@@ -217,9 +300,15 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
     desired = src("desired_features", p_desired)
     builder.Connect(switch.GetOutputPort("image_features"), controller.GetInputPort("image_features"))
     builder.Connect(desired.get_output_port(), controller.GetInputPort("desired_features"))
-    # The switch always delivers a measurement or an estimate, so every fed-back feature is valid.
-    builder.Connect(src("features_valid", np.ones(model.n_points)).get_output_port(),
-                    controller.GetInputPort("features_valid"))
+    if features == "model":
+        # The switch always delivers a measurement or an estimate, so every fed-back feature is valid.
+        builder.Connect(src("features_valid", np.ones(model.n_points)).get_output_port(),
+                        controller.GetInputPort("features_valid"))
+    else:  # a marker the detector misses while measuring is invalid (the controller then holds)
+        valid = builder.AddNamedSystem("features_valid", _FedBackValid(model.n_points))
+        builder.Connect(switch.GetOutputPort("active_source"), valid.GetInputPort("active_source"))
+        builder.Connect(detector.GetOutputPort("features_valid"), valid.GetInputPort("detected_valid"))
+        builder.Connect(valid.get_output_port(), controller.GetInputPort("features_valid"))
     builder.Connect(q_enc.get_output_port(), controller.GetInputPort("q"))
 
     # Feedforward (section 6.1.2): the step q_ff - q_T0 through T_forward, from rest at q_T0.
@@ -230,16 +319,16 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
     builder.Connect(src("q_T_start", q0).get_output_port(), q_ref.get_input_port(0))
     builder.Connect(t_fwd.get_output_port(), q_ref.get_input_port(1))
     builder.Connect(controller.GetOutputPort("q_feedback"), q_ref.get_input_port(2))
-    builder.Connect(q_ref.get_output_port(), inner.GetInputPort("tool_robot.q_ref"))
+    builder.Connect(q_ref.get_output_port(), inner_in("tool_robot.q_ref"))
 
     for name in ("camera_robot.state", "tool_robot.state"):
-        builder.ExportOutput(inner.GetOutputPort(name), name)
+        builder.ExportOutput(inner_out(name), name)
     builder.ExportOutput(q_ref.get_output_port(), "tool_robot.q_ref")
     for name in ("q_feedback", "q_estimate", "sigma_min", "damping"):
         builder.ExportOutput(controller.GetOutputPort(name), name)
     builder.ExportOutput(switch.GetOutputPort("image_features"), "image_features")
     builder.ExportOutput(switch.GetOutputPort("active_source"), "active_source")
-    builder.ExportOutput(measured.GetOutputPort("image_features"), "measured_features")
+    builder.ExportOutput(measured_port, "measured_features")
     builder.ExportOutput(desired.get_output_port(), "desired_features")
     builder.ExportOutput(margin.GetOutputPort("view_margin"), "view_margin")
     diagram = builder.Build()
@@ -251,12 +340,21 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
     diagram.controller = controller
     diagram.switch = switch
     diagram.unobservable_joints = [5] if model.observable_rank == 5 else []
+    diagram.features = features
+    if loop is None:
+        diagram.plant = inner.GetSubsystemByName("plant")
+    else:
+        diagram.plant = loop.plant
+        diagram.rig_camera = rig_camera
+        diagram.detector = detector
+        # InverseDynamics holds a pointer to the controller model: keep it alive with the diagram.
+        diagram._controller_model = loop.controller_model
     return diagram
 
 
 def set_initial_conditions(diagram, context) -> None:
     """Both robots at rest: camera robot at q-bar_V, tool robot at the scenario's start."""
-    plant = diagram.GetSubsystemByName("inner_loop").GetSubsystemByName("plant")
+    plant = diagram.plant
     pc = plant.GetMyMutableContextFromRoot(context)
     plant.SetPositions(pc, np.r_[diagram.q_V, diagram.q_T_start])
     plant.SetVelocities(pc, np.zeros(12))
