@@ -162,8 +162,10 @@ def add_inner_loop(
     builder.Connect(error.get_output_port(), gc.get_input_port())
     builder.Connect(gc.get_output_port(), fl_v)
     builder.Connect(state, fl_state)
-    # The plant's actuation order equals its velocity order here (one actuator per joint,
-    # camera robot first), which FeedbackLinearization checks and the tests confirm.
+    # Generalized forces (velocity order) go straight to the actuation inputs: valid because
+    # the actuation matrix is the identity (one actuator per joint, camera robot first).
+    if not np.array_equal(plant.MakeActuationMatrix(), np.eye(n)):
+        raise ValueError("the inner loop needs the plant's actuation matrix to be the identity")
     builder.Connect(fl_u, split.get_input_port(0))
     for k, instance in enumerate((handles.camera_robot, handles.tool_robot)):
         builder.Connect(split.get_output_port(k), plant.get_actuation_input_port(instance))
