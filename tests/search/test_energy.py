@@ -64,8 +64,9 @@ def test_response_integrals_are_exact(tau_d):
     t = np.linspace(0, 12 * TAU + 12 * tau_d, 400001)
     _, qd, v = unit_response(t, TAU, tau_d)
     Ivv, Iqq = response_integrals(TAU, tau_d)
-    assert_allclose(Ivv, np.trapezoid(v**2, t), rtol=1e-3)
-    assert_allclose(Iqq, np.trapezoid(qd**2, t), rtol=1e-6)
+    trapezoid = getattr(np, "trapezoid", None) or np.trapz  # numpy < 2 has only trapz
+    assert_allclose(Ivv, trapezoid(v**2, t), rtol=1e-3)
+    assert_allclose(Iqq, trapezoid(qd**2, t), rtol=1e-6)
     if tau_d == 0:
         assert_allclose([Ivv, Iqq], [1.75 / TAU**3, 0.75 / TAU], rtol=1e-12)
 
