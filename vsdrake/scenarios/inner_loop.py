@@ -7,7 +7,6 @@ T_inner = (3 tau s + 1)/(tau s + 1)^3 it is designed to have.
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -15,7 +14,7 @@ import numpy as np
 
 from vsdrake.config import ConfigError, load_yaml
 from vsdrake.control.metrics import settling_time, step_metrics
-from vsdrake.scenarios.output import save_figure, write_metrics, write_timeseries
+from vsdrake.scenarios.output import advance_recorded, save_figure, write_metrics, write_timeseries
 
 __all__ = ["InnerLoopStepScenario", "load_inner_loop_scenario", "run_inner_loop_step", "t_inner_step"]
 
@@ -120,15 +119,7 @@ def _simulate(config: InnerLoopStepScenario, scene, meshcat=None):
     integrator = simulator.get_mutable_integrator()
     if config.integrator != "runge_kutta2":  # the fixed-step integrator has no error control
         integrator.set_target_accuracy(config.accuracy)
-    if meshcat is not None:
-        meshcat.StartRecording()
-    simulator.Initialize()
-    wall0 = time.perf_counter()
-    simulator.AdvanceTo(config.duration)
-    wall = time.perf_counter() - wall0
-    if meshcat is not None:
-        meshcat.StopRecording()
-        meshcat.PublishRecording()
+    wall = advance_recorded(simulator, config.duration, meshcat)
     data = {k: log.FindLog(context) for k, log in logs.items()}
     series = {k: (d.sample_times().copy(), d.data().T.copy()) for k, d in data.items()}
     stats = {

@@ -6,7 +6,6 @@ simulates it, and writes ``metrics.json``, ``timeseries.csv`` and Fig. 7.1-style
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +13,7 @@ import numpy as np
 from vsdrake.control.metrics import is_stable, overshoot_pct, settling_time
 from vsdrake.diagrams.tool_system import ToolScenario, build_tool_system, set_initial_conditions
 from vsdrake.kinematics import forward_kinematics
-from vsdrake.scenarios.output import save_figure, write_metrics, write_timeseries
+from vsdrake.scenarios.output import advance_recorded, save_figure, write_metrics, write_timeseries
 from vsdrake.scenarios.scene import load_scene
 
 __all__ = ["MIMO_SCENARIOS", "DISSERTATION_CLAIMS", "tool_scenario", "simulate_tool", "tool_metrics", "run"]
@@ -113,15 +112,7 @@ def simulate_tool(scenario: ToolScenario, *, meshcat=None, features: str = "mode
     context.SetAccuracy(accuracy)  # the bumpless switch's witness isolation needs it
     simulator = Simulator(root, context)
     simulator.get_mutable_integrator().set_target_accuracy(accuracy)
-    if meshcat is not None:
-        meshcat.StartRecording()
-    simulator.Initialize()
-    wall0 = time.perf_counter()
-    simulator.AdvanceTo(scenario.duration)
-    wall = time.perf_counter() - wall0
-    if meshcat is not None:
-        meshcat.StopRecording()
-        meshcat.PublishRecording()
+    wall = advance_recorded(simulator, scenario.duration, meshcat)
     data = {n: log.FindLog(context) for n, log in logs.items()}
     series = {"t": data["tool_robot.state"].sample_times().copy()}
     for n, d in data.items():
