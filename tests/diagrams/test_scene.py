@@ -443,10 +443,7 @@ def _rendered_marker_pixels(scene):
     markers = {f.name(): int(f.body().index()) for f in handles.tool_markers + handles.reference_markers_frames}
     counts = {}
     for lens, sensor in sensors.items():
-        try:
-            label = sensor.label_image_output_port().Eval(sensor.GetMyContextFromRoot(context)).data[:, :, 0]
-        except RuntimeError as e:  # no usable OpenGL for VTK on this machine
-            pytest.skip(f"VTK rendering unavailable: {e}")
+        label = sensor.label_image_output_port().Eval(sensor.GetMyContextFromRoot(context)).data[:, :, 0]
         counts[lens] = {name: int((label == index).sum()) for name, index in markers.items()}
     return counts
 

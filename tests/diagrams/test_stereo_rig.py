@@ -24,13 +24,6 @@ from vsdrake.diagrams.stereo_rig import (
 from vsdrake.scenarios.scene import load_scene
 
 
-def _render_or_skip(fn):
-    try:
-        return fn()
-    except RuntimeError as e:  # no usable OpenGL for VTK on this machine
-        pytest.skip(f"VTK rendering unavailable: {e}")
-
-
 @pytest.fixture(scope="module")
 def rig():
     diagram = build_stereo_rig(load_scene(), export_label_images=True)
@@ -54,7 +47,7 @@ def test_ports_sensors_and_image_size(rig):
         assert (info.width(), info.height()) == (1920, 1080)
         assert info.focal_x() == pytest.approx(ZED2.f_u) and info.focal_y() == pytest.approx(ZED2.f_v)
         assert info.center_x() == pytest.approx(ZED2.c_u + 0.5) and info.center_y() == pytest.approx(ZED2.c_v + 0.5)
-    left, right = _render_or_skip(lambda: stereo_images(diagram, context))
+    left, right = stereo_images(diagram, context)
     assert left.shape == right.shape == (1080, 1920, 3) and left.dtype == np.uint8
     # The lenses are 120 mm apart: the two images differ.
     assert np.abs(left.astype(int) - right.astype(int)).mean() > 1.0
@@ -63,7 +56,7 @@ def test_ports_sensors_and_image_size(rig):
 def test_half_resolution_rig():
     cam = ZED2.scaled(960, 540)
     diagram = build_stereo_rig(load_scene(), camera=cam)
-    left, right = _render_or_skip(lambda: stereo_images(diagram, diagram.CreateDefaultContext()))
+    left, right = stereo_images(diagram, diagram.CreateDefaultContext())
     assert left.shape == (540, 960, 3)
 
 
@@ -96,7 +89,7 @@ def _sphere_centroid(camera, p_C, radius):
 def test_rendered_pixels_follow_the_vsdrake_convention(camera):
     # errata V1: with the rig's CameraInfo a sphere on the optical axis renders centred on
     # (c_u, c_v) = (W/2 - 1/2, H/2 - 1/2); with Drake's plain CameraInfo it lands half a pixel off.
-    u, v = _render_or_skip(lambda: _sphere_centroid(camera, [0.0, 0.0, 1.0], 0.05))
+    u, v = _sphere_centroid(camera, [0.0, 0.0, 1.0], 0.05)
     assert u == pytest.approx(camera.c_u, abs=0.01) and v == pytest.approx(camera.c_v, abs=0.01)
     # Off axis, a small sphere's image centre is StereoCamera.project of its centre (the sensor
     # plays the left lens: a point at x in the sensor frame is at x - b/2 in C). The tolerance
@@ -117,9 +110,7 @@ def _feature_diagram(features, markers, scene):
     builder.ExportOutput(system.GetOutputPort("features_valid"), "features_valid")
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
-    return _render_or_skip(
-        lambda: (diagram.GetOutputPort("image_features").Eval(context), diagram.GetOutputPort("features_valid").Eval(context))
-    )
+    return diagram.GetOutputPort("image_features").Eval(context), diagram.GetOutputPort("features_valid").Eval(context)
 
 
 @pytest.mark.parametrize("markers, n", [("tool", 2), ("reference", 3)])

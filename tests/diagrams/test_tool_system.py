@@ -257,10 +257,7 @@ def test_tool_scenario_1_rendered_features_converge_like_model_features(scene):
     runs = {}
     for features in ("model", "rendered"):
         scenario = tool_scenario("tool-scenario-1", duration=duration, scene=scene)
-        try:
-            dut, series, wall = simulate_tool(scenario, features=features)
-        except RuntimeError as e:  # no usable OpenGL for VTK on this machine
-            pytest.skip(f"VTK rendering unavailable: {e}")
+        dut, series, wall = simulate_tool(scenario, features=features)
         runs[features] = (dut, series, tool_metrics(dut, series, scenario, wall))
     dut, series, m = runs["rendered"]
     _, series_model, m_model = runs["model"]

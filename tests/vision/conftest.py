@@ -93,11 +93,8 @@ class Renderer:
 
 @pytest.fixture(scope="session")
 def renderer():
-    try:
-        r = Renderer(ZED2)
-        r.render(r.scene.q_V_nominal(), r.q_T_hover)
-    except RuntimeError as e:  # no usable OpenGL for VTK on this machine
-        pytest.skip(f"VTK rendering unavailable: {e}")
+    r = Renderer(ZED2)
+    r.render(r.scene.q_V_nominal(), r.q_T_hover)
     return r
 
 
