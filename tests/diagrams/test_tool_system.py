@@ -7,6 +7,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from vsdrake.diagrams.tool_system import TargetError, ToolScenario, build_tool_system, view_margin_px
+from vsdrake.kinematics import forward_kinematics
 from vsdrake.maps.mimo import ToolModel, h_jacobian, h_map, tool_points_in_camera
 from vsdrake.scenarios.scene import load_scene
 from vsdrake.systems.adaptive import AdaptiveYoulaController
@@ -222,6 +223,32 @@ def test_start_out_of_view_near_wrist_singularity(name):
     assert m["settling_time_s"] < 1.0
     assert m["final_position_error_mm"] <= 1.0
     assert m["final_orientation_error_deg"] <= 0.1
+
+
+@pytest.mark.slow
+def test_sampled_switch_and_default_accuracy_match_the_continuous_reference():
+    """The default (sampled switch, RK3 accuracy 1e-3) against the continuous witness-located switch
+    at accuracy 1e-6, on tool-scenario-2 (out of view, one hand-over): the switch moves to the
+    next controller sample (<= 2 ms later) and the tool trajectory agrees to 0.05 mm."""
+    from vsdrake.scenarios.mimo import simulate_tool, tool_scenario
+
+    duration = 0.6
+    runs = {}
+    for switch, accuracy in (("sampled", None), ("continuous", 1e-6)):
+        sc = tool_scenario("tool-scenario-2", duration=duration, switch=switch)
+        dut, series, _ = simulate_tool(sc, accuracy=accuracy)
+        runs[switch] = (dut, series)
+    (d_s, s_s), (d_c, s_c) = runs["sampled"], runs["continuous"]
+    t_s, t_c = d_s.switch.switch_log[0][0], d_c.switch.switch_log[0][0]
+    print(f"\nswitch at {t_c:.5f} s (witness) vs {t_s:.3f} s (sampled)")
+    assert len(d_s.switch.switch_log) == len(d_c.switch.switch_log) == 1
+    assert 0.0 <= t_s - t_c <= 0.002 + 1e-9
+    p = {k: (d.tool_model.X_VT @ forward_kinematics(s["tool_robot.state"][:, :6]))[:, :3, 3]
+         for k, (d, s) in runs.items()}
+    n = min(len(p["sampled"]), len(p["continuous"]))
+    dev_mm = np.abs(p["sampled"][:n] - p["continuous"][:n]).max() * 1e3
+    print(f"max tool-position deviation {dev_mm:.4f} mm over {duration} s")
+    assert dev_mm < 0.05
 
 
 @pytest.mark.slow

@@ -270,10 +270,10 @@ class _Signals(LeafSystem):
         self.DeclareVectorOutputPort("margin", 1, lambda c, o: o.SetAtIndex(0, 0.5 - abs(c.get_time() - 1)))
 
 
-def _simulate_switch(tc=0.05, t_end=2.0, period=1e-4):
+def _simulate_switch(tc=0.05, t_end=2.0, period=1e-4, switch_period=None):
     b = DiagramBuilder()
     src = b.AddSystem(_Signals())
-    dut = b.AddSystem(BumplessSwitch(1, tc))
+    dut = b.AddSystem(BumplessSwitch(1, tc, switch_period))
     b.Connect(src.GetOutputPort("measured"), dut.GetInputPort("measured_features"))
     b.Connect(src.GetOutputPort("estimated"), dut.GetInputPort("estimated_features"))
     b.Connect(src.GetOutputPort("margin"), dut.GetInputPort("view_margin"))
@@ -304,6 +304,28 @@ def test_bumpless_switch_has_no_step_at_a_switch():
     for ts, sign, src in ((0.5, -1.0, lambda tt: 1 + np.sin(tt)), (1.5, 1.0, lambda tt: np.sin(tt))):
         k = (t > ts + 1e-3) & (t < ts + 0.4)
         assert_allclose(y[k], src(t[k]) + sign * np.exp(-(t[k] - ts) / tc), atol=1e-6)
+
+
+def test_sampled_bumpless_switch_matches_the_continuous_one_at_its_samples():
+    """period = h: the switch happens at the first sample with margin >= 0 (< 0), and then the
+    offset decays exactly as exp(-(t - t_s)/tc), so at the samples the output equals the
+    continuous switch's output had it switched at that sample."""
+    tc, h = 0.05, 0.002
+    dut, t, y, active = _simulate_switch(tc, switch_period=h, period=h)
+    times = [e[0] for e in dut.switch_log]
+    # first samples with margin >= 0 and with margin < 0: t = 0.5 (margin 0 exactly, up to rounding) and 1.502
+    assert len(times) == 2 and abs(times[0] - 0.5) <= h + 1e-9 and abs(times[1] - 1.502) <= h + 1e-9
+    assert max(e[3] for e in dut.switch_log) < 1e-12  # bumpless at the event
+    for ts, sign, src in ((times[0], -1.0, lambda tt: 1 + np.sin(tt)), (times[1], 1.0, lambda tt: np.sin(tt))):
+        # the output a sample after the switch: decay computed from the value held at the switch
+        k = (t > ts + 1.5 * h) & (t < ts + 0.4)
+        gap = 1.0  # |measured - estimated|
+        # a log sample at t_s + n h is published before that sample's update: the offset then has
+        # decayed n - 1 times since the reset at t_s
+        n = np.round((t[k] - ts) / h)
+        assert_allclose(y[k], src(t[k]) + sign * gap * np.exp(-(n - 1) * h / tc), atol=1e-9)
+    with pytest.raises(ValueError, match="period must be None"):
+        BumplessSwitch(1, 0.05, 0.0)
 
 
 def test_bumpless_switch_initial_source_and_ports():

@@ -18,6 +18,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
+import math
+
 import numpy as np
 
 __all__ = [
@@ -224,6 +226,27 @@ class StereoCamera:
                 & (f[..., 2] <= hi_v)
             )
         return (Z > 0) & inside & (Z >= self.min_depth) & (Z <= self.max_depth)
+
+    def view_margin(self, p_C) -> float:
+        """Smallest signed distance (px) of any point's images to the image border; < 0 when out of view.
+
+        Points behind the camera give -1e6; outside [min_depth, max_depth] the depth
+        excess scaled by f_u (so the margin is continuous at the depth limits). This
+        is the ``view_margin`` that drives the bumpless switch (>= 0: all measurable).
+        """
+        pts = _as_points(p_C).reshape(-1, 3).tolist()  # a few points: Python floats are fastest
+        half_b = 0.5 * self.baseline
+        hi_u, hi_v = self.width - 0.5, self.height - 0.5
+        m = math.inf
+        for X, Y, Z in pts:
+            if not Z > 0:  # behind the camera (or NaN)
+                return -1e6
+            u_l = self.f_u * (X + half_b) / Z + self.c_u
+            u_r = self.f_u * (X - half_b) / Z + self.c_u
+            v = self.f_v * Y / Z + self.c_v
+            m = min(m, u_r + 0.5, hi_u - u_l, v + 0.5, hi_v - v,
+                    self.f_u * (Z - self.min_depth), self.f_u * (self.max_depth - Z))
+        return m if math.isfinite(m) else -1e6
 
 
 ZED2 = StereoCamera()

@@ -57,6 +57,9 @@ class ToolScenario:
     tau_forward: float | None = None  # eq. (6.23): 0.1 tau_in
     controller_period: float = 0.002
     switch_time_constant: float = 0.05
+    #: "sampled": the bumpless switch checks visibility at the controller's samples (its only reader);
+    #: "continuous": a witness function locates the crossing (needs witness isolation, ~3x slower).
+    switch: str = "sampled"
     estimate: str = "features"
     duration: float = 2.0
     scene: Scene | None = None
@@ -78,39 +81,13 @@ class ToolScenario:
             raise ValueError(f"d_q_deg must be 6 finite angles; got {self.d_q_deg!r}")
         if not (np.isfinite(self.duration) and self.duration > 0):
             raise ValueError(f"duration must be > 0 s; got {self.duration!r}")
+        if self.switch not in ("sampled", "continuous"):
+            raise ValueError(f"switch must be 'sampled' or 'continuous'; got {self.switch!r}")
 
 
 def view_margin_px(p_C, camera) -> float:
-    """Smallest signed distance (px) of any marker image to the image border; < 0 when out of view.
-
-    Markers behind the camera or outside [min_depth, max_depth] give a negative margin
-    (depth excess scaled by f_u, so the margin stays continuous at the depth limits).
-    """
-    p = np.atleast_2d(p_C)
-    Z = p[:, 2]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        f = camera.project(p, allow_behind=True)
-    lo = -0.5
-    m_u = np.minimum(f[:, :2] - lo, camera.width - 0.5 - f[:, :2]).min(axis=1)
-    m_v = np.minimum(f[:, 2] - lo, camera.height - 0.5 - f[:, 2])
-    m_z = camera.f_u * np.minimum(Z - camera.min_depth, camera.max_depth - Z)
-    m = np.minimum(np.minimum(m_u, m_v), m_z)
-    m = np.where(Z > 0, m, -1e6)
-    return float(np.nan_to_num(m, nan=-1e6).min())
-
-
-class _ViewMargin(LeafSystem):
-    """view_margin = :func:`view_margin_px` of the tool markers at q (>= 0 in view)."""
-
-    def __init__(self, model: ToolModel):
-        super().__init__()
-        self._model = model
-        self._q = self.DeclareVectorInputPort(name="q", size=6)
-        self.DeclareVectorOutputPort("view_margin", BasicVector(1), self._calc_view_margin)
-
-    def _calc_view_margin(self, context, output):
-        p = tool_points_in_camera(self._q.Eval(context), self._model)
-        output.SetAtIndex(0, view_margin_px(p, self._model.camera))
+    """:meth:`StereoCamera.view_margin` (kept for callers of the earlier function)."""
+    return camera.view_margin(p_C)
 
 
 class _FedBackValid(LeafSystem):
@@ -286,10 +263,15 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
         builder.Connect(to_model.get_output_port(), measured.get_input_port(0))
         builder.Connect(src("model_pixel_offset", y0).get_output_port(), measured.get_input_port(1))
         measured_port = measured.get_output_port()
-    margin = builder.AddNamedSystem("view_margin", _ViewMargin(true_model))
-    builder.Connect(q_true.get_output_port(), margin.GetInputPort("q"))
+    if features == "model":
+        margin = measured
+    else:  # visibility of the true markers, from the (true) analytic map
+        margin = builder.AddNamedSystem("view_margin", CameraAndToolMap(true_model))
+        builder.Connect(q_true.get_output_port(), margin.GetInputPort("q"))
     switch = builder.AddNamedSystem("bumpless_switch",
-                                    BumplessSwitch(3 * model.n_points, scenario.switch_time_constant))
+                                    BumplessSwitch(3 * model.n_points, scenario.switch_time_constant,
+                                                   scenario.controller_period if scenario.switch == "sampled"
+                                                   else None))
     builder.Connect(measured_port, switch.GetInputPort("measured_features"))
     builder.Connect(estimated.GetOutputPort("image_features"), switch.GetInputPort("estimated_features"))
     builder.Connect(margin.GetOutputPort("view_margin"), switch.GetInputPort("view_margin"))

@@ -13,6 +13,7 @@ Frames (monogram notation):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -179,6 +180,8 @@ def forward_kinematics(q, params: RobotParameters = IRB4600) -> np.ndarray:
     """
     q = validate_q(q)
     p = params
+    if q.ndim == 1:  # one pose: the same formulas on Python floats (8x faster than on 0-d arrays)
+        return _forward_kinematics_single(q, p)
     c = np.cos(q)
     s = np.sin(q)
     c1, c2, c4, c5, c6 = c[..., 0], c[..., 1], c[..., 3], c[..., 4], c[..., 5]
@@ -220,6 +223,70 @@ def forward_kinematics(q, params: RobotParameters = IRB4600) -> np.ndarray:
     return X
 
 
+def _forward_kinematics_single(q, p: RobotParameters) -> np.ndarray:
+    """:func:`forward_kinematics` of one validated pose (6,), same formulas, scalar math."""
+    q1, q2, q3, q4, q5, q6 = (float(v) for v in q)
+    c1, s1, c2, s2 = math.cos(q1), math.sin(q1), math.cos(q2), math.sin(q2)
+    c4, s4, c5, s5, c6, s6 = math.cos(q4), math.sin(q4), math.cos(q5), math.sin(q5), math.cos(q6), math.sin(q6)
+    c23, s23 = math.cos(q2 + q3), math.sin(q2 + q3)
+    u, w = -c4 * s5, -s4 * s5
+    ax = c1 * s23 * u + s1 * w + c1 * c23 * c5
+    ay = s1 * s23 * u - c1 * w + s1 * c23 * c5
+    az = c23 * u - s23 * c5
+    m00 = -(c4 * c5 * c6 - s4 * s6)
+    m10 = -(s4 * c5 * c6 + c4 * s6)
+    m20 = -(s5 * c6)
+    m01 = -(-c4 * c5 * s6 - s4 * c6)
+    m11 = -(-s4 * c5 * s6 + c4 * c6)
+    m21 = s5 * s6
+    nx = c1 * s23 * m00 + s1 * m10 + c1 * c23 * m20
+    ny = s1 * s23 * m00 - c1 * m10 + s1 * c23 * m20
+    nz = c23 * m00 - s23 * m20
+    sx = c1 * s23 * m01 + s1 * m11 + c1 * c23 * m21
+    sy = s1 * s23 * m01 - c1 * m11 + s1 * c23 * m21
+    sz = c23 * m01 - s23 * m21
+    reach = p.L4 * c23 + p.L3 * s23 + p.L2 * s2 + p.a1
+    return np.array([
+        [nx, sx, ax, p.Lt * ax + c1 * reach],
+        [ny, sy, ay, p.Lt * ay + s1 * reach],
+        [nz, sz, az, p.Lt * az - p.L4 * s23 + p.L3 * c23 + p.L2 * c2 + p.L1],
+        [0.0, 0.0, 0.0, 1.0],
+    ])
+
+
+def _frames_single(q, params: RobotParameters) -> list:
+    """(z_i, o_i), i = 0..6, of one validated pose: the axes and origins of the X_0i of eq. (3.37),
+    as tuples of Python floats (X_0i = X_0,i-1 A_i, A_i of eq. 3.35, multiplied column by column)."""
+    xx, xy, xz, yx, yy, yz, zx, zy, zz = 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0
+    ox = oy = oz = 0.0
+    frames = [((zx, zy, zz), (ox, oy, oz))]
+    for (a, ca, sa, d, offset), qi in zip(_dh_rows(params), q):
+        ct, st = math.cos(qi + offset), math.sin(qi + offset)
+        # Rot_z(theta): x' = ct x + st y, y' = -st x + ct y
+        x1x, x1y, x1z = ct * xx + st * yx, ct * xy + st * yy, ct * xz + st * yz
+        y0x, y0y, y0z = ct * yx - st * xx, ct * yy - st * xy, ct * yz - st * xz
+        # Trans_z(d) Trans_x(a): o' = o + d z + a x'
+        ox, oy, oz = ox + a * x1x + d * zx, oy + a * x1y + d * zy, oz + a * x1z + d * zz
+        # Rot_x(alpha): y'' = ca y' + sa z, z' = -sa y' + ca z
+        yx, yy, yz, zx, zy, zz = (ca * y0x + sa * zx, ca * y0y + sa * zy, ca * y0z + sa * zz,
+                                  ca * zx - sa * y0x, ca * zy - sa * y0y, ca * zz - sa * y0z)
+        xx, xy, xz = x1x, x1y, x1z
+        frames.append(((zx, zy, zz), (ox, oy, oz)))
+    return frames
+
+
+def _dh_rows(params: RobotParameters):
+    """(a, cos alpha, sin alpha, d, theta offset) per joint, cached per parameter set."""
+    rows = _DH_ROWS.get(params)
+    if rows is None:
+        rows = _DH_ROWS[params] = [(float(a), math.cos(al), math.sin(al), float(d), float(off))
+                                   for a, al, d, off in dh_table(params)]
+    return rows
+
+
+_DH_ROWS: dict = {}
+
+
 def wrist_center(X_0E, params: RobotParameters = IRB4600) -> np.ndarray:
     """Wrist centre P = d - L_t a, eqs. (3.57)-(3.59); shape (..., 3)."""
     X_0E = np.asarray(X_0E, dtype=float)
@@ -233,6 +300,15 @@ def geometric_jacobian(q, params: RobotParameters = IRB4600) -> np.ndarray:
     angular velocity of the ``ee`` frame, both expressed in the base frame.
     (Drake's ``CalcJacobianSpatialVelocity`` orders rows [w; v].)
     """
+    q = validate_q(q)
+    if q.ndim == 1:  # one pose: columns [z x (d_6 - o); z] on Python floats
+        frames = _frames_single(q, params)
+        ex, ey, ez = frames[-1][1]
+        cols = []
+        for (zx, zy, zz), (ox, oy, oz) in frames[:-1]:
+            rx, ry, rz = ex - ox, ey - oy, ez - oz
+            cols.append((zy * rz - zz * ry, zz * rx - zx * rz, zx * ry - zy * rx, zx, zy, zz))
+        return np.array(cols).T
     X = link_transforms(q, params)
     z = X[..., :-1, :3, 2]  # z_{i-1}, (..., 6, 3)
     o = X[..., :-1, :3, 3]  # d_0^{i-1}

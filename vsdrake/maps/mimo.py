@@ -12,7 +12,9 @@ camera frame, ``R_k`` reference markers, ``I_k`` tool markers.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -103,7 +105,7 @@ def rigid_registration(p_A, p_B):
 # ----------------------------------------------------------------------------
 # Camera-on-robot model (section 3.6.1-3.6.2)
 # ----------------------------------------------------------------------------
-@dataclass
+@dataclass(frozen=True)
 class VisualModel:
     """P_a_visual of eq. (3.130) plus the reference points P_R^V.
 
@@ -279,7 +281,7 @@ def phi(features, model: VisualModel, q_prev=None, *, refine: bool = True, itera
 # ----------------------------------------------------------------------------
 # Camera-and-tool combined model (section 3.6.3-3.6.4)
 # ----------------------------------------------------------------------------
-@dataclass
+@dataclass(frozen=True)
 class ToolModel:
     """P_a_tool of eq. (3.155) plus the tool markers P_I^{Te}.
 
@@ -318,22 +320,53 @@ class ToolModel:
     def n_points(self) -> int:
         return int(np.asarray(self.p_TeI).shape[0])
 
-    @property
+    @cached_property
     def X_CT(self) -> np.ndarray:
-        """Constant part T_E^C T_0^6{visual} T_T^V of eq. (3.150)."""
-        return _inv(self.X_VC) @ self.X_VT
+        """Constant part T_E^C T_0^6{visual} T_T^V of eq. (3.150) (computed once: the model is frozen)."""
+        X = _inv(np.asarray(self.X_VC, float)) @ np.asarray(self.X_VT, float)
+        X.flags.writeable = False
+        return X
 
-    @property
+    @cached_property
     def observable_rank(self) -> int:
         """Generic rank of J_H: 5 if the markers are collinear (rotation about their line is unseen), else 6."""
         p = np.asarray(self.p_TeI, float)
         return 6 if np.linalg.matrix_rank(p[1:] - p[0], tol=1e-9) >= 2 else 5
 
+    @cached_property
+    def X_TC(self) -> np.ndarray:
+        """Inverse of :attr:`X_CT`."""
+        X = _inv(self.X_CT)
+        X.flags.writeable = False
+        return X
+
+    @cached_property
+    def marker_line(self):
+        """(unit direction e of the marker line, marker coordinates along it about their mean, marker mean)."""
+        m = self.markers
+        e = m[-1] - m[0]
+        e = e / np.linalg.norm(e)
+        return e, (m - m.mean(0)) @ e, m.mean(0)
+
+    @cached_property
+    def markers_on_joint6_axis(self) -> bool:
+        """All markers on the ee z axis (joint 6's axis): q6 moves none of them."""
+        return bool(self.observable_rank == 5 and np.allclose(self.markers[:, :2], 0.0, atol=1e-12))
+
+    @cached_property
+    def markers(self) -> np.ndarray:
+        """p_TeI as a read-only float array (k, 3)."""
+        p = np.array(self.p_TeI, float)
+        p.flags.writeable = False
+        return p
+
 
 def tool_points_in_camera(q_T, model: ToolModel) -> np.ndarray:
     """P_I^{Vc} of eqs. (3.146)-(3.149), shape (..., k, 3)."""
     X_CE = model.X_CT @ forward_kinematics(q_T, model.params)
-    return np.einsum("...ij,nj->...ni", X_CE[..., :3, :3], np.asarray(model.p_TeI)) + X_CE[..., None, :3, 3]
+    if X_CE.ndim == 2:
+        return model.markers @ X_CE[:3, :3].T + X_CE[:3, 3]
+    return np.einsum("...ij,nj->...ni", X_CE[..., :3, :3], model.markers) + X_CE[..., None, :3, 3]
 
 
 def h_map(q_T, model: ToolModel, *, allow_behind: bool = False) -> np.ndarray:
@@ -353,7 +386,13 @@ def h_jacobian(q_T, model: ToolModel) -> np.ndarray:
     X_TE = forward_kinematics(q_T, model.params)
     J = geometric_jacobian(q_T, model.params)
     Jv, Jw = J[..., :3, :], J[..., 3:, :]
-    r = np.einsum("...ij,nj->...ni", X_TE[..., :3, :3], np.asarray(model.p_TeI))  # (..., k, 3) in T
+    if q_T.ndim == 1:  # one pose: the same algebra with plain matrix products
+        R_CT = model.X_CT[:3, :3]
+        r = model.markers @ X_TE[:3, :3].T  # (k, 3) in T
+        p_C = (r + X_TE[:3, 3]) @ R_CT.T + model.X_CT[:3, 3]
+        dp_C = R_CT @ (Jv - _skew(r) @ Jw)  # (k, 3, 6): v_I = v_E + w x r
+        return (model.camera.projection_jacobian(p_C) @ dp_C).reshape(-1, 6)
+    r = np.einsum("...ij,nj->...ni", X_TE[..., :3, :3], model.markers)  # (..., k, 3) in T
     # v_I = v_E + w x r  =>  dp_I/dq = Jv - [r]x Jw   (in T), then rotate to C.
     dp_T = Jv[..., None, :, :] - _skew(r) @ Jw[..., None, :, :]
     R_CT = model.X_CT[:3, :3]
@@ -369,9 +408,11 @@ def _min_rotation(a, b) -> np.ndarray:
     Written out because ``Rotation.align_vectors`` with a single vector pair is
     version-dependent (SciPy < 1.11 warns and need not return the minimal rotation).
     """
-    a = np.asarray(a, float) / np.linalg.norm(a)
-    b = np.asarray(b, float) / np.linalg.norm(b)
-    v = np.cross(a, b)
+    a = np.asarray(a, float)
+    b = np.asarray(b, float)
+    a = a / math.sqrt(a @ a)
+    b = b / math.sqrt(b @ b)
+    v = np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
     c = float(a @ b)
     if c < -1 + 1e-12:  # opposite: rotate by pi about any axis perpendicular to a
         axis = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
@@ -392,24 +433,23 @@ def tool_pose_from_features(features, model: ToolModel, R_prior=None):
     """
     f = _features(features, model.n_points)
     p_C = model.camera.triangulate(f)
-    X_TC = _inv(model.X_CT)
+    X_TC = model.X_TC
     p_T = p_C @ X_TC[:3, :3].T + X_TC[:3, 3]
-    m = np.asarray(model.p_TeI, float)
+    m = model.markers
     if model.observable_rank == 6:
         return rigid_registration(p_T, m)
     # Collinear markers: fit the line direction (least squares) in both frames.
-    e = m[-1] - m[0]
-    e /= np.linalg.norm(e)
-    s_m = (m - m.mean(0)) @ e
-    d = (p_T - p_T.mean(0)).T @ s_m
-    d /= np.linalg.norm(d)
+    e, s_m, m_mean = model.marker_line
+    c = p_T.sum(axis=0) / len(p_T)
+    d = (p_T - c).T @ s_m
+    d /= math.sqrt(d @ d)
     R0 = np.eye(3) if R_prior is None else np.asarray(R_prior, float)
     R = _min_rotation(R0 @ e, d) @ R0
     X = np.eye(4)
     X[:3, :3] = R
-    X[:3, 3] = p_T.mean(0) - R @ m.mean(0)
+    X[:3, 3] = c - R @ m_mean
     resid = p_T - (m @ R.T + X[:3, 3])
-    return X, float(np.sqrt(np.mean(np.sum(resid**2, axis=1))))
+    return X, math.sqrt(float(np.sum(resid * resid)) / len(p_T))
 
 
 def hbar(features, model: ToolModel, q_prior=None, *, refine: bool = True, iterations: int = 10) -> np.ndarray:
@@ -433,8 +473,7 @@ def hbar(features, model: ToolModel, q_prior=None, *, refine: bool = True, itera
     R_prior = None if prior is None else forward_kinematics(prior, model.params)[:3, :3]
     X_TE, _ = tool_pose_from_features(f, model, R_prior=R_prior)
     q = _initial_ik(X_TE, prior, model.params, refine)
-    m = np.asarray(model.p_TeI, float)
-    on_axis = model.observable_rank == 5 and np.allclose(m[:, :2], 0.0, atol=1e-12)
+    on_axis = model.markers_on_joint6_axis
     if on_axis:
         # Markers on the joint-6 axis: setting q6 leaves every marker where it is.
         q[5] = 0.0 if prior is None else prior[5]

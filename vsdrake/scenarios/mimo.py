@@ -94,8 +94,15 @@ def tool_scenario(name: str, *, duration: float | None = None, **overrides) -> T
 
 
 def simulate_tool(scenario: ToolScenario, *, meshcat=None, features: str = "model", log_period: float = 0.002,
-                  accuracy: float = 1e-4):
-    """Simulate; return (diagram, series dict of arrays with key 't', wall time s)."""
+                  accuracy: float | None = None):
+    """Simulate; return (diagram, series dict of arrays with key 't', wall time s).
+
+    ``accuracy`` of the error-controlled RK3 integrator: default 1e-3 with the sampled
+    switch (trajectories within 1e-4 deg of a 1e-7 reference; tests/diagrams/test_tool_system.py),
+    1e-4 with the continuous switch (its witness isolation needs it).
+    """
+    if accuracy is None:
+        accuracy = 1e-4 if scenario.switch == "continuous" else 1e-3
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import LogVectorOutput
@@ -109,7 +116,7 @@ def simulate_tool(scenario: ToolScenario, *, meshcat=None, features: str = "mode
     root = builder.Build()
     context = root.CreateDefaultContext()
     set_initial_conditions(dut, context)
-    context.SetAccuracy(accuracy)  # the bumpless switch's witness isolation needs it
+    context.SetAccuracy(accuracy)  # also the witness isolation of the continuous switch
     simulator = Simulator(root, context)
     simulator.get_mutable_integrator().set_target_accuracy(accuracy)
     wall = advance_recorded(simulator, scenario.duration, meshcat)

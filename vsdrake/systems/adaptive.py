@@ -69,36 +69,24 @@ class AdaptiveYoulaController(LeafSystem):
         self._valid_port = self.DeclareVectorInputPort(name="features_valid", size=model.n_points)
         self._q_port = self.DeclareVectorInputPort(name="q", size=6)
         nx = self.law.n_states
-        # state layout: [filter x (nx) | q_feedback (6) | q_estimate (6) | sigma_min | lambda | lost]
-        self._sl = {"x": slice(0, nx), "y": slice(nx, nx + 6), "q": slice(nx + 6, nx + 12),
-                    "smin": nx + 12, "lam": nx + 13, "lost": nx + 14}
-        x0 = np.zeros(nx + 15)
-        x0[self._sl["q"]] = q_initial
-        self._state = self.DeclareDiscreteState(x0)
+        # One discrete state group per output, so every output is a (C++) state output port:
+        # loggers and the downstream Adder read them without calling into Python.
+        self._groups = {}
+        for name, init in (("filter", np.zeros(nx)), ("q_feedback", np.zeros(6)), ("q_estimate", q_initial),
+                           ("sigma_min", np.zeros(1)), ("damping", np.zeros(1)), ("features_lost", np.zeros(1))):
+            self._groups[name] = self.DeclareDiscreteState(np.array(init, float))
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update_controller)
         self.DeclareForcedDiscreteUpdateEvent(self._update_controller)  # for tests and single steps
-        for name, key, size in (("q_feedback", "y", 6), ("q_estimate", "q", 6), ("sigma_min", "smin", 1),
-                                ("damping", "lam", 1), ("features_lost", "lost", 1)):
-            self.DeclareVectorOutputPort(name, BasicVector(size), self._make_calc(key),
-                                         prerequisites_of_calc={self.xd_ticket()})
+        for name in ("q_feedback", "q_estimate", "sigma_min", "damping", "features_lost"):
+            self.DeclareStateOutputPort(name, self._groups[name])
         #: number of failed estimates (estimate kept from the previous update)
         self.estimation_failures = 0
 
-    def _make_calc(self, key):
-        sl = self._sl[key]
-
-        def calc(context, output):
-            v = context.get_discrete_state(self._state).get_value()
-            output.SetFromVector(np.atleast_1d(v[sl]))
-
-        return calc
-
     def _update_controller(self, context, discrete_state):
-        v = context.get_discrete_state(self._state).get_value().copy()
-        sl = self._sl
+        g = self._groups
         f = self._features_port.Eval(context)
         valid = self._valid_port.Eval(context)
-        q_prev = v[sl["q"]]
+        q_prev = context.get_discrete_state(g["q_estimate"]).get_value()
         lost = bool(np.any(valid < 0.5) or not np.all(np.isfinite(f)))
         if self._estimate == "encoders":
             q_est = np.array(self._q_port.Eval(context), float)
@@ -111,7 +99,11 @@ class AdaptiveYoulaController(LeafSystem):
                 self.estimation_failures += 1
                 q_est = q_prev
         error = np.zeros_like(f) if lost else self._desired_port.Eval(context) - f
-        x_next, y, inv = self.law.step(v[sl["x"]], self._jacobian_fn(q_est), error, rank=self._rank)
-        v[sl["x"]], v[sl["y"]], v[sl["q"]] = x_next, y, q_est
-        v[sl["smin"]], v[sl["lam"]], v[sl["lost"]] = inv.sigma_min, inv.lam, float(lost)
-        discrete_state.set_value(self._state, v)
+        x = context.get_discrete_state(g["filter"]).get_value()
+        x_next, y, inv = self.law.step(x, self._jacobian_fn(q_est), error, rank=self._rank)
+        discrete_state.set_value(g["filter"], x_next)
+        discrete_state.set_value(g["q_feedback"], y)
+        discrete_state.set_value(g["q_estimate"], q_est)
+        discrete_state.set_value(g["sigma_min"], [inv.sigma_min])
+        discrete_state.set_value(g["damping"], [inv.lam])
+        discrete_state.set_value(g["features_lost"], [float(lost)])

@@ -29,6 +29,7 @@ class _FeatureMap(LeafSystem):
             "image_features", BasicVector(3 * n_points), self._calc_image_features
         )
         self.DeclareVectorOutputPort("features_valid", BasicVector(n_points), self._calc_features_valid)
+        self.DeclareVectorOutputPort("view_margin", BasicVector(1), self._calc_view_margin)
 
     def _points(self, q):  # pragma: no cover - overridden
         raise NotImplementedError
@@ -43,6 +44,9 @@ class _FeatureMap(LeafSystem):
         q = self._q_port.Eval(context)
         # Markers behind the camera have no image: NaN, with features_valid = 0.
         output.SetFromVector(self._features(q))
+
+    def _calc_view_margin(self, context, output):
+        output.SetAtIndex(0, self._camera().view_margin(self._points(self._q_port.Eval(context))))
 
     def _calc_features_valid(self, context, output):
         q = self._q_port.Eval(context)
@@ -60,11 +64,13 @@ class CameraOnRobotMap(_FeatureMap):
         output_ports:
         - image_features
         - features_valid
+        - view_margin
 
     ``image_features`` is [u_l, u_r, v] per reference marker (9 values, pixels);
     ``features_valid`` is 1 per marker that is in front of the camera, inside
     both images and within the depth range, else 0 (a marker behind the camera
-    has NaN features).
+    has NaN features). ``view_margin`` is :meth:`StereoCamera.view_margin` of the
+    markers (px to the nearest image border, < 0 when any is out of view).
     """
 
     def __init__(self, model: VisualModel):
@@ -92,6 +98,7 @@ class CameraAndToolMap(_FeatureMap):
         output_ports:
         - image_features
         - features_valid
+        - view_margin
 
     The camera is static at the pose stored in the :class:`ToolModel`.
     """
