@@ -1,5 +1,6 @@
 """The MIMO visual (camera-adjustment) diagram: 9x6 adaptive loop, feedback-only vs feedforward+feedback."""
 
+import numpy as np
 import pytest
 
 from vsdrake.diagrams.visual_system import VisualScenario, build_visual_system
@@ -10,18 +11,40 @@ def test_reference_markers_out_of_view_is_a_clear_error():
         build_visual_system(VisualScenario(q_start_offset_deg=[90, 0, 0, 0, 0, 0]))
 
 
-def test_rendered_not_wired_yet():
-    with pytest.raises(NotImplementedError, match="FeaturesFromImages"):
-        build_visual_system(VisualScenario(q_start_offset_deg=[0] * 6), features="rendered")
-
-
-def test_visual_scenario_conflicting_options():
+def test_bad_options_are_clear_errors():
     from vsdrake.scenarios.mimo import run
 
-    with pytest.raises(NotImplementedError, match="rendered"):
-        run("visual-scenario-1", features="rendered")
+    with pytest.raises(ValueError, match="features must be 'model' or 'rendered'"):
+        build_visual_system(VisualScenario(q_start_offset_deg=[0] * 6), features="images")
+    with pytest.raises(ValueError, match="camera and detector_options apply to features='rendered' only"):
+        build_visual_system(VisualScenario(q_start_offset_deg=[0] * 6), detector_options={"roi": False})
+    with pytest.raises(ValueError, match="camera_fps must be None or a frame rate > 0"):
+        VisualScenario(q_start_offset_deg=[0] * 6, camera_fps=0.0)
+    with pytest.raises(ValueError, match="feedforward must be true or false"):
+        VisualScenario(q_start_offset_deg=[0] * 6, feedforward="no")
     with pytest.raises(ValueError, match="unknown option"):
         run("visual-scenario-1", third_marker=True)
+
+
+def test_rendered_features_track_the_analytic_map():
+    """features="rendered" (960x540 VTK images, 60 fps) against the analytic Psi with the same 60 fps frame
+    hold: after 0.15 s from q-bar_V + [10, -5, 5, 10, -10, 10] deg both loops have moved the camera the
+    same way; the feature trajectories differ by the detector's error only (< 0.5 px RMS)."""
+    from vsdrake.diagrams.visual_system import simulate_visual
+
+    sc = VisualScenario(q_start_offset_deg=[10, -5, 5, 10, -10, 10], duration=0.15, camera_fps=60.0)
+    _, s_m, _ = simulate_visual(sc)
+    dut, s_r, wall = simulate_visual(sc, features="rendered")
+    assert dut.camera_fps == 60.0 and dut.rig_camera.width == 960
+    n = min(len(s_m["t"]), len(s_r["t"]))
+    diff = s_r["image_features"][:n] - s_m["image_features"][:n]
+    rms = float(np.sqrt(np.mean(diff**2)))
+    moved = float(np.abs(s_m["image_features"][n - 1] - s_m["image_features"][0]).max())
+    print(f"\nrendered vs model features: RMS {rms:.3f} px, max {np.abs(diff).max():.3f} px over {sc.duration} s "
+          f"(features moved {moved:.1f} px); {wall:.1f} s wall")
+    assert s_r["features_valid"].min() == 1.0 and s_r["features_lost"].max() == 0.0
+    assert moved > 20.0  # the loop did move the camera
+    assert rms < 0.5
 
 
 @pytest.mark.slow

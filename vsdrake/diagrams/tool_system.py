@@ -24,8 +24,16 @@ from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Adder, ConstantVectorSource, MatrixGain
 
 from vsdrake.control.youla import feedforward_filter, to_linear_system
-from vsdrake.camera.stereo import ZED2, StereoCamera
+from vsdrake.camera.stereo import StereoCamera
 from vsdrake.diagrams.inner_loop import add_inner_loop, build_inner_loop
+from vsdrake.diagrams.rendered_features import (
+    RENDERED_DEFAULT_FPS,
+    add_frame_sampling,
+    add_rendered_features,
+    default_rig_camera,
+    initialize_frame_holds,
+    pixel_rescale,
+)
 from vsdrake.kinematics import IRB4600, UnreachablePoseError, inverse_kinematics
 from vsdrake.maps.mimo import ToolModel, h_map, tool_points_in_camera
 from vsdrake.scenarios.scene import Scene, load_scene
@@ -60,6 +68,11 @@ class ToolScenario:
     #: "sampled": the bumpless switch checks visibility at the controller's samples (its only reader);
     #: "continuous": a witness function locates the crossing (needs witness isolation, ~3x slower).
     switch: str = "sampled"
+    #: Camera frame rate (fps): the switch and controller read the latest frame. None: a new measurement
+    #: at every controller update with model features, RENDERED_DEFAULT_FPS (60, ZED 2 HD720) rendered.
+    camera_fps: float | None = None
+    #: Flag the run (metrics ``markers_lost_timeout_exceeded``) if the fed-back features stay invalid longer (s).
+    lost_timeout: float = 0.5
     estimate: str = "features"
     duration: float = 2.0
     scene: Scene | None = None
@@ -81,6 +94,10 @@ class ToolScenario:
             raise ValueError(f"d_q_deg must be 6 finite angles; got {self.d_q_deg!r}")
         if not (np.isfinite(self.duration) and self.duration > 0):
             raise ValueError(f"duration must be > 0 s; got {self.duration!r}")
+        if self.camera_fps is not None and not (np.isfinite(self.camera_fps) and self.camera_fps > 0):
+            raise ValueError(f"camera_fps must be None or a frame rate > 0; got {self.camera_fps!r}")
+        if not (np.isfinite(self.lost_timeout) and self.lost_timeout > 0):
+            raise ValueError(f"lost_timeout must be > 0 s; got {self.lost_timeout!r}")
         if self.switch not in ("sampled", "continuous"):
             raise ValueError(f"switch must be 'sampled' or 'continuous'; got {self.switch!r}")
 
@@ -109,20 +126,6 @@ class _FedBackValid(LeafSystem):
             output.SetFromVector(self._detected.Eval(context))
         else:
             output.SetFromVector(np.ones(self._n))
-
-
-def _pixel_rescale(rig_camera: StereoCamera, model_camera: StereoCamera, n_points: int):
-    """(D, y0) with model pixels = D rig pixels + y0 ([u_l, u_r, v] per point; NaN stays NaN)."""
-    expected = model_camera.scaled(rig_camera.width, rig_camera.height)
-    if not all(np.isclose(getattr(expected, f), getattr(rig_camera, f), rtol=1e-12, atol=1e-9)
-               for f in expected.__dataclass_fields__):
-        raise ValueError("camera must be the model camera at another resolution, e.g. ZED2.scaled(960, 540); got "
-                         f"{rig_camera!r}")
-    su, sv = rig_camera.width / model_camera.width, rig_camera.height / model_camera.height
-    # rig u' = (u + 1/2) s - 1/2  <=>  u = (u' + 1/2) / s - 1/2 (StereoCamera.scaled)
-    scale = np.tile([1 / su, 1 / su, 1 / sv], n_points)
-    offset = np.tile([0.5 / su - 0.5, 0.5 / su - 0.5, 0.5 / sv - 0.5], n_points)
-    return np.diag(scale), offset
 
 
 def _target_joints(X_TTe, q_start, params):
@@ -154,6 +157,7 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
         - view_margin
         - sigma_min
         - damping
+        - features_lost
 
     Parameters
     ----------
@@ -171,7 +175,7 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
         (default ``ZED2.scaled(960, 540)``). Detected features are rescaled to the model
         camera's pixels, so every port has the same units as with ``"model"``.
     detector_options : dict, optional
-        ``"rendered"`` only: keyword arguments of ``FeaturesFromImages.for_tool`` (e.g. ``roi=True``).
+        ``"rendered"`` only: keyword arguments of ``FeaturesFromImages.for_tool`` (default ``roi=True``: tracking windows).
 
     Returns
     -------
@@ -208,10 +212,8 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
     true_model = ToolModel.from_scene(scene, q_V=q_V, params=true_params)
 
     if features == "rendered":
-        rig_camera = ZED2.scaled(960, 540) if camera is None else camera
-        if not isinstance(rig_camera, StereoCamera):
-            raise TypeError(f"camera must be a vsdrake StereoCamera; got {type(rig_camera).__name__}")
-        D, y0 = _pixel_rescale(rig_camera, model.camera, model.n_points)
+        rig_camera = default_rig_camera() if camera is None else camera
+        pixel_rescale(rig_camera, model.camera, model.n_points)  # validates the camera before building
 
     builder = DiagramBuilder()
     if features == "model":
@@ -238,31 +240,21 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
     if features == "model":
         measured = builder.AddNamedSystem("camera_and_tool_map", CameraAndToolMap(true_model))
         builder.Connect(q_true.get_output_port(), measured.GetInputPort("q"))
-        measured_port = measured.GetOutputPort("image_features")
+        measured_port, measured_valid = measured.GetOutputPort("image_features"), measured.GetOutputPort("features_valid")
     else:
-        from vsdrake.diagrams.stereo_rig import add_stereo_rig
         from vsdrake.systems.vision import FeaturesFromImages
 
-        rig = add_stereo_rig(builder, loop.plant, loop.scene_graph, rig_camera,
-                             lens_frames=(loop.handles.camera_left, loop.handles.camera_right), export=False)
-        detector = builder.AddNamedSystem("tool_feature_detector", FeaturesFromImages.for_tool(
-            scene, camera=rig_camera, q_V=q_V, q_T=q_target, **(detector_options or {})))
-        builder.Connect(rig.left.color_image_output_port(), detector.GetInputPort("left_rgb_image"))
-        builder.Connect(rig.right.color_image_output_port(), detector.GetInputPort("right_rgb_image"))
-        # identity tracking: predict the markers with the analytic estimate (in rig pixels)
-        to_rig = builder.AddNamedSystem("predicted_features_in_rig_pixels", MatrixGain(np.linalg.inv(D)))
-        rig_offset = builder.AddNamedSystem("predicted_features_offset", Adder(2, 3 * model.n_points))
-        builder.Connect(estimated.GetOutputPort("image_features"), to_rig.get_input_port())
-        builder.Connect(to_rig.get_output_port(), rig_offset.get_input_port(0))
-        builder.Connect(src("rig_pixel_offset", -np.linalg.inv(D) @ y0).get_output_port(),
-                        rig_offset.get_input_port(1))
-        builder.Connect(rig_offset.get_output_port(), detector.GetInputPort("predicted_features"))
-        to_model = builder.AddNamedSystem("rendered_features_in_model_pixels", MatrixGain(D))
-        measured = builder.AddNamedSystem("rendered_features", Adder(2, 3 * model.n_points))
-        builder.Connect(detector.GetOutputPort("image_features"), to_model.get_input_port())
-        builder.Connect(to_model.get_output_port(), measured.get_input_port(0))
-        builder.Connect(src("model_pixel_offset", y0).get_output_port(), measured.get_input_port(1))
-        measured_port = measured.get_output_port()
+        detector = FeaturesFromImages.for_tool(scene, camera=rig_camera, q_V=q_V, q_T=q_target,
+                                               **{"roi": True, **(detector_options or {})})
+        detector.set_name("tool_feature_detector")
+        rendered = add_rendered_features(builder, loop, detector, rig_camera, model.camera,
+                                         estimated.GetOutputPort("image_features"))
+        detector, measured_port, measured_valid = rendered.detector, rendered.image_features, rendered.features_valid
+    holds = []
+    fps = scenario.camera_fps if (scenario.camera_fps is not None or features == "model") else RENDERED_DEFAULT_FPS
+    if fps is not None:  # the latest camera frame
+        measured_port, measured_valid, holds = add_frame_sampling(builder, measured_port, measured_valid,
+                                                                  model.n_points, 1.0 / fps)
     if features == "model":
         margin = measured
     else:  # visibility of the true markers, from the (true) analytic map
@@ -289,7 +281,7 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
     else:  # a marker the detector misses while measuring is invalid (the controller then holds)
         valid = builder.AddNamedSystem("features_valid", _FedBackValid(model.n_points))
         builder.Connect(switch.GetOutputPort("active_source"), valid.GetInputPort("active_source"))
-        builder.Connect(detector.GetOutputPort("features_valid"), valid.GetInputPort("detected_valid"))
+        builder.Connect(measured_valid, valid.GetInputPort("detected_valid"))
         builder.Connect(valid.get_output_port(), controller.GetInputPort("features_valid"))
     builder.Connect(q_enc.get_output_port(), controller.GetInputPort("q"))
 
@@ -306,7 +298,7 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
     for name in ("camera_robot.state", "tool_robot.state"):
         builder.ExportOutput(inner_out(name), name)
     builder.ExportOutput(q_ref.get_output_port(), "tool_robot.q_ref")
-    for name in ("q_feedback", "q_estimate", "sigma_min", "damping"):
+    for name in ("q_feedback", "q_estimate", "sigma_min", "damping", "features_lost"):
         builder.ExportOutput(controller.GetOutputPort(name), name)
     builder.ExportOutput(switch.GetOutputPort("image_features"), "image_features")
     builder.ExportOutput(switch.GetOutputPort("active_source"), "active_source")
@@ -323,6 +315,8 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
     diagram.switch = switch
     diagram.unobservable_joints = [5] if model.observable_rank == 5 else []
     diagram.features = features
+    diagram.camera_fps = fps
+    diagram.frame_holds = holds
     if loop is None:
         diagram.plant = inner.GetSubsystemByName("plant")
     else:
@@ -340,3 +334,4 @@ def set_initial_conditions(diagram, context) -> None:
     pc = plant.GetMyMutableContextFromRoot(context)
     plant.SetPositions(pc, np.r_[diagram.q_V, diagram.q_T_start])
     plant.SetVelocities(pc, np.zeros(12))
+    initialize_frame_holds(diagram.frame_holds, context)

@@ -4,6 +4,12 @@ camera robot: q_ref = q_V0 + [T_forward(s)(q-bar_V - q_V0)] + q_feedback    (sec
               q_feedback = AdaptiveYoulaController(Psi(q_V), Psi(q-bar_V))  (9x6, sections 6.2.1-6.2.2)
 tool robot:   held at its start pose.
 both robots:  the inner loops of build_inner_loop, with the joint disturbance d_q on the camera robot.
+
+Features: ``"model"`` uses the analytic map Psi (CameraOnRobotMap) of the *true*
+camera robot. ``"rendered"`` renders R1..R3 with the ZED 2 rig on the camera robot
+(two VTK RgbdSensors, default 960 x 540) and detects them (FeaturesFromImages; the
+identities are predicted by Psi at the encoder angles), rescaled to the model
+camera's pixels. A marker the detector misses is invalid: the controller then holds.
 """
 
 from __future__ import annotations
@@ -14,8 +20,18 @@ import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Adder, ConstantVectorSource, MatrixGain
 
+from vsdrake.camera.stereo import StereoCamera
 from vsdrake.control.youla import feedforward_filter, to_linear_system
-from vsdrake.diagrams.inner_loop import build_inner_loop
+from vsdrake.diagrams.inner_loop import add_inner_loop, build_inner_loop
+from vsdrake.diagrams.rendered_features import (
+    RENDERED_DEFAULT_FPS,
+    add_frame_sampling,
+    add_rendered_features,
+    default_rig_camera,
+    initialize_frame_holds,
+    pixel_rescale,
+)
+from vsdrake.kinematics import IRB4600
 from vsdrake.maps.mimo import VisualModel, points_in_camera_visual, psi
 from vsdrake.scenarios.scene import Scene, load_scene
 from vsdrake.systems.adaptive import AdaptiveYoulaController
@@ -39,15 +55,37 @@ class VisualScenario:
     q_T_deg: list[float] | None = None  # tool robot pose (default: the scene's tool target)
     duration: float = 3.0
     scene: Scene | None = None
+    #: Robustness (section 7.2.2): the *true* camera robot's D-H lengths relative to nominal, e.g.
+    #: {"L4": 0.6}. The plant and the measured features use them; the controller, phi and the
+    #: feedforward IK keep the nominal model.
+    plant_camera_robot_scale: dict | None = None
+    #: Flag the run (metrics ``markers_lost_timeout_exceeded``) if the features stay invalid longer (s).
+    lost_timeout: float = 0.5
+    #: Camera frame rate (fps): the controller reads the latest frame. None: a new measurement at every
+    #: controller update with model features, RENDERED_DEFAULT_FPS (60, the ZED 2 at HD720) rendered.
+    camera_fps: float | None = None
+
+    @property
+    def plant_camera_params(self):
+        return IRB4600.scaled(**(self.plant_camera_robot_scale or {}))
 
     def __post_init__(self):
         for name in ("q_start_offset_deg", "d_q_deg"):
             v = np.asarray(getattr(self, name), float)
             if v.shape != (6,) or not np.all(np.isfinite(v)):
                 raise ValueError(f"{name} must be 6 finite angles; got {getattr(self, name)!r}")
+        if not (np.isfinite(self.duration) and self.duration > 0):
+            raise ValueError(f"duration must be > 0 s; got {self.duration!r}")
+        if not (np.isfinite(self.lost_timeout) and self.lost_timeout > 0):
+            raise ValueError(f"lost_timeout must be > 0 s; got {self.lost_timeout!r}")
+        if self.camera_fps is not None and not (np.isfinite(self.camera_fps) and self.camera_fps > 0):
+            raise ValueError(f"camera_fps must be None or a frame rate > 0; got {self.camera_fps!r}")
+        if not isinstance(self.feedforward, bool):
+            raise ValueError(f"feedforward must be true or false; got {self.feedforward!r}")
 
 
-def build_visual_system(scenario: VisualScenario, meshcat=None, *, features: str = "model"):
+def build_visual_system(scenario: VisualScenario, meshcat=None, *, features: str = "model",
+                        camera: StereoCamera | None = None, detector_options: dict | None = None):
     """Build the closed visual system.
 
     .. pydrake_system::
@@ -58,52 +96,96 @@ def build_visual_system(scenario: VisualScenario, meshcat=None, *, features: str
         - tool_robot.state
         - camera_robot.q_ref
         - q_feedback
+        - q_estimate
         - image_features
         - desired_features
         - features_valid
+        - features_lost
         - sigma_min
         - damping
+
+    Parameters
+    ----------
+    scenario : VisualScenario
+    meshcat : Meshcat, optional
+    features : {"model", "rendered"}
+        ``"rendered"``: subsystems ``camera_left``, ``camera_right`` (RgbdSensors on the
+        camera robot's lenses) and ``reference_feature_detector``.
+    camera : StereoCamera, optional
+        ``"rendered"`` only: the rig's intrinsics (default ``ZED2.scaled(960, 540)``).
+    detector_options : dict, optional
+        ``"rendered"`` only: keyword arguments of ``FeaturesFromImages.for_reference`` (default ``roi=True``).
 
     Raises
     ------
     ValueError
-        A reference marker is not in view at the start or at q-bar_V (no estimate possible).
-    NotImplementedError
-        ``features="rendered"``.
+        A reference marker is not in view at the start or at q-bar_V (no estimate possible),
+        or an option is invalid.
     """
-    if features == "rendered":
-        raise NotImplementedError("features='rendered' needs vsdrake.systems.vision.FeaturesFromImages "
-                                  "(Vision issue); use features='model'")
-    if features != "model":
+    if features not in ("model", "rendered"):
         raise ValueError(f"features must be 'model' or 'rendered'; got {features!r}")
+    if features == "model" and (camera is not None or detector_options is not None):
+        raise ValueError("camera and detector_options apply to features='rendered' only")
     scene = scenario.scene or load_scene()
     model = VisualModel.from_scene(scene)
+    true_params = scenario.plant_camera_params
+    true_model = VisualModel.from_scene(scene, params=true_params)
     q_bar = scene.q_V_nominal()
     q0 = q_bar + np.deg2rad(np.asarray(scenario.q_start_offset_deg, float))
     for label, q in (("start", q0), ("target q-bar_V", q_bar)):
-        vis = model.camera.visible(points_in_camera_visual(q, model))
+        vis = true_model.camera.visible(points_in_camera_visual(q, true_model))
         if not np.all(vis):
             raise ValueError(f"reference markers R1..R3 not all in view at the {label} pose (visible: {vis.tolist()})"
                              "; phi cannot estimate the camera pose")
     q_T = scene.q_T_target() if scenario.q_T_deg is None else np.deg2rad(np.asarray(scenario.q_T_deg, float))
+    if features == "rendered":
+        rig_camera = default_rig_camera() if camera is None else camera
+        pixel_rescale(rig_camera, model.camera, model.n_points)  # validates the camera before building
 
     builder = DiagramBuilder()
-    inner = builder.AddNamedSystem("inner_loop", build_inner_loop(scene, meshcat, tau=scenario.tau_in))
+    if features == "model":
+        inner = builder.AddNamedSystem("inner_loop", build_inner_loop(
+            scene, meshcat, tau=scenario.tau_in, plant_camera_robot_params=true_params))
+        inner_in, inner_out = inner.GetInputPort, inner.GetOutputPort
+        loop = None
+    else:  # one builder, so the RgbdSensors see the inner loop's SceneGraph
+        loop = add_inner_loop(builder, scene, meshcat, tau=scenario.tau_in, plant_camera_robot_params=true_params)
+        inner_in, inner_out = loop.inputs.__getitem__, loop.outputs.__getitem__
     src = lambda name, v: builder.AddNamedSystem(name, ConstantVectorSource(np.asarray(v, float)))  # noqa: E731
-    builder.Connect(src("tool_q_ref", q_T).get_output_port(), inner.GetInputPort("tool_robot.q_ref"))
-    builder.Connect(src("tool_d_q", np.zeros(6)).get_output_port(), inner.GetInputPort("tool_robot.d_q"))
-    builder.Connect(src("camera_d_q", np.deg2rad(scenario.d_q_deg)).get_output_port(),
-                    inner.GetInputPort("camera_robot.d_q"))
+    builder.Connect(src("tool_q_ref", q_T).get_output_port(), inner_in("tool_robot.q_ref"))
+    builder.Connect(src("tool_d_q", np.zeros(6)).get_output_port(), inner_in("tool_robot.d_q"))
+    builder.Connect(src("camera_d_q", np.deg2rad(scenario.d_q_deg)).get_output_port(), inner_in("camera_robot.d_q"))
     q_sel = builder.AddNamedSystem("camera_q", MatrixGain(np.hstack([np.eye(6), np.zeros((6, 6))])))
-    builder.Connect(inner.GetOutputPort("camera_robot.state"), q_sel.get_input_port())
-    fmap = builder.AddNamedSystem("camera_on_robot_map", CameraOnRobotMap(model))
-    builder.Connect(q_sel.get_output_port(), fmap.GetInputPort("q"))
+    builder.Connect(inner_out("camera_robot.state"), q_sel.get_input_port())
+    if features == "model":
+        fmap = builder.AddNamedSystem("camera_on_robot_map", CameraOnRobotMap(true_model))
+        builder.Connect(q_sel.get_output_port(), fmap.GetInputPort("q"))
+        features_port, valid_port = fmap.GetOutputPort("image_features"), fmap.GetOutputPort("features_valid")
+    else:
+        from vsdrake.systems.vision import FeaturesFromImages
+
+        # identity prediction: Psi (nominal model) at the encoder angles
+        q_enc = builder.AddNamedSystem("camera_q_encoder", MatrixGain(np.hstack([np.eye(6), np.zeros((6, 6))])))
+        builder.Connect(inner_out("q_measured"), q_enc.get_input_port())
+        predicted = builder.AddNamedSystem("predicted_features", CameraOnRobotMap(model))
+        builder.Connect(q_enc.get_output_port(), predicted.GetInputPort("q"))
+        detector = FeaturesFromImages.for_reference(scene, camera=rig_camera, q_V=q0,
+                                                    **{"roi": True, **(detector_options or {})})
+        detector.set_name("reference_feature_detector")
+        rendered = add_rendered_features(builder, loop, detector, rig_camera, model.camera,
+                                         predicted.GetOutputPort("image_features"))
+        features_port, valid_port = rendered.image_features, rendered.features_valid
+    holds = []
+    fps = scenario.camera_fps if (scenario.camera_fps is not None or features == "model") else RENDERED_DEFAULT_FPS
+    if fps is not None:
+        features_port, valid_port, holds = add_frame_sampling(builder, features_port, valid_port, model.n_points,
+                                                              1.0 / fps)
     controller = builder.AddNamedSystem("adaptive_youla_controller", AdaptiveYoulaController(
         model, q0, period=scenario.controller_period, zeta=scenario.zeta, omega_n=scenario.omega_n,
         tau_in=scenario.tau_in))
     desired = src("desired_features", psi(q_bar, model))
-    builder.Connect(fmap.GetOutputPort("image_features"), controller.GetInputPort("image_features"))
-    builder.Connect(fmap.GetOutputPort("features_valid"), controller.GetInputPort("features_valid"))
+    builder.Connect(features_port, controller.GetInputPort("image_features"))
+    builder.Connect(valid_port, controller.GetInputPort("features_valid"))
     builder.Connect(desired.get_output_port(), controller.GetInputPort("desired_features"))
     builder.Connect(q_sel.get_output_port(), controller.GetInputPort("q"))
     q_ref = builder.AddNamedSystem("camera_q_ref", Adder(3, 6))
@@ -114,51 +196,61 @@ def build_visual_system(scenario: VisualScenario, meshcat=None, *, features: str
     builder.Connect(src("q_ff_step", step).get_output_port(), t_fwd.get_input_port())
     builder.Connect(t_fwd.get_output_port(), q_ref.get_input_port(1))
     builder.Connect(controller.GetOutputPort("q_feedback"), q_ref.get_input_port(2))
-    builder.Connect(q_ref.get_output_port(), inner.GetInputPort("camera_robot.q_ref"))
+    builder.Connect(q_ref.get_output_port(), inner_in("camera_robot.q_ref"))
     for name in ("camera_robot.state", "tool_robot.state"):
-        builder.ExportOutput(inner.GetOutputPort(name), name)
+        builder.ExportOutput(inner_out(name), name)
     builder.ExportOutput(q_ref.get_output_port(), "camera_robot.q_ref")
-    for name in ("q_feedback", "sigma_min", "damping"):
+    for name in ("q_feedback", "q_estimate", "sigma_min", "damping", "features_lost"):
         builder.ExportOutput(controller.GetOutputPort(name), name)
-    builder.ExportOutput(fmap.GetOutputPort("image_features"), "image_features")
-    builder.ExportOutput(fmap.GetOutputPort("features_valid"), "features_valid")
+    builder.ExportOutput(features_port, "image_features")
+    builder.ExportOutput(valid_port, "features_valid")
     builder.ExportOutput(desired.get_output_port(), "desired_features")
     diagram = builder.Build()
     diagram.set_name("visual_system")
     diagram.q_V_start, diagram.q_V_target, diagram.q_T = q0, q_bar, q_T
     diagram.visual_model, diagram.controller = model, controller
+    diagram.plant_camera_params = true_params
+    diagram.features = features
+    diagram.camera_fps = fps
+    diagram.frame_holds = holds
+    if loop is None:
+        diagram.plant = inner.GetSubsystemByName("plant")
+    else:
+        diagram.plant = loop.plant
+        diagram.rig_camera = rig_camera
+        diagram.detector = rendered.detector
+        diagram._controller_model = loop.controller_model  # InverseDynamics holds a pointer to it
     return diagram
 
 
 def set_initial_conditions(diagram, context) -> None:
-    plant = diagram.GetSubsystemByName("inner_loop").GetSubsystemByName("plant")
-    pc = plant.GetMyMutableContextFromRoot(context)
-    plant.SetPositions(pc, np.r_[diagram.q_V_start, diagram.q_T])
-    plant.SetVelocities(pc, np.zeros(12))
+    pc = diagram.plant.GetMyMutableContextFromRoot(context)
+    diagram.plant.SetPositions(pc, np.r_[diagram.q_V_start, diagram.q_T])
+    diagram.plant.SetVelocities(pc, np.zeros(12))
+    initialize_frame_holds(diagram.frame_holds, context)
 
 
-def simulate_visual(scenario: VisualScenario, *, log_period: float = 0.002, accuracy: float = 1e-4):
-    """Simulate; return (diagram, series, wall time)."""
-    import time
-
+def simulate_visual(scenario: VisualScenario, *, meshcat=None, features: str = "model", log_period: float = 0.002,
+                    accuracy: float = 1e-3, **build_options):
+    """Simulate; return (diagram, series dict of arrays with key 't', wall time s)."""
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.primitives import LogVectorOutput
 
-    dut = build_visual_system(scenario)
+    from vsdrake.scenarios.output import advance_recorded
+
+    dut = build_visual_system(scenario, meshcat, features=features, **build_options)
     builder = DiagramBuilder()
     sys = builder.AddNamedSystem("visual_system", dut)
     names = ("camera_robot.state", "q_feedback", "image_features", "desired_features", "features_valid",
-             "sigma_min", "damping")
+             "features_lost", "sigma_min", "damping")
     logs = {n: LogVectorOutput(sys.GetOutputPort(n), builder, log_period) for n in names}
     root = builder.Build()
     context = root.CreateDefaultContext()
     set_initial_conditions(dut, context)
+    context.SetAccuracy(accuracy)
     simulator = Simulator(root, context)
     simulator.get_mutable_integrator().set_target_accuracy(accuracy)
-    simulator.Initialize()
-    wall0 = time.perf_counter()
-    simulator.AdvanceTo(scenario.duration)
-    wall = time.perf_counter() - wall0
+    wall = advance_recorded(simulator, scenario.duration, meshcat)
     series = {"t": logs["camera_robot.state"].FindLog(context).sample_times().copy()}
     for n, log in logs.items():
         series[n] = log.FindLog(context).data().T.copy()

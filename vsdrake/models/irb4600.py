@@ -55,11 +55,16 @@ __all__ = [
     "scaled_parameters",
     "irb4600_urdf",
     "ABB_ORANGE",
+    "IRB4600_MAX_SPEED_DEG_S",
     "LENGTH_NAMES",
 ]
 
 #: Names of the D-H lengths of Table A.1 that :meth:`RobotParameters.scaled` accepts.
 LENGTH_NAMES = ("a1", "L1", "L2", "L3", "L4", "Lt")
+
+#: Maximum axis speeds (deg/s) of the IRB 4600-45/2.05 from ABB's product specification (not in the
+#: dissertation, whose inner loop has no speed or torque limit); the MIMO scenarios flag runs that exceed them.
+IRB4600_MAX_SPEED_DEG_S = (175.0, 175.0, 175.0, 250.0, 250.0, 360.0)
 
 #: ABB orange (approximate), used for links 1-5.
 ABB_ORANGE = Rgba(0.95, 0.45, 0.05, 1.0)

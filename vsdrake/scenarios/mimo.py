@@ -111,7 +111,7 @@ def simulate_tool(scenario: ToolScenario, *, meshcat=None, features: str = "mode
     builder = DiagramBuilder()
     sys = builder.AddNamedSystem("tool_system", dut)
     names = ("tool_robot.state", "tool_robot.q_ref", "q_feedback", "q_estimate", "image_features",
-             "desired_features", "sigma_min", "damping", "active_source", "view_margin")
+             "desired_features", "sigma_min", "damping", "active_source", "view_margin", "features_lost")
     logs = {n: LogVectorOutput(sys.GetOutputPort(n), builder, log_period) for n in names}
     root = builder.Build()
     context = root.CreateDefaultContext()
@@ -125,6 +125,40 @@ def simulate_tool(scenario: ToolScenario, *, meshcat=None, features: str = "mode
     for n, d in data.items():
         series[n] = d.data().T.copy()
     return dut, series, wall
+
+
+def _longest_run_s(t, mask) -> float:
+    """Longest time (s) over which ``mask`` stays true in the sampled series."""
+    best = run = 0.0
+    dt = np.diff(t, append=t[-1])
+    for m, d in zip(mask, dt):
+        run = run + d if m else 0.0
+        best = max(best, run)
+    return float(best)
+
+
+def _limit_flags(t, state, features_lost, lost_timeout) -> dict:
+    """Joint-speed and lost-marker flags shared by both systems' metrics (``flags`` lists what is wrong)."""
+    from vsdrake.models.irb4600 import IRB4600_MAX_SPEED_DEG_S
+
+    speed = np.rad2deg(np.abs(state[:, 6:12])).max(axis=0)
+    limits = np.asarray(IRB4600_MAX_SPEED_DEG_S)
+    lost_s = _longest_run_s(t, features_lost > 0.5)
+    out = {
+        "peak_joint_speed_deg_s": speed.tolist(),
+        "joint_speed_limits_deg_s": limits.tolist(),
+        "max_joint_speed_ratio": float((speed / limits).max()),
+        "exceeds_joint_speed_limits": bool(np.any(speed > limits)),
+        "joint_speed_note": "limits from ABB's IRB 4600-45/2.05 specification; the dissertation's inner loop "
+                            "(and so this model) has no speed or torque limit",
+        "longest_markers_lost_s": lost_s,
+        "lost_timeout_s": float(lost_timeout),
+        "markers_lost_timeout_exceeded": bool(lost_s > lost_timeout),
+    }
+    out["flags"] = [name for name, bad in (("exceeds_joint_speed_limits", out["exceeds_joint_speed_limits"]),
+                                           ("markers_lost_timeout_exceeded", out["markers_lost_timeout_exceeded"]))
+                    if bad]
+    return out
 
 
 def _tool_poses(q, X_VT, params=None):
@@ -205,6 +239,8 @@ def tool_metrics(dut, series, scenario: ToolScenario, wall: float) -> dict:
         "dls_damping": {"max": float(series["damping"][:, 0].max()), "final": float(series["damping"][-1, 0])},
         "estimation_failures": int(dut.controller.estimation_failures),
         "switches": len(dut.switch.switch_log),
+        **_limit_flags(t, series["tool_robot.state"], series["features_lost"][:, 0], scenario.lost_timeout),
+        "camera_fps": dut.camera_fps,
         "stable": bool(is_stable(q) and is_stable(series["q_feedback"]) and np.all(np.isfinite(feat_err))),
         "wall_time_s": float(wall),
         "sim_time_s": float(scenario.duration),
@@ -317,8 +353,8 @@ def visual_metrics(dut, series, scenario, wall) -> dict:
     per_point = np.abs(e[-1]).max(axis=1)
     q = series["camera_robot.state"][:, :6]
     q_err = np.rad2deg(q[-1] - dut.q_V_target)
-    X = forward_kinematics(q) @ dut.visual_model.X_EC
-    X_t = forward_kinematics(dut.q_V_target) @ dut.visual_model.X_EC
+    X = forward_kinematics(q, dut.plant_camera_params) @ dut.visual_model.X_EC  # the true camera
+    X_t = forward_kinematics(dut.q_V_target) @ dut.visual_model.X_EC  # where the nominal model puts it
     pos_err = np.linalg.norm(X[:, :3, 3] - X_t[:3, 3], axis=1)
     R_err = np.einsum("ji,njk->nik", X_t[:3, :3], X[:, :3, :3])
     ang = np.rad2deg(np.arccos(np.clip((np.trace(R_err, axis1=1, axis2=2) - 1) / 2, -1, 1)))
@@ -337,6 +373,9 @@ def visual_metrics(dut, series, scenario, wall) -> dict:
         "features_out_of_view_s": float(np.sum(dt[np.any(valid < 0.5, axis=1)])),
         "final_joint_error_deg": q_err.tolist(),
         "feedforward": bool(scenario.feedforward),
+        **_limit_flags(t, series["camera_robot.state"], series["features_lost"][:, 0], scenario.lost_timeout),
+        "camera_fps": dut.camera_fps,
+        "steady_state_error_px_note": "final_feature_error_px: max over the 9 coordinates at the end of the run",
         "sigma_min_normalised_final": float(series["sigma_min"][-1, 0]),
         "dls_damping": {"max": float(series["damping"][:, 0].max()), "final": float(series["damping"][-1, 0])},
         "stable": bool(is_stable(q) and np.all(np.isfinite(e_norm))),
@@ -352,12 +391,8 @@ def run(name: str, *, out=None, features: str = "model", duration: float | None 
     if name.startswith("visual-") and name in MIMO_SCENARIOS:
         from vsdrake.diagrams.visual_system import simulate_visual
 
-        if features != "model":
-            raise NotImplementedError("visual scenarios: features='rendered' is not wired yet; use 'model'")
-        if meshcat is not None:
-            raise NotImplementedError("visual scenarios: meshcat recording is not wired yet")
         scenario = visual_scenario(name, duration=duration, **kw)
-        dut, series, wall = simulate_visual(scenario)
+        dut, series, wall = simulate_visual(scenario, meshcat=meshcat, features=features)
         metrics = visual_metrics(dut, series, scenario, wall)
         metrics.update(scenario=name, features=features, dissertation_claims=DISSERTATION_CLAIMS.get(name, {}))
         if out is not None:
@@ -367,6 +402,8 @@ def run(name: str, *, out=None, features: str = "model", duration: float | None 
             write_timeseries(out, series["t"], {k: v for k, v in series.items() if k != "t"})
             if plots:
                 _plot_visual(out, series, name, scenario)
+            if meshcat is not None:
+                (out / "recording.html").write_text(meshcat.StaticHtml())
         return metrics
     scenario = tool_scenario(name, duration=duration, **kw)
     dut, series, wall = simulate_tool(scenario, meshcat=meshcat, features=features)

@@ -1,0 +1,123 @@
+"""Rendered-image features for the MIMO diagrams: the "HIL" blocks of Figs. 2.4-2.8.
+
+:func:`add_rendered_features` puts the ZED 2 stereo rig (two VTK ``RgbdSensor``s on
+the lens frames of the camera robot) on an inner loop's SceneGraph and a
+:class:`~vsdrake.systems.vision.FeaturesFromImages` detector behind it. The
+detector's identities are predicted by an analytic map (in model-camera pixels);
+its features are rescaled back to the model camera's pixels, so every port has the
+same units as the analytic map it replaces.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.systems.primitives import Adder, ConstantVectorSource, MatrixGain, ZeroOrderHold
+
+from vsdrake.camera.stereo import ZED2, StereoCamera
+
+__all__ = ["RenderedFeatures", "default_rig_camera", "pixel_rescale", "add_rendered_features", "add_frame_sampling",
+           "initialize_frame_holds", "RENDERED_DEFAULT_FPS"]
+
+#: Frame rate of the rendered camera when a scenario does not set one: the ZED 2's rate in its
+#: HD720 mode (60 fps), the native mode nearest the rig's default 960 x 540.
+RENDERED_DEFAULT_FPS = 60.0
+
+
+def default_rig_camera() -> StereoCamera:
+    """The rig's default intrinsics: the ZED 2 at 960 x 540 (a quarter of the pixels of 1080p)."""
+    return ZED2.scaled(960, 540)
+
+
+def pixel_rescale(rig_camera: StereoCamera, model_camera: StereoCamera, n_points: int):
+    """(D, y0) with model pixels = D rig pixels + y0 ([u_l, u_r, v] per point; NaN stays NaN)."""
+    if not isinstance(rig_camera, StereoCamera):
+        raise TypeError(f"camera must be a vsdrake StereoCamera; got {type(rig_camera).__name__}")
+    expected = model_camera.scaled(rig_camera.width, rig_camera.height)
+    if not all(np.isclose(getattr(expected, f), getattr(rig_camera, f), rtol=1e-12, atol=1e-9)
+               for f in expected.__dataclass_fields__):
+        raise ValueError("camera must be the model camera at another resolution, e.g. ZED2.scaled(960, 540); got "
+                         f"{rig_camera!r}")
+    su, sv = rig_camera.width / model_camera.width, rig_camera.height / model_camera.height
+    # rig u' = (u + 1/2) s - 1/2  <=>  u = (u' + 1/2) / s - 1/2 (StereoCamera.scaled)
+    scale = np.tile([1 / su, 1 / su, 1 / sv], n_points)
+    offset = np.tile([0.5 / su - 0.5, 0.5 / su - 0.5, 0.5 / sv - 0.5], n_points)
+    return np.diag(scale), offset
+
+
+@dataclass
+class RenderedFeatures:
+    """Handles of :func:`add_rendered_features`: the rig, the detector and the output ports
+    (``image_features`` in model-camera pixels, ``features_valid``)."""
+
+    rig: object
+    detector: object
+    image_features: object
+    features_valid: object
+
+
+def add_rendered_features(builder, loop, detector, rig_camera: StereoCamera, model_camera: StereoCamera,
+                          predicted_features, *, prefix: str = "") -> RenderedFeatures:
+    """Wire rig -> detector -> model pixels into ``builder``.
+
+    Parameters
+    ----------
+    loop : InnerLoop
+        From :func:`vsdrake.diagrams.inner_loop.add_inner_loop` in the same builder.
+    detector : FeaturesFromImages
+        Built for ``rig_camera`` (not yet added).
+    predicted_features : OutputPort
+        Analytic features in model-camera pixels that predict the markers' identities.
+    """
+    from vsdrake.diagrams.stereo_rig import add_stereo_rig
+
+    n = len(detector.markers)
+    D, y0 = pixel_rescale(rig_camera, model_camera, n)
+    D_inv = np.linalg.inv(D)
+    rig = add_stereo_rig(builder, loop.plant, loop.scene_graph, rig_camera,
+                         lens_frames=(loop.handles.camera_left, loop.handles.camera_right), export=False)
+    name = detector.get_name() or f"{prefix}feature_detector"
+    detector = builder.AddNamedSystem(name, detector)
+    builder.Connect(rig.left.color_image_output_port(), detector.GetInputPort("left_rgb_image"))
+    builder.Connect(rig.right.color_image_output_port(), detector.GetInputPort("right_rgb_image"))
+    # identity tracking: the prediction in rig pixels = D^-1 (model pixels - y0)
+    to_rig = builder.AddNamedSystem(f"{prefix}predicted_features_in_rig_pixels", MatrixGain(D_inv))
+    rig_offset = builder.AddNamedSystem(f"{prefix}predicted_features_offset", Adder(2, 3 * n))
+    builder.Connect(predicted_features, to_rig.get_input_port())
+    builder.Connect(to_rig.get_output_port(), rig_offset.get_input_port(0))
+    builder.Connect(builder.AddNamedSystem(f"{prefix}rig_pixel_offset", ConstantVectorSource(-D_inv @ y0))
+                    .get_output_port(), rig_offset.get_input_port(1))
+    builder.Connect(rig_offset.get_output_port(), detector.GetInputPort("predicted_features"))
+    to_model = builder.AddNamedSystem(f"{prefix}rendered_features_in_model_pixels", MatrixGain(D))
+    measured = builder.AddNamedSystem(f"{prefix}rendered_features", Adder(2, 3 * n))
+    builder.Connect(detector.GetOutputPort("image_features"), to_model.get_input_port())
+    builder.Connect(to_model.get_output_port(), measured.get_input_port(0))
+    builder.Connect(builder.AddNamedSystem(f"{prefix}model_pixel_offset", ConstantVectorSource(y0))
+                    .get_output_port(), measured.get_input_port(1))
+    return RenderedFeatures(rig, detector, measured.get_output_port(), detector.GetOutputPort("features_valid"))
+
+
+def add_frame_sampling(builder, image_features, features_valid, n_points: int, period: float, *, prefix: str = ""):
+    """Hold the features of the latest camera frame: one ``ZeroOrderHold`` each for features and validity.
+
+    A camera delivers a frame every ``period`` s (1 / fps); the controller, which may run
+    faster, reads the latest one. With rendered features the holds are also what makes the
+    renderer run once per frame: nothing downstream evaluates the detector between frames.
+    Returns (held image_features port, held features_valid port, [holds]); call
+    :func:`initialize_frame_holds` on a new context so the first frame is the one at t = 0.
+    """
+    if not (np.isfinite(period) and period > 0):
+        raise ValueError(f"frame period must be a finite number of seconds > 0; got {period!r}")
+    hold_f = builder.AddNamedSystem(f"{prefix}frame_hold_features", ZeroOrderHold(period, 3 * n_points))
+    hold_v = builder.AddNamedSystem(f"{prefix}frame_hold_valid", ZeroOrderHold(period, n_points))
+    builder.Connect(image_features, hold_f.get_input_port())
+    builder.Connect(features_valid, hold_v.get_input_port())
+    return hold_f.get_output_port(), hold_v.get_output_port(), [hold_f, hold_v]
+
+
+def initialize_frame_holds(holds, root_context) -> None:
+    """Load each hold with its input at the context's time (the frame at t = 0)."""
+    for hold in holds:
+        ctx = hold.GetMyMutableContextFromRoot(root_context)
+        hold.SetVectorState(ctx, hold.get_input_port().Eval(ctx))
