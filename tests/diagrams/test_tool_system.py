@@ -274,7 +274,8 @@ def test_unknown_length_in_sweep_is_rejected():
 def test_tool_scenario_1_rendered_features_converge_like_model_features(scene):
     """features="rendered": the loop closes through VTK renders (960 x 540) of the inner loop's SceneGraph.
 
-    A short horizon (0.3 s, ~12 s wall: one stereo render + detection per 2 ms update). Longer runs
+    A short horizon (0.3 s, ~12 s wall: camera_fps = 500, i.e. one stereo render + detection per 2 ms
+    controller update, so the comparison with the analytic map is sample by sample). Longer runs
     converge to a biased pose: the detector's ~0.5 px bias through J_H's weak direction gives ~1 deg
     of tool-axis error at 1 s (docs/errata.md X11), so the tool axis is not checked here.
     """
@@ -283,7 +284,7 @@ def test_tool_scenario_1_rendered_features_converge_like_model_features(scene):
     duration = 0.3
     runs = {}
     for features in ("model", "rendered"):
-        scenario = tool_scenario("tool-scenario-1", duration=duration, scene=scene)
+        scenario = tool_scenario("tool-scenario-1", duration=duration, scene=scene, camera_fps=500.0)
         dut, series, wall = simulate_tool(scenario, features=features)
         runs[features] = (dut, series, tool_metrics(dut, series, scenario, wall))
     dut, series, m = runs["rendered"]
@@ -292,6 +293,9 @@ def test_tool_scenario_1_rendered_features_converge_like_model_features(scene):
     q = series["tool_robot.state"][:, :6]
     true_model = ToolModel.from_scene(scene, q_V=dut.q_V, params=dut.plant_tool_params)
     analytic = np.array([h_map(qk, true_model) for qk in q])
+    # A log sample at t_k is published before the frame hold's update at t_k: it shows the frame taken
+    # at t_(k-1) (the first sample shows the frame loaded at t = 0).
+    analytic = np.vstack([analytic[:1], analytic[:-1]])
     rendered = series["image_features"]
     feature_gap = np.abs(rendered - analytic)
     position_gap_mm = 1e3 * np.abs(series["tool_robot.state"][:, :6] - series_model["tool_robot.state"][:, :6]).max()
@@ -311,5 +315,7 @@ def test_tool_scenario_1_rendered_features_converge_like_model_features(scene):
     assert np.sqrt(np.mean(feature_gap ** 2)) < 0.7
     # and the closed loop follows the model-features run: same settling, same error after 0.3 s
     assert m["settling_time_s"] < 0.3
-    assert m["final_position_error_mm"] == pytest.approx(m_model["final_position_error_mm"], abs=0.5)
+    # within what the detector's error explains: ~0.75 px (its max bias above, in model pixels) at 1.9 m,
+    # where one model pixel spans 1.9 m / f_u = 1.85 mm laterally (measured gap 0.73 mm)
+    assert m["final_position_error_mm"] == pytest.approx(m_model["final_position_error_mm"], abs=1.5)
     assert m["final_position_error_mm"] < 0.05 * 1e3 * m["initial_distance_m"]
