@@ -215,6 +215,9 @@ def _configure_run(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenario-file", type=Path, default=None, help="scenario YAML instead of the shipped one")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scenario field, e.g. --set controller_mass_scale=0.8")
+    p.add_argument("--feedback-only", action="store_true",
+                   help="visual scenarios: feedback only, no feedforward (section 6.2; shorthand for "
+                        "--set feedforward=false)")
     search = p.add_argument_group("camera-search options (shorthands for --set)")
     search.add_argument("--energy-threshold", type=float, default=None, help="E_T (W s), eqs. 4.7-4.10")
     search.add_argument("--k-est", type=float, default=None, help="K_est of eq. 4.1")
@@ -243,6 +246,7 @@ def run_scenario(name, *, out=None, meshcat=None, zetas=None, method=None, durat
 
 @subcommand("run", "run a scenario and write metrics.json, time series and plots to --out", _configure_run)
 def _cmd_run(args) -> int:
+    from vsdrake.config import ConfigError
     from vsdrake.scenarios.registry import parse_set
 
     meshcat = args._meshcat
@@ -254,11 +258,26 @@ def _cmd_run(args) -> int:
     overrides = parse_set(args.overrides)
     for key in ("energy_threshold", "k_est", "k_sd", "seed"):
         if getattr(args, key) is not None:
+            if key in overrides and overrides[key] != getattr(args, key):
+                raise ConfigError(f"conflicting options: --{key.replace('_', '-')} {getattr(args, key)} and "
+                                  f"--set {key}={overrides[key]}; give one")
             overrides[key] = getattr(args, key)
+    if args.feedback_only:
+        if not args.name.startswith("visual-"):
+            raise ConfigError(f"--feedback-only applies to the visual scenarios (visual-scenario-1/2), not {args.name}")
+        if overrides.get("feedforward", False) is not False:
+            raise ConfigError("conflicting options: --feedback-only and --set feedforward=true; give one")
+        overrides["feedforward"] = False
+    if args.duration is not None and "duration" in overrides and overrides["duration"] != args.duration:
+        raise ConfigError(f"conflicting options: --duration {args.duration} and --set duration={overrides['duration']}"
+                          "; give one")
     run_scenario(args.name, out=args.out, meshcat=meshcat if args.meshcat or args._meshcat else None,
                  zetas=args.zeta, method=args.method, duration=args.duration,
                  overrides=overrides, scenario_file=args.scenario_file, features=args.features)
     return 0
+
+
+from vsdrake.sweeps import commands as _sweep_commands  # noqa: E402,F401  (registers sweep, report)
 
 
 if __name__ == "__main__":  # pragma: no cover

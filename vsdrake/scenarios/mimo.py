@@ -424,7 +424,11 @@ def run(name: str, *, out=None, features: str = "model", duration: float | None 
     return metrics
 
 
+_LENGTHS = ("a1", "L1", "L2", "L3", "L4", "Lt")
+
+
 def _sweep_point(args):
+    """One robustness run of section 7.1.2: true tool-robot ``length`` x ``scale``, controller nominal."""
     length, scale, duration = args
     m = run("tool-scenario-1", duration=duration, plots=False, plant_tool_robot_scale={length: scale})
     half = run("tool-scenario-1", duration=duration / 2, plots=False, plant_tool_robot_scale={length: scale})
@@ -440,26 +444,60 @@ def _sweep_point(args):
     }
 
 
-def robustness_sweep(lengths=("L2", "L4"), scales=(0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3), *,
-                     duration: float = 6.0, workers: int | None = None, out=None) -> dict:
-    """Section 7.1.2: steady-state X error (%) with the true L2/L4 varied, the controller nominal.
+def _visual_sweep_point(args):
+    """One robustness run of section 7.2.2: true camera-robot ``length`` x ``scale``, controller nominal.
 
-    A simple local parallel loop (processes). ``converging`` compares the error at ``duration``
-    with the error at ``duration / 2``: a run whose error still grows is not at steady state.
+    Measures the steady-state error of v1 (R1, controllable) and v3 (R3) in % of the target value,
+    as Figs. 7.9-7.10 do, at ``duration`` and at ``duration / 2`` (convergence check).
+    """
+    length, scale, duration = args
+
+    def v_errors(d):
+        from vsdrake.diagrams.visual_system import simulate_visual
+
+        scenario = visual_scenario("visual-scenario-1", duration=d, plant_camera_robot_scale={length: scale})
+        dut, series, wall = simulate_visual(scenario)
+        f, f_des = series["image_features"][-1], series["desired_features"][-1]
+        # features [u_l, u_r, v] per point: v1 = index 2, v3 = index 8
+        err = {f"v{k}_ss_pct": float(abs(f[i] - f_des[i]) / abs(f_des[i]) * 100.0) for k, i in ((1, 2), (3, 8))}
+        err["final_feature_error_px"] = float(np.abs(f - f_des).max())
+        err["stable"] = bool(is_stable(series["camera_robot.state"][:, :6]) and np.all(np.isfinite(f)))
+        return err
+
+    m, half = v_errors(duration), v_errors(duration / 2)
+    return {"length": length, "scale": scale, **m,
+            "final_feature_error_px_at_half_duration": half["final_feature_error_px"],
+            "converging": bool(m["final_feature_error_px"] <= half["final_feature_error_px"] + 1e-3)}
+
+
+def robustness_sweep(lengths=("L2", "L4"), scales=(0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3), *,
+                     duration: float = 6.0, workers: int | None = None, out=None, system: str = "tool") -> dict:
+    """Sections 7.1.2 / 7.2.2: steady-state error with the true L2/L4 varied, the controller nominal.
+
+    ``system="tool"``: X error (%) of the tool (Fig. 7.4). ``system="visual"``: v1 and v3 errors (%)
+    of R1 and R3 (Figs. 7.9-7.10). A simple local parallel loop (processes); ``vsdrake sweep`` runs
+    the same studies on Dask. ``converging`` compares the error at ``duration`` with the error at
+    ``duration / 2``: a run whose error still grows is not at steady state.
     """
     from concurrent.futures import ProcessPoolExecutor
 
+    if system not in ("tool", "visual"):
+        raise ValueError(f"system must be 'tool' or 'visual'; got {system!r}")
     for length in lengths:
-        if length not in ("a1", "L1", "L2", "L3", "L4", "Lt"):
-            raise ValueError(f"unknown length {length!r}; valid names: ['L1', 'L2', 'L3', 'L4', 'Lt', 'a1']")
+        if length not in _LENGTHS:
+            raise ValueError(f"unknown length {length!r}; valid names: {sorted(_LENGTHS)}")
     jobs = [(length, float(s), duration) for length in lengths for s in scales]
+    point = _sweep_point if system == "tool" else _visual_sweep_point
     with ProcessPoolExecutor(max_workers=workers) as pool:
-        points = list(pool.map(_sweep_point, jobs))
-    result = {"points": points, "duration_s": duration, "dissertation": "tool: 50-110% keeps < 1% (section 7.1.2)"}
+        points = list(pool.map(point, jobs))
+    keys = ("steady_state_error_x_pct",) if system == "tool" else ("v1_ss_pct", "v3_ss_pct")
+    result = {"system": system, "points": points, "duration_s": duration,
+              "dissertation": ("tool: 50-110% keeps < 1% (section 7.1.2)" if system == "tool"
+                               else "visual: L2 90-110%, L4 60-130% keep < 1% (section 7.2.2)")}
     for length in lengths:
-        ok = [p["scale"] for p in points if p["length"] == length and p["steady_state_error_x_pct"] < 1.0
-              and p["converging"] and p["stable"]]
+        ok = [p["scale"] for p in points if p["length"] == length and p["converging"] and p["stable"]
+              and all(p[k] < 1.0 for k in keys)]
         result[f"{length}_scales_below_1pct"] = ok
     if out is not None:
-        write_metrics(Path(out), result, name="robustness.json")
+        write_metrics(Path(out), result, name=f"robustness_{system}.json")
     return result
