@@ -108,6 +108,10 @@ def _module_entries(module_name: str, table_name: str, options: tuple[str, ...])
                 if unknown:
                     valid = sorted(k for k in params if k not in ("name", "out", "duration"))
                     raise ConfigError(f"{_n}: unknown option(s) {unknown}; valid options are {valid}")
+            if meshcat is not None:
+                if "meshcat" not in params:
+                    raise ConfigError(f"{_n} has no Meshcat visualisation; drop --meshcat")
+                kw["meshcat"] = meshcat
             return _m.run(_n, out=Path(out), duration=duration, **kw)
 
         entries.append(ScenarioEntry(name, description, run, options))
@@ -121,6 +125,7 @@ def scenarios() -> dict[str, ScenarioEntry]:
         *_siso_entries(),
         *_module_entries("vsdrake.scenarios.mimo", "MIMO_SCENARIOS", ("duration", "features")),
         *_module_entries("vsdrake.scenarios.search", "SEARCH_SCENARIOS", ("duration",)),
+        *_module_entries("vsdrake.scenarios.headline", "HEADLINE_SCENARIOS", ("duration",)),
     ]
     return {e.name: e for e in entries}
 

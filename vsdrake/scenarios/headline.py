@@ -1,0 +1,126 @@
+"""The README's main job: the headline MIMO scenarios, one results table next to the dissertation.
+
+``vsdrake run headline --out results`` runs ``tool-scenario-1..3`` and ``visual-scenario-1..2``
+(feedforward + feedback, and visual-scenario-2 with feedback only) in model mode, each into
+``OUT/<scenario>/`` (metrics.json, timeseries.csv, plots, and a Meshcat recording.html of both
+robots), then prints and writes ``OUT/results.md`` and ``OUT/results.json``: scenario x metric,
+each next to the dissertation's claim, with a verdict. A scenario that fails is recorded as a
+row with its error, and the others still run.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+from vsdrake.scenarios.output import json_safe, write_metrics
+
+__all__ = ["HEADLINE_SCENARIOS", "HEADLINE_RUNS", "run", "results_table"]
+
+HEADLINE_SCENARIOS = {
+    "headline": "the README's main job: tool-scenario-1..3 and visual-scenario-1..2 (+ feedback only) in model "
+                "mode, Meshcat recordings, and a results table next to the dissertation's claims",
+}
+
+#: (row label, scenario, run() options, {metric: (claim text, check)})
+HEADLINE_RUNS = [
+    ("tool-scenario-1", "tool-scenario-1", {}, {
+        "settling_time_s": ("< 0.3 s", lambda v: v < 0.3),
+        "final_position_error_mm": ("<= 1 mm", lambda v: v <= 1.0),
+        "final_orientation_error_deg": ("<= 0.1 deg (tool axis)", lambda v: v <= 0.1),
+    }),
+    ("tool-scenario-2", "tool-scenario-2", {}, {
+        "settling_time_s": ("< 1 s", lambda v: v < 1.0),
+        "final_position_error_mm": ("<= 1 mm", lambda v: v <= 1.0),
+        "max_switch_jump_px": ("no step at the switch", lambda v: v < 1e-9),
+    }),
+    ("tool-scenario-3", "tool-scenario-3", {}, {
+        "settling_time_s": ("< 1 s", lambda v: v < 1.0),
+        "final_position_error_mm": ("<= 1 mm", lambda v: v <= 1.0),
+        "max_switch_jump_px": ("no step at the switch", lambda v: v < 1e-9),
+    }),
+    ("visual-scenario-1", "visual-scenario-1", {}, {
+        "settling_time_s": ("< 2 s (feedforward)", lambda v: v < 2.0),
+        "final_feature_error_px": ("all nine <= 0.5 px", lambda v: v <= 0.5),
+    }),
+    ("visual-scenario-2", "visual-scenario-2", {}, {
+        "settling_time_s": ("< 2 s (feedforward)", lambda v: v < 2.0),
+        "final_feature_error_px": ("all nine <= 0.5 px", lambda v: v <= 0.5),
+    }),
+    ("visual-scenario-2 feedback only", "visual-scenario-2", {"feedforward": False}, {
+        "settling_time_s": ("< 3 s, slower than with feedforward", lambda v: v < 3.0),
+        "final_feature_error_px_R3": ("R3 unmatched (local minimum, section 7.2.1)", lambda v: v > 0.5),
+    }),
+]
+
+
+def _derived(metrics: dict) -> dict:
+    m = dict(metrics)
+    log = m.get("switch_log")
+    if log is not None:
+        m["max_switch_jump_px"] = max((s["output_jump_px"] for s in log), default=0.0)
+    per_point = m.get("final_feature_error_px_per_point")
+    if per_point:
+        m["final_feature_error_px_R3"] = per_point["R3"]
+    return m
+
+
+def results_table(rows: list[dict]) -> str:
+    """Markdown: one line per (scenario, metric) with vsdrake's value, the claim and the verdict."""
+    lines = ["| scenario | metric | vsdrake | dissertation | agrees |", "|---|---|---|---|---|"]
+    for r in rows:
+        if r.get("error"):
+            lines.append(f"| {r['label']} | (failed) | {r['error']} | | no |")
+            continue
+        for key, c in r["checks"].items():
+            v = c["value"]
+            shown = f"{v:.4g}" if isinstance(v, float) else str(v)
+            lines.append(f"| {r['label']} | {key} | {shown} | {c['claim']} | {'yes' if c['agrees'] else 'NO'} |")
+        lines.append(f"| {r['label']} | flags | {', '.join(r['flags']) or '-'} | | |")
+    return "\n".join(lines)
+
+
+def run(name: str = "headline", *, out=None, duration=None, meshcat=None, features: str = "model",
+        stream=None) -> dict:
+    """Run the headline scenarios into ``out``; return {"rows": [...], "all_agree": bool, ...}."""
+    from vsdrake.scenarios import mimo
+
+    if name != "headline":
+        raise ValueError(f"unknown scenario {name!r}; valid: ['headline']")
+    stream = sys.stdout if stream is None else stream
+    out = Path("results") if out is None else Path(out)
+    rows = []
+    t0 = time.perf_counter()
+    for label, scenario, options, checks in HEADLINE_RUNS:
+        sub = out / label.replace(" ", "-")
+        if meshcat is not None:
+            meshcat.Delete()
+            meshcat.DeleteRecording()
+        try:
+            m = _derived(mimo.run(scenario, out=sub, duration=duration, meshcat=meshcat, features=features,
+                                  **options))
+        except Exception as exc:  # noqa: BLE001 - a failed scenario is a row, the others still run
+            rows.append({"label": label, "error": f"{type(exc).__name__}: {exc}"})
+            print(f"{label}: FAILED ({type(exc).__name__}: {exc})", file=stream, flush=True)
+            continue
+        row = {"label": label, "out": str(sub), "flags": m.get("flags", []), "checks": {}}
+        for key, (claim, ok) in checks.items():
+            v = m.get(key)
+            row["checks"][key] = {"value": v, "claim": claim, "agrees": bool(v is not None and ok(v))}
+        rows.append(row)
+        print(f"{label}: " + ", ".join(f"{k}={c['value']:.4g}" if isinstance(c["value"], float) else f"{k}={c['value']}"
+                                       for k, c in row["checks"].items()), file=stream, flush=True)
+    table = results_table(rows)
+    result = {"rows": rows, "features": features, "wall_time_s": time.perf_counter() - t0,
+              "all_agree": all(not r.get("error") and all(c["agrees"] for c in r["checks"].values()) for r in rows)}
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "results.md").write_text(
+        "# vsdrake headline results (model features)\n\n" + table + "\n\nDisagreements are explained in "
+        "docs/errata.md; flags: `exceeds_joint_speed_limits` = faster than ABB's IRB 4600 axis speeds.\n")
+    (out / "results.json").write_text(json.dumps(json_safe(result), indent=2))
+    write_metrics(out, {"all_agree": result["all_agree"], "wall_time_s": result["wall_time_s"],
+                        "scenarios": {r["label"]: r.get("checks", r.get("error")) for r in rows}})
+    print("\n" + table + f"\n\nwrote {out / 'results.md'}", file=stream, flush=True)
+    return result
