@@ -18,6 +18,7 @@ from vsdrake.search.algorithm import (
     modified_evaluation,
     random_field,
     run_search,
+    two_minima_field,
 )
 from vsdrake.vision.noise import NoiseField
 
@@ -107,10 +108,12 @@ def test_energy_return_guarantee_on_100_random_runs(coarse_space, coarse_E):
     P = coarse_space.nodes
     rng = np.random.default_rng(7)
     for run in range(100):
-        env = FieldEnvironment(P, random_field(P, seed=run), 1.0)
+        field = random_field(P, seed=run) if run % 2 else two_minima_field(P, seed=run)
+        env = FieldEnvironment(P, field, 1.0)
         E_bound = float(rng.uniform(0.5, 12.0))
         cfg = SearchConfig(E_bound=E_bound, E_T=float(rng.uniform(0.0, 1.5 * E_bound)),
-                           K_est=float(rng.uniform(1, 20)), K_sd=float(rng.uniform(1, 90)), seed=run)
+                           K_est=float(rng.uniform(1, 20)), K_sd=float(rng.uniform(1, 90)), seed=run,
+                           tie_break="first" if run % 3 == 0 else "random")
         r = run_search(P, coarse_E, env, cfg, start=int(rng.integers(len(P))))
         rem = np.array(r.energy_remaining)
         assert (rem >= -1e-9).all()
@@ -140,3 +143,18 @@ def test_bad_input(space, calibrated_E):
         estimate_pictures(space.nodes, [0], [3], 0.0)
     with pytest.raises(ValueError, match="E_bound"):
         explorable_set([0.0], [0.0], -1.0, 1.0)
+
+
+def test_problem_bad_input():
+    from vsdrake.search.problem import make_problem
+
+    with pytest.raises(ValueError, match="E_bound must be a finite energy >= 0"):
+        make_problem(resolution=0.05, energy_bound=-1.0)
+    with pytest.raises(ValueError, match="K_est must be > 0"):
+        make_problem(resolution=0.05, k_est=0.0)
+    with pytest.raises(ValueError, match="sigma_target must be a finite number > 0"):
+        make_problem(resolution=0.05, sigma_target=0.0)
+    with pytest.raises(ValueError, match=r"field must be one of \['dissertation', 'random', 'two_minima'\]"):
+        make_problem(resolution=0.05, field="flat")
+    with pytest.raises(ValueError, match="start must index a node"):
+        make_problem(resolution=0.05, start=51)

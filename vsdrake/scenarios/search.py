@@ -1,16 +1,29 @@
-"""The ``camera-search`` scenario (chapter 4, section 4.4): stage 1 of Figs. 2.2-2.3 in fast mode.
+"""The ``camera-search`` scenario (chapter 4, section 4.4): stage 1 of Figs. 2.2-2.3.
 
-The camera robot searches the realistic operational space (section 4.3, reference scene's
+The camera robot searches the realistic operational space (section 4.3, the reference scene's
 marker at L_M = 2.87 m, 25 mm grid) for the node whose single image needs the fewest averaged
-pictures; N comes from a NoiseField (fast mode). Energies: the closed-form cost of
-:mod:`vsdrake.search.energy` (physical model, tau_delay = 0), scaled so the Table 4.1 move costs
-the printed 10.895 W s (the physical model gives 1.08e10 W s; see docs/errata_search_draft.md),
-which is the scale on which section 4.4's E_bound = 12 W s is meaningful.
+pictures. N at a node comes from
+
+* ``mode="fast"``: the NoiseField's sigma at the node, N = ceil((sigma / sigma_target)^2);
+* ``mode="rendered"``: the ZED 2 rig's rendered stereo pair (480 x 270 by default) with eq. (1.1)'s
+  noise of that sigma, sigma estimated by Algorithm 1 (:mod:`vsdrake.search.environment`).
+
+``driver="library"`` runs :func:`~vsdrake.search.algorithm.run_search`; ``driver="diagram"`` runs
+the :class:`~vsdrake.systems.search.CameraSearchDriver` LeafSystem, which moves the camera robot
+node by node through the inner loop on the MultibodyPlant (:mod:`vsdrake.diagrams.search`).
+
+Energies: the closed-form cost of :mod:`vsdrake.search.energy` (physical model, tau_delay = 0),
+scaled so the Table 4.1 move costs the printed 10.895 W s (the physical model gives 1.08e10 W s;
+docs/errata_search_draft.md), the scale on which section 4.4's E_bound = 12 W s is meaningful.
+
+:func:`locate_camera` is stage 1 as a function: it returns the found node and camera pose
+(:class:`CameraLocation`) for stage 2.
 """
 
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -18,95 +31,285 @@ import numpy as np
 from vsdrake.config import ConfigError
 from vsdrake.scenarios.output import write_metrics
 
-__all__ = ["SEARCH_SCENARIOS", "run", "setup"]
+__all__ = ["SEARCH_SCENARIOS", "MODES", "DRIVERS", "CameraLocation", "locate_camera", "run", "setup"]
 
 SEARCH_SCENARIOS: dict[str, str] = {
     "camera-search": "chapter 4: energy-bounded camera-location search over the realistic operational space "
-    "(fast mode, NoiseField with two minima), with brute-force and greedy baselines",
+    "(N from the NoiseField with two minima, or from rendered images with --features rendered / "
+    "--set mode=rendered), with brute-force, cheapest-first, greedy and GP-BO baselines",
 }
 
-_CACHE: dict = {}
+#: Where N comes from.
+MODES = ("fast", "rendered")
+#: What runs the search: the pure loop, or the LeafSystem moving the simulated robot.
+DRIVERS = ("library", "diagram")
 
 
 def setup(resolution: float = 0.025, tau_delay: float = 0.0):
     """(space, calibrated energy matrix, scale), cached per (resolution, tau_delay)."""
-    from vsdrake.search.energy import EnergyModel, calibrated_scale, energy_matrix, mass_matrix_diagonals
-    from vsdrake.search.space import build_operational_space
+    from vsdrake.search.problem import space_and_energy
 
-    key = (float(resolution), float(tau_delay))
-    if key not in _CACHE:
-        space = build_operational_space(resolution=resolution)
-        model = EnergyModel(tau_delay=tau_delay)
-        scale = calibrated_scale(model)
-        E = energy_matrix(space.q, model, M_diag=mass_matrix_diagonals(space.q)) * scale
-        _CACHE[key] = (space, E, scale)
-    return _CACHE[key]
+    return space_and_energy(resolution, tau_delay)
+
+
+@dataclass
+class CameraLocation:
+    """Where stage 1 left the camera (frames: V-bar = W; C the stereo camera, E the ee).
+
+    Attributes
+    ----------
+    node : int
+        Index of the final node in ``problem.space``.
+    p_VC : (3,) camera centre (m).
+    X_VC : (4, 4) camera pose: section 4.3.3's orientation (optical axis down, baseline +X_V).
+    X_VE : (4, 4) camera-robot ee pose.
+    q_V : (6,) camera-robot joints (rad), the node's IK solution.
+    pictures_needed : int
+        N measured there (rendered or fast, as the search saw it).
+    sigma : float
+        The field's noise level at p_VC (8-bit grey levels).
+    reached_global_minimum : bool
+        The final node's field N equals the smallest field N over all nodes.
+    global_min_pictures_needed : int
+        That smallest field N.
+    result : SearchResult
+    problem : SearchProblem
+    diagram_run : DiagramSearchRun or None (``driver="diagram"``)
+    environment : the environment the search measured with (FieldEnvironment / RenderedEnvironment)
+    """
+
+    node: int
+    p_VC: np.ndarray
+    X_VC: np.ndarray
+    X_VE: np.ndarray
+    q_V: np.ndarray
+    pictures_needed: int
+    sigma: float
+    reached_global_minimum: bool
+    global_min_pictures_needed: int
+    result: object
+    problem: object
+    diagram_run: object = None
+    environment: object = None
+
+
+def _check_choice(name, value, valid):
+    if value not in valid:
+        raise ConfigError(f"{name} must be one of {list(valid)}; got {value!r}")
+
+
+def locate_camera(
+    scene=None,
+    meshcat=None,
+    *,
+    mode: str = "fast",
+    driver: str = "library",
+    field="dissertation",
+    seed: int = 0,
+    sigma_target: float = 1.0,
+    energy_bound: float = 12.0,
+    energy_threshold: float = 1.0,
+    k_est: float = 5.0,
+    k_sd: float = 50.0,
+    resolution: float = 0.025,
+    tau_delay: float = 0.0,
+    tie_break: str = "random",
+    camera=None,
+    start: int | None = None,
+    problem=None,
+    max_time: float = 120.0,
+) -> CameraLocation:
+    """Stage 1 (Figs. 2.2-2.3): search the camera location; return where the camera ended.
+
+    Parameters
+    ----------
+    scene : Scene, optional
+        The cell (default ``models/scene.yaml``).
+    meshcat : Meshcat, optional
+        Visualise the simulated search (``driver="diagram"`` only).
+    mode : {"fast", "rendered"}
+    driver : {"library", "diagram"}
+    field : "dissertation" | "random" | "two_minima" | NoiseField
+        The environment (seeded by ``seed`` where random).
+    seed : int
+        Field seed, tie-break seed and (rendered) noise seed.
+    sigma_target, energy_bound, energy_threshold, k_est, k_sd :
+        sigma_noise_reduced, E_bound, E_T, K_est, K_sd of sections 2.3 and 4.2.
+    resolution, tau_delay :
+        Grid spacing (m) and the reference delay the energies assume (s, eq. 4.42).
+    tie_break : {"random", "first"}
+        How eq. (4.17) breaks exact ties (:class:`~vsdrake.search.algorithm.SearchConfig`).
+    camera : StereoCamera, optional
+        Rendered-mode rig (default ZED2 at 480 x 270).
+    start : int, optional
+        Start node (default: the central node).
+    problem : SearchProblem, optional
+        Use this problem instead of building one from the keywords above.
+    max_time : float
+        Simulated-time limit of the diagram driver (s).
+    """
+    from dataclasses import replace
+
+    from vsdrake.search.algorithm import FieldEnvironment, run_search
+    from vsdrake.search.problem import make_problem
+    from vsdrake.search.space import camera_poses
+
+    _check_choice("mode", mode, MODES)
+    _check_choice("driver", driver, DRIVERS)
+    if meshcat is not None and driver != "diagram":
+        raise ConfigError("meshcat needs driver='diagram' (the library driver moves no robot)")
+    if problem is None:
+        problem = make_problem(resolution=resolution, tau_delay=tau_delay, field=field, seed=seed,
+                               sigma_target=sigma_target, energy_bound=energy_bound,
+                               energy_threshold=energy_threshold, k_est=k_est, k_sd=k_sd, start=start, scene=scene)
+        problem = problem.with_config(tie_break=tie_break)
+    elif scene is not None and problem.scene is None:
+        problem = replace(problem, scene=scene)
+    P = problem.nodes
+    field_env = FieldEnvironment(P, problem.field, problem.sigma_target)
+    diagram_run = None
+    if driver == "library":
+        if mode == "fast":
+            env = field_env
+        else:
+            from vsdrake.search.environment import RenderedEnvironment
+
+            env = RenderedEnvironment(P, problem.q, problem.field, problem.sigma_target, scene=problem.scene,
+                                      camera=camera, seed=int(seed))
+        result = run_search(P, problem.energy, env, problem.config, start=problem.start)
+    else:
+        from vsdrake.diagrams.search import build_camera_search, simulate_camera_search
+
+        env = None
+        diagram = build_camera_search(problem, meshcat, mode=mode, camera=camera, noise_seed=int(seed))
+        if meshcat is not None:
+            meshcat.StartRecording()
+        diagram_run = simulate_camera_search(diagram, max_time=max_time)
+        if meshcat is not None:
+            meshcat.StopRecording()
+            meshcat.PublishRecording()
+        result = diagram_run.result
+    node = int(result.final_node)
+    X_VC = camera_poses(P[node], problem.space.R_VC)[0]
+    g_N = int(field_env.N.min())
+    return CameraLocation(node=node, p_VC=P[node].copy(), X_VC=X_VC, X_VE=problem.space.X_VE[node].copy(),
+                          q_V=problem.q[node].copy(),
+                          pictures_needed=int(result.final_pictures), sigma=float(field_env.sigma[node]),
+                          reached_global_minimum=bool(field_env.N[node] == g_N), global_min_pictures_needed=g_N,
+                          result=result, problem=problem, diagram_run=diagram_run, environment=env)
 
 
 def run(name: str, *, out=None, duration=None, energy_threshold: float = 1.0, k_est: float = 5.0,
         k_sd: float = 50.0, seed: int = 0, energy_bound: float = 12.0, field: str = "dissertation",
-        sigma_target: float = 1.0, resolution: float = 0.025, tau_delay: float = 0.0) -> dict:
+        sigma_target: float = 1.0, resolution: float = 0.025, tau_delay: float = 0.0, mode: str | None = None,
+        features: str | None = None, driver: str = "library", tie_break: str = "random",
+        camera_width: int = 480, baselines: bool = True) -> dict:
     """Run ``camera-search``; write ``out/metrics.json``; return the metrics.
 
-    ``field``: "dissertation" (two minima, one global) or "random" (seeded by ``seed``).
+    ``field``: "dissertation" (two minima, one global), "two_minima" or "random" (seeded by ``seed``).
+    ``mode``: "fast" (default) or "rendered"; the CLI's ``--features model|rendered`` means the same
+    (``model`` = fast). ``driver``: "library" or "diagram" (the LeafSystem on the simulated robot).
+    ``camera_width``: rendered-mode image width in pixels (16:9). ``baselines``: also run brute
+    force, cheapest-first, greedy and GP-LCB on the fast-mode environment.
     """
-    from vsdrake.search.algorithm import (
-        FieldEnvironment,
-        SearchConfig,
-        avg_dis_new,
-        dissertation_field,
-        random_field,
-        run_search,
-    )
-    from vsdrake.search.baselines import brute_force, greedy_nearest_best
+    from vsdrake.search.algorithm import FieldEnvironment, avg_dis_new
+    from vsdrake.search.analysis import regime
+    from vsdrake.search.baselines import brute_force, cheapest_first, gp_lcb, greedy_nearest_best
 
     if name not in SEARCH_SCENARIOS:
         raise ConfigError(f"unknown search scenario {name!r}; valid names: {sorted(SEARCH_SCENARIOS)}")
     if duration is not None:
         raise ConfigError("camera-search has no duration (it runs until the search terminates)")
-    if field not in ("dissertation", "random"):
-        raise ConfigError(f"field must be 'dissertation' or 'random'; got {field!r}")
-    config = SearchConfig(E_bound=energy_bound, E_T=energy_threshold, K_est=k_est, K_sd=k_sd, seed=seed)
+    _check_choice("field", field, ("dissertation", "random", "two_minima"))
+    if features is not None:
+        _check_choice("features", features, ("model", "rendered"))
+        implied = "fast" if features == "model" else "rendered"
+        if mode is not None and mode != implied:
+            raise ConfigError(f"features={features!r} means mode={implied!r}, but mode={mode!r} was given")
+        mode = implied
+    mode = "fast" if mode is None else mode
+    _check_choice("mode", mode, MODES)
+    _check_choice("driver", driver, DRIVERS)
+    if int(camera_width) != camera_width or not 64 <= camera_width <= 1920 or (camera_width * 9) % 16:
+        raise ConfigError(f"camera_width must be a multiple of 16 in [64, 1920] (16:9 images); got {camera_width!r}")
+    camera = None
+    if mode == "rendered":
+        from vsdrake.camera import ZED2
+
+        camera = ZED2.scaled(int(camera_width), int(camera_width) * 9 // 16)
     wall0 = time.perf_counter()
-    space, E, scale = setup(resolution, tau_delay)
-    P = space.nodes
-    noise = dissertation_field(P) if field == "dissertation" else random_field(P, seed)
-    env = FieldEnvironment(P, noise, sigma_target)
-    start = int(np.argmin(np.linalg.norm(P - P.mean(axis=0), axis=1)))
-    r = run_search(P, E, env, config, start=start)
-    g_N = int(env.N.min())
-    bf = brute_force(E, env, start=start, E_bound=energy_bound)
-    gr = greedy_nearest_best(P, E, env, start=start, E_bound=energy_bound)
+    loc = locate_camera(mode=mode, driver=driver, field=field, seed=seed, sigma_target=sigma_target,
+                        energy_bound=energy_bound, energy_threshold=energy_threshold, k_est=k_est, k_sd=k_sd,
+                        resolution=resolution, tau_delay=tau_delay, tie_break=tie_break, camera=camera)
+    r, problem = loc.result, loc.problem
+    P, E, start = problem.nodes, problem.energy, problem.start
+    fast = FieldEnvironment(P, problem.field, problem.sigma_target)
+    g_N = loc.global_min_pictures_needed
 
     def summary(res):
-        return {"reached_global_minimum": bool(res.final_pictures == g_N), "iterations": int(res.iterations),
-                "energy_used_ws": float(res.energy_used), "final_pictures_needed": int(res.final_pictures),
+        return {"reached_global_minimum": bool(fast.N[res.final_node] == g_N), "iterations": int(res.iterations),
+                "nodes_explored": len(res.explored), "moves": len(res.path) - 1,
+                "energy_used_ws": float(res.energy_used), "final_pictures_needed": int(fast.N[res.final_node]),
                 "within_energy_bound": bool(res.energy_used <= energy_bound + 1e-9)}
 
     metrics = {
         "scenario": name,
-        "reached_global_minimum": bool(r.final_pictures == g_N),
+        "reached_global_minimum": loc.reached_global_minimum,
+        "outcome": regime(r, g_N) if mode == "fast" else
+        ("global" if loc.reached_global_minimum else
+         "aggressive" if any(fast.N[k] == g_N for k in r.explored) else "conservative"),
         "iterations": int(r.iterations),
         "energy_used_ws": float(r.energy_used),
         "energy_bound_ws": float(energy_bound),
         "energy_threshold_ws": float(energy_threshold),
         "final_pictures_needed": int(r.final_pictures),
+        "final_pictures_needed_field": int(fast.N[r.final_node]),
         "global_min_pictures_needed": g_N,
         "best_explored_pictures_needed": int(r.best_explored_pictures),
         "ended_at_best_explored": bool(r.ended_at_best),
         "avg_dis_new_m": avg_dis_new(P, r),
         "k_est": k_est, "k_sd_per_m": k_sd, "seed": seed, "field": field, "sigma_target": sigma_target,
-        "start_node": start, "final_node": int(r.final_node), "final_position_m": P[r.final_node].tolist(),
+        "tie_break": tie_break, "mode": mode, "driver": driver,
+        "start_node": int(start), "final_node": int(r.final_node), "final_position_m": P[r.final_node].tolist(),
+        "final_q_rad": loc.q_V.tolist(), "final_X_VC": loc.X_VC.tolist(),
         "path": [int(i) for i in r.path], "pictures_along_path": [int(n) for n in r.pictures],
         "energy_remaining_along_path_ws": [float(e) for e in r.energy_remaining],
         "skipped_initial_nodes": r.skipped_initial,
-        "nodes": space.counts, "grid_resolution_m": resolution, "tau_delay_s": tau_delay,
-        "energy_scale_to_table_4_1": scale,
-        "baselines": {"brute_force": summary(bf), "greedy_nearest_best": summary(gr)},
+        "nodes": problem.space.counts, "grid_resolution_m": resolution, "tau_delay_s": tau_delay,
+        "energy_scale_to_table_4_1": problem.energy_scale,
         "camera_orientation": "optical axis down, baseline along +X_V (R_VC = diag(1, -1, -1)), section 4.3.3",
-        "mode": "fast (sigma read from the NoiseField)",
-        "wall_time_s": time.perf_counter() - wall0,
     }
+    if mode == "rendered":
+        explored = sorted(r.explored)
+        diff = [int(r.explored[k]) - int(fast.N[k]) for k in explored]
+        metrics["rendered"] = {
+            "camera_px": [int(camera.width), int(camera.height)],
+            "explored_nodes": explored,
+            "pictures_needed_rendered_minus_field": diff,
+            "max_abs_difference": int(np.max(np.abs(diff))),
+            "mean_relative_difference": float(np.mean([d / fast.N[k] for d, k in zip(diff, explored)])),
+        }
+        if loc.environment is not None:
+            rec = loc.environment.records
+            metrics["rendered"]["mean_render_s"] = float(np.mean([v["render_s"] for v in rec.values()]))
+            metrics["rendered"]["mean_estimate_s"] = float(np.mean([v["estimate_s"] for v in rec.values()]))
+    if loc.diagram_run is not None:
+        a = loc.diagram_run.arrivals
+        metrics["diagram"] = {"sim_time_s": loc.diagram_run.sim_time, "sim_wall_s": loc.diagram_run.wall_time,
+                              "max_settle_joint_error_rad": float(a[:, 2].max()),
+                              "max_camera_position_error_m": float(np.nanmax(a[:, 4])),
+                              "arrival_times_s": a[:, 0].tolist()}
+    if baselines:
+        metrics["baselines_environment"] = "fast (the NoiseField's N)"
+        metrics["baselines"] = {
+            "brute_force": summary(brute_force(E, fast, start=start, E_bound=np.inf)),
+            "cheapest_first": summary(cheapest_first(E, fast, start=start, E_bound=energy_bound)),
+            "greedy_nearest_best": summary(greedy_nearest_best(P, E, fast, start=start, E_bound=energy_bound)),
+            "gp_lcb": summary(gp_lcb(P, E, fast, start=start, E_bound=energy_bound)),
+        }
+        metrics["baselines"]["brute_force"]["within_energy_bound"] = bool(
+            metrics["baselines"]["brute_force"]["energy_used_ws"] <= energy_bound)
+    metrics["wall_time_s"] = time.perf_counter() - wall0
     if out is not None:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)

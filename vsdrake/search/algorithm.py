@@ -22,7 +22,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.stats import norm
+from scipy.special import ndtr
 
 from vsdrake.vision.averaging import pictures_needed as _pictures_needed
 from vsdrake.vision.noise import NoiseField, NoiseWell
@@ -31,13 +31,21 @@ __all__ = [
     "SearchConfig",
     "SearchResult",
     "FieldEnvironment",
+    "validated_sigma",
+    "field_sigma",
+    "sigma_function",
+    "two_minima_field",
+    "lattice_local_minima",
     "estimate_pictures",
+    "idw_estimate",
     "clipped_normal_mean",
     "initial_nodes",
     "feasible_set",
     "explorable_set",
     "modified_evaluation",
     "run_search",
+    "CameraSearch",
+    "SearchState",
     "dissertation_field",
     "random_field",
     "avg_dis_new",
@@ -53,6 +61,10 @@ class SearchConfig:
     K_est : IDW exponent of eq. (4.1), > 0.
     K_sd : eq. (4.13)'s factor (1/m), >= 0.
     max_iterations : cap on the number of moves after the initial nodes.
+    seed : breaks exact ties of eq. (4.17) (``tie_break="random"``).
+    tie_break : "random" (a seeded uniform choice among the minimisers of eq. 4.17) or "first"
+        (the lowest node index, what MATLAB's ``min`` returns). Ties are common: where
+        K_sd ED_min << N_tilde - N_exp_min, eq. (4.16) evaluates to N_exp_min exactly.
     """
 
     E_bound: float = 12.0
@@ -61,6 +73,7 @@ class SearchConfig:
     K_sd: float = 50.0
     max_iterations: int = 500
     seed: int = 0
+    tie_break: str = "random"
 
     def __post_init__(self):
         if not (math.isfinite(self.E_bound) and self.E_bound >= 0):
@@ -73,6 +86,8 @@ class SearchConfig:
             raise ValueError(f"K_sd must be >= 0 1/m (eq. 4.13); got {self.K_sd!r}")
         if not (isinstance(self.max_iterations, (int, np.integer)) and self.max_iterations >= 0):
             raise ValueError(f"max_iterations must be an integer >= 0; got {self.max_iterations!r}")
+        if self.tie_break not in ("random", "first"):
+            raise ValueError(f"tie_break must be 'random' or 'first'; got {self.tie_break!r}")
 
 
 @dataclass
@@ -101,6 +116,40 @@ class SearchResult:
         return self.final_pictures == self.best_explored_pictures
 
 
+def validated_sigma(sigma, positions, label: str = "node") -> np.ndarray:
+    """``sigma`` (one per row of ``positions``) as floats; ValueError naming the first invalid one.
+
+    A noise level must be finite and >= 0 (8-bit grey levels); a field that returns NaN or a
+    negative number is a bug in the field, not a very good spot.
+    """
+    P = np.atleast_2d(np.asarray(positions, float))
+    s = np.asarray(sigma, float).reshape(-1)
+    if s.size != len(P):
+        raise ValueError(f"the noise field returned {s.size} values for {len(P)} positions")
+    bad = ~np.isfinite(s) | (s < 0)
+    if bad.any():
+        i = int(np.nonzero(bad)[0][0])
+        raise ValueError(
+            f"the noise field returned an invalid sigma {float(s[i])!r} at {label} {i} {P[i].tolist()} "
+            f"({int(bad.sum())} {label}(s)); sigma must be finite and >= 0"
+        )
+    return s
+
+
+def sigma_function(field):
+    """The p -> sigma function of a NoiseField (``.sigma``) or a callable; TypeError otherwise."""
+    fn = field.sigma if hasattr(field, "sigma") else field
+    if not callable(fn):
+        raise TypeError(f"field must be a NoiseField or a callable p -> sigma; got {type(field).__name__}")
+    return fn
+
+
+def field_sigma(field, positions, label: str = "node") -> np.ndarray:
+    """sigma of a NoiseField (``.sigma``) or a callable p -> sigma at ``positions`` (n, 3), validated."""
+    P = np.atleast_2d(np.asarray(positions, float))
+    return validated_sigma(sigma_function(field)(P), P, label)
+
+
 class FieldEnvironment:
     """Fast mode: N at a node from a NoiseField's sigma directly, N = max(1, ceil((sigma/sigma_target)^2)).
 
@@ -111,18 +160,9 @@ class FieldEnvironment:
         if not (np.isfinite(sigma_target) and sigma_target > 0):
             raise ValueError(f"sigma_target must be a finite number > 0; got {sigma_target!r}")
         self.nodes = np.asarray(nodes, float)
-        fn = field.sigma if hasattr(field, "sigma") else field
-        sigma = np.asarray(fn(self.nodes), float).reshape(len(self.nodes))
-        bad = ~np.isfinite(sigma) | (sigma < 0)
-        if bad.any():
-            i = int(np.nonzero(bad)[0][0])
-            raise ValueError(
-                f"the noise field returned an invalid sigma {float(sigma[i])!r} at node {i} {self.nodes[i].tolist()} "
-                f"({int(bad.sum())} node(s)); sigma must be finite and >= 0"
-            )
-        self.sigma = sigma
+        self.sigma = field_sigma(field, self.nodes)
         self.sigma_target = float(sigma_target)
-        self.N = np.array([_pictures_needed(s, sigma_target) for s in sigma], dtype=int)
+        self.N = np.array([_pictures_needed(s, sigma_target) for s in self.sigma], dtype=int)
 
     def pictures_needed(self, index: int) -> int:
         return int(self.N[index])
@@ -131,14 +171,21 @@ class FieldEnvironment:
 # -- eq. 4.1 --------------------------------------------------------------------------
 def estimate_pictures(nodes, explored_idx, explored_N, K_est: float) -> np.ndarray:
     """Eq. (4.1): inverse-distance-weighted estimate N_tilde at every node (exact at explored ones)."""
-    if not (np.isfinite(K_est) and K_est > 0):
-        raise ValueError(f"K_est must be > 0 (eq. 4.1); got {K_est!r}")
     P = np.asarray(nodes, float)
     idx = np.asarray(explored_idx, int)
-    Ne = np.asarray(explored_N, float)
     if len(idx) == 0:
         raise ValueError("eq. (4.1) needs at least one explored node")
-    D = np.linalg.norm(P[:, None, :] - P[idx][None, :, :], axis=-1)
+    return idw_estimate(np.linalg.norm(P[:, None, :] - P[idx][None, :, :], axis=-1), explored_N, K_est)
+
+
+def idw_estimate(distances, explored_N, K_est: float) -> np.ndarray:
+    """Eq. (4.1) from the distances ED(P_x, P_i) (n, n_explored) of n nodes to the explored ones."""
+    if not (np.isfinite(K_est) and K_est > 0):
+        raise ValueError(f"K_est must be > 0 (eq. 4.1); got {K_est!r}")
+    D = np.asarray(distances, float)
+    Ne = np.asarray(explored_N, float)
+    if D.ndim != 2 or D.shape[1] != len(Ne) or len(Ne) == 0:
+        raise ValueError(f"distances must be (n, {len(Ne)}) for {len(Ne)} explored node(s); got {D.shape}")
     zero = D == 0
     with np.errstate(divide="ignore"):
         logD = np.log(np.where(zero, 1.0, D))
@@ -161,17 +208,25 @@ def clipped_normal_mean(mu, sigma, m) -> np.ndarray:
     mu, sigma, m = np.atleast_1d(mu), np.atleast_1d(sigma), np.atleast_1d(m)
     pos = sigma > 0
     a = (m[pos] - mu[pos]) / sigma[pos]
-    out[pos] = mu[pos] * norm.cdf(a) - sigma[pos] * norm.pdf(a) + m[pos] * norm.sf(a)
+    # Phi(a) = ndtr(a), phi(a) = exp(-a^2/2)/sqrt(2 pi), 1 - Phi(a) = ndtr(-a): what scipy.stats.norm
+    # evaluates, without its per-call argument checking (the search calls this once per move)
+    out[pos] = mu[pos] * ndtr(a) - sigma[pos] * np.exp(-0.5 * a * a) / math.sqrt(2 * math.pi) + m[pos] * ndtr(-a)
     return out.reshape(shape) if shape else float(out[0])
 
 
-def modified_evaluation(nodes, candidates, explored_idx, explored_N, N_exp_min, K_est, K_sd) -> np.ndarray:
-    """N_hat (eq. 4.16) at ``candidates``: clipped expectation with mu = eq. 4.1, sigma = K_sd ED_min."""
+def modified_evaluation(nodes, candidates, explored_idx, explored_N, N_exp_min, K_est, K_sd, *,
+                        distances=None) -> np.ndarray:
+    """N_hat (eq. 4.16) at ``candidates``: clipped expectation with mu = eq. 4.1, sigma = K_sd ED_min (4.13).
+
+    ``distances`` optionally gives ED(candidate, explored) (n_candidates, n_explored) precomputed.
+    """
     P = np.asarray(nodes, float)
     cand = np.asarray(candidates, int)
-    mu = estimate_pictures(P, explored_idx, explored_N, K_est)[cand]
-    ed_min = np.linalg.norm(P[cand][:, None, :] - P[np.asarray(explored_idx, int)][None], axis=-1).min(axis=1)
-    return clipped_normal_mean(mu, K_sd * ed_min, N_exp_min)
+    if distances is None:
+        distances = np.linalg.norm(P[cand][:, None, :] - P[np.asarray(explored_idx, int)][None], axis=-1)
+    D = np.asarray(distances, float)
+    mu = idw_estimate(D, explored_N, K_est)
+    return clipped_normal_mean(mu, K_sd * D.min(axis=1), N_exp_min)
 
 
 # -- eqs. 4.5-4.10 ------------------------------------------------------------------
@@ -238,8 +293,180 @@ def initial_nodes(nodes, resolution: float | None = None, *, perpendicular_tol: 
 
 
 # -- the search ---------------------------------------------------------------------
-def run_search(nodes, energy, environment, config: SearchConfig, *, start: int = 0, initial=None) -> SearchResult:
-    """Run the section 4.2 search.
+@dataclass
+class SearchState:
+    """The mutable part of a search (small, so a Drake context can hold and clone it).
+
+    ``phase`` is "initial" (visiting the four initial nodes), "search" (eqs. 4.5-4.18),
+    "return" (the final move to the best explored node) or "done". ``pending`` is the move
+    :meth:`CameraSearch.decide` chose and :meth:`CameraSearch.arrive` completes: (node, guarded).
+    """
+
+    current: int
+    budget: float
+    explored: dict
+    phase: str
+    initial_left: list
+    rng: np.random.Generator
+    result: SearchResult
+    pending: tuple | None = None
+
+
+class CameraSearch:
+    """The section 4.2 search as a step-by-step decision process.
+
+    The static data (nodes, energy matrix, configuration) live here; the evolving state lives
+    in a :class:`SearchState`, so the same object drives the pure loop (:func:`run_search`) and
+    the Drake LeafSystem (:class:`vsdrake.systems.search.CameraSearchDriver`), which keeps the
+    state in its context. Protocol::
+
+        state = search.begin(N_start)                    # picture at the start node
+        while (node := search.decide(state)) is not None:
+            ...move the camera to ``node``...
+            search.arrive(state, N if search.needs_picture(state, node) else None)
+        result = search.result(state)
+
+    Parameters
+    ----------
+    nodes : (m, 3) node positions (m).
+    energy : (m, m) E[i, j] = E(P_i, P_j) in W s (>= 0, zero diagonal).
+    config : SearchConfig.
+    start : index of the node the camera starts at.
+    initial : the four initial node indices (default :func:`initial_nodes`).
+    distances : (m, m) ED(P_i, P_j) of eq. (4.4), if already computed (sweeps reuse it).
+    """
+
+    def __init__(self, nodes, energy, config: SearchConfig, *, start: int = 0, initial=None, distances=None):
+        P = np.asarray(nodes, float)
+        E = np.asarray(energy, float)
+        m = len(P)
+        if P.ndim != 2 or P.shape[1] != 3 or m == 0:
+            raise ValueError(f"nodes must be a non-empty (m, 3) array of positions; got shape {P.shape}")
+        if E.shape != (m, m) or not np.all(np.isfinite(E)) or np.any(E < 0):
+            raise ValueError(f"energy must be a finite non-negative ({m}, {m}) matrix")
+        if not isinstance(config, SearchConfig):
+            raise TypeError(f"config must be a SearchConfig; got {type(config).__name__}")
+        if int(start) != start or not 0 <= start < m:
+            raise ValueError(f"start must index a node (0..{m - 1}); got {start}")
+        self.nodes, self.energy, self.config, self.start = P, E, config, int(start)
+        if distances is None:
+            distances = np.linalg.norm(P[:, None, :] - P[None, :, :], axis=-1)  # eq. (4.4), once
+        self._distances = np.asarray(distances, float)
+        if self._distances.shape != (m, m):
+            raise ValueError(f"distances must be ({m}, {m}); got {self._distances.shape}")
+        self.initial = [int(i) for i in (initial_nodes(P) if initial is None else initial)]
+        bad = [i for i in self.initial if not 0 <= i < m]
+        if bad:
+            raise ValueError(f"initial nodes must index nodes (0..{m - 1}); got {bad}")
+
+    # -- helpers -----------------------------------------------------------------
+    def _best(self, st: SearchState):
+        """(explored indices, their N, exp_min of eq. 4.8) for the current node and budget."""
+        idx = np.fromiter(st.explored.keys(), int)
+        Ne = np.fromiter(st.explored.values(), float)
+        return idx, Ne, exp_min_node(self.energy[st.current], st.budget, idx, Ne)
+
+    @staticmethod
+    def _check_pictures(N, node) -> int:
+        if N is None or isinstance(N, bool) or not np.isfinite(N) or int(N) != N or N < 1:
+            raise ValueError(f"the number of pictures at node {node} must be an integer >= 1; got {N!r}")
+        return int(N)
+
+    # -- protocol ----------------------------------------------------------------
+    def begin(self, N_start) -> SearchState:
+        """The state after the free picture at the start node (section 4.2.1's convention)."""
+        cur = self.start
+        N0 = self._check_pictures(N_start, cur)
+        budget = float(self.config.E_bound)
+        res = SearchResult(path=[cur], pictures=[N0], energy_step=[0.0], energy_remaining=[budget],
+                           return_energy=[0.0], guarded=[budget <= self.config.E_T], explored={cur: N0},
+                           final_node=cur, final_pictures=N0, best_explored_node=cur, best_explored_pictures=N0,
+                           iterations=0, energy_used=0.0, energy_bound=budget, initial=list(self.initial))
+        return SearchState(current=cur, budget=budget, explored=res.explored, phase="initial",
+                           initial_left=list(self.initial), rng=np.random.default_rng(self.config.seed), result=res)
+
+    def needs_picture(self, state: SearchState, node: int) -> bool:
+        """True if ``node`` is unexplored, i.e. :meth:`arrive` needs its N."""
+        return int(node) not in state.explored
+
+    def decide(self, state: SearchState):
+        """The next node to move to (eqs. 4.5-4.18), or None when the search is over."""
+        if state.pending is not None:
+            raise RuntimeError(f"the move to node {state.pending[0]} has not been completed (call arrive)")
+        cfg, E = self.config, self.energy
+        if state.phase == "initial":
+            while state.initial_left:
+                node = state.initial_left.pop(0)
+                if node in state.explored:
+                    continue
+                _, _, best = self._best(state)
+                ok = explorable_set(E[state.current], E[:, best], state.budget, cfg.E_T)
+                if ok[node]:
+                    state.pending = (node, state.budget <= cfg.E_T)
+                    return node
+                state.result.skipped_initial.append(int(node))
+            state.phase = "search"
+        if state.phase == "search":
+            if state.result.iterations < cfg.max_iterations:
+                idx, Ne, best = self._best(state)
+                unexplored = np.ones(len(self.nodes), bool)
+                unexplored[idx] = False
+                ok = explorable_set(E[state.current], E[:, best], state.budget, cfg.E_T) & unexplored
+                cand = np.nonzero(ok)[0]
+                if len(cand):
+                    Nhat = modified_evaluation(self.nodes, cand, idx, Ne, state.explored[best], cfg.K_est, cfg.K_sd,
+                                               distances=self._distances[np.ix_(cand, idx)])
+                    ties = np.nonzero(Nhat <= Nhat.min() + 1e-12)[0]  # eq. 4.17; the seed breaks exact ties
+                    if len(ties) > 1 and cfg.tie_break == "random":
+                        pick = ties[state.rng.integers(len(ties))]
+                    else:  # one minimiser, or "first": cand is sorted, so ties[0] is the lowest index
+                        pick = ties[0]
+                    state.result.iterations += 1
+                    state.pending = (int(cand[pick]), state.budget <= cfg.E_T)
+                    return state.pending[0]
+            state.phase = "return"
+        if state.phase == "return":
+            state.phase = "done"
+            _, _, best = self._best(state)
+            if best != state.current and E[state.current, best] <= state.budget:
+                state.pending = (int(best), True)
+                return int(best)
+        return None
+
+    def arrive(self, state: SearchState, N=None) -> None:
+        """Complete the pending move; ``N`` is the picture count there if the node is unexplored."""
+        if state.pending is None:
+            raise RuntimeError("no move is pending (call decide first)")
+        node, guarded = state.pending
+        if node not in state.explored:
+            state.explored[node] = self._check_pictures(N, node)
+        step = float(self.energy[state.current, node])
+        state.budget -= step
+        state.current = node
+        state.pending = None
+        _, _, best = self._best(state)
+        res = state.result
+        res.path.append(node)
+        res.pictures.append(state.explored[node])
+        res.energy_step.append(step)
+        res.energy_remaining.append(state.budget)
+        res.return_energy.append(float(self.energy[node, best]))
+        res.guarded.append(bool(guarded))
+
+    def result(self, state: SearchState) -> SearchResult:
+        """The :class:`SearchResult` so far (final fields filled in from the current node)."""
+        res = state.result
+        res.final_node = state.current
+        res.final_pictures = state.explored[state.current]
+        b = min(state.explored, key=lambda k: (state.explored[k], k))
+        res.best_explored_node, res.best_explored_pictures = int(b), int(state.explored[b])
+        res.energy_used = float(self.config.E_bound - state.budget)
+        return res
+
+
+def run_search(nodes, energy, environment, config: SearchConfig, *, start: int = 0, initial=None,
+               distances=None) -> SearchResult:
+    """Run the section 4.2 search to the end (the library loop around :class:`CameraSearch`).
 
     Parameters
     ----------
@@ -249,79 +476,13 @@ def run_search(nodes, energy, environment, config: SearchConfig, *, start: int =
     config : SearchConfig.
     start : index of the node the camera starts at.
     initial : the four initial node indices (default :func:`initial_nodes`).
+    distances : (m, m) node distances (eq. 4.4), if already computed.
     """
-    P = np.asarray(nodes, float)
-    E = np.asarray(energy, float)
-    m = len(P)
-    if E.shape != (m, m) or not np.all(np.isfinite(E)) or np.any(E < 0):
-        raise ValueError(f"energy must be a finite non-negative ({m}, {m}) matrix")
-    if not 0 <= start < m:
-        raise ValueError(f"start must index a node (0..{m - 1}); got {start}")
-    rng = np.random.default_rng(config.seed)
-    initial = list(initial_nodes(P) if initial is None else initial)
-    budget = float(config.E_bound)
-    cur = int(start)
-    explored = {cur: environment.pictures_needed(cur)}
-    res = SearchResult(path=[cur], pictures=[explored[cur]], energy_step=[0.0], energy_remaining=[budget],
-                       return_energy=[0.0], guarded=[budget <= config.E_T], explored=explored, final_node=cur,
-                       final_pictures=explored[cur], best_explored_node=cur, best_explored_pictures=explored[cur],
-                       iterations=0, energy_used=0.0, energy_bound=budget, initial=initial)
-    unexplored = np.ones(m, bool)
-    unexplored[cur] = False
-
-    def state():
-        idx = np.fromiter(explored.keys(), int)
-        Ne = np.fromiter(explored.values(), float)
-        best = exp_min_node(E[cur], budget, idx, Ne)
-        return idx, Ne, best
-
-    def move(nxt, guarded):
-        nonlocal cur, budget
-        step = float(E[cur, nxt])
-        budget -= step
-        cur = int(nxt)
-        if cur not in explored:
-            explored[cur] = environment.pictures_needed(cur)
-            unexplored[cur] = False
-        idx, Ne, best = state()
-        res.path.append(cur)
-        res.pictures.append(explored[cur])
-        res.energy_step.append(step)
-        res.energy_remaining.append(budget)
-        res.return_energy.append(float(E[cur, best]))
-        res.guarded.append(bool(guarded))
-
-    for node in initial:
-        if node in explored:
-            continue
-        idx, Ne, best = state()
-        ok = explorable_set(E[cur], E[:, best], budget, config.E_T)
-        if ok[node]:
-            move(node, budget <= config.E_T)
-        else:
-            res.skipped_initial.append(int(node))
-
-    while res.iterations < config.max_iterations:
-        idx, Ne, best = state()
-        ok = explorable_set(E[cur], E[:, best], budget, config.E_T) & unexplored
-        cand = np.nonzero(ok)[0]
-        if len(cand) == 0:
-            break
-        Nhat = modified_evaluation(P, cand, idx, Ne, explored[best], config.K_est, config.K_sd)
-        ties = np.nonzero(Nhat <= Nhat.min() + 1e-12)[0]
-        nxt = cand[ties[rng.integers(len(ties))]] if len(ties) > 1 else cand[ties[0]]
-        move(nxt, budget <= config.E_T)
-        res.iterations += 1
-
-    idx, Ne, best = state()
-    if best != cur and E[cur, best] <= budget:
-        move(best, True)
-    res.final_node = cur
-    res.final_pictures = explored[cur]
-    b = min(explored, key=lambda k: (explored[k], k))
-    res.best_explored_node, res.best_explored_pictures = int(b), int(explored[b])
-    res.energy_used = float(config.E_bound - budget)
-    return res
+    search = CameraSearch(nodes, energy, config, start=start, initial=initial, distances=distances)
+    state = search.begin(environment.pictures_needed(search.start))
+    while (node := search.decide(state)) is not None:
+        search.arrive(state, environment.pictures_needed(node) if search.needs_picture(state, node) else None)
+    return search.result(state)
 
 
 def avg_dis_new(nodes, result: SearchResult) -> float:
@@ -368,3 +529,54 @@ def random_field(nodes, seed: int, *, base_sigma: float = 12.0, n_wells: int = 3
         for _ in range(n_wells)
     )
     return NoiseField(base_sigma=base_sigma, wells=wells, min_sigma=0.5)
+
+
+def two_minima_field(nodes, seed: int, *, base_sigma: float = 12.0, max_tries: int = 100) -> NoiseField:
+    """A seeded version of section 4.4's setting: exactly two minima over the lattice, one global.
+
+    The global well (depth U(0.65, 0.8) base) and the local one (U(0.35, 0.55) base) sit at random
+    nodes at least 0.6 x (the largest distance from the global one) apart, each of width
+    U(0.12, 0.18) x extent. A draw whose sigma over ``nodes`` does not have exactly two lattice
+    minima (:func:`lattice_local_minima`; the wells merged, or the local one sat on the boundary
+    slope of the other) is redrawn from the same generator.
+    """
+    rng = np.random.default_rng(seed)
+    P = np.asarray(nodes, float)
+    ext = float(np.linalg.norm(P.max(0) - P.min(0)))
+    for _ in range(max_tries):
+        g = P[rng.integers(len(P))]
+        d = np.linalg.norm(P - g, axis=1)
+        far = np.nonzero(d >= 0.6 * d.max())[0]
+        loc = P[far[rng.integers(len(far))]]
+        wells = (NoiseWell(tuple(g), float(rng.uniform(0.65, 0.8) * base_sigma), float(rng.uniform(0.12, 0.18) * ext)),
+                 NoiseWell(tuple(loc), float(rng.uniform(0.35, 0.55) * base_sigma),
+                           float(rng.uniform(0.12, 0.18) * ext)))
+        field = NoiseField(base_sigma=base_sigma, wells=wells, min_sigma=0.5)
+        if len(lattice_local_minima(P, field.sigma(P))) == 2:
+            return field
+    raise ValueError(f"no two-minima field found in {max_tries} draws for these {len(P)} nodes")  # pragma: no cover
+
+
+def lattice_local_minima(nodes, values, resolution: float | None = None) -> np.ndarray:
+    """Indices of strict-or-plateau local minima of ``values`` over the lattice's 26-neighbourhood.
+
+    A node is a local minimum if no lattice neighbour (|di|, |dj|, |dk| <= 1) has a smaller value;
+    a plateau of equal values counts once (its lowest index). Isolated nodes (no neighbour, e.g.
+    the lone tip node (1.67, 0, 1.35) of the 25 mm space) are not counted.
+    """
+    P = np.asarray(nodes, float)
+    v = np.asarray(values, float)
+    if resolution is None:
+        D = np.linalg.norm(P[:, None] - P[None], axis=-1)
+        np.fill_diagonal(D, np.inf)
+        resolution = float(D.min())
+    K = np.round(P / resolution).astype(int)
+    index = {tuple(k): i for i, k in enumerate(K.tolist())}
+    steps = [(a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1) if (a, b, c) != (0, 0, 0)]
+    minima = []
+    for i, k in enumerate(K):
+        nb = [index.get((k[0] + a, k[1] + b, k[2] + c)) for a, b, c in steps]
+        nb = [j for j in nb if j is not None]
+        if nb and all(v[j] > v[i] or (v[j] == v[i] and j > i) for j in nb):
+            minima.append(i)
+    return np.array(minima, int)

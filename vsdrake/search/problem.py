@@ -1,0 +1,151 @@
+"""One camera-location search problem (section 4.4's setting), shared by the library, the diagram and the CLI.
+
+A :class:`SearchProblem` bundles what stage 1 of Figs. 2.2-2.3 needs: the realistic operational
+space (section 4.3, nodes and one IK solution each), the energy matrix E(P_i, P_j) (section 4.2.4),
+the environment's noise field sigma(p_VC) (chapter 4; W = V-bar), sigma_target, the search
+configuration and the start node.
+
+Energies: the closed-form cost of :mod:`vsdrake.search.energy` (physical model, mass-matrix
+diagonals from Drake), multiplied by :func:`~vsdrake.search.energy.calibrated_scale` so the
+Table 4.1 move costs the printed value at the same tau_delay (docs/errata_search_draft.md S-E7:
+on the physical scale section 4.4's E_bound = 12 W s allows no move at all).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from vsdrake.search.algorithm import SearchConfig, dissertation_field, random_field
+from vsdrake.search.space import OperationalSpace
+
+__all__ = ["SearchProblem", "FIELDS", "make_field", "space_and_energy", "make_problem", "central_node"]
+
+#: Noise-field families: the dissertation's two-minima setting and seeded random fields.
+FIELDS = ("dissertation", "random", "two_minima")
+
+_CACHE: dict = {}
+
+
+@dataclass(frozen=True)
+class SearchProblem:
+    """Everything one search needs.
+
+    Attributes
+    ----------
+    space : OperationalSpace
+        Nodes p_VC (m, 3) in V-bar (= W) and joint angles q (m, 6) of the camera robot.
+    energy : ndarray (m, m)
+        E[i, j] in W s (calibrated, see the module docstring).
+    field : NoiseField or callable
+        sigma(p_VC) in 8-bit grey levels.
+    sigma_target : float
+        The noise level averaging must reach (section 2.3).
+    config : SearchConfig
+    start : int
+        Index of the start node.
+    energy_scale : float
+        Factor applied to the physical energies (1 = physical).
+    tau_delay : float
+        Reference delay of eq. (4.42) the energies assume (s).
+    scene : Scene or None
+        The cell (default ``models/scene.yaml``) for rendering and simulation.
+    """
+
+    space: OperationalSpace
+    energy: np.ndarray
+    field: object
+    sigma_target: float
+    config: SearchConfig
+    start: int
+    energy_scale: float = 1.0
+    tau_delay: float = 0.0
+    scene: object = None
+
+    def __post_init__(self):
+        m = len(self.space.nodes)
+        E = np.asarray(self.energy, float)
+        if E.shape != (m, m):
+            raise ValueError(f"energy must be ({m}, {m}) for {m} nodes; got {E.shape}")
+        if not (np.isfinite(self.sigma_target) and self.sigma_target > 0):
+            raise ValueError(f"sigma_target must be a finite number > 0; got {self.sigma_target!r}")
+        if int(self.start) != self.start or not 0 <= self.start < m:
+            raise ValueError(f"start must index a node (0..{m - 1}); got {self.start!r}")
+
+    @property
+    def nodes(self) -> np.ndarray:
+        return self.space.nodes
+
+    @property
+    def q(self) -> np.ndarray:
+        return self.space.q
+
+    def with_config(self, **changes) -> "SearchProblem":
+        """The same problem with some SearchConfig fields changed (E_T, K_est, seed, ...)."""
+        return replace(self, config=replace(self.config, **changes))
+
+
+def central_node(nodes) -> int:
+    """The node nearest the centroid of the space (the default start)."""
+    P = np.asarray(nodes, float)
+    return int(np.argmin(np.linalg.norm(P - P.mean(axis=0), axis=1)))
+
+
+def make_field(kind: str, nodes, seed: int = 0, *, base_sigma: float = 12.0):
+    """A noise field over ``nodes``: ``"dissertation"`` (two minima, one global; seed-free),
+    ``"random"`` (three random wells) or ``"two_minima"`` (two random wells, one deeper), seeded."""
+    from vsdrake.search.algorithm import two_minima_field
+
+    if kind == "dissertation":
+        return dissertation_field(nodes, base_sigma)
+    if kind == "random":
+        return random_field(nodes, seed, base_sigma=base_sigma)
+    if kind == "two_minima":
+        return two_minima_field(nodes, seed, base_sigma=base_sigma)
+    raise ValueError(f"field must be one of {list(FIELDS)}; got {kind!r}")
+
+
+def space_and_energy(resolution: float = 0.025, tau_delay: float = 0.0, *, calibrate: bool = True):
+    """(space, energy matrix, scale) for the reference scene, cached per (resolution, tau_delay, calibrate)."""
+    from vsdrake.search.energy import EnergyModel, calibrated_scale, energy_matrix, mass_matrix_diagonals
+    from vsdrake.search.space import build_operational_space
+
+    key = (float(resolution), float(tau_delay), bool(calibrate))
+    if key not in _CACHE:
+        space = build_operational_space(resolution=resolution)
+        model = EnergyModel(tau_delay=tau_delay)
+        scale = calibrated_scale(model) if calibrate else 1.0
+        E = energy_matrix(space.q, model, M_diag=mass_matrix_diagonals(space.q)) * scale
+        E.setflags(write=False)
+        _CACHE[key] = (space, E, scale)
+    return _CACHE[key]
+
+
+def make_problem(
+    *,
+    resolution: float = 0.025,
+    tau_delay: float = 0.0,
+    field: str | object = "dissertation",
+    seed: int = 0,
+    sigma_target: float = 1.0,
+    energy_bound: float = 12.0,
+    energy_threshold: float = 1.0,
+    k_est: float = 5.0,
+    k_sd: float = 50.0,
+    max_iterations: int = 500,
+    start: int | None = None,
+    scene=None,
+    calibrate: bool = True,
+) -> SearchProblem:
+    """Section 4.4's problem on the reference scene's operational space (defaults: E_bound = 12 W s,
+    E_T = 1 W s, K_est = 5, K_sd = 50 1/m, the two-minima field, start at the central node).
+
+    ``field`` is a name of :data:`FIELDS` (seeded by ``seed``) or a NoiseField / callable.
+    """
+    config = SearchConfig(E_bound=energy_bound, E_T=energy_threshold, K_est=k_est, K_sd=k_sd,
+                          max_iterations=max_iterations, seed=seed)
+    space, E, scale = space_and_energy(resolution, tau_delay, calibrate=calibrate)
+    noise = make_field(field, space.nodes, seed) if isinstance(field, str) else field
+    start = central_node(space.nodes) if start is None else start
+    return SearchProblem(space, E, noise, float(sigma_target), config, start, scale, float(tau_delay), scene)
