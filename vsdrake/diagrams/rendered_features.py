@@ -58,8 +58,15 @@ class RenderedFeatures:
 
 
 def add_rendered_features(builder, loop, detector, rig_camera: StereoCamera, model_camera: StereoCamera,
-                          predicted_features, *, prefix: str = "") -> RenderedFeatures:
-    """Wire rig -> detector -> model pixels into ``builder``.
+                          predicted_features, *, prefix: str = "", image_noise=None, average_frames: int = 1,
+                          frame_period: float | None = None, seed: int = 0) -> RenderedFeatures:
+    """Wire rig -> [ImageNoise -> ImageAverager] -> detector -> model pixels into ``builder``.
+
+    With ``image_noise`` (sigma in grey levels, or a NoiseField of the camera position) each
+    lens's frames get noise (eqs. 1.1-1.2; seeds ``seed`` and ``seed + 1``); with
+    ``average_frames`` = N > 1 each lens's ImageAverager takes a frame every ``frame_period``
+    s and latches the mean of N (eqs. 1.4-1.5), so the detector sees one averaged image per
+    N frames (hold the features at N * frame_period, :func:`add_frame_sampling`).
 
     Parameters
     ----------
@@ -79,8 +86,27 @@ def add_rendered_features(builder, loop, detector, rig_camera: StereoCamera, mod
                          lens_frames=(loop.handles.camera_left, loop.handles.camera_right), export=False)
     name = detector.get_name() or f"{prefix}feature_detector"
     detector = builder.AddNamedSystem(name, detector)
-    builder.Connect(rig.left.color_image_output_port(), detector.GetInputPort("left_rgb_image"))
-    builder.Connect(rig.right.color_image_output_port(), detector.GetInputPort("right_rgb_image"))
+    if int(average_frames) != average_frames or average_frames < 1:
+        raise ValueError(f"average_frames must be an integer >= 1; got {average_frames!r}")
+    if average_frames > 1 and frame_period is None:
+        raise ValueError("average_frames > 1 needs frame_period (s between the averaged frames)")
+    for k, (lens, sensor) in enumerate((("left", rig.left), ("right", rig.right))):
+        image = sensor.color_image_output_port()
+        if image_noise is not None:
+            from vsdrake.systems.vision import ImageNoise
+
+            noise = builder.AddNamedSystem(f"{prefix}{lens}_image_noise", ImageNoise(image_noise, rig_camera,
+                                                                                   seed=int(seed) + k))
+            builder.Connect(image, noise.GetInputPort("rgb_image"))
+            image = noise.GetOutputPort("rgb_image")
+        if average_frames > 1:
+            from vsdrake.systems.vision import ImageAverager
+
+            avg = builder.AddNamedSystem(f"{prefix}{lens}_image_averager",
+                                         ImageAverager(int(average_frames), frame_period, rig_camera))
+            builder.Connect(image, avg.GetInputPort("rgb_image"))
+            image = avg.GetOutputPort("rgb_image")
+        builder.Connect(image, detector.GetInputPort(f"{lens}_rgb_image"))
     # identity tracking: the prediction in rig pixels = D^-1 (model pixels - y0)
     to_rig = builder.AddNamedSystem(f"{prefix}predicted_features_in_rig_pixels", MatrixGain(D_inv))
     rig_offset = builder.AddNamedSystem(f"{prefix}predicted_features_offset", Adder(2, 3 * n))

@@ -73,6 +73,8 @@ class ToolScenario:
     camera_fps: float | None = None
     #: Flag the run (metrics ``markers_lost_timeout_exceeded``) if the fed-back features stay invalid longer (s).
     lost_timeout: float = 0.5
+    #: Camera robot joints (deg) held during the run (default q-bar_V), e.g. where stage 2 left it.
+    q_V_deg: list[float] | None = None
     estimate: str = "features"
     duration: float = 2.0
     scene: Scene | None = None
@@ -96,6 +98,9 @@ class ToolScenario:
             raise ValueError(f"duration must be > 0 s; got {self.duration!r}")
         if self.camera_fps is not None and not (np.isfinite(self.camera_fps) and self.camera_fps > 0):
             raise ValueError(f"camera_fps must be None or a frame rate > 0; got {self.camera_fps!r}")
+        if self.q_V_deg is not None and (np.asarray(self.q_V_deg, float).shape != (6,)
+                                         or not np.all(np.isfinite(self.q_V_deg))):
+            raise ValueError(f"q_V_deg must be None or 6 finite angles; got {self.q_V_deg!r}")
         if not (np.isfinite(self.lost_timeout) and self.lost_timeout > 0):
             raise ValueError(f"lost_timeout must be > 0 s; got {self.lost_timeout!r}")
         if self.switch not in ("sampled", "continuous"):
@@ -196,7 +201,7 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
     if inner_loop != "plant":
         raise ValueError(f"inner_loop must be 'plant'; got {inner_loop!r}")
     scene = scenario.scene or load_scene()
-    q_V = scene.q_V_nominal()
+    q_V = scene.q_V_nominal() if scenario.q_V_deg is None else np.deg2rad(np.asarray(scenario.q_V_deg, float))
     model = ToolModel.from_scene(scene, q_V=q_V)
     q0 = np.deg2rad(np.asarray(scenario.q_start_deg, float))
     X_target = scene.X_TTe_target if scenario.X_TTe_target is None else np.asarray(scenario.X_TTe_target, float)

@@ -44,7 +44,7 @@ __all__ = ["VisualScenario", "build_visual_system", "set_initial_conditions", "s
 class VisualScenario:
     """Start offset of the camera robot from q-bar_V (deg), disturbance, design (section 7.2)."""
 
-    q_start_offset_deg: list[float]
+    q_start_offset_deg: list[float] = field(default_factory=lambda: [0.0] * 6)
     d_q_deg: list[float] = field(default_factory=lambda: [0.0] * 6)
     feedforward: bool = True
     zeta: float = 1.5
@@ -64,6 +64,16 @@ class VisualScenario:
     #: Camera frame rate (fps): the controller reads the latest frame. None: a new measurement at every
     #: controller update with model features, RENDERED_DEFAULT_FPS (60, the ZED 2 at HD720) rendered.
     camera_fps: float | None = None
+    #: Absolute start / target joints (deg); default q-bar_V + q_start_offset_deg / q-bar_V.
+    q_start_deg: list[float] | None = None
+    q_target_deg: list[float] | None = None
+    #: False: the markers may be out of view at the start (the controller holds until they are
+    #: seen, the feedforward moves the camera); the target must show them.
+    require_start_in_view: bool = True
+    #: Rendered only: image noise sigma (grey levels) on each frame, and N-frame averaging (eqs. 1.4-1.5):
+    #: the camera delivers one averaged image per N frames.
+    image_noise_sigma: float | None = None
+    average_frames: int = 1
 
     @property
     def plant_camera_params(self):
@@ -80,6 +90,17 @@ class VisualScenario:
             raise ValueError(f"lost_timeout must be > 0 s; got {self.lost_timeout!r}")
         if self.camera_fps is not None and not (np.isfinite(self.camera_fps) and self.camera_fps > 0):
             raise ValueError(f"camera_fps must be None or a frame rate > 0; got {self.camera_fps!r}")
+        for name in ("q_start_deg", "q_target_deg"):
+            v = getattr(self, name)
+            if v is not None and (np.asarray(v, float).shape != (6,) or not np.all(np.isfinite(v))):
+                raise ValueError(f"{name} must be None or 6 finite angles; got {v!r}")
+        if self.q_start_deg is not None and np.any(np.asarray(self.q_start_offset_deg, float) != 0):
+            raise ValueError("conflicting options: q_start_deg and a non-zero q_start_offset_deg; give one")
+        if int(self.average_frames) != self.average_frames or self.average_frames < 1:
+            raise ValueError(f"average_frames must be an integer >= 1; got {self.average_frames!r}")
+        if self.image_noise_sigma is not None and not (np.isfinite(self.image_noise_sigma)
+                                                       and self.image_noise_sigma >= 0):
+            raise ValueError(f"image_noise_sigma must be None or >= 0 grey levels; got {self.image_noise_sigma!r}")
         if not isinstance(self.feedforward, bool):
             raise ValueError(f"feedforward must be true or false; got {self.feedforward!r}")
 
@@ -130,9 +151,13 @@ def build_visual_system(scenario: VisualScenario, meshcat=None, *, features: str
     model = VisualModel.from_scene(scene)
     true_params = scenario.plant_camera_params
     true_model = VisualModel.from_scene(scene, params=true_params)
-    q_bar = scene.q_V_nominal()
-    q0 = q_bar + np.deg2rad(np.asarray(scenario.q_start_offset_deg, float))
-    for label, q in (("start", q0), ("target q-bar_V", q_bar)):
+    if features == "model" and (scenario.image_noise_sigma is not None or scenario.average_frames != 1):
+        raise ValueError("image_noise_sigma and average_frames apply to features='rendered' only")
+    q_bar = scene.q_V_nominal() if scenario.q_target_deg is None else np.deg2rad(np.asarray(scenario.q_target_deg))
+    q0 = (q_bar + np.deg2rad(np.asarray(scenario.q_start_offset_deg, float)) if scenario.q_start_deg is None
+          else np.deg2rad(np.asarray(scenario.q_start_deg, float)))
+    checks = (("start", q0), ("target", q_bar)) if scenario.require_start_in_view else (("target", q_bar),)
+    for label, q in checks:
         vis = true_model.camera.visible(points_in_camera_visual(q, true_model))
         if not np.all(vis):
             raise ValueError(f"reference markers R1..R3 not all in view at the {label} pose (visible: {vis.tolist()})"
@@ -172,14 +197,17 @@ def build_visual_system(scenario: VisualScenario, meshcat=None, *, features: str
         detector = FeaturesFromImages.for_reference(scene, camera=rig_camera, q_V=q0,
                                                     **{"roi": True, **(detector_options or {})})
         detector.set_name("reference_feature_detector")
+    fps = scenario.camera_fps if (scenario.camera_fps is not None or features == "model") else RENDERED_DEFAULT_FPS
+    if features == "rendered":
         rendered = add_rendered_features(builder, loop, detector, rig_camera, model.camera,
-                                         predicted.GetOutputPort("image_features"))
+                                         predicted.GetOutputPort("image_features"),
+                                         image_noise=scenario.image_noise_sigma,
+                                         average_frames=scenario.average_frames, frame_period=1.0 / fps)
         features_port, valid_port = rendered.image_features, rendered.features_valid
     holds = []
-    fps = scenario.camera_fps if (scenario.camera_fps is not None or features == "model") else RENDERED_DEFAULT_FPS
-    if fps is not None:
+    if fps is not None:  # one measurement per (averaged) camera image
         features_port, valid_port, holds = add_frame_sampling(builder, features_port, valid_port, model.n_points,
-                                                              1.0 / fps)
+                                                              scenario.average_frames / fps)
     controller = builder.AddNamedSystem("adaptive_youla_controller", AdaptiveYoulaController(
         model, q0, period=scenario.controller_period, zeta=scenario.zeta, omega_n=scenario.omega_n,
         tau_in=scenario.tau_in))
