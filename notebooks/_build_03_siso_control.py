@@ -27,7 +27,7 @@ CELLS = [
         6. zeta_opt: eq. 5.98 against a brute-force search (Fig. 5.23).
 
         Deviations from the dissertation are listed with evidence in
-        [docs/errata_control_draft.md](../docs/errata_control_draft.md). With `VSDRAKE_SMOKE=1`
+        [docs/errata.md](../docs/errata.md) (section 9). With `VSDRAKE_SMOKE=1`
         the notebook runs short simulations and coarse grids.
         """
     ),

@@ -25,7 +25,7 @@ CELLS = [
         6. rendered mode: what the camera sees at a node, and N from Algorithm 1 against the field;
         7. the search as a Drake diagram: the `CameraSearchDriver` moving the simulated camera robot.
 
-        Deviations from the dissertation: [docs/errata_search_draft.md](../docs/errata_search_draft.md).
+        Deviations from the dissertation: [docs/errata.md](../docs/errata.md) (section 12).
         With `VSDRAKE_SMOKE=1` the tables use 3 seeds per cell and the diagram runs 2 iterations.
         """
     ),

@@ -63,7 +63,7 @@ def test_brute_force_zeta_opt_at_20_and_60_deg():
     est = zeta_opt_estimate(np.array([PHI20, PHI60]))
     print(f"\nbrute force: shortest 2% settling at zeta = {r.zeta_opt_settling}, "
           f"smallest zeta with overshoot <= 0.1% = {r.zeta_opt_no_overshoot}; eq. 5.98: {est.round(3)}")
-    # measured, not tuned (see docs/errata_control_draft.md)
+    # measured, not tuned (see docs/errata.md section 9)
     assert_allclose(r.zeta_opt_settling, [0.74, 0.42], atol=0.011)
     assert_allclose(r.zeta_opt_no_overshoot, [0.86, 0.47], atol=0.011)
     # the no-overshoot boundary agrees with eq. 5.98 to 0.01; the fastest-settling zeta is 0.05-0.13 lower

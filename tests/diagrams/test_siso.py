@@ -2,7 +2,7 @@
 
 The slow tests simulate the section 5.4/5.5 families (zeta in {0.5, 0.7, 1.0}, 4 s
 each) and assert what was *measured*; where it disagrees with the text the test
-says so and docs/errata_control_draft.md has the numbers.
+says so and docs/errata.md section 9 has the numbers.
 """
 
 import math

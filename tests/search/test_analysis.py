@@ -1,6 +1,6 @@
 """Section 4.4 as success rates over 20 seeded two-minima fields: Fig. 4.16's E_T regimes, Tables 4.2-4.3,
 and the baselines side by side. Measured numbers are in the comments; where the dissertation's trend
-does not reproduce, the test asserts what was measured and docs/errata_search_draft.md records it."""
+does not reproduce, the test asserts what was measured and docs/errata.md section 12 records it."""
 
 import numpy as np
 import pytest

@@ -14,7 +14,7 @@ pseudo-inverse of J). Section 6.3 replaces each 1/sigma_i in the control law by
 the damped least-squares gain sigma_i / (sigma_i^2 + lambda^2) (eqs. 6.32-6.33)
 with the smooth damping of eq. (6.34) (lambda_max = delta = 0.01, eq. 6.35).
 
-Choices the dissertation leaves open (docs/errata_mimo_draft.md):
+Choices the dissertation leaves open (docs/errata.md section 11):
 
 * Units of sigma_th, delta and lambda_max: J is in px/rad, so the printed 0.01 has
   no meaning until a scale is fixed. vsdrake applies eq. (6.34) to the

@@ -13,7 +13,7 @@ section 5.4). The dissertation bounds the decay rate of ||x|| by
     beta_est = min(zeta wn cos^2 phi wn^2, zeta wn) / (lambda_max + 1.71 cos^2 phi wn^2)   (eq. 5.97)
 
 and defines zeta_opt(phi) as the maximiser of beta_est over zeta (eq. 5.98).
-Two remarks (docs/errata_control_draft.md):
+Two remarks (docs/errata.md section 9):
 
 * For wn = 10 rad/s the ``min`` is zeta wn whenever cos^2(phi) wn^2 >= 1, i.e.
   for every |phi| <= 84.3 deg, so phi enters beta_est only through the

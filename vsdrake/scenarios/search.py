@@ -14,7 +14,7 @@ node by node through the inner loop on the MultibodyPlant (:mod:`vsdrake.diagram
 
 Energies: the closed-form cost of :mod:`vsdrake.search.energy` (physical model, tau_delay = 0),
 scaled so the Table 4.1 move costs the printed 10.895 W s (the physical model gives 1.08e10 W s;
-docs/errata_search_draft.md), the scale on which section 4.4's E_bound = 12 W s is meaningful.
+docs/errata.md section 12), the scale on which section 4.4's E_bound = 12 W s is meaningful.
 
 :func:`locate_camera` is stage 1 as a function: it returns the found node and camera pose
 (:class:`CameraLocation`) for stage 2.

@@ -360,7 +360,7 @@ def table_4_1(tau_delays=(0.0, 0.2, 0.4, 0.6, 0.8, 1.0), model: str = "reflected
 def calibrated_scale(model: EnergyModel = EnergyModel()) -> float:
     """Factor that maps this model's E(P_initial, P_final) onto Table 4.1's printed value at model.tau_delay.
 
-    The physical model gives 10^4-10^9 times Table 4.1 (docs/errata_search_draft.md); section 4.4's
+    The physical model gives 10^4-10^9 times Table 4.1 (docs/errata.md section 12); section 4.4's
     E_bound = 12 W s is only meaningful on the dissertation's energy scale, so its reproduction
     multiplies the energy matrix by this factor (a unit calibration, not a change of the model's shape).
     """

@@ -11,7 +11,7 @@ estimates sigma_a from each image; the two estimates are averaged, and
 Fast mode (:class:`~vsdrake.search.algorithm.FieldEnvironment`) uses field(p_VC) itself.
 What separates the two is the estimator's error plus the 8-bit rounding (which adds 1/12 to
 sigma^2; errata V6): measured in ``tests/search/test_environment.py`` and stated in
-docs/errata_search_draft.md.
+docs/errata.md section 12.
 """
 
 from __future__ import annotations

@@ -7,7 +7,7 @@ configuration and the start node.
 
 Energies: the closed-form cost of :mod:`vsdrake.search.energy` (physical model, mass-matrix
 diagonals from Drake), multiplied by :func:`~vsdrake.search.energy.calibrated_scale` so the
-Table 4.1 move costs the printed value at the same tau_delay (docs/errata_search_draft.md S-E7:
+Table 4.1 move costs the printed value at the same tau_delay (docs/errata.md section 12, E7:
 on the physical scale section 4.4's E_bound = 12 W s allows no move at all).
 """
 

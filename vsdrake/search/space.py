@@ -11,7 +11,7 @@ is parallel to X-bar_V. Hence R_VC = [x_C y_C z_C] = [[1,0,0],[0,-1,0],[0,0,-1]]
 (y_C = z_C x x_C = -Y-bar_V), and the wide angle of view alpha lies along X-bar_V
 as in eq. (4.68). The ee frame sits L_CE = PC = 17 mm above C (X_EC of the scene).
 
-Printed vs formula (docs/errata_search_draft.md): with Table A.1 the formulas
+Printed vs formula (docs/errata.md section 12): with Table A.1 the formulas
 give r_V = 1.724 m, r_T = 1.614 m; the text prints 1.716 and 1.606. Eq. (4.75)'s
 coefficients (1.872, 6.061, 4.670) and eq. (4.76)'s Z range (1.265, 1.972) m
 reproduce with the *printed* r_V = 1.716 and L_M = 2.829 m (eq. 4.58's lower
