@@ -319,3 +319,27 @@ def test_tool_scenario_1_rendered_features_converge_like_model_features(scene):
     # where one model pixel spans 1.9 m / f_u = 1.85 mm laterally (measured gap 0.73 mm)
     assert m["final_position_error_mm"] == pytest.approx(m_model["final_position_error_mm"], abs=1.5)
     assert m["final_position_error_mm"] < 0.05 * 1e3 * m["initial_distance_m"]
+
+
+@pytest.mark.slow
+def test_passing_through_the_wrist_singularity(scene):
+    """Start at q_target + [0, 0, 0, 0, -40, 0] deg (q5 = -2.6 deg): the wrist passes q5 = 0 on the way to
+    q5 = 37.4 deg. No NaN, hbar keeps the branch (estimate = the true joints of the previous sample,
+    joints 1-5, to 1e-9 deg: no flip), the feedback moves < 1 deg per update, the DLS damps the
+    near-singular channel (sigma_min / sigma_1 < sigma_th + delta) and every command stays finite."""
+    from vsdrake.scenarios.mimo import simulate_tool, tool_metrics
+
+    q_t = np.rad2deg(scene.q_T_target())
+    sc = ToolScenario(q_start_deg=list(q_t + [0, 0, 0, 0, -40, 0]), duration=0.5, scene=scene)
+    dut, s, wall = simulate_tool(sc)
+    m = tool_metrics(dut, s, sc, wall)
+    q, q_est = s["tool_robot.state"][:, :6], s["q_estimate"]
+    q5 = np.rad2deg(q[:, 4])
+    assert q5.min() < 0 < q5.max()  # it does cross the singularity
+    # a log sample shows the estimate made at the previous update, from the features of that instant
+    assert np.rad2deg(np.abs(q_est[1:, :5] - q[:-1, :5])).max() < 1e-9
+    assert m["max_q_feedback_step_deg_per_log_sample"] < 1.0
+    assert m["sigma_min_normalised"]["min"] < 0.011 and m["dls_damping"]["max"] > 0
+    assert m["stable"] and m["estimation_failures"] == 0
+    for key in ("tool_robot.q_ref", "q_feedback", "image_features"):
+        assert np.all(np.isfinite(s[key])), key
