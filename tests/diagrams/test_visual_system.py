@@ -66,3 +66,33 @@ def test_feedforward_plus_feedback_vs_feedback_only():
     # channel is DLS-damped); it has not finished at 3 s (camera still mm away).
     assert max(fb["final_feature_error_px_per_point"].values()) <= 0.5
     assert fb["final_position_error_mm"] > 10 * ff["final_position_error_mm"]
+
+
+def test_markers_lost_longer_than_the_timeout_is_flagged():
+    """Start with R1..R3 out of view and no feedforward: nothing brings them back, the controller holds,
+    and metrics.json says so (never a silent success)."""
+    from vsdrake.diagrams.visual_system import simulate_visual
+    from vsdrake.scenarios.mimo import visual_metrics
+
+    sc = VisualScenario(q_start_offset_deg=[90, 0, 0, 0, 0, 0], require_start_in_view=False, feedforward=False,
+                        duration=0.4, lost_timeout=0.25)
+    dut, s, wall = simulate_visual(sc)
+    m = visual_metrics(dut, s, sc, wall)
+    assert m["longest_markers_lost_s"] == pytest.approx(0.4, abs=0.005)
+    assert m["markers_lost_timeout_exceeded"] and "markers_lost_timeout_exceeded" in m["flags"]
+    assert np.all(s["q_feedback"] == 0.0)  # held: no feedback without a measurement
+
+
+def test_conflicting_options_are_rejected():
+    from vsdrake.cli import main
+
+    with pytest.raises(ValueError, match="conflicting options: q_start_deg and a non-zero q_start_offset_deg"):
+        VisualScenario(q_start_offset_deg=[1, 0, 0, 0, 0, 0], q_start_deg=[0] * 6)
+    for argv, msg in ((["run", "visual-scenario-1", "--feedback-only", "--set", "feedforward=true"],
+                       "conflicting options: --feedback-only and --set feedforward=true"),
+                      (["run", "tool-scenario-1", "--feedback-only"], "--feedback-only applies to the visual"),
+                      (["run", "tool-scenario-1", "--duration", "1", "--set", "duration=2"],
+                       "conflicting options: --duration 1.0 and --set duration=2")):
+        with pytest.raises(SystemExit) as exc:
+            main(argv)
+        assert exc.value.code == 2

@@ -21,8 +21,9 @@ class AdaptiveYoulaController(LeafSystem):
     (see :mod:`vsdrake.control.adaptive`). With the two on-axis tool markers J_H has
     rank 5: joint 6 gets no feedback (its estimate is kept from ``q_initial``).
 
-    If any ``features_valid`` entry is < 0.5 or a feature is NaN, the error is set to
-    zero (the filter holds its integral) and ``features_lost`` reports it.
+    If any ``features_valid`` entry is < 0.5 or a feature is NaN, the filter gets zero
+    input (it holds its integral; the estimate, sigma_min and damping keep their last
+    values) and ``features_lost`` reports it.
 
     .. pydrake_system::
 
@@ -98,12 +99,15 @@ class AdaptiveYoulaController(LeafSystem):
             except ValueError:  # FeatureError, InvalidDisparityError, UnreachablePoseError
                 self.estimation_failures += 1
                 q_est = q_prev
-        error = np.zeros_like(f) if lost else self._desired_port.Eval(context) - f
         x = context.get_discrete_state(g["filter"]).get_value()
-        x_next, y, inv = self.law.step(x, self._jacobian_fn(q_est), error, rank=self._rank)
+        if lost:  # no measurement: zero input to the filter (it holds its integral); J is not needed
+            x_next, y = self.law.A @ x, self.law.C @ x
+        else:
+            error = self._desired_port.Eval(context) - f
+            x_next, y, inv = self.law.step(x, self._jacobian_fn(q_est), error, rank=self._rank)
+            discrete_state.set_value(g["sigma_min"], [inv.sigma_min])
+            discrete_state.set_value(g["damping"], [inv.lam])
         discrete_state.set_value(g["filter"], x_next)
         discrete_state.set_value(g["q_feedback"], y)
         discrete_state.set_value(g["q_estimate"], q_est)
-        discrete_state.set_value(g["sigma_min"], [inv.sigma_min])
-        discrete_state.set_value(g["damping"], [inv.lam])
         discrete_state.set_value(g["features_lost"], [float(lost)])
