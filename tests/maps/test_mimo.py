@@ -249,3 +249,21 @@ def test_min_rotation_is_the_smallest_rotation():
         assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
         assert np.arccos(np.clip((np.trace(R) - 1) / 2, -1, 1)) == pytest.approx(np.arccos(a @ b), abs=1e-9)
     assert_allclose(_min_rotation([0, 0, 1.0], [0, 0, -1.0]) @ [0, 0, 1.0], [0, 0, -1.0], atol=1e-12)
+
+
+def test_rigid_registration_equals_scipy_align_vectors_on_noisy_points():
+    """The explicit Kabsch SVD against scipy's Rotation.align_vectors (independent implementation):
+    same rotation on noisy 3-point sets, including near-degenerate (almost collinear) ones."""
+    from scipy.spatial.transform import Rotation
+
+    gen = np.random.default_rng(7)
+    for k in range(200):
+        p_B = gen.uniform(-1, 1, (3, 3))
+        if k % 10 == 0:
+            p_B[2] = 0.5 * (p_B[0] + p_B[1]) + 1e-3 * gen.normal(size=3)  # nearly collinear
+        R = Rotation.random(random_state=k).as_matrix()
+        p_A = p_B @ R.T + gen.normal(0, 0.01, (3, 3))
+        X, _ = rigid_registration(p_A, p_B)
+        R_ref, _ = Rotation.align_vectors(p_A - p_A.mean(0), p_B - p_B.mean(0))
+        assert_allclose(X[:3, :3], R_ref.as_matrix(), atol=1e-9)
+        assert np.linalg.det(X[:3, :3]) == pytest.approx(1.0)

@@ -83,7 +83,7 @@ def rigid_registration(p_A, p_B):
     """X_AB minimising sum |p_A - X_AB p_B|^2 (Kabsch/Umeyama without scale).
 
     Replaces the pseudo-inverse of eqs. (3.139)/(3.163), which does not return a
-    rotation (docs/errata.md). Uses :func:`scipy.spatial.transform.Rotation.align_vectors`.
+    rotation (docs/errata.md).
 
     Returns
     -------
@@ -94,9 +94,13 @@ def rigid_registration(p_A, p_B):
     p_A = np.asarray(p_A, float)
     p_B = np.asarray(p_B, float)
     cA, cB = p_A.mean(axis=0), p_B.mean(axis=0)
-    R, _ = Rotation.align_vectors(p_A - cA, p_B - cB)
+    # Kabsch: R = U diag(1, 1, det) V^T from the SVD of the cross-covariance. The same answer as
+    # scipy's Rotation.align_vectors (tests/maps/test_mimo.py), 7x faster for three points, which
+    # matters in the controller's phi at every update (benchmarks/bench_mimo.py).
+    U, _, Vt = np.linalg.svd((p_A - cA).T @ (p_B - cB))
+    d = 1.0 if np.linalg.det(U @ Vt) > 0 else -1.0
     X = np.eye(4)
-    X[:3, :3] = R.as_matrix()
+    X[:3, :3] = (U * [1.0, 1.0, d]) @ Vt
     X[:3, 3] = cA - X[:3, :3] @ cB
     resid = p_A - (p_B @ X[:3, :3].T + X[:3, 3])
     return X, float(np.sqrt(np.mean(np.sum(resid**2, axis=1))))
