@@ -238,7 +238,7 @@ def test_sampled_switch_and_default_accuracy_match_the_continuous_reference():
         sc = tool_scenario("tool-scenario-2", duration=duration, switch=switch)
         dut, series, _ = simulate_tool(sc, accuracy=accuracy)
         runs[switch] = (dut, series)
-    (d_s, s_s), (d_c, s_c) = runs["sampled"], runs["continuous"]
+    d_s, d_c = runs["sampled"][0], runs["continuous"][0]
     t_s, t_c = d_s.switch.switch_log[0][0], d_c.switch.switch_log[0][0]
     print(f"\nswitch at {t_c:.5f} s (witness) vs {t_s:.3f} s (sampled)")
     assert len(d_s.switch.switch_log) == len(d_c.switch.switch_log) == 1

@@ -17,7 +17,6 @@ from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from vsdrake.camera.stereo import ZED2, StereoCamera
 from vsdrake.kinematics import (
