@@ -27,7 +27,7 @@ def test_headline_writes_a_table_and_keeps_going_after_a_failure(tmp_path, monke
     # every other scenario ran and wrote its outputs
     for label, r in rows.items():
         if label != "tool-scenario-3":
-            assert (tmp_path / label.replace(" ", "-") / "metrics.json").exists()
+            assert (tmp_path / headline._dirname(label) / "metrics.json").exists(), r
             assert set(r["checks"]) == set(dict((lab, c) for lab, _, _, c in headline.HEADLINE_RUNS)[label])
     # the tool-scenario-1 row checks the value it reports
     m1 = json.loads((tmp_path / "tool-scenario-1" / "metrics.json").read_text())

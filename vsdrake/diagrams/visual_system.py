@@ -74,6 +74,9 @@ class VisualScenario:
     #: the camera delivers one averaged image per N frames.
     image_noise_sigma: float | None = None
     average_frames: int = 1
+    #: Markers whose errors are fed back (0 = R1): default all three; [0, 1] is the R1/R2-only reading of
+    #: eq. (6.33) that reproduces section 7.2.1's feedback-only result (docs/errata.md X12).
+    feedback_points: list[int] | None = None
 
     @property
     def plant_camera_params(self):
@@ -210,7 +213,7 @@ def build_visual_system(scenario: VisualScenario, meshcat=None, *, features: str
                                                               scenario.average_frames / fps)
     controller = builder.AddNamedSystem("adaptive_youla_controller", AdaptiveYoulaController(
         model, q0, period=scenario.controller_period, zeta=scenario.zeta, omega_n=scenario.omega_n,
-        tau_in=scenario.tau_in))
+        tau_in=scenario.tau_in, feedback_points=scenario.feedback_points))
     desired = src("desired_features", psi(q_bar, model))
     builder.Connect(features_port, controller.GetInputPort("image_features"))
     builder.Connect(valid_port, controller.GetInputPort("features_valid"))

@@ -1,7 +1,8 @@
 """The README's main job: the headline MIMO scenarios, one results table next to the dissertation.
 
 ``vsdrake run headline --out results`` runs ``tool-scenario-1..3`` and ``visual-scenario-1..2``
-(feedforward + feedback, and visual-scenario-2 with feedback only) in model mode, each into
+(feedforward + feedback, visual-scenario-2 with feedback only, and the R1/R2-only feedback that
+reproduces section 7.2.1, docs/errata.md X12) in model mode, each into
 ``OUT/<scenario>/`` (metrics.json, timeseries.csv, plots, and a Meshcat recording.html of both
 robots), then prints and writes ``OUT/results.md`` and ``OUT/results.json``: scenario x metric,
 each next to the dissertation's claim, with a verdict. A scenario that fails is recorded as a
@@ -15,6 +16,7 @@ import sys
 import time
 from pathlib import Path
 
+from vsdrake.scenarios.mimo import R1R2_DEMO_START_OFFSET_DEG
 from vsdrake.scenarios.output import json_safe, write_metrics
 
 __all__ = ["HEADLINE_SCENARIOS", "HEADLINE_RUNS", "run", "results_table"]
@@ -53,7 +55,18 @@ HEADLINE_RUNS = [
         "settling_time_s": ("< 3 s, slower than with feedforward", lambda v: v < 3.0),
         "final_feature_error_px_R3": ("R3 unmatched (local minimum, section 7.2.1)", lambda v: v > 0.5),
     }),
+    # docs/errata.md X12: the printed result comes back when only R1 and R2 are fed back
+    ("visual R1/R2-only feedback", "visual-scenario-1",
+     {"feedforward": False, "feedback_points": [0, 1], "q_start_offset_deg": list(R1R2_DEMO_START_OFFSET_DEG),
+      "duration": 4.0}, {
+        "final_feature_error_px_R1R2": ("R1, R2 matched (<= 0.5 px)", lambda v: v <= 0.5),
+        "final_feature_error_px_R3": ("R3 unmatched (section 7.2.1)", lambda v: v > 0.5),
+    }),
 ]
+
+
+def _dirname(label: str) -> str:
+    return label.replace(" ", "-").replace("/", "-")
 
 
 def _derived(metrics: dict) -> dict:
@@ -64,6 +77,7 @@ def _derived(metrics: dict) -> dict:
     per_point = m.get("final_feature_error_px_per_point")
     if per_point:
         m["final_feature_error_px_R3"] = per_point["R3"]
+        m["final_feature_error_px_R1R2"] = max(per_point["R1"], per_point["R2"])
     return m
 
 
@@ -94,13 +108,15 @@ def run(name: str = "headline", *, out=None, duration=None, meshcat=None, featur
     rows = []
     t0 = time.perf_counter()
     for label, scenario, options, checks in HEADLINE_RUNS:
-        sub = out / label.replace(" ", "-")
+        sub = out / _dirname(label)
         if meshcat is not None:
             meshcat.Delete()
             meshcat.DeleteRecording()
         try:
-            m = _derived(mimo.run(scenario, out=sub, duration=duration, meshcat=meshcat, features=features,
-                                  **options))
+            opts = dict(options)
+            own = opts.pop("duration", None)
+            d = own if duration is None else duration
+            m = _derived(mimo.run(scenario, out=sub, duration=d, meshcat=meshcat, features=features, **opts))
         except Exception as exc:  # noqa: BLE001 - a failed scenario is a row, the others still run
             rows.append({"label": label, "error": f"{type(exc).__name__}: {exc}"})
             print(f"{label}: FAILED ({type(exc).__name__}: {exc})", file=stream, flush=True)

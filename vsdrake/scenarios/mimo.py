@@ -54,6 +54,10 @@ MIMO_SCENARIOS: dict[str, str] = {
 
 VISUAL_START_OFFSET_DEG = (10.0, -5.0, 5.0, 10.0, -10.0, 10.0)
 
+#: visual-scenario-1's start turned 10 deg about the R1-R2 line (rounded to 0.1 deg): the start from which
+#: R1/R2-only feedback (feedback_points=[0, 1]) shows section 7.2.1's result (docs/errata.md X12).
+R1R2_DEMO_START_OFFSET_DEG = (-1.5, -5.2, 1.4, 29.7, -3.7, -2.0)
+
 DISSERTATION_CLAIMS = {
     "tool-scenario-1": {
         "settling_time_s": "< 0.3 (section 7.1.1, 'response times under 0.3 seconds')",
@@ -301,15 +305,17 @@ def _plot(out, series, dut, scenario):
 def visual_scenario(name: str, *, duration: float | None = None, **overrides):
     from vsdrake.diagrams.visual_system import VisualScenario
 
-    valid = set(VisualScenario.__dataclass_fields__) - {"q_start_offset_deg"}
+    valid = set(VisualScenario.__dataclass_fields__)
     bad = sorted(set(overrides) - valid)
     if bad:
         raise ValueError(f"unknown option(s) {bad} for {name}; valid options: {sorted(valid)}")
     kw = dict(overrides)
     kw.setdefault("d_q_deg", [1.0] * 6 if name == "visual-scenario-2" else [0.0] * 6)
+    if "q_start_deg" not in kw:
+        kw.setdefault("q_start_offset_deg", list(VISUAL_START_OFFSET_DEG))
     if duration is not None:
         kw["duration"] = duration
-    return VisualScenario(q_start_offset_deg=list(VISUAL_START_OFFSET_DEG), **kw)
+    return VisualScenario(**kw)
 
 
 def _plot_visual(out, series, name, scenario):

@@ -40,22 +40,42 @@ class AdaptiveYoulaController(LeafSystem):
         - damping
         - features_lost
 
-    ``q`` (6) is read only with ``estimate="encoders"``.
+    ``q`` (6) is read only with ``estimate="encoders"``. ``feedback_points`` (marker
+    indices) restricts the feedback to those markers' errors: ``(0, 1)`` for the visual
+    system is the reading of eq. (6.33)'s zero block in output coordinates that reproduces
+    section 7.2.1 (R3 not fed back; docs/errata.md X12).
     """
 
     def __init__(self, model, q_initial, *, period: float = 0.002, zeta: float = 1.5, omega_n: float = 10.0,
-                 tau_in: float = 0.01, estimate: str = "features", refine: bool = False, **dls):
+                 tau_in: float = 0.01, estimate: str = "features", refine: bool = False, feedback_points=None,
+                 **dls):
         super().__init__()
         if isinstance(model, ToolModel):
             self._rank = model.observable_rank
             self._estimate_fn = lambda f, q_prev: hbar(f, model, q_prev, refine=refine)
-            self._jacobian_fn = lambda q: h_jacobian(q, model)
+            jacobian = lambda q: h_jacobian(q, model)  # noqa: E731
         elif isinstance(model, VisualModel):
             self._rank = 6
             self._estimate_fn = lambda f, q_prev: phi(f, model, q_prev, refine=refine)
-            self._jacobian_fn = lambda q: psi_jacobian(q, model)
+            jacobian = lambda q: psi_jacobian(q, model)  # noqa: E731
         else:
             raise TypeError(f"model must be a ToolModel or a VisualModel; got {type(model).__name__}")
+        self._jacobian_fn = jacobian
+        #: indices of the markers whose errors are fed back (default: all)
+        self.feedback_points = tuple(range(model.n_points)) if feedback_points is None else tuple(feedback_points)
+        if (not self.feedback_points or len(set(self.feedback_points)) != len(self.feedback_points)
+                or not all(int(i) == i and 0 <= i < model.n_points for i in self.feedback_points)):
+            raise ValueError(f"feedback_points must be distinct marker indices in 0..{model.n_points - 1}; "
+                             f"got {feedback_points!r}")
+        if len(self.feedback_points) < model.n_points:
+            # Only these markers' rows of J (the others weighted 0): their errors get no gain. Two of the
+            # three reference points leave the rotation about their line unseen, so the rank drops to 5.
+            w = np.zeros(3 * model.n_points)
+            for i in self.feedback_points:
+                w[3 * i:3 * i + 3] = 1.0
+            self._jacobian_fn = lambda q: w[:, None] * jacobian(q)
+            self._rank = min(self._rank, 3 * len(self.feedback_points) - 1 if len(self.feedback_points) == 2
+                             else 3 * len(self.feedback_points))
         if estimate not in ("features", "encoders"):
             raise ValueError(f"estimate must be 'features' or 'encoders'; got {estimate!r}")
         self._estimate = estimate
