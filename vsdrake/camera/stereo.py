@@ -130,6 +130,22 @@ class StereoCamera:
         return 2 * np.arctan(self.height / 2 / self.f_v)
 
     # -- projection M (eq. 3.26) ------------------------------------------------
+    def project_literal(self, p_C) -> np.ndarray:
+        """The pinhole formulas of :meth:`project` evaluated for any Z != 0, also behind the camera.
+
+        Not a camera: a point behind the lens has no image. This is the algebra a block-diagram
+        simulation (the dissertation's) evaluates, kept to reproduce its printed scenarios
+        (docs/errata.md X17); features of points behind the camera are mirrored through the centre.
+        """
+        p = _as_points(p_C)
+        X, Y, Z = p[..., 0], p[..., 1], p[..., 2]
+        half_b = 0.5 * self.baseline
+        out = np.empty(p.shape)
+        out[..., 0] = self.f_u * (X + half_b) / Z + self.c_u
+        out[..., 1] = self.f_u * (X - half_b) / Z + self.c_u
+        out[..., 2] = self.f_v * Y / Z + self.c_v
+        return out
+
     def project(self, p_C, *, allow_behind: bool = False) -> np.ndarray:
         """Stereo projection M: p_C (..., 3) -> [u_l, u_r, v] (..., 3) in pixels.
 
@@ -159,11 +175,11 @@ class StereoCamera:
         out[..., 2] = self.f_v * Y * inv_z + self.c_v
         return out
 
-    def projection_jacobian(self, p_C) -> np.ndarray:
-        """d[u_l, u_r, v]/dp_C, shape (..., 3, 3)."""
+    def projection_jacobian(self, p_C, *, literal: bool = False) -> np.ndarray:
+        """d[u_l, u_r, v]/dp_C, shape (..., 3, 3) (``literal``: of :meth:`project_literal`, any Z != 0)."""
         p = _as_points(p_C)
         X, Y, Z = p[..., 0], p[..., 1], p[..., 2]
-        if np.any(Z <= 0):
+        if np.any(Z <= 0) and not (literal and np.all(Z != 0)):
             raise PointBehindCameraError("projection Jacobian requested for a point with Z <= 0")
         half_b = 0.5 * self.baseline
         J = np.zeros(p.shape + (3,))

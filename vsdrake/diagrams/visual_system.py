@@ -77,6 +77,11 @@ class VisualScenario:
     #: Markers whose errors are fed back (0 = R1): default all three; [0, 1] is the R1/R2-only reading of
     #: eq. (6.33) that reproduces section 7.2.1's feedback-only result (docs/errata.md X12).
     feedback_points: list[int] | None = None
+    #: "features": phi of the measured features (eq. 6.28); "encoders": the encoder angles.
+    estimate: str = "features"
+    #: The printed chapter-7 scenarios only (docs/errata.md X17): pinhole formulas through Z < 0, every
+    #: point "seen"; needs features="model" and estimate="encoders" (phi cannot triangulate such points).
+    literal_projection: bool = False
 
     @property
     def plant_camera_params(self):
@@ -104,6 +109,11 @@ class VisualScenario:
         if self.image_noise_sigma is not None and not (np.isfinite(self.image_noise_sigma)
                                                        and self.image_noise_sigma >= 0):
             raise ValueError(f"image_noise_sigma must be None or >= 0 grey levels; got {self.image_noise_sigma!r}")
+        if self.estimate not in ("features", "encoders"):
+            raise ValueError(f"estimate must be 'features' or 'encoders'; got {self.estimate!r}")
+        if self.literal_projection and self.estimate != "encoders":
+            raise ValueError("conflicting options: literal_projection needs estimate='encoders' (phi cannot "
+                             "triangulate points behind the camera)")
         if not isinstance(self.feedforward, bool):
             raise ValueError(f"feedforward must be true or false; got {self.feedforward!r}")
 
@@ -150,17 +160,20 @@ def build_visual_system(scenario: VisualScenario, meshcat=None, *, features: str
         raise ValueError(f"features must be 'model' or 'rendered'; got {features!r}")
     if features == "model" and (camera is not None or detector_options is not None):
         raise ValueError("camera and detector_options apply to features='rendered' only")
+    if scenario.literal_projection and features != "model":
+        raise ValueError("conflicting options: literal_projection (points behind the camera) cannot be rendered; "
+                         "use features='model'")
     scene = scenario.scene or load_scene()
-    model = VisualModel.from_scene(scene)
+    model = VisualModel.from_scene(scene, literal_projection=scenario.literal_projection)
     true_params = scenario.plant_camera_params
-    true_model = VisualModel.from_scene(scene, params=true_params)
+    true_model = VisualModel.from_scene(scene, params=true_params, literal_projection=scenario.literal_projection)
     if features == "model" and (scenario.image_noise_sigma is not None or scenario.average_frames != 1):
         raise ValueError("image_noise_sigma and average_frames apply to features='rendered' only")
     q_bar = scene.q_V_nominal() if scenario.q_target_deg is None else np.deg2rad(np.asarray(scenario.q_target_deg))
     q0 = (q_bar + np.deg2rad(np.asarray(scenario.q_start_offset_deg, float)) if scenario.q_start_deg is None
           else np.deg2rad(np.asarray(scenario.q_start_deg, float)))
     checks = (("start", q0), ("target", q_bar)) if scenario.require_start_in_view else (("target", q_bar),)
-    for label, q in checks:
+    for label, q in checks if not scenario.literal_projection else ():
         vis = true_model.camera.visible(points_in_camera_visual(q, true_model))
         if not np.all(vis):
             raise ValueError(f"reference markers R1..R3 not all in view at the {label} pose (visible: {vis.tolist()})"
@@ -213,7 +226,7 @@ def build_visual_system(scenario: VisualScenario, meshcat=None, *, features: str
                                                               scenario.average_frames / fps)
     controller = builder.AddNamedSystem("adaptive_youla_controller", AdaptiveYoulaController(
         model, q0, period=scenario.controller_period, zeta=scenario.zeta, omega_n=scenario.omega_n,
-        tau_in=scenario.tau_in, feedback_points=scenario.feedback_points))
+        tau_in=scenario.tau_in, feedback_points=scenario.feedback_points, estimate=scenario.estimate))
     desired = src("desired_features", psi(q_bar, model))
     builder.Connect(features_port, controller.GetInputPort("image_features"))
     builder.Connect(valid_port, controller.GetInputPort("features_valid"))

@@ -120,16 +120,23 @@ class VisualModel:
         Camera frame in the ee frame (eq. 3.120).
     camera : StereoCamera
     params : RobotParameters
+    literal_projection : bool
+        Evaluate the pinhole formulas also for points behind the camera
+        (:meth:`StereoCamera.project_literal`), as the dissertation's block diagrams do: only to
+        reproduce its printed chapter-7 scenarios, whose points are never in view (X17).
     """
 
     p_VR: np.ndarray
     X_EC: np.ndarray
     camera: StereoCamera = ZED2
     params: RobotParameters = IRB4600
+    literal_projection: bool = False
 
     @classmethod
-    def from_scene(cls, scene, camera: StereoCamera = ZED2, params: RobotParameters = IRB4600):
-        return cls(p_VR=scene.p_VR, X_EC=scene.X_EC, camera=camera, params=params)
+    def from_scene(cls, scene, camera: StereoCamera = ZED2, params: RobotParameters = IRB4600,
+                   literal_projection: bool = False):
+        return cls(p_VR=scene.p_VR, X_EC=scene.X_EC, camera=camera, params=params,
+                   literal_projection=literal_projection)
 
     @property
     def n_points(self) -> int:
@@ -150,7 +157,8 @@ def points_in_camera_visual(q_V, model: VisualModel) -> np.ndarray:
 def psi(q_V, model: VisualModel, *, allow_behind: bool = False) -> np.ndarray:
     """Psi: q_V -> p_R, the stacked stereo features of R1..R3, shape (..., 9) (eqs. 3.125-3.129)."""
     p_C = points_in_camera_visual(q_V, model)
-    f = model.camera.project(p_C, allow_behind=allow_behind)
+    f = model.camera.project_literal(p_C) if model.literal_projection else model.camera.project(
+        p_C, allow_behind=allow_behind)
     return f.reshape(f.shape[:-2] + (-1,))
 
 
@@ -170,7 +178,7 @@ def psi_jacobian(q_V, model: VisualModel) -> np.ndarray:
     # d p_C / dq = R_CV ([p - o_C]x Jw - Jv_C)  (fixed point seen from a moving camera)
     dp = R_CV[..., None, :, :] @ (_skew(rel) @ Jw[..., None, :, :] - Jv_C[..., None, :, :])
     p_C = np.einsum("...ij,...nj->...ni", R_CV, rel)
-    Jp = model.camera.projection_jacobian(p_C)  # (..., n, 3, 3)
+    Jp = model.camera.projection_jacobian(p_C, literal=model.literal_projection)  # (..., n, 3, 3)
     Jf = Jp @ dp  # (..., n, 3, 6)
     return Jf.reshape(Jf.shape[:-3] + (-1, 6))
 

@@ -13,6 +13,7 @@ import numpy as np
 from vsdrake.control.metrics import is_stable, overshoot_pct, settling_time
 from vsdrake.diagrams.tool_system import ToolScenario, build_tool_system, set_initial_conditions
 from vsdrake.kinematics import forward_kinematics
+from vsdrake.maps.mimo import VisualModel, points_in_camera_visual
 from vsdrake.scenarios.output import advance_recorded, save_figure, write_metrics, write_timeseries
 from vsdrake.scenarios.scene import load_scene
 
@@ -54,9 +55,42 @@ MIMO_SCENARIOS: dict[str, str] = {
 
 VISUAL_START_OFFSET_DEG = (10.0, -5.0, 5.0, 10.0, -10.0, 10.0)
 
+# -- the printed chapter-7 scenarios, as literally as the models allow (docs/errata.md X17) -------------
+#: models/scene_printed.yaml: L_VT = 4.2 m, no yaw (eq. 3.145), Table 7.2's points, the reference camera
+#: centre aimed at Table 7.1's target.
+PRINTED_SCENE = "scene_printed.yaml"
+#: Table 7.1, in the tool robot's base frame.
+TABLE_7_1_TARGET_POSE = ((0.0, -1.0, 0.0, -1.0), (-1.0, 0.0, 0.0, 0.2), (0.0, 0.0, -1.0, 0.3), (0.0, 0.0, 0.0, 1.0))
+TABLE_7_1_SCENARIO_1_START_DEG = (9.09, 10.43, 8.55, 9.70, 8.63, 8.79)
+TABLE_7_1_SCENARIO_2_START_DEG = (0.0, 19.16, -22.16, 0.0, 177.01, 0.0)  # q5 outside [-125, 120] deg
+TABLE_7_1_FINAL_DEG = (168.69, 26.22, 48.84, 0.0, 16.94, 78.69)
+#: Table 7.2: (initial, final) camera-robot joints.
+TABLE_7_2 = {
+    "visual-scenario-1-printed": ((0.0, 0.0, 0.0, 0.0, 0.0, 0.0), (0.48, 2.21, 2.05, -82.68, 9.46, 77.47)),
+    "visual-scenario-2-printed": ((42.40, 21.20, 4.58, -2.86, 66.46, -42.40), (45.0, 18.59, 4.35, 0.0, 67.06, -45.0)),
+}
+
 #: visual-scenario-1's start turned 10 deg about the R1-R2 line (rounded to 0.1 deg): the start from which
 #: R1/R2-only feedback (feedback_points=[0, 1]) shows section 7.2.1's result (docs/errata.md X12).
 R1R2_DEMO_START_OFFSET_DEG = (-1.5, -5.2, 1.4, 29.7, -3.7, -2.0)
+
+MIMO_SCENARIOS.update({
+    "tool-scenario-1-printed": (
+        "Table 7.1 scenario 1 literally: the dissertation's geometry (models/scene_printed.yaml), start joints "
+        "[9.09, 10.43, 8.55, 9.70, 8.63, 8.79] deg, target pose [[0,-1,0,-1],[-1,0,0,0.2],[0,0,-1,0.3]], d_q of "
+        "Table 7.1; flags what is out of view (the start is 3.4 m from the camera, beyond Z_max)."),
+    "tool-scenario-2-printed": (
+        "Table 7.1 scenario 2 literally: start at the IK of the printed start pose (the printed joints have "
+        "q5 = 177.01 deg, outside joint 5's range: flagged), no disturbance."),
+    "tool-scenario-3-printed": "As tool-scenario-2-printed with the Table 7.1 disturbance.",
+    "visual-scenario-1-printed": (
+        "Table 7.2 scenario 1 literally: Table 7.2's points and joints (q = 0 -> [0.48, 2.21, 2.05, -82.68, 9.46, "
+        "77.47] deg); the points are never in view, so the pinhole formulas are evaluated through Z < 0 "
+        "(literal_projection) and the controller linearises at the encoder angles; flagged."),
+    "visual-scenario-2-printed": (
+        "Table 7.2 scenario 2 literally ([42.40, 21.20, 4.58, -2.86, 66.46, -42.40] -> [45, 18.59, 4.35, 0, 67.06, "
+        "-45] deg, 1 deg step disturbance on every joint), as visual-scenario-1-printed."),
+})
 
 DISSERTATION_CLAIMS = {
     "tool-scenario-1": {
@@ -74,6 +108,17 @@ DISSERTATION_CLAIMS = {
                                                     "unmatched (local minimum, section 7.2.1)"},
 }
 DISSERTATION_CLAIMS["visual-scenario-2"] = DISSERTATION_CLAIMS["visual-scenario-1"]
+for _n in ("1", "2", "3"):
+    DISSERTATION_CLAIMS[f"tool-scenario-{_n}-printed"] = DISSERTATION_CLAIMS[f"tool-scenario-{_n}"]
+for _n in ("1", "2"):
+    DISSERTATION_CLAIMS[f"visual-scenario-{_n}-printed"] = DISSERTATION_CLAIMS["visual-scenario-1"]
+
+
+def printed_scene():
+    """The dissertation's literal chapter-7 geometry (models/scene_printed.yaml)."""
+    from vsdrake.scenarios.scene import DEFAULT_SCENE_PATH
+
+    return load_scene(Path(DEFAULT_SCENE_PATH).with_name(PRINTED_SCENE))
 
 
 def tool_scenario(name: str, *, duration: float | None = None, **overrides) -> ToolScenario:
@@ -84,6 +129,20 @@ def tool_scenario(name: str, *, duration: float | None = None, **overrides) -> T
     if bad:
         raise ValueError(f"unknown option(s) {bad} for {name}; valid options: {sorted(valid)}")
     kw = dict(overrides)
+    if name.endswith("-printed"):
+        kw.setdefault("scene", printed_scene())
+        kw.setdefault("X_TTe_target", np.asarray(TABLE_7_1_TARGET_POSE))
+        if name == "tool-scenario-1-printed":
+            q_start = list(TABLE_7_1_SCENARIO_1_START_DEG)
+            kw.setdefault("d_q_deg", list(_TABLE_7_1_D_Q))
+        else:
+            from vsdrake.kinematics import inverse_kinematics
+
+            q_start = list(np.rad2deg(inverse_kinematics(np.asarray(SCENARIO_2_START_POSE))))
+            kw.setdefault("d_q_deg", [0.0] * 6 if name == "tool-scenario-2-printed" else list(_TABLE_7_1_D_Q))
+        if duration is not None:
+            kw["duration"] = duration
+        return ToolScenario(q_start_deg=q_start, **kw)
     scene = kw.pop("scene", None) or load_scene()
     if name == "tool-scenario-1":
         q_start = np.rad2deg(scene.q_T_target()) + np.asarray(SCENARIO_1_START_OFFSET_DEG)
@@ -310,7 +369,15 @@ def visual_scenario(name: str, *, duration: float | None = None, **overrides):
     if bad:
         raise ValueError(f"unknown option(s) {bad} for {name}; valid options: {sorted(valid)}")
     kw = dict(overrides)
-    kw.setdefault("d_q_deg", [1.0] * 6 if name == "visual-scenario-2" else [0.0] * 6)
+    kw.setdefault("d_q_deg", [1.0] * 6 if name.startswith("visual-scenario-2") else [0.0] * 6)
+    if name in TABLE_7_2:
+        start, final = TABLE_7_2[name]
+        kw.setdefault("scene", printed_scene())
+        kw.setdefault("q_start_deg", list(start))
+        kw.setdefault("q_target_deg", list(final))
+        kw.setdefault("literal_projection", True)
+        kw.setdefault("estimate", "encoders")
+        kw.setdefault("require_start_in_view", False)
     if "q_start_deg" not in kw:
         kw.setdefault("q_start_offset_deg", list(VISUAL_START_OFFSET_DEG))
     if duration is not None:
@@ -366,6 +433,10 @@ def visual_metrics(dut, series, scenario, wall) -> dict:
     ang = np.rad2deg(np.arccos(np.clip((np.trace(R_err, axis1=1, axis2=2) - 1) / 2, -1, 1)))
     valid = series["features_valid"]
     dt = np.diff(t, append=t[-1])
+    # what a real camera would see (the literal printed scenarios mark every point "valid")
+    true_vis = VisualModel.from_scene(scenario.scene or load_scene(), params=dut.plant_camera_params)
+    step = max(1, len(t) // 500)
+    seen = np.array([true_vis.camera.visible(points_in_camera_visual(qk, true_vis)) for qk in q[::step]])
     return {
         "settling_time_s": settling_time(t, e_norm, 0.0, e_norm[0]),
         "settling_definition": "norm of the 9 feature errors stays within 2% of its initial value",
@@ -377,6 +448,8 @@ def visual_metrics(dut, series, scenario, wall) -> dict:
         "final_feature_error_px": float(np.abs(e[-1]).max()),
         "final_feature_error_px_per_point": {f"R{i + 1}": float(v) for i, v in enumerate(per_point)},
         "features_out_of_view_s": float(np.sum(dt[np.any(valid < 0.5, axis=1)])),
+        "markers_in_view_fraction": float(np.all(seen, axis=1).mean()),
+        "literal_projection": bool(getattr(scenario, "literal_projection", False)),
         "final_joint_error_deg": q_err.tolist(),
         "feedforward": bool(scenario.feedforward),
         **_limit_flags(t, series["camera_robot.state"], series["features_lost"][:, 0], scenario.lost_timeout),
@@ -391,6 +464,34 @@ def visual_metrics(dut, series, scenario, wall) -> dict:
     }
 
 
+def _printed_flags(name: str, metrics: dict, dut) -> None:
+    """What the literal chapter-7 scenarios get wrong, in metrics['printed'] and metrics['flags']."""
+    from vsdrake.kinematics import JOINT_LIMITS
+
+    printed, flags = {}, metrics.setdefault("flags", [])
+    if name.startswith("tool-"):
+        final = np.asarray(TABLE_7_1_FINAL_DEG)
+        q_final = np.rad2deg(dut.q_T_target)
+        printed["final_joints_printed_deg"] = final.tolist()
+        printed["final_joints_ik_of_printed_pose_deg"] = q_final.tolist()
+        printed["final_joints_printed_minus_ik_deg"] = (final - q_final).tolist()
+        if name != "tool-scenario-1-printed":
+            q_printed = np.deg2rad(TABLE_7_1_SCENARIO_2_START_DEG)
+            lo, hi = np.asarray(JOINT_LIMITS).T
+            bad = [f"q{j + 1}" for j in range(6) if not lo[j] <= q_printed[j] <= hi[j]]
+            printed["start_joints_printed_deg"] = list(TABLE_7_1_SCENARIO_2_START_DEG)
+            printed["start_joints_out_of_limits"] = bad
+            if bad:
+                flags.append("printed_start_joints_out_of_limits")
+        if metrics.get("features_out_of_view_s", 0) > 0:
+            flags.append("features_out_of_view")
+    else:
+        printed["final_joints_printed_deg"] = list(TABLE_7_2[name][1])
+        if metrics.get("markers_in_view_fraction", 1.0) == 0.0:
+            flags.append("markers_never_in_view")
+    metrics["printed"] = printed
+
+
 def run(name: str, *, out=None, features: str = "model", duration: float | None = None, meshcat=None,
         plots: bool = True, **kw) -> dict:
     """Run a MIMO scenario; write metrics.json, timeseries.csv and plots to ``out`` (if given)."""
@@ -401,6 +502,8 @@ def run(name: str, *, out=None, features: str = "model", duration: float | None 
         dut, series, wall = simulate_visual(scenario, meshcat=meshcat, features=features)
         metrics = visual_metrics(dut, series, scenario, wall)
         metrics.update(scenario=name, features=features, dissertation_claims=DISSERTATION_CLAIMS.get(name, {}))
+        if name.endswith("-printed"):
+            _printed_flags(name, metrics, dut)
         if out is not None:
             out = Path(out)
             out.mkdir(parents=True, exist_ok=True)
@@ -417,6 +520,8 @@ def run(name: str, *, out=None, features: str = "model", duration: float | None 
     metrics["scenario"] = name
     metrics["features"] = features
     metrics["dissertation_claims"] = DISSERTATION_CLAIMS.get(name, {})
+    if name.endswith("-printed"):
+        _printed_flags(name, metrics, dut)
     if out is not None:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)

@@ -6,6 +6,7 @@ diagram can switch between analytic and rendered features.
 
 from __future__ import annotations
 
+import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from vsdrake.maps.mimo import (
@@ -50,6 +51,9 @@ class _FeatureMap(LeafSystem):
 
     def _calc_features_valid(self, context, output):
         q = self._q_port.Eval(context)
+        if getattr(self._model, "literal_projection", False):  # the printed scenarios' algebra: always "seen"
+            output.SetFromVector(np.ones(self._n))
+            return
         output.SetFromVector(self._camera().visible(self._points(q)).astype(float))
 
 
