@@ -1,0 +1,75 @@
+# Section 7.2.2 / Figs. 7.9-7.10: robustness of the visual (camera-robot) loop to model errors.
+# The true camera robot differs from the controller's model (plant_camera_robot_scale, ...).
+#   vsdrake sweep sweeps/robustness-visual.yaml --out results/robustness-visual
+name: robustness-visual
+scenario: visual-scenario-1
+description: >
+  Final feature and camera-pose errors of visual-scenario-1 (feedforward + feedback) with the
+  true camera robot's L2 / L4 at 50-130 % of nominal, the 2-D grid, mass and rotor-inertia
+  errors, a Monte-Carlo band over a random L4 error, and the loop design (zeta, tau_in).
+seed: 722
+base:
+  duration: 3.0
+  features: model
+metrics:
+  - final_feature_error_px
+  - final_position_error_mm
+  - final_orientation_error_deg
+  - settling_time_s
+  - overshoot_pct
+  - features_out_of_view_s
+  - stable
+studies:
+  - name: L2
+    description: Fig. 7.9-style (L2)
+    parameters:
+      plant_camera_robot_scale.L2: {grid: {start: 0.5, stop: 1.3, step: 0.1}}
+  - name: L4
+    description: Fig. 7.10-style (L4)
+    parameters:
+      plant_camera_robot_scale.L4: {grid: {start: 0.5, stop: 1.3, step: 0.1}}
+  - name: L2xL4
+    parameters:
+      plant_camera_robot_scale.L2: {grid: {start: 0.5, stop: 1.3, step: 0.1}}
+      plant_camera_robot_scale.L4: {grid: {start: 0.5, stop: 1.3, step: 0.1}}
+  - name: L2-random-L4
+    samples: 10
+    parameters:
+      plant_camera_robot_scale.L2: {grid: {start: 0.5, stop: 1.3, step: 0.1}}
+      plant_camera_robot_scale.L4: {uniform: [0.95, 1.05]}
+  - name: mass
+    parameters:
+      plant_mass_scale: {grid: {start: 0.5, stop: 1.5, step: 0.1}}
+  - name: rotor-inertia
+    parameters:
+      plant_rotor_inertia_scale: {grid: {start: 0.5, stop: 1.5, step: 0.1}}
+  - name: design
+    parameters:
+      zeta: [1.0, 1.5, 2.0]
+      tau_in: [0.005, 0.01, 0.02]
+report:
+  # Figs. 7.9-7.10 measure the steady-state error of v1 / v3 in % of the target; the scenario's
+  # metrics do not carry that yet (mimo.robustness_sweep computes it itself), so success here is
+  # section 7.2's claim: every one of the nine features within 0.5 px at the end, and stable.
+  success:
+    - {metric: final_feature_error_px, max: 0.5}
+    - {metric: stable, equals: true}
+  ranges:
+    - {parameter: plant_camera_robot_scale.L2, nominal: 1.0, title: 0.5 px robustness range of L2}
+    - {parameter: plant_camera_robot_scale.L4, nominal: 1.0, title: 0.5 px robustness range of L4}
+    - {parameter: plant_mass_scale, nominal: 1.0}
+    - {parameter: plant_rotor_inertia_scale, nominal: 1.0}
+  curves:
+    - {x: plant_camera_robot_scale.L2, y: final_feature_error_px, hline: 0.5, logy: true, study: L2,
+       title: "Fig. 7.9-style: final feature error vs L2 scale"}
+    - {x: plant_camera_robot_scale.L4, y: final_feature_error_px, hline: 0.5, logy: true, study: L4,
+       title: "Fig. 7.10-style: final feature error vs L4 scale"}
+    - {x: plant_camera_robot_scale.L2, y: final_position_error_mm, study: L2}
+    - {x: plant_camera_robot_scale.L4, y: final_position_error_mm, study: L4}
+    - {x: plant_camera_robot_scale.L2, y: final_feature_error_px, hline: 0.5, logy: true, study: L2-random-L4}
+    - {x: plant_camera_robot_scale.L2, y: final_feature_error_px, group: plant_camera_robot_scale.L4, logy: true,
+       study: L2xL4}
+  tables:
+    - {rows: plant_camera_robot_scale.L2, columns: plant_camera_robot_scale.L4, study: L2xL4}
+    - {rows: zeta, columns: tau_in, value: settling_time_s, study: design}
+  columns: [final_feature_error_px, final_position_error_mm, settling_time_s]
