@@ -104,6 +104,8 @@ def add_inner_loop(
     plant_camera_robot_params: RobotParameters = IRB4600,
     plant_tool_robot_params: RobotParameters = IRB4600,
     controller_mass_scale: float = 1.0,
+    plant_mass_scale: float = 1.0,
+    plant_rotor_inertia_scale: float = 1.0,
     actuator: ActuatorParameters = IRB4600_ACTUATOR,
     feedback_linearization: str = "drake",
 ) -> InnerLoop:
@@ -115,12 +117,18 @@ def add_inner_loop(
     if not (np.isfinite(tau) and tau > 0):
         raise ValueError(f"tau must be > 0 s; got {tau}")
     scene = load_scene() if scene is None else scene
+    if not (np.isfinite(plant_rotor_inertia_scale) and plant_rotor_inertia_scale > 0):
+        raise ValueError(f"plant_rotor_inertia_scale must be a positive number; got {plant_rotor_inertia_scale}")
+    plant_actuator = dataclasses.replace(actuator, J_a=actuator.J_a * plant_rotor_inertia_scale,
+                                         J_g=actuator.J_g * plant_rotor_inertia_scale)
     plant, scene_graph, handles = add_cell(
         builder,
         scene,
         time_step=time_step,
         camera_robot_params=plant_camera_robot_params,
         tool_robot_params=plant_tool_robot_params,
+        inertia=scaled_inertia(plant_mass_scale),  # the true plant; the controller keeps its own model
+        actuator=plant_actuator,
     )
     n = plant.num_positions()
     model = controller_model(scene, mass_scale=controller_mass_scale)
@@ -198,6 +206,8 @@ def build_inner_loop(
     plant_camera_robot_params: RobotParameters = IRB4600,
     plant_tool_robot_params: RobotParameters = IRB4600,
     controller_mass_scale: float = 1.0,
+    plant_mass_scale: float = 1.0,
+    plant_rotor_inertia_scale: float = 1.0,
     actuator: ActuatorParameters = IRB4600_ACTUATOR,
     feedback_linearization: str = "drake",
 ):
@@ -233,6 +243,9 @@ def build_inner_loop(
         or a discrete plant period.
     plant_camera_robot_params, plant_tool_robot_params : RobotParameters
         The *true* robots' D-H lengths; the controller always uses the nominal lengths.
+    plant_mass_scale, plant_rotor_inertia_scale : float
+        The *true* plant's link masses (and inertias) and rotor inertias J_a + J_g relative to
+        Table A.1 / A.4; the controller's model stays nominal (robustness studies).
     controller_mass_scale : float
         The controller model's link masses relative to the true ones (robustness).
     actuator : ActuatorParameters
@@ -259,6 +272,8 @@ def build_inner_loop(
         plant_camera_robot_params=plant_camera_robot_params,
         plant_tool_robot_params=plant_tool_robot_params,
         controller_mass_scale=controller_mass_scale,
+        plant_mass_scale=plant_mass_scale,
+        plant_rotor_inertia_scale=plant_rotor_inertia_scale,
         actuator=actuator,
         feedback_linearization=feedback_linearization,
     )

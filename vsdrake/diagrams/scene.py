@@ -162,6 +162,7 @@ def add_cell(
     camera_robot_params: RobotParameters = IRB4600,
     tool_robot_params: RobotParameters = IRB4600,
     finalize: bool = True,
+    **irb4600_options,
 ):
     """Add the plant, scene graph and every model of the cell to ``builder``.
 
@@ -178,6 +179,9 @@ def add_cell(
         D-H lengths of each robot's *true* plant (e.g. ``IRB4600.scaled(L2=1.1)``).
     finalize : bool
         Finalize the plant (pass False to add more models first).
+    irb4600_options
+        Passed to :func:`add_irb4600` for both robots, e.g. ``inertia=`` or ``actuator=`` of the
+        *true* plant (robustness studies).
 
     Returns
     -------
@@ -204,6 +208,7 @@ def add_cell(
         camera_robot_params=camera_robot_params,
         tool_robot_params=tool_robot_params,
         third_marker=third_marker,
+        **irb4600_options,
     )
     add_reference_markers(plant, parser, scene=scene)
     add_cell_fixtures(plant, parser, scene=scene)

@@ -73,6 +73,10 @@ class ToolScenario:
     camera_fps: float | None = None
     #: Flag the run (metrics ``markers_lost_timeout_exceeded``) if the fed-back features stay invalid longer (s).
     lost_timeout: float = 0.5
+    #: Robustness: the *true* plant's link masses and rotor inertias (J_a + J_g) relative to Tables A.1 / A.4;
+    #: the inner loop's controller model stays nominal.
+    plant_mass_scale: float = 1.0
+    plant_rotor_inertia_scale: float = 1.0
     #: Camera robot joints (deg) held during the run (default q-bar_V), e.g. where stage 2 left it.
     q_V_deg: list[float] | None = None
     estimate: str = "features"
@@ -101,6 +105,10 @@ class ToolScenario:
         if self.q_V_deg is not None and (np.asarray(self.q_V_deg, float).shape != (6,)
                                          or not np.all(np.isfinite(self.q_V_deg))):
             raise ValueError(f"q_V_deg must be None or 6 finite angles; got {self.q_V_deg!r}")
+        for name in ("plant_mass_scale", "plant_rotor_inertia_scale"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a positive number (1 = nominal); got {v!r}")
         if not (np.isfinite(self.lost_timeout) and self.lost_timeout > 0):
             raise ValueError(f"lost_timeout must be > 0 s; got {self.lost_timeout!r}")
         if self.switch not in ("sampled", "continuous"):
@@ -222,12 +230,15 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
 
     builder = DiagramBuilder()
     if features == "model":
-        inner = builder.AddNamedSystem(
-            "inner_loop", build_inner_loop(scene, meshcat, tau=scenario.tau_in, plant_tool_robot_params=true_params))
+        inner = builder.AddNamedSystem("inner_loop", build_inner_loop(
+            scene, meshcat, tau=scenario.tau_in, plant_tool_robot_params=true_params,
+            plant_mass_scale=scenario.plant_mass_scale, plant_rotor_inertia_scale=scenario.plant_rotor_inertia_scale))
         inner_in, inner_out = inner.GetInputPort, inner.GetOutputPort
         loop = None
     else:  # one builder, so the RgbdSensors see the inner loop's SceneGraph
-        loop = add_inner_loop(builder, scene, meshcat, tau=scenario.tau_in, plant_tool_robot_params=true_params)
+        loop = add_inner_loop(builder, scene, meshcat, tau=scenario.tau_in, plant_tool_robot_params=true_params,
+                              plant_mass_scale=scenario.plant_mass_scale,
+                              plant_rotor_inertia_scale=scenario.plant_rotor_inertia_scale)
         inner_in, inner_out = loop.inputs.__getitem__, loop.outputs.__getitem__
     src = lambda name, v: builder.AddNamedSystem(name, ConstantVectorSource(np.asarray(v, float)))  # noqa: E731
     builder.Connect(src("camera_q_ref", q_V).get_output_port(), inner_in("camera_robot.q_ref"))

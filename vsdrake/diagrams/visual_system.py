@@ -59,6 +59,10 @@ class VisualScenario:
     #: {"L4": 0.6}. The plant and the measured features use them; the controller, phi and the
     #: feedforward IK keep the nominal model.
     plant_camera_robot_scale: dict | None = None
+    #: Robustness: the *true* plant's link masses and rotor inertias (J_a + J_g) relative to Tables A.1 / A.4;
+    #: the inner loop's controller model stays nominal.
+    plant_mass_scale: float = 1.0
+    plant_rotor_inertia_scale: float = 1.0
     #: Flag the run (metrics ``markers_lost_timeout_exceeded``) if the features stay invalid longer (s).
     lost_timeout: float = 0.5
     #: Camera frame rate (fps): the controller reads the latest frame. None: a new measurement at every
@@ -94,6 +98,10 @@ class VisualScenario:
                 raise ValueError(f"{name} must be 6 finite angles; got {getattr(self, name)!r}")
         if not (np.isfinite(self.duration) and self.duration > 0):
             raise ValueError(f"duration must be > 0 s; got {self.duration!r}")
+        for name in ("plant_mass_scale", "plant_rotor_inertia_scale"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a positive number (1 = nominal); got {v!r}")
         if not (np.isfinite(self.lost_timeout) and self.lost_timeout > 0):
             raise ValueError(f"lost_timeout must be > 0 s; got {self.lost_timeout!r}")
         if self.camera_fps is not None and not (np.isfinite(self.camera_fps) and self.camera_fps > 0):
@@ -186,11 +194,14 @@ def build_visual_system(scenario: VisualScenario, meshcat=None, *, features: str
     builder = DiagramBuilder()
     if features == "model":
         inner = builder.AddNamedSystem("inner_loop", build_inner_loop(
-            scene, meshcat, tau=scenario.tau_in, plant_camera_robot_params=true_params))
+            scene, meshcat, tau=scenario.tau_in, plant_camera_robot_params=true_params,
+            plant_mass_scale=scenario.plant_mass_scale, plant_rotor_inertia_scale=scenario.plant_rotor_inertia_scale))
         inner_in, inner_out = inner.GetInputPort, inner.GetOutputPort
         loop = None
     else:  # one builder, so the RgbdSensors see the inner loop's SceneGraph
-        loop = add_inner_loop(builder, scene, meshcat, tau=scenario.tau_in, plant_camera_robot_params=true_params)
+        loop = add_inner_loop(builder, scene, meshcat, tau=scenario.tau_in, plant_camera_robot_params=true_params,
+                              plant_mass_scale=scenario.plant_mass_scale,
+                              plant_rotor_inertia_scale=scenario.plant_rotor_inertia_scale)
         inner_in, inner_out = loop.inputs.__getitem__, loop.outputs.__getitem__
     src = lambda name, v: builder.AddNamedSystem(name, ConstantVectorSource(np.asarray(v, float)))  # noqa: E731
     builder.Connect(src("tool_q_ref", q_T).get_output_port(), inner_in("tool_robot.q_ref"))

@@ -447,6 +447,9 @@ def visual_metrics(dut, series, scenario, wall) -> dict:
         "final_orientation_error_deg": float(ang[-1]),
         "final_feature_error_px": float(np.abs(e[-1]).max()),
         "final_feature_error_px_per_point": {f"R{i + 1}": float(v) for i, v in enumerate(per_point)},
+        # Figs. 7.9-7.10's measure: |v_final - v_target| / |v_target| of R1 (controllable) and R3
+        "v1_ss_pct": float(abs(e[-1, 0, 2]) / abs(series["desired_features"][-1, 2]) * 100.0),
+        "v3_ss_pct": float(abs(e[-1, 2, 2]) / abs(series["desired_features"][-1, 8]) * 100.0),
         "features_out_of_view_s": float(np.sum(dt[np.any(valid < 0.5, axis=1)])),
         "markers_in_view_fraction": float(np.all(seen, axis=1).mean()),
         "literal_projection": bool(getattr(scenario, "literal_projection", False)),
