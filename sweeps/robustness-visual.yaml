@@ -12,6 +12,8 @@ base:
   duration: 3.0
   features: model
 metrics:
+  - v1_ss_pct
+  - v3_ss_pct
   - final_feature_error_px
   - final_position_error_mm
   - final_orientation_error_deg
@@ -48,22 +50,25 @@ studies:
       zeta: [1.0, 1.5, 2.0]
       tau_in: [0.005, 0.01, 0.02]
 report:
-  # Figs. 7.9-7.10 measure the steady-state error of v1 / v3 in % of the target; the scenario's
-  # metrics do not carry that yet (mimo.robustness_sweep computes it itself), so success here is
-  # section 7.2's claim: every one of the nine features within 0.5 px at the end, and stable.
+  # Figs. 7.9-7.10: the steady-state error of v1 (R1) and v3 (R3) in % of the target value, 1 % threshold.
   success:
-    - {metric: final_feature_error_px, max: 0.5}
+    - {metric: v1_ss_pct, max: 1.0}
+    - {metric: v3_ss_pct, max: 1.0}
     - {metric: stable, equals: true}
   ranges:
-    - {parameter: plant_camera_robot_scale.L2, nominal: 1.0, title: 0.5 px robustness range of L2}
-    - {parameter: plant_camera_robot_scale.L4, nominal: 1.0, title: 0.5 px robustness range of L4}
+    - {parameter: plant_camera_robot_scale.L2, nominal: 1.0, title: "1 % robustness range of L2 (dissertation: 90-110 %)"}
+    - {parameter: plant_camera_robot_scale.L4, nominal: 1.0, title: "1 % robustness range of L4 (dissertation: 60-130 %)"}
     - {parameter: plant_mass_scale, nominal: 1.0}
     - {parameter: plant_rotor_inertia_scale, nominal: 1.0}
   curves:
-    - {x: plant_camera_robot_scale.L2, y: final_feature_error_px, hline: 0.5, logy: true, study: L2,
-       title: "Fig. 7.9-style: final feature error vs L2 scale"}
-    - {x: plant_camera_robot_scale.L4, y: final_feature_error_px, hline: 0.5, logy: true, study: L4,
-       title: "Fig. 7.10-style: final feature error vs L4 scale"}
+    - {x: plant_camera_robot_scale.L2, y: v1_ss_pct, hline: 1.0, logy: true, study: L2,
+       title: "Fig. 7.9: v1 steady-state error (%) vs L2 scale"}
+    - {x: plant_camera_robot_scale.L2, y: v3_ss_pct, hline: 1.0, logy: true, study: L2,
+       title: "Fig. 7.9: v3 steady-state error (%) vs L2 scale"}
+    - {x: plant_camera_robot_scale.L4, y: v1_ss_pct, hline: 1.0, logy: true, study: L4,
+       title: "Fig. 7.10: v1 steady-state error (%) vs L4 scale"}
+    - {x: plant_camera_robot_scale.L4, y: v3_ss_pct, hline: 1.0, logy: true, study: L4,
+       title: "Fig. 7.10: v3 steady-state error (%) vs L4 scale"}
     - {x: plant_camera_robot_scale.L2, y: final_position_error_mm, study: L2}
     - {x: plant_camera_robot_scale.L4, y: final_position_error_mm, study: L4}
     - {x: plant_camera_robot_scale.L2, y: final_feature_error_px, hline: 0.5, logy: true, study: L2-random-L4}
@@ -72,4 +77,4 @@ report:
   tables:
     - {rows: plant_camera_robot_scale.L2, columns: plant_camera_robot_scale.L4, study: L2xL4}
     - {rows: zeta, columns: tau_in, value: settling_time_s, study: design}
-  columns: [final_feature_error_px, final_position_error_mm, settling_time_s]
+  columns: [v1_ss_pct, v3_ss_pct, final_feature_error_px, final_position_error_mm, settling_time_s]
