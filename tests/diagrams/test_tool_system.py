@@ -156,7 +156,7 @@ def test_scenario_bad_names_and_options():
     from vsdrake.scenarios.mimo import MIMO_SCENARIOS, run, tool_scenario
 
     assert "tool-scenario-1" in MIMO_SCENARIOS
-    with pytest.raises(ValueError, match="valid names: \\['tool-scenario-1', 'tool-scenario-2'"):
+    with pytest.raises(ValueError, match="valid names: \\['tool-scenario-1', 'tool-scenario-1-printed', 'tool-scenario-2'"):
         tool_scenario("tool-scenario-9")
     with pytest.raises(ValueError, match="unknown option\\(s\\) \\['zetta'\\]"):
         run("tool-scenario-1", zetta=2.0)

@@ -21,12 +21,13 @@ def settling_time(t, y, y_final, y_initial, band: float = 0.02) -> float:
     """First time after which |y - y_final| stays within ``band`` x |y_final - y_initial|.
 
     Returns 0 if the response is always inside the band, ``inf`` if it never
-    settles within the record (or the step is zero and y leaves y_final).
+    settles within the record (or the step is zero and y leaves y_final). NaN samples
+    (no measurement) count as outside the band.
     """
     t, y = _validate(t, y)
     step = abs(y_final - y_initial)
     tol = band * step if step > 0 else band
-    outside = np.abs(y - y_final) > tol
+    outside = ~(np.abs(y - y_final) <= tol)  # a NaN sample (nothing measured) is not settled
     if not outside.any():
         return 0.0
     last = int(np.nonzero(outside)[0][-1])

@@ -304,7 +304,8 @@ def tool_metrics(dut, series, scenario: ToolScenario, wall: float) -> dict:
         "switches": len(dut.switch.switch_log),
         **_limit_flags(t, series["tool_robot.state"], series["features_lost"][:, 0], scenario.lost_timeout),
         "camera_fps": dut.camera_fps,
-        "stable": bool(is_stable(q) and is_stable(series["q_feedback"]) and np.all(np.isfinite(feat_err))),
+        # a frame the detector misses is NaN for one sample; stability is about the joints and the end
+        "stable": bool(is_stable(q) and is_stable(series["q_feedback"]) and np.isfinite(feat_err[-1])),
         "wall_time_s": float(wall),
         "sim_time_s": float(scenario.duration),
         "real_time_factor": float(scenario.duration / wall) if wall > 0 else None,
@@ -437,9 +438,11 @@ def visual_metrics(dut, series, scenario, wall) -> dict:
     true_vis = VisualModel.from_scene(scenario.scene or load_scene(), params=dut.plant_camera_params)
     step = max(1, len(t) // 500)
     seen = np.array([true_vis.camera.visible(points_in_camera_visual(qk, true_vis)) for qk in q[::step]])
+    measured = np.flatnonzero(np.isfinite(e_norm))  # the markers may enter the view after the start
+    e0 = e_norm[measured[0]] if len(measured) else np.nan
     return {
-        "settling_time_s": settling_time(t, e_norm, 0.0, e_norm[0]),
-        "settling_definition": "norm of the 9 feature errors stays within 2% of its initial value",
+        "settling_time_s": settling_time(t, e_norm, 0.0, e0) if len(measured) else float("inf"),
+        "settling_definition": "norm of the 9 feature errors stays within 2% of its first measured value",
         "overshoot_pct": _projected_overshoot_pct(X[:, :3, 3], X_t[:3, 3]),
         "overshoot_definition": "camera position's excursion past the target along the initial offset direction, "
                                 "% of the initial distance",
@@ -460,7 +463,7 @@ def visual_metrics(dut, series, scenario, wall) -> dict:
         "steady_state_error_px_note": "final_feature_error_px: max over the 9 coordinates at the end of the run",
         "sigma_min_normalised_final": float(series["sigma_min"][-1, 0]),
         "dls_damping": {"max": float(series["damping"][:, 0].max()), "final": float(series["damping"][-1, 0])},
-        "stable": bool(is_stable(q) and np.all(np.isfinite(e_norm))),
+        "stable": bool(is_stable(q) and np.isfinite(e_norm[-1])),
         "wall_time_s": float(wall),
         "sim_time_s": float(scenario.duration),
         "real_time_factor": float(scenario.duration / wall) if wall > 0 else None,

@@ -126,6 +126,7 @@ def scenarios() -> dict[str, ScenarioEntry]:
         *_module_entries("vsdrake.scenarios.mimo", "MIMO_SCENARIOS", ("duration", "features")),
         *_module_entries("vsdrake.scenarios.search", "SEARCH_SCENARIOS", ("duration",)),
         *_module_entries("vsdrake.scenarios.headline", "HEADLINE_SCENARIOS", ("duration",)),
+        *_module_entries("vsdrake.scenarios.sequence", "SEQUENCE_SCENARIOS", ("duration", "features")),
     ]
     return {e.name: e for e in entries}
 
