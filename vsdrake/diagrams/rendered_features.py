@@ -18,7 +18,7 @@ from pydrake.systems.primitives import Adder, ConstantVectorSource, MatrixGain, 
 from vsdrake.camera.stereo import ZED2, StereoCamera
 
 __all__ = ["RenderedFeatures", "default_rig_camera", "pixel_rescale", "add_rendered_features", "add_frame_sampling",
-           "initialize_frame_holds", "RENDERED_DEFAULT_FPS"]
+           "initialize_frame_holds", "RENDERED_DEFAULT_FPS", "validate_run_options", "add_plant_loops", "attach_run_handles"]
 
 #: Frame rate of the rendered camera when a scenario does not set one: the ZED 2's rate in its
 #: HD720 mode (60 fps), the native mode nearest the rig's default 960 x 540.
@@ -147,3 +147,48 @@ def initialize_frame_holds(holds, root_context) -> None:
     for hold in holds:
         ctx = hold.GetMyMutableContextFromRoot(root_context)
         hold.SetVectorState(ctx, hold.get_input_port().Eval(ctx))
+
+
+def validate_run_options(scenario) -> None:
+    """Checks shared by ToolScenario and VisualScenario (duration, plant errors, lost timeout, frame rate)."""
+    if not (np.isfinite(scenario.duration) and scenario.duration > 0):
+        raise ValueError(f"duration must be > 0 s; got {scenario.duration!r}")
+    for name in ("plant_mass_scale", "plant_rotor_inertia_scale"):
+        v = getattr(scenario, name)
+        if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
+            raise ValueError(f"{name} must be a positive number (1 = nominal); got {v!r}")
+    if not (np.isfinite(scenario.lost_timeout) and scenario.lost_timeout > 0):
+        raise ValueError(f"lost_timeout must be > 0 s; got {scenario.lost_timeout!r}")
+    if scenario.camera_fps is not None and not (np.isfinite(scenario.camera_fps) and scenario.camera_fps > 0):
+        raise ValueError(f"camera_fps must be None or a frame rate > 0; got {scenario.camera_fps!r}")
+
+
+def add_plant_loops(builder, scene, meshcat, scenario, features: str, **robot_params):
+    """Both inner loops on the true plant: a nested ``inner_loop`` diagram (model features) or, for
+    rendered features, the cell in ``builder`` itself so the RgbdSensors see its SceneGraph.
+
+    ``robot_params``: ``plant_camera_robot_params`` / ``plant_tool_robot_params``. Returns
+    (input port by name, output port by name, InnerLoop or None, nested diagram or None).
+    """
+    from vsdrake.diagrams.inner_loop import add_inner_loop, build_inner_loop
+
+    errors = dict(tau=scenario.tau_in, plant_mass_scale=scenario.plant_mass_scale,
+                  plant_rotor_inertia_scale=scenario.plant_rotor_inertia_scale, **robot_params)
+    if features == "model":
+        inner = builder.AddNamedSystem("inner_loop", build_inner_loop(scene, meshcat, **errors))
+        return inner.GetInputPort, inner.GetOutputPort, None, inner
+    loop = add_inner_loop(builder, scene, meshcat, **errors)
+    return loop.inputs.__getitem__, loop.outputs.__getitem__, loop, None
+
+
+def attach_run_handles(diagram, *, features, fps, holds, loop, inner, rig_camera=None, detector=None) -> None:
+    """The attributes both MIMO diagrams carry: ``features``, ``camera_fps``, ``frame_holds``, ``plant``,
+    and with rendered features ``rig_camera`` and ``detector``."""
+    diagram.features, diagram.camera_fps, diagram.frame_holds = features, fps, holds
+    if loop is None:
+        diagram.plant = inner.GetSubsystemByName("plant")
+    else:
+        diagram.plant = loop.plant
+        diagram.rig_camera, diagram.detector = rig_camera, detector
+        # InverseDynamics holds a pointer to the controller model: keep it alive with the diagram.
+        diagram._controller_model = loop.controller_model

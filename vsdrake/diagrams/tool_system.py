@@ -25,14 +25,16 @@ from pydrake.systems.primitives import Adder, ConstantVectorSource, MatrixGain
 
 from vsdrake.control.youla import feedforward_filter, to_linear_system
 from vsdrake.camera.stereo import StereoCamera
-from vsdrake.diagrams.inner_loop import add_inner_loop, build_inner_loop
 from vsdrake.diagrams.rendered_features import (
     RENDERED_DEFAULT_FPS,
     add_frame_sampling,
+    add_plant_loops,
     add_rendered_features,
+    attach_run_handles,
     default_rig_camera,
     initialize_frame_holds,
     pixel_rescale,
+    validate_run_options,
 )
 from vsdrake.kinematics import IRB4600, UnreachablePoseError, inverse_kinematics
 from vsdrake.maps.mimo import ToolModel, h_map, tool_points_in_camera
@@ -98,19 +100,10 @@ class ToolScenario:
         d = np.asarray(self.d_q_deg, float)
         if d.shape != (6,) or not np.all(np.isfinite(d)):
             raise ValueError(f"d_q_deg must be 6 finite angles; got {self.d_q_deg!r}")
-        if not (np.isfinite(self.duration) and self.duration > 0):
-            raise ValueError(f"duration must be > 0 s; got {self.duration!r}")
-        if self.camera_fps is not None and not (np.isfinite(self.camera_fps) and self.camera_fps > 0):
-            raise ValueError(f"camera_fps must be None or a frame rate > 0; got {self.camera_fps!r}")
+        validate_run_options(self)
         if self.q_V_deg is not None and (np.asarray(self.q_V_deg, float).shape != (6,)
                                          or not np.all(np.isfinite(self.q_V_deg))):
             raise ValueError(f"q_V_deg must be None or 6 finite angles; got {self.q_V_deg!r}")
-        for name in ("plant_mass_scale", "plant_rotor_inertia_scale"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be a positive number (1 = nominal); got {v!r}")
-        if not (np.isfinite(self.lost_timeout) and self.lost_timeout > 0):
-            raise ValueError(f"lost_timeout must be > 0 s; got {self.lost_timeout!r}")
         if self.switch not in ("sampled", "continuous"):
             raise ValueError(f"switch must be 'sampled' or 'continuous'; got {self.switch!r}")
 
@@ -229,17 +222,8 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
         pixel_rescale(rig_camera, model.camera, model.n_points)  # validates the camera before building
 
     builder = DiagramBuilder()
-    if features == "model":
-        inner = builder.AddNamedSystem("inner_loop", build_inner_loop(
-            scene, meshcat, tau=scenario.tau_in, plant_tool_robot_params=true_params,
-            plant_mass_scale=scenario.plant_mass_scale, plant_rotor_inertia_scale=scenario.plant_rotor_inertia_scale))
-        inner_in, inner_out = inner.GetInputPort, inner.GetOutputPort
-        loop = None
-    else:  # one builder, so the RgbdSensors see the inner loop's SceneGraph
-        loop = add_inner_loop(builder, scene, meshcat, tau=scenario.tau_in, plant_tool_robot_params=true_params,
-                              plant_mass_scale=scenario.plant_mass_scale,
-                              plant_rotor_inertia_scale=scenario.plant_rotor_inertia_scale)
-        inner_in, inner_out = loop.inputs.__getitem__, loop.outputs.__getitem__
+    inner_in, inner_out, loop, inner = add_plant_loops(builder, scene, meshcat, scenario, features,
+                                                       plant_tool_robot_params=true_params)
     src = lambda name, v: builder.AddNamedSystem(name, ConstantVectorSource(np.asarray(v, float)))  # noqa: E731
     builder.Connect(src("camera_q_ref", q_V).get_output_port(), inner_in("camera_robot.q_ref"))
     builder.Connect(src("camera_d_q", np.zeros(6)).get_output_port(), inner_in("camera_robot.d_q"))
@@ -330,17 +314,8 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
     diagram.controller = controller
     diagram.switch = switch
     diagram.unobservable_joints = [5] if model.observable_rank == 5 else []
-    diagram.features = features
-    diagram.camera_fps = fps
-    diagram.frame_holds = holds
-    if loop is None:
-        diagram.plant = inner.GetSubsystemByName("plant")
-    else:
-        diagram.plant = loop.plant
-        diagram.rig_camera = rig_camera
-        diagram.detector = detector
-        # InverseDynamics holds a pointer to the controller model: keep it alive with the diagram.
-        diagram._controller_model = loop.controller_model
+    attach_run_handles(diagram, features=features, fps=fps, holds=holds, loop=loop, inner=inner,
+                       rig_camera=rig_camera if loop else None, detector=detector if loop else None)
     return diagram
 
 

@@ -22,14 +22,16 @@ from pydrake.systems.primitives import Adder, ConstantVectorSource, MatrixGain
 
 from vsdrake.camera.stereo import StereoCamera
 from vsdrake.control.youla import feedforward_filter, to_linear_system
-from vsdrake.diagrams.inner_loop import add_inner_loop, build_inner_loop
 from vsdrake.diagrams.rendered_features import (
     RENDERED_DEFAULT_FPS,
     add_frame_sampling,
+    add_plant_loops,
     add_rendered_features,
+    attach_run_handles,
     default_rig_camera,
     initialize_frame_holds,
     pixel_rescale,
+    validate_run_options,
 )
 from vsdrake.kinematics import IRB4600
 from vsdrake.maps.mimo import VisualModel, points_in_camera_visual, psi
@@ -96,16 +98,7 @@ class VisualScenario:
             v = np.asarray(getattr(self, name), float)
             if v.shape != (6,) or not np.all(np.isfinite(v)):
                 raise ValueError(f"{name} must be 6 finite angles; got {getattr(self, name)!r}")
-        if not (np.isfinite(self.duration) and self.duration > 0):
-            raise ValueError(f"duration must be > 0 s; got {self.duration!r}")
-        for name in ("plant_mass_scale", "plant_rotor_inertia_scale"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be a positive number (1 = nominal); got {v!r}")
-        if not (np.isfinite(self.lost_timeout) and self.lost_timeout > 0):
-            raise ValueError(f"lost_timeout must be > 0 s; got {self.lost_timeout!r}")
-        if self.camera_fps is not None and not (np.isfinite(self.camera_fps) and self.camera_fps > 0):
-            raise ValueError(f"camera_fps must be None or a frame rate > 0; got {self.camera_fps!r}")
+        validate_run_options(self)
         for name in ("q_start_deg", "q_target_deg"):
             v = getattr(self, name)
             if v is not None and (np.asarray(v, float).shape != (6,) or not np.all(np.isfinite(v))):
@@ -192,17 +185,8 @@ def build_visual_system(scenario: VisualScenario, meshcat=None, *, features: str
         pixel_rescale(rig_camera, model.camera, model.n_points)  # validates the camera before building
 
     builder = DiagramBuilder()
-    if features == "model":
-        inner = builder.AddNamedSystem("inner_loop", build_inner_loop(
-            scene, meshcat, tau=scenario.tau_in, plant_camera_robot_params=true_params,
-            plant_mass_scale=scenario.plant_mass_scale, plant_rotor_inertia_scale=scenario.plant_rotor_inertia_scale))
-        inner_in, inner_out = inner.GetInputPort, inner.GetOutputPort
-        loop = None
-    else:  # one builder, so the RgbdSensors see the inner loop's SceneGraph
-        loop = add_inner_loop(builder, scene, meshcat, tau=scenario.tau_in, plant_camera_robot_params=true_params,
-                              plant_mass_scale=scenario.plant_mass_scale,
-                              plant_rotor_inertia_scale=scenario.plant_rotor_inertia_scale)
-        inner_in, inner_out = loop.inputs.__getitem__, loop.outputs.__getitem__
+    inner_in, inner_out, loop, inner = add_plant_loops(builder, scene, meshcat, scenario, features,
+                                                       plant_camera_robot_params=true_params)
     src = lambda name, v: builder.AddNamedSystem(name, ConstantVectorSource(np.asarray(v, float)))  # noqa: E731
     builder.Connect(src("tool_q_ref", q_T).get_output_port(), inner_in("tool_robot.q_ref"))
     builder.Connect(src("tool_d_q", np.zeros(6)).get_output_port(), inner_in("tool_robot.d_q"))
@@ -265,16 +249,8 @@ def build_visual_system(scenario: VisualScenario, meshcat=None, *, features: str
     diagram.q_V_start, diagram.q_V_target, diagram.q_T = q0, q_bar, q_T
     diagram.visual_model, diagram.controller = model, controller
     diagram.plant_camera_params = true_params
-    diagram.features = features
-    diagram.camera_fps = fps
-    diagram.frame_holds = holds
-    if loop is None:
-        diagram.plant = inner.GetSubsystemByName("plant")
-    else:
-        diagram.plant = loop.plant
-        diagram.rig_camera = rig_camera
-        diagram.detector = rendered.detector
-        diagram._controller_model = loop.controller_model  # InverseDynamics holds a pointer to it
+    attach_run_handles(diagram, features=features, fps=fps, holds=holds, loop=loop, inner=inner,
+                       rig_camera=rig_camera if loop else None, detector=rendered.detector if loop else None)
     return diagram
 
 
