@@ -70,6 +70,7 @@ def subcommand(name: str, help: str, configure: Callable[[argparse.ArgumentParse
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``vsdrake`` argument parser with every registered subcommand."""
+    _register_sweep_commands()
     parser = argparse.ArgumentParser(prog="vsdrake", description="Multi-robot visual servoing on Drake.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
@@ -99,6 +100,19 @@ def main(argv=None, *, meshcat=None) -> int:
     except (ValueError, OSError) as e:  # bad scene, unwritable --html, ...
         parser.exit(2, f"vsdrake {args.command}: error: {e}\n")
     return 2  # pragma: no cover
+
+
+def _register_sweep_commands() -> None:
+    """``sweep`` and ``report`` live in :mod:`vsdrake.sweeps.commands`; they register themselves into
+    *this* module's table (also when it runs as ``python -m vsdrake.cli``, i.e. as ``__main__``)."""
+    if "sweep" in SUBCOMMANDS:
+        return
+    import vsdrake.cli as cli_module
+    from vsdrake.sweeps import commands  # noqa: F401  (registers into vsdrake.cli.SUBCOMMANDS)
+
+    if cli_module.SUBCOMMANDS is not SUBCOMMANDS:  # running as __main__: copy the registrations over
+        for name in ("sweep", "report"):
+            SUBCOMMANDS.setdefault(name, cli_module.SUBCOMMANDS[name])
 
 
 # -- list -------------------------------------------------------------------------------
@@ -277,7 +291,6 @@ def _cmd_run(args) -> int:
     return 0
 
 
-from vsdrake.sweeps import commands as _sweep_commands  # noqa: E402,F401  (registers sweep, report)
 
 
 if __name__ == "__main__":  # pragma: no cover

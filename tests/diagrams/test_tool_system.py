@@ -343,3 +343,20 @@ def test_passing_through_the_wrist_singularity(scene):
     assert m["stable"] and m["estimation_failures"] == 0
     for key in ("tool_robot.q_ref", "q_feedback", "image_features"):
         assert np.all(np.isfinite(s[key])), key
+
+
+@pytest.mark.slow
+def test_rendered_hand_over_from_out_of_view(scene):
+    """tool-scenario-2 through rendered images (60 fps): the markers enter the view at 1.4 ms, but the first
+    frame that shows them is the one at 16.7 ms; the switch waits for a complete measurement and then hands
+    over without a step. No NaN ever reaches the controller (review finding: a NaN offset never decayed)."""
+    from vsdrake.scenarios.mimo import simulate_tool, tool_metrics, tool_scenario
+
+    sc = tool_scenario("tool-scenario-2", duration=0.3, scene=scene)
+    dut, s, wall = simulate_tool(sc, features="rendered")
+    m = tool_metrics(dut, s, sc, wall)
+    assert len(m["switch_log"]) == 1
+    sw = m["switch_log"][0]
+    assert sw["to"] == "measured" and 1.0 / 60 <= sw["t_s"] <= 1.0 / 60 + 0.004 and sw["output_jump_px"] < 1e-9
+    assert np.all(np.isfinite(s["image_features"])) and m["longest_markers_lost_s"] == 0.0
+    assert m["stable"] and m["final_position_error_mm"] < 20.0  # measured 8.3 mm at 0.3 s (model: 4.4)

@@ -11,7 +11,7 @@ from vsdrake.scenarios.mimo import TABLE_7_2, run
 def test_printed_visual_scenarios_reach_table_7_2_and_are_flagged(name):
     """Table 7.2's points are never in view (pinhole formulas through Z < 0): the adaptive law still drives
     the camera robot to the printed final joints, and metrics.json says the markers were never seen."""
-    m = run(name, duration=1.5, plots=False)
+    m = run(name, duration=3.0, plots=False)  # Table 7.2: steady state within 3 s
     assert m["stable"] and m["literal_projection"]
     assert m["markers_in_view_fraction"] == 0.0 and "markers_never_in_view" in m["flags"]
     # final joints = Table 7.2's (the target of the run), to the loop's residual

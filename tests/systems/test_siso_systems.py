@@ -346,3 +346,36 @@ def test_bumpless_switch_initial_source_and_ports():
         BumplessSwitch(1, 0.0)
     with pytest.raises(ValueError, match="size must be a positive integer"):
         BumplessSwitch(0)
+
+
+class _LateDetection(LeafSystem):
+    """view_margin crosses zero at t = 0.02 s, but the detector finds marker 1 only from t = 0.05 s."""
+
+    def __init__(self):
+        super().__init__()
+        self.DeclareVectorOutputPort(
+            "measured", 2, lambda c, o: o.SetFromVector([np.nan if c.get_time() < 0.05 else 1.0, 2.0]))
+        self.DeclareVectorOutputPort("estimated", 2, lambda c, o: o.SetFromVector([3.0, 4.0]))
+        self.DeclareVectorOutputPort("margin", 1, lambda c, o: o.SetAtIndex(0, c.get_time() - 0.02))
+
+
+def test_bumpless_switch_waits_for_a_complete_measurement():
+    """Sampled switch: a measurement with a missing (NaN) marker is not switched to; the switch waits and
+    hands over without a step once the measurement is complete (no NaN offset that would never decay).
+    (The continuous switch refuses too but retries only at the next crossing.)"""
+    period = 0.002
+    b = DiagramBuilder()
+    src = b.AddSystem(_LateDetection())
+    dut = b.AddSystem(BumplessSwitch(2, 0.05, period))
+    for a, c in (("measured", "measured_features"), ("estimated", "estimated_features"), ("margin", "view_margin")):
+        b.Connect(src.GetOutputPort(a), dut.GetInputPort(c))
+    log = LogVectorOutput(dut.GetOutputPort("image_features"), b, 0.001)
+    sim = Simulator(b.Build())
+    sim.get_mutable_context().SetAccuracy(1e-8)
+    sim.AdvanceTo(0.2)
+    y = log.FindLog(sim.get_context()).data()
+    assert len(dut.switch_log) == 1
+    t_switch, old, new, jump = dut.switch_log[0]
+    assert (old, new) == (0.0, 1.0) and 0.05 <= t_switch <= 0.05 + period + 1e-9
+    assert jump < 1e-12
+    assert np.all(np.isfinite(y))  # never NaN, before or after the hand-over

@@ -119,8 +119,10 @@ def add_inner_loop(
     scene = load_scene() if scene is None else scene
     if not (np.isfinite(plant_rotor_inertia_scale) and plant_rotor_inertia_scale > 0):
         raise ValueError(f"plant_rotor_inertia_scale must be a positive number; got {plant_rotor_inertia_scale}")
-    plant_actuator = dataclasses.replace(actuator, J_a=actuator.J_a * plant_rotor_inertia_scale,
-                                         J_g=actuator.J_g * plant_rotor_inertia_scale)
+    # The plant's rotor inertia (Table A.4, scaled for robustness studies); ``actuator`` only feeds the
+    # ActuatorModel's electrical outputs, and the controller model keeps Table A.4.
+    plant_actuator = dataclasses.replace(IRB4600_ACTUATOR, J_a=IRB4600_ACTUATOR.J_a * plant_rotor_inertia_scale,
+                                         J_g=IRB4600_ACTUATOR.J_g * plant_rotor_inertia_scale)
     plant, scene_graph, handles = add_cell(
         builder,
         scene,

@@ -62,7 +62,7 @@ def add_rendered_features(builder, loop, detector, rig_camera: StereoCamera, mod
                           frame_period: float | None = None, seed: int = 0) -> RenderedFeatures:
     """Wire rig -> [ImageNoise -> ImageAverager] -> detector -> model pixels into ``builder``.
 
-    With ``image_noise`` (sigma in grey levels, or a NoiseField of the camera position) each
+    With ``image_noise`` (sigma in grey levels) each
     lens's frames get noise (eqs. 1.1-1.2; seeds ``seed`` and ``seed + 1``); with
     ``average_frames`` = N > 1 each lens's ImageAverager takes a frame every ``frame_period``
     s and latches the mean of N (eqs. 1.4-1.5), so the detector sees one averaged image per
@@ -86,6 +86,10 @@ def add_rendered_features(builder, loop, detector, rig_camera: StereoCamera, mod
                          lens_frames=(loop.handles.camera_left, loop.handles.camera_right), export=False)
     name = detector.get_name() or f"{prefix}feature_detector"
     detector = builder.AddNamedSystem(name, detector)
+    if image_noise is not None and not isinstance(image_noise, (int, float)):
+        raise TypeError("image_noise must be a sigma in grey levels (a number): a NoiseField would need the camera "
+                        "position wired to ImageNoise's camera_position port (vsdrake.diagrams.search does that); "
+                        f"got {type(image_noise).__name__}")
     if int(average_frames) != average_frames or average_frames < 1:
         raise ValueError(f"average_frames must be an integer >= 1; got {average_frames!r}")
     if average_frames > 1 and frame_period is None:
@@ -143,7 +147,11 @@ def add_frame_sampling(builder, image_features, features_valid, n_points: int, p
 
 
 def initialize_frame_holds(holds, root_context) -> None:
-    """Load each hold with its input at the context's time (the frame at t = 0)."""
+    """Load each hold with its input at the context's time (the frame at t = 0).
+
+    Behind an ImageAverager that input is the averager's initial (black) image: the first
+    averaged image exists only after N frames, and until then the features are missing.
+    """
     for hold in holds:
         ctx = hold.GetMyMutableContextFromRoot(root_context)
         hold.SetVectorState(ctx, hold.get_input_port().Eval(ctx))

@@ -16,6 +16,8 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 from vsdrake.scenarios.mimo import R1R2_DEMO_START_OFFSET_DEG
 from vsdrake.scenarios.output import json_safe, write_metrics
 
@@ -72,8 +74,10 @@ def _dirname(label: str) -> str:
 def _derived(metrics: dict) -> dict:
     m = dict(metrics)
     log = m.get("switch_log")
-    if log is not None:
-        m["max_switch_jump_px"] = max((s["output_jump_px"] for s in log), default=0.0)
+    if log is not None:  # None (fails the check) when nothing switched or a jump is not a number
+        jumps = [s["output_jump_px"] for s in log]
+        m["max_switch_jump_px"] = (float(max(jumps)) if jumps and all(j is not None and np.isfinite(j) for j in jumps)
+                                   else None)
     per_point = m.get("final_feature_error_px_per_point")
     if per_point:
         m["final_feature_error_px_R3"] = per_point["R3"]

@@ -62,11 +62,13 @@ class AdaptiveYoulaController(LeafSystem):
             raise TypeError(f"model must be a ToolModel or a VisualModel; got {type(model).__name__}")
         self._jacobian_fn = jacobian
         #: indices of the markers whose errors are fed back (default: all)
-        self.feedback_points = tuple(range(model.n_points)) if feedback_points is None else tuple(feedback_points)
-        if (not self.feedback_points or len(set(self.feedback_points)) != len(self.feedback_points)
-                or not all(int(i) == i and 0 <= i < model.n_points for i in self.feedback_points)):
-            raise ValueError(f"feedback_points must be distinct marker indices in 0..{model.n_points - 1}; "
+        points = tuple(range(model.n_points)) if feedback_points is None else tuple(feedback_points)
+        if (not points or len(set(points)) != len(points)
+                or not all(isinstance(i, (int, np.integer)) and not isinstance(i, bool) and 0 <= i < model.n_points
+                           for i in points)):
+            raise ValueError(f"feedback_points must be distinct integer marker indices in 0..{model.n_points - 1}; "
                              f"got {feedback_points!r}")
+        self.feedback_points = tuple(int(i) for i in points)
         if len(self.feedback_points) < model.n_points:
             # Only these markers' rows of J (the others weighted 0): their errors get no gain. Two of the
             # three reference points leave the rotation about their line unseen, so the rank drops to 5.

@@ -175,27 +175,37 @@ class BumplessSwitch(LeafSystem):
         self._set_active(state, active)
         self._set_offset(state, np.zeros(self._n))
 
-    def _switch(self, context, state, o):
-        """Bumpless transfer: keep the output value, then decay the difference; returns the new offset."""
+    def _switch(self, context, state, o) -> bool:
+        """Bumpless transfer: keep the output value, then decay the difference.
+
+        A source with a missing (NaN) entry, e.g. a marker the detector has not found yet, is
+        not switched to: the switch stays and tries again at the next sample (returns False).
+        Where the old output is NaN there is no value to keep, and that entry starts without offset.
+        """
         old = self._active(context)
         new = ESTIMATED if old == MEASURED else MEASURED
+        target = np.asarray(self._source(context, new))
+        if not np.all(np.isfinite(target)):
+            return False
         before = self._source(context, old) + o
-        o_new = before - self._source(context, new)
+        o_new = np.where(np.isfinite(before), before - target, 0.0)
         self._set_offset(state, o_new)
         self._set_active(state, new)
-        after = self._source(context, new) + o_new
-        self.switch_log.append((context.get_time(), old, new, float(np.max(np.abs(after - before)))))
+        after = target + o_new
+        jump = np.abs(after - before)
+        self.switch_log.append((context.get_time(), old, new, float(np.max(jump[np.isfinite(jump)], initial=0.0))))
+        return True
 
     def _on_crossing(self, context, event, state):
         if self._switch_witness(context) < 0:
             return  # not due (defensive; the witness triggers only at >= 0)
+        # A refused switch (incomplete measurement) is not retried until the next crossing: the
+        # continuous switch expects complete measurements (the sampled one retries every sample).
         self._switch(context, state, np.asarray(self._offset(context)))
 
     def _on_sample(self, context, state):
         o = np.asarray(self._offset(context))
-        if self._switch_witness(context) >= 0:
-            self._switch(context, state, o)
-        else:
+        if not (self._switch_witness(context) >= 0 and self._switch(context, state, o)):
             self._set_offset(state, self._decay * o)
 
     # --- dynamics and outputs ----------------------------------------------------
