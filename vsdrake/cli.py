@@ -108,7 +108,7 @@ def _register_sweep_commands() -> None:
     if "sweep" in SUBCOMMANDS:
         return
     import vsdrake.cli as cli_module
-    from vsdrake.sweeps import commands  # noqa: F401  (registers into vsdrake.cli.SUBCOMMANDS)
+    import vsdrake.sweeps.commands  # noqa: F401  (registers into vsdrake.cli.SUBCOMMANDS)
 
     if cli_module.SUBCOMMANDS is not SUBCOMMANDS:  # running as __main__: copy the registrations over
         for name in ("sweep", "report"):
