@@ -64,36 +64,17 @@ def brute_force(energy, environment, *, start: int = 0, E_bound: float = np.inf)
 
 def greedy_nearest_best(nodes, energy, environment, *, start: int = 0, E_bound: float = 12.0,
                         max_iterations: int = 10_000) -> SearchResult:
+    """Greedy: visit the candidate nearest the best node explored so far (ties: the cheapest move),
+    keeping the same return guarantee as the search (eq. 4.9 at every step)."""
     P = np.asarray(nodes, float)
     E = np.asarray(energy, float)
-    m = len(P)
-    cur = int(start)
-    budget = float(E_bound)
-    explored = {cur: environment.pictures_needed(cur)}
-    path, pics, steps = [cur], [explored[cur]], [0.0]
-    left = np.ones(m, bool)
-    left[cur] = False
-    for _ in range(max_iterations):
+
+    def choose(cur, cand, explored):
         best = min(explored, key=lambda k: (explored[k], k))
-        ok = left & (E[cur] + E[:, best] <= budget)
-        cand = np.nonzero(ok)[0]
-        if len(cand) == 0:
-            break
         d = np.linalg.norm(P[cand] - P[best], axis=1)
-        nxt = int(cand[np.lexsort((E[cur, cand], d))[0]])
-        budget -= E[cur, nxt]
-        steps.append(float(E[cur, nxt]))
-        cur = nxt
-        left[cur] = False
-        explored[cur] = environment.pictures_needed(cur)
-        path.append(cur)
-        pics.append(explored[cur])
-    best = min(explored, key=lambda k: (explored[k], k))
-    if best != cur and E[cur, best] <= budget:
-        steps.append(float(E[cur, best]))
-        path.append(best)
-        pics.append(explored[best])
-    return _result(path, pics, steps, E_bound, explored)
+        return cand[np.lexsort((E[cur, cand], d))[0]]
+
+    return _guarded_walk(choose, E, environment, start, E_bound, max_iterations)
 
 
 def _guarded_walk(choose, energy, environment, start, E_bound, max_iterations):
