@@ -34,18 +34,18 @@ def _convert(value, hint, path: str):
     if origin in (typing.Union, types.UnionType):
         if value is None and type(None) in args:
             return None
+        alternatives = [a for a in args if a is not type(None)]
+        if len(alternatives) == 1:  # X | None: X's own error says what is wrong, with its key path
+            return _convert(value, alternatives[0], path)
         errors = []
-        for a in args:
-            if a is type(None):
-                continue
+        for a in alternatives:
             try:
                 return _convert(value, a, path)
             except ConfigError as e:
                 errors.append(str(e))
-        raise ConfigError(f"{path}: value {value!r} matches none of {[_type_name(a) for a in args]}")
+        raise ConfigError(f"{path}: value {value!r} matches none of {[_type_name(a) for a in args]}: "
+                          + "; ".join(errors))
     if dataclasses.is_dataclass(hint):
-        if not isinstance(value, dict):
-            raise ConfigError(f"{path}: expected a mapping for {hint.__name__}, got {type(value).__name__}")
         return from_dict(hint, value, path)
     if origin in (list, tuple):
         if not isinstance(value, (list, tuple)):
@@ -84,7 +84,8 @@ def _convert(value, hint, path: str):
 def from_dict(cls, data: dict, path: str = ""):
     """Build dataclass ``cls`` from ``data``, validating keys and types recursively."""
     if not isinstance(data, dict):
-        raise ConfigError(f"{path or cls.__name__}: expected a mapping, got {type(data).__name__}")
+        raise ConfigError(f"{path or cls.__name__}: expected a mapping for {cls.__name__}, got "
+                          f"{type(data).__name__} {data!r}")
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
     unknown = sorted(set(data) - set(fields))
     if unknown:
@@ -100,10 +101,8 @@ def from_dict(cls, data: dict, path: str = ""):
             raise ConfigError(f"{sub}: required key is missing")
     try:
         return cls(**kwargs)
-    except (ValueError, TypeError) as e:
-        if isinstance(e, ConfigError):
-            raise
-        raise ConfigError(f"{path or cls.__name__}: {e}") from e
+    except (ValueError, TypeError) as e:  # this class's own checks (nested ones already passed): add the path
+        raise ConfigError(f"{path or cls.__name__}: {e}") from None
 
 
 def load_yaml(cls, path):
