@@ -18,7 +18,7 @@ from pydrake.systems.primitives import Adder, ConstantVectorSource, MatrixGain, 
 from vsdrake.camera.stereo import ZED2, StereoCamera
 
 __all__ = ["RenderedFeatures", "default_rig_camera", "pixel_rescale", "add_rendered_features", "add_frame_sampling",
-           "initialize_frame_holds", "RENDERED_DEFAULT_FPS", "validate_run_options", "add_plant_loops", "attach_run_handles"]
+           "initialize_frame_holds", "RENDERED_DEFAULT_FPS", "validate_run_options", "add_plant_loops", "attach_run_handles", "check_feature_options", "rig_camera_for"]
 
 #: Frame rate of the rendered camera when a scenario does not set one: the ZED 2's rate in its
 #: HD720 mode (60 fps), the native mode nearest the rig's default 960 x 540.
@@ -155,6 +155,21 @@ def initialize_frame_holds(holds, root_context) -> None:
     for hold in holds:
         ctx = hold.GetMyMutableContextFromRoot(root_context)
         hold.SetVectorState(ctx, hold.get_input_port().Eval(ctx))
+
+
+def check_feature_options(features: str, camera, detector_options) -> None:
+    """The ``features`` / ``camera`` / ``detector_options`` arguments of the MIMO diagram builders."""
+    if features not in ("model", "rendered"):
+        raise ValueError(f"features must be 'model' or 'rendered'; got {features!r}")
+    if features == "model" and (camera is not None or detector_options is not None):
+        raise ValueError("camera and detector_options apply to features='rendered' only")
+
+
+def rig_camera_for(camera, model) -> StereoCamera:
+    """The rig's intrinsics (default :func:`default_rig_camera`), checked against ``model``'s camera."""
+    rig_camera = default_rig_camera() if camera is None else camera
+    pixel_rescale(rig_camera, model.camera, model.n_points)  # validates the camera before building
+    return rig_camera
 
 
 def validate_run_options(scenario) -> None:

@@ -31,9 +31,9 @@ from vsdrake.diagrams.rendered_features import (
     add_plant_loops,
     add_rendered_features,
     attach_run_handles,
-    default_rig_camera,
+    check_feature_options,
     initialize_frame_holds,
-    pixel_rescale,
+    rig_camera_for,
     validate_run_options,
 )
 from vsdrake.kinematics import IRB4600, UnreachablePoseError, inverse_kinematics
@@ -195,10 +195,7 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
     TargetError
         The target is outside the workspace, or no target marker is in view.
     """
-    if features not in ("model", "rendered"):
-        raise ValueError(f"features must be 'model' or 'rendered'; got {features!r}")
-    if features == "model" and (camera is not None or detector_options is not None):
-        raise ValueError("camera and detector_options apply to features='rendered' only")
+    check_feature_options(features, camera, detector_options)
     if inner_loop != "plant":
         raise ValueError(f"inner_loop must be 'plant'; got {inner_loop!r}")
     scene = scenario.scene or load_scene()
@@ -218,8 +215,7 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
     true_model = ToolModel.from_scene(scene, q_V=q_V, params=true_params)
 
     if features == "rendered":
-        rig_camera = default_rig_camera() if camera is None else camera
-        pixel_rescale(rig_camera, model.camera, model.n_points)  # validates the camera before building
+        rig_camera = rig_camera_for(camera, model)
 
     builder = DiagramBuilder()
     inner_in, inner_out, loop, inner = add_plant_loops(builder, scene, meshcat, scenario, features,

@@ -28,9 +28,9 @@ from vsdrake.diagrams.rendered_features import (
     add_plant_loops,
     add_rendered_features,
     attach_run_handles,
-    default_rig_camera,
+    check_feature_options,
     initialize_frame_holds,
-    pixel_rescale,
+    rig_camera_for,
     validate_run_options,
 )
 from vsdrake.kinematics import IRB4600
@@ -157,10 +157,7 @@ def build_visual_system(scenario: VisualScenario, meshcat=None, *, features: str
         A reference marker is not in view at the start or at q-bar_V (no estimate possible),
         or an option is invalid.
     """
-    if features not in ("model", "rendered"):
-        raise ValueError(f"features must be 'model' or 'rendered'; got {features!r}")
-    if features == "model" and (camera is not None or detector_options is not None):
-        raise ValueError("camera and detector_options apply to features='rendered' only")
+    check_feature_options(features, camera, detector_options)
     if scenario.literal_projection and features != "model":
         raise ValueError("conflicting options: literal_projection (points behind the camera) cannot be rendered; "
                          "use features='model'")
@@ -181,8 +178,7 @@ def build_visual_system(scenario: VisualScenario, meshcat=None, *, features: str
                              "; phi cannot estimate the camera pose")
     q_T = scene.q_T_target() if scenario.q_T_deg is None else np.deg2rad(np.asarray(scenario.q_T_deg, float))
     if features == "rendered":
-        rig_camera = default_rig_camera() if camera is None else camera
-        pixel_rescale(rig_camera, model.camera, model.n_points)  # validates the camera before building
+        rig_camera = rig_camera_for(camera, model)
 
     builder = DiagramBuilder()
     inner_in, inner_out, loop, inner = add_plant_loops(builder, scene, meshcat, scenario, features,

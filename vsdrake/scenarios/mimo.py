@@ -507,35 +507,22 @@ def run(name: str, *, out=None, features: str = "model", duration: float | None 
         scenario = visual_scenario(name, duration=duration, **kw)
         dut, series, wall = simulate_visual(scenario, meshcat=meshcat, features=features)
         metrics = visual_metrics(dut, series, scenario, wall)
-        metrics.update(scenario=name, features=features, dissertation_claims=DISSERTATION_CLAIMS.get(name, {}))
-        if name.endswith("-printed"):
-            _printed_flags(name, metrics, dut)
-        if out is not None:
-            out = Path(out)
-            out.mkdir(parents=True, exist_ok=True)
-            write_metrics(out, metrics)
-            write_timeseries(out, series["t"], {k: v for k, v in series.items() if k != "t"})
-            if plots:
-                _plot_visual(out, series, name, scenario)
-            if meshcat is not None:
-                (out / "recording.html").write_text(meshcat.StaticHtml())
-        return metrics
-    scenario = tool_scenario(name, duration=duration, **kw)
-    dut, series, wall = simulate_tool(scenario, meshcat=meshcat, features=features)
-    metrics = tool_metrics(dut, series, scenario, wall)
-    metrics["scenario"] = name
-    metrics["features"] = features
-    metrics["dissertation_claims"] = DISSERTATION_CLAIMS.get(name, {})
+        plot = lambda d: _plot_visual(d, series, name, scenario)  # noqa: E731
+    else:
+        scenario = tool_scenario(name, duration=duration, **kw)
+        dut, series, wall = simulate_tool(scenario, meshcat=meshcat, features=features)
+        metrics = tool_metrics(dut, series, scenario, wall)
+        plot = lambda d: _plot(d, series, dut, scenario)  # noqa: E731
+    metrics.update(scenario=name, features=features, dissertation_claims=DISSERTATION_CLAIMS.get(name, {}))
     if name.endswith("-printed"):
         _printed_flags(name, metrics, dut)
     if out is not None:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
         write_metrics(out, metrics)
-        cols = {k: v for k, v in series.items() if k != "t"}
-        write_timeseries(out, series["t"], cols)
+        write_timeseries(out, series["t"], {k: v for k, v in series.items() if k != "t"})
         if plots:
-            _plot(out, series, dut, scenario)
+            plot(out)
         if meshcat is not None:
             (out / "recording.html").write_text(meshcat.StaticHtml())
     return metrics
