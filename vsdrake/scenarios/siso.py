@@ -105,8 +105,26 @@ def _check_common(cfg):
         raise ParameterRangeError(f"{cfg.name}: fl_disturbance must be 'measured' or 'zero'; got {cfg.fl_disturbance!r}")
 
 
+@dataclass(frozen=True, kw_only=True)
+class _SisoLoopOptions:
+    """The options both SISO cases share (keyword-only; see :class:`SisoVisualConfig`)."""
+
+    description: str = ""
+    figure: str = ""
+    F: float = 2.8
+    alpha_deg: float = 120.0
+    tau_in: float = 0.01
+    omega_n: float = 10.0
+    tau_ext: float | None = None
+    tau_forward: float | None = None
+    duration: float = 8.0
+    zetas: tuple[float, ...] = DEFAULT_ZETAS
+    methods: tuple[str, ...] = DEFAULT_METHODS
+    fl_disturbance: str = "measured"
+
+
 @dataclass(frozen=True)
-class SisoVisualConfig:
+class SisoVisualConfig(_SisoLoopOptions):
     """A section 5.4 case: the SISO camera-on-robot loop.
 
     Attributes
@@ -133,18 +151,6 @@ class SisoVisualConfig:
     name: str
     phi_deg: float
     d_deg: float
-    description: str = ""
-    figure: str = ""
-    F: float = 2.8
-    alpha_deg: float = 120.0
-    tau_in: float = 0.01
-    omega_n: float = 10.0
-    tau_ext: float | None = None
-    tau_forward: float | None = None
-    duration: float = 8.0
-    zetas: tuple[float, ...] = DEFAULT_ZETAS
-    methods: tuple[str, ...] = DEFAULT_METHODS
-    fl_disturbance: str = "measured"
 
     def __post_init__(self):
         _check_common(self)
@@ -166,7 +172,7 @@ class SisoVisualConfig:
 
 
 @dataclass(frozen=True)
-class SisoToolConfig:
+class SisoToolConfig(_SisoLoopOptions):
     """A section 5.5 case: the SISO camera-and-tool loop with feature estimation.
 
     Attributes
@@ -188,22 +194,10 @@ class SisoToolConfig:
     name: str
     q_V_bar_deg: float
     d_deg: float
-    description: str = ""
-    figure: str = ""
     q_T_target_deg: float = 50.0
     L_VT: float = 4.2
     L_t: float = 0.135
-    F: float = 2.8
-    alpha_deg: float = 120.0
-    tau_in: float = 0.01
-    omega_n: float = 10.0
-    tau_ext: float | None = None
-    tau_forward: float | None = None
     switch_time_constant: float = 0.05
-    duration: float = 8.0
-    zetas: tuple[float, ...] = DEFAULT_ZETAS
-    methods: tuple[str, ...] = DEFAULT_METHODS
-    fl_disturbance: str = "measured"
 
     def __post_init__(self):
         _check_common(self)
