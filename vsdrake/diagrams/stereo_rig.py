@@ -51,6 +51,7 @@ __all__ = [
     "add_stereo_rig",
     "build_stereo_rig",
     "add_feature_source",
+    "add_supersampled_windows",
     "stereo_images",
 ]
 
@@ -174,6 +175,31 @@ def add_stereo_rig(
     return StereoRig(sensors[0], sensors[1], camera, renderer_name, tuple(exported))
 
 
+def add_supersampled_windows(builder, plant, scene_graph, rig: StereoRig, n_markers: int, *, samples_per_pixel: int = 3,
+                             marker_diameter: float = 0.012, lens_frames=None):
+    """Add :class:`~vsdrake.systems.vision.SupersampledStereoWindows` behind ``rig``'s sensors.
+
+    Its ``left_rgb_image`` / ``right_rgb_image`` outputs are the rig's frames with pixel-area
+    integrated windows around ``predicted_features`` (connect that input; rig pixels).
+    """
+    from vsdrake.systems.vision import SupersampledStereoWindows
+
+    if lens_frames is None:
+        lens_frames = tuple(plant.GetFrameByName(name) for name in LENSES)
+    lenses = tuple(
+        (plant.GetBodyFrameIdOrThrow(f.body().index()), RigidTransform(f.GetFixedPoseInBodyFrame())) for f in lens_frames
+    )
+    windows = builder.AddSystem(SupersampledStereoWindows(
+        rig.camera, lenses, n_markers, samples_per_pixel=samples_per_pixel, marker_diameter=marker_diameter,
+        renderer_name=rig.renderer_name,
+    ))
+    windows.set_name("supersampled_windows")
+    builder.Connect(scene_graph.get_query_output_port(), windows.GetInputPort("geometry_query"))
+    builder.Connect(rig.left.color_image_output_port(), windows.GetInputPort("left_rgb_image"))
+    builder.Connect(rig.right.color_image_output_port(), windows.GetInputPort("right_rgb_image"))
+    return windows
+
+
 def build_stereo_rig(
     scene: Scene | None = None,
     meshcat=None,
@@ -181,8 +207,16 @@ def build_stereo_rig(
     camera: StereoCamera = ZED2,
     third_marker: bool | None = None,
     export_label_images: bool = False,
+    supersample: int = 1,
+    supersample_markers: int = 0,
 ):
     """The cell with the stereo rig, as a Diagram named ``"stereo_rig"``.
+
+    With ``supersample`` = k >= 2 the exported ``camera_left.rgb_image`` /
+    ``camera_right.rgb_image`` are pixel-area integrated around ``supersample_markers``
+    predicted markers (:func:`add_supersampled_windows`), whose [u_l, u_r, v] come in on
+    the exported input ``predicted_features``; the point-sampled frames are exported as
+    ``camera_left.point_sampled_rgb_image`` / ``camera_right.point_sampled_rgb_image``.
 
     .. pydrake_system::
 
@@ -207,14 +241,22 @@ def build_stereo_rig(
     for name, instance in ((CAMERA_ROBOT, handles.camera_robot), (TOOL_ROBOT, handles.tool_robot)):
         builder.ExportInput(plant.get_actuation_input_port(instance), f"{name}.actuation")
         builder.ExportOutput(plant.get_state_output_port(instance), f"{name}.state")
-    add_stereo_rig(
-        builder,
-        plant,
-        scene_graph,
-        camera,
-        lens_frames=(handles.camera_left, handles.camera_right),
-        export_label_images=export_label_images,
-    )
+    if supersample == 1:
+        add_stereo_rig(builder, plant, scene_graph, camera, lens_frames=(handles.camera_left, handles.camera_right),
+                       export_label_images=export_label_images)
+    else:
+        rig = add_stereo_rig(builder, plant, scene_graph, camera, lens_frames=(handles.camera_left, handles.camera_right),
+                             export=False)
+        windows = add_supersampled_windows(builder, plant, scene_graph, rig, supersample_markers,
+                                           samples_per_pixel=supersample, marker_diameter=scene.marker_diameter if scene
+                                           else load_scene().marker_diameter,
+                                           lens_frames=(handles.camera_left, handles.camera_right))
+        builder.ExportInput(windows.GetInputPort("predicted_features"), "predicted_features")
+        for lens, sensor, side in ((LENSES[0], rig.left, "left"), (LENSES[1], rig.right, "right")):
+            builder.ExportOutput(windows.GetOutputPort(f"{side}_rgb_image"), f"{lens}.rgb_image")
+            builder.ExportOutput(sensor.color_image_output_port(), f"{lens}.point_sampled_rgb_image")
+            if export_label_images:
+                builder.ExportOutput(sensor.label_image_output_port(), f"{lens}.label_image")
     if meshcat is not None:
         MeshcatVisualizer.AddToBuilder(
             builder, scene_graph, meshcat, MeshcatVisualizerParams(role=Role.kIllustration)

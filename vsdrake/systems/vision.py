@@ -15,8 +15,10 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.common.value import AbstractValue
+from pydrake.geometry import ClippingRange, ColorRenderCamera, QueryObject, RenderCameraCore
+from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
-from pydrake.systems.sensors import ImageRgba8U
+from pydrake.systems.sensors import CameraInfo, ImageRgba8U
 
 from vsdrake.camera.stereo import ZED2, StereoCamera
 from vsdrake.vision.averaging import average_images
@@ -29,8 +31,9 @@ from vsdrake.vision.detection import (
     detect_stereo_features,
 )
 from vsdrake.vision.noise import NoiseField, add_image_noise
+from vsdrake.vision.supersampling import bin_window, marker_window_half_size, window_geometry
 
-__all__ = ["ImageNoise", "ImageAverager", "FeaturesFromImages"]
+__all__ = ["ImageNoise", "ImageAverager", "FeaturesFromImages", "SupersampledStereoWindows"]
 
 
 def _image_value(camera: StereoCamera):
@@ -298,3 +301,102 @@ class FeaturesFromImages(LeafSystem):
 
     def _calc_features_valid(self, context, output):
         output.SetFromVector(self._detection.Eval(context).valid.astype(float))
+
+
+class SupersampledStereoWindows(LeafSystem):
+    """The stereo pair with pixel-area integration in windows around the predicted markers.
+
+    .. pydrake_system::
+
+        name: SupersampledStereoWindows
+        input_ports:
+        - geometry_query
+        - left_rgb_image
+        - right_rgb_image
+        - predicted_features
+        output_ports:
+        - left_rgb_image
+        - right_rgb_image
+
+    Each output is its lens's full frame (from the ``RgbdSensor``) with every predicted
+    marker's window replaced by the pixel-area integrated render of that window
+    (:mod:`vsdrake.vision.supersampling`: a virtual camera at the lens, turned to the
+    window, ~k x k rays per sensor pixel, each ray binned into the pixel it crosses,
+    rounded to 8 bits). Markers whose prediction is NaN, behind the camera or out of the
+    image keep the point-sampled frame. The window half-size follows the predicted depth
+    (disparity) so that the marker and ``margin_px`` of background fit in.
+
+    Parameters
+    ----------
+    camera : StereoCamera
+        The rig's intrinsics (the images must have its size).
+    lenses : ((FrameId, RigidTransform), (FrameId, RigidTransform))
+        Parent body frame and pose of the left and right lens (the RgbdSensors' mounting).
+    n_markers : int
+        Markers in ``predicted_features`` ([u_l, u_r, v] each, rig pixels).
+    samples_per_pixel : int
+        k (>= 2; 1 would only re-render the point-sampled frame).
+    marker_diameter : float
+        m, for the window size.
+    renderer_name : str
+    """
+
+    def __init__(self, camera: StereoCamera, lenses, n_markers: int, *, samples_per_pixel: int = 3,
+                 marker_diameter: float = 0.012, margin_px: float = 6.0, renderer_name: str = "vtk"):
+        super().__init__()
+        k = int(samples_per_pixel)
+        if k != samples_per_pixel or k < 2:
+            raise ValueError(f"samples_per_pixel must be an integer >= 2; got {samples_per_pixel!r}")
+        if int(n_markers) != n_markers or n_markers < 1:
+            raise ValueError(f"n_markers must be an integer >= 1; got {n_markers!r}")
+        if not (np.isfinite(marker_diameter) and marker_diameter > 0):
+            raise ValueError(f"marker_diameter must be > 0 m; got {marker_diameter!r}")
+        if len(lenses) != 2:
+            raise ValueError(f"lenses must be (left, right); got {len(lenses)}")
+        self._camera, self._k, self._n = camera, k, int(n_markers)
+        self._lenses = tuple(lenses)
+        self._diameter, self._margin, self._renderer = float(marker_diameter), float(margin_px), renderer_name
+        self._query_port = self.DeclareAbstractInputPort("geometry_query", AbstractValue.Make(QueryObject()))
+        self._image_ports = [self.DeclareAbstractInputPort(f"{s}_rgb_image", _image_value(camera)) for s in ("left", "right")]
+        self._predicted_port = self.DeclareVectorInputPort("predicted_features", 3 * self._n)
+        for lens, name in enumerate(("left", "right")):
+            self.DeclareAbstractOutputPort(
+                f"{name}_rgb_image", lambda: _image_value(camera),
+                lambda context, output, lens=lens: self._calc_image(context, output, lens),
+                prerequisites_of_calc={self.all_input_ports_ticket()},
+            )
+
+    @property
+    def samples_per_pixel(self) -> int:
+        return self._k
+
+    def windows(self, predicted, lens: int):
+        """WindowGeometry of every marker with a usable prediction, for lens 0 (left) or 1 (right)."""
+        cam = self._camera
+        out = []
+        for u_l, u_r, v in np.asarray(predicted, float).reshape(self._n, 3):
+            disparity = u_l - u_r
+            u = u_l if lens == 0 else u_r
+            if not (np.isfinite(disparity) and disparity > 0 and np.isfinite(v)):
+                continue
+            depth = cam.f_u * cam.baseline / disparity
+            half = marker_window_half_size(cam, depth, self._diameter, self._margin)
+            if not (-half <= u <= cam.width - 1 + half and -half <= v <= cam.height - 1 + half):
+                continue
+            out.append(window_geometry(cam, u, v, half, self._k))
+        return out
+
+    def _calc_image(self, context, output, lens: int):
+        frame = np.array(as_rgb(self._image_ports[lens].Eval(context), self._camera), dtype=np.uint8)
+        windows = self.windows(self._predicted_port.Eval(context), lens) if self._predicted_port.HasValue(context) else []
+        if windows:
+            query = self._query_port.Eval(context)
+            frame_id, X_BL = self._lenses[lens]
+            for g in windows:
+                info = CameraInfo(g.size, g.size, g.focal, g.focal, g.size / 2, g.size / 2)  # +1/2: errata V1
+                core = RenderCameraCore(self._renderer, info, ClippingRange(0.05, 20.0), RigidTransform())
+                X_BV = X_BL.multiply(RigidTransform(RotationMatrix(g.R_LV), np.zeros(3)))
+                virtual = query.RenderColorImage(ColorRenderCamera(core, False), frame_id, X_BV)
+                patch = bin_window(g, np.asarray(virtual.data)[:, :, :3])
+                frame[g.y0 : g.y0 + g.height, g.x0 : g.x0 + g.width] = np.clip(np.rint(patch), 0, 255).astype(np.uint8)
+        _to_rgba8(frame, output.get_mutable_value())

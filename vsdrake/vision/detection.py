@@ -59,6 +59,8 @@ __all__ = [
     "colour_score",
     "find_marker_candidates",
     "refine_center",
+    "silhouette_center",
+    "sphere_image_centre_offset",
     "stereo_pairs",
     "assign_markers",
     "detect_stereo_features",
@@ -124,8 +126,11 @@ class DetectorParams:
         flagged (its features are not trusted).
     max_candidates : int
         Largest number of candidates per colour and image kept (the biggest blobs).
-    refine : {"circle", "centroid"}
-        Sub-pixel method.
+    refine : {"circle", "centroid", "silhouette"}
+        Sub-pixel method: "circle" fits a circle to an iso-contour of the colour score;
+        "silhouette" is the shading-free centroid of the marker's silhouette in the
+        non-marker channels (:func:`silhouette_center`), the method for pixel-area
+        integrated images (:mod:`vsdrake.vision.supersampling`).
     contour_level : float
         Iso-contour of the circle fit, as a fraction of the blob's bright
         level. Low, because the VTK light is a directional headlight: off-axis
@@ -157,8 +162,10 @@ class DetectorParams:
                 raise ValueError(f"DetectorParams.{name} must be > 0; got {v!r}")
         if not 0 < self.gate_fraction < 0.5:
             raise ValueError(f"DetectorParams.gate_fraction must be in (0, 0.5); got {self.gate_fraction!r}")
-        if self.refine not in ("circle", "centroid"):
-            raise ValueError(f"DetectorParams.refine must be one of ['centroid', 'circle']; got {self.refine!r}")
+        if self.refine not in ("circle", "centroid", "silhouette"):
+            raise ValueError(
+                f"DetectorParams.refine must be one of ['centroid', 'circle', 'silhouette']; got {self.refine!r}"
+            )
         if self.max_shift_px is not None and not self.max_shift_px > 0:
             raise ValueError(f"DetectorParams.max_shift_px must be > 0 or None; got {self.max_shift_px!r}")
         if int(self.max_candidates) < 1:
@@ -342,6 +349,97 @@ def refine_center(score, u0: float, v0: float, r0: float, *, method: str = "circ
     return x0 + float(fx), y0 + float(fy), float(fr), "circle"
 
 
+#: Background levels (grey) below this give the silhouette no contrast: such pixels get no weight.
+_MIN_BACKGROUND = 12.0
+
+
+def silhouette_center(rgb, colour: str, u0: float, v0: float, radius: float, *, margin: float = 2.0, iterations: int = 3):
+    """Sub-pixel centre of a marker from its silhouette in the non-marker channels.
+
+    A pure red (green) marker has zero green and blue (red and blue) whatever its shading,
+    so o = max(non-marker channels) is 0 on the marker and the background's level o_B
+    elsewhere. A pixel that the marker covers by a fraction a has o = (1 - a) o_B, hence
+    a = 1 - o / o_B: the silhouette's coverage, free of the sphere's shading (the
+    ``"circle"`` method's iso-contour moves with the shading by up to ~0.2 px). o_B under
+    the marker's rim is taken along the ray from the centre at ``radius + margin``, so a
+    background that changes across the window (a shaft or an arm that runs out of the
+    marker, the edge of the plate) is followed ray by ray. The centre is the coverage
+    centroid within ``radius + margin``, recentred ``iterations`` times.
+
+    On a point-sampled render the coverage is a 0/1 pattern and the centroid carries the
+    sampling's quantisation (~0.09 px RMS for a 7 px disc); on a pixel-area integrated
+    image it is the disc's true area centroid (docs/errata.md V10).
+
+    Parameters
+    ----------
+    rgb : ndarray (H, W, 3)
+    colour : str
+        The marker's colour (a key of :data:`COLOURS`).
+    u0, v0 : float
+        Rough centre (pixels); ``radius``: expected radius (pixels).
+
+    Returns
+    -------
+    (u, v, r, "silhouette") with r the radius of the disc of the same area, or None if the
+    marker has no silhouette there.
+    """
+    if colour not in COLOURS:
+        raise ValueError(f"colour must be one of {sorted(COLOURS)}; got {colour!r}")
+    if not (np.isfinite(radius) and radius > 0):
+        raise ValueError(f"radius must be > 0 px; got {radius!r}")
+    ch = COLOURS[colour]
+    img = np.asarray(rgb)
+    H, W = img.shape[:2]
+    r_out = float(radius) + float(margin)
+    half = int(np.ceil(r_out + 2))
+    uc, vc = float(u0), float(v0)
+    for _ in range(int(iterations)):
+        ci, ri = int(round(uc)), int(round(vc))
+        x0, x1 = max(ci - half, 0), min(ci + half + 1, W)
+        y0, y1 = max(ri - half, 0), min(ri + half + 1, H)
+        if x1 - x0 < 3 or y1 - y0 < 3:
+            return None
+        win = img[y0:y1, x0:x1, :3].astype(np.float32)
+        o = np.max(np.delete(win, ch, axis=2), axis=2)
+        yy, xx = np.mgrid[y0:y1, x0:x1].astype(np.float32)
+        dx, dy = xx - uc, yy - vc
+        dist = np.hypot(dx, dy)
+        scale = r_out / np.maximum(dist, 1e-6)
+        bx = (uc + dx * scale - x0).astype(np.float32)
+        by = (vc + dy * scale - y0).astype(np.float32)
+        o_b = cv2.remap(o, bx, by, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        inside = dist <= r_out
+        cover = np.where(inside & (o_b > _MIN_BACKGROUND), np.clip(1.0 - o / np.maximum(o_b, 1e-6), 0.0, 1.0), 0.0)
+        total = float(cover.sum())
+        if total < 1.0:
+            return None
+        uc = float((cover * xx).sum() / total)
+        vc = float((cover * yy).sum() / total)
+    return uc, vc, float(np.sqrt(total / np.pi)), "silhouette"
+
+
+def sphere_image_centre_offset(camera: StereoCamera, u, v, depth, diameter: float):
+    """(du, dv): image centroid of a sphere's silhouette minus the projection of its centre.
+
+    The silhouette of a sphere seen at angle theta off the optical axis, with angular radius
+    alpha = asin(rho / D), is an ellipse whose radial ends lie at f tan(theta +- alpha); its
+    centre is f [tan(theta + alpha) + tan(theta - alpha)] / 2 from the principal point, not
+    f tan(theta). The difference is ~ f tan(theta) sec^2(theta) alpha^2: 0.004 px for a 12 mm
+    sphere at 1.9 m and 300 px off-centre. Vectorised over u, v, depth.
+    """
+    u, v, depth = np.broadcast_arrays(*(np.asarray(a, float) for a in (u, v, depth)))
+    x = (u - camera.c_u) / camera.f_u
+    y = (v - camera.c_v) / camera.f_v
+    rho = np.hypot(x, y)  # tan(theta)
+    dist = depth * np.sqrt(1 + rho**2)
+    alpha = np.arcsin(np.clip(0.5 * diameter / dist, 0, 1))
+    theta = np.arctan(rho)
+    centre = 0.5 * (np.tan(theta + alpha) + np.tan(theta - alpha))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        gain = np.where(rho > 1e-12, centre / rho - 1.0, 0.0)
+    return camera.f_u * x * gain, camera.f_v * y * gain
+
+
 # ---------------------------------------------------------------------------------------------
 # Candidates in one image
 # ---------------------------------------------------------------------------------------------
@@ -401,7 +499,10 @@ def _candidates_in_region(rgb, offset, colour, camera, params, full_shape):
         wts = smooth[y : y + h, x : x + w][ys, xs].astype(float)
         u0, v0 = x + (wts @ xs) / wts.sum(), y + (wts @ ys) / wts.sum()
         r_est = max(min(r_hough, np.sqrt(area / np.pi) + 1.0), 1.0)
-        refined = refine_center(score, u0, v0, r_est, method=params.refine, level=params.contour_level)
+        if params.refine == "silhouette":
+            refined = silhouette_center(rgb, colour, u0, v0, max(r_est, r_hough), margin=2.5)
+        else:
+            refined = refine_center(score, u0, v0, r_est, method=params.refine, level=params.contour_level)
         if refined is None:
             continue
         u, v, r, _ = refined
@@ -721,5 +822,10 @@ def detect_stereo_features(
                 status[k] = "edge"
                 continue
             features[k] = feats[q]
+            if params.refine == "silhouette":  # silhouette centroid -> projection of the sphere's centre
+                depth = camera.f_u * camera.baseline / (feats[q][0] - feats[q][1])
+                du_l, dv_l = sphere_image_centre_offset(camera, feats[q][0], feats[q][2], depth, params.marker_diameter)
+                du_r, dv_r = sphere_image_centre_offset(camera, feats[q][1], feats[q][2], depth, params.marker_diameter)
+                features[k] -= [float(du_l), float(du_r), 0.5 * float(dv_l + dv_r)]
             valid[k] = True
     return StereoDetection(features, valid, status, candidates, used_roi)

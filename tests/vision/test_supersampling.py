@@ -1,0 +1,109 @@
+"""Pixel-area integration (vsdrake.vision.supersampling) and the silhouette centre, against analytic images.
+
+Independent computation: a sphere is ray-cast analytically through the virtual camera's rays
+(exact hit test, Lambertian shading under a headlight that a centroid of the colour score
+would be biased by), binned into sensor pixels, and the silhouette centre is compared with
+the projection of the sphere's centre (StereoCamera.project). No renderer is involved.
+"""
+
+import numpy as np
+import pytest
+
+from vsdrake.camera import ZED2
+from vsdrake.vision import bin_window, marker_window_half_size, silhouette_center, sphere_image_centre_offset, window_geometry
+from vsdrake.vision.supersampling import virtual_rays
+
+RHO = 0.006  # marker radius (m)
+
+
+def _sphere_image(rays, centre, background=(150.0, 150.0, 150.0)):
+    """RGB of each ray: a pure red Lambertian sphere (headlight along +z) over a grey background."""
+    d = rays / np.linalg.norm(rays, axis=1, keepdims=True)
+    dp = d @ centre
+    disc = dp**2 - centre @ centre + RHO**2
+    hit = disc > 0
+    t = dp - np.sqrt(np.where(hit, disc, 0.0))
+    normal_z = (t * d[:, 2] - centre[2]) / RHO
+    shade = np.clip(-normal_z, 0.0, 1.0)
+    img = np.tile(np.asarray(background, float), (len(d), 1))
+    img[hit] = np.column_stack([255 * shade[hit], np.zeros(hit.sum()), np.zeros(hit.sum())])
+    return img
+
+
+def _sensor_window(centre, k):
+    u, v = ZED2.f_u * centre[0] / centre[2] + ZED2.c_u, ZED2.f_v * centre[1] / centre[2] + ZED2.c_v
+    half = marker_window_half_size(ZED2, centre[2], 2 * RHO)
+    g = window_geometry(ZED2, u + 0.37, v - 0.41, half, k)  # a window centred off the marker
+    virtual = _sphere_image(virtual_rays(g.R_LV, g.size, g.focal), centre).reshape(g.size, g.size, 3)
+    window = bin_window(g, virtual)
+    return g, window, (u, v)
+
+
+def test_every_pixel_gets_about_k_squared_samples():
+    for k in (2, 3, 5):
+        g = window_geometry(ZED2, 1500.2, 200.7, 10, k)
+        assert g.width == g.height == 21
+        assert g.counts.min() >= k * k and g.counts.max() <= 2 * k * k
+
+
+def test_binning_a_constant_image_returns_it():
+    g = window_geometry(ZED2, 300.0, 900.0, 8, 3)
+    out = bin_window(g, np.full((g.size, g.size, 3), 77.0))
+    np.testing.assert_allclose(out, 77.0, atol=1e-12)
+
+
+def test_window_is_clipped_to_the_image_and_rejects_outside():
+    g = window_geometry(ZED2, 2.0, 1079.0, 8, 2)
+    assert (g.x0, g.y0) == (0, 1071) and g.width == 11 and g.height == 9
+    with pytest.raises(ValueError, match="outside"):
+        window_geometry(ZED2, -50.0, 500.0, 8, 2)
+    with pytest.raises(ValueError, match="samples_per_pixel"):
+        window_geometry(ZED2, 500.0, 500.0, 8, 0)
+
+
+@pytest.mark.parametrize("k, tol", [(5, 0.015), (8, 0.012)])
+def test_silhouette_centre_of_an_integrated_sphere_is_its_projection(k, tol):
+    rng = np.random.default_rng(11)
+    errors = []
+    for _ in range(40):
+        z = rng.uniform(1.2, 2.4)
+        centre = np.array([rng.uniform(-0.5, 0.5) * z, rng.uniform(-0.3, 0.3) * z, z])
+        g, window, (u, v) = _sensor_window(centre, k)
+        radius = ZED2.f_u * RHO / z
+        found = silhouette_center(window, "red", u - g.x0 + 0.6, v - g.y0 - 0.5, radius)
+        uf, vf = found[0] + g.x0, found[1] + g.y0
+        du, dv = sphere_image_centre_offset(ZED2, uf, vf, z, 2 * RHO)
+        errors.append([uf - du - u, vf - dv - v])
+    errors = np.array(errors)
+    rms = np.sqrt(np.mean(errors**2, axis=0))
+    # Area centroid of a disc sampled by k x k rays per pixel: measured 0.011 / 0.013 px (u / v) at
+    # k = 5 and 0.0065 / 0.011 px at k = 8 (~0.06 px / k); the issue's per-coordinate goal is 0.05 px.
+    assert np.all(rms <= tol), rms
+    assert np.all(np.abs(errors.mean(axis=0)) <= 0.005)  # no bias
+
+
+def test_point_sampling_is_the_floor_that_integration_removes():
+    # k = 1 (one ray per pixel, like the renderer): the silhouette is a 0/1 pattern and the
+    # centroid error is ~0.08 px RMS (docs/errata.md V10); integration over 5 x 5 cuts it >= 4x.
+    rng = np.random.default_rng(3)
+    err = {1: [], 5: []}
+    for _ in range(40):
+        z = rng.uniform(1.6, 2.1)
+        centre = np.array([rng.uniform(-0.3, 0.3) * z, rng.uniform(-0.2, 0.2) * z, z])
+        for k in err:
+            g, window, (u, v) = _sensor_window(centre, k)
+            found = silhouette_center(window, "red", u - g.x0, v - g.y0, ZED2.f_u * RHO / z)
+            err[k].append(np.hypot(found[0] + g.x0 - u, found[1] + g.y0 - v))
+    rms = {k: float(np.sqrt(np.mean(np.square(e)))) for k, e in err.items()}
+    assert 0.04 <= rms[1] <= 0.2, rms
+    assert rms[5] <= rms[1] / 4, rms
+
+
+def test_sphere_centre_offset_is_second_order_and_radial():
+    du, dv = sphere_image_centre_offset(ZED2, ZED2.c_u + 300, ZED2.c_v, 1.9, 0.012)
+    # f tan(theta) sec^2(theta) alpha^2 with tan(theta) = 300 / f_u, alpha = 0.006 / D
+    t = 300 / ZED2.f_u
+    alpha = np.arcsin(0.006 / (1.9 * np.sqrt(1 + t * t)))
+    assert du == pytest.approx(ZED2.f_u * t * (1 + t * t) * alpha**2, rel=0.02)
+    assert abs(dv) < 1e-12 and 0.002 < du < 0.006
+    assert sphere_image_centre_offset(ZED2, ZED2.c_u, ZED2.c_v, 1.9, 0.012) == (0.0, 0.0)
