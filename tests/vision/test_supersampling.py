@@ -107,3 +107,13 @@ def test_sphere_centre_offset_is_second_order_and_radial():
     assert du == pytest.approx(ZED2.f_u * t * (1 + t * t) * alpha**2, rel=0.02)
     assert abs(dv) < 1e-12 and 0.002 < du < 0.006
     assert sphere_image_centre_offset(ZED2, ZED2.c_u, ZED2.c_v, 1.9, 0.012) == (0.0, 0.0)
+
+
+def test_supersample_is_refused_for_model_features_and_bad_values():
+    from vsdrake.diagrams.rendered_features import check_feature_options
+    from vsdrake.systems.vision import SupersampledStereoWindows
+
+    with pytest.raises(ValueError, match="supersample apply to features='rendered' only"):
+        check_feature_options("model", None, None, 5)
+    with pytest.raises(ValueError, match="samples_per_pixel must be an integer >= 2"):
+        SupersampledStereoWindows(ZED2, ((None, None), (None, None)), 3, samples_per_pixel=1)

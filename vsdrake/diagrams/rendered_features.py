@@ -59,8 +59,14 @@ class RenderedFeatures:
 
 def add_rendered_features(builder, loop, detector, rig_camera: StereoCamera, model_camera: StereoCamera,
                           predicted_features, *, prefix: str = "", image_noise=None, average_frames: int = 1,
-                          frame_period: float | None = None, seed: int = 0) -> RenderedFeatures:
-    """Wire rig -> [ImageNoise -> ImageAverager] -> detector -> model pixels into ``builder``.
+                          frame_period: float | None = None, seed: int = 0, supersample: int = 1) -> RenderedFeatures:
+    """Wire rig -> [windows] -> [ImageNoise -> ImageAverager] -> detector -> model pixels into ``builder``.
+
+    With ``supersample`` = k >= 2 the rig's frames pass through
+    :class:`~vsdrake.systems.vision.SupersampledStereoWindows`: pixel-area integrated windows
+    (k x k rays per pixel) around the predicted markers, before any noise (the sensor's
+    pixels integrate, then its electronics add noise). Use it with
+    ``DetectorParams(refine="silhouette")`` (docs/errata.md V10).
 
     With ``image_noise`` (sigma in grey levels) each
     lens's frames get noise (eqs. 1.1-1.2; seeds ``seed`` and ``seed + 1``); with
@@ -82,8 +88,19 @@ def add_rendered_features(builder, loop, detector, rig_camera: StereoCamera, mod
     n = len(detector.markers)
     D, y0 = pixel_rescale(rig_camera, model_camera, n)
     D_inv = np.linalg.inv(D)
+    if int(supersample) != supersample or supersample < 1:
+        raise ValueError(f"supersample must be an integer >= 1 (rays per pixel side); got {supersample!r}")
     rig = add_stereo_rig(builder, loop.plant, loop.scene_graph, rig_camera,
                          lens_frames=(loop.handles.camera_left, loop.handles.camera_right), export=False)
+    sources = {"left": rig.left.color_image_output_port(), "right": rig.right.color_image_output_port()}
+    windows = None
+    if supersample > 1:
+        from vsdrake.diagrams.stereo_rig import add_supersampled_windows
+
+        windows = add_supersampled_windows(builder, loop.plant, loop.scene_graph, rig, n, samples_per_pixel=int(supersample),
+                                           marker_diameter=detector.params.marker_diameter,
+                                           lens_frames=(loop.handles.camera_left, loop.handles.camera_right))
+        sources = {side: windows.GetOutputPort(f"{side}_rgb_image") for side in sources}
     name = detector.get_name() or f"{prefix}feature_detector"
     detector = builder.AddNamedSystem(name, detector)
     if image_noise is not None and not isinstance(image_noise, (int, float)):
@@ -94,8 +111,8 @@ def add_rendered_features(builder, loop, detector, rig_camera: StereoCamera, mod
         raise ValueError(f"average_frames must be an integer >= 1; got {average_frames!r}")
     if average_frames > 1 and frame_period is None:
         raise ValueError("average_frames > 1 needs frame_period (s between the averaged frames)")
-    for k, (lens, sensor) in enumerate((("left", rig.left), ("right", rig.right))):
-        image = sensor.color_image_output_port()
+    for k, lens in enumerate(("left", "right")):
+        image = sources[lens]
         if image_noise is not None:
             from vsdrake.systems.vision import ImageNoise
 
@@ -119,6 +136,8 @@ def add_rendered_features(builder, loop, detector, rig_camera: StereoCamera, mod
     builder.Connect(builder.AddNamedSystem(f"{prefix}rig_pixel_offset", ConstantVectorSource(-D_inv @ y0))
                     .get_output_port(), rig_offset.get_input_port(1))
     builder.Connect(rig_offset.get_output_port(), detector.GetInputPort("predicted_features"))
+    if windows is not None:
+        builder.Connect(rig_offset.get_output_port(), windows.GetInputPort("predicted_features"))
     to_model = builder.AddNamedSystem(f"{prefix}rendered_features_in_model_pixels", MatrixGain(D))
     measured = builder.AddNamedSystem(f"{prefix}rendered_features", Adder(2, 3 * n))
     builder.Connect(detector.GetOutputPort("image_features"), to_model.get_input_port())
@@ -157,12 +176,12 @@ def initialize_frame_holds(holds, root_context) -> None:
         hold.SetVectorState(ctx, hold.get_input_port().Eval(ctx))
 
 
-def check_feature_options(features: str, camera, detector_options) -> None:
-    """The ``features`` / ``camera`` / ``detector_options`` arguments of the MIMO diagram builders."""
+def check_feature_options(features: str, camera, detector_options, supersample: int = 1) -> None:
+    """The ``features`` / ``camera`` / ``detector_options`` / ``supersample`` arguments of the MIMO diagram builders."""
     if features not in ("model", "rendered"):
         raise ValueError(f"features must be 'model' or 'rendered'; got {features!r}")
-    if features == "model" and (camera is not None or detector_options is not None):
-        raise ValueError("camera and detector_options apply to features='rendered' only")
+    if features == "model" and (camera is not None or detector_options is not None or supersample != 1):
+        raise ValueError("camera, detector_options and supersample apply to features='rendered' only")
 
 
 def rig_camera_for(camera, model) -> StereoCamera:

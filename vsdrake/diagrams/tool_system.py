@@ -144,7 +144,8 @@ def _target_joints(X_TTe, q_start, params):
 
 
 def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "model", inner_loop: str = "plant",
-                      camera: StereoCamera | None = None, detector_options: dict | None = None):
+                      camera: StereoCamera | None = None, detector_options: dict | None = None,
+                      supersample: int = 1):
     """Build the closed tool-manipulation system.
 
     .. pydrake_system::
@@ -180,6 +181,9 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
         ``"rendered"`` only: the rig's intrinsics, the model camera at another resolution
         (default ``ZED2.scaled(960, 540)``). Detected features are rescaled to the model
         camera's pixels, so every port has the same units as with ``"model"``.
+    supersample : int
+        Rendered features only: k >= 2 integrates each pixel of the windows around the
+        predicted markers over k x k rays (docs/errata.md V10); 1 = point-sampled frames.
     detector_options : dict, optional
         ``"rendered"`` only: keyword arguments of ``FeaturesFromImages.for_tool`` (default ``roi=True``: tracking windows).
 
@@ -195,7 +199,7 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
     TargetError
         The target is outside the workspace, or no target marker is in view.
     """
-    check_feature_options(features, camera, detector_options)
+    check_feature_options(features, camera, detector_options, supersample)
     if inner_loop != "plant":
         raise ValueError(f"inner_loop must be 'plant'; got {inner_loop!r}")
     scene = scenario.scene or load_scene()
@@ -244,7 +248,7 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
                                                **{"roi": True, **(detector_options or {})})
         detector.set_name("tool_feature_detector")
         rendered = add_rendered_features(builder, loop, detector, rig_camera, model.camera,
-                                         estimated.GetOutputPort("image_features"))
+                                         estimated.GetOutputPort("image_features"), supersample=supersample)
         detector, measured_port, measured_valid = rendered.detector, rendered.image_features, rendered.features_valid
     holds = []
     fps = scenario.camera_fps if (scenario.camera_fps is not None or features == "model") else RENDERED_DEFAULT_FPS

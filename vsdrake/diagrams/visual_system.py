@@ -120,7 +120,8 @@ class VisualScenario:
 
 
 def build_visual_system(scenario: VisualScenario, meshcat=None, *, features: str = "model",
-                        camera: StereoCamera | None = None, detector_options: dict | None = None):
+                        camera: StereoCamera | None = None, detector_options: dict | None = None,
+                      supersample: int = 1):
     """Build the closed visual system.
 
     .. pydrake_system::
@@ -148,6 +149,9 @@ def build_visual_system(scenario: VisualScenario, meshcat=None, *, features: str
         camera robot's lenses) and ``reference_feature_detector``.
     camera : StereoCamera, optional
         ``"rendered"`` only: the rig's intrinsics (default ``ZED2.scaled(960, 540)``).
+    supersample : int
+        Rendered features only: k >= 2 integrates each pixel of the windows around the
+        predicted markers over k x k rays (docs/errata.md V10); 1 = point-sampled frames.
     detector_options : dict, optional
         ``"rendered"`` only: keyword arguments of ``FeaturesFromImages.for_reference`` (default ``roi=True``).
 
@@ -157,7 +161,7 @@ def build_visual_system(scenario: VisualScenario, meshcat=None, *, features: str
         A reference marker is not in view at the start or at q-bar_V (no estimate possible),
         or an option is invalid.
     """
-    check_feature_options(features, camera, detector_options)
+    check_feature_options(features, camera, detector_options, supersample)
     if scenario.literal_projection and features != "model":
         raise ValueError("conflicting options: literal_projection (points behind the camera) cannot be rendered; "
                          "use features='model'")
@@ -209,7 +213,7 @@ def build_visual_system(scenario: VisualScenario, meshcat=None, *, features: str
         rendered = add_rendered_features(builder, loop, detector, rig_camera, model.camera,
                                          predicted.GetOutputPort("image_features"),
                                          image_noise=scenario.image_noise_sigma,
-                                         average_frames=scenario.average_frames, frame_period=1.0 / fps)
+                                         average_frames=scenario.average_frames, frame_period=1.0 / fps, supersample=supersample)
         features_port, valid_port = rendered.image_features, rendered.features_valid
     holds = []
     if fps is not None:  # one measurement per (averaged) camera image

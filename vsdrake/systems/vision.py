@@ -286,6 +286,10 @@ class FeaturesFromImages(LeafSystem):
     def markers(self) -> tuple:
         return self._markers
 
+    @property
+    def params(self) -> DetectorParams:
+        return self._params
+
     def _calc_detection(self, context, value):
         predicted = (
             self._predicted_port.Eval(context) if self._predicted_port.HasValue(context) else self._nominal
