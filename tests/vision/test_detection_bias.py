@@ -1,0 +1,71 @@
+"""Per-pose detection bias on rendered images (benchmarks/bench_detection.py, a small seeded set).
+
+The perception issue's bounds, in 1080p pixels on noise-free renders, per pose:
+every coordinate of every marker <= 0.05 px RMS over poses; the disparity error <= 0.035 px RMS
+and <= 0.07 px at 95 % of the poses. Measured on 120 poses (docs/errata.md V10): the
+silhouette centre on pixel-area integrated windows (k = 5) gives 0.01-0.02 px on R1..R3.
+Point-sampled renders cannot: their silhouette is a 0/1 pattern consistent with centres
++-0.2 px apart, and both the circle fit (today's loop) and the silhouette centre on them
+stay at 0.07-0.18 px. The on-shaft tool markers I1, I2 are partly hidden by the shaft
+(median visible fraction ~0.7) and biased by ~0.8 px in v: the dissertation's layout is
+flagged, not passed (docs/errata.md V10).
+"""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+
+import bench_detection as bench  # noqa: E402
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def pose_set():
+    return bench.PoseSet(12, seed=3, k=5, n_bolts=2)
+
+
+@pytest.fixture(scope="module")
+def tables(pose_set):
+    out = {}
+    for method in ("circle", "silhouette-k1", "silhouette-k5"):
+        errors = np.array([bench.detect(p, method) - p["truth"] for p in pose_set.poses])
+        out[method] = bench.error_table(pose_set.poses, errors)
+    return out
+
+
+def test_pose_set_spans_the_stated_geometry(pose_set):
+    assert len(pose_set.poses) == 12
+    tool_distance = np.array([np.linalg.norm(p["p_C"][3:], axis=1) for p in pose_set.poses])
+    assert tool_distance.min() >= 1.2 and tool_distance.max() <= 2.4
+    bolts = np.array([p["bolt"] for p in pose_set.poses])
+    assert len(np.unique(bolts[:, 0])) == 2  # two random bolt positions
+
+
+@pytest.mark.parametrize("marker", ["R1", "R2", "R3"])
+def test_integrated_windows_meet_the_per_pose_bounds(tables, marker):
+    r = tables["silhouette-k5"][marker]
+    assert r["poses"] == 12 and r["valid_fraction"] == 1.0
+    assert max(r["rms_u_l"], r["rms_u_r"], r["rms_v"]) <= 0.05
+    assert r["disparity_rms"] <= 0.035
+    assert r["disparity_p95"] <= 0.07
+    assert max(abs(r["mean_u_l"]), abs(r["mean_u_r"]), abs(r["mean_v"])) <= 0.02  # unbiased
+
+
+@pytest.mark.parametrize("method", ["circle", "silhouette-k1"])
+def test_point_sampled_renders_stay_above_the_bounds(tables, method):
+    # The floor of a 0/1 silhouette (~0.08 px RMS): no estimator on these images meets 0.05 px on every marker.
+    worst = max(max(tables[method][m]["rms_u_l"], tables[method][m]["rms_u_r"], tables[method][m]["rms_v"])
+                for m in ("R1", "R2", "R3"))
+    assert 0.05 < worst < 0.3
+
+
+def test_on_shaft_markers_are_occluded_and_biased(pose_set):
+    visible = np.array([p["visible"] for p in pose_set.poses])
+    assert np.median(visible[:, 3]) < 0.85 and np.median(visible[:, 4]) < 0.85  # I1, I2 behind the shaft
+    errors = np.array([bench.detect(p, "silhouette-k5") - p["truth"] for p in pose_set.poses])
+    assert np.nanmax(np.sqrt(np.nanmean(errors[:, 3:5] ** 2, axis=0))) > 0.3  # far above the 0.05 px bound
