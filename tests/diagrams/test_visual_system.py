@@ -16,7 +16,7 @@ def test_bad_options_are_clear_errors():
 
     with pytest.raises(ValueError, match="features must be 'model' or 'rendered'"):
         build_visual_system(VisualScenario(q_start_offset_deg=[0] * 6), features="images")
-    with pytest.raises(ValueError, match="camera and detector_options apply to features='rendered' only"):
+    with pytest.raises(ValueError, match="camera, detector_options and supersample apply to features='rendered' only"):
         build_visual_system(VisualScenario(q_start_offset_deg=[0] * 6), detector_options={"roi": False})
     with pytest.raises(ValueError, match="camera_fps must be None or a frame rate > 0"):
         VisualScenario(q_start_offset_deg=[0] * 6, camera_fps=0.0)
