@@ -1,0 +1,112 @@
+"""The fast scenarios still produce exactly the metrics frozen in ``metrics_2026-12-17.json``.
+
+The golden file was written by ``tools/freeze_golden.py`` (its header has the commit, the code
+version and the package versions). Each test here re-runs one scenario the way the script does
+(:func:`freeze_golden.run_scenario_metrics`: a fresh ``python -m vsdrake run NAME --out TMP``
+process, every ``metrics.json`` collected, wall times and absolute paths stripped) and requires
+the result to be *identical* to the golden entry: same keys, same types (1, 1.0 and True are
+different), floats equal to the last bit. No tolerance: a change that moves a number, even in the
+last digit, fails here and lists the key paths that moved; if the change is intended, re-freeze
+(``python tools/freeze_golden.py``) and let the diff of the golden file show what changed.
+
+Determinism: two complete freezes on the same machine (all 19 scenarios, one after the other)
+gave byte-identical files, so no scenario is excluded for being non-reproducible; the only fields
+that differ between runs are the stripped ones (wall times and the real-time factors derived from
+them, and the temporary output paths).
+
+Subset (measured on a 2-core x86_64 host, per scenario incl. ~2 s of process start and imports):
+inner-loop-step ~3 s, tool-scenario-1..3 and visual-scenario-1..2 ~5-8 s, the five ``-printed``
+scenarios ~5-6 s, camera-search ~3.5 s. Not run here, only for time (they are in the golden file;
+check them with ``python tools/freeze_golden.py --compare``): the six SISO scenarios (21-28 s for
+siso-visual-case1..4, 43-51 s for siso-tool-case1..2: each sweeps 6 zetas x 3 methods) and
+full-sequence --features model (~24 s).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
+import freeze_golden  # noqa: E402
+
+#: Scenarios under ~15 s each, checked exactly.
+FAST = [
+    "inner-loop-step",
+    "tool-scenario-1",
+    "tool-scenario-2",
+    "tool-scenario-3",
+    "visual-scenario-1",
+    "visual-scenario-2",
+    "tool-scenario-1-printed",
+    "tool-scenario-2-printed",
+    "tool-scenario-3-printed",
+    "visual-scenario-1-printed",
+    "visual-scenario-2-printed",
+    "camera-search",
+]
+
+
+@pytest.fixture(scope="module")
+def golden():
+    return freeze_golden.load_golden()
+
+
+@pytest.fixture(scope="module")
+def this_repository():
+    freeze_golden.check_vsdrake_is_this_repository()
+
+
+# -- the comparison itself ---------------------------------------------------------------------
+def test_diff_is_exact_and_names_the_key_paths():
+    g = {"a": {"b": [1.0, 0.1 + 0.2], "n": 1, "s": "x"}, "gone": 0}
+    assert freeze_golden.diff(g, {"a": {"b": [1.0, 0.1 + 0.2], "n": 1, "s": "x"}, "gone": 0}) == []
+    last_digit = math.nextafter(0.1 + 0.2, 1.0)
+    d = freeze_golden.diff(g, {"a": {"b": [1, last_digit], "n": 1.0, "s": "x"}, "new": None}, "sc")
+    assert d == [
+        "sc/a/b/0: golden=1.0 now=1",
+        f"sc/a/b/1: golden={0.1 + 0.2!r} now={last_digit!r}",
+        "sc/a/n: golden=1 now=1.0",
+        "sc/gone: only in golden (0)",
+        "sc/new: new (None)",
+    ]
+    assert freeze_golden.diff([True], [1]) == ["/0: golden=True now=1"]
+    assert freeze_golden.diff([0.0], [-0.0]) == ["/0: golden=0.0 now=-0.0"]
+
+
+def test_strip_removes_wall_times_and_paths_and_keeps_simulated_times():
+    stripped = {}
+    m = {"settling_time_s": 0.25, "sim_time_s": 2.0, "wall_time_s": 1.7, "real_time_factor": 1.2,
+         "stages": {"s1": {"out": "/tmp/x/s1", "stage_wall_time_s": 3.0, "status": "completed"}},
+         "recording": {"path": "/tmp/x/recording.html"}, "runs": [{"wall_time_s": 1.0, "stable": True}]}
+    assert freeze_golden.strip(m, "", stripped) == {
+        "settling_time_s": 0.25, "sim_time_s": 2.0, "stages": {"s1": {"status": "completed"}},
+        "recording": {}, "runs": [{"stable": True}]}
+    assert {k: v["occurrences"] for k, v in stripped.items()} == {
+        "wall_time_s": 2, "real_time_factor": 1, "out": 1, "stage_wall_time_s": 1, "path": 1}
+
+
+# -- the golden file ---------------------------------------------------------------------------
+def test_golden_file_covers_every_runnable_scenario(golden, this_repository):
+    assert list(golden["scenarios"]) == sorted(freeze_golden.runnable_scenarios())
+    assert set(FAST) <= set(golden["scenarios"])
+
+
+def test_golden_file_is_in_the_scripts_canonical_form(golden):
+    assert freeze_golden.GOLDEN.read_text() == freeze_golden.dumps(golden)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", FAST)
+def test_fast_scenario_metrics_equal_the_golden_file_exactly(name, golden, this_repository, tmp_path):
+    entry = golden["scenarios"][name]
+    assert entry["command"] == "vsdrake " + " ".join(freeze_golden.command(name))
+    now = freeze_golden.run_scenario_metrics(name, workdir=tmp_path)
+    differences = freeze_golden.diff(entry["metrics"], now, name)
+    assert not differences, (
+        f"{len(differences)} metric(s) of {name} differ from {freeze_golden.GOLDEN.name} (frozen at "
+        f"{golden['header']['git_commit'][:12]}); if intended, re-freeze with `python tools/freeze_golden.py`:\n"
+        + "\n".join(differences[:60]) + ("\n..." if len(differences) > 60 else ""))
