@@ -126,12 +126,12 @@ class PoseSet:
 
 
 def detect(pose, method: str, *, noise: float = 0.0, frames: int = 1, rng=None):
-    """Features of every marker by ``method`` ('circle', 'silhouette-k1', 'silhouette-kK')."""
+    """Features of every marker by ``method`` ('circle', 'silhouette-k1', 'silhouette-kK', 'sphere-kK')."""
     point = method in ("circle", "silhouette-k1")
     left, right = (pose["images"][lens + (".point" if point else "")] for lens in LENSES)
     if noise > 0:
         left, right = (average_images([add_image_noise(img, noise, rng) for _ in range(frames)]) for img in (left, right))
-    params = DetectorParams(refine="circle" if method == "circle" else "silhouette")
+    params = DetectorParams(refine={"circle": "circle", "silhouette-k1": "silhouette"}.get(method, method.split("-")[0]))
     prediction = pose["truth"] + 0.6  # a tracking prediction off by 0.6 px
     return detect_stereo_features(left, right, MARKERS, prediction, ZED2, params, roi=True).features
 
@@ -177,7 +177,7 @@ def run(n_poses: int = 120, seed: int = 0, k: int = 5, noise_poses: int = 30, si
     t0 = time.perf_counter()
     ps = PoseSet(n_poses, seed, k=k)
     render_s = time.perf_counter() - t0
-    methods = ("circle", "silhouette-k1", f"silhouette-k{k}")
+    methods = ("circle", "silhouette-k1", f"silhouette-k{k}", f"sphere-k{k}")
     result = {"poses": len(ps.poses), "k": k, "seed": seed, "render_s": render_s, "goals": GOALS, "noise_free": {},
               "noisy": {}, "occluded": {}}
     visible = np.array([p["visible"] for p in ps.poses])
@@ -191,7 +191,7 @@ def run(n_poses: int = 120, seed: int = 0, k: int = 5, noise_poses: int = 30, si
     for sigma in sigmas:
         for n in (1, frames):
             key = f"sigma{sigma:g}_N{n}"
-            errors = np.array([detect(p, f"silhouette-k{k}", noise=sigma, frames=n, rng=rng) - p["truth"] for p in sub])
+            errors = np.array([detect(p, f"sphere-k{k}", noise=sigma, frames=n, rng=rng) - p["truth"] for p in sub])
             table = error_table(sub, errors)
             crb = np.sqrt(np.mean(np.array([cramer_rao(p, sigma, n) for p in sub]) ** 2, axis=0))
             for j, m in enumerate(MARKERS):
@@ -212,11 +212,11 @@ def _print(result):
                   and r["disparity_rms"] <= GOALS["disparity_rms"] and r["disparity_p95"] <= GOALS["disparity_p95"])
             print(f"{method:16s} {name:6s} {r['poses']:4d} {r['valid_fraction']:6.2f} {r['rms_u_l']:7.3f} {r['rms_u_r']:7.3f} "
                   f"{r['rms_v']:7.3f} {r['disparity_rms']:7.3f} {r['disparity_p95']:7.3f}  {'met' if ok else 'NOT met'}")
-    print("\nall poses, occluded markers included (silhouette-k%d):" % k)
-    for name, r in result["occluded"][f"silhouette-k{k}"].items():
+    print("\nall poses, occluded markers included (sphere-k%d):" % k)
+    for name, r in result["occluded"][f"sphere-k{k}"].items():
         print(f"  {name:6s} n {r['poses']:4d} valid {r['valid_fraction']:.2f} max coord RMS "
               f"{max(r['rms_u_l'], r['rms_u_r'], r['rms_v']):.3f} disp RMS {r['disparity_rms']:.3f}")
-    print(f"\nnoise (silhouette-k{k}): u_l RMS / CRB of u (px)")
+    print(f"\nnoise (sphere-k{k}): u_l RMS / CRB of u (px)")
     for key, table in result["noisy"].items():
         print(f"  {key:14s} " + "  ".join(f"{n} {r['rms_u_l']:.3f}/{r['crb_u']:.3f}" for n, r in table.items()))
 

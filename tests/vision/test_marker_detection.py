@@ -238,7 +238,7 @@ def test_bad_arguments_raise():
         MarkerSpec("X", "purple")
     with pytest.raises(ValueError, match=r"gate_fraction must be in \(0, 0.5\)"):
         DetectorParams(gate_fraction=0.6)
-    with pytest.raises(ValueError, match=r"refine must be one of \['centroid', 'circle', 'silhouette'\]"):
+    with pytest.raises(ValueError, match=r"refine must be one of \['centroid', 'circle', 'silhouette', 'sphere'\]"):
         DetectorParams(refine="hough")
     with pytest.raises(ValueError, match="colour must be one of"):
         find_marker_candidates(good, "purple")

@@ -117,3 +117,51 @@ def test_supersample_is_refused_for_model_features_and_bad_values():
         check_feature_options("model", None, None, 5)
     with pytest.raises(ValueError, match="samples_per_pixel must be an integer >= 2"):
         SupersampledStereoWindows(ZED2, ((None, None), (None, None)), 3, samples_per_pixel=1)
+
+
+def _with_arm(rays, centre, direction, arm_radius=0.002, length=0.04, albedo=230.0):
+    """The sphere image plus a grey Lambertian cylinder (headlight) from the sphere's centre along ``direction``."""
+    img = _sphere_image(rays, centre)
+    d = rays / np.linalg.norm(rays, axis=1, keepdims=True)
+    a = direction / np.linalg.norm(direction)
+    b = d @ a
+    dc = d @ centre
+    s = np.clip((b * dc - a @ centre) / np.maximum(1 - b**2, 1e-12), 0.0, length)  # closest point on the arm
+    t = dc + s * b
+    closest = t[:, None] * d - (centre + s[:, None] * a)
+    on_arm = np.linalg.norm(closest, axis=1) < arm_radius
+    hit_sphere = (dc**2 - centre @ centre + RHO**2) > 0  # the sphere hides the arm's root
+    normal = closest / np.maximum(np.linalg.norm(closest, axis=1, keepdims=True), 1e-12)
+    grey = albedo * np.clip(-normal[:, 2], 0.0, 1.0)  # dark at the arm's rims, bright on its ridge
+    show = on_arm & ~hit_sphere
+    img[show] = grey[show, None]
+    return img
+
+
+def test_sphere_fit_resists_a_shaded_arm_that_biases_the_centroid():
+    from vsdrake.vision import sphere_silhouette_fit
+
+    rng = np.random.default_rng(5)
+    err_fit, err_centroid = [], []
+    for _ in range(25):
+        z = rng.uniform(1.5, 2.2)
+        centre = np.array([rng.uniform(-0.4, 0.4) * z, rng.uniform(-0.25, 0.25) * z, z])
+        u, v = ZED2.f_u * centre[0] / z + ZED2.c_u, ZED2.f_v * centre[1] / z + ZED2.c_v
+        g = window_geometry(ZED2, u, v, marker_window_half_size(ZED2, z, 2 * RHO), 5)
+        arm = np.array([np.cos(rng.uniform(0, 2 * np.pi)), np.sin(rng.uniform(0, 2 * np.pi)), 0.3])  # away from the camera
+        virtual = _with_arm(virtual_rays(g.R_LV, g.size, g.focal), centre, arm).reshape(g.size, g.size, 3)
+        window = bin_window(g, virtual)
+        c = silhouette_center(window, "red", u - g.x0, v - g.y0, ZED2.f_u * RHO / z, margin=2.5)
+        err_centroid.append(np.hypot(c[0] + g.x0 - u, c[1] + g.y0 - v))
+        # the fit works in the window's own pixel frame: shift the camera's principal point with it
+        from dataclasses import replace
+
+        cam = replace(ZED2, c_u=ZED2.c_u - g.x0, c_v=ZED2.c_v - g.y0)
+        f = sphere_silhouette_fit(window, "red", c[0], c[1], z, cam, 2 * RHO)
+        err_fit.append(np.hypot(f[0] + g.x0 - u, f[1] + g.y0 - v))
+    rms_fit, rms_centroid = (float(np.sqrt(np.mean(np.square(e)))) for e in (err_fit, err_centroid))
+    print(f"\nwith an arm: sphere fit {rms_fit:.4f} px, centroid {rms_centroid:.4f} px (2-D RMS)")
+    # Measured (seed 5): centroid 0.35 px, sphere fit 0.06 px. A shaded 4 mm arm with black rims is
+    # harsher than the rendered arms (tests/vision/test_detection_bias.py: 0.01-0.02 px there).
+    assert rms_centroid >= 0.2
+    assert rms_fit <= 0.08 and rms_fit <= rms_centroid / 4

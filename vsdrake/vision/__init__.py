@@ -19,6 +19,8 @@ from vsdrake.vision.detection import (  # noqa: F401
     find_marker_candidates,
     refine_center,
     silhouette_center,
+    silhouette_coverage,
+    sphere_silhouette_fit,
     sphere_image_centre_offset,
     stereo_pairs,
 )

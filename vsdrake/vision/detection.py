@@ -44,6 +44,7 @@ from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
+from scipy.optimize import least_squares
 
 from vsdrake.camera.stereo import ZED2, StereoCamera
 
@@ -60,11 +61,16 @@ __all__ = [
     "find_marker_candidates",
     "refine_center",
     "silhouette_center",
+    "silhouette_coverage",
+    "sphere_silhouette_fit",
     "sphere_image_centre_offset",
     "stereo_pairs",
     "assign_markers",
     "detect_stereo_features",
 ]
+
+#: Sub-pixel methods of DetectorParams.refine.
+_REFINE_METHODS = ("centroid", "circle", "silhouette", "sphere")
 
 #: Marker colours and the RGB channel that carries each.
 COLOURS = {"red": 0, "green": 1, "blue": 2}
@@ -129,8 +135,11 @@ class DetectorParams:
     refine : {"circle", "centroid", "silhouette"}
         Sub-pixel method: "circle" fits a circle to an iso-contour of the colour score;
         "silhouette" is the shading-free centroid of the marker's silhouette in the
-        non-marker channels (:func:`silhouette_center`), the method for pixel-area
-        integrated images (:mod:`vsdrake.vision.supersampling`).
+        non-marker channels (:func:`silhouette_center`); "sphere" starts from it and,
+        once the stereo pair gives the depth, fits the exact silhouette of the sphere
+        at that depth to each lens's coverage (:func:`sphere_silhouette_fit`; robust to
+        a mounting arm or shaft in the window). "silhouette" and "sphere" are the
+        methods for pixel-area integrated images (:mod:`vsdrake.vision.supersampling`).
     contour_level : float
         Iso-contour of the circle fit, as a fraction of the blob's bright
         level. Low, because the VTK light is a directional headlight: off-axis
@@ -162,10 +171,8 @@ class DetectorParams:
                 raise ValueError(f"DetectorParams.{name} must be > 0; got {v!r}")
         if not 0 < self.gate_fraction < 0.5:
             raise ValueError(f"DetectorParams.gate_fraction must be in (0, 0.5); got {self.gate_fraction!r}")
-        if self.refine not in ("circle", "centroid", "silhouette"):
-            raise ValueError(
-                f"DetectorParams.refine must be one of ['centroid', 'circle', 'silhouette']; got {self.refine!r}"
-            )
+        if self.refine not in _REFINE_METHODS:
+            raise ValueError(f"DetectorParams.refine must be one of {sorted(_REFINE_METHODS)}; got {self.refine!r}")
         if self.max_shift_px is not None and not self.max_shift_px > 0:
             raise ValueError(f"DetectorParams.max_shift_px must be > 0 or None; got {self.max_shift_px!r}")
         if int(self.max_candidates) < 1:
@@ -353,6 +360,37 @@ def refine_center(score, u0: float, v0: float, r0: float, *, method: str = "circ
 _MIN_BACKGROUND = 12.0
 
 
+def silhouette_coverage(rgb, colour: str, uc: float, vc: float, r_out: float):
+    """Coverage a = 1 - o / o_B of a marker's silhouette around (uc, vc) (see :func:`silhouette_center`).
+
+    Returns (coverage, xx, yy): arrays over the window of pixels within ``r_out + 2`` of the
+    centre, clipped to the image; coverage is NaN where the background has no contrast
+    (o_B <= 12 grey levels) and for pixels farther than ``r_out`` from the centre. None if the
+    window is empty.
+    """
+    ch = COLOURS[colour]
+    img = np.asarray(rgb)
+    H, W = img.shape[:2]
+    half = int(np.ceil(r_out + 2))
+    ci, ri = int(round(uc)), int(round(vc))
+    x0, x1 = max(ci - half, 0), min(ci + half + 1, W)
+    y0, y1 = max(ri - half, 0), min(ri + half + 1, H)
+    if x1 - x0 < 3 or y1 - y0 < 3:
+        return None
+    win = img[y0:y1, x0:x1, :3].astype(np.float32)
+    o = np.max(np.delete(win, ch, axis=2), axis=2)
+    yy, xx = np.mgrid[y0:y1, x0:x1].astype(np.float64)
+    dx, dy = xx - uc, yy - vc
+    dist = np.hypot(dx, dy)
+    scale = r_out / np.maximum(dist, 1e-6)
+    bx = (uc + dx * scale - x0).astype(np.float32)
+    by = (vc + dy * scale - y0).astype(np.float32)
+    o_b = cv2.remap(o, bx, by, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    usable = (dist <= r_out) & (o_b > _MIN_BACKGROUND)
+    cover = np.where(usable, np.clip(1.0 - o / np.maximum(o_b, 1e-6), 0.0, 1.0), np.nan)
+    return cover, xx, yy
+
+
 def silhouette_center(rgb, colour: str, u0: float, v0: float, radius: float, *, margin: float = 2.0, iterations: int = 3):
     """Sub-pixel centre of a marker from its silhouette in the non-marker channels.
 
@@ -368,7 +406,7 @@ def silhouette_center(rgb, colour: str, u0: float, v0: float, radius: float, *, 
 
     On a point-sampled render the coverage is a 0/1 pattern and the centroid carries the
     sampling's quantisation (~0.09 px RMS for a 7 px disc); on a pixel-area integrated
-    image it is the disc's true area centroid (docs/errata.md V10).
+    image it is the disc's true area centroid (docs/errata.md V11).
 
     Parameters
     ----------
@@ -387,35 +425,76 @@ def silhouette_center(rgb, colour: str, u0: float, v0: float, radius: float, *, 
         raise ValueError(f"colour must be one of {sorted(COLOURS)}; got {colour!r}")
     if not (np.isfinite(radius) and radius > 0):
         raise ValueError(f"radius must be > 0 px; got {radius!r}")
-    ch = COLOURS[colour]
-    img = np.asarray(rgb)
-    H, W = img.shape[:2]
     r_out = float(radius) + float(margin)
-    half = int(np.ceil(r_out + 2))
     uc, vc = float(u0), float(v0)
+    total = 0.0
     for _ in range(int(iterations)):
-        ci, ri = int(round(uc)), int(round(vc))
-        x0, x1 = max(ci - half, 0), min(ci + half + 1, W)
-        y0, y1 = max(ri - half, 0), min(ri + half + 1, H)
-        if x1 - x0 < 3 or y1 - y0 < 3:
+        cov = silhouette_coverage(rgb, colour, uc, vc, r_out)
+        if cov is None:
             return None
-        win = img[y0:y1, x0:x1, :3].astype(np.float32)
-        o = np.max(np.delete(win, ch, axis=2), axis=2)
-        yy, xx = np.mgrid[y0:y1, x0:x1].astype(np.float32)
-        dx, dy = xx - uc, yy - vc
-        dist = np.hypot(dx, dy)
-        scale = r_out / np.maximum(dist, 1e-6)
-        bx = (uc + dx * scale - x0).astype(np.float32)
-        by = (vc + dy * scale - y0).astype(np.float32)
-        o_b = cv2.remap(o, bx, by, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        inside = dist <= r_out
-        cover = np.where(inside & (o_b > _MIN_BACKGROUND), np.clip(1.0 - o / np.maximum(o_b, 1e-6), 0.0, 1.0), 0.0)
+        cover, xx, yy = cov
+        cover = np.nan_to_num(cover, nan=0.0)
         total = float(cover.sum())
         if total < 1.0:
             return None
         uc = float((cover * xx).sum() / total)
         vc = float((cover * yy).sum() / total)
     return uc, vc, float(np.sqrt(total / np.pi)), "silhouette"
+
+
+#: Sub-samples per pixel side of the sphere-silhouette model (its edge is a ramp one sub-sample wide).
+_MODEL_SUBSAMPLES = 12
+_SUB = (np.arange(_MODEL_SUBSAMPLES) + 0.5) / _MODEL_SUBSAMPLES - 0.5
+
+
+def _sphere_coverage_model(u, v, xs, ys, camera: StereoCamera, depth: float, radius_m: float):
+    """Fraction of each pixel (xs, ys) covered by the image of a sphere centred on the ray (u, v) at ``depth``.
+
+    Exact cone test (a ray is inside if its angle to the centre ray is below asin(rho / D)),
+    integrated over 12 x 12 sub-samples per pixel.
+    """
+    P = np.array([(u - camera.c_u) / camera.f_u, (v - camera.c_v) / camera.f_v, 1.0]) * depth
+    D = float(np.linalg.norm(P))
+    Pn = P / D
+    alpha = np.arcsin(min(radius_m / D, 1.0))
+    sx = (xs[:, None, None] + _SUB[None, None, :] - camera.c_u) / camera.f_u
+    sy = (ys[:, None, None] + _SUB[None, :, None] - camera.c_v) / camera.f_v
+    c = (sx * Pn[0] + sy * Pn[1] + Pn[2]) / np.sqrt(sx * sx + sy * sy + 1.0)
+    signed_px = (alpha - np.arccos(np.clip(c, -1.0, 1.0))) * camera.f_u
+    return np.clip(signed_px * _MODEL_SUBSAMPLES + 0.5, 0.0, 1.0).mean(axis=(-1, -2))
+
+
+def sphere_silhouette_fit(rgb, colour: str, u0: float, v0: float, depth: float, camera: StereoCamera,
+                          diameter: float, *, margin: float = 2.5, f_scale: float = 0.2):
+    """Projection (u, v) of a sphere's centre fitted to its silhouette coverage at a known depth.
+
+    The model is the exact image of a sphere of ``diameter`` whose centre lies on the ray
+    through (u, v) at ``depth`` (from the stereo disparity), integrated over each pixel's area:
+    the pixel response of a pixel-area integrated image. Only the centre is fitted; a robust
+    (soft-L1, scale ``f_scale`` of coverage) least-squares fit lets pixels that the model does
+    not explain (an arm or shaft running out of the marker, whose grey is not the background's)
+    count little. No perspective correction is needed: the model is the perspective image.
+
+    Returns (u, v) or None when the silhouette cannot be measured there.
+    """
+    if not (np.isfinite(depth) and depth > 0):
+        raise ValueError(f"depth must be > 0 m; got {depth!r}")
+    radius_px = camera.f_u * 0.5 * diameter / depth
+    cov = silhouette_coverage(rgb, colour, float(u0), float(v0), radius_px + margin)
+    if cov is None:
+        return None
+    cover, xx, yy = cov
+    ok = np.isfinite(cover)
+    if np.count_nonzero(ok) < 8 or np.nansum(cover) < 1.0:
+        return None
+    xs, ys, cs = xx[ok], yy[ok], cover[ok]
+    res = least_squares(
+        lambda p: _sphere_coverage_model(p[0], p[1], xs, ys, camera, depth, 0.5 * diameter) - cs,
+        [float(u0), float(v0)], loss="soft_l1", f_scale=f_scale, x_scale=[0.1, 0.1],
+    )
+    if not res.success or np.hypot(res.x[0] - u0, res.x[1] - v0) > radius_px:
+        return None
+    return float(res.x[0]), float(res.x[1])
 
 
 def sphere_image_centre_offset(camera: StereoCamera, u, v, depth, diameter: float):
@@ -499,7 +578,7 @@ def _candidates_in_region(rgb, offset, colour, camera, params, full_shape):
         wts = smooth[y : y + h, x : x + w][ys, xs].astype(float)
         u0, v0 = x + (wts @ xs) / wts.sum(), y + (wts @ ys) / wts.sum()
         r_est = max(min(r_hough, np.sqrt(area / np.pi) + 1.0), 1.0)
-        if params.refine == "silhouette":
+        if params.refine in ("silhouette", "sphere"):
             refined = silhouette_center(rgb, colour, u0, v0, max(r_est, r_hough), margin=2.5)
         else:
             refined = refine_center(score, u0, v0, r_est, method=params.refine, level=params.contour_level)
@@ -822,10 +901,17 @@ def detect_stereo_features(
                 status[k] = "edge"
                 continue
             features[k] = feats[q]
-            if params.refine == "silhouette":  # silhouette centroid -> projection of the sphere's centre
+            if params.refine in ("silhouette", "sphere"):  # silhouette centroid -> projection of the sphere's centre
                 depth = camera.f_u * camera.baseline / (feats[q][0] - feats[q][1])
-                du_l, dv_l = sphere_image_centre_offset(camera, feats[q][0], feats[q][2], depth, params.marker_diameter)
-                du_r, dv_r = sphere_image_centre_offset(camera, feats[q][1], feats[q][2], depth, params.marker_diameter)
+                du_l, dv_l = sphere_image_centre_offset(camera, feats[q][0], cl[i, 1], depth, params.marker_diameter)
+                du_r, dv_r = sphere_image_centre_offset(camera, feats[q][1], cr[j, 1], depth, params.marker_diameter)
                 features[k] -= [float(du_l), float(du_r), 0.5 * float(dv_l + dv_r)]
+            if params.refine == "sphere":  # the exact silhouette at the stereo depth, in each lens
+                fit_l = sphere_silhouette_fit(left, markers[k].colour, cl[i, 0], cl[i, 1], depth, camera,
+                                              params.marker_diameter)
+                fit_r = sphere_silhouette_fit(right, markers[k].colour, cr[j, 0], cr[j, 1], depth, camera,
+                                              params.marker_diameter)
+                if fit_l is not None and fit_r is not None:
+                    features[k] = [fit_l[0], fit_r[0], 0.5 * (fit_l[1] + fit_r[1])]
             valid[k] = True
     return StereoDetection(features, valid, status, candidates, used_roi)
