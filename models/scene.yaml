@@ -17,9 +17,9 @@ camera:
   look_at: [2.87, 0.0, 0.05]   # optical axis through the bolt
 tool:
   length: 0.127                # L_tool = PJ_tool, Table A.1
-  markers:                     # I1, I2 (green) in the tool's ee frame, on the tool axis. Section 6.1 puts
-    - [0.0, 0.0, 0.0635]       # them at 0 and L_tool/2, but a marker on the flange face is hidden from the
-    - [0.0, 0.0, 0.115]        # camera by the wrist (docs/errata.md M5); these positions render visibly.
-  third_marker: [0.04, 0.0, 0.0635]   # optional off-axis I3 (docs/errata.md: observability)
-  use_third_marker: false
+  markers:                     # I1, I2 (green) in the tool's ee frame: the "constellation" layout, three
+    - [-0.04, 0.03, 0.045]     # off-axis markers on radial arms on the camera side of the shaft (J_H rank 6;
+    - [0.04, 0.03, 0.115]      # no shaft or arm in front of a marker; docs/errata.md V11). Section 6.1's two
+  third_marker: [0.04, 0.03, 0.045]   # on-axis markers are the "dissertation" layout (scene.TOOL_LAYOUTS;
+  use_third_marker: true       # [0, 0, 0.0635], [0, 0, 0.115], no I3; rank 5: docs/errata.md M3, V3)
   target_rotation: [[0, -1, 0], [-1, 0, 0], [0, 0, -1]]   # [n s a] in V-bar, section 7.1.1: vertical, down

@@ -12,7 +12,7 @@ Pure numpy (no Drake). Frames, in monogram notation:
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -80,14 +80,33 @@ class CameraPlacement:
         _vec3(self.look_at, "camera.look_at")
 
 
+#: Named tool marker layouts (positions of I1, I2 and I3 in the tool ee frame, m; docs/scene.md).
+#:
+#: - ``constellation`` (the reference scene's): three off-axis markers on radial arms on the camera
+#:   side of the shaft (+y of the tool frame faces the camera at the target), so neither the shaft
+#:   nor an arm lies in front of a marker; rank 6, 40 mm apart across and 70 mm along the tool.
+#: - ``dissertation``: section 6.1's two markers on the tool axis; J_H has rank 5 (rotation about
+#:   the axis is unseen) and the shaft hides ~30 % of each disc (docs/errata.md V3, V11).
+TOOL_LAYOUTS = {
+    "constellation": {"markers": [[-0.04, 0.03, 0.045], [0.04, 0.03, 0.115]], "third_marker": [0.04, 0.03, 0.045],
+                      "use_third_marker": True},
+    "dissertation": {"markers": [[0.0, 0.0, 0.0635], [0.0, 0.0, 0.115]], "third_marker": [0.04, 0.0, 0.0635],
+                     "use_third_marker": False},
+}
+
+
 @dataclass
 class ToolConfig:
-    """Screwdriver of length L_tool along the ee approach axis, with fiducials (section 6.1)."""
+    """Screwdriver of length L_tool along the ee approach axis, with fiducials (section 6.1).
+
+    The defaults are the ``constellation`` layout of :data:`TOOL_LAYOUTS`; :meth:`with_layout`
+    switches to a named one (``"dissertation"``: section 6.1's two on-axis markers).
+    """
 
     length: float = 0.127
-    markers: list[list[float]] = field(default_factory=lambda: [[0.0, 0.0, 0.0635], [0.0, 0.0, 0.115]])
-    third_marker: list[float] = field(default_factory=lambda: [0.04, 0.0, 0.0635])
-    use_third_marker: bool = False
+    markers: list[list[float]] = field(default_factory=lambda: [list(m) for m in TOOL_LAYOUTS["constellation"]["markers"]])
+    third_marker: list[float] = field(default_factory=lambda: list(TOOL_LAYOUTS["constellation"]["third_marker"]))
+    use_third_marker: bool = True
     target_rotation: list[list[float]] = field(
         default_factory=lambda: [[0, -1, 0], [-1, 0, 0], [0, 0, -1]]
     )
@@ -103,6 +122,23 @@ class ToolConfig:
         R = np.asarray(self.target_rotation, float)
         if R.shape != (3, 3) or np.abs(R.T @ R - np.eye(3)).max() > 1e-9 or np.linalg.det(R) < 0:
             raise ConfigError("tool.target_rotation must be a 3x3 proper rotation matrix [n s a]")
+
+    def with_layout(self, name: str) -> "ToolConfig":
+        """This tool with the markers of the named layout (a key of :data:`TOOL_LAYOUTS`)."""
+        if name not in TOOL_LAYOUTS:
+            raise ConfigError(f"tool layout must be one of {sorted(TOOL_LAYOUTS)}; got {name!r}")
+        layout = TOOL_LAYOUTS[name]
+        return replace(self, markers=[list(m) for m in layout["markers"]], third_marker=list(layout["third_marker"]),
+                       use_third_marker=layout["use_third_marker"])
+
+    @property
+    def layout(self) -> str | None:
+        """The name of the layout these markers are (None for a custom one)."""
+        for name, layout in TOOL_LAYOUTS.items():
+            if (np.allclose(self.markers, layout["markers"]) and self.use_third_marker == layout["use_third_marker"]
+                    and (not self.use_third_marker or np.allclose(self.third_marker, layout["third_marker"]))):
+                return name
+        return None
 
     @property
     def p_TeI(self) -> np.ndarray:
