@@ -18,16 +18,44 @@ from pydrake.systems.primitives import Adder, ConstantVectorSource, MatrixGain, 
 from vsdrake.camera.stereo import ZED2, StereoCamera
 
 __all__ = ["RenderedFeatures", "default_rig_camera", "pixel_rescale", "add_rendered_features", "add_frame_sampling",
-           "initialize_frame_holds", "RENDERED_DEFAULT_FPS", "validate_run_options", "add_plant_loops", "attach_run_handles", "check_feature_options", "rig_camera_for"]
+           "initialize_frame_holds", "RENDERED_DEFAULT_FPS", "RENDERED_DEFAULT_SUPERSAMPLE", "resolve_supersample", "add_frame_prediction", "rendered_detector_kwargs", "validate_run_options", "add_plant_loops", "attach_run_handles", "check_feature_options", "rig_camera_for"]
 
 #: Frame rate of the rendered camera when a scenario does not set one: the ZED 2's rate in its
-#: HD720 mode (60 fps), the native mode nearest the rig's default 960 x 540.
+#: HD720 mode (60 fps), the rig's default resolution.
 RENDERED_DEFAULT_FPS = 60.0
+
+#: Rays per pixel side of the pixel-area integrated marker windows when a rendered run does not set
+#: one (docs/errata.md V11: the point-sampled frame cannot locate a 5-7 px marker better than ~0.08 px).
+RENDERED_DEFAULT_SUPERSAMPLE = 5
 
 
 def default_rig_camera() -> StereoCamera:
-    """The rig's default intrinsics: the ZED 2 at 960 x 540 (a quarter of the pixels of 1080p)."""
-    return ZED2.scaled(960, 540)
+    """The rig's default intrinsics: the ZED 2 in its HD720 mode, 1280 x 720 at 60 fps.
+
+    Measured (docs/errata.md V11): with pixel-area integrated windows this mode locates the markers
+    well enough for the 1 mm tool loop, at 60 fps where 1080p runs at 30 fps.
+    """
+    return ZED2.scaled(1280, 720)
+
+
+def resolve_supersample(features: str, supersample: int | None) -> int:
+    """The windows' k: ``supersample``, or :data:`RENDERED_DEFAULT_SUPERSAMPLE` (rendered) / 1 (model) for None."""
+    if supersample is None:
+        return RENDERED_DEFAULT_SUPERSAMPLE if features == "rendered" else 1
+    if isinstance(supersample, bool) or int(supersample) != supersample or supersample < 1:
+        raise ValueError(f"supersample must be None or an integer >= 1 (rays per pixel side); got {supersample!r}")
+    return int(supersample)
+
+
+def rendered_detector_kwargs(scene, supersample: int, detector_options: dict | None) -> dict:
+    """Keyword arguments of the rendered loop's FeaturesFromImages: ROI tracking, and the sphere fit on
+    integrated windows (``refine="sphere"``) or the circle fit on point-sampled frames; ``detector_options``
+    override them."""
+    from vsdrake.vision.detection import DetectorParams
+
+    refine = "sphere" if supersample > 1 else "circle"
+    return {"roi": True, "params": DetectorParams(marker_diameter=float(scene.marker_diameter), refine=refine),
+            **(detector_options or {})}
 
 
 def pixel_rescale(rig_camera: StereoCamera, model_camera: StereoCamera, n_points: int):
@@ -165,6 +193,24 @@ def add_frame_sampling(builder, image_features, features_valid, n_points: int, p
     return hold_f.get_output_port(), hold_v.get_output_port(), [hold_f, hold_v]
 
 
+def add_frame_prediction(builder, held_features, q_port, feature_map, n_points: int, period: float, *,
+                         prefix: str = ""):
+    """Carry the held frame's features forward by the encoders (:class:`~vsdrake.systems.maps.FramePrediction`).
+
+    Holds ``q_port`` (the encoders) at the frame instants, beside the features' hold; returns
+    (predicted image_features port, [the q hold]) (initialise it with the other holds).
+    """
+    from vsdrake.systems.maps import FramePrediction
+
+    hold_q = builder.AddNamedSystem(f"{prefix}frame_hold_q", ZeroOrderHold(period, 6))
+    builder.Connect(q_port, hold_q.get_input_port())
+    prediction = builder.AddNamedSystem(f"{prefix}frame_prediction", FramePrediction(feature_map, n_points))
+    builder.Connect(held_features, prediction.GetInputPort("frame_features"))
+    builder.Connect(hold_q.get_output_port(), prediction.GetInputPort("frame_q"))
+    builder.Connect(q_port, prediction.GetInputPort("q"))
+    return prediction.GetOutputPort("image_features"), [hold_q]
+
+
 def initialize_frame_holds(holds, root_context) -> None:
     """Load each hold with its input at the context's time (the frame at t = 0).
 
@@ -176,11 +222,11 @@ def initialize_frame_holds(holds, root_context) -> None:
         hold.SetVectorState(ctx, hold.get_input_port().Eval(ctx))
 
 
-def check_feature_options(features: str, camera, detector_options, supersample: int = 1) -> None:
+def check_feature_options(features: str, camera, detector_options, supersample: int | None = None) -> None:
     """The ``features`` / ``camera`` / ``detector_options`` / ``supersample`` arguments of the MIMO diagram builders."""
     if features not in ("model", "rendered"):
         raise ValueError(f"features must be 'model' or 'rendered'; got {features!r}")
-    if features == "model" and (camera is not None or detector_options is not None or supersample != 1):
+    if features == "model" and (camera is not None or detector_options is not None or supersample not in (None, 1)):
         raise ValueError("camera, detector_options and supersample apply to features='rendered' only")
 
 

@@ -17,7 +17,7 @@ only when the features are evaluated: at the controller's periodic update (and b
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
@@ -27,18 +27,21 @@ from vsdrake.control.youla import feedforward_filter, to_linear_system
 from vsdrake.camera.stereo import StereoCamera
 from vsdrake.diagrams.rendered_features import (
     RENDERED_DEFAULT_FPS,
+    add_frame_prediction,
     add_frame_sampling,
     add_plant_loops,
     add_rendered_features,
     attach_run_handles,
     check_feature_options,
     initialize_frame_holds,
+    rendered_detector_kwargs,
+    resolve_supersample,
     rig_camera_for,
     validate_run_options,
 )
 from vsdrake.kinematics import IRB4600, UnreachablePoseError, inverse_kinematics
 from vsdrake.maps.mimo import ToolModel, h_map, tool_points_in_camera
-from vsdrake.scenarios.scene import Scene, load_scene
+from vsdrake.scenarios.scene import TOOL_LAYOUTS, Scene, load_scene
 from vsdrake.systems.adaptive import AdaptiveYoulaController
 from vsdrake.systems.maps import CameraAndToolMap
 from vsdrake.systems.switch import MEASURED, BumplessSwitch
@@ -88,6 +91,12 @@ class ToolScenario:
     #: {"L2": 0.9}. The plant and the measured features use them; the controller, IK,
     #: feature estimator and hbar keep the nominal model.
     plant_tool_robot_scale: dict | None = None
+    #: Tool marker layout (a key of vsdrake.scenarios.scene.TOOL_LAYOUTS, e.g. "dissertation" for section
+    #: 6.1's two on-axis markers, rank 5); None keeps the scene's (the reference scene: "constellation").
+    tool_layout: str | None = None
+    #: Carry each camera frame's features forward to the controller's updates by the encoders
+    #: (FramePrediction); None: on with rendered features, off with model features.
+    frame_prediction: bool | None = None
 
     @property
     def plant_tool_params(self):
@@ -106,6 +115,15 @@ class ToolScenario:
             raise ValueError(f"q_V_deg must be None or 6 finite angles; got {self.q_V_deg!r}")
         if self.switch not in ("sampled", "continuous"):
             raise ValueError(f"switch must be 'sampled' or 'continuous'; got {self.switch!r}")
+        if self.tool_layout is not None and self.tool_layout not in TOOL_LAYOUTS:
+            raise ValueError(f"tool_layout must be None or one of {sorted(TOOL_LAYOUTS)}; got {self.tool_layout!r}")
+
+    def resolved_scene(self) -> Scene:
+        """The scenario's scene (default: the reference scene) with ``tool_layout`` applied."""
+        scene = self.scene or load_scene()
+        if self.tool_layout is not None:
+            scene = replace(scene, tool=scene.tool.with_layout(self.tool_layout))
+        return scene
 
 
 def view_margin_px(p_C, camera) -> float:
@@ -145,7 +163,7 @@ def _target_joints(X_TTe, q_start, params):
 
 def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "model", inner_loop: str = "plant",
                       camera: StereoCamera | None = None, detector_options: dict | None = None,
-                      supersample: int = 1):
+                      supersample: int | None = None):
     """Build the closed tool-manipulation system.
 
     .. pydrake_system::
@@ -181,9 +199,11 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
         ``"rendered"`` only: the rig's intrinsics, the model camera at another resolution
         (default ``ZED2.scaled(960, 540)``). Detected features are rescaled to the model
         camera's pixels, so every port has the same units as with ``"model"``.
-    supersample : int
+    supersample : int, optional
         Rendered features only: k >= 2 integrates each pixel of the windows around the
-        predicted markers over k x k rays (docs/errata.md V10); 1 = point-sampled frames.
+        predicted markers over k x k rays and detects with ``refine="sphere"``; 1 = the
+        point-sampled frames and the circle fit; default ``RENDERED_DEFAULT_SUPERSAMPLE``
+        (docs/errata.md V11).
     detector_options : dict, optional
         ``"rendered"`` only: keyword arguments of ``FeaturesFromImages.for_tool`` (default ``roi=True``: tracking windows).
 
@@ -200,9 +220,10 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
         The target is outside the workspace, or no target marker is in view.
     """
     check_feature_options(features, camera, detector_options, supersample)
+    supersample = resolve_supersample(features, supersample)
     if inner_loop != "plant":
         raise ValueError(f"inner_loop must be 'plant'; got {inner_loop!r}")
-    scene = scenario.scene or load_scene()
+    scene = scenario.resolved_scene()
     q_V = scene.q_V_nominal() if scenario.q_V_deg is None else np.deg2rad(np.asarray(scenario.q_V_deg, float))
     model = ToolModel.from_scene(scene, q_V=q_V)
     q0 = np.deg2rad(np.asarray(scenario.q_start_deg, float))
@@ -245,7 +266,7 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
         from vsdrake.systems.vision import FeaturesFromImages
 
         detector = FeaturesFromImages.for_tool(scene, camera=rig_camera, q_V=q_V, q_T=q_target,
-                                               **{"roi": True, **(detector_options or {})})
+                                               **rendered_detector_kwargs(scene, supersample, detector_options))
         detector.set_name("tool_feature_detector")
         rendered = add_rendered_features(builder, loop, detector, rig_camera, model.camera,
                                          estimated.GetOutputPort("image_features"), supersample=supersample)
@@ -255,6 +276,11 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
     if fps is not None:  # the latest camera frame
         measured_port, measured_valid, holds = add_frame_sampling(builder, measured_port, measured_valid,
                                                                   model.n_points, 1.0 / fps)
+        if scenario.frame_prediction if scenario.frame_prediction is not None else features == "rendered":
+            measured_port, q_holds = add_frame_prediction(
+                builder, measured_port, q_enc.get_output_port(), lambda q: h_map(q, model, allow_behind=True),
+                model.n_points, 1.0 / fps)
+            holds = holds + q_holds
     if features == "model":
         margin = measured
     else:  # visibility of the true markers, from the (true) analytic map
@@ -310,6 +336,8 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
     diagram.q_T_start, diagram.q_T_target, diagram.q_V = q0, q_target, q_V
     diagram.X_TTe_target = X_target
     diagram.tool_model = model
+    diagram.scene = scene
+    diagram.supersample = supersample
     diagram.plant_tool_params = true_params
     diagram.controller = controller
     diagram.switch = switch

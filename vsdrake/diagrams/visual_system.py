@@ -24,12 +24,15 @@ from vsdrake.camera.stereo import StereoCamera
 from vsdrake.control.youla import feedforward_filter, to_linear_system
 from vsdrake.diagrams.rendered_features import (
     RENDERED_DEFAULT_FPS,
+    add_frame_prediction,
     add_frame_sampling,
     add_plant_loops,
     add_rendered_features,
     attach_run_handles,
     check_feature_options,
     initialize_frame_holds,
+    rendered_detector_kwargs,
+    resolve_supersample,
     rig_camera_for,
     validate_run_options,
 )
@@ -80,6 +83,9 @@ class VisualScenario:
     #: the camera delivers one averaged image per N frames.
     image_noise_sigma: float | None = None
     average_frames: int = 1
+    #: Carry each camera frame's features forward to the controller's updates by the encoders
+    #: (FramePrediction); None: on with rendered features, off with model features.
+    frame_prediction: bool | None = None
     #: Markers whose errors are fed back (0 = R1): default all three; [0, 1] is the R1/R2-only reading of
     #: eq. (6.33) that reproduces section 7.2.1's feedback-only result (docs/errata.md X12).
     feedback_points: list[int] | None = None
@@ -121,7 +127,7 @@ class VisualScenario:
 
 def build_visual_system(scenario: VisualScenario, meshcat=None, *, features: str = "model",
                         camera: StereoCamera | None = None, detector_options: dict | None = None,
-                      supersample: int = 1):
+                      supersample: int | None = None):
     """Build the closed visual system.
 
     .. pydrake_system::
@@ -149,9 +155,11 @@ def build_visual_system(scenario: VisualScenario, meshcat=None, *, features: str
         camera robot's lenses) and ``reference_feature_detector``.
     camera : StereoCamera, optional
         ``"rendered"`` only: the rig's intrinsics (default ``ZED2.scaled(960, 540)``).
-    supersample : int
+    supersample : int, optional
         Rendered features only: k >= 2 integrates each pixel of the windows around the
-        predicted markers over k x k rays (docs/errata.md V10); 1 = point-sampled frames.
+        predicted markers over k x k rays and detects with ``refine="sphere"``; 1 = the
+        point-sampled frames and the circle fit; default ``RENDERED_DEFAULT_SUPERSAMPLE``
+        (docs/errata.md V11).
     detector_options : dict, optional
         ``"rendered"`` only: keyword arguments of ``FeaturesFromImages.for_reference`` (default ``roi=True``).
 
@@ -162,6 +170,7 @@ def build_visual_system(scenario: VisualScenario, meshcat=None, *, features: str
         or an option is invalid.
     """
     check_feature_options(features, camera, detector_options, supersample)
+    supersample = resolve_supersample(features, supersample)
     if scenario.literal_projection and features != "model":
         raise ValueError("conflicting options: literal_projection (points behind the camera) cannot be rendered; "
                          "use features='model'")
@@ -206,7 +215,7 @@ def build_visual_system(scenario: VisualScenario, meshcat=None, *, features: str
         predicted = builder.AddNamedSystem("predicted_features", CameraOnRobotMap(model))
         builder.Connect(q_enc.get_output_port(), predicted.GetInputPort("q"))
         detector = FeaturesFromImages.for_reference(scene, camera=rig_camera, q_V=q0,
-                                                    **{"roi": True, **(detector_options or {})})
+                                                    **rendered_detector_kwargs(scene, supersample, detector_options))
         detector.set_name("reference_feature_detector")
     fps = scenario.camera_fps if (scenario.camera_fps is not None or features == "model") else RENDERED_DEFAULT_FPS
     if features == "rendered":
@@ -215,10 +224,18 @@ def build_visual_system(scenario: VisualScenario, meshcat=None, *, features: str
                                          image_noise=scenario.image_noise_sigma,
                                          average_frames=scenario.average_frames, frame_period=1.0 / fps, supersample=supersample)
         features_port, valid_port = rendered.image_features, rendered.features_valid
+    # the controller's encoders: q + d_q, like the tool system's (never the true joints)
+    q_encoders = builder.AddNamedSystem("camera_q_encoders", MatrixGain(np.hstack([np.eye(6), np.zeros((6, 6))])))
+    builder.Connect(inner_out("q_measured"), q_encoders.get_input_port())
     holds = []
     if fps is not None:  # one measurement per (averaged) camera image
         features_port, valid_port, holds = add_frame_sampling(builder, features_port, valid_port, model.n_points,
                                                               scenario.average_frames / fps)
+        if scenario.frame_prediction if scenario.frame_prediction is not None else features == "rendered":
+            features_port, q_holds = add_frame_prediction(
+                builder, features_port, q_encoders.get_output_port(), lambda q: psi(q, model, allow_behind=True),
+                model.n_points, scenario.average_frames / fps)
+            holds = holds + q_holds
     controller = builder.AddNamedSystem("adaptive_youla_controller", AdaptiveYoulaController(
         model, q0, period=scenario.controller_period, zeta=scenario.zeta, omega_n=scenario.omega_n,
         tau_in=scenario.tau_in, feedback_points=scenario.feedback_points, estimate=scenario.estimate))
@@ -226,9 +243,6 @@ def build_visual_system(scenario: VisualScenario, meshcat=None, *, features: str
     builder.Connect(features_port, controller.GetInputPort("image_features"))
     builder.Connect(valid_port, controller.GetInputPort("features_valid"))
     builder.Connect(desired.get_output_port(), controller.GetInputPort("desired_features"))
-    # the controller's encoders: q + d_q, like the tool system's (never the true joints)
-    q_encoders = builder.AddNamedSystem("camera_q_encoders", MatrixGain(np.hstack([np.eye(6), np.zeros((6, 6))])))
-    builder.Connect(inner_out("q_measured"), q_encoders.get_input_port())
     builder.Connect(q_encoders.get_output_port(), controller.GetInputPort("q"))
     q_ref = builder.AddNamedSystem("camera_q_ref", Adder(3, 6))
     builder.Connect(src("q_V_start", q0).get_output_port(), q_ref.get_input_port(0))
@@ -252,6 +266,7 @@ def build_visual_system(scenario: VisualScenario, meshcat=None, *, features: str
     diagram.q_V_start, diagram.q_V_target, diagram.q_T = q0, q_bar, q_T
     diagram.visual_model, diagram.controller = model, controller
     diagram.plant_camera_params = true_params
+    diagram.supersample = supersample
     attach_run_handles(diagram, features=features, fps=fps, holds=holds, loop=loop, inner=inner,
                        rig_camera=rig_camera if loop else None, detector=rendered.detector if loop else None)
     return diagram

@@ -18,7 +18,7 @@ from vsdrake.maps.mimo import (
     tool_points_in_camera,
 )
 
-__all__ = ["CameraOnRobotMap", "CameraAndToolMap"]
+__all__ = ["CameraOnRobotMap", "CameraAndToolMap", "FramePrediction"]
 
 
 class _FeatureMap(LeafSystem):
@@ -119,3 +119,54 @@ class CameraAndToolMap(_FeatureMap):
 
     def _camera(self):
         return self._model.camera
+
+
+class FramePrediction(LeafSystem):
+    """The latest camera frame's features carried forward to now by the encoders.
+
+    .. pydrake_system::
+
+        name: FramePrediction
+        input_ports:
+        - frame_features
+        - frame_q
+        - q
+        output_ports:
+        - image_features
+
+    A camera delivers a frame every 1 / fps s; the controller runs faster. Between frames the
+    joints move, and the encoders (read at every update) say by how much. The output is
+
+        p(t) = p_frame + F(q(t)) - F(q_frame)
+
+    with F the controller's analytic map (H or Psi) and q_frame the encoder reading held at the
+    frame's instant: the camera fixes where the markers are, the encoders and the model only
+    the small increment since the frame (a first-order error in the model's parameters scales
+    the increment, not the measurement). Missing markers (NaN) stay missing.
+
+    Parameters
+    ----------
+    feature_map : callable
+        q (6,) -> features (3n,), e.g. ``lambda q: h_map(q, model, allow_behind=True)``.
+    n_points : int
+    """
+
+    def __init__(self, feature_map, n_points: int):
+        super().__init__()
+        if not callable(feature_map):
+            raise TypeError(f"feature_map must be callable q -> features; got {type(feature_map).__name__}")
+        if int(n_points) != n_points or n_points < 1:
+            raise ValueError(f"n_points must be an integer >= 1; got {n_points!r}")
+        self._map = feature_map
+        self._frame = self.DeclareVectorInputPort("frame_features", 3 * int(n_points))
+        self._frame_q = self.DeclareVectorInputPort("frame_q", 6)
+        self._q = self.DeclareVectorInputPort("q", 6)
+        self.DeclareVectorOutputPort("image_features", BasicVector(3 * int(n_points)), self._calc)
+
+    def _calc(self, context, output):
+        frame = self._frame.Eval(context)
+        q, q_frame = self._q.Eval(context), self._frame_q.Eval(context)
+        if np.array_equal(q, q_frame):
+            output.SetFromVector(frame)
+            return
+        output.SetFromVector(frame + (np.asarray(self._map(q)) - np.asarray(self._map(q_frame))))
