@@ -229,6 +229,8 @@ def _configure_run(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenario-file", type=Path, default=None, help="scenario YAML instead of the shipped one")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scenario field, e.g. --set controller_mass_scale=0.8")
+    p.add_argument("--check", action="store_true",
+                   help="exit with status 1 when any of the run's claims fails (they are printed either way)")
     p.add_argument("--feedback-only", action="store_true",
                    help="visual scenarios: feedback only, no feedforward (section 6.2; shorthand for "
                         "--set feedforward=false)")
@@ -255,6 +257,12 @@ def run_scenario(name, *, out=None, meshcat=None, zetas=None, method=None, durat
     print(f"{name}: " + ", ".join(f"{k}={metrics[k]:.4g}" if isinstance(metrics.get(k), float) else f"{k}={metrics.get(k)}"
                                    for k in keys if k in metrics), file=stream)
     print(f"wrote {out}/metrics.json", file=stream)
+    from vsdrake.scenarios.claims import collect_claims, format_claims
+
+    claims = collect_claims(name, metrics, features)
+    print(format_claims(claims), file=stream)
+    metrics = dict(metrics)
+    metrics["_claims_passed"] = all(c["passed"] for c in claims)
     return metrics
 
 
@@ -285,9 +293,12 @@ def _cmd_run(args) -> int:
     if args.duration is not None and "duration" in overrides and overrides["duration"] != args.duration:
         raise ConfigError(f"conflicting options: --duration {args.duration} and --set duration={overrides['duration']}"
                           "; give one")
-    run_scenario(args.name, out=args.out, meshcat=meshcat if args.meshcat or args._meshcat else None,
-                 zetas=args.zeta, method=args.method, duration=args.duration,
-                 overrides=overrides, scenario_file=args.scenario_file, features=args.features)
+    metrics = run_scenario(args.name, out=args.out, meshcat=meshcat if args.meshcat or args._meshcat else None,
+                           zetas=args.zeta, method=args.method, duration=args.duration,
+                           overrides=overrides, scenario_file=args.scenario_file, features=args.features)
+    if args.check and not metrics["_claims_passed"]:
+        print(f"{args.name}: a claim failed (--check)", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -2,7 +2,8 @@
 
 ``vsdrake run headline --out results`` runs ``tool-scenario-1..3`` and ``visual-scenario-1..2``
 (feedforward + feedback, visual-scenario-2 with feedback only, and the R1/R2-only feedback that
-reproduces section 7.2.1, docs/errata.md X12) in model mode, each into
+reproduces section 7.2.1, docs/errata.md X12) in model mode, and the tool and visual scenarios
+again through rendered images (rows marked "(rendered)", docs/errata.md V11), each into
 ``OUT/<scenario>/`` (metrics.json, timeseries.csv, plots, and a Meshcat recording.html of both
 robots), then prints and writes ``OUT/results.md`` and ``OUT/results.json``: scenario x metric,
 each next to the dissertation's claim, with a verdict. A scenario that fails is recorded as a
@@ -56,6 +57,29 @@ HEADLINE_RUNS = [
     ("visual-scenario-2 feedback only", "visual-scenario-2", {"feedforward": False}, {
         "settling_time_s": ("< 3 s, slower than with feedforward", lambda v: v < 3.0),
         "final_feature_error_px_R3": ("R3 unmatched (local minimum, section 7.2.1)", lambda v: v > 0.5),
+    }),
+    # The same scenarios through the camera (docs/errata.md V11): rendered HD720 images at 60 fps,
+    # pixel-area integrated marker windows, the sphere fit. The checks use the *true* errors
+    # (the robots' real poses), held over the last 0.5 s; they are vsdrake's goals for the camera path.
+    ("tool-scenario-1 (rendered)", "tool-scenario-1", {"features": "rendered"}, {
+        "max_position_error_last_0_5_s_mm": ("goal: <= 1 mm, held over the last 0.5 s", lambda v: v <= 1.0),
+        "max_orientation_error_last_0_5_s_deg": ("goal: <= 0.1 deg tool axis, held", lambda v: v <= 0.1),
+    }),
+    ("tool-scenario-2 (rendered)", "tool-scenario-2", {"features": "rendered"}, {
+        "max_position_error_last_0_5_s_mm": ("goal: <= 1 mm, held over the last 0.5 s", lambda v: v <= 1.0),
+        "max_orientation_error_last_0_5_s_deg": ("goal: <= 0.1 deg tool axis, held", lambda v: v <= 0.1),
+    }),
+    ("tool-scenario-3 (rendered)", "tool-scenario-3", {"features": "rendered"}, {
+        "max_position_error_last_0_5_s_mm": ("goal: <= 1 mm, held over the last 0.5 s", lambda v: v <= 1.0),
+        "max_orientation_error_last_0_5_s_deg": ("goal: <= 0.1 deg tool axis, held", lambda v: v <= 0.1),
+    }),
+    ("visual-scenario-1 (rendered)", "visual-scenario-1", {"features": "rendered"}, {
+        "max_true_feature_error_last_0_5_s_px": ("goal: all nine <= 0.5 px, held over the last 0.5 s",
+                                                 lambda v: v <= 0.5),
+    }),
+    ("visual-scenario-2 (rendered)", "visual-scenario-2", {"features": "rendered"}, {
+        "max_true_feature_error_last_0_5_s_px": ("goal: all nine <= 0.5 px, held over the last 0.5 s",
+                                                 lambda v: v <= 0.5),
     }),
     # docs/errata.md X12: the printed result comes back when only R1 and R2 are fed back
     ("visual R1/R2-only feedback", "visual-scenario-1",
@@ -120,7 +144,8 @@ def run(name: str = "headline", *, out=None, duration=None, meshcat=None, featur
             opts = dict(options)
             own = opts.pop("duration", None)
             d = own if duration is None else duration
-            m = _derived(mimo.run(scenario, out=sub, duration=d, meshcat=meshcat, features=features, **opts))
+            row_features = opts.pop("features", features)
+            m = _derived(mimo.run(scenario, out=sub, duration=d, meshcat=meshcat, features=row_features, **opts))
         except Exception as exc:  # noqa: BLE001 - a failed scenario is a row, the others still run
             rows.append({"label": label, "error": f"{type(exc).__name__}: {exc}"})
             print(f"{label}: FAILED ({type(exc).__name__}: {exc})", file=stream, flush=True)
@@ -137,7 +162,7 @@ def run(name: str = "headline", *, out=None, duration=None, meshcat=None, featur
               "all_agree": all(not r.get("error") and all(c["agrees"] for c in r["checks"].values()) for r in rows)}
     out.mkdir(parents=True, exist_ok=True)
     (out / "results.md").write_text(
-        "# vsdrake headline results (model features)\n\n" + table + "\n\nDisagreements are explained in "
+        "# vsdrake headline results (model features; rows marked rendered: through the camera)\n\n" + table + "\n\nDisagreements are explained in "
         "docs/errata.md; flags: `exceeds_joint_speed_limits` = faster than ABB's IRB 4600 axis speeds.\n")
     (out / "results.json").write_text(json.dumps(json_safe(result), indent=2))
     write_metrics(out, {"all_agree": result["all_agree"], "wall_time_s": result["wall_time_s"],

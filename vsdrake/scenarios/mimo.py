@@ -13,7 +13,8 @@ import numpy as np
 from vsdrake.control.metrics import is_stable, overshoot_pct, settling_time
 from vsdrake.diagrams.tool_system import ToolScenario, build_tool_system, set_initial_conditions
 from vsdrake.kinematics import forward_kinematics
-from vsdrake.maps.mimo import VisualModel, points_in_camera_visual
+from vsdrake.maps.mimo import VisualModel, points_in_camera_visual, psi
+from vsdrake.maps.observability import tool_observability
 from vsdrake.scenarios.output import advance_recorded, save_figure, write_metrics, write_timeseries
 from vsdrake.scenarios.scene import load_scene
 
@@ -233,10 +234,15 @@ def _angle(a, b):
     return np.rad2deg(np.arccos(np.clip(np.sum(a * b, axis=-1), -1.0, 1.0)))
 
 
+def _held(t, values, window: float = 0.5) -> float:
+    """Largest value over the last ``window`` s of the run (the issue's "held over the last 0.5 s")."""
+    return float(np.max(values[t >= t[-1] - window]))
+
+
 def tool_metrics(dut, series, scenario: ToolScenario, wall: float) -> dict:
     t = series["t"]
     q = series["tool_robot.state"][:, :6]
-    scene = scenario.scene or load_scene()
+    scene = dut.scene
     X = _tool_poses(q, scene.X_VT, dut.plant_tool_params)
     X_target = scene.X_VT @ dut.X_TTe_target
     p, p_target = X[:, :3, 3], X_target[:3, 3]
@@ -271,10 +277,22 @@ def tool_metrics(dut, series, scenario: ToolScenario, wall: float) -> dict:
     switch_log = [{"t_s": float(s[0]), "from": "measured" if s[1] == 1.0 else "estimated",
                    "to": "measured" if s[2] == 1.0 else "estimated", "output_jump_px": float(s[3])}
                   for s in dut.switch.switch_log]
+    observability = tool_observability(dut.q_T_target, dut.tool_model, tip=(0.0, 0.0, scene.tool.length))
+    axis_err = np.array([_angle(a_k, a_target) for a_k in a])
     return {
         "scenario": scenario.__class__.__name__,
         "settling_time_s": settle,
         "settling_definition": "position error norm stays within 2% of the initial distance to the target",
+        "max_position_error_last_0_5_s_mm": _held(t, err * 1e3),
+        "max_orientation_error_last_0_5_s_deg": _held(t, axis_err),
+        "features": dut.features,
+        "rendering": ({"rig": [int(dut.rig_camera.width), int(dut.rig_camera.height)], "supersample": dut.supersample,
+                       "refine": dut.detector.params.refine} if dut.features == "rendered" else None),
+        "tool_layout": scene.tool.layout or "custom",
+        "tool_rank5": observability.rank == 5,
+        "tool_observability": {**observability.as_dict(),
+                               "note": "J_H at the target: rank, condition number, and the first-order tip "
+                                       "position / tool-axis standard deviation for 0.1 px on every feature"},
         "overshoot_pct": float(max(overshoots) if overshoots else 0.0),
         "per_axis": per_axis,
         "initial_distance_m": dist0,
@@ -322,7 +340,7 @@ def _plot(out, series, dut, scenario):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    scene = scenario.scene or load_scene()
+    scene = dut.scene
     t = series["t"]
     X = _tool_poses(series["tool_robot.state"][:, :6], scene.X_VT, dut.plant_tool_params)
     X_target = scene.X_VT @ dut.X_TTe_target
@@ -440,7 +458,20 @@ def visual_metrics(dut, series, scenario, wall) -> dict:
     seen = np.array([true_vis.camera.visible(points_in_camera_visual(qk, true_vis)) for qk in q[::step]])
     measured = np.flatnonzero(np.isfinite(e_norm))  # the markers may enter the view after the start
     e0 = e_norm[measured[0]] if len(measured) else np.nan
+    # What the camera really sees at the true pose (analytic projection), against the target: with rendered
+    # features the loop's own error (image_features) is the detector's view of it.
+    last = np.flatnonzero(t >= t[-1] - 0.5)
+    true_err = np.array([np.abs(psi(q[k], true_vis, allow_behind=True) - series["desired_features"][k]).max()
+                         for k in last])
+    rendered = getattr(dut, "features", "model") == "rendered"
     return {
+        "final_true_feature_error_px": float(true_err[-1]),
+        "max_true_feature_error_last_0_5_s_px": float(true_err.max()),
+        "true_feature_error_note": "max over the 9 coordinates of psi(true joints) - target features: the "
+                                   "camera's real error (final_feature_error_px is the loop's measured one)",
+        "features": getattr(dut, "features", "model"),
+        "rendering": ({"rig": [int(dut.rig_camera.width), int(dut.rig_camera.height)],
+                       "supersample": dut.supersample, "refine": dut.detector.params.refine} if rendered else None),
         "settling_time_s": settling_time(t, e_norm, 0.0, e0) if len(measured) else float("inf"),
         "settling_definition": "norm of the 9 feature errors stays within 2% of its first measured value",
         "overshoot_pct": _projected_overshoot_pct(X[:, :3, 3], X_t[:3, 3]),
