@@ -21,8 +21,8 @@ __all__ = ["RenderedFeatures", "default_rig_camera", "pixel_rescale", "add_rende
            "initialize_frame_holds", "RENDERED_DEFAULT_FPS", "RENDERED_DEFAULT_SUPERSAMPLE", "resolve_supersample", "add_frame_prediction", "rendered_detector_kwargs", "validate_run_options", "add_plant_loops", "attach_run_handles", "check_feature_options", "rig_camera_for"]
 
 #: Frame rate of the rendered camera when a scenario does not set one: the ZED 2's rate in its
-#: HD720 mode (60 fps), the rig's default resolution.
-RENDERED_DEFAULT_FPS = 60.0
+#: HD1080 mode (30 fps), the rig's default resolution.
+RENDERED_DEFAULT_FPS = 30.0
 
 #: Rays per pixel side of the pixel-area integrated marker windows when a rendered run does not set
 #: one (docs/errata.md V11: the point-sampled frame cannot locate a 5-7 px marker better than ~0.08 px).
@@ -30,12 +30,13 @@ RENDERED_DEFAULT_SUPERSAMPLE = 5
 
 
 def default_rig_camera() -> StereoCamera:
-    """The rig's default intrinsics: the ZED 2 in its HD720 mode, 1280 x 720 at 60 fps.
+    """The rig's default intrinsics: the ZED 2 in its HD1080 mode, 1920 x 1080 at 30 fps.
 
-    Measured (docs/errata.md V11): with pixel-area integrated windows this mode locates the markers
-    well enough for the 1 mm tool loop, at 60 fps where 1080p runs at 30 fps.
+    Measured (docs/errata.md V11): HD720 at 60 fps images the 12 mm markers at ~4.4 px, below eq.
+    4.60's 5 px, and leaves the rendered tool-scenario-2 at 0.94 mm (1080p: 0.11 mm); the
+    encoder-based FramePrediction makes up for 1080p's lower frame rate.
     """
-    return ZED2.scaled(1280, 720)
+    return ZED2
 
 
 def resolve_supersample(features: str, supersample: int | None) -> int:
@@ -87,7 +88,8 @@ class RenderedFeatures:
 
 def add_rendered_features(builder, loop, detector, rig_camera: StereoCamera, model_camera: StereoCamera,
                           predicted_features, *, prefix: str = "", image_noise=None, average_frames: int = 1,
-                          frame_period: float | None = None, seed: int = 0, supersample: int = 1) -> RenderedFeatures:
+                          frame_period: float | None = None, seed: int = 0, supersample: int = 1,
+                          average_mode: str = "block") -> RenderedFeatures:
     """Wire rig -> [windows] -> [ImageNoise -> ImageAverager] -> detector -> model pixels into ``builder``.
 
     With ``supersample`` = k >= 2 the rig's frames pass through
@@ -99,8 +101,10 @@ def add_rendered_features(builder, loop, detector, rig_camera: StereoCamera, mod
     With ``image_noise`` (sigma in grey levels) each
     lens's frames get noise (eqs. 1.1-1.2; seeds ``seed`` and ``seed + 1``); with
     ``average_frames`` = N > 1 each lens's ImageAverager takes a frame every ``frame_period``
-    s and latches the mean of N (eqs. 1.4-1.5), so the detector sees one averaged image per
-    N frames (hold the features at N * frame_period, :func:`add_frame_sampling`).
+    s: ``average_mode="block"`` latches the mean of N (eqs. 1.4-1.5), so the detector sees one
+    averaged image per N frames (hold the features at N * frame_period,
+    :func:`add_frame_sampling`); ``"running"`` updates a recursive mean of up to N frames at
+    every frame and restarts it when the predicted features move (hold at ``frame_period``).
 
     Parameters
     ----------
@@ -139,6 +143,7 @@ def add_rendered_features(builder, loop, detector, rig_camera: StereoCamera, mod
         raise ValueError(f"average_frames must be an integer >= 1; got {average_frames!r}")
     if average_frames > 1 and frame_period is None:
         raise ValueError("average_frames > 1 needs frame_period (s between the averaged frames)")
+    averagers = []
     for k, lens in enumerate(("left", "right")):
         image = sources[lens]
         if image_noise is not None:
@@ -152,8 +157,10 @@ def add_rendered_features(builder, loop, detector, rig_camera: StereoCamera, mod
             from vsdrake.systems.vision import ImageAverager
 
             avg = builder.AddNamedSystem(f"{prefix}{lens}_image_averager",
-                                         ImageAverager(int(average_frames), frame_period, rig_camera))
+                                         ImageAverager(int(average_frames), frame_period, rig_camera, mode=average_mode,
+                                                       motion_size=3 * n))
             builder.Connect(image, avg.GetInputPort("rgb_image"))
+            averagers.append(avg)
             image = avg.GetOutputPort("rgb_image")
         builder.Connect(image, detector.GetInputPort(f"{lens}_rgb_image"))
     # identity tracking: the prediction in rig pixels = D^-1 (model pixels - y0)
@@ -164,6 +171,9 @@ def add_rendered_features(builder, loop, detector, rig_camera: StereoCamera, mod
     builder.Connect(builder.AddNamedSystem(f"{prefix}rig_pixel_offset", ConstantVectorSource(-D_inv @ y0))
                     .get_output_port(), rig_offset.get_input_port(1))
     builder.Connect(rig_offset.get_output_port(), detector.GetInputPort("predicted_features"))
+    for avg in averagers:  # a running average restarts when the predicted markers move
+        if average_mode == "running":
+            builder.Connect(rig_offset.get_output_port(), avg.GetInputPort("motion"))
     if windows is not None:
         builder.Connect(rig_offset.get_output_port(), windows.GetInputPort("predicted_features"))
     to_model = builder.AddNamedSystem(f"{prefix}rendered_features_in_model_pixels", MatrixGain(D))
@@ -175,7 +185,16 @@ def add_rendered_features(builder, loop, detector, rig_camera: StereoCamera, mod
     return RenderedFeatures(rig, detector, measured.get_output_port(), detector.GetOutputPort("features_valid"))
 
 
-def add_frame_sampling(builder, image_features, features_valid, n_points: int, period: float, *, prefix: str = ""):
+def _frame_hold(builder, name, period, size, cut_time):
+    if cut_time is None:
+        return builder.AddNamedSystem(name, ZeroOrderHold(period, size))
+    from vsdrake.systems.vision import CameraFeedCut
+
+    return builder.AddNamedSystem(name, CameraFeedCut(period, size, cut_time))
+
+
+def add_frame_sampling(builder, image_features, features_valid, n_points: int, period: float, *, prefix: str = "",
+                       cut_time: float | None = None):
     """Hold the features of the latest camera frame: one ``ZeroOrderHold`` each for features and validity.
 
     A camera delivers a frame every ``period`` s (1 / fps); the controller, which may run
@@ -183,18 +202,19 @@ def add_frame_sampling(builder, image_features, features_valid, n_points: int, p
     renderer run once per frame: nothing downstream evaluates the detector between frames.
     Returns (held image_features port, held features_valid port, [holds]); call
     :func:`initialize_frame_holds` on a new context so the first frame is the one at t = 0.
+    ``cut_time``: the camera feed is cut there (the holds keep the last frame; a test of the loop).
     """
     if not (np.isfinite(period) and period > 0):
         raise ValueError(f"frame period must be a finite number of seconds > 0; got {period!r}")
-    hold_f = builder.AddNamedSystem(f"{prefix}frame_hold_features", ZeroOrderHold(period, 3 * n_points))
-    hold_v = builder.AddNamedSystem(f"{prefix}frame_hold_valid", ZeroOrderHold(period, n_points))
+    hold_f = _frame_hold(builder, f"{prefix}frame_hold_features", period, 3 * n_points, cut_time)
+    hold_v = _frame_hold(builder, f"{prefix}frame_hold_valid", period, n_points, cut_time)
     builder.Connect(image_features, hold_f.get_input_port())
     builder.Connect(features_valid, hold_v.get_input_port())
     return hold_f.get_output_port(), hold_v.get_output_port(), [hold_f, hold_v]
 
 
 def add_frame_prediction(builder, held_features, q_port, feature_map, n_points: int, period: float, *,
-                         prefix: str = ""):
+                         prefix: str = "", cut_time: float | None = None):
     """Carry the held frame's features forward by the encoders (:class:`~vsdrake.systems.maps.FramePrediction`).
 
     Holds ``q_port`` (the encoders) at the frame instants, beside the features' hold; returns
@@ -202,7 +222,7 @@ def add_frame_prediction(builder, held_features, q_port, feature_map, n_points: 
     """
     from vsdrake.systems.maps import FramePrediction
 
-    hold_q = builder.AddNamedSystem(f"{prefix}frame_hold_q", ZeroOrderHold(period, 6))
+    hold_q = _frame_hold(builder, f"{prefix}frame_hold_q", period, 6, cut_time)
     builder.Connect(q_port, hold_q.get_input_port())
     prediction = builder.AddNamedSystem(f"{prefix}frame_prediction", FramePrediction(feature_map, n_points))
     builder.Connect(held_features, prediction.GetInputPort("frame_features"))

@@ -9,7 +9,7 @@ both robots:  the inner loops of build_inner_loop (MultibodyPlant + feedback lin
               with the joint disturbance d_q on the tool robot.
 
 Features: ``"model"`` uses the analytic map H (CameraAndToolMap). ``"rendered"`` puts the
-ZED 2 stereo rig (two VTK RgbdSensors, default 960 x 540) on the inner loop's SceneGraph and
+ZED 2 stereo rig (two VTK RgbdSensors, default 1920 x 1080 at 30 fps, pixel-area integrated marker windows) on the inner loop's SceneGraph and
 feeds FeaturesFromImages (identities predicted by the analytic estimate eq. 6.24) into the
 switch's ``measured_features``, rescaled to the model camera's pixels. The images are rendered
 only when the features are evaluated: at the controller's periodic update (and by loggers).
@@ -74,7 +74,7 @@ class ToolScenario:
     #: "continuous": a witness function locates the crossing (needs witness isolation, ~3x slower).
     switch: str = "sampled"
     #: Camera frame rate (fps): the switch and controller read the latest frame. None: a new measurement
-    #: at every controller update with model features, RENDERED_DEFAULT_FPS (60, ZED 2 HD720) rendered.
+    #: at every controller update with model features, RENDERED_DEFAULT_FPS (30, ZED 2 HD1080) rendered.
     camera_fps: float | None = None
     #: Flag the run (metrics ``markers_lost_timeout_exceeded``) if the fed-back features stay invalid longer (s).
     lost_timeout: float = 0.5
@@ -97,6 +97,8 @@ class ToolScenario:
     #: Carry each camera frame's features forward to the controller's updates by the encoders
     #: (FramePrediction); None: on with rendered features, off with model features.
     frame_prediction: bool | None = None
+    #: Test of the camera path: cut the camera feed at this time (s); the holds keep the last frame.
+    camera_cut_s: float | None = None
 
     @property
     def plant_tool_params(self):
@@ -115,6 +117,8 @@ class ToolScenario:
             raise ValueError(f"q_V_deg must be None or 6 finite angles; got {self.q_V_deg!r}")
         if self.switch not in ("sampled", "continuous"):
             raise ValueError(f"switch must be 'sampled' or 'continuous'; got {self.switch!r}")
+        if self.camera_cut_s is not None and not (np.isfinite(self.camera_cut_s) and self.camera_cut_s >= 0):
+            raise ValueError(f"camera_cut_s must be None or a time >= 0 s; got {self.camera_cut_s!r}")
         if self.tool_layout is not None and self.tool_layout not in TOOL_LAYOUTS:
             raise ValueError(f"tool_layout must be None or one of {sorted(TOOL_LAYOUTS)}; got {self.tool_layout!r}")
 
@@ -197,7 +201,7 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
         The MultibodyPlant inner loops of :func:`build_inner_loop` (the only option so far).
     camera : StereoCamera, optional
         ``"rendered"`` only: the rig's intrinsics, the model camera at another resolution
-        (default ``ZED2.scaled(960, 540)``). Detected features are rescaled to the model
+        (default ``ZED2``, 1920 x 1080). Detected features are rescaled to the model
         camera's pixels, so every port has the same units as with ``"model"``.
     supersample : int, optional
         Rendered features only: k >= 2 integrates each pixel of the windows around the
@@ -275,11 +279,12 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
     fps = scenario.camera_fps if (scenario.camera_fps is not None or features == "model") else RENDERED_DEFAULT_FPS
     if fps is not None:  # the latest camera frame
         measured_port, measured_valid, holds = add_frame_sampling(builder, measured_port, measured_valid,
-                                                                  model.n_points, 1.0 / fps)
+                                                                  model.n_points, 1.0 / fps,
+                                                                  cut_time=scenario.camera_cut_s)
         if scenario.frame_prediction if scenario.frame_prediction is not None else features == "rendered":
             measured_port, q_holds = add_frame_prediction(
                 builder, measured_port, q_enc.get_output_port(), lambda q: h_map(q, model, allow_behind=True),
-                model.n_points, 1.0 / fps)
+                model.n_points, 1.0 / fps, cut_time=scenario.camera_cut_s)
             holds = holds + q_holds
     if features == "model":
         margin = measured

@@ -7,7 +7,7 @@ both robots:  the inner loops of build_inner_loop, with the joint disturbance d_
 
 Features: ``"model"`` uses the analytic map Psi (CameraOnRobotMap) of the *true*
 camera robot. ``"rendered"`` renders R1..R3 with the ZED 2 rig on the camera robot
-(two VTK RgbdSensors, default 960 x 540) and detects them (FeaturesFromImages; the
+(two VTK RgbdSensors, default 1920 x 1080 at 30 fps, pixel-area integrated marker windows) and detects them (FeaturesFromImages; the
 identities are predicted by Psi at the encoder angles), rescaled to the model
 camera's pixels. A marker the detector misses is invalid: the controller then holds.
 """
@@ -71,7 +71,7 @@ class VisualScenario:
     #: Flag the run (metrics ``markers_lost_timeout_exceeded``) if the features stay invalid longer (s).
     lost_timeout: float = 0.5
     #: Camera frame rate (fps): the controller reads the latest frame. None: a new measurement at every
-    #: controller update with model features, RENDERED_DEFAULT_FPS (60, the ZED 2 at HD720) rendered.
+    #: controller update with model features, RENDERED_DEFAULT_FPS (30, the ZED 2 at HD1080) rendered.
     camera_fps: float | None = None
     #: Absolute start / target joints (deg); default q-bar_V + q_start_offset_deg / q-bar_V.
     q_start_deg: list[float] | None = None
@@ -83,6 +83,9 @@ class VisualScenario:
     #: the camera delivers one averaged image per N frames.
     image_noise_sigma: float | None = None
     average_frames: int = 1
+    #: "running": a recursive mean of up to average_frames frames, updated every frame and restarted when the
+    #: camera moves (the measurement rate stays the camera's); "block": eq. (1.5)'s one image per N frames.
+    average_mode: str = "running"
     #: Carry each camera frame's features forward to the controller's updates by the encoders
     #: (FramePrediction); None: on with rendered features, off with model features.
     frame_prediction: bool | None = None
@@ -111,6 +114,8 @@ class VisualScenario:
                 raise ValueError(f"{name} must be None or 6 finite angles; got {v!r}")
         if self.q_start_deg is not None and np.any(np.asarray(self.q_start_offset_deg, float) != 0):
             raise ValueError("conflicting options: q_start_deg and a non-zero q_start_offset_deg; give one")
+        if self.average_mode not in ("running", "block"):
+            raise ValueError(f"average_mode must be 'running' or 'block'; got {self.average_mode!r}")
         if int(self.average_frames) != self.average_frames or self.average_frames < 1:
             raise ValueError(f"average_frames must be an integer >= 1; got {self.average_frames!r}")
         if self.image_noise_sigma is not None and not (np.isfinite(self.image_noise_sigma)
@@ -154,7 +159,7 @@ def build_visual_system(scenario: VisualScenario, meshcat=None, *, features: str
         ``"rendered"``: subsystems ``camera_left``, ``camera_right`` (RgbdSensors on the
         camera robot's lenses) and ``reference_feature_detector``.
     camera : StereoCamera, optional
-        ``"rendered"`` only: the rig's intrinsics (default ``ZED2.scaled(960, 540)``).
+        ``"rendered"`` only: the rig's intrinsics (default ``ZED2``, 1920 x 1080).
     supersample : int, optional
         Rendered features only: k >= 2 integrates each pixel of the windows around the
         predicted markers over k x k rays and detects with ``refine="sphere"``; 1 = the
@@ -222,19 +227,22 @@ def build_visual_system(scenario: VisualScenario, meshcat=None, *, features: str
         rendered = add_rendered_features(builder, loop, detector, rig_camera, model.camera,
                                          predicted.GetOutputPort("image_features"),
                                          image_noise=scenario.image_noise_sigma,
-                                         average_frames=scenario.average_frames, frame_period=1.0 / fps, supersample=supersample)
+                                         average_frames=scenario.average_frames, frame_period=1.0 / fps, supersample=supersample,
+                                         average_mode=scenario.average_mode)
         features_port, valid_port = rendered.image_features, rendered.features_valid
     # the controller's encoders: q + d_q, like the tool system's (never the true joints)
     q_encoders = builder.AddNamedSystem("camera_q_encoders", MatrixGain(np.hstack([np.eye(6), np.zeros((6, 6))])))
     builder.Connect(inner_out("q_measured"), q_encoders.get_input_port())
     holds = []
-    if fps is not None:  # one measurement per (averaged) camera image
+    # one measurement per (averaged) camera image: every frame, or every N frames for block averaging
+    frame_period = (scenario.average_frames if scenario.average_mode == "block" else 1) / fps if fps else None
+    if fps is not None:
         features_port, valid_port, holds = add_frame_sampling(builder, features_port, valid_port, model.n_points,
-                                                              scenario.average_frames / fps)
+                                                              frame_period)
         if scenario.frame_prediction if scenario.frame_prediction is not None else features == "rendered":
             features_port, q_holds = add_frame_prediction(
                 builder, features_port, q_encoders.get_output_port(), lambda q: psi(q, model, allow_behind=True),
-                model.n_points, scenario.average_frames / fps)
+                model.n_points, frame_period)
             holds = holds + q_holds
     controller = builder.AddNamedSystem("adaptive_youla_controller", AdaptiveYoulaController(
         model, q0, period=scenario.controller_period, zeta=scenario.zeta, omega_n=scenario.omega_n,

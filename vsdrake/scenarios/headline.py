@@ -58,7 +58,7 @@ HEADLINE_RUNS = [
         "settling_time_s": ("< 3 s, slower than with feedforward", lambda v: v < 3.0),
         "final_feature_error_px_R3": ("R3 unmatched (local minimum, section 7.2.1)", lambda v: v > 0.5),
     }),
-    # The same scenarios through the camera (docs/errata.md V11): rendered HD720 images at 60 fps,
+    # The same scenarios through the camera (docs/errata.md V11): rendered HD1080 images at 30 fps,
     # pixel-area integrated marker windows, the sphere fit. The checks use the *true* errors
     # (the robots' real poses), held over the last 0.5 s; they are vsdrake's goals for the camera path.
     ("tool-scenario-1 (rendered)", "tool-scenario-1", {"features": "rendered"}, {

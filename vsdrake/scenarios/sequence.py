@@ -416,8 +416,9 @@ def run(name: str = "full-sequence", *, out=None, duration=None, meshcat=None, f
     meshcat : Meshcat, optional
         Record into this Meshcat; without it (and ``record=True``) a private ``Meshcat`` records.
     features : {"rendered", "model"}
-        Image features of stages 2 and 3: rendered ZED 2 images (960 x 540, 60 fps; stage 2 with
-        the found node's noise and N-frame averaging) or the analytic maps (a quick run).
+        Image features of stages 2 and 3: rendered ZED 2 images (1920 x 1080, 30 fps, pixel-area
+        integrated marker windows; stage 2 with the found node's noise and a running average of up
+        to N frames while the camera is still) or the analytic maps (a quick run).
     seed : int
         Search field and tie-break seed (stage 1).
     search_mode : {"fast", "rendered"}
@@ -429,8 +430,9 @@ def run(name: str = "full-sequence", *, out=None, duration=None, meshcat=None, f
     field : {"dissertation", "two_minima", "random"}
         Stage 1's noise field.
     max_average_frames : int
-        Cap on stage 2's frames per averaged image (N = min(stage 1's N, cap)); bounds the delay
-        of the averaged image (N / 60 fps). Both N and the cap are reported.
+        Cap on stage 2's frames per averaged image (N = min(stage 1's N, cap)). With the running
+        average the measurement rate stays the camera's; the cap bounds the average's memory.
+        Both N and the cap are reported.
     stage2_duration, stage3_duration : float, optional
         Simulated time of each stage (s).
     look_at : (3,), optional

@@ -33,7 +33,7 @@ from vsdrake.vision.detection import (
 from vsdrake.vision.noise import NoiseField, add_image_noise
 from vsdrake.vision.supersampling import bin_window, marker_window_half_size, window_geometry
 
-__all__ = ["ImageNoise", "ImageAverager", "FeaturesFromImages", "SupersampledStereoWindows"]
+__all__ = ["ImageNoise", "ImageAverager", "FeaturesFromImages", "SupersampledStereoWindows", "CameraFeedCut"]
 
 
 def _image_value(camera: StereoCamera):
@@ -122,38 +122,55 @@ class ImageNoise(LeafSystem):
 
 
 class ImageAverager(LeafSystem):
-    """The mean of N frames taken at one pose, eqs. (1.4)-(1.5).
+    """The mean of N frames taken at one pose, eqs. (1.4)-(1.5): in blocks, or running while the camera is still.
 
     .. pydrake_system::
 
         name: ImageAverager
         input_ports:
         - rgb_image
+        - motion (optional)
         output_ports:
         - rgb_image
         - frames_averaged
 
-    Every ``period`` seconds the input frame is added to a running sum (abstract
-    state). When N frames have been taken, their mean (rounded to 8 bits) is
-    latched on ``rgb_image`` and the sum restarts. Before the first N frames
-    the output is the mean of the frames taken so far; ``frames_averaged``
-    says how many frames the output holds (0 before the first update).
-    Rounding to 8 bits adds 1/sqrt(12) = 0.29 grey levels of noise:
-    sigma_out^2 = sigma^2 / N + 1/12.
+    Every ``period`` seconds the input frame is taken (abstract state).
+
+    - ``mode="block"`` (eq. 1.5 as printed): when N frames have been taken, their mean (rounded
+      to 8 bits) is latched on ``rgb_image`` and the sum restarts; the measurement rate is
+      1 / (N period). Before the first N frames the output is the mean of the frames so far.
+    - ``mode="running"``: the output is the recursive mean m += (frame - m) / n with
+      n = min(frames since the last restart, N), updated at every frame, so the rate stays
+      1 / period. After N frames it is an exponential average of weight 1 / N (noise variance
+      sigma^2 / (2N - 1)). The average restarts from the newest frame when the ``motion`` input
+      (e.g. the markers' predicted image features, from the encoders) has moved by more than
+      ``motion_tolerance_px`` since the average began: frames of a moving camera are not
+      averaged together.
+
+    ``frames_averaged`` says how many frames the output holds (0 before the first update).
+    Rounding to 8 bits adds 1/sqrt(12) = 0.29 grey levels of noise: sigma_out^2 = sigma^2 / N + 1/12.
     """
 
-    def __init__(self, num_frames: int, period: float, camera: StereoCamera = ZED2):
+    def __init__(self, num_frames: int, period: float, camera: StereoCamera = ZED2, *, mode: str = "block",
+                 motion_size: int = 0, motion_tolerance_px: float = 0.05):
         super().__init__()
         if int(num_frames) != num_frames or num_frames < 1:
             raise ValueError(f"num_frames must be an integer >= 1; got {num_frames!r}")
         if not (np.isfinite(period) and period > 0):
             raise ValueError(f"period must be > 0 s; got {period!r}")
+        if mode not in ("block", "running"):
+            raise ValueError(f"mode must be 'block' or 'running'; got {mode!r}")
+        if not (np.isfinite(motion_tolerance_px) and motion_tolerance_px > 0):
+            raise ValueError(f"motion_tolerance_px must be > 0; got {motion_tolerance_px!r}")
         self._n = int(num_frames)
+        self._mode = mode
+        self._tol = float(motion_tolerance_px)
         self._camera = camera
         self._image_port = self.DeclareAbstractInputPort("rgb_image", _image_value(camera))
+        self._motion_port = self.DeclareVectorInputPort("motion", max(int(motion_size), 1))
         shape = (int(camera.height), int(camera.width), 3)
         self._state = self.DeclareAbstractState(
-            AbstractValue.Make({"sum": np.zeros(shape), "count": 0, "mean": np.zeros(shape), "held": 0})
+            AbstractValue.Make({"sum": np.zeros(shape), "count": 0, "mean": np.zeros(shape), "held": 0, "ref": None})
         )
         self.DeclarePeriodicUnrestrictedUpdateEvent(float(period), 0.0, self._take_frame)
         self.DeclareAbstractOutputPort(
@@ -169,14 +186,38 @@ class ImageAverager(LeafSystem):
     def num_frames(self) -> int:
         return self._n
 
+    @property
+    def mode(self) -> str:
+        return self._mode
+
+    def _moved(self, context, ref) -> tuple[bool, object]:
+        if not self._motion_port.HasValue(context):
+            return False, None
+        m = np.array(self._motion_port.Eval(context), float)
+        if ref is None:
+            return True, m
+        d = np.abs(m - ref)
+        return bool(np.any(d[np.isfinite(d)] > self._tol) or np.any(np.isfinite(m) != np.isfinite(ref))), m
+
     def _take_frame(self, context, state):
         old = context.get_abstract_state(self._state).get_value()
-        frame = as_rgb(self._image_port.Eval(context), self._camera)
+        frame = as_rgb(self._image_port.Eval(context), self._camera).astype(float)
+        if self._mode == "running":
+            moved, m = self._moved(context, old["ref"])
+            if old["count"] == 0 or moved:
+                new = {"sum": old["sum"], "count": 1, "mean": frame, "held": 1, "ref": m}
+            else:
+                n = min(old["count"] + 1, self._n)
+                mean = old["mean"] + (frame - old["mean"]) / n
+                new = {"sum": old["sum"], "count": n, "mean": mean, "held": n, "ref": old["ref"]}
+            state.get_mutable_abstract_state(self._state).set_value(new)
+            return
         total = old["sum"] + frame
         count = old["count"] + 1
-        new = {"sum": total, "count": count, "mean": old["mean"], "held": old["held"]}
+        new = {"sum": total, "count": count, "mean": old["mean"], "held": old["held"], "ref": None}
         if count >= self._n:  # eq. (1.5): N frames taken, latch their mean and start again
-            new = {"sum": np.zeros_like(total), "count": 0, "mean": average_images([total / count]), "held": count}
+            new = {"sum": np.zeros_like(total), "count": 0, "mean": average_images([total / count]), "held": count,
+                   "ref": None}
         elif old["held"] < self._n:  # still filling the first batch: show the running mean
             new["mean"], new["held"] = total / count, count
         state.get_mutable_abstract_state(self._state).set_value(new)
@@ -404,3 +445,45 @@ class SupersampledStereoWindows(LeafSystem):
                 patch = bin_window(g, np.asarray(virtual.data)[:, :, :3])
                 frame[g.y0 : g.y0 + g.height, g.x0 : g.x0 + g.width] = np.clip(np.rint(patch), 0, 255).astype(np.uint8)
         _to_rgba8(frame, output.get_mutable_value())
+
+
+class CameraFeedCut(LeafSystem):
+    """A zero-order hold that stops taking samples at ``cut_time``: the camera feed is cut there.
+
+    .. pydrake_system::
+
+        name: CameraFeedCut
+        input_ports:
+        - u0
+        output_ports:
+        - y0
+
+    Until ``cut_time`` it is a ``ZeroOrderHold(period, size)`` (samples at k period); afterwards
+    it keeps the last sample. For the test that the closed loop really uses its camera: with the
+    feed cut after the first frame, only the encoders and the model move the features.
+    """
+
+    def __init__(self, period: float, size: int, cut_time: float):
+        super().__init__()
+        if not (np.isfinite(period) and period > 0):
+            raise ValueError(f"period must be > 0 s; got {period!r}")
+        if not (np.isfinite(cut_time) and cut_time >= 0):
+            raise ValueError(f"cut_time must be >= 0 s; got {cut_time!r}")
+        self._cut = float(cut_time)
+        self._input = self.DeclareVectorInputPort("u0", int(size))
+        self._state = self.DeclareDiscreteState(int(size))
+        self.DeclarePeriodicDiscreteUpdateEvent(float(period), 0.0, self._sample)
+        self.DeclareStateOutputPort("y0", self._state)
+
+    def get_input_port(self):  # the ZeroOrderHold API the frame-hold helpers use
+        return self._input
+
+    def get_output_port(self):
+        return LeafSystem.get_output_port(self, 0)
+
+    def SetVectorState(self, context, value):
+        context.SetDiscreteState(self._state, value)
+
+    def _sample(self, context, discrete_state):
+        if context.get_time() <= self._cut + 1e-12:
+            discrete_state.set_value(self._state, self._input.Eval(context))
