@@ -18,7 +18,7 @@ from pydrake.systems.primitives import Adder, ConstantVectorSource, MatrixGain, 
 from vsdrake.camera.stereo import ZED2, StereoCamera
 
 __all__ = ["RenderedFeatures", "default_rig_camera", "pixel_rescale", "add_rendered_features", "add_frame_sampling",
-           "initialize_frame_holds", "RENDERED_DEFAULT_FPS", "RENDERED_DEFAULT_SUPERSAMPLE", "resolve_supersample", "add_frame_prediction", "rendered_detector_kwargs", "validate_run_options", "add_plant_loops", "attach_run_handles", "check_feature_options", "rig_camera_for"]
+           "initialize_frame_holds", "RENDERED_DEFAULT_FPS", "RENDERED_DEFAULT_SUPERSAMPLE", "resolve_supersample", "add_frame_prediction", "rendered_detector_kwargs", "sphere_detector_params", "validate_run_options", "add_plant_loops", "attach_run_handles", "check_feature_options", "rig_camera_for"]
 
 #: Frame rate of the rendered camera when a scenario does not set one: the ZED 2's rate in its
 #: HD1080 mode (30 fps), the rig's default resolution.
@@ -54,9 +54,23 @@ def rendered_detector_kwargs(scene, supersample: int, detector_options: dict | N
     override them."""
     from vsdrake.vision.detection import DetectorParams
 
-    refine = "sphere" if supersample > 1 else "circle"
-    return {"roi": True, "params": DetectorParams(marker_diameter=float(scene.marker_diameter), refine=refine),
-            **(detector_options or {})}
+    if supersample > 1:
+        params = sphere_detector_params(float(scene.marker_diameter))
+    else:
+        params = DetectorParams(marker_diameter=float(scene.marker_diameter), refine="circle")
+    return {"roi": True, "params": params, **(detector_options or {})}
+
+
+def sphere_detector_params(marker_diameter: float = 0.012):
+    """DetectorParams of the integrated-window path: the sphere fit, and a 5 px epipolar gate.
+
+    The candidates' silhouette centroids can be 2-4 px off where a mounting arm or the robot lies
+    behind a marker (measured on the benchmark poses); the pair's sphere fit removes that, so the
+    pairing must not reject the pair first. Identities still come from the prediction.
+    """
+    from vsdrake.vision.detection import DetectorParams
+
+    return DetectorParams(marker_diameter=marker_diameter, refine="sphere", epipolar_tolerance_px=5.0)
 
 
 def pixel_rescale(rig_camera: StereoCamera, model_camera: StereoCamera, n_points: int):
