@@ -49,7 +49,10 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-GOLDEN = REPO / "tests" / "golden" / "metrics_2026-12-17.json"
+GOLDEN = REPO / "tests" / "golden" / "metrics_2026-12-17-constellation.json"
+#: The file frozen before the reference scene's tool layout changed to "constellation" (docs/errata.md
+#: V11): the dissertation's on-axis layout (``--set tool_layout=dissertation``) must still reproduce it.
+BEFORE_CONSTELLATION = REPO / "tests" / "golden" / "metrics_2026-12-17.json"
 FORMAT = 1
 
 #: Scenarios ``vsdrake list`` shows that are not captured, and why.
@@ -127,10 +130,10 @@ def command(name: str) -> list[str]:
     return ["run", name, *EXTRA_ARGS.get(name, [])]
 
 
-def run_raw(name: str, out: Path) -> dict[str, dict]:
+def run_raw(name: str, out: Path, extra_args=()) -> dict[str, dict]:
     """Run scenario ``name`` into ``out`` in a fresh process; return {relative path: metrics.json contents}."""
     out = Path(out)
-    r = subprocess.run([sys.executable, "-m", "vsdrake", *command(name), "--out", str(out)], cwd=REPO,
+    r = subprocess.run([sys.executable, "-m", "vsdrake", *command(name), *extra_args, "--out", str(out)], cwd=REPO,
                        env=child_env(), capture_output=True, text=True)
     if r.returncode != 0:
         raise RuntimeError(f"vsdrake {' '.join(command(name))} failed ({r.returncode}):\n{r.stdout}\n{r.stderr}")
@@ -176,13 +179,15 @@ def strip(value, path: str = "", stripped: dict | None = None):
     return value
 
 
-def run_scenario_metrics(name: str, stripped: dict | None = None, workdir: Path | None = None) -> dict[str, dict]:
+def run_scenario_metrics(name: str, stripped: dict | None = None, workdir: Path | None = None,
+                         extra_args=()) -> dict[str, dict]:
     """Run ``name`` (fresh process, temporary directory); return its stripped metrics by relative path.
 
-    This is what the golden file holds under ``scenarios[name]["metrics"]``.
+    This is what the golden file holds under ``scenarios[name]["metrics"]``; ``extra_args`` are more
+    ``vsdrake run`` options (e.g. ``["--set", "tool_layout=dissertation"]``).
     """
     with tempfile.TemporaryDirectory(prefix=f"golden-{name}-", dir=workdir) as tmp:
-        raw = run_raw(name, Path(tmp) / "out")
+        raw = run_raw(name, Path(tmp) / "out", extra_args)
     return {rel: strip(m, f"{name}/{rel}", stripped) for rel, m in raw.items()}
 
 

@@ -1,4 +1,10 @@
-"""The fast scenarios still produce exactly the metrics frozen in ``metrics_2026-12-17.json``.
+"""The fast scenarios still produce exactly the metrics frozen in ``metrics_2026-12-17-constellation.json``.
+
+Two golden files: ``metrics_2026-12-17.json`` was frozen before the reference scene's tool marker
+layout changed from the dissertation's two on-axis markers to the "constellation" (docs/errata.md
+V11); ``metrics_2026-12-17-constellation.json`` after. With ``--set tool_layout=dissertation`` the
+tool scenarios must still reproduce the first file to the last digit (only keys added since may be
+new): the layout change moved exactly what it should, and nothing else.
 
 The golden file was written by ``tools/freeze_golden.py`` (its header has the commit, the code
 version and the package versions). Each test here re-runs one scenario the way the script does
@@ -110,3 +116,12 @@ def test_fast_scenario_metrics_equal_the_golden_file_exactly(name, golden, this_
         f"{len(differences)} metric(s) of {name} differ from {freeze_golden.GOLDEN.name} (frozen at "
         f"{golden['header']['git_commit'][:12]}); if intended, re-freeze with `python tools/freeze_golden.py`:\n"
         + "\n".join(differences[:60]) + ("\n..." if len(differences) > 60 else ""))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["tool-scenario-1", "tool-scenario-2", "tool-scenario-3"])
+def test_dissertation_layout_reproduces_the_metrics_frozen_before_the_layout_change(name, this_repository, tmp_path):
+    before = freeze_golden.load_golden(freeze_golden.BEFORE_CONSTELLATION)["scenarios"][name]["metrics"]
+    now = freeze_golden.run_scenario_metrics(name, workdir=tmp_path, extra_args=["--set", "tool_layout=dissertation"])
+    changed = [d for d in freeze_golden.diff(before, now, name) if ": new (" not in d]
+    assert not changed, "\n".join(changed[:60])
