@@ -275,6 +275,7 @@ def build_visual_system(scenario: VisualScenario, meshcat=None, *, features: str
     diagram.visual_model, diagram.controller = model, controller
     diagram.plant_camera_params = true_params
     diagram.supersample = supersample
+    diagram.average_mode = scenario.average_mode
     attach_run_handles(diagram, features=features, fps=fps, holds=holds, loop=loop, inner=inner,
                        rig_camera=rig_camera if loop else None, detector=rendered.detector if loop else None)
     return diagram

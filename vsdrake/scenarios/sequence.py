@@ -301,6 +301,7 @@ def _stage2_metrics(dut, series, scenario, wall, *, loc, q_target, X_VC, look_at
         "q_T_held_deg": np.rad2deg(dut.q_T).tolist(),
     }
     m["averaging"] = {
+        **({"average_mode": dut.average_mode} if features == "rendered" else {}),
         "applies": features == "rendered",
         "pictures_needed_stage1": loc.pictures_needed,
         "max_average_frames": cap,
@@ -309,9 +310,12 @@ def _stage2_metrics(dut, series, scenario, wall, *, loc, q_target, X_VC, look_at
         "image_noise_sigma": loc.sigma if features == "rendered" else None,
         "averaged_noise_sigma_expected": loc.sigma / np.sqrt(n_used) if features == "rendered" else None,
         "camera_fps": dut.camera_fps,
-        "averaged_image_period_s": (n_used / dut.camera_fps) if features == "rendered" else None,
+        # the period of a new (averaged) measurement: every frame with the running average
+        "averaged_image_period_s": ((n_used if dut.average_mode == "block" else 1) / dut.camera_fps
+                                    if features == "rendered" else None),
         "note": ("model features are noise-free (no averaging)" if features == "model" else
-                 "each lens: noise of the found node's sigma on every frame, one average of N frames"),
+                 "each lens: noise of the found node's sigma on every frame; 'running': a recursive mean of up "
+                 "to N frames at every frame, restarted when the camera moves; 'block': one average of N frames"),
     }
     final_err = m["final_feature_error_px"]
     m["checks"] = {
