@@ -27,7 +27,7 @@ CELLS = [
            Youla design of eqs. (6.16)-(6.19); the smooth damping of eq. (6.34);
         3. `tool-scenario-1` (Fig. 7.1) with the metrics next to the dissertation's claims;
         4. `tool-scenario-2`: out of view near the wrist singularity, the hand-over of the switch;
-        5. the same loop through rendered images (VTK, 960 x 540, 60 fps);
+        5. the same loop through rendered images (VTK, 1920 x 1080 at 30 fps, pixel-area integrated marker windows);
         6. robustness to the true L2 / L4 (Fig. 7.4), a coarse grid here (`vsdrake sweep` for the full study).
 
         Set `VSDRAKE_MESHCAT=1` to watch in Meshcat. With `VSDRAKE_SMOKE=1` the runs are short.

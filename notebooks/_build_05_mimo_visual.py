@@ -97,7 +97,7 @@ CELLS = [
               {k: round(v, 3) for k, v in m["final_feature_error_px_per_point"].items()})
         '''
     ),
-    md("## 4. Rendered images (VTK, 960 x 540, 60 fps) against the analytic map"),
+    md("## 4. Rendered images (VTK, 1920 x 1080, integrated marker windows) against the analytic map"),
     code(
         r'''
         sc = VisualScenario(q_start_offset_deg=[10, -5, 5, 10, -10, 10], duration=0.1 if SMOKE else 0.5,
