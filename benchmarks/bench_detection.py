@@ -2,9 +2,10 @@
 
 A seeded set of random in-view poses of both robots (camera robot q-bar_V +- 3 deg per joint;
 tool robot over a bolt placed at random in the workpiece's reach, the tool 1.2 ... 2.4 m from
-the camera, tilted up to 10 deg), with R1..R3 and the tool markers I1, I2 (on the shaft, the
-dissertation's layout) and I3 (off-axis). Partly occluded markers are kept and reported apart
-(visible fraction from the label image < 0.9).
+the camera, tilted up to 10 deg), with R1..R3 and the tool markers I1, I2, I3: by default the
+reference scene's "constellation" layout (three off-axis markers, nothing in front of them);
+``--layout dissertation`` puts I1, I2 on the shaft (section 6.1's layout) with its off-axis I3.
+Partly occluded markers are kept and reported apart (visible fraction from the label image < 0.9).
 
 Estimators, side by side on the same poses (1080p units):
 
@@ -21,7 +22,7 @@ the noise-free window (sigma / sqrt(sum over pixels and channels of (dI/du)^2)).
 
 Usage::
 
-    .venv/bin/python benchmarks/bench_detection.py [--poses 120] [--k 5] [--json results/bench_detection.json]
+    .venv/bin/python benchmarks/bench_detection.py [--poses 120] [--k 5] [--layout dissertation] [--json results/bench_detection.json]
 """
 
 from __future__ import annotations
@@ -39,10 +40,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from vsdrake.camera import ZED2  # noqa: E402
 from vsdrake.diagrams.scene import CellHandles, scene_plant, set_scene_positions  # noqa: E402
+from vsdrake.diagrams.rendered_features import sphere_detector_params  # noqa: E402
 from vsdrake.diagrams.stereo_rig import LENSES, build_stereo_rig  # noqa: E402
 from vsdrake.kinematics import UnreachablePoseError, inverse_kinematics  # noqa: E402
 from vsdrake.maps import ToolModel, VisualModel, h_map, points_in_camera_visual, psi, tool_points_in_camera  # noqa: E402
-from vsdrake.scenarios.scene import load_scene  # noqa: E402
+from vsdrake.scenarios.scene import TOOL_LAYOUTS, load_scene  # noqa: E402
 from vsdrake.vision import (  # noqa: E402
     REFERENCE_MARKERS,
     TOOL_MARKERS,
@@ -65,12 +67,19 @@ def _rotation(axis_angle):
 
 
 class PoseSet:
-    """Renders of seeded random poses, one cell (diagram) per bolt position."""
+    """Renders of seeded random poses, one cell (diagram) per bolt position.
 
-    def __init__(self, n_poses: int, seed: int = 0, *, k: int = 5, n_bolts: int = 5):
+    ``layout``: a key of ``TOOL_LAYOUTS`` for the tool markers (default: the reference scene's);
+    I3 is always included.
+    """
+
+    def __init__(self, n_poses: int, seed: int = 0, *, k: int = 5, n_bolts: int = 5, layout: str | None = None):
         self.k = int(k)
         self.rng = np.random.default_rng(seed)
         base = load_scene()
+        if layout is not None:
+            base = replace(base, tool=base.tool.with_layout(layout))
+        self.layout = base.tool.layout
         self.poses = []
         per_bolt = int(np.ceil(n_poses / n_bolts))
         for b in range(n_bolts):
@@ -131,7 +140,8 @@ def detect(pose, method: str, *, noise: float = 0.0, frames: int = 1, rng=None):
     left, right = (pose["images"][lens + (".point" if point else "")] for lens in LENSES)
     if noise > 0:
         left, right = (average_images([add_image_noise(img, noise, rng) for _ in range(frames)]) for img in (left, right))
-    params = DetectorParams(refine={"circle": "circle", "silhouette-k1": "silhouette"}.get(method, method.split("-")[0]))
+    refine = {"circle": "circle", "silhouette-k1": "silhouette"}.get(method, method.split("-")[0])
+    params = sphere_detector_params() if refine == "sphere" else DetectorParams(refine=refine)
     prediction = pose["truth"] + 0.6  # a tracking prediction off by 0.6 px
     return detect_stereo_features(left, right, MARKERS, prediction, ZED2, params, roi=True).features
 
@@ -173,13 +183,14 @@ def cramer_rao(pose, sigma: float, frames: int = 1):
     return np.array(out)
 
 
-def run(n_poses: int = 120, seed: int = 0, k: int = 5, noise_poses: int = 30, sigmas=(2.0, 5.0, 10.0), frames=10):
+def run(n_poses: int = 120, seed: int = 0, k: int = 5, noise_poses: int = 30, sigmas=(2.0, 5.0, 10.0), frames=10,
+        layout: str | None = None):
     t0 = time.perf_counter()
-    ps = PoseSet(n_poses, seed, k=k)
+    ps = PoseSet(n_poses, seed, k=k, layout=layout)
     render_s = time.perf_counter() - t0
     methods = ("circle", "silhouette-k1", f"silhouette-k{k}", f"sphere-k{k}")
-    result = {"poses": len(ps.poses), "k": k, "seed": seed, "render_s": render_s, "goals": GOALS, "noise_free": {},
-              "noisy": {}, "occluded": {}}
+    result = {"poses": len(ps.poses), "k": k, "seed": seed, "tool_layout": ps.layout, "render_s": render_s,
+              "goals": GOALS, "noise_free": {}, "noisy": {}, "occluded": {}}
     visible = np.array([p["visible"] for p in ps.poses])
     result["visible_fraction_median"] = dict(zip([m.name for m in MARKERS], np.median(visible, axis=0).tolist()))
     for method in methods:
@@ -203,7 +214,7 @@ def run(n_poses: int = 120, seed: int = 0, k: int = 5, noise_poses: int = 30, si
 
 def _print(result):
     k = result["k"]
-    print(f"{result['poses']} poses (seed {result['seed']}), renders {result['render_s']:.0f} s; fully visible markers only")
+    print(f"{result['poses']} poses (seed {result['seed']}, tool layout {result['tool_layout']}), renders {result['render_s']:.0f} s; fully visible markers only")
     print("median visible fraction:", {n: round(v, 2) for n, v in result["visible_fraction_median"].items()})
     print(f"{'method':16s} {'marker':6s} {'n':>4s} {'valid':>6s} {'u_l':>7s} {'u_r':>7s} {'v':>7s} {'disp':>7s} {'d p95':>7s}  goal")
     for method, table in result["noise_free"].items():
@@ -227,11 +238,12 @@ def main(argv=None):
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--k", type=int, default=5, help="rays per pixel side of the integrated windows (default 5)")
     parser.add_argument("--noise-poses", type=int, default=30, help="poses of the noise study (default 30)")
+    parser.add_argument("--layout", choices=sorted(TOOL_LAYOUTS), help="tool marker layout (default: the reference scene's)")
     parser.add_argument("--json", type=Path, help="write the results to this JSON file")
     args = parser.parse_args(argv)
     if args.poses < 1 or args.k < 2 or args.noise_poses < 1:
         parser.error("--poses and --noise-poses must be >= 1 and --k >= 2")
-    result = run(args.poses, args.seed, args.k, min(args.noise_poses, args.poses))
+    result = run(args.poses, args.seed, args.k, min(args.noise_poses, args.poses), layout=args.layout)
     _print(result)
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)

@@ -1,8 +1,8 @@
 """Vision benchmarks, measured side by side in one run.
 
 - Stereo-pair render time (two VTK RgbdSensors) at 1920 x 1080 and 960 x 540.
-- Marker detection time per stereo frame (R1..R3 and I1, I2), full frame and with
-  region-of-interest tracking. Goal: <= 30 ms with ROI at 1080p.
+- Marker detection time per stereo frame (R1..R3 and the reference scene's tool markers,
+  I1..I3 of the constellation layout), full frame and with region-of-interest tracking. Goal: <= 30 ms with ROI at 1080p.
 - Noise estimation at 1080p: vsdrake's Algorithm 1 against
   ``skimage.restoration.estimate_sigma``. Goal: <= 200 ms and within 4x of skimage.
 
@@ -69,7 +69,7 @@ def main(argv=None):
     if args.repeat < 1:
         parser.error("--repeat must be >= 1")
     scene = load_scene()
-    markers = REFERENCE_MARKERS + TOOL_MARKERS[:2]
+    markers = REFERENCE_MARKERS + TOOL_MARKERS[: len(scene.tool.p_TeI)]
     result = {}
     pairs = {}
     for cam, key in ((ZED2, "1080p"), (ZED2.scaled(960, 540), "540p")):

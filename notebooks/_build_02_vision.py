@@ -28,7 +28,7 @@ CELLS = [
         5. the detected markers overlaid, against the analytic model.
 
         Deviations from the dissertation (the half-pixel shift of Drake's VTK renders, the
-        weak-texture patches of the σ estimator, the occluded tool markers, ...) are in
+        weak-texture patches of the σ estimator, the tool-marker layout, ...) are in
         [docs/errata.md](../docs/errata.md), section 8.
         """
     ),
@@ -54,11 +54,12 @@ CELLS = [
 
         SCENE = load_scene()
         Q_V, Q_T = SCENE.q_V_nominal(), SCENE.q_T_target()
-        MARKERS = REFERENCE_MARKERS + TOOL_MARKERS[:2]  # R1..R3 red, I1, I2 green
+        # R1..R3 red; the tool markers green: I1..I3 of the reference scene's "constellation" layout
+        MARKERS = REFERENCE_MARKERS + TOOL_MARKERS[: len(SCENE.tool.p_TeI)]
 
 
         def model_features(q_V=Q_V, q_T=Q_T, camera=ZED2):
-            """The analytic [u_l, u_r, v] of R1..R3, I1, I2 (Psi and H)."""
+            """The analytic [u_l, u_r, v] of R1..R3 and the tool markers (Psi and H)."""
             return np.vstack([psi(q_V, VisualModel.from_scene(SCENE, camera=camera)).reshape(-1, 3),
                               h_map(q_T, ToolModel.from_scene(SCENE, q_V=q_V, camera=camera)).reshape(-1, 3)])
         '''
@@ -125,9 +126,11 @@ CELLS = [
     ),
     md(
         """
-        I1 and I2 sit on the screwdriver's axis: the Ø 8 mm shaft runs through them and hides the
-        part of each disc facing the flange. The detector's robust circle fit accounts for it
-        (section 5).
+        The tool markers are the reference scene's "constellation" layout (docs/scene.md): I1, I2, I3
+        sit 50 mm off the screwdriver's axis on thin arms, on the side facing the camera, so no part
+        of the tool hides a disc, and three non-collinear markers make all six tool joints observable.
+        The dissertation's two on-axis markers (`TOOL_LAYOUTS["dissertation"]`) are partly hidden by
+        the Ø 8 mm shaft, which runs through them (docs/errata.md V3).
 
         ## 2. Noise at two camera positions
 

@@ -1,5 +1,7 @@
 """The adaptive MIMO Youla controller (chapter 6): gain x filter == SVD -> per-channel Youla -> (6.16)-(6.19)."""
 
+from dataclasses import replace
+
 import control
 import numpy as np
 import pytest
@@ -26,9 +28,23 @@ def scene():
 
 
 @pytest.fixture(scope="module")
-def J_H(scene):
-    model = ToolModel.from_scene(scene)
-    return h_jacobian(scene.q_T_target(), model)
+def dissertation_scene(scene):
+    """The reference scene with section 6.1's two on-axis tool markers (rank-5 J_H; docs/errata.md M3)."""
+    return replace(scene, tool=scene.tool.with_layout("dissertation"))
+
+
+@pytest.fixture(scope="module")
+def J_H(dissertation_scene):
+    """J_H of the dissertation's layout (6 x 6, rank 5) at the target."""
+    model = ToolModel.from_scene(dissertation_scene)
+    return h_jacobian(dissertation_scene.q_T_target(), model)
+
+
+@pytest.fixture(scope="module")
+def J_H6(scene):
+    """J_H of the reference scene's constellation layout (9 x 6, rank 6) at the target."""
+    assert scene.tool.layout == "constellation"
+    return h_jacobian(scene.q_T_target(), ToolModel.from_scene(scene))
 
 
 @pytest.fixture(scope="module")
@@ -68,7 +84,17 @@ def test_tool_jacobian_rank_5_and_joint_6_gets_no_feedback(J_H):
     assert_allclose(inv.J_pinv[5], 0.0, atol=1e-12)
     # Without the structural rank the zero singular value would put sigma_min below sigma_th (always damped).
     assert dls_inverse(J_H).lam == 0.01
-    print(f"reference-scene target: sigma/sigma_1 = {np.round(s / s[0], 5)}; lambda = {inv.lam:.5f}")
+    print(f"dissertation layout, target: sigma/sigma_1 = {np.round(s / s[0], 5)}; lambda = {inv.lam:.5f}")
+
+
+def test_constellation_tool_jacobian_has_rank_6_and_every_joint_gets_feedback(J_H6):
+    inv = dls_inverse(J_H6)
+    s = inv.singular_values
+    assert J_H6.shape == (9, 6) and inv.rank == 6
+    assert s[5] / s[0] > 1e-3  # no structural zero
+    assert inv.unobserved_directions.shape == (6, 0)
+    assert np.abs(inv.J_pinv[5]).max() > 1e-3  # joint 6 is corrected from the image
+    print(f"constellation layout, target: sigma/sigma_1 = {np.round(s / s[0], 5)}; lambda = {inv.lam:.5f}")
 
 
 def test_undamped_inverse_is_the_pseudo_inverse(J_Psi):
@@ -77,9 +103,12 @@ def test_undamped_inverse_is_the_pseudo_inverse(J_Psi):
     assert_allclose(inv.J_pinv, np.linalg.pinv(J_Psi), rtol=1e-9, atol=1e-12)
 
 
-@pytest.mark.parametrize("case", ["tool_target", "tool_in_band", "tool_undamped", "visual_nominal", "visual_in_band"])
-def test_gain_filter_equals_direct_svd_youla(case, J_H, J_Psi):
-    if case.startswith("tool"):
+@pytest.mark.parametrize("case", ["tool_target", "tool_in_band", "tool_undamped", "tool6_target", "visual_nominal",
+                                  "visual_in_band"])
+def test_gain_filter_equals_direct_svd_youla(case, J_H, J_H6, J_Psi):
+    if case == "tool6_target":  # the constellation layout: rank 6, no structural zero
+        J, rank = J_H6, 6
+    elif case.startswith("tool"):
         J, rank = J_H, 5
         if case == "tool_in_band":
             J = _with_sigma_min(J_H, 0.007)
@@ -131,7 +160,9 @@ def test_filter_is_the_chapter_5_model_linearisation_controller():
         assert_allclose(complex(C(s)), complex(Gc(s)), rtol=1e-10)
 
 
-def test_discrete_law_step_and_zoh_filter(J_H):
+@pytest.mark.parametrize("layout", ["dissertation", "constellation"])
+def test_discrete_law_step_and_zoh_filter(layout, J_H, J_H6):
+    J, rank = (J_H, 5) if layout == "dissertation" else (J_H6, 6)
     law = AdaptiveYoulaLaw(period=0.002, **DESIGN)
     # ZOH discretisation of C(s) for one channel
     A, B, C, D = law.filter_siso
@@ -142,26 +173,28 @@ def test_discrete_law_step_and_zoh_filter(J_H):
     assert np.any(np.isclose(np.linalg.eigvals(A), 1.0, atol=1e-12))  # the integrator
     rng = np.random.default_rng(1)
     x = rng.normal(size=law.n_states)
-    e = rng.normal(size=6)
-    x1, y, inv = law.step(x, J_H, e, rank=5)
+    e = rng.normal(size=J.shape[0])
+    x1, y, inv = law.step(x, J, e, rank=rank)
     u = inv.J_pinv @ e
     assert_allclose(y, law.C @ x + law.D @ u, rtol=1e-12)
     assert_allclose(x1, law.A @ x + law.B @ u, rtol=1e-12)
 
 
-def test_near_wrist_singularity_bounded_and_continuous(scene):
+@pytest.mark.parametrize("layout", ["dissertation", "constellation"])
+def test_near_wrist_singularity_bounded_and_continuous(layout, scene, dissertation_scene):
     """q5 -> 0 and through it: no NaN, bounded gain, the correction changes smoothly."""
-    model = ToolModel.from_scene(scene)
-    q = scene.q_T_target().copy()
+    sc, rank = (dissertation_scene, 5) if layout == "dissertation" else (scene, 6)
+    model = ToolModel.from_scene(sc)
+    q = sc.q_T_target().copy()
     law = AdaptiveYoulaLaw(period=0.002, **DESIGN)
-    e = np.full(6, 1.0)  # 1 px on every feature
+    e = np.full(3 * model.n_points, 1.0)  # 1 px on every feature
     prev = None
     max_jump = 0.0
     max_norm = 0.0
     lam_max = 0.0
     for q5 in np.deg2rad(np.linspace(3.0, -3.0, 601)):
         q[4] = q5
-        inv = law.gain(h_jacobian(q, model), rank=5)
+        inv = law.gain(h_jacobian(q, model), rank=rank)
         u = inv.J_pinv @ e
         assert np.all(np.isfinite(u))
         max_norm = max(max_norm, np.abs(u).max())
@@ -169,7 +202,7 @@ def test_near_wrist_singularity_bounded_and_continuous(scene):
         if prev is not None:
             max_jump = max(max_jump, np.abs(u - prev).max())
         prev = u
-    print(f"q5 in [-3, 3] deg: max |J+ e| = {max_norm:.3g} rad/px-sum, max change per 0.01 deg = {max_jump:.3g}, "
+    print(f"{layout}, q5 in [-3, 3] deg: max |J+ e| = {max_norm:.3g} rad/px-sum, max change per 0.01 deg = {max_jump:.3g}, "
           f"lambda_max reached = {lam_max:.4f}")
     assert lam_max == 0.01  # the damping is fully on at the singularity
     assert max_norm < 0.01  # rad of correction input per px: bounded through q5 = 0

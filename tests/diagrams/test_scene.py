@@ -24,7 +24,7 @@ from vsdrake.diagrams.scene import (
 )
 from vsdrake.kinematics import IRB4600, JOINT_LIMITS, InvalidJointError, forward_kinematics
 from vsdrake.models.cell import reference_marker_centers
-from vsdrake.scenarios.scene import load_scene
+from vsdrake.scenarios.scene import TOOL_LAYOUTS, load_scene
 
 deg = np.deg2rad
 DOC_SCENE_MD = Path(__file__).resolve().parents[2] / "docs" / "scene.md"
@@ -33,6 +33,12 @@ DOC_SCENE_MD = Path(__file__).resolve().parents[2] / "docs" / "scene.md"
 @pytest.fixture(scope="module")
 def scene():
     return load_scene()
+
+
+@pytest.fixture(scope="module")
+def dissertation_scene(scene):
+    """The reference scene with section 6.1's two on-axis tool markers (TOOL_LAYOUTS["dissertation"])."""
+    return replace(scene, tool=scene.tool.with_layout("dissertation"))
 
 
 @pytest.fixture(scope="module")
@@ -170,7 +176,7 @@ def test_tool_markers_are_green_spheres_in_the_ee_frame(dut, scene):
     inspector = diagram.GetSubsystemByName("scene_graph").model_inspector()
     pc = _plant_context(dut)
     set_robot_positions(plant, pc, q_T=deg([10, 20, 30, 40, 50, 60]))
-    assert [f.name() for f in handles.tool_markers] == ["I1", "I2"]
+    assert [f.name() for f in handles.tool_markers] == ["I1", "I2", "I3"]
     for frame, p_TeI in zip(handles.tool_markers, scene.tool.p_TeI):
         assert_allclose(frame.CalcPose(pc, handles.tool_robot_ee).translation(), p_TeI, atol=1e-15)
         (gid,) = _geometries(plant, inspector, frame.body())
@@ -178,14 +184,31 @@ def test_tool_markers_are_green_spheres_in_the_ee_frame(dut, scene):
         assert inspector.GetShape(gid).radius() == pytest.approx(0.006)
         rgba = inspector.GetIllustrationProperties(gid).GetProperty("phong", "diffuse")
         assert (rgba.r(), rgba.g(), rgba.b(), rgba.a()) == (0, 1, 0, 1)
-    # Both on the tool axis, away from the flange face: section 6.1's I1 = (0, 0, 0) is hidden by
-    # the wrist in a render (docs/scene.md, errata M5). I1 sits at L_tool/2, I2 near the tip.
-    assert_allclose(scene.tool.p_TeI, [[0, 0, scene.tool.length / 2], [0, 0, 0.115]], atol=1e-15)
+    # The constellation layout (docs/scene.md): three markers 50 mm off the tool axis on the camera
+    # side (+y of Te), away from the flange face (section 6.1's I1 = (0, 0, 0) is hidden by the wrist
+    # in a render, errata M5), 80 mm apart across and 70 mm along the tool.
+    assert scene.tool.layout == "constellation"
+    assert_allclose(scene.tool.p_TeI, [[-0.04, 0.03, 0.045], [0.04, 0.03, 0.115], [0.04, 0.03, 0.045]], atol=1e-15)
     assert_allclose(handles.tool_tip.CalcPose(pc, handles.tool_robot_ee).translation(), [0, 0, 0.127], atol=1e-15)
 
 
+def test_dissertation_layout_has_two_markers_on_the_tool_axis(dissertation_scene):
+    # TOOL_LAYOUTS["dissertation"]: section 6.1's two on-axis markers, away from the flange face:
+    # I1 at L_tool/2, I2 near the tip (errata M5); no I3 unless asked for.
+    tool = dissertation_scene.tool
+    assert tool.layout == "dissertation" and not tool.use_third_marker
+    assert_allclose(tool.p_TeI, [[0, 0, tool.length / 2], [0, 0, 0.115]], atol=1e-15)
+    assert_allclose(TOOL_LAYOUTS["dissertation"]["third_marker"], [0.04, 0, 0.0635])
+    plant, _, handles = add_cell(DiagramBuilder(), dissertation_scene)
+    pc = plant.CreateDefaultContext()
+    assert [f.name() for f in handles.tool_markers] == ["I1", "I2"]
+    for frame, p_TeI in zip(handles.tool_markers, tool.p_TeI):
+        assert_allclose(frame.CalcPose(pc, handles.tool_robot_ee).translation(), p_TeI, atol=1e-15)
+
+
 @pytest.mark.parametrize("how", ["argument", "scene"])
-def test_third_marker_option_adds_I3(scene, how):
+def test_third_marker_option_adds_I3(dissertation_scene, how):
+    scene = dissertation_scene  # two markers unless I3 is asked for
     if how == "argument":
         plant, _, handles = add_cell(DiagramBuilder(), scene, third_marker=True)
     else:
@@ -360,23 +383,30 @@ def test_numbers_stated_in_docs_scene_md(scene):
     for q in (q_V, q_T):
         assert "(" + ", ".join(_fmt(x, 3, whole=True) for x in q) + ") deg" in doc
 
-    # Rank 5 with I1, I2 on the tool axis; rank 6 with I3 (smallest singular value 8.80).
+    # Rank 6 with the constellation (the reference scene).
     J = h_jacobian(scene.q_T_target(), ToolModel.from_scene(scene))
+    s = np.linalg.svd(J, compute_uv=False)
+    assert J.shape == (9, 6) and np.linalg.matrix_rank(J) == 6
+    assert_allclose(s, [2333, 721, 90.3, 28.9, 23.9, 13.2], rtol=6e-3)
+    assert s[0] / s[-1] == pytest.approx(177, abs=0.5)
+    # Rank 5 with the dissertation's I1, I2 on the tool axis; rank 6 with its I3 (smallest singular value 8.80).
+    diss = replace(scene, tool=scene.tool.with_layout("dissertation"))
+    J = h_jacobian(scene.q_T_target(), ToolModel.from_scene(diss))
     assert np.linalg.matrix_rank(J) == 5 and np.linalg.norm(J[:, 5]) < 1e-12
     assert_allclose(np.linalg.svd(J, compute_uv=False)[:5], [1839, 565, 60.6, 17.0, 9.61], rtol=6e-3)
-    s3 = replace(scene, tool=replace(scene.tool, use_third_marker=True))
+    s3 = replace(diss, tool=replace(diss.tool, use_third_marker=True))
     J3 = h_jacobian(scene.q_T_target(), ToolModel.from_scene(s3))
     assert J3.shape == (9, 6) and np.linalg.matrix_rank(J3) == 6
     assert np.linalg.svd(J3, compute_uv=False)[-1] == pytest.approx(8.80, abs=5e-3)
 
 
-DOC_MARKERS = {  # docs/scene.md, "Markers": depth Z_C (m) and (u_l, u_r, v) px
+DOC_MARKERS = {  # docs/scene.md, "Markers": depth Z_C (m) and (u_l, u_r, v) px; the constellation's I1..I3
     "R1": (1.755, (1141.1, 1070.8, 665.4)),
     "R2": (2.091, (1111.9, 1052.9, 463.0)),
     "R3": (1.923, (831.2, 767.0, 555.3)),
-    "I1": (1.865, (992.6, 926.4, 527.1)),
-    "I2": (1.904, (991.9, 927.1, 546.0)),
-    "I3": (1.865, (1014.6, 948.5, 527.1)),
+    "I1": (1.832, (970.7, 903.4, 532.4)),
+    "I2": (1.883, (1014.1, 948.6, 558.2)),
+    "I3": (1.832, (1015.6, 948.3, 532.4)),
 }
 
 
@@ -389,9 +419,11 @@ def test_marker_images_stated_in_docs_scene_md(scene):
     R_VTe = np.asarray(scene.tool.target_rotation, float)
     tip = np.asarray(scene.bolt) + [0, 0, scene.bolt_head_height]
     o_VTe = tip - R_VTe[:, 2] * scene.tool.length
+    assert scene.tool.use_third_marker
     p_TeI = np.vstack([scene.tool.markers, [scene.tool.third_marker]])
     p_VI = p_TeI @ R_VTe.T + o_VTe
-    assert_allclose(p_VI, [[2.87, 0, 0.0835], [2.87, 0, 0.032], [2.87, -0.04, 0.0835]], atol=1e-12)
+    # 30 mm nearer the camera (-x of V) than the tool axis at x = 2.87, 40 mm either side of it.
+    assert_allclose(p_VI, [[2.84, 0.04, 0.102], [2.84, -0.04, 0.032], [2.84, -0.04, 0.102]], atol=1e-12)
     X_VC = scene.X_VC_nominal
     p_C = (np.vstack([scene.p_VR, p_VI]) - X_VC[:3, 3]) @ X_VC[:3, :3]
     X, Y, Z = p_C.T
@@ -404,9 +436,8 @@ def test_marker_images_stated_in_docs_scene_md(scene):
     for z, f in zip(Z, uv):
         assert f"| {_fmt(z, 3)} m | ({', '.join(_fmt(x, 1) for x in f)}) |" in doc
     # The analytic maps at q-bar_V and q_T give the same points.
-    s3 = replace(scene, tool=replace(scene.tool, use_third_marker=True))
     assert_allclose(points_in_camera_visual(scene.q_V_nominal(), VisualModel.from_scene(scene)), p_C[:3], atol=1e-9)
-    assert_allclose(tool_points_in_camera(scene.q_T_target(), ToolModel.from_scene(s3)), p_C[3:], atol=1e-9)
+    assert_allclose(tool_points_in_camera(scene.q_T_target(), ToolModel.from_scene(scene)), p_C[3:], atol=1e-9)
     # 12 mm spheres image at 5.9-7.0 px (eq. 4.60 asks for >= 5 px); all visible to the analytic model.
     assert_allclose([(f_u * 0.012 / Z).min(), (f_u * 0.012 / Z).max()], [5.9, 7.0], atol=0.05)
     assert ZED2.visible(p_C).all()
@@ -448,17 +479,37 @@ def _rendered_marker_pixels(scene):
     return counts
 
 
-def test_rendered_tool_markers_are_visible_but_not_on_the_flange_face(scene):
+def test_rendered_tool_markers_are_visible_but_not_on_the_flange_face(scene, dissertation_scene):
     # docs/scene.md, "The tool-marker layout": left-lens pixel counts of a 1920 x 1080 render.
-    doc = {"I1": 22, "I2": 20, "I3": 33, "R1": 39, "R2": 30, "R3": 32}
+    doc = {  # layout: I1, I2, I3, R1, R2, R3
+        "constellation": {"I1": 37, "I2": 32, "I3": 37, "R1": 39, "R2": 30, "R3": 32},
+        "dissertation": {"I1": 22, "I2": 20, "I3": 33, "R1": 39, "R2": 30, "R3": 32},
+    }
     counts = _rendered_marker_pixels(scene)
-    literal = _rendered_marker_pixels(replace(scene, tool=replace(scene.tool, markers=[[0, 0, 0], [0, 0, 0.0635]])))
-    for name, n in doc.items():
-        assert counts["left"][name] == pytest.approx(n, abs=3), name
+    on_axis = _rendered_marker_pixels(dissertation_scene)  # with its optional I3 = (0.04, 0, 0.0635)
+    literal = _rendered_marker_pixels(replace(dissertation_scene, tool=replace(dissertation_scene.tool,
+                                                                               markers=[[0, 0, 0], [0, 0, 0.0635]])))
+    for layout, rendered in (("constellation", counts), ("dissertation", on_axis)):
+        for name, n in doc[layout].items():
+            assert rendered["left"][name] == pytest.approx(n, abs=3), (layout, name)
+    # The analytic disc area pi (f_u D / 2 Z)^2 of each tool marker at the nominal poses.
+    from vsdrake.maps import ToolModel, tool_points_in_camera
+
+    def disc_areas(sc):
+        p_C = tool_points_in_camera(sc.q_T_target(), ToolModel.from_scene(sc))
+        return np.pi * (ZED2.f_u * sc.marker_diameter / 2 / p_C[:, 2]) ** 2
+
+    disc, disc_on_axis = disc_areas(scene), disc_areas(dissertation_scene)
     for lens in ("left", "right"):
-        assert min(counts[lens][k] for k in ("I1", "I2", "I3")) >= 15
         assert min(counts[lens][k] for k in ("R1", "R2", "R3")) >= 25
-        assert abs(counts[lens]["I1"] - counts["left"]["I1"]) <= 2 and abs(counts[lens]["I2"] - counts["left"]["I2"]) <= 2
-        # Section 6.1's layout: I1 on the flange face is hidden; its I2 is the scene's I1 point.
+        # The constellation: nothing in front of a marker, every disc rendered whole.
+        for k, area in zip(("I1", "I2", "I3"), disc):
+            assert 0.9 * area <= counts[lens][k] <= area + 3, (lens, k, counts[lens][k], area)
+        # The dissertation's on-axis I1, I2: visible, but the shaft runs through them.
+        assert min(on_axis[lens][k] for k in ("I1", "I2", "I3")) >= 15
+        for k, area in zip(("I1", "I2"), disc_on_axis):
+            assert on_axis[lens][k] < 0.75 * area, (lens, k, on_axis[lens][k], area)
+        assert abs(on_axis[lens]["I1"] - on_axis["left"]["I1"]) <= 2 and abs(on_axis[lens]["I2"] - on_axis["left"]["I2"]) <= 2
+        # Section 6.1's literal layout: I1 on the flange face is hidden; its I2 is the dissertation layout's I1 point.
         assert literal[lens]["I1"] == 0
-        assert literal[lens]["I2"] == pytest.approx(counts[lens]["I1"], abs=2)
+        assert literal[lens]["I2"] == pytest.approx(on_axis[lens]["I1"], abs=2)

@@ -1,6 +1,8 @@
 """The RgbdSensor stereo rig: ports, sensor poses, the pixel convention of its renders, and the
 features="model" / features="rendered" switch."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
@@ -113,15 +115,18 @@ def _feature_diagram(features, markers, scene):
     return diagram.GetOutputPort("image_features").Eval(context), diagram.GetOutputPort("features_valid").Eval(context)
 
 
-@pytest.mark.parametrize("markers, n", [("tool", 2), ("reference", 3)])
-def test_model_and_rendered_features_agree(markers, n):
+@pytest.mark.parametrize("markers, layout, n", [("tool", "constellation", 3), ("tool", "dissertation", 2),
+                                               ("reference", "constellation", 3)])
+def test_model_and_rendered_features_agree(markers, layout, n):
+    # The reference scene (constellation tool markers), and section 6.1's on-axis markers.
     scene = load_scene()
+    scene = replace(scene, tool=scene.tool.with_layout(layout))
     f_model, v_model = _feature_diagram("model", markers, scene)
     f_rendered, v_rendered = _feature_diagram("rendered", markers, scene)
     assert f_model.shape == f_rendered.shape == (3 * n,)
     assert_allclose(v_model, np.ones(n))
     assert_allclose(v_rendered, np.ones(n))
-    print(f"\n{markers}: rendered - model = {np.round(f_rendered - f_model, 3)} px")
+    print(f"\n{markers} ({layout}): rendered - model = {np.round(f_rendered - f_model, 3)} px")
     assert_allclose(f_rendered, f_model, atol=0.35)
 
 

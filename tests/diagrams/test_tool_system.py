@@ -1,6 +1,7 @@
 """The MIMO tool-manipulation diagram (Figs. 2.6, 6.3) and its AdaptiveYoulaController."""
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -20,7 +21,25 @@ def scene():
 
 @pytest.fixture(scope="module")
 def model(scene):
+    """The reference scene's tool model: the constellation layout, three markers, rank 6."""
     return ToolModel.from_scene(scene)
+
+
+@pytest.fixture(scope="module")
+def dissertation_scene(scene):
+    """The reference scene with section 6.1's two on-axis tool markers (rank 5, q6 unobservable)."""
+    return replace(scene, tool=scene.tool.with_layout("dissertation"))
+
+
+@pytest.fixture(scope="module")
+def dissertation_model(dissertation_scene):
+    return ToolModel.from_scene(dissertation_scene)
+
+
+@pytest.fixture(scope="module", params=["constellation", "dissertation"])
+def any_model(request, model, dissertation_model):
+    """Either layout, for the tests that hold for both."""
+    return model if request.param == "constellation" else dissertation_model
 
 
 # ----------------------------------------------------------------------------- the LeafSystem
@@ -32,7 +51,9 @@ def _update(dut, context):
     context.SetDiscreteState(state)
 
 
-def test_controller_update_matches_gain_times_filter(scene, model):
+@pytest.mark.parametrize("layout", ["dissertation", "constellation"])
+def test_controller_update_matches_gain_times_filter(layout, scene, model, dissertation_model):
+    model, rank = (dissertation_model, 5) if layout == "dissertation" else (model, 6)
     q_target = scene.q_T_target()
     q = q_target + np.deg2rad([1.0, -0.5, 0.5, 1.0, 0.5, 3.0])
     dut = AdaptiveYoulaController(model, q_initial=q_target, period=0.002)
@@ -40,13 +61,17 @@ def test_controller_update_matches_gain_times_filter(scene, model):
     f, f_des = h_map(q, model), h_map(q_target, model)
     dut.GetInputPort("image_features").FixValue(context, f)
     dut.GetInputPort("desired_features").FixValue(context, f_des)
-    dut.GetInputPort("features_valid").FixValue(context, np.ones(2))
+    dut.GetInputPort("features_valid").FixValue(context, np.ones(model.n_points))
     _update(dut, context)
     q_est = dut.GetOutputPort("q_estimate").Eval(context)
-    # hbar recovers the five observable joints exactly; q6 comes from the prior (q_initial)
-    assert_allclose(q_est[:5], q[:5], atol=1e-9)
-    assert q_est[5] == pytest.approx(q_target[5])
-    inv = dut.law.gain(h_jacobian(q_est, model), rank=5)
+    if rank == 5:
+        # hbar recovers the five observable joints exactly; q6 comes from the prior (q_initial)
+        assert_allclose(q_est[:5], q[:5], atol=1e-9)
+        assert q_est[5] == pytest.approx(q_target[5])
+    else:
+        # three off-axis markers: all six joints, q6 included, from the image
+        assert_allclose(q_est, q, atol=1e-9)
+    inv = dut.law.gain(h_jacobian(q_est, model), rank=rank)
     expected = dut.law.D @ (inv.J_pinv @ (f_des - f))  # zero filter state: y = D u
     assert_allclose(dut.GetOutputPort("q_feedback").Eval(context), expected, rtol=1e-10, atol=1e-15)
     assert dut.GetOutputPort("sigma_min").Eval(context)[0] == pytest.approx(inv.sigma_min)
@@ -58,27 +83,29 @@ def test_controller_update_matches_gain_times_filter(scene, model):
     assert_allclose(dut.GetOutputPort("q_feedback").Eval(context), dut.law.C @ x1 + expected, rtol=1e-9, atol=1e-15)
 
 
-def test_controller_holds_when_features_are_lost(scene, model):
+def test_controller_holds_when_features_are_lost(scene, any_model):
+    model = any_model
     q_target = scene.q_T_target()
     dut = AdaptiveYoulaController(model, q_initial=q_target)
     context = dut.CreateDefaultContext()
-    dut.GetInputPort("image_features").FixValue(context, np.full(6, np.nan))
+    dut.GetInputPort("image_features").FixValue(context, np.full(3 * model.n_points, np.nan))
     dut.GetInputPort("desired_features").FixValue(context, h_map(q_target, model))
-    dut.GetInputPort("features_valid").FixValue(context, np.zeros(2))
+    dut.GetInputPort("features_valid").FixValue(context, np.zeros(model.n_points))
     _update(dut, context)
     assert dut.GetOutputPort("features_lost").Eval(context)[0] == 1.0
     assert_allclose(dut.GetOutputPort("q_feedback").Eval(context), 0.0)
     assert_allclose(dut.GetOutputPort("q_estimate").Eval(context), q_target)
 
 
-def test_controller_encoder_option(scene, model):
+def test_controller_encoder_option(scene, any_model):
+    model = any_model
     q_target = scene.q_T_target()
     q = q_target + np.deg2rad([0.5, 0.5, 0.5, 0.5, 0.5, 0.5])
     dut = AdaptiveYoulaController(model, q_initial=q_target, estimate="encoders")
     context = dut.CreateDefaultContext()
     dut.GetInputPort("image_features").FixValue(context, h_map(q, model))
     dut.GetInputPort("desired_features").FixValue(context, h_map(q_target, model))
-    dut.GetInputPort("features_valid").FixValue(context, np.ones(2))
+    dut.GetInputPort("features_valid").FixValue(context, np.ones(model.n_points))
     dut.GetInputPort("q").FixValue(context, q)
     _update(dut, context)
     assert_allclose(dut.GetOutputPort("q_estimate").Eval(context), q)
@@ -101,12 +128,19 @@ def _scenario(scene, **kw):
     return ToolScenario(q_start_deg=list(q_start), scene=scene, **kw)
 
 
-def test_build_reports_unobservable_joint(scene):
-    dut = build_tool_system(_scenario(scene))
+def test_build_reports_unobservable_joint(dissertation_scene):
+    dut = build_tool_system(_scenario(dissertation_scene))
     assert dut.unobservable_joints == [5]
     assert dut.tool_model.observable_rank == 5
     for name in ("tool_robot.state", "q_feedback", "image_features", "active_source", "sigma_min"):
         dut.GetOutputPort(name)
+
+
+def test_build_with_the_constellation_reports_no_unobservable_joint(scene):
+    dut = build_tool_system(_scenario(scene))
+    assert dut.unobservable_joints == []
+    assert dut.tool_model.observable_rank == 6
+    assert dut.GetOutputPort("image_features").size() == 9
 
 
 def test_target_outside_workspace_is_a_clear_error(scene):
@@ -136,9 +170,16 @@ def test_rendered_features_options(scene):
     with pytest.raises(TypeError, match="StereoCamera"):
         build_tool_system(_scenario(scene), features="rendered", camera="zed2")
     dut = build_tool_system(_scenario(scene), features="rendered")
-    assert dut.rig_camera == ZED2.scaled(960, 540)
-    for name in ("camera_left", "camera_right", "tool_feature_detector", "plant"):
+    # the rendered defaults: the ZED 2's HD1080 mode, integrated windows, the sphere fit (docs/errata.md V11)
+    assert dut.rig_camera == ZED2 and dut.camera_fps == 30.0 and dut.supersample == 5
+    assert dut.detector.params.refine == "sphere"
+    for name in ("camera_left", "camera_right", "tool_feature_detector", "plant", "supersampled_windows",
+                 "frame_prediction"):
         dut.GetSubsystemByName(name)
+    point_sampled = build_tool_system(_scenario(scene), features="rendered", supersample=1)
+    assert point_sampled.detector.params.refine == "circle"
+    with pytest.raises(ValueError, match="supersample must be None or an integer >= 1"):
+        build_tool_system(_scenario(scene), features="rendered", supersample=0)
     outputs = [dut.get_output_port(i).get_name() for i in range(dut.num_output_ports())]
     assert outputs == [build_tool_system(_scenario(scene)).get_output_port(i).get_name()
                        for i in range(len(outputs))]
@@ -166,11 +207,12 @@ def test_scenario_bad_names_and_options():
 
 
 @pytest.fixture(scope="module")
-def scenario_1(tmp_path_factory):
+def scenario_1(tmp_path_factory, dissertation_scene):
+    """tool-scenario-1 with the dissertation's two on-axis markers (q6 unobservable)."""
     from vsdrake.scenarios.mimo import run
 
     out = tmp_path_factory.mktemp("tool-scenario-1")
-    metrics = run("tool-scenario-1", out=out, duration=2.0)
+    metrics = run("tool-scenario-1", out=out, duration=2.0, scene=dissertation_scene)
     return out, metrics
 
 
@@ -199,6 +241,23 @@ def test_tool_scenario_1_converges(scenario_1):
                 "final_feature_error_px", "features_out_of_view_s", "stable", "wall_time_s", "sim_time_s"):
         assert key in on_disk
     assert (out / "timeseries.csv").exists() and (out / "tool_pose.png").exists()
+
+
+@pytest.mark.slow
+def test_tool_scenario_1_with_the_constellation_corrects_joint_6(scene):
+    """The reference scene's three off-axis markers: q6 is measured, so its 0.3 deg disturbance is rejected."""
+    from vsdrake.scenarios.mimo import run
+
+    m = run("tool-scenario-1", duration=2.0, plots=False, scene=scene)
+    print(f"\ntool-scenario-1, constellation: settling {m['settling_time_s']:.3f} s, overshoot {m['overshoot_pct']:.2f} %, "
+          f"final position error {m['final_position_error_mm']:.4f} mm, full orientation error "
+          f"{m['final_orientation_error_full_deg']:.4f} deg, joint errors {np.round(m['final_joint_error_deg'], 4)} deg")
+    assert m["stable"] and m["estimation_failures"] == 0
+    assert m["unobservable_joints"] == []
+    assert m["final_position_error_mm"] <= 1.0
+    assert m["final_orientation_error_full_deg"] <= 0.1  # about the tool axis too
+    assert m["settling_time_s"] < 0.3
+    assert_allclose(m["final_joint_error_deg"], 0.0, atol=0.01)
 
 
 @pytest.mark.slow

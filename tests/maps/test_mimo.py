@@ -25,9 +25,13 @@ from vsdrake.maps import (
 )
 from vsdrake.scenarios.scene import load_scene
 
-SCENE = load_scene()
+SCENE = load_scene()  # the reference scene: the "constellation" tool markers (rank 6)
+#: The same cell with section 6.1's two on-axis tool markers (scene.TOOL_LAYOUTS["dissertation"]):
+#: J_H has rank 5 and q6 is unobservable (docs/errata.md M3). The rank-5 tests below use it.
+DISSERTATION = dataclasses.replace(SCENE, tool=SCENE.tool.with_layout("dissertation"))
 VM = VisualModel.from_scene(SCENE)
-TM = ToolModel.from_scene(SCENE)
+TM = ToolModel.from_scene(DISSERTATION)  # two on-axis markers, rank 5
+TM6 = ToolModel.from_scene(SCENE)  # the reference scene's three off-axis markers, rank 6
 Q_V = SCENE.q_V_nominal()
 Q_T = SCENE.q_T_target()
 rng = np.random.default_rng(7)
@@ -48,6 +52,7 @@ def _rot_err_deg(R_a, R_b):
 
 def test_reference_scene_markers_are_in_view():
     assert VM.camera.visible(points_in_camera_visual(Q_V, VM)).all()
+    assert TM6.camera.visible(tool_points_in_camera(Q_T, TM6)).all()
     assert TM.camera.visible(tool_points_in_camera(Q_T, TM)).all()
 
 
@@ -71,11 +76,21 @@ def test_h_jacobian_matches_finite_differences_and_has_rank_5():
         # Both markers lie on the joint-6 axis: its column is zero (docs/errata.md, observability).
         assert np.abs(J[:, 5]).max() < 1e-9
         assert np.linalg.matrix_rank(J, tol=1e-6 * np.abs(J).max()) == 5
-    assert TM.observable_rank == 5
+    assert TM.observable_rank == 5 and TM.markers_on_joint6_axis
+
+
+def test_constellation_h_jacobian_matches_finite_differences_and_has_rank_6():
+    for q in _near(Q_T, 5, 5):
+        J = h_jacobian(q, TM6)
+        assert J.shape == (9, 6)
+        assert_allclose(J, _fd(lambda x: h_map(x, TM6), q), atol=1e-5 * 1e3, rtol=1e-6)
+        assert np.linalg.matrix_rank(J, tol=1e-6 * np.abs(J).max()) == 6
+    assert TM6.observable_rank == 6 and not TM6.markers_on_joint6_axis
 
 
 def test_third_marker_restores_rank_6():
-    scene = dataclasses.replace(SCENE, tool=dataclasses.replace(SCENE.tool, use_third_marker=True))
+    # The dissertation's two on-axis markers plus the optional off-axis I3 = (0.04, 0, 0.0635).
+    scene = dataclasses.replace(DISSERTATION, tool=dataclasses.replace(DISSERTATION.tool, use_third_marker=True))
     dut = ToolModel.from_scene(scene)
     J = h_jacobian(Q_T, dut)
     assert J.shape == (9, 6)
@@ -101,23 +116,30 @@ def test_hbar_round_trip_noise_free_keeps_q6_from_prior():
 
 
 def test_hbar_with_third_marker_recovers_all_six():
-    scene = dataclasses.replace(SCENE, tool=dataclasses.replace(SCENE.tool, use_third_marker=True))
+    scene = dataclasses.replace(DISSERTATION, tool=dataclasses.replace(DISSERTATION.tool, use_third_marker=True))
     dut_model = ToolModel.from_scene(scene)
     for q in _near(Q_T, 3, 20):
         assert_allclose(hbar(h_map(q, dut_model), dut_model, q_prior=q + 0.01), q, atol=1e-8)
 
 
-def _noisy_estimates(n, noise_px, refine=True, seed=0):
+def test_hbar_constellation_recovers_all_six_whatever_the_q6_prior():
+    for q in _near(Q_T, 3, 20):
+        prior = q + np.deg2rad([0.5, -0.5, 0.3, 0.2, -0.4, 7.0])
+        assert_allclose(hbar(h_map(q, TM6), TM6, q_prior=prior), q, atol=1e-8)
+
+
+def _noisy_estimates(n, noise_px, refine=True, seed=0, tool_model=TM):
     """Estimates from n noisy feature draws; without refinement, draws whose registered
-    pose is out of reach are dropped (and counted)."""
+    pose is out of reach are dropped (and counted). The tool markers default to the
+    dissertation's two on-axis ones (TM)."""
     g = np.random.default_rng(seed)
     qv, qt, dropped = [], [], 0
     for _ in range(n):
         fv = psi(Q_V, VM) + noise_px * g.standard_normal(9)
-        ft = h_map(Q_T, TM) + noise_px * g.standard_normal(6)
+        ft = h_map(Q_T, tool_model) + noise_px * g.standard_normal(3 * tool_model.n_points)
         try:
             qv.append(phi(fv, VM, q_prev=Q_V, refine=refine))
-            qt.append(hbar(ft, TM, q_prior=Q_T, refine=refine))
+            qt.append(hbar(ft, tool_model, q_prior=Q_T, refine=refine))
         except UnreachablePoseError:
             assert not refine
             dropped += 1
@@ -184,6 +206,11 @@ def test_noise_free_estimates_are_exact_and_q6_stays_at_prior():
     assert max(_pose_error_rms(qv, qt)) < 1e-6
     qv, qt, _ = _noisy_estimates(20, 0.5, seed=5)
     assert np.all(qt[:, 5] == Q_T[5])  # the unobservable joint stays at the prior
+    # The constellation measures q6: noise-free it is exact, with noise it moves off the prior.
+    qv, qt, _ = _noisy_estimates(2, 0.0, tool_model=TM6)
+    assert max(_pose_error_rms(qv, qt)) < 1e-6 and np.abs(qt - Q_T).max() < 1e-8
+    _, qt, _ = _noisy_estimates(20, 0.5, seed=5, tool_model=TM6)
+    assert np.all(qt[:, 5] != Q_T[5])
 
 
 @pytest.mark.slow
@@ -197,6 +224,14 @@ def test_noise_spread_matches_cramer_rao_in_the_linear_regime():
         predicted = sigma * np.sqrt(np.diag(np.linalg.inv(J.T @ J)))
         measured = np.sqrt(np.mean((q_est - q_true) ** 2, axis=0))
         assert np.all((measured > 0.75 * predicted) & (measured < 1.33 * predicted)), (measured, predicted)
+    # The constellation: all six tool joints, same bound.
+    _, qt6, _ = _noisy_estimates(300, sigma, seed=3, tool_model=TM6)
+    J = h_jacobian(Q_T, TM6)
+    predicted = sigma * np.sqrt(np.diag(np.linalg.inv(J.T @ J)))
+    measured = np.sqrt(np.mean((qt6 - Q_T) ** 2, axis=0))
+    print(f"constellation, sigma = {sigma} px: tool joints RMS {np.rad2deg(measured)} deg, "
+          f"first-order {np.rad2deg(predicted)} deg")
+    assert np.all((measured > 0.75 * predicted) & (measured < 1.33 * predicted)), (measured, predicted)
 
 
 def test_rigid_registration_returns_a_rotation():
@@ -225,6 +260,8 @@ def test_phi_bad_features(features, error, match):
 def test_hbar_bad_features():
     with pytest.raises(FeatureError, match="expected 6 image features"):
         hbar(np.zeros(9), TM)
+    with pytest.raises(FeatureError, match="expected 9 image features"):
+        hbar(np.zeros(6), TM6)
 
 
 def test_phi_unreachable_camera_pose():

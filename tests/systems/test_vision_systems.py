@@ -1,5 +1,7 @@
 """The vision LeafSystems: ImageNoise, ImageAverager, FeaturesFromImages (ports, values, flags)."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
@@ -112,28 +114,35 @@ def _tool_images(features, camera):
     return rgba(left), rgba(right)
 
 
-def test_features_from_images_has_the_map_system_ports_and_values():
+@pytest.mark.parametrize("layout, n", [("constellation", 3), ("dissertation", 2)])
+def test_features_from_images_has_the_map_system_ports_and_values(layout, n):
+    # The reference scene's three tool markers, and section 6.1's two (scene.TOOL_LAYOUTS).
+    scene = replace(SCENE, tool=SCENE.tool.with_layout(layout))
     cam = ZED2.scaled(960, 540)  # markers ~3 px across
-    dut = FeaturesFromImages.for_tool(SCENE, cam)
-    model_system = CameraAndToolMap(ToolModel.from_scene(SCENE, camera=cam))
+    dut = FeaturesFromImages.for_tool(scene, cam)
+    model_system = CameraAndToolMap(ToolModel.from_scene(scene, camera=cam))
     for name in ("image_features", "features_valid"):
         assert dut.GetOutputPort(name).size() == model_system.GetOutputPort(name).size()
+    assert dut.GetOutputPort("image_features").size() == 3 * n
     assert [dut.get_input_port(i).get_name() for i in range(dut.num_input_ports())] == [
         "left_rgb_image", "right_rgb_image", "predicted_features"]
-    assert dut.markers == TOOL_MARKERS[:2]
-    truth = h_map(SCENE.q_T_target(), ToolModel.from_scene(SCENE, camera=cam))
+    assert dut.markers == TOOL_MARKERS[:n]
+    truth = h_map(scene.q_T_target(), ToolModel.from_scene(scene, camera=cam))
     context = dut.CreateDefaultContext()
-    left, right = _tool_images(truth + [2.0, 2.0, -1.0] * 2, cam)  # the tool moved a little
+    left, right = _tool_images(truth + [2.0, 2.0, -1.0] * n, cam)  # the tool moved a little
     dut.GetInputPort("left_rgb_image").FixValue(context, left)
     dut.GetInputPort("right_rgb_image").FixValue(context, right)
-    assert_allclose(dut.GetOutputPort("image_features").Eval(context), truth + [2.0, 2.0, -1.0] * 2, atol=0.15)
-    assert_allclose(dut.GetOutputPort("features_valid").Eval(context), [1, 1])
+    assert_allclose(dut.GetOutputPort("image_features").Eval(context), truth + [2.0, 2.0, -1.0] * n, atol=0.15)
+    assert_allclose(dut.GetOutputPort("features_valid").Eval(context), np.ones(n))
     # A prediction with I2 unknown: I2 is not reported (NaN, valid 0).
     pred = truth.copy()
-    pred[3:] = np.nan
+    pred[3:6] = np.nan
     dut.GetInputPort("predicted_features").FixValue(context, pred)
-    assert_allclose(dut.GetOutputPort("features_valid").Eval(context), [1, 0])
-    assert np.all(np.isnan(dut.GetOutputPort("image_features").Eval(context)[3:]))
+    expected_valid = np.ones(n)
+    expected_valid[1] = 0
+    assert_allclose(dut.GetOutputPort("features_valid").Eval(context), expected_valid)
+    features = dut.GetOutputPort("image_features").Eval(context)
+    assert np.all(np.isnan(features[3:6])) and np.all(np.isfinite(np.delete(features, np.s_[3:6])))
 
 
 def test_features_from_images_flags_missing_markers_and_bad_images():

@@ -6,9 +6,11 @@ and <= 0.07 px at 95 % of the poses. Measured on 120 poses (docs/errata.md V10):
 silhouette centre on pixel-area integrated windows (k = 5) gives 0.01-0.02 px on R1..R3.
 Point-sampled renders cannot: their silhouette is a 0/1 pattern consistent with centres
 +-0.2 px apart, and both the circle fit (today's loop) and the silhouette centre on them
-stay at 0.07-0.18 px. The on-shaft tool markers I1, I2 are partly hidden by the shaft
-(median visible fraction ~0.7) and biased by ~0.8 px in v: the dissertation's layout is
-flagged, not passed (docs/errata.md V10).
+stay at 0.07-0.18 px. The pose set has the reference scene's tool markers (the
+"constellation": three off-axis markers, nothing in front of them). A second set with the
+dissertation's layout (scene.TOOL_LAYOUTS["dissertation"] plus its off-axis I3, the same seed)
+shows its on-shaft I1, I2 partly hidden by the shaft (median visible fraction ~0.7) and
+biased by ~0.8 px in v: that layout is flagged, not passed (docs/errata.md V10, V11).
 """
 
 import sys
@@ -26,7 +28,16 @@ pytestmark = pytest.mark.slow
 
 @pytest.fixture(scope="module")
 def pose_set():
-    return bench.PoseSet(12, seed=3, k=5, n_bolts=2)
+    """The reference scene: the constellation layout."""
+    ps = bench.PoseSet(12, seed=3, k=5, n_bolts=2)
+    assert ps.layout == "constellation"
+    return ps
+
+
+@pytest.fixture(scope="module")
+def dissertation_pose_set():
+    """Section 6.1's two on-axis markers I1, I2 (with the optional off-axis I3)."""
+    return bench.PoseSet(12, seed=3, k=5, n_bolts=2, layout="dissertation")
 
 
 @pytest.fixture(scope="module")
@@ -64,8 +75,17 @@ def test_point_sampled_renders_stay_above_the_bounds(tables, method):
     assert 0.05 < worst < 0.3
 
 
-def test_on_shaft_markers_are_occluded_and_biased(pose_set):
-    visible = np.array([p["visible"] for p in pose_set.poses])
+def test_on_shaft_markers_are_occluded_and_biased(dissertation_pose_set):
+    visible = np.array([p["visible"] for p in dissertation_pose_set.poses])
     assert np.median(visible[:, 3]) < 0.85 and np.median(visible[:, 4]) < 0.85  # I1, I2 behind the shaft
-    errors = np.array([bench.detect(p, "silhouette-k5") - p["truth"] for p in pose_set.poses])
+    errors = np.array([bench.detect(p, "silhouette-k5") - p["truth"] for p in dissertation_pose_set.poses])
     assert np.nanmax(np.sqrt(np.nanmean(errors[:, 3:5] ** 2, axis=0))) > 0.3  # far above the 0.05 px bound
+
+
+def test_constellation_markers_are_not_occluded(pose_set):
+    # No shaft or arm in front of I1..I3: every disc is rendered whole in both lenses at every pose
+    # (the label-image count over the analytic disc area; pixelation alone gives +-10 %).
+    visible = np.array([p["visible"] for p in pose_set.poses])
+    print(f"\nconstellation I1..I3 visible fraction: median {np.round(np.median(visible[:, 3:], axis=0), 3)}, "
+          f"min {np.round(visible[:, 3:].min(axis=0), 3)}")
+    assert visible[:, 3:].min() >= 0.9
