@@ -43,7 +43,7 @@ def dissertation_pose_set():
 @pytest.fixture(scope="module")
 def tables(pose_set):
     out = {}
-    for method in ("circle", "silhouette-k1", "silhouette-k5"):
+    for method in ("circle", "silhouette-k1", "silhouette-k5", "sphere-k5"):
         errors = np.array([bench.detect(p, method) - p["truth"] for p in pose_set.poses])
         out[method] = bench.error_table(pose_set.poses, errors)
     return out
@@ -65,6 +65,17 @@ def test_integrated_windows_meet_the_per_pose_bounds(tables, marker):
     assert r["disparity_rms"] <= 0.035
     assert r["disparity_p95"] <= 0.07
     assert max(abs(r["mean_u_l"]), abs(r["mean_u_r"]), abs(r["mean_v"])) <= 0.02  # unbiased
+
+
+@pytest.mark.parametrize("marker", ["R1", "R2", "R3", "I1", "I2", "I3"])
+def test_sphere_fit_meets_the_per_pose_bounds_on_every_marker(tables, marker):
+    # The loop's detector (refine="sphere", the constellation tool). Every marker is found: a near marker of
+    # ~9 px (I3 at 1.39 m on pose 9) was once dropped as a "rectangle" by the candidate filter.
+    r = tables["sphere-k5"][marker]
+    assert r["poses"] == 12 and r["valid_fraction"] == 1.0
+    assert max(r["rms_u_l"], r["rms_u_r"], r["rms_v"]) <= 0.05
+    assert r["disparity_rms"] <= 0.035
+    assert r["disparity_p95"] <= 0.07
 
 
 @pytest.mark.parametrize("method", ["circle", "silhouette-k1"])

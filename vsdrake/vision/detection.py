@@ -554,8 +554,10 @@ def _candidates_in_region(rgb, offset, colour, camera, params, full_shape):
         x, y, w, h, area = (int(v) for v in stats[lab])
         if max(w, h) > 4 * r_max:
             continue  # far larger than any marker image
-        if min(w, h) >= 8 and area > 0.88 * w * h:
-            continue  # fills its bounding box like a rectangle (a disc fills pi/4 of it)
+        if min(w, h) >= 12 and area > 0.88 * w * h:
+            # fills its bounding box like a rectangle (a disc fills pi/4 of it). Only for blobs of >= 12 px:
+            # the mask of a near marker of ~9 px (anti-aliased rim included) fills up to 0.94 of its box.
+            continue
         # Hough transform (eq. 3.31) on the blurred blob, in a window around it.
         pad = r_max + 3
         x0, y0 = max(x - pad, 0), max(y - pad, 0)
