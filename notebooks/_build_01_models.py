@@ -56,7 +56,7 @@ CELLS = [
         Q_V = SCENE.q_V_nominal()  # q-bar_V: camera robot at the nominal camera pose
         Q_T = SCENE.q_T_target()  # tool robot with the screwdriver tip on the bolt
         VISUAL_MODEL = VisualModel.from_scene(SCENE)  # Psi: q_V -> features of R1..R3
-        TOOL_MODEL = ToolModel.from_scene(SCENE)  # H: q_T -> features of I1, I2
+        TOOL_MODEL = ToolModel.from_scene(SCENE)  # H: q_T -> features of I1, I2, I3 (the constellation)
         np.set_printoptions(precision=4, suppress=True)
         '''
     ),
@@ -283,21 +283,22 @@ CELLS = [
     md(
         """
         The Jacobians' singular values say how well the features determine the joints.
-        J_Ψ (9×6) has full rank. J_H (6×6) has one zero singular value: both tool markers
-        lie on the tool axis, which is joint 6's axis, so turning joint 6 moves no marker
-        (errata M2; `hbar` keeps q6 from its prior). The optional off-axis marker I3
-        (`tool.use_third_marker`) makes J_H 9×6 with rank 6.
+        J_Ψ (9×6) has full rank. With the dissertation's tool layout (section 6.1) J_H (6×6) has
+        one zero singular value: both tool markers lie on the tool axis, which is joint 6's axis,
+        so turning joint 6 moves no marker (errata M2; `hbar` keeps q6 from its prior). The
+        reference scene's "constellation" layout (three off-axis markers, errata V11) makes J_H
+        9×6 with rank 6.
         """
     ),
     code(
         r'''
         def plot_jacobian_singular_values():
             """Bar chart of the singular values of J_Psi, J_H and J_H with the third marker."""
-            scene_i3 = dataclasses.replace(SCENE, tool=dataclasses.replace(SCENE.tool, use_third_marker=True))
+            scene_diss = dataclasses.replace(SCENE, tool=SCENE.tool.with_layout("dissertation"))
             jacobians = {
                 "J_Psi (9x6)": psi_jacobian(Q_V, VISUAL_MODEL),
-                "J_H, I1 I2 (6x6)": h_jacobian(Q_T, TOOL_MODEL),
-                "J_H, I1 I2 I3 (9x6)": h_jacobian(Q_T, ToolModel.from_scene(scene_i3)),
+                "J_H, dissertation I1 I2 (6x6)": h_jacobian(Q_T, ToolModel.from_scene(scene_diss)),
+                "J_H, constellation I1 I2 I3 (9x6)": h_jacobian(Q_T, TOOL_MODEL),
             }
             fig, ax = plt.subplots(figsize=(8, 3.6))
             floor = 0.1  # a zero singular value is drawn as a stub at the bottom of the log axis

@@ -83,7 +83,7 @@ CELLS = [
         model = ToolModel.from_scene(scene)
         J = h_jacobian(scene.q_T_target() + np.deg2rad([5, -3, 4, 10, 8, 0]), model)
         w = np.logspace(-1, 3, 60)
-        kw = dict(zeta=1.5, omega_n=10.0, tau_in=0.01, rank=5)
+        kw = dict(zeta=1.5, omega_n=10.0, tau_in=0.01, rank=model.observable_rank)  # 6: the constellation layout
         a = gain_filter_response(J, 1j * w, **kw)
         b = direct_controller_response(J, 1j * w, **kw)
         print(f"max |gain x filter - direct| / max |direct| = {np.abs(a - b).max() / np.abs(b).max():.2e}")

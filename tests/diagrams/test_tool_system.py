@@ -331,53 +331,43 @@ def test_unknown_length_in_sweep_is_rejected():
 
 @pytest.mark.slow
 def test_tool_scenario_1_rendered_features_converge_like_model_features(scene):
-    """features="rendered": the loop closes through VTK renders (960 x 540) of the inner loop's SceneGraph.
+    """features="rendered": the loop closes through VTK renders of the inner loop's SceneGraph.
 
-    A short horizon (0.3 s, ~12 s wall: camera_fps = 500, i.e. one stereo render + detection per 2 ms
-    controller update, so the comparison with the analytic map is sample by sample). Longer runs
-    converge to a biased pose: the detector's ~0.5 px bias through J_H's weak direction gives ~1 deg
-    of tool-axis error at 1 s (docs/errata.md X11), so the tool axis is not checked here.
+    The default camera path (1920 x 1080 at 30 fps, pixel-area integrated marker windows, the sphere fit,
+    FramePrediction) against the analytic map with the same 30 fps frames and frame prediction, over 0.3 s.
+    The logged features are the controller's: the latest frame carried to the sample by the encoders, so
+    they are compared with the analytic map at the same sample.
     """
     from vsdrake.scenarios.mimo import simulate_tool, tool_metrics, tool_scenario
 
     duration = 0.3
     runs = {}
     for features in ("model", "rendered"):
-        scenario = tool_scenario("tool-scenario-1", duration=duration, scene=scene, camera_fps=500.0)
+        scenario = tool_scenario("tool-scenario-1", duration=duration, scene=scene, camera_fps=30.0,
+                                 frame_prediction=True)
         dut, series, wall = simulate_tool(scenario, features=features)
         runs[features] = (dut, series, tool_metrics(dut, series, scenario, wall))
     dut, series, m = runs["rendered"]
     _, series_model, m_model = runs["model"]
-    # rendered vs analytic features at the logged true joints (model camera pixels, both markers)
-    q = series["tool_robot.state"][:, :6]
-    true_model = ToolModel.from_scene(scene, q_V=dut.q_V, params=dut.plant_tool_params)
-    analytic = np.array([h_map(qk, true_model) for qk in q])
-    # A log sample at t_k is published before the frame hold's update at t_k: it shows the frame taken
-    # at t_(k-1) (the first sample shows the frame loaded at t = 0).
-    analytic = np.vstack([analytic[:1], analytic[:-1]])
-    rendered = series["image_features"]
-    feature_gap = np.abs(rendered - analytic)
+    rendered, model = series["image_features"], series_model["image_features"]
+    feature_gap = np.abs(rendered - model)
     position_gap_mm = 1e3 * np.abs(series["tool_robot.state"][:, :6] - series_model["tool_robot.state"][:, :6]).max()
-    print(f"\ntool-scenario-1, {duration} s, rendered features ({dut.rig_camera.width}x{dut.rig_camera.height}): "
-          f"final position error {m['final_position_error_mm']:.3f} mm (model features "
+    print(f"\ntool-scenario-1, {duration} s, rendered features ({dut.rig_camera.width}x{dut.rig_camera.height}, "
+          f"{dut.camera_fps:g} fps): final position error {m['final_position_error_mm']:.3f} mm (model features "
           f"{m_model['final_position_error_mm']:.3f} mm), settling {m['settling_time_s']:.3f} s (model "
-          f"{m_model['settling_time_s']:.3f} s), rendered - analytic features max {feature_gap.max():.3f} px, "
+          f"{m_model['settling_time_s']:.3f} s), rendered - model features max {feature_gap.max():.3f} px, "
           f"rms {np.sqrt(np.mean(feature_gap ** 2)):.3f} px, max joint gap to model run {position_gap_mm:.4f} mrad, "
           f"sim/wall {m['real_time_factor']:.3f} (model {m_model['real_time_factor']:.2f})")
     assert m["stable"] and m["estimation_failures"] == 0
     assert m["switches"] == 0 and m["features_out_of_view_s"] == 0.0
     assert np.all(np.isfinite(rendered))
-    # The detector matches the analytic map along the whole run. Gaps are in model (1920 x 1080) pixels,
-    # i.e. twice the rig's 960 x 540 pixels; measured: max 1.24, rms 0.47 (the static 1920 x 1080 check in
-    # test_stereo_rig is 0.35).
-    assert feature_gap.max() < 1.6
-    assert np.sqrt(np.mean(feature_gap ** 2)) < 0.7
+    # The two loops see the same features up to the detector's error (0.01-0.04 px per coordinate on the
+    # benchmark poses) and the small trajectory difference it causes.
+    assert np.sqrt(np.mean(feature_gap ** 2)) < 0.1
+    assert feature_gap.max() < 0.5
     # and the closed loop follows the model-features run: same settling, same error after 0.3 s
-    assert m["settling_time_s"] < 0.3
-    # within what the detector's error explains: ~0.75 px (its max bias above, in model pixels) at 1.9 m,
-    # where one model pixel spans 1.9 m / f_u = 1.85 mm laterally (measured gap 0.73 mm)
-    assert m["final_position_error_mm"] == pytest.approx(m_model["final_position_error_mm"], abs=1.5)
-    assert m["final_position_error_mm"] < 0.05 * 1e3 * m["initial_distance_m"]
+    assert m["settling_time_s"] == pytest.approx(m_model["settling_time_s"], abs=0.01)
+    assert m["final_position_error_mm"] == pytest.approx(m_model["final_position_error_mm"], abs=0.5)
 
 
 @pytest.mark.slow
@@ -406,8 +396,8 @@ def test_passing_through_the_wrist_singularity(scene):
 
 @pytest.mark.slow
 def test_rendered_hand_over_from_out_of_view(scene):
-    """tool-scenario-2 through rendered images (60 fps): the markers enter the view at 1.4 ms, but the first
-    frame that shows them is the one at 16.7 ms; the switch waits for a complete measurement and then hands
+    """tool-scenario-2 through rendered images (30 fps): the markers enter the view at 1.4 ms, but the first
+    frame that shows them is the one at 33.3 ms; the switch waits for a complete measurement and then hands
     over without a step. No NaN ever reaches the controller (review finding: a NaN offset never decayed)."""
     from vsdrake.scenarios.mimo import simulate_tool, tool_metrics, tool_scenario
 
@@ -416,6 +406,7 @@ def test_rendered_hand_over_from_out_of_view(scene):
     m = tool_metrics(dut, s, sc, wall)
     assert len(m["switch_log"]) == 1
     sw = m["switch_log"][0]
-    assert sw["to"] == "measured" and 1.0 / 60 <= sw["t_s"] <= 1.0 / 60 + 0.004 and sw["output_jump_px"] < 1e-9
+    frame = 1.0 / dut.camera_fps  # the default rendered camera: 30 fps, so the first frame with the markers is at 33 ms
+    assert sw["to"] == "measured" and frame <= sw["t_s"] <= frame + 0.004 and sw["output_jump_px"] < 1e-9
     assert np.all(np.isfinite(s["image_features"])) and m["longest_markers_lost_s"] == 0.0
     assert m["stable"] and m["final_position_error_mm"] < 20.0  # measured 8.3 mm at 0.3 s (model: 4.4)

@@ -27,15 +27,18 @@ def test_bad_options_are_clear_errors():
 
 
 def test_rendered_features_track_the_analytic_map():
-    """features="rendered" (960x540 VTK images, 60 fps) against the analytic Psi with the same 60 fps frame
-    hold: after 0.15 s from q-bar_V + [10, -5, 5, 10, -10, 10] deg both loops have moved the camera the
-    same way; the feature trajectories differ by the detector's error only (< 0.5 px RMS)."""
+    """features="rendered" (the default camera path: 1920x1080 VTK images with pixel-area integrated marker
+    windows and the sphere fit, here at 60 fps) against the analytic Psi with the same 60 fps frame hold and
+    the same frame prediction: after 0.15 s from q-bar_V + [10, -5, 5, 10, -10, 10] deg both loops have moved
+    the camera the same way; the feature trajectories differ by the detector's error only."""
+    from vsdrake.camera import ZED2
     from vsdrake.diagrams.visual_system import simulate_visual
 
-    sc = VisualScenario(q_start_offset_deg=[10, -5, 5, 10, -10, 10], duration=0.15, camera_fps=60.0)
+    sc = VisualScenario(q_start_offset_deg=[10, -5, 5, 10, -10, 10], duration=0.15, camera_fps=60.0,
+                        frame_prediction=True)
     _, s_m, _ = simulate_visual(sc)
     dut, s_r, wall = simulate_visual(sc, features="rendered")
-    assert dut.camera_fps == 60.0 and dut.rig_camera.width == 960
+    assert dut.camera_fps == 60.0 and dut.rig_camera == ZED2 and dut.supersample == 5
     n = min(len(s_m["t"]), len(s_r["t"]))
     diff = s_r["image_features"][:n] - s_m["image_features"][:n]
     rms = float(np.sqrt(np.mean(diff**2)))
@@ -44,7 +47,7 @@ def test_rendered_features_track_the_analytic_map():
           f"(features moved {moved:.1f} px); {wall:.1f} s wall")
     assert s_r["features_valid"].min() == 1.0 and s_r["features_lost"].max() == 0.0
     assert moved > 20.0  # the loop did move the camera
-    assert rms < 0.5
+    assert rms < 0.05  # the perception goal per coordinate (measured 0.010 px)
 
 
 @pytest.mark.slow

@@ -22,11 +22,14 @@ def test_headline_writes_a_table_and_keeps_going_after_a_failure(tmp_path, monke
     result = headline.run("headline", out=tmp_path, duration=0.2, stream=open("/dev/null", "w"))
     rows = {r["label"]: r for r in result["rows"]}
     assert len(rows) == len(headline.HEADLINE_RUNS)
-    assert rows["tool-scenario-3"]["error"] == "RuntimeError: simulated failure"
+    failing = {lab for lab, scenario, _, _ in headline.HEADLINE_RUNS if scenario == "tool-scenario-3"}
+    assert failing == {"tool-scenario-3", "tool-scenario-3 (rendered)"}  # the model row and its rendered twin
+    for label in failing:
+        assert rows[label]["error"] == "RuntimeError: simulated failure"
     assert not result["all_agree"]
     # every other scenario ran and wrote its outputs
     for label, r in rows.items():
-        if label != "tool-scenario-3":
+        if label not in failing:
             assert (tmp_path / headline._dirname(label) / "metrics.json").exists(), r
             assert set(r["checks"]) == set(dict((lab, c) for lab, _, _, c in headline.HEADLINE_RUNS)[label])
     # the tool-scenario-1 row checks the value it reports
