@@ -259,7 +259,10 @@ def run_scenario(name, *, out=None, meshcat=None, zetas=None, method=None, durat
     print(f"wrote {out}/metrics.json", file=stream)
     from vsdrake.scenarios.claims import collect_claims, format_claims
 
-    claims = collect_claims(name, metrics, features)
+    options = dict(overrides or {})
+    options.update({k: v for k, v in (("duration", duration), ("zeta", zetas), ("method", method),
+                                      ("scenario_file", scenario_file)) if v is not None})
+    claims = collect_claims(name, metrics, features, options)
     print(format_claims(claims), file=stream)
     metrics = dict(metrics)
     metrics["_claims_passed"] = all(c["passed"] for c in claims)

@@ -110,7 +110,7 @@ def add_rendered_features(builder, loop, detector, rig_camera: StereoCamera, mod
     :class:`~vsdrake.systems.vision.SupersampledStereoWindows`: pixel-area integrated windows
     (k x k rays per pixel) around the predicted markers, before any noise (the sensor's
     pixels integrate, then its electronics add noise). Use it with
-    ``DetectorParams(refine="silhouette")`` (docs/errata.md V10).
+    ``DetectorParams(refine="sphere")`` (:func:`sphere_detector_params`, docs/errata.md V11).
 
     With ``image_noise`` (sigma in grey levels) each
     lens's frames get noise (eqs. 1.1-1.2; seeds ``seed`` and ``seed + 1``); with

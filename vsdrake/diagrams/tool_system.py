@@ -277,6 +277,8 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
         detector, measured_port, measured_valid = rendered.detector, rendered.image_features, rendered.features_valid
     holds = []
     fps = scenario.camera_fps if (scenario.camera_fps is not None or features == "model") else RENDERED_DEFAULT_FPS
+    if fps is None and scenario.camera_cut_s is not None:
+        raise ValueError("camera_cut_s needs camera frames: set camera_fps (model features measure continuously)")
     if fps is not None:  # the latest camera frame
         measured_port, measured_valid, holds = add_frame_sampling(builder, measured_port, measured_valid,
                                                                   model.n_points, 1.0 / fps,

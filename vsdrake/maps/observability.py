@@ -70,9 +70,11 @@ def tool_observability(q_T, model: ToolModel, *, tip=(0.0, 0.0, 0.127), sigma_px
         raise ValueError(f"sigma_px must be > 0; got {sigma_px!r}")
     q_T = validate_q(q_T)
     J = h_jacobian(q_T, model)
-    s = np.linalg.svd(J, compute_uv=False)
-    rank = int(np.count_nonzero(s > rank_tol * s[0]))
-    cov_q = sigma_px**2 * np.linalg.pinv(J.T @ J, rcond=rank_tol**2 * 1e-3 if rank == 6 else 1e-10)
+    _, s, Vt = np.linalg.svd(J, full_matrices=False)
+    keep = s > rank_tol * s[0]
+    rank = int(np.count_nonzero(keep))
+    # Sigma_q = sigma^2 (J^T J)^+ on the same modes the rank counts
+    cov_q = sigma_px**2 * (Vt[keep].T / s[keep] ** 2) @ Vt[keep]
     X = forward_kinematics(q_T, model.params)
     Jg = geometric_jacobian(q_T, model.params)
     Jv, Jw = Jg[:3], Jg[3:]

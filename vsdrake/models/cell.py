@@ -206,8 +206,9 @@ def screwdriver_sdf(
     ----------
     tool : ToolConfig, optional
         Length L_tool and marker positions p_TeI in the tool ``ee`` frame
-        (default: ``ToolConfig()``, i.e. section 6.1: I1 = (0, 0, 0),
-        I2 = (0, 0, L_tool/2)).
+        (default: ``ToolConfig()``, the reference scene's "constellation" layout; section 6.1's
+        on-axis pair is ``ToolConfig().with_layout("dissertation")``). Off-axis markers get a thin
+        radial arm from the shaft.
     third_marker : bool, optional
         Add the off-axis marker I3 at ``tool.third_marker`` on a thin arm
         (default: ``tool.use_third_marker``).

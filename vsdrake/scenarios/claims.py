@@ -24,8 +24,12 @@ def _from_checks(metrics: dict, prefix: str = "") -> list[dict]:
     return rows
 
 
-def collect_claims(name: str, metrics: dict, features: str | None = None) -> list[dict]:
-    """[{claim, text, value, passed}] for a run of ``name`` with ``metrics`` (empty if none is recorded)."""
+def collect_claims(name: str, metrics: dict, features: str | None = None, options: dict | None = None) -> list[dict]:
+    """[{claim, text, value, passed}] for a run of ``name`` with ``metrics`` (empty if none is recorded).
+
+    ``options``: the run's scenario options (``--set``, ``--duration``, ``--feedback-only``, ...). A headline
+    row's claims apply only to a run with exactly that row's options; any other run has none recorded.
+    """
     from vsdrake.scenarios.headline import HEADLINE_RUNS, _derived
 
     if name == "headline" and isinstance(metrics.get("rows"), list):  # headline.run's result
@@ -42,9 +46,11 @@ def collect_claims(name: str, metrics: dict, features: str | None = None) -> lis
     rows = _from_checks(metrics)
     if rows:
         return rows
-    label = f"{name} (rendered)" if features == "rendered" else name
-    for row_label, scenario, options, checks in HEADLINE_RUNS:
-        if row_label == label and scenario == name:
+    given = {k: v for k, v in (options or {}).items() if v is not None}
+    for row_label, scenario, row_options, checks in HEADLINE_RUNS:
+        row = dict(row_options)
+        row_features = row.pop("features", "model")
+        if scenario == name and row_features == (features or "model") and row == given:
             m = _derived(metrics)
             return [{"claim": key, "text": text, "value": m.get(key), "passed": bool(m.get(key) is not None and ok(m[key]))}
                     for key, (text, ok) in checks.items()]

@@ -387,7 +387,7 @@ class SupersampledStereoWindows(LeafSystem):
     """
 
     def __init__(self, camera: StereoCamera, lenses, n_markers: int, *, samples_per_pixel: int = 3,
-                 marker_diameter: float = 0.012, margin_px: float = 6.0, renderer_name: str = "vtk"):
+                 marker_diameter: float = 0.012, margin_px: float = 12.0, renderer_name: str = "vtk"):
         super().__init__()
         k = int(samples_per_pixel)
         if k != samples_per_pixel or k < 2:

@@ -132,7 +132,7 @@ class DetectorParams:
         flagged (its features are not trusted).
     max_candidates : int
         Largest number of candidates per colour and image kept (the biggest blobs).
-    refine : {"circle", "centroid", "silhouette"}
+    refine : {"circle", "centroid", "silhouette", "sphere"}
         Sub-pixel method: "circle" fits a circle to an iso-contour of the colour score;
         "silhouette" is the shading-free centroid of the marker's silhouette in the
         non-marker channels (:func:`silhouette_center`); "sphere" starts from it and,
@@ -442,6 +442,9 @@ def silhouette_center(rgb, colour: str, u0: float, v0: float, radius: float, *, 
     return uc, vc, float(np.sqrt(total / np.pi)), "silhouette"
 
 
+#: Largest |v_l - v_r| of the two lenses' sphere fits (px at 1080p): a rectified pair agrees far better.
+_SPHERE_EPIPOLAR_PX = 1.0
+
 #: Sub-samples per pixel side of the sphere-silhouette model (its edge is a ramp one sub-sample wide).
 _MODEL_SUBSAMPLES = 12
 _SUB = (np.arange(_MODEL_SUBSAMPLES) + 0.5) / _MODEL_SUBSAMPLES - 0.5
@@ -480,21 +483,29 @@ def sphere_silhouette_fit(rgb, colour: str, u0: float, v0: float, depth: float, 
     if not (np.isfinite(depth) and depth > 0):
         raise ValueError(f"depth must be > 0 m; got {depth!r}")
     radius_px = camera.f_u * 0.5 * diameter / depth
-    cov = silhouette_coverage(rgb, colour, float(u0), float(v0), radius_px + margin)
-    if cov is None:
+    x = np.array([float(u0), float(v0)])
+    for attempt in range(2):  # a start more than 0.5 px off: refit on the window around the first fit
+        cov = silhouette_coverage(rgb, colour, float(x[0]), float(x[1]), radius_px + margin)
+        if cov is None:
+            return None
+        cover, xx, yy = cov
+        ok = np.isfinite(cover)
+        if np.count_nonzero(ok) < 8 or np.nansum(cover) < 1.0:
+            return None
+        xs, ys, cs = xx[ok], yy[ok], cover[ok]
+        start = x.copy()
+        res = least_squares(
+            lambda p: _sphere_coverage_model(p[0], p[1], xs, ys, camera, depth, 0.5 * diameter) - cs,
+            start, loss="soft_l1", f_scale=f_scale, x_scale=[0.1, 0.1],
+        )
+        if not res.success or not np.all(np.isfinite(res.x)):
+            return None
+        x = res.x
+        if np.hypot(*(x - start)) <= 0.5:
+            break
+    if np.hypot(x[0] - u0, x[1] - v0) > radius_px + margin:  # left the marker: not a fit of this silhouette
         return None
-    cover, xx, yy = cov
-    ok = np.isfinite(cover)
-    if np.count_nonzero(ok) < 8 or np.nansum(cover) < 1.0:
-        return None
-    xs, ys, cs = xx[ok], yy[ok], cover[ok]
-    res = least_squares(
-        lambda p: _sphere_coverage_model(p[0], p[1], xs, ys, camera, depth, 0.5 * diameter) - cs,
-        [float(u0), float(v0)], loss="soft_l1", f_scale=f_scale, x_scale=[0.1, 0.1],
-    )
-    if not res.success or np.hypot(res.x[0] - u0, res.x[1] - v0) > radius_px:
-        return None
-    return float(res.x[0]), float(res.x[1])
+    return float(x[0]), float(x[1])
 
 
 def sphere_image_centre_offset(camera: StereoCamera, u, v, depth, diameter: float):
@@ -798,7 +809,8 @@ class StereoDetection:
         [u_l, u_r, v] per marker (pixels); NaN where invalid.
     valid : ndarray (n,) bool
     status : list of str
-        "ok", "missing", "ambiguous" or "edge" per marker.
+        "ok", "missing", "ambiguous", "edge" or "fit" (``refine="sphere"`` could not fit the
+        silhouette in both lenses consistently) per marker.
     candidates : dict
         ``{colour: (left (k, 5), right (m, 5))}`` candidate arrays, for diagnostics.
     roi : bool
@@ -913,7 +925,11 @@ def detect_stereo_features(
                                               params.marker_diameter)
                 fit_r = sphere_silhouette_fit(right, markers[k].colour, cr[j, 0], cr[j, 1], depth, camera,
                                               params.marker_diameter)
-                if fit_l is not None and fit_r is not None:
-                    features[k] = [fit_l[0], fit_r[0], 0.5 * (fit_l[1] + fit_r[1])]
+                if fit_l is None or fit_r is None or abs(fit_l[1] - fit_r[1]) > _SPHERE_EPIPOLAR_PX * scale:
+                    # never a silently biased centroid: a marker the fit cannot explain is invalid
+                    features[k] = np.nan
+                    status[k] = "fit"
+                    continue
+                features[k] = [fit_l[0], fit_r[0], 0.5 * (fit_l[1] + fit_r[1])]
             valid[k] = True
     return StereoDetection(features, valid, status, candidates, used_roi)
