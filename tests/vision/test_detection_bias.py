@@ -57,13 +57,18 @@ def test_pose_set_spans_the_stated_geometry(pose_set):
     assert len(np.unique(bolts[:, 0])) == 2  # two random bolt positions
 
 
-@pytest.mark.parametrize("marker", ["R1", "R2", "R3"])
-def test_integrated_windows_meet_the_per_pose_bounds(tables, marker):
-    r = tables["silhouette-k5"][marker]
+def _assert_per_pose_bounds(r):
+    """The perception issue's per-pose bounds on one marker's error table (12 poses, all found)."""
     assert r["poses"] == 12 and r["valid_fraction"] == 1.0
     assert max(r["rms_u_l"], r["rms_u_r"], r["rms_v"]) <= 0.05
     assert r["disparity_rms"] <= 0.035
     assert r["disparity_p95"] <= 0.07
+
+
+@pytest.mark.parametrize("marker", ["R1", "R2", "R3"])
+def test_integrated_windows_meet_the_per_pose_bounds(tables, marker):
+    r = tables["silhouette-k5"][marker]
+    _assert_per_pose_bounds(r)
     assert max(abs(r["mean_u_l"]), abs(r["mean_u_r"]), abs(r["mean_v"])) <= 0.02  # unbiased
 
 
@@ -71,11 +76,7 @@ def test_integrated_windows_meet_the_per_pose_bounds(tables, marker):
 def test_sphere_fit_meets_the_per_pose_bounds_on_every_marker(tables, marker):
     # The loop's detector (refine="sphere", the constellation tool). Every marker is found: a near marker of
     # ~9 px (I3 at 1.39 m on pose 9) was once dropped as a "rectangle" by the candidate filter.
-    r = tables["sphere-k5"][marker]
-    assert r["poses"] == 12 and r["valid_fraction"] == 1.0
-    assert max(r["rms_u_l"], r["rms_u_r"], r["rms_v"]) <= 0.05
-    assert r["disparity_rms"] <= 0.035
-    assert r["disparity_p95"] <= 0.07
+    _assert_per_pose_bounds(tables["sphere-k5"][marker])
 
 
 @pytest.mark.parametrize("method", ["circle", "silhouette-k1"])

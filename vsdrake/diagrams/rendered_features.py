@@ -16,6 +16,9 @@ import numpy as np
 from pydrake.systems.primitives import Adder, ConstantVectorSource, MatrixGain, ZeroOrderHold
 
 from vsdrake.camera.stereo import ZED2, StereoCamera
+from vsdrake.systems.maps import FramePrediction
+from vsdrake.systems.vision import CameraFeedCut, ImageAverager, ImageNoise
+from vsdrake.vision.detection import DetectorParams
 
 __all__ = ["RenderedFeatures", "default_rig_camera", "pixel_rescale", "add_rendered_features", "add_frame_sampling",
            "initialize_frame_holds", "RENDERED_DEFAULT_FPS", "RENDERED_DEFAULT_SUPERSAMPLE", "resolve_supersample", "add_frame_prediction", "rendered_detector_kwargs", "sphere_detector_params", "validate_run_options", "add_plant_loops", "attach_run_handles", "check_feature_options", "rig_camera_for"]
@@ -52,8 +55,6 @@ def rendered_detector_kwargs(scene, supersample: int, detector_options: dict | N
     """Keyword arguments of the rendered loop's FeaturesFromImages: ROI tracking, and the sphere fit on
     integrated windows (``refine="sphere"``) or the circle fit on point-sampled frames; ``detector_options``
     override them."""
-    from vsdrake.vision.detection import DetectorParams
-
     if supersample > 1:
         params = sphere_detector_params(float(scene.marker_diameter))
     else:
@@ -68,8 +69,6 @@ def sphere_detector_params(marker_diameter: float = 0.012):
     behind a marker (measured on the benchmark poses); the pair's sphere fit removes that, so the
     pairing must not reject the pair first. Identities still come from the prediction.
     """
-    from vsdrake.vision.detection import DetectorParams
-
     return DetectorParams(marker_diameter=marker_diameter, refine="sphere", epipolar_tolerance_px=5.0)
 
 
@@ -161,15 +160,11 @@ def add_rendered_features(builder, loop, detector, rig_camera: StereoCamera, mod
     for k, lens in enumerate(("left", "right")):
         image = sources[lens]
         if image_noise is not None:
-            from vsdrake.systems.vision import ImageNoise
-
             noise = builder.AddNamedSystem(f"{prefix}{lens}_image_noise", ImageNoise(image_noise, rig_camera,
                                                                                    seed=int(seed) + k))
             builder.Connect(image, noise.GetInputPort("rgb_image"))
             image = noise.GetOutputPort("rgb_image")
         if average_frames > 1:
-            from vsdrake.systems.vision import ImageAverager
-
             avg = builder.AddNamedSystem(f"{prefix}{lens}_image_averager",
                                          ImageAverager(int(average_frames), frame_period, rig_camera, mode=average_mode,
                                                        motion_size=3 * n))
@@ -202,8 +197,6 @@ def add_rendered_features(builder, loop, detector, rig_camera: StereoCamera, mod
 def _frame_hold(builder, name, period, size, cut_time):
     if cut_time is None:
         return builder.AddNamedSystem(name, ZeroOrderHold(period, size))
-    from vsdrake.systems.vision import CameraFeedCut
-
     return builder.AddNamedSystem(name, CameraFeedCut(period, size, cut_time))
 
 
@@ -234,8 +227,6 @@ def add_frame_prediction(builder, held_features, q_port, feature_map, n_points: 
     Holds ``q_port`` (the encoders) at the frame instants, beside the features' hold; returns
     (predicted image_features port, [the q hold]) (initialise it with the other holds).
     """
-    from vsdrake.systems.maps import FramePrediction
-
     hold_q = _frame_hold(builder, f"{prefix}frame_hold_q", period, 6, cut_time)
     builder.Connect(q_port, hold_q.get_input_port())
     prediction = builder.AddNamedSystem(f"{prefix}frame_prediction", FramePrediction(feature_map, n_points))

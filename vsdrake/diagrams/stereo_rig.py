@@ -42,6 +42,7 @@ from pydrake.systems.sensors import CameraInfo, RgbdSensor
 from vsdrake.camera.stereo import ZED2, StereoCamera
 from vsdrake.diagrams.scene import CAMERA_ROBOT, TOOL_ROBOT, add_cell
 from vsdrake.scenarios.scene import Scene, load_scene
+from vsdrake.systems.vision import SupersampledStereoWindows
 
 __all__ = [
     "LENSES",
@@ -182,8 +183,6 @@ def add_supersampled_windows(builder, plant, scene_graph, rig: StereoRig, n_mark
     Its ``left_rgb_image`` / ``right_rgb_image`` outputs are the rig's frames with pixel-area
     integrated windows around ``predicted_features`` (connect that input; rig pixels).
     """
-    from vsdrake.systems.vision import SupersampledStereoWindows
-
     if lens_frames is None:
         lens_frames = tuple(plant.GetFrameByName(name) for name in LENSES)
     lenses = tuple(

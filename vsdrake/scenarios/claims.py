@@ -8,6 +8,8 @@ status say whether every claim passed.
 
 from __future__ import annotations
 
+from vsdrake.scenarios.headline import HEADLINE_RUNS, derived_metrics
+
 __all__ = ["collect_claims", "format_claims"]
 
 
@@ -30,8 +32,6 @@ def collect_claims(name: str, metrics: dict, features: str | None = None, option
     ``options``: the run's scenario options (``--set``, ``--duration``, ``--feedback-only``, ...). A headline
     row's claims apply only to a run with exactly that row's options; any other run has none recorded.
     """
-    from vsdrake.scenarios.headline import HEADLINE_RUNS, _derived
-
     if name == "headline" and isinstance(metrics.get("rows"), list):  # headline.run's result
         metrics = {"scenarios": {r["label"]: r.get("checks", r.get("error")) for r in metrics["rows"]}}
     if name == "headline" and isinstance(metrics.get("scenarios"), dict):  # its metrics.json
@@ -51,7 +51,7 @@ def collect_claims(name: str, metrics: dict, features: str | None = None, option
         row = dict(row_options)
         row_features = row.pop("features", "model")
         if scenario == name and row_features == (features or "model") and row == given:
-            m = _derived(metrics)
+            m = derived_metrics(metrics)
             return [{"claim": key, "text": text, "value": m.get(key), "passed": bool(m.get(key) is not None and ok(m[key]))}
                     for key, (text, ok) in checks.items()]
     return []

@@ -95,7 +95,8 @@ def _dirname(label: str) -> str:
     return label.replace(" ", "-").replace("/", "-")
 
 
-def _derived(metrics: dict) -> dict:
+def derived_metrics(metrics: dict) -> dict:
+    """``metrics`` plus the values the headline's checks read (switch jump, R3 and R1/R2 feature errors)."""
     m = dict(metrics)
     log = m.get("switch_log")
     if log is not None:  # None (fails the check) when nothing switched or a jump is not a number
@@ -145,7 +146,7 @@ def run(name: str = "headline", *, out=None, duration=None, meshcat=None, featur
             own = opts.pop("duration", None)
             d = own if duration is None else duration
             row_features = opts.pop("features", features)
-            m = _derived(mimo.run(scenario, out=sub, duration=d, meshcat=meshcat, features=row_features, **opts))
+            m = derived_metrics(mimo.run(scenario, out=sub, duration=d, meshcat=meshcat, features=row_features, **opts))
         except Exception as exc:  # noqa: BLE001 - a failed scenario is a row, the others still run
             rows.append({"label": label, "error": f"{type(exc).__name__}: {exc}"})
             print(f"{label}: FAILED ({type(exc).__name__}: {exc})", file=stream, flush=True)

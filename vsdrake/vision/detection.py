@@ -915,12 +915,13 @@ def detect_stereo_features(
                 status[k] = "edge"
                 continue
             features[k] = feats[q]
-            if params.refine in ("silhouette", "sphere"):  # silhouette centroid -> projection of the sphere's centre
+            if params.refine in ("silhouette", "sphere"):
                 depth = camera.f_u * camera.baseline / (feats[q][0] - feats[q][1])
+            if params.refine == "silhouette":  # silhouette centroid -> projection of the sphere's centre
                 du_l, dv_l = sphere_image_centre_offset(camera, feats[q][0], cl[i, 1], depth, params.marker_diameter)
                 du_r, dv_r = sphere_image_centre_offset(camera, feats[q][1], cr[j, 1], depth, params.marker_diameter)
                 features[k] -= [float(du_l), float(du_r), 0.5 * float(dv_l + dv_r)]
-            if params.refine == "sphere":  # the exact silhouette at the stereo depth, in each lens
+            elif params.refine == "sphere":  # the exact silhouette at the stereo depth, in each lens (no offset needed)
                 fit_l = sphere_silhouette_fit(left, markers[k].colour, cl[i, 0], cl[i, 1], depth, camera,
                                               params.marker_diameter)
                 fit_r = sphere_silhouette_fit(right, markers[k].colour, cr[j, 0], cr[j, 1], depth, camera,
