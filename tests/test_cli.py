@@ -123,9 +123,22 @@ def test_run_siso_scenario_with_zeta_family(tmp_path):
     assert metrics["stable"] is True
 
 
+def test_set_duration_is_duration_for_mimo_scenarios(tmp_path):
+    """``--set duration=T`` once crashed with a TypeError (duration passed twice) for the MIMO scenarios."""
+    import json
+
+    from vsdrake.cli import main
+
+    out = tmp_path / "t1"
+    assert main(["run", "tool-scenario-1", "--set", "duration=0.1", "--out", str(out)]) == 0
+    assert json.loads((out / "metrics.json").read_text())["sim_time_s"] == pytest.approx(0.1)
+
+
 @pytest.mark.parametrize(
     "argv, match",
     [
+        (["run", "tool-scenario-1", "--duration", "0.1", "--set", "duration=0.2"],
+         r"conflicting options: --duration 0.1 and --set duration=0.2"),
         (["run", "no-such-scenario"], "unknown scenario 'no-such-scenario'; available"),
         (["run", "inner-loop-step", "--set", "bogus=1"], r"unknown scenario key\(s\) \['bogus'\]; valid keys"),
         (["run", "inner-loop-step", "--zeta", "1"], "--zeta and --method do not apply"),

@@ -98,6 +98,10 @@ def _module_entries(module_name: str, table_name: str, options: tuple[str, ...])
             if scenario_file or zetas or method:
                 raise ConfigError(f"{_n} takes --duration, --features and --set KEY=VALUE (its run() keywords)")
             kw = dict(overrides or {})
+            if "duration" in kw:  # --set duration=T is --duration T
+                if duration is not None and kw["duration"] != duration:
+                    raise ConfigError(f"conflicting options: --duration {duration} and --set duration={kw['duration']}")
+                duration = kw.pop("duration")
             if features is not None:
                 kw["features"] = features
             import inspect
