@@ -101,3 +101,34 @@ def test_constellation_markers_are_not_occluded(pose_set):
     print(f"\nconstellation I1..I3 visible fraction: median {np.round(np.median(visible[:, 3:], axis=0), 3)}, "
           f"min {np.round(visible[:, 3:].min(axis=0), 3)}")
     assert visible[:, 3:].min() >= 0.9
+
+
+def test_an_off_centre_window_biases_the_window_path_toward_its_centre():
+    """Why the windows follow the last detection (docs/errata.md V11, part 6).
+
+    At the tool target, with the windows centred on the true markers (k = 5), the tool markers'
+    coordinates are within 0.03 px; with every window 6 px off (what Table 7.1's d_q does to
+    the model's prediction), each moves ~0.08-0.12 px toward the window centre: the turned virtual
+    camera's ray grid is not phase-aligned with the sensor's pixels, and the phase drifts across
+    the window (measured ~0.45 / k px at 6 px: 0.15 at k = 3, 0.09 at k = 5, 0.05 at k = 8).
+    """
+    from dataclasses import replace
+
+    from vsdrake.camera import ZED2
+
+    scene = bench.load_scene()
+    scene = replace(scene, tool=replace(scene.tool, use_third_marker=True))
+    diagram = bench.build_stereo_rig(scene, camera=ZED2, supersample=5, supersample_markers=len(bench.MARKERS))
+    context = diagram.CreateDefaultContext()
+    q_V, q_T = scene.q_V_nominal(), scene.q_T_target()
+    truth = np.vstack([bench.psi(q_V, bench.VisualModel.from_scene(scene)).reshape(-1, 3),
+                       bench.h_map(q_T, bench.ToolModel.from_scene(scene, q_V=q_V)).reshape(-1, 3)])
+    bench.set_scene_positions(diagram, context, q_V=q_V, q_T=q_T)
+    errors = {}
+    for offset in (0.0, 6.0):
+        diagram.GetInputPort("predicted_features").FixValue(context, (truth + offset).ravel())
+        images = {lens: np.array(diagram.GetOutputPort(f"{lens}.rgb_image").Eval(context).data[:, :, :3])
+                  for lens in bench.LENSES}
+        errors[offset] = (bench.detect({"images": images, "truth": truth}, "sphere-k5") - truth)[3:]  # I1..I3
+    assert np.abs(errors[0.0]).max() <= 0.03
+    assert np.all(errors[6.0] >= 0.04) and np.all(errors[6.0] <= 0.15)

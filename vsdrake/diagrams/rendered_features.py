@@ -13,7 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.systems.primitives import Adder, ConstantVectorSource, MatrixGain, ZeroOrderHold
+from pydrake.systems.primitives import Adder, ConstantVectorSource, Gain, ZeroOrderHold
 
 from vsdrake.camera.stereo import ZED2, StereoCamera
 from vsdrake.systems.maps import FramePrediction
@@ -21,7 +21,8 @@ from vsdrake.systems.vision import CameraFeedCut, ImageAverager, ImageNoise
 from vsdrake.vision.detection import DetectorParams
 
 __all__ = ["RenderedFeatures", "default_rig_camera", "pixel_rescale", "add_rendered_features", "add_frame_sampling",
-           "initialize_frame_holds", "RENDERED_DEFAULT_FPS", "RENDERED_DEFAULT_SUPERSAMPLE", "resolve_supersample", "add_frame_prediction", "rendered_detector_kwargs", "sphere_detector_params", "validate_run_options", "add_plant_loops", "attach_run_handles", "check_feature_options", "rig_camera_for"]
+           "initialize_frame_holds", "RENDERED_DEFAULT_FPS", "RENDERED_DEFAULT_SUPERSAMPLE", "resolve_supersample", "add_frame_prediction", "rendered_detector_kwargs", "sphere_detector_params", "validate_run_options", "add_plant_loops", "attach_run_handles", "check_feature_options", "rig_camera_for", "add_tracked_prediction",
+           "mount_error_lens_poses"]
 
 #: Frame rate of the rendered camera when a scenario does not set one: the ZED 2's rate in its
 #: HD1080 mode (30 fps), the rig's default resolution.
@@ -102,7 +103,8 @@ class RenderedFeatures:
 def add_rendered_features(builder, loop, detector, rig_camera: StereoCamera, model_camera: StereoCamera,
                           predicted_features, *, prefix: str = "", image_noise=None, average_frames: int = 1,
                           frame_period: float | None = None, seed: int = 0, supersample: int = 1,
-                          average_mode: str = "block") -> RenderedFeatures:
+                          average_mode: str = "block", motion_features=None, rig=None,
+                          lens_poses=None) -> RenderedFeatures:
     """Wire rig -> [windows] -> [ImageNoise -> ImageAverager] -> detector -> model pixels into ``builder``.
 
     With ``supersample`` = k >= 2 the rig's frames pass through
@@ -126,17 +128,30 @@ def add_rendered_features(builder, loop, detector, rig_camera: StereoCamera, mod
     detector : FeaturesFromImages
         Built for ``rig_camera`` (not yet added).
     predicted_features : OutputPort
-        Analytic features in model-camera pixels that predict the markers' identities.
+        Features in model-camera pixels that predict the markers' identities and centre the
+        windows: the analytic estimate, or :func:`add_tracked_prediction`'s port.
+    motion_features : OutputPort, optional
+        What restarts a running average when it moves (model pixels; default
+        ``predicted_features``): the encoders' estimate, not the noisy detections.
+    rig : StereoRig, optional
+        An existing rig in ``builder`` (e.g. another detector's): its sensors are shared.
+    lens_poses : (RigidTransform, RigidTransform), optional
+        New rig only: each sensor's pose in its lens frame (a camera-mount error,
+        :func:`mount_error_lens_poses`); default identity.
     """
     from vsdrake.diagrams.stereo_rig import add_stereo_rig
 
     n = len(detector.markers)
     D, y0 = pixel_rescale(rig_camera, model_camera, n)
-    D_inv = np.linalg.inv(D)
+    # D is diagonal: elementwise gains, so a missing marker's NaN stays in its own three entries (a matrix
+    # product would spread it to every marker: 0 x NaN = NaN)
+    d = np.diag(D).copy()
     if int(supersample) != supersample or supersample < 1:
         raise ValueError(f"supersample must be an integer >= 1 (rays per pixel side); got {supersample!r}")
-    rig = add_stereo_rig(builder, loop.plant, loop.scene_graph, rig_camera,
-                         lens_frames=(loop.handles.camera_left, loop.handles.camera_right), export=False)
+    if rig is None:
+        rig = add_stereo_rig(builder, loop.plant, loop.scene_graph, rig_camera,
+                             lens_frames=(loop.handles.camera_left, loop.handles.camera_right), export=False,
+                             lens_poses=lens_poses)
     sources = {"left": rig.left.color_image_output_port(), "right": rig.right.color_image_output_port()}
     windows = None
     if supersample > 1:
@@ -144,7 +159,8 @@ def add_rendered_features(builder, loop, detector, rig_camera: StereoCamera, mod
 
         windows = add_supersampled_windows(builder, loop.plant, loop.scene_graph, rig, n, samples_per_pixel=int(supersample),
                                            marker_diameter=detector.params.marker_diameter,
-                                           lens_frames=(loop.handles.camera_left, loop.handles.camera_right))
+                                           lens_frames=(loop.handles.camera_left, loop.handles.camera_right),
+                                           lens_poses=rig.lens_poses, name=f"{prefix}supersampled_windows")
         sources = {side: windows.GetOutputPort(f"{side}_rgb_image") for side in sources}
     name = detector.get_name() or f"{prefix}feature_detector"
     detector = builder.AddNamedSystem(name, detector)
@@ -173,25 +189,65 @@ def add_rendered_features(builder, loop, detector, rig_camera: StereoCamera, mod
             image = avg.GetOutputPort("rgb_image")
         builder.Connect(image, detector.GetInputPort(f"{lens}_rgb_image"))
     # identity tracking: the prediction in rig pixels = D^-1 (model pixels - y0)
-    to_rig = builder.AddNamedSystem(f"{prefix}predicted_features_in_rig_pixels", MatrixGain(D_inv))
+    to_rig = builder.AddNamedSystem(f"{prefix}predicted_features_in_rig_pixels", Gain(1.0 / d))
     rig_offset = builder.AddNamedSystem(f"{prefix}predicted_features_offset", Adder(2, 3 * n))
     builder.Connect(predicted_features, to_rig.get_input_port())
     builder.Connect(to_rig.get_output_port(), rig_offset.get_input_port(0))
-    builder.Connect(builder.AddNamedSystem(f"{prefix}rig_pixel_offset", ConstantVectorSource(-D_inv @ y0))
+    builder.Connect(builder.AddNamedSystem(f"{prefix}rig_pixel_offset", ConstantVectorSource(-y0 / d))
                     .get_output_port(), rig_offset.get_input_port(1))
     builder.Connect(rig_offset.get_output_port(), detector.GetInputPort("predicted_features"))
+    motion = rig_offset.get_output_port()
+    if motion_features is not None and average_mode == "running" and averagers:
+        to_rig_m = builder.AddNamedSystem(f"{prefix}motion_features_in_rig_pixels", Gain(1.0 / d))
+        builder.Connect(motion_features, to_rig_m.get_input_port())
+        motion = to_rig_m.get_output_port()  # a constant offset does not matter to "has it moved"
     for avg in averagers:  # a running average restarts when the predicted markers move
         if average_mode == "running":
-            builder.Connect(rig_offset.get_output_port(), avg.GetInputPort("motion"))
+            builder.Connect(motion, avg.GetInputPort("motion"))
     if windows is not None:
         builder.Connect(rig_offset.get_output_port(), windows.GetInputPort("predicted_features"))
-    to_model = builder.AddNamedSystem(f"{prefix}rendered_features_in_model_pixels", MatrixGain(D))
+    to_model = builder.AddNamedSystem(f"{prefix}rendered_features_in_model_pixels", Gain(d))
     measured = builder.AddNamedSystem(f"{prefix}rendered_features", Adder(2, 3 * n))
     builder.Connect(detector.GetOutputPort("image_features"), to_model.get_input_port())
     builder.Connect(to_model.get_output_port(), measured.get_input_port(0))
     builder.Connect(builder.AddNamedSystem(f"{prefix}model_pixel_offset", ConstantVectorSource(y0))
                     .get_output_port(), measured.get_input_port(1))
     return RenderedFeatures(rig, detector, measured.get_output_port(), detector.GetOutputPort("features_valid"))
+
+
+def add_tracked_prediction(builder, estimated_features, n_points: int, *, prefix: str = ""):
+    """Add :class:`~vsdrake.systems.vision.TrackedPrediction` with ``estimated_features`` as the fallback.
+
+    Returns the system; connect its ``tracked_features`` / ``tracked_valid`` inputs to the held
+    (and encoder-carried) detections once they exist, and pass ``predicted_features`` to
+    :func:`add_rendered_features`.
+    """
+    from vsdrake.systems.vision import TrackedPrediction
+
+    tracked = builder.AddNamedSystem(f"{prefix}tracked_prediction", TrackedPrediction(n_points))
+    builder.Connect(estimated_features, tracked.GetInputPort("estimated_features"))
+    return tracked
+
+
+def mount_error_lens_poses(camera: StereoCamera, error):
+    """Each lens sensor's pose in its lens frame for a camera-mount error E (mount_error_transform).
+
+    The lenses sit at x = -+b/2 in the camera frame C with C's orientation, so the sensor of a lens
+    at X_CL = T(x_L) is at X_L,sensor = X_LC E X_CL. None or zeros: identity poses.
+    """
+    from pydrake.math import RigidTransform
+
+    from vsdrake.maps.references import mount_error_transform
+
+    E = mount_error_transform(error)
+    poses = []
+    for x in (-camera.baseline / 2, camera.baseline / 2):
+        X_CL = np.eye(4)
+        X_CL[0, 3] = x
+        X_LC = np.eye(4)
+        X_LC[0, 3] = -x
+        poses.append(RigidTransform(X_LC @ E @ X_CL))
+    return tuple(poses)
 
 
 def _frame_hold(builder, name, period, size, cut_time):

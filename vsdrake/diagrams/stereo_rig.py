@@ -84,6 +84,8 @@ class StereoRig:
     camera: StereoCamera
     renderer_name: str
     exported: tuple = ()
+    #: Each sensor's pose in its lens frame (None: identity; a camera-mount error otherwise).
+    lens_poses: tuple | None = None
 
     @property
     def sensors(self) -> dict:
@@ -122,6 +124,7 @@ def add_stereo_rig(
     lens_frames=None,
     export: bool = True,
     export_label_images: bool = False,
+    lens_poses=None,
 ) -> StereoRig:
     """Add a VTK renderer (if missing) and one ``RgbdSensor`` per lens to ``builder``.
 
@@ -143,6 +146,9 @@ def add_stereo_rig(
     export_label_images : bool
         Also export ``camera_left.label_image`` and ``camera_right.label_image``
         (ImageLabel16I; MultibodyPlant labels each geometry with its body index).
+    lens_poses : (RigidTransform, RigidTransform), optional
+        Each sensor's pose in its lens frame (default identity): a camera-mount error
+        (:func:`vsdrake.diagrams.rendered_features.mount_error_lens_poses`).
 
     Returns
     -------
@@ -160,9 +166,10 @@ def add_stereo_rig(
     depth = DepthRenderCamera(core, DepthRange(_CLIPPING[0] + 0.01, _CLIPPING[1] - 0.1))
     sensors = []
     exported = []
-    for name, frame in zip(LENSES, lens_frames):
+    offsets = lens_poses if lens_poses is not None else (RigidTransform(), RigidTransform())
+    for name, frame, X_LS in zip(LENSES, lens_frames, offsets):
         body_id = plant.GetBodyFrameIdOrThrow(frame.body().index())
-        X_BS = RigidTransform(frame.GetFixedPoseInBodyFrame())  # sensor = lens frame (identity)
+        X_BS = RigidTransform(frame.GetFixedPoseInBodyFrame()) @ X_LS  # sensor = lens frame (+ mount error)
         sensor = builder.AddSystem(RgbdSensor(body_id, X_BS, color, depth))
         sensor.set_name(name)
         builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
@@ -173,11 +180,12 @@ def add_stereo_rig(
                 builder.ExportOutput(sensor.label_image_output_port(), f"{name}.label_image")
                 exported.append(f"{name}.label_image")
         sensors.append(sensor)
-    return StereoRig(sensors[0], sensors[1], camera, renderer_name, tuple(exported))
+    return StereoRig(sensors[0], sensors[1], camera, renderer_name, tuple(exported), lens_poses)
 
 
 def add_supersampled_windows(builder, plant, scene_graph, rig: StereoRig, n_markers: int, *, samples_per_pixel: int = 3,
-                             marker_diameter: float = 0.012, lens_frames=None):
+                             marker_diameter: float = 0.012, lens_frames=None, lens_poses=None,
+                             name: str = "supersampled_windows"):
     """Add :class:`~vsdrake.systems.vision.SupersampledStereoWindows` behind ``rig``'s sensors.
 
     Its ``left_rgb_image`` / ``right_rgb_image`` outputs are the rig's frames with pixel-area
@@ -185,14 +193,16 @@ def add_supersampled_windows(builder, plant, scene_graph, rig: StereoRig, n_mark
     """
     if lens_frames is None:
         lens_frames = tuple(plant.GetFrameByName(name) for name in LENSES)
+    offsets = lens_poses if lens_poses is not None else (RigidTransform(), RigidTransform())
     lenses = tuple(
-        (plant.GetBodyFrameIdOrThrow(f.body().index()), RigidTransform(f.GetFixedPoseInBodyFrame())) for f in lens_frames
+        (plant.GetBodyFrameIdOrThrow(f.body().index()), RigidTransform(f.GetFixedPoseInBodyFrame()) @ X_LS)
+        for f, X_LS in zip(lens_frames, offsets)
     )
     windows = builder.AddSystem(SupersampledStereoWindows(
         rig.camera, lenses, n_markers, samples_per_pixel=samples_per_pixel, marker_diameter=marker_diameter,
         renderer_name=rig.renderer_name,
     ))
-    windows.set_name("supersampled_windows")
+    windows.set_name(name)
     builder.Connect(scene_graph.get_query_output_port(), windows.GetInputPort("geometry_query"))
     builder.Connect(rig.left.color_image_output_port(), windows.GetInputPort("left_rgb_image"))
     builder.Connect(rig.right.color_image_output_port(), windows.GetInputPort("right_rgb_image"))

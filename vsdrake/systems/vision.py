@@ -33,7 +33,8 @@ from vsdrake.vision.detection import (
 from vsdrake.vision.noise import NoiseField, add_image_noise
 from vsdrake.vision.supersampling import bin_window, marker_window_half_size, window_geometry
 
-__all__ = ["ImageNoise", "ImageAverager", "FeaturesFromImages", "SupersampledStereoWindows", "CameraFeedCut"]
+__all__ = ["ImageNoise", "ImageAverager", "FeaturesFromImages", "SupersampledStereoWindows", "CameraFeedCut",
+           "TrackedPrediction"]
 
 
 def _image_value(camera: StereoCamera):
@@ -487,3 +488,44 @@ class CameraFeedCut(LeafSystem):
     def _sample(self, context, discrete_state):
         if context.get_time() <= self._cut + 1e-12:
             discrete_state.set_value(self._state, self._input.Eval(context))
+
+
+class TrackedPrediction(LeafSystem):
+    """Where to look for each marker in the next frame: its last detection, else the model's estimate.
+
+    .. pydrake_system::
+
+        name: TrackedPrediction
+        input_ports:
+        - tracked_features
+        - tracked_valid
+        - estimated_features
+        output_ports:
+        - predicted_features
+
+    ``tracked_features`` is the latest frame's detection carried forward by the encoders
+    (:class:`~vsdrake.systems.maps.FramePrediction`), ``tracked_valid`` its validity; a marker
+    that was not detected (or is NaN) falls back to ``estimated_features`` (the analytic map at
+    the encoder angles, eq. 6.24). The integrated windows and the detector's search regions are
+    centred on this prediction: an encoder offset d_q or a camera-mount error moves the model's
+    estimate by several pixels, and an off-centre window biases the window path by up to half a
+    virtual pixel (docs/errata.md V11), while the tracked marker stays within the rounding of the
+    window centre.
+    """
+
+    def __init__(self, n_points: int):
+        super().__init__()
+        if int(n_points) != n_points or n_points < 1:
+            raise ValueError(f"n_points must be an integer >= 1; got {n_points!r}")
+        self._n = int(n_points)
+        self._tracked = self.DeclareVectorInputPort("tracked_features", 3 * self._n)
+        self._valid = self.DeclareVectorInputPort("tracked_valid", self._n)
+        self._estimate = self.DeclareVectorInputPort("estimated_features", 3 * self._n)
+        self.DeclareVectorOutputPort("predicted_features", 3 * self._n, self._calc)
+
+    def _calc(self, context, output):
+        tracked = self._tracked.Eval(context).reshape(self._n, 3)
+        use = (self._valid.Eval(context) > 0.5) & np.all(np.isfinite(tracked), axis=1)
+        out = self._estimate.Eval(context).reshape(self._n, 3).copy()
+        out[use] = tracked[use]
+        output.SetFromVector(out.ravel())
