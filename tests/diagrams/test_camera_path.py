@@ -70,3 +70,46 @@ def test_rendered_tool_scenario_1_holds_the_bolt(tmp_path):
     assert m["max_position_error_last_0_5_s_mm"] <= 1.0
     assert m["max_orientation_error_last_0_5_s_deg"] <= 0.1
     assert np.isfinite(m["final_feature_error_px"]) and m["stable"]
+
+
+MOUNT = [2.0, 0.0, 0.0, 0.0, 0.2, 0.0]  # 2 mm along the baseline, 0.2 deg about the camera's y axis
+
+
+def test_a_camera_mount_error_needs_the_reference_tied_target(tmp_path):
+    """0.2 deg at 1.9 m moves a model-generated target by ~6.6 mm; tied to R1..R3 it does not move."""
+    model = _run(tmp_path / "m", "tool-scenario-1", camera_mount_error=MOUNT, tool_target="model")
+    tied = _run(tmp_path / "r", "tool-scenario-1", camera_mount_error=MOUNT)
+    nominal = _run(tmp_path / "n", "tool-scenario-1")
+    assert tied["tool_target"] == "references" and model["tool_target"] == "model"
+    assert nominal["tool_target"] == "model"  # no mount error, model features: the same target either way
+    # physics: |0.2 deg| x ~1.9 m (camera to bolt) plus the 2 mm offset's share: 5 ... 10 mm
+    assert 5.0 < model["max_position_error_last_0_5_s_mm"] < 10.0
+    assert tied["max_position_error_last_0_5_s_mm"] == pytest.approx(nominal["max_position_error_last_0_5_s_mm"],
+                                                                     abs=1e-3)
+    assert tied["max_orientation_error_last_0_5_s_deg"] <= 0.1
+
+
+def test_visual_loop_under_a_mount_error_matches_its_features(tmp_path):
+    m = _run(tmp_path, "visual-scenario-1", camera_mount_error=MOUNT)
+    assert m["final_feature_error_px"] <= 0.5
+
+
+def test_reference_target_options_are_checked():
+    from vsdrake.diagrams.tool_system import ToolScenario
+    from vsdrake.maps.references import MountErrorError
+
+    with pytest.raises(ValueError, match="tool_target must be None, 'references' or 'model'"):
+        ToolScenario(q_start_deg=[0] * 6, tool_target="bolt")
+    with pytest.raises(ValueError, match="reference_frames must be an integer >= 1"):
+        ToolScenario(q_start_deg=[0] * 6, reference_frames=0)
+    with pytest.raises(MountErrorError, match="camera_mount_error must be 6 finite numbers"):
+        ToolScenario(q_start_deg=[0] * 6, camera_mount_error=[0.2])
+
+
+@pytest.mark.slow
+def test_rendered_tool_scenario_3_under_a_mount_error_holds_the_bolt(tmp_path):
+    """Through the camera, with Table 7.1's d_q and a 2 mm / 0.2 deg mount error (measured 0.34 mm, 0.047 deg)."""
+    m = _run(tmp_path, "tool-scenario-3", features="rendered", camera_mount_error=MOUNT)
+    assert m["tool_target"] == "references"
+    assert m["max_position_error_last_0_5_s_mm"] <= 1.0
+    assert m["max_orientation_error_last_0_5_s_deg"] <= 0.1

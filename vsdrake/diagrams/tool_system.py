@@ -31,19 +31,22 @@ from vsdrake.diagrams.rendered_features import (
     add_frame_sampling,
     add_plant_loops,
     add_rendered_features,
+    add_tracked_prediction,
     attach_run_handles,
     check_feature_options,
     initialize_frame_holds,
+    mount_error_lens_poses,
     rendered_detector_kwargs,
     resolve_supersample,
     rig_camera_for,
     validate_run_options,
 )
 from vsdrake.kinematics import IRB4600, UnreachablePoseError, inverse_kinematics
-from vsdrake.maps.mimo import ToolModel, h_map, tool_points_in_camera
+from vsdrake.maps.mimo import ToolModel, VisualModel, h_map, psi, tool_points_in_camera
+from vsdrake.maps.references import mount_error_transform, target_markers_in_base
 from vsdrake.scenarios.scene import TOOL_LAYOUTS, Scene, load_scene
 from vsdrake.systems.adaptive import AdaptiveYoulaController
-from vsdrake.systems.maps import CameraAndToolMap
+from vsdrake.systems.maps import CameraAndToolMap, CameraOnRobotMap, ReferenceTiedTarget
 from vsdrake.systems.switch import MEASURED, BumplessSwitch
 
 __all__ = ["ToolScenario", "TargetError", "build_tool_system", "set_initial_conditions", "view_margin_px"]
@@ -99,6 +102,17 @@ class ToolScenario:
     frame_prediction: bool | None = None
     #: Test of the camera path: cut the camera feed at this time (s); the holds keep the last frame.
     camera_cut_s: float | None = None
+    #: Robustness: the *true* camera's mount error [dx, dy, dz (mm), rx, ry, rz (deg)] in the camera frame C
+    #: (X_EC,true = X_EC E, vsdrake.maps.references.mount_error_transform); the model keeps the nominal X_EC.
+    camera_mount_error: list[float] | None = None
+    #: Where the desired tool features come from: "references" = the target tied to the observed reference
+    #: markers R1..R3 (ReferenceTiedTarget: the camera pose relative to the workpiece from their features),
+    #: "model" = H(q_T_target) through the model camera (eq. 6.21, the dissertation's). None: "references"
+    #: whenever the true camera can differ from the model (rendered features or a camera-mount error), else
+    #: "model" (with model features and no mount error the two are the same target).
+    tool_target: str | None = None
+    #: Frames of R1..R3 averaged by the reference-tied target (the camera is still during the run).
+    reference_frames: int = 15
 
     @property
     def plant_tool_params(self):
@@ -119,8 +133,22 @@ class ToolScenario:
             raise ValueError(f"switch must be 'sampled' or 'continuous'; got {self.switch!r}")
         if self.camera_cut_s is not None and not (np.isfinite(self.camera_cut_s) and self.camera_cut_s >= 0):
             raise ValueError(f"camera_cut_s must be None or a time >= 0 s; got {self.camera_cut_s!r}")
+        if self.camera_mount_error is not None:
+            mount_error_transform(self.camera_mount_error)  # MountErrorError names what is wrong
+        if self.tool_target not in (None, "references", "model"):
+            raise ValueError(f"tool_target must be None, 'references' or 'model'; got {self.tool_target!r}")
+        if isinstance(self.reference_frames, bool) or int(self.reference_frames) != self.reference_frames \
+                or self.reference_frames < 1:
+            raise ValueError(f"reference_frames must be an integer >= 1; got {self.reference_frames!r}")
         if self.tool_layout is not None and self.tool_layout not in TOOL_LAYOUTS:
             raise ValueError(f"tool_layout must be None or one of {sorted(TOOL_LAYOUTS)}; got {self.tool_layout!r}")
+
+    def resolved_tool_target(self, features: str) -> str:
+        """``tool_target`` with None resolved for ``features`` (see the field)."""
+        if self.tool_target is not None:
+            return self.tool_target
+        mount = self.camera_mount_error is not None and np.any(np.asarray(self.camera_mount_error, float) != 0)
+        return "references" if (features == "rendered" or mount) else "model"
 
     def resolved_scene(self) -> Scene:
         """The scenario's scene (default: the reference scene) with ``tool_layout`` applied."""
@@ -182,6 +210,8 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
         - image_features
         - measured_features
         - desired_features
+        - reference_frames
+        - reference_rms_px
         - active_source
         - view_margin
         - sigma_min
@@ -241,7 +271,11 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
     d_q = np.deg2rad(np.asarray(scenario.d_q_deg, float))
 
     true_params = scenario.plant_tool_params
+    E_mount = mount_error_transform(scenario.camera_mount_error)
     true_model = ToolModel.from_scene(scene, q_V=q_V, params=true_params)
+    true_model = replace(true_model, X_VC=true_model.X_VC @ E_mount)  # the true camera
+    tool_target = scenario.resolved_tool_target(features)
+    frame_period = 1.0 / (scenario.camera_fps if scenario.camera_fps is not None else RENDERED_DEFAULT_FPS)
 
     if features == "rendered":
         rig_camera = rig_camera_for(camera, model)
@@ -262,6 +296,7 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
 
     estimated = builder.AddNamedSystem("feature_estimator", CameraAndToolMap(model))  # eq. (6.24)
     builder.Connect(q_enc.get_output_port(), estimated.GetInputPort("q"))
+    tracked = None
     if features == "model":
         measured = builder.AddNamedSystem("camera_and_tool_map", CameraAndToolMap(true_model))
         builder.Connect(q_true.get_output_port(), measured.GetInputPort("q"))
@@ -272,10 +307,36 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
         detector = FeaturesFromImages.for_tool(scene, camera=rig_camera, q_V=q_V, q_T=q_target,
                                                **rendered_detector_kwargs(scene, supersample, detector_options))
         detector.set_name("tool_feature_detector")
+        # the windows follow the last detection (the estimate only for a marker not yet detected)
+        tracked = add_tracked_prediction(builder, estimated.GetOutputPort("image_features"), model.n_points)
         rendered = add_rendered_features(builder, loop, detector, rig_camera, model.camera,
-                                         estimated.GetOutputPort("image_features"), supersample=supersample)
+                                         tracked.GetOutputPort("predicted_features"), supersample=supersample,
+                                         lens_poses=mount_error_lens_poses(rig_camera, scenario.camera_mount_error))
         detector, measured_port, measured_valid = rendered.detector, rendered.image_features, rendered.features_valid
+    # -- the reference markers R1..R3 (the reference-tied target) --
+    visual_model = VisualModel.from_scene(scene)
+    reference_port = reference_valid = None
+    if tool_target == "references":
+        if features == "model":
+            q_V_true = builder.AddNamedSystem("camera_q", MatrixGain(select_q))
+            builder.Connect(inner_out("camera_robot.state"), q_V_true.get_input_port())
+            ref_map = builder.AddNamedSystem("reference_map", CameraOnRobotMap(
+                replace(visual_model, X_EC=visual_model.X_EC @ E_mount)))
+            builder.Connect(q_V_true.get_output_port(), ref_map.GetInputPort("q"))
+            reference_port, reference_valid = ref_map.GetOutputPort("image_features"), ref_map.GetOutputPort(
+                "features_valid")
+        else:
+            ref_detector = FeaturesFromImages.for_reference(
+                scene, camera=rig_camera, q_V=q_V, **rendered_detector_kwargs(scene, supersample, detector_options))
+            ref_detector.set_name("reference_feature_detector")
+            ref_tracked = add_tracked_prediction(builder, src("reference_prediction", psi(q_V, visual_model))
+                                                 .get_output_port(), visual_model.n_points, prefix="reference_")
+            ref = add_rendered_features(builder, loop, ref_detector, rig_camera, model.camera,
+                                        ref_tracked.GetOutputPort("predicted_features"), prefix="reference_",
+                                        supersample=supersample, rig=rendered.rig)
+            reference_port, reference_valid = ref.image_features, ref.features_valid
     holds = []
+    held_valid = None
     fps = scenario.camera_fps if (scenario.camera_fps is not None or features == "model") else RENDERED_DEFAULT_FPS
     if fps is None and scenario.camera_cut_s is not None:
         raise ValueError("camera_cut_s needs camera frames: set camera_fps (model features measure continuously)")
@@ -283,11 +344,17 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
         measured_port, measured_valid, holds = add_frame_sampling(builder, measured_port, measured_valid,
                                                                   model.n_points, 1.0 / fps,
                                                                   cut_time=scenario.camera_cut_s)
+        held_valid = measured_valid
         if scenario.frame_prediction if scenario.frame_prediction is not None else features == "rendered":
             measured_port, q_holds = add_frame_prediction(
                 builder, measured_port, q_enc.get_output_port(), lambda q: h_map(q, model, allow_behind=True),
                 model.n_points, 1.0 / fps, cut_time=scenario.camera_cut_s)
             holds = holds + q_holds
+    if tracked is not None:  # the held (and encoder-carried) detection centres the next frame's windows
+        if held_valid is None:
+            raise ValueError("rendered features need camera frames (camera_fps)")
+        builder.Connect(measured_port, tracked.GetInputPort("tracked_features"))
+        builder.Connect(held_valid, tracked.GetInputPort("tracked_valid"))
     if features == "model":
         margin = measured
     else:  # visibility of the true markers, from the (true) analytic map
@@ -304,9 +371,21 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
     controller = builder.AddNamedSystem("adaptive_youla_controller", AdaptiveYoulaController(
         model, q0, period=scenario.controller_period, zeta=scenario.zeta, omega_n=scenario.omega_n,
         tau_in=scenario.tau_in, estimate=scenario.estimate))
-    desired = src("desired_features", p_desired)
+    if tool_target == "references":
+        desired = builder.AddNamedSystem("reference_tied_target", ReferenceTiedTarget(
+            visual_model.p_VR, target_markers_in_base(scene.X_VT @ X_target, model.markers), model.camera,
+            p_desired, 1.0 / fps if fps else frame_period, num_frames=scenario.reference_frames,
+            cut_time=scenario.camera_cut_s))
+        builder.Connect(reference_port, desired.GetInputPort("reference_features"))
+        builder.Connect(reference_valid, desired.GetInputPort("reference_valid"))
+        if features == "rendered":  # the reference windows follow the seeded / averaged detections
+            builder.Connect(desired.GetOutputPort("tracked_references"), ref_tracked.GetInputPort("tracked_features"))
+            builder.Connect(desired.GetOutputPort("tracked_valid"), ref_tracked.GetInputPort("tracked_valid"))
+    else:
+        desired = src("desired_features", p_desired)
     builder.Connect(switch.GetOutputPort("image_features"), controller.GetInputPort("image_features"))
-    builder.Connect(desired.get_output_port(), controller.GetInputPort("desired_features"))
+    desired_port = desired.GetOutputPort("desired_features") if tool_target == "references" else desired.get_output_port()
+    builder.Connect(desired_port, controller.GetInputPort("desired_features"))
     if features == "model":
         # The switch always delivers a measurement or an estimate, so every fed-back feature is valid.
         builder.Connect(src("features_valid", np.ones(model.n_points)).get_output_port(),
@@ -336,7 +415,10 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
     builder.ExportOutput(switch.GetOutputPort("image_features"), "image_features")
     builder.ExportOutput(switch.GetOutputPort("active_source"), "active_source")
     builder.ExportOutput(measured_port, "measured_features")
-    builder.ExportOutput(desired.get_output_port(), "desired_features")
+    builder.ExportOutput(desired_port, "desired_features")
+    for name, value in (("reference_frames", 0.0), ("reference_rms_px", np.nan)):  # the reference-tied target's
+        builder.ExportOutput(desired.GetOutputPort(name) if tool_target == "references"
+                             else src(name, [value]).get_output_port(), name)
     builder.ExportOutput(margin.GetOutputPort("view_margin"), "view_margin")
     diagram = builder.Build()
     diagram.set_name("tool_system")
@@ -348,6 +430,9 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
     diagram.plant_tool_params = true_params
     diagram.controller = controller
     diagram.switch = switch
+    diagram.tool_target = tool_target
+    diagram.camera_mount_error = E_mount
+    diagram.true_tool_model = true_model
     diagram.unobservable_joints = [5] if model.observable_rank == 5 else []
     attach_run_handles(diagram, features=features, fps=fps, holds=holds, loop=loop, inner=inner,
                        rig_camera=rig_camera if loop else None, detector=detector if loop else None)

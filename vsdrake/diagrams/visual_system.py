@@ -14,7 +14,7 @@ camera's pixels. A marker the detector misses is invalid: the controller then ho
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
@@ -28,9 +28,11 @@ from vsdrake.diagrams.rendered_features import (
     add_frame_sampling,
     add_plant_loops,
     add_rendered_features,
+    add_tracked_prediction,
     attach_run_handles,
     check_feature_options,
     initialize_frame_holds,
+    mount_error_lens_poses,
     rendered_detector_kwargs,
     resolve_supersample,
     rig_camera_for,
@@ -38,6 +40,7 @@ from vsdrake.diagrams.rendered_features import (
 )
 from vsdrake.kinematics import IRB4600
 from vsdrake.maps.mimo import VisualModel, points_in_camera_visual, psi
+from vsdrake.maps.references import mount_error_transform
 from vsdrake.scenarios.scene import Scene, load_scene
 from vsdrake.systems.adaptive import AdaptiveYoulaController
 from vsdrake.systems.maps import CameraOnRobotMap
@@ -92,6 +95,9 @@ class VisualScenario:
     #: Markers whose errors are fed back (0 = R1): default all three; [0, 1] is the R1/R2-only reading of
     #: eq. (6.33) that reproduces section 7.2.1's feedback-only result (docs/errata.md X12).
     feedback_points: list[int] | None = None
+    #: Robustness: the *true* camera's mount error [dx, dy, dz (mm), rx, ry, rz (deg)] in the camera frame C
+    #: (vsdrake.maps.references.mount_error_transform); the controller's model keeps the nominal X_EC.
+    camera_mount_error: list[float] | None = None
     #: "features": phi of the measured features (eq. 6.28); "encoders": the encoder angles.
     estimate: str = "features"
     #: The printed chapter-7 scenarios only (docs/errata.md X17): pinhole formulas through Z < 0, every
@@ -108,6 +114,8 @@ class VisualScenario:
             if v.shape != (6,) or not np.all(np.isfinite(v)):
                 raise ValueError(f"{name} must be 6 finite angles; got {getattr(self, name)!r}")
         validate_run_options(self)
+        if self.camera_mount_error is not None:
+            mount_error_transform(self.camera_mount_error)  # MountErrorError names what is wrong
         for name in ("q_start_deg", "q_target_deg"):
             v = getattr(self, name)
             if v is not None and (np.asarray(v, float).shape != (6,) or not np.all(np.isfinite(v))):
@@ -183,6 +191,7 @@ def build_visual_system(scenario: VisualScenario, meshcat=None, *, features: str
     model = VisualModel.from_scene(scene, literal_projection=scenario.literal_projection)
     true_params = scenario.plant_camera_params
     true_model = VisualModel.from_scene(scene, params=true_params, literal_projection=scenario.literal_projection)
+    true_model = replace(true_model, X_EC=true_model.X_EC @ mount_error_transform(scenario.camera_mount_error))
     if features == "model" and (scenario.image_noise_sigma is not None or scenario.average_frames != 1):
         raise ValueError("image_noise_sigma and average_frames apply to features='rendered' only")
     q_bar = scene.q_V_nominal() if scenario.q_target_deg is None else np.deg2rad(np.asarray(scenario.q_target_deg))
@@ -223,9 +232,14 @@ def build_visual_system(scenario: VisualScenario, meshcat=None, *, features: str
                                                     **rendered_detector_kwargs(scene, supersample, detector_options))
         detector.set_name("reference_feature_detector")
     fps = scenario.camera_fps if (scenario.camera_fps is not None or features == "model") else RENDERED_DEFAULT_FPS
+    tracked = None
     if features == "rendered":
+        # the windows follow the last detection; the running average restarts when the encoders move
+        tracked = add_tracked_prediction(builder, predicted.GetOutputPort("image_features"), model.n_points)
         rendered = add_rendered_features(builder, loop, detector, rig_camera, model.camera,
-                                         predicted.GetOutputPort("image_features"),
+                                         tracked.GetOutputPort("predicted_features"),
+                                         motion_features=predicted.GetOutputPort("image_features"),
+                                         lens_poses=mount_error_lens_poses(rig_camera, scenario.camera_mount_error),
                                          image_noise=scenario.image_noise_sigma,
                                          average_frames=scenario.average_frames, frame_period=1.0 / fps, supersample=supersample,
                                          average_mode=scenario.average_mode)
@@ -239,11 +253,15 @@ def build_visual_system(scenario: VisualScenario, meshcat=None, *, features: str
     if fps is not None:
         features_port, valid_port, holds = add_frame_sampling(builder, features_port, valid_port, model.n_points,
                                                               frame_period)
+        held_valid = valid_port
         if scenario.frame_prediction if scenario.frame_prediction is not None else features == "rendered":
             features_port, q_holds = add_frame_prediction(
                 builder, features_port, q_encoders.get_output_port(), lambda q: psi(q, model, allow_behind=True),
                 model.n_points, frame_period)
             holds = holds + q_holds
+    if tracked is not None:  # the held (and encoder-carried) detection centres the next frame's windows
+        builder.Connect(features_port, tracked.GetInputPort("tracked_features"))
+        builder.Connect(held_valid, tracked.GetInputPort("tracked_valid"))
     controller = builder.AddNamedSystem("adaptive_youla_controller", AdaptiveYoulaController(
         model, q0, period=scenario.controller_period, zeta=scenario.zeta, omega_n=scenario.omega_n,
         tau_in=scenario.tau_in, feedback_points=scenario.feedback_points, estimate=scenario.estimate))
@@ -273,6 +291,7 @@ def build_visual_system(scenario: VisualScenario, meshcat=None, *, features: str
     diagram.set_name("visual_system")
     diagram.q_V_start, diagram.q_V_target, diagram.q_T = q0, q_bar, q_T
     diagram.visual_model, diagram.controller = model, controller
+    diagram.true_visual_model = true_model  # the true robot and camera (mount error): what the metrics judge
     diagram.plant_camera_params = true_params
     diagram.supersample = supersample
     diagram.average_mode = scenario.average_mode

@@ -6,6 +6,7 @@ simulates it, and writes ``metrics.json``, ``timeseries.csv`` and Fig. 7.1-style
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -123,13 +124,33 @@ def printed_scene():
 
 
 def tool_scenario(name: str, *, duration: float | None = None, **overrides) -> ToolScenario:
+    """The named scenario's ToolScenario; ``overrides`` are its fields, plus
+
+    - ``bolt``: [x, y, z] (m, V-bar) moves the scene's bolt, and with it the tool target (tool
+      vertical on the bolt head) and the rendered bolt;
+    - ``start_offset_deg`` (tool-scenario-1 only): the start relative to the target joints, instead
+      of :data:`SCENARIO_1_START_OFFSET_DEG`.
+    """
     if name not in MIMO_SCENARIOS or not name.startswith("tool-"):
         raise ValueError(f"unknown MIMO scenario {name!r}; valid names: {sorted(MIMO_SCENARIOS)}")
-    valid = set(ToolScenario.__dataclass_fields__) - {"q_start_deg"}
+    valid = (set(ToolScenario.__dataclass_fields__) - {"q_start_deg"}) | {"bolt", "start_offset_deg"}
     bad = sorted(set(overrides) - valid)
     if bad:
         raise ValueError(f"unknown option(s) {bad} for {name}; valid options: {sorted(valid)}")
     kw = dict(overrides)
+    bolt = kw.pop("bolt", None)
+    start_offset = kw.pop("start_offset_deg", None)
+    if start_offset is not None:
+        start_offset = np.asarray(start_offset, float)
+        if name != "tool-scenario-1":
+            raise ValueError(f"start_offset_deg applies to tool-scenario-1 only (the others start at Table 7.1's "
+                             f"pose); got it for {name}")
+        if start_offset.shape != (6,) or not np.all(np.isfinite(start_offset)):
+            raise ValueError(f"start_offset_deg must be 6 finite angles (deg); got {overrides['start_offset_deg']!r}")
+    if bolt is not None:
+        if name.endswith("-printed"):
+            raise ValueError(f"bolt applies to the reference-scene scenarios, not {name} (its target is printed)")
+        kw["scene"] = replace(kw.get("scene") or load_scene(), bolt=[float(x) for x in np.ravel(np.asarray(bolt, float))])
     if name.endswith("-printed"):
         kw.setdefault("scene", printed_scene())
         kw.setdefault("X_TTe_target", np.asarray(TABLE_7_1_TARGET_POSE))
@@ -146,7 +167,8 @@ def tool_scenario(name: str, *, duration: float | None = None, **overrides) -> T
         return ToolScenario(q_start_deg=q_start, **kw)
     scene = kw.pop("scene", None) or load_scene()
     if name == "tool-scenario-1":
-        q_start = np.rad2deg(scene.q_T_target()) + np.asarray(SCENARIO_1_START_OFFSET_DEG)
+        offset = SCENARIO_1_START_OFFSET_DEG if start_offset is None else start_offset
+        q_start = np.rad2deg(scene.q_T_target()) + np.asarray(offset)
     else:
         from vsdrake.kinematics import inverse_kinematics
 
@@ -175,7 +197,8 @@ def simulate_tool(scenario: ToolScenario, *, meshcat=None, features: str = "mode
     builder = DiagramBuilder()
     sys = builder.AddNamedSystem("tool_system", dut)
     names = ("tool_robot.state", "tool_robot.q_ref", "q_feedback", "q_estimate", "image_features",
-             "desired_features", "sigma_min", "damping", "active_source", "view_margin", "features_lost")
+             "desired_features", "sigma_min", "damping", "active_source", "view_margin", "features_lost",
+             "reference_frames", "reference_rms_px")
     logs = {n: LogVectorOutput(sys.GetOutputPort(n), builder, log_period) for n in names}
     root = builder.Build()
     context = root.CreateDefaultContext()
@@ -289,6 +312,13 @@ def tool_metrics(dut, series, scenario: ToolScenario, wall: float) -> dict:
         "rendering": ({"rig": [int(dut.rig_camera.width), int(dut.rig_camera.height)], "supersample": dut.supersample,
                        "refine": dut.detector.params.refine} if dut.features == "rendered" else None),
         "tool_layout": scene.tool.layout or "custom",
+        "tool_target": dut.tool_target,
+        "reference_target": ({"frames_averaged": int(series["reference_frames"][-1, 0]),
+                              "pose_rms_px": float(series["reference_rms_px"][-1, 0]),
+                              "note": "the camera pose from R1..R3 (fewest readings of any marker; image residual "
+                                      "of the pose; NaN: some marker never seen, the model target was used)"}
+                             if dut.tool_target == "references" else None),
+        "camera_mount_error": scenario.camera_mount_error,
         "tool_rank5": observability.rank == 5,
         "tool_observability": {**observability.as_dict(),
                                "note": "J_H at the target: rank, condition number, and the first-order tip "
@@ -445,7 +475,8 @@ def visual_metrics(dut, series, scenario, wall) -> dict:
     per_point = np.abs(e[-1]).max(axis=1)
     q = series["camera_robot.state"][:, :6]
     q_err = np.rad2deg(q[-1] - dut.q_V_target)
-    X = forward_kinematics(q, dut.plant_camera_params) @ dut.visual_model.X_EC  # the true camera
+    true_vis = dut.true_visual_model  # the true robot and camera (camera-mount error included)
+    X = forward_kinematics(q, dut.plant_camera_params) @ true_vis.X_EC  # the true camera
     X_t = forward_kinematics(dut.q_V_target) @ dut.visual_model.X_EC  # where the nominal model puts it
     pos_err = np.linalg.norm(X[:, :3, 3] - X_t[:3, 3], axis=1)
     R_err = np.einsum("ji,njk->nik", X_t[:3, :3], X[:, :3, :3])
@@ -453,7 +484,7 @@ def visual_metrics(dut, series, scenario, wall) -> dict:
     valid = series["features_valid"]
     dt = np.diff(t, append=t[-1])
     # what a real camera would see (the literal printed scenarios mark every point "valid")
-    true_vis = VisualModel.from_scene(scenario.scene or load_scene(), params=dut.plant_camera_params)
+    true_vis = replace(true_vis, literal_projection=False)
     step = max(1, len(t) // 500)
     seen = np.array([true_vis.camera.visible(points_in_camera_visual(qk, true_vis)) for qk in q[::step]])
     measured = np.flatnonzero(np.isfinite(e_norm))  # the markers may enter the view after the start
