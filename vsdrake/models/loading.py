@@ -26,6 +26,7 @@ from vsdrake.models.irb4600 import (
     ModelError,
     irb4600_urdf,
 )
+from vsdrake.resources import data_dir
 
 __all__ = [
     "MODELS_DIR",
@@ -41,7 +42,7 @@ __all__ = [
 ]
 
 #: The repository's ``models/`` folder (committed generated files and scene.yaml).
-MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
+MODELS_DIR = data_dir("models")
 IRB4600_URDF_PATH = MODELS_DIR / "irb4600.urdf"
 
 

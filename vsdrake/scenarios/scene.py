@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from vsdrake.config import ConfigError, load_yaml
+from vsdrake.resources import data_dir
 
 __all__ = [
     "CameraPlacement",
@@ -29,7 +30,7 @@ __all__ = [
     "translation",
 ]
 
-DEFAULT_SCENE_PATH = Path(__file__).resolve().parents[2] / "models" / "scene.yaml"
+DEFAULT_SCENE_PATH = data_dir("models") / "scene.yaml"
 
 
 def translation(p) -> np.ndarray:

@@ -39,6 +39,7 @@ import numpy as np
 import yaml
 
 from vsdrake.config import ConfigError
+from vsdrake.resources import data_dir
 from vsdrake.sweeps.schema import typed as _typed
 from vsdrake.sweeps.targets import Target, get_target, to_plain
 
@@ -48,7 +49,7 @@ __all__ = [
     "SHIPPED_SWEEPS_DIR",
 ]
 
-SHIPPED_SWEEPS_DIR = Path(__file__).resolve().parents[2] / "sweeps"
+SHIPPED_SWEEPS_DIR = data_dir("sweeps")
 
 _KINDS = ("values", "grid", "uniform", "loguniform", "normal", "choice")
 _RANDOM_KINDS = ("uniform", "loguniform", "normal", "choice")

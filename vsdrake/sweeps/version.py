@@ -25,10 +25,12 @@ import subprocess
 from importlib import metadata
 from pathlib import Path
 
+from vsdrake.resources import data_dir
+
 __all__ = ["code_version", "ENV_OVERRIDE", "git_describe", "source_files", "PRESENTATION_ONLY", "NUMERIC_PACKAGES"]
 
 PACKAGE_DIR = Path(__file__).resolve().parents[1]
-MODELS_DIR = PACKAGE_DIR.parent / "models"
+MODELS_DIR = data_dir("models")
 
 #: Package-relative modules that do not change what a task computes.
 PRESENTATION_ONLY = frozenset({
@@ -55,7 +57,8 @@ def source_files() -> list[tuple[str, Path]]:
     files = []
     for path in sorted(PACKAGE_DIR.rglob("*")):
         rel = path.relative_to(PACKAGE_DIR).as_posix()
-        if path.suffix in (".py", ".yaml") and "__pycache__" not in rel and rel not in PRESENTATION_ONLY:
+        if (path.suffix in (".py", ".yaml") and "__pycache__" not in rel and rel not in PRESENTATION_ONLY
+                and not rel.startswith("_data/")):  # a wheel's data: hashed below as models/
             files.append((f"vsdrake/{rel}", path))
     if MODELS_DIR.is_dir():
         for path in sorted(MODELS_DIR.rglob("*")):
