@@ -13,11 +13,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from pydrake.math import RigidTransform
 from pydrake.systems.primitives import Adder, ConstantVectorSource, Gain, ZeroOrderHold
 
 from vsdrake.camera.stereo import ZED2, StereoCamera
+from vsdrake.maps.references import mount_error_transform
 from vsdrake.systems.maps import FramePrediction
-from vsdrake.systems.vision import CameraFeedCut, ImageAverager, ImageNoise
+from vsdrake.systems.vision import CameraFeedCut, ImageAverager, ImageNoise, TrackedPrediction
 from vsdrake.vision.detection import DetectorParams
 
 __all__ = ["RenderedFeatures", "default_rig_camera", "pixel_rescale", "add_rendered_features", "add_frame_sampling",
@@ -222,8 +224,6 @@ def add_tracked_prediction(builder, estimated_features, n_points: int, *, prefix
     (and encoder-carried) detections once they exist, and pass ``predicted_features`` to
     :func:`add_rendered_features`.
     """
-    from vsdrake.systems.vision import TrackedPrediction
-
     tracked = builder.AddNamedSystem(f"{prefix}tracked_prediction", TrackedPrediction(n_points))
     builder.Connect(estimated_features, tracked.GetInputPort("estimated_features"))
     return tracked
@@ -235,10 +235,6 @@ def mount_error_lens_poses(camera: StereoCamera, error):
     The lenses sit at x = -+b/2 in the camera frame C with C's orientation, so the sensor of a lens
     at X_CL = T(x_L) is at X_L,sensor = X_LC E X_CL. None or zeros: identity poses.
     """
-    from pydrake.math import RigidTransform
-
-    from vsdrake.maps.references import mount_error_transform
-
     E = mount_error_transform(error)
     poses = []
     for x in (-camera.baseline / 2, camera.baseline / 2):

@@ -9,7 +9,6 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from vsdrake.maps.references import reference_tied_features
 from vsdrake.maps.mimo import (
     ToolModel,
     VisualModel,
@@ -18,6 +17,7 @@ from vsdrake.maps.mimo import (
     psi,
     tool_points_in_camera,
 )
+from vsdrake.maps.references import reference_tied_features
 
 __all__ = ["CameraOnRobotMap", "CameraAndToolMap", "FramePrediction", "ReferenceTiedTarget"]
 
