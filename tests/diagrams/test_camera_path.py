@@ -81,6 +81,8 @@ def test_a_camera_mount_error_needs_the_reference_tied_target(tmp_path):
     tied = _run(tmp_path / "r", "tool-scenario-1", camera_mount_error=MOUNT)
     nominal = _run(tmp_path / "n", "tool-scenario-1")
     assert tied["tool_target"] == "references" and model["tool_target"] == "model"
+    assert tied["reference_target"]["tied"] is True and tied["reference_target"]["frames_averaged"] == 15
+    assert tied["reference_target"]["pose_rms_px"] < 1e-6  # exact (model) features
     assert nominal["tool_target"] == "model"  # no mount error, model features: the same target either way
     # physics: |0.2 deg| x ~1.9 m (camera to bolt) plus the 2 mm offset's share: 5 ... 10 mm
     assert 5.0 < model["max_position_error_last_0_5_s_mm"] < 10.0

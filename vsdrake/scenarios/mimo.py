@@ -313,10 +313,12 @@ def tool_metrics(dut, series, scenario: ToolScenario, wall: float) -> dict:
                        "refine": dut.detector.params.refine} if dut.features == "rendered" else None),
         "tool_layout": scene.tool.layout or "custom",
         "tool_target": dut.tool_target,
-        "reference_target": ({"frames_averaged": int(series["reference_frames"][-1, 0]),
+        "reference_target": ({"tied": bool(np.isfinite(series["reference_rms_px"][-1, 0])),
+                              "frames_averaged": int(series["reference_frames"][-1, 0]),
                               "pose_rms_px": float(series["reference_rms_px"][-1, 0]),
-                              "note": "the camera pose from R1..R3 (fewest readings of any marker; image residual "
-                                      "of the pose; NaN: some marker never seen, the model target was used)"}
+                              "note": "the camera pose from R1..R3 (tied: every marker seen; fewest readings of any "
+                                      "marker; image residual of the pose; tied false: some marker was never "
+                                      "seen, and the model-generated target was used)"}
                              if dut.tool_target == "references" else None),
         "camera_mount_error": scenario.camera_mount_error,
         "tool_rank5": observability.rank == 5,
