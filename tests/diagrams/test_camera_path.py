@@ -8,6 +8,8 @@
   2 s, measured); over 3 s it holds <= 1 mm / 0.1 deg over the last 0.5 s.
 - Through rendered images (HD1080, 30 fps, integrated windows, sphere fit), tool-scenario-1 holds
   <= 1 mm and <= 0.1 deg over the last 0.5 s of its 2 s.
+- A camera-mount error moves a model-generated target with the camera (2 mm / 0.2 deg: 8.3 mm, measured);
+  the target tied to the observed R1..R3 does not move (docs/errata.md V11 part 7).
 """
 
 import numpy as np
