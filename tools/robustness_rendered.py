@@ -21,7 +21,9 @@ process per case:
   still being corrected at 2 s (the table's model-feature columns).
 
 The checks are the headline rows' (``vsdrake.scenarios.headline.HEADLINE_RUNS``). Writes
-``OUT/robustness.json`` and prints a Markdown table (docs/sequence.md quotes it).
+``OUT/robustness.json`` and prints a Markdown table (docs/sequence.md quotes it). Each run's outputs
+stay in its case folder with a ``case.json``; re-running with the same ``--out`` reuses every finished
+run (an interrupted table loses nothing), and a failed run is reported in its row, not fatal.
 
 Usage::
 
@@ -96,12 +98,19 @@ def _checks(name: str) -> dict:
 
 
 def _run(name: str, options: dict, d: Path, features: str):
+    """One run in a fresh process; a finished run of the same case (``case.json`` + ``metrics.json``) is reused,
+    so an interrupted table resumes where it stopped."""
+    case = {"scenario": name, "features": features, "options": options}
+    if (d / "metrics.json").is_file() and (d / "case.json").is_file() and \
+            json.loads((d / "case.json").read_text()) == case:
+        return derived_metrics(json.loads((d / "metrics.json").read_text())), None
     cmd = [sys.executable, "-m", "vsdrake", "run", name, "--features", features, "--out", str(d)]
     for k, v in options.items():
         cmd += ["--set", f"{k}={json.dumps(v)}"]
     proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
     if proc.returncode != 0:
         return None, proc.stderr.strip().splitlines()[-1] if proc.stderr.strip() else f"exit {proc.returncode}"
+    (d / "case.json").write_text(json.dumps(case))
     return derived_metrics(json.loads((d / "metrics.json").read_text())), None
 
 
