@@ -5,14 +5,17 @@ tool robot:   q_ref = q_T0 + T_forward(s)[q_ff - q_T0] + q_feedback          (se
               q_ff  = IK(target)                                          (eq. 6.21)
               q_feedback = AdaptiveYoulaController(p_fed_back, p_desired)  (section 6.1.1, Fig. 6.3)
               p_fed_back = BumplessSwitch(measured H(q), estimated H(q_encoder + d_q), view margin)  (eq. 6.24)
+              p_desired = H(q_T_target) through the model camera (eq. 6.21), or tied to the observed
+                          R1..R3 (ReferenceTiedTarget: rendered features or a camera-mount error)
 both robots:  the inner loops of build_inner_loop (MultibodyPlant + feedback linearisation + Youla),
               with the joint disturbance d_q on the tool robot.
 
 Features: ``"model"`` uses the analytic map H (CameraAndToolMap). ``"rendered"`` puts the
 ZED 2 stereo rig (two VTK RgbdSensors, default 1920 x 1080 at 30 fps, pixel-area integrated marker windows) on the inner loop's SceneGraph and
-feeds FeaturesFromImages (identities predicted by the analytic estimate eq. 6.24) into the
-switch's ``measured_features``, rescaled to the model camera's pixels. The images are rendered
-only when the features are evaluated: at the controller's periodic update (and by loggers).
+feeds FeaturesFromImages into the switch's ``measured_features``, rescaled to the model camera's
+pixels; the windows and identities follow the last detection (TrackedPrediction; the eq. 6.24
+estimate for a marker not yet detected). The images are rendered only when the features are
+evaluated: at the camera's frames (the frame holds).
 """
 
 from __future__ import annotations
@@ -48,6 +51,7 @@ from vsdrake.scenarios.scene import TOOL_LAYOUTS, Scene, load_scene
 from vsdrake.systems.adaptive import AdaptiveYoulaController
 from vsdrake.systems.maps import CameraAndToolMap, CameraOnRobotMap, ReferenceTiedTarget
 from vsdrake.systems.switch import MEASURED, BumplessSwitch
+from vsdrake.systems.vision import FeaturesFromImages
 
 __all__ = ["ToolScenario", "TargetError", "build_tool_system", "set_initial_conditions", "view_margin_px"]
 
@@ -302,8 +306,6 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
         builder.Connect(q_true.get_output_port(), measured.GetInputPort("q"))
         measured_port, measured_valid = measured.GetOutputPort("image_features"), measured.GetOutputPort("features_valid")
     else:
-        from vsdrake.systems.vision import FeaturesFromImages
-
         detector = FeaturesFromImages.for_tool(scene, camera=rig_camera, q_V=q_V, q_T=q_target,
                                                **rendered_detector_kwargs(scene, supersample, detector_options))
         detector.set_name("tool_feature_detector")

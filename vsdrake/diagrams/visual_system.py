@@ -44,6 +44,7 @@ from vsdrake.maps.references import mount_error_transform
 from vsdrake.scenarios.scene import Scene, load_scene
 from vsdrake.systems.adaptive import AdaptiveYoulaController
 from vsdrake.systems.maps import CameraOnRobotMap
+from vsdrake.systems.vision import FeaturesFromImages
 
 __all__ = ["VisualScenario", "build_visual_system", "set_initial_conditions", "simulate_visual"]
 
@@ -221,8 +222,6 @@ def build_visual_system(scenario: VisualScenario, meshcat=None, *, features: str
         builder.Connect(q_sel.get_output_port(), fmap.GetInputPort("q"))
         features_port, valid_port = fmap.GetOutputPort("image_features"), fmap.GetOutputPort("features_valid")
     else:
-        from vsdrake.systems.vision import FeaturesFromImages
-
         # identity prediction: Psi (nominal model) at the encoder angles
         q_enc = builder.AddNamedSystem("camera_q_encoder", MatrixGain(np.hstack([np.eye(6), np.zeros((6, 6))])))
         builder.Connect(inner_out("q_measured"), q_enc.get_input_port())
