@@ -108,6 +108,16 @@ def test_reference_target_options_are_checked():
         ToolScenario(q_start_deg=[0] * 6, reference_frames=0)
     with pytest.raises(MountErrorError, match="camera_mount_error must be 6 finite numbers"):
         ToolScenario(q_start_deg=[0] * 6, camera_mount_error=[0.2])
+    from vsdrake.config import ConfigError
+
+    for bad in ("abc", [2.7, 0.1]):
+        with pytest.raises(ConfigError, match="bolt must be three finite numbers"):
+            mimo.tool_scenario("tool-scenario-1", bolt=bad)
+    with pytest.raises(ValueError, match="start_offset_deg applies to tool-scenario-1 only"):
+        mimo.tool_scenario("tool-scenario-2", start_offset_deg=[0] * 6)
+    scene = mimo.tool_scenario("tool-scenario-1", bolt=[2.7, 0.1, 0.0]).scene  # the target moves with the bolt
+    X = scene.X_VT @ scene.X_TTe_target
+    assert np.allclose(X[:3, 3] + X[:3, 2] * scene.tool.length, [2.7, 0.1, scene.bolt_head_height], atol=1e-12)
 
 
 @pytest.mark.slow

@@ -279,7 +279,6 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
     true_model = ToolModel.from_scene(scene, q_V=q_V, params=true_params)
     true_model = replace(true_model, X_VC=true_model.X_VC @ E_mount)  # the true camera
     tool_target = scenario.resolved_tool_target(features)
-    frame_period = 1.0 / (scenario.camera_fps if scenario.camera_fps is not None else RENDERED_DEFAULT_FPS)
 
     if features == "rendered":
         rig_camera = rig_camera_for(camera, model)
@@ -376,7 +375,7 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
     if tool_target == "references":
         desired = builder.AddNamedSystem("reference_tied_target", ReferenceTiedTarget(
             visual_model.p_VR, target_markers_in_base(scene.X_VT @ X_target, model.markers), model.camera,
-            p_desired, 1.0 / fps if fps else frame_period, num_frames=scenario.reference_frames,
+            p_desired, 1.0 / (fps or RENDERED_DEFAULT_FPS), num_frames=scenario.reference_frames,
             cut_time=scenario.camera_cut_s))
         builder.Connect(reference_port, desired.GetInputPort("reference_features"))
         builder.Connect(reference_valid, desired.GetInputPort("reference_valid"))

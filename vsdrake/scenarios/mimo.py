@@ -150,7 +150,7 @@ def tool_scenario(name: str, *, duration: float | None = None, **overrides) -> T
     if bolt is not None:
         if name.endswith("-printed"):
             raise ValueError(f"bolt applies to the reference-scene scenarios, not {name} (its target is printed)")
-        kw["scene"] = replace(kw.get("scene") or load_scene(), bolt=[float(x) for x in np.ravel(np.asarray(bolt, float))])
+        kw["scene"] = replace(kw.get("scene") or load_scene(), bolt=bolt)  # the Scene validates it
     if name.endswith("-printed"):
         kw.setdefault("scene", printed_scene())
         kw.setdefault("X_TTe_target", np.asarray(TABLE_7_1_TARGET_POSE))

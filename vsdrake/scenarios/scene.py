@@ -63,7 +63,10 @@ def look_at(p_WC, p_WT) -> np.ndarray:
 
 
 def _vec3(v, name):
-    a = np.asarray(v, float)
+    try:
+        a = np.asarray(v, float)
+    except (TypeError, ValueError):  # not numbers at all: the same message as a wrong shape
+        a = np.full(1, np.nan)
     if a.shape != (3,) or not np.all(np.isfinite(a)):
         raise ConfigError(f"{name} must be three finite numbers; got {v!r}")
     return a
