@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
 import sys
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -43,7 +42,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tools"))
 
+from freeze_golden import run_raw  # noqa: E402  (the golden file's runner: one fresh process per run)
 from vsdrake.scenarios.headline import HEADLINE_RUNS, derived_metrics  # noqa: E402
 
 TOOL = ("tool-scenario-1", "tool-scenario-2", "tool-scenario-3")
@@ -98,20 +99,22 @@ def _checks(name: str) -> dict:
 
 
 def _run(name: str, options: dict, d: Path, features: str):
-    """One run in a fresh process; a finished run of the same case (``case.json`` + ``metrics.json``) is reused,
-    so an interrupted table resumes where it stopped."""
+    """One run in a fresh process (``freeze_golden.run_raw``: this repository's vsdrake, headless plots); a
+    finished run of the same case (``case.json`` + ``metrics.json``) is reused, so an interrupted table
+    resumes where it stopped. Returns (derived metrics, None) or (None, the error's last line)."""
     case = {"scenario": name, "features": features, "options": options}
     if (d / "metrics.json").is_file() and (d / "case.json").is_file() and \
             json.loads((d / "case.json").read_text()) == case:
         return derived_metrics(json.loads((d / "metrics.json").read_text())), None
-    cmd = [sys.executable, "-m", "vsdrake", "run", name, "--features", features, "--out", str(d)]
+    args = ["--features", features]
     for k, v in options.items():
-        cmd += ["--set", f"{k}={json.dumps(v)}"]
-    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
-    if proc.returncode != 0:
-        return None, proc.stderr.strip().splitlines()[-1] if proc.stderr.strip() else f"exit {proc.returncode}"
+        args += ["--set", f"{k}={json.dumps(v)}"]
+    try:
+        metrics = run_raw(name, d, args)["metrics.json"]
+    except RuntimeError as exc:
+        return None, str(exc).strip().splitlines()[-1]
     (d / "case.json").write_text(json.dumps(case))
-    return derived_metrics(json.loads((d / "metrics.json").read_text())), None
+    return derived_metrics(metrics), None
 
 
 def run_case(name: str, label: str, options: dict, out: Path) -> dict:
