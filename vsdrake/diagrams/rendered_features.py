@@ -17,6 +17,8 @@ from pydrake.math import RigidTransform
 from pydrake.systems.primitives import Adder, ConstantVectorSource, Gain, ZeroOrderHold
 
 from vsdrake.camera.stereo import ZED2, StereoCamera
+from vsdrake.diagrams.inner_loop import add_inner_loop, build_inner_loop
+from vsdrake.diagrams.stereo_rig import add_stereo_rig, add_supersampled_windows
 from vsdrake.maps.references import mount_error_transform
 from vsdrake.systems.maps import FramePrediction
 from vsdrake.systems.vision import CameraFeedCut, ImageAverager, ImageNoise, TrackedPrediction
@@ -141,8 +143,6 @@ def add_rendered_features(builder, loop, detector, rig_camera: StereoCamera, mod
         New rig only: each sensor's pose in its lens frame (a camera-mount error,
         :func:`mount_error_lens_poses`); default identity.
     """
-    from vsdrake.diagrams.stereo_rig import add_stereo_rig
-
     n = len(detector.markers)
     D, y0 = pixel_rescale(rig_camera, model_camera, n)
     # D is diagonal: elementwise gains, so a missing marker's NaN stays in its own three entries (a matrix
@@ -157,8 +157,6 @@ def add_rendered_features(builder, loop, detector, rig_camera: StereoCamera, mod
     sources = {"left": rig.left.color_image_output_port(), "right": rig.right.color_image_output_port()}
     windows = None
     if supersample > 1:
-        from vsdrake.diagrams.stereo_rig import add_supersampled_windows
-
         windows = add_supersampled_windows(builder, loop.plant, loop.scene_graph, rig, n, samples_per_pixel=int(supersample),
                                            marker_diameter=detector.params.marker_diameter,
                                            lens_frames=(loop.handles.camera_left, loop.handles.camera_right),
@@ -335,8 +333,6 @@ def add_plant_loops(builder, scene, meshcat, scenario, features: str, **robot_pa
     ``robot_params``: ``plant_camera_robot_params`` / ``plant_tool_robot_params``. Returns
     (input port by name, output port by name, InnerLoop or None, nested diagram or None).
     """
-    from vsdrake.diagrams.inner_loop import add_inner_loop, build_inner_loop
-
     errors = dict(tau=scenario.tau_in, plant_mass_scale=scenario.plant_mass_scale,
                   plant_rotor_inertia_scale=scenario.plant_rotor_inertia_scale, **robot_params)
     if features == "model":
