@@ -28,6 +28,7 @@ run (an interrupted table loses nothing), and a failed run is reported in its ro
 Usage::
 
     python tools/robustness_rendered.py [--out results/robustness] [--jobs 2] [--only tool-scenario-1] [--case mount]
+        [--set KEY=JSON ...]   (an option added to every case, e.g. dls_lambda_max=0: eq. 6.34's damping off)
 """
 
 from __future__ import annotations
@@ -157,8 +158,17 @@ def main(argv=None) -> int:
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--only", nargs="*", default=None, help="scenarios to run (default: all)")
     p.add_argument("--case", default=None, help="only the cases whose label contains this text")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=JSON",
+                   help="a scenario option added to every case, e.g. --set dls_lambda_max=0 (use its own --out)")
     args = p.parse_args(argv)
-    todo = [c for c in cases(args.only) if args.case is None or args.case in c[1]]
+    extra = {}
+    for item in args.overrides:
+        key, sep, value = item.partition("=")
+        if not sep:
+            p.error(f"--set takes KEY=VALUE (a JSON value); got {item!r}")
+        extra[key] = json.loads(value)
+    todo = [(n, label, {**opts, **extra}) for n, label, opts in cases(args.only)
+            if args.case is None or args.case in label]
     with ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:
         rows = list(pool.map(lambda c: run_case(*c, args.out), todo))
     args.out.mkdir(parents=True, exist_ok=True)

@@ -322,6 +322,34 @@ def test_model_mismatch_l2_90_percent():
     assert m["steady_state_error_x_pct"] < 1.0
 
 
+@pytest.mark.slow
+def test_a_link_length_error_is_slow_to_remove_because_eq_6_34_damps_the_target():
+    """Errata X4: at the reference target sigma_min / sigma_1 = 0.0057 lies inside eq. (6.34)'s band
+    (sigma_th + delta = 0.011), so the weakest channel runs at rho = 0.54 of its design gain. With the true
+    L2 at 95 % (model features: a perfect camera) the loop is still removing the feedforward's error at
+    2 s (0.90 mm; 0.78-1.20 mm over the robustness table's link cases), and without the damping it has
+    removed it (0.19 mm): what is left at 2 s is the damping's slower channel, not the camera."""
+    from vsdrake.scenarios.mimo import run
+
+    damped = run("tool-scenario-1", plots=False, plant_tool_robot_scale={"L2": 0.95})
+    undamped = run("tool-scenario-1", plots=False, plant_tool_robot_scale={"L2": 0.95}, dls_lambda_max=0.0)
+    lam = damped["dls_damping"]["final"]
+    print(f"\nL2 x 0.95 at 2 s: damped (lambda {lam:.4f}) {damped['max_position_error_last_0_5_s_mm']:.3f} mm, "
+          f"undamped {undamped['max_position_error_last_0_5_s_mm']:.3f} mm")
+    assert lam == pytest.approx(0.0053, abs=3e-4)  # eq. 6.34 at 0.0057
+    assert undamped["dls_damping"]["max"] == 0.0
+    assert damped["max_position_error_last_0_5_s_mm"] > 0.7
+    assert undamped["max_position_error_last_0_5_s_mm"] < 0.3
+    assert undamped["stable"]
+
+
+def test_dls_options_are_validated():
+    for bad in ({"dls_lambda_max": -0.01}, {"dls_delta": 0.0}, {"dls_sigma_th": float("nan")},
+                {"dls_lambda_max": "0.01"}):
+        with pytest.raises(ValueError, match=f"{next(iter(bad))} must be a finite number >= 0"):
+            ToolScenario(q_start_deg=[0.0] * 6, **bad)
+
+
 def test_unknown_length_in_sweep_is_rejected():
     from vsdrake.scenarios.mimo import robustness_sweep
 

@@ -324,6 +324,16 @@ def validate_run_options(scenario) -> None:
         raise ValueError(f"lost_timeout must be > 0 s; got {scenario.lost_timeout!r}")
     if scenario.camera_fps is not None and not (np.isfinite(scenario.camera_fps) and scenario.camera_fps > 0):
         raise ValueError(f"camera_fps must be None or a frame rate > 0; got {scenario.camera_fps!r}")
+    for name in ("dls_lambda_max", "dls_delta", "dls_sigma_th"):
+        v = getattr(scenario, name)
+        if not (isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) and v >= 0
+                and (v > 0 or name != "dls_delta")):
+            raise ValueError(f"{name} must be a finite number >= 0 (dls_delta > 0; eq. 6.34); got {v!r}")
+
+
+def dls_options(scenario) -> dict:
+    """The AdaptiveYoulaController's eq. (6.34) keywords from a scenario's dls_* fields."""
+    return dict(lambda_max=scenario.dls_lambda_max, delta=scenario.dls_delta, sigma_th=scenario.dls_sigma_th)
 
 
 def add_plant_loops(builder, scene, meshcat, scenario, features: str, **robot_params):

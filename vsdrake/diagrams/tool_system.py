@@ -26,6 +26,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Adder, ConstantVectorSource, MatrixGain
 
+from vsdrake.control.adaptive import DEFAULT_DELTA, DEFAULT_LAMBDA_MAX, DEFAULT_SIGMA_TH
 from vsdrake.control.youla import feedforward_filter, to_linear_system
 from vsdrake.camera.stereo import StereoCamera
 from vsdrake.diagrams.rendered_features import (
@@ -37,6 +38,7 @@ from vsdrake.diagrams.rendered_features import (
     add_tracked_prediction,
     attach_run_handles,
     check_feature_options,
+    dls_options,
     initialize_frame_holds,
     mount_error_lens_poses,
     rendered_detector_kwargs,
@@ -85,6 +87,12 @@ class ToolScenario:
     camera_fps: float | None = None
     #: Flag the run (metrics ``markers_lost_timeout_exceeded``) if the fed-back features stay invalid longer (s).
     lost_timeout: float = 0.5
+    #: Eq. (6.34)'s damping, on the normalised singular values sigma_i / sigma_1 (errata X4): lambda_max, the
+    #: transition margin delta (both 0.01, eq. 6.35) and sigma_th (1e-3, not given in the dissertation).
+    #: dls_lambda_max = 0 turns the damping off (the plain pseudo-inverse of eq. 6.31).
+    dls_lambda_max: float = DEFAULT_LAMBDA_MAX
+    dls_delta: float = DEFAULT_DELTA
+    dls_sigma_th: float = DEFAULT_SIGMA_TH
     #: Robustness: the *true* plant's link masses and rotor inertias (J_a + J_g) relative to Tables A.1 / A.4;
     #: the inner loop's controller model stays nominal.
     plant_mass_scale: float = 1.0
@@ -371,7 +379,7 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
 
     controller = builder.AddNamedSystem("adaptive_youla_controller", AdaptiveYoulaController(
         model, q0, period=scenario.controller_period, zeta=scenario.zeta, omega_n=scenario.omega_n,
-        tau_in=scenario.tau_in, estimate=scenario.estimate))
+        tau_in=scenario.tau_in, estimate=scenario.estimate, **dls_options(scenario)))
     if tool_target == "references":
         desired = builder.AddNamedSystem("reference_tied_target", ReferenceTiedTarget(
             visual_model.p_VR, target_markers_in_base(scene.X_VT @ X_target, model.markers), model.camera,

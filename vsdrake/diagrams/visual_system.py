@@ -21,6 +21,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Adder, ConstantVectorSource, MatrixGain
 
 from vsdrake.camera.stereo import StereoCamera
+from vsdrake.control.adaptive import DEFAULT_DELTA, DEFAULT_LAMBDA_MAX, DEFAULT_SIGMA_TH
 from vsdrake.control.youla import feedforward_filter, to_linear_system
 from vsdrake.diagrams.rendered_features import (
     RENDERED_DEFAULT_FPS,
@@ -31,6 +32,7 @@ from vsdrake.diagrams.rendered_features import (
     add_tracked_prediction,
     attach_run_handles,
     check_feature_options,
+    dls_options,
     initialize_frame_holds,
     mount_error_lens_poses,
     rendered_detector_kwargs,
@@ -74,6 +76,12 @@ class VisualScenario:
     plant_rotor_inertia_scale: float = 1.0
     #: Flag the run (metrics ``markers_lost_timeout_exceeded``) if the features stay invalid longer (s).
     lost_timeout: float = 0.5
+    #: Eq. (6.34)'s damping, on the normalised singular values sigma_i / sigma_1 (errata X4): lambda_max, the
+    #: transition margin delta (both 0.01, eq. 6.35) and sigma_th (1e-3, not given in the dissertation).
+    #: dls_lambda_max = 0 turns the damping off (the plain pseudo-inverse of eq. 6.31).
+    dls_lambda_max: float = DEFAULT_LAMBDA_MAX
+    dls_delta: float = DEFAULT_DELTA
+    dls_sigma_th: float = DEFAULT_SIGMA_TH
     #: Camera frame rate (fps): the controller reads the latest frame. None: a new measurement at every
     #: controller update with model features, RENDERED_DEFAULT_FPS (30, the ZED 2 at HD1080) rendered.
     camera_fps: float | None = None
@@ -263,7 +271,8 @@ def build_visual_system(scenario: VisualScenario, meshcat=None, *, features: str
         builder.Connect(held_valid, tracked.GetInputPort("tracked_valid"))
     controller = builder.AddNamedSystem("adaptive_youla_controller", AdaptiveYoulaController(
         model, q0, period=scenario.controller_period, zeta=scenario.zeta, omega_n=scenario.omega_n,
-        tau_in=scenario.tau_in, feedback_points=scenario.feedback_points, estimate=scenario.estimate))
+        tau_in=scenario.tau_in, feedback_points=scenario.feedback_points, estimate=scenario.estimate,
+        **dls_options(scenario)))
     desired = src("desired_features", psi(q_bar, model))
     builder.Connect(features_port, controller.GetInputPort("image_features"))
     builder.Connect(valid_port, controller.GetInputPort("features_valid"))
