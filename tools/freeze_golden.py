@@ -49,9 +49,13 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-GOLDEN = REPO / "tests" / "golden" / "metrics_2026-12-17-constellation.json"
+GOLDEN = REPO / "tests" / "golden" / "metrics_2026-12-17-kinematic-dls.json"
+#: The file frozen before eq. (6.34)'s damping followed the arm's singularity measure instead of the feature
+#: Jacobian's sigma_min (docs/errata.md X4): ``--set dls_measure=features`` must still reproduce it.
+BEFORE_KINEMATIC_DLS = REPO / "tests" / "golden" / "metrics_2026-12-17-constellation.json"
 #: The file frozen before the reference scene's tool layout changed to "constellation" (docs/errata.md
-#: V11): the dissertation's on-axis layout (``--set tool_layout=dissertation``) must still reproduce it.
+#: V11): the dissertation's on-axis layout (``--set tool_layout=dissertation``, with ``dls_measure=features``)
+#: must still reproduce it.
 BEFORE_CONSTELLATION = REPO / "tests" / "golden" / "metrics_2026-12-17.json"
 FORMAT = 1
 

@@ -8,7 +8,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from vsdrake.diagrams.tool_system import TargetError, ToolScenario, build_tool_system, view_margin_px
-from vsdrake.kinematics import forward_kinematics
+from vsdrake.kinematics import forward_kinematics, singularity_measure
 from vsdrake.maps.mimo import ToolModel, h_jacobian, h_map, tool_points_in_camera
 from vsdrake.scenarios.scene import load_scene
 from vsdrake.systems.adaptive import AdaptiveYoulaController
@@ -71,10 +71,15 @@ def test_controller_update_matches_gain_times_filter(layout, scene, model, disse
     else:
         # three off-axis markers: all six joints, q6 included, from the image
         assert_allclose(q_est, q, atol=1e-9)
-    inv = dut.law.gain(h_jacobian(q_est, model), rank=rank)
+    # eq. (6.34)'s lambda follows the arm's singularity measure at the estimate (errata X4), 0.12 here
+    measure = float(singularity_measure(q_est, model.params))
+    assert measure > 0.1
+    inv = dut.law.gain(h_jacobian(q_est, model), rank=rank, damping_sigma=measure)
+    assert inv.lam == 0.0
     expected = dut.law.D @ (inv.J_pinv @ (f_des - f))  # zero filter state: y = D u
     assert_allclose(dut.GetOutputPort("q_feedback").Eval(context), expected, rtol=1e-10, atol=1e-15)
     assert dut.GetOutputPort("sigma_min").Eval(context)[0] == pytest.approx(inv.sigma_min)
+    assert dut.GetOutputPort("singularity_measure").Eval(context)[0] == pytest.approx(measure)
     assert dut.GetOutputPort("damping").Eval(context)[0] == pytest.approx(inv.lam)
     assert dut.GetOutputPort("features_lost").Eval(context)[0] == 0.0
     # second update: y = C x1 + D u
@@ -323,24 +328,30 @@ def test_model_mismatch_l2_90_percent():
 
 
 @pytest.mark.slow
-def test_a_link_length_error_is_slow_to_remove_because_eq_6_34_damps_the_target():
-    """Errata X4: at the reference target sigma_min / sigma_1 = 0.0057 lies inside eq. (6.34)'s band
-    (sigma_th + delta = 0.011), so the weakest channel runs at rho = 0.54 of its design gain. With the true
-    L2 at 95 % (model features: a perfect camera) the loop is still removing the feedforward's error at
-    2 s (0.90 mm; 0.78-1.20 mm over the robustness table's link cases), and without the damping it has
-    removed it (0.19 mm): what is left at 2 s is the damping's slower channel, not the camera."""
+def test_a_link_length_error_is_slow_to_remove_only_when_eq_6_34_damps_the_working_pose():
+    """Errata X4. Read on the feature Jacobian (``dls_measure="features"``), eq. (6.34) damps the reference
+    target, where the arm is far from any singularity: J_H's sigma_min / sigma_1 = 0.0057 lies inside the
+    band (sigma_th + delta = 0.011), lambda = 0.0053, and the weakest channel runs at rho = 0.54 of its
+    design gain. With the true L2 at 95 % (model features: a perfect camera) that loop is still removing
+    the feedforward's error at 2 s (0.90 mm; 0.78-1.20 mm over the robustness table's link cases). Read on
+    the arm's singularity measure (the default; 0.12 at the target), the target is undamped and the same
+    error is gone (0.19 mm), as it is with the damping off altogether."""
     from vsdrake.scenarios.mimo import run
 
-    damped = run("tool-scenario-1", plots=False, plant_tool_robot_scale={"L2": 0.95})
-    undamped = run("tool-scenario-1", plots=False, plant_tool_robot_scale={"L2": 0.95}, dls_lambda_max=0.0)
-    lam = damped["dls_damping"]["final"]
-    print(f"\nL2 x 0.95 at 2 s: damped (lambda {lam:.4f}) {damped['max_position_error_last_0_5_s_mm']:.3f} mm, "
-          f"undamped {undamped['max_position_error_last_0_5_s_mm']:.3f} mm")
-    assert lam == pytest.approx(0.0053, abs=3e-4)  # eq. 6.34 at 0.0057
-    assert undamped["dls_damping"]["max"] == 0.0
-    assert damped["max_position_error_last_0_5_s_mm"] > 0.7
-    assert undamped["max_position_error_last_0_5_s_mm"] < 0.3
-    assert undamped["stable"]
+    error = {"plant_tool_robot_scale": {"L2": 0.95}}
+    features = run("tool-scenario-1", plots=False, dls_measure="features", **error)
+    kinematic = run("tool-scenario-1", plots=False, **error)
+    off = run("tool-scenario-1", plots=False, dls_lambda_max=0.0, **error)
+    held = {k: m["max_position_error_last_0_5_s_mm"] for k, m in
+            (("features", features), ("kinematic", kinematic), ("off", off))}
+    print(f"\nL2 x 0.95, held over the last 0.5 s of 2 s: {held} mm; lambda at the end (features reading) "
+          f"{features['dls_damping']['final']:.4f}, arm's measure {kinematic['dls_measure']['final']:.3f}")
+    assert features["dls_damping"]["final"] == pytest.approx(0.0053, abs=3e-4)  # eq. 6.34 at 0.0057
+    assert kinematic["dls_measure"]["final"] == pytest.approx(0.1236, abs=1e-3)
+    assert kinematic["dls_damping"]["max"] == 0.0 and off["dls_damping"]["max"] == 0.0
+    assert held["features"] > 0.7
+    assert held["kinematic"] < 0.3 and held["off"] < 0.3
+    assert kinematic["stable"]
 
 
 def test_dls_options_are_validated():
@@ -402,8 +413,11 @@ def test_tool_scenario_1_rendered_features_converge_like_model_features(scene):
 def test_passing_through_the_wrist_singularity(scene):
     """Start at q_target + [0, 0, 0, 0, -40, 0] deg (q5 = -2.6 deg): the wrist passes q5 = 0 on the way to
     q5 = 37.4 deg. No NaN, hbar keeps the branch (estimate = the true joints of the previous sample,
-    joints 1-5, to 1e-9 deg: no flip), the feedback moves < 1 deg per update, the DLS damps the
-    near-singular channel (sigma_min / sigma_1 < sigma_th + delta) and every command stays finite."""
+    joints 1-5, to 1e-9 deg: no flip), the feedback moves < 1 deg per update and every command stays
+    finite. The wrist crosses q5 = 0 between two 2 ms updates (the feedforward turns it by 24 deg in the
+    first one), so the nearest update sees the arm's singularity measure at the start, 0.013: just outside
+    eq. (6.34)'s band (0.011), undamped, and still bounded. (J_H's own sigma_min / sigma_1 is < 0.011 all
+    along; read on it, errata X4's first reading, the damping acts everywhere.)"""
     from vsdrake.scenarios.mimo import simulate_tool, tool_metrics
 
     q_t = np.rad2deg(scene.q_T_target())
@@ -416,7 +430,9 @@ def test_passing_through_the_wrist_singularity(scene):
     # a log sample shows the estimate made at the previous update, from the features of that instant
     assert np.rad2deg(np.abs(q_est[1:, :5] - q[:-1, :5])).max() < 1e-9
     assert m["max_q_feedback_step_deg_per_log_sample"] < 1.0
-    assert m["sigma_min_normalised"]["min"] < 0.011 and m["dls_damping"]["max"] > 0
+    assert m["sigma_min_normalised"]["min"] < 0.011
+    assert m["dls_measure"]["min"] == pytest.approx(float(singularity_measure(np.deg2rad(sc.q_start_deg))), abs=1e-3)
+    assert m["dls_measure"]["min"] < 0.02
     assert m["stable"] and m["estimation_failures"] == 0
     for key in ("tool_robot.q_ref", "q_feedback", "image_features"):
         assert np.all(np.isfinite(s[key])), key

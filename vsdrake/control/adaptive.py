@@ -17,9 +17,17 @@ with the smooth damping of eq. (6.34) (lambda_max = delta = 0.01, eq. 6.35).
 Choices the dissertation leaves open (docs/errata.md section 11):
 
 * Units of sigma_th, delta and lambda_max: J is in px/rad, so the printed 0.01 has
-  no meaning until a scale is fixed. vsdrake applies eq. (6.34) to the
-  *normalised* singular values sigma_i / sigma_1 (sigma_min / sigma_1 = 1/cond J),
+  no meaning until a scale is fixed. The damping acts on the *normalised* singular
+  values sigma_i / sigma_1 of J, g_i = sigma_i / (sigma_i^2 + (lambda sigma_1)^2),
   with sigma_th = 1e-3 (stated default) and lambda_max = delta = 0.01 as printed.
+* Which sigma_min sets lambda (errata X4): section 6.3 damps "at or near a singular
+  configuration" of the manipulator and keeps "the undamped inverse in well-conditioned
+  regions". The feature Jacobian's own sigma_min / sigma_1 (J_H 0.0057, J_Psi 0.0074 at
+  the reference targets) lies inside eq. (6.34)'s band at every working pose, far from
+  any singularity of the arm: it measures the camera's weak (depth) direction, not a
+  singularity. So the controllers pass ``damping_sigma`` = the arm's own measure
+  (:func:`vsdrake.kinematics.singularity_measure`, 0.12 at the tool target); without it,
+  lambda follows J's sigma_min / sigma_1 (``dls_measure="features"``, the reading before).
 * Structural rank: with the two on-axis tool markers J_H has rank 5 at every pose
   (docs/errata.md M2). The structurally zero singular value is excluded from
   sigma_min (otherwise eq. 6.34 would damp every channel all the time) and its
@@ -98,6 +106,7 @@ class DlsInverse:
     U, singular_values, Vt : full SVD of J
     rank : structural rank used (directions beyond it get zero gain)
     sigma_min : smallest of the first ``rank`` singular values, normalised by the scale
+    damping_sigma : the value eq. (6.34) was evaluated at (sigma_min, or the caller's measure)
     lam : damping lambda of eq. (6.34) (normalised scale)
     scale : the singular-value scale (sigma_1 by default), px/rad
     gains : g_i = sigma_i / (sigma_i^2 + (lam scale)^2), length rank
@@ -110,6 +119,7 @@ class DlsInverse:
     Vt: np.ndarray
     rank: int
     sigma_min: float
+    damping_sigma: float
     lam: float
     scale: float
     gains: np.ndarray
@@ -122,7 +132,8 @@ class DlsInverse:
 
 
 def dls_inverse(J, *, rank: int | None = None, lambda_max: float = DEFAULT_LAMBDA_MAX, delta: float = DEFAULT_DELTA,
-                sigma_th: float = DEFAULT_SIGMA_TH, sigma_scale: float | None = None) -> DlsInverse:
+                sigma_th: float = DEFAULT_SIGMA_TH, sigma_scale: float | None = None,
+                damping_sigma: float | None = None) -> DlsInverse:
     """SVD of J (eq. 6.30) and the smooth DLS inverse (eqs. 6.32-6.34).
 
     Parameters
@@ -132,6 +143,9 @@ def dls_inverse(J, *, rank: int | None = None, lambda_max: float = DEFAULT_LAMBD
         Structural rank (5 for the two on-axis tool markers). Default: n_in.
     sigma_scale : float, optional
         Scale for eq. (6.34)'s thresholds; default sigma_1 of this J.
+    damping_sigma : float, optional
+        The (normalised) sigma_min that eq. (6.34) is evaluated at, e.g. the arm's
+        :func:`~vsdrake.kinematics.singularity_measure`; default this J's sigma_min / scale.
     """
     J = np.asarray(J, float)
     if J.ndim != 2 or J.shape[0] < J.shape[1]:
@@ -148,12 +162,15 @@ def dls_inverse(J, *, rank: int | None = None, lambda_max: float = DEFAULT_LAMBD
         raise ValueError("J is zero: no direction is observable")
     s_r = s[:r]
     sigma_min = float(s_r[-1] / scale)
-    lam = smooth_damping(sigma_min, lambda_max=lambda_max, delta=delta, sigma_th=sigma_th)
+    measure = sigma_min if damping_sigma is None else float(damping_sigma)
+    if not (np.isfinite(measure) and measure >= 0):
+        raise ValueError(f"damping_sigma must be None or a finite number >= 0; got {damping_sigma!r}")
+    lam = smooth_damping(measure, lambda_max=lambda_max, delta=delta, sigma_th=sigma_th)
     lam_abs = lam * scale
     with np.errstate(divide="ignore", invalid="ignore"):
         gains = np.where(s_r > 0, s_r / (s_r**2 + lam_abs**2), 0.0)  # eq. (6.32); 0/0 -> 0
     J_pinv = Vt[:r].T @ (gains[:, None] * U[:, :r].T)
-    return DlsInverse(J_pinv, U, s, Vt, r, sigma_min, lam, scale, gains, s_r * gains)
+    return DlsInverse(J_pinv, U, s, Vt, r, sigma_min, measure, lam, scale, gains, s_r * gains)
 
 
 def outer_loop_filter_polynomials(zeta: float, omega_n: float, tau_in: float):
@@ -199,15 +216,15 @@ class AdaptiveYoulaLaw:
         self.A, self.B, self.C, self.D = (np.kron(eye, M) for M in (A, B, C, D))
         self.n_states = self.A.shape[0]
 
-    def gain(self, J, rank: int | None = None) -> DlsInverse:
+    def gain(self, J, rank: int | None = None, damping_sigma: float | None = None) -> DlsInverse:
         J = np.asarray(J, float)
         if J.shape[1] != self.n_in:
             raise ValueError(f"J must have {self.n_in} columns; got {J.shape}")
-        return dls_inverse(J, rank=rank, **self.dls_options)
+        return dls_inverse(J, rank=rank, damping_sigma=damping_sigma, **self.dls_options)
 
-    def step(self, x, J, error, rank: int | None = None):
-        """One update: returns (x_next, q_feedback, DlsInverse)."""
-        inv = self.gain(J, rank)
+    def step(self, x, J, error, rank: int | None = None, damping_sigma: float | None = None):
+        """One update: returns (x_next, q_feedback, DlsInverse); ``damping_sigma``: see :func:`dls_inverse`."""
+        inv = self.gain(J, rank, damping_sigma)
         u = inv.J_pinv @ np.asarray(error, float)
         y = self.C @ x + self.D @ u
         return self.A @ x + self.B @ u, y, inv

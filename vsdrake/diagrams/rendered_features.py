@@ -329,11 +329,15 @@ def validate_run_options(scenario) -> None:
         if not (isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) and v >= 0
                 and (v > 0 or name != "dls_delta")):
             raise ValueError(f"{name} must be a finite number >= 0 (dls_delta > 0; eq. 6.34); got {v!r}")
+    if scenario.dls_measure not in ("kinematic", "features"):
+        raise ValueError(f"dls_measure must be 'kinematic' (the arm's singularity measure) or 'features' (the "
+                         f"feature Jacobian's sigma_min / sigma_1, errata X4); got {scenario.dls_measure!r}")
 
 
 def dls_options(scenario) -> dict:
     """The AdaptiveYoulaController's eq. (6.34) keywords from a scenario's dls_* fields."""
-    return dict(lambda_max=scenario.dls_lambda_max, delta=scenario.dls_delta, sigma_th=scenario.dls_sigma_th)
+    return dict(lambda_max=scenario.dls_lambda_max, delta=scenario.dls_delta, sigma_th=scenario.dls_sigma_th,
+                dls_measure=scenario.dls_measure)
 
 
 def add_plant_loops(builder, scene, meshcat, scenario, features: str, **robot_params):

@@ -89,7 +89,9 @@ class ToolScenario:
     lost_timeout: float = 0.5
     #: Eq. (6.34)'s damping, on the normalised singular values sigma_i / sigma_1 (errata X4): lambda_max, the
     #: transition margin delta (both 0.01, eq. 6.35) and sigma_th (1e-3, not given in the dissertation).
-    #: dls_lambda_max = 0 turns the damping off (the plain pseudo-inverse of eq. 6.31).
+    #: dls_lambda_max = 0 turns the damping off (the plain pseudo-inverse of eq. 6.31). dls_measure: the sigma_min
+    #: lambda follows, "kinematic" (the arm's singularity measure, section 6.3) or "features" (J's own).
+    dls_measure: str = "kinematic"
     dls_lambda_max: float = DEFAULT_LAMBDA_MAX
     dls_delta: float = DEFAULT_DELTA
     dls_sigma_th: float = DEFAULT_SIGMA_TH
@@ -419,7 +421,7 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
     for name in ("camera_robot.state", "tool_robot.state"):
         builder.ExportOutput(inner_out(name), name)
     builder.ExportOutput(q_ref.get_output_port(), "tool_robot.q_ref")
-    for name in ("q_feedback", "q_estimate", "sigma_min", "damping", "features_lost"):
+    for name in ("q_feedback", "q_estimate", "sigma_min", "damping", "features_lost", "singularity_measure"):
         builder.ExportOutput(controller.GetOutputPort(name), name)
     builder.ExportOutput(switch.GetOutputPort("image_features"), "image_features")
     builder.ExportOutput(switch.GetOutputPort("active_source"), "active_source")

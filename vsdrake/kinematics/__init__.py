@@ -9,6 +9,7 @@ from vsdrake.kinematics.dh import (  # noqa: F401
     forward_kinematics,
     geometric_jacobian,
     link_transforms,
+    singularity_measure,
     validate_q,
     wrist_center,
 )

@@ -29,6 +29,7 @@ __all__ = [
     "forward_kinematics",
     "geometric_jacobian",
     "wrist_center",
+    "singularity_measure",
 ]
 
 
@@ -316,3 +317,23 @@ def geometric_jacobian(q, params: RobotParameters = IRB4600) -> np.ndarray:
     Jv = np.cross(z, d_end - o)
     J = np.concatenate([Jv, z], axis=-1)  # (..., 6 cols, 6 rows)
     return np.swapaxes(J, -1, -2)
+
+
+def singularity_measure(q, params: RobotParameters = IRB4600, *, length: float | None = None) -> np.ndarray:
+    """How far the arm is from a kinematic singularity: sigma_min / sigma_1 of the geometric Jacobian
+    (eq. 3.87) with its translational rows divided by a characteristic length, shape (...).
+
+    0 at a singular pose (e.g. the wrist at q5 = 0), about 0.1-0.2 in the reference scene's working
+    poses. Section 6.3's damping (eq. 6.34) is meant for poses "at or near a singular configuration"
+    and the undamped inverse elsewhere; this is the measure vsdrake applies it to (errata X4).
+
+    length : m, default L2 + L4 (upper arm + forearm, 1.86 m for the IRB 4600): rad and m / length
+        in one matrix, so the ratio does not depend on the unit of length.
+    """
+    L = float(params.L2 + params.L4) if length is None else float(length)
+    if not (np.isfinite(L) and L > 0):
+        raise ValueError(f"length must be a finite length > 0 m; got {length!r}")
+    J = geometric_jacobian(q, params)
+    J = np.concatenate([J[..., :3, :] / L, J[..., 3:, :]], axis=-2)
+    s = np.linalg.svd(J, compute_uv=False)
+    return s[..., -1] / s[..., 0]

@@ -197,7 +197,7 @@ def simulate_tool(scenario: ToolScenario, *, meshcat=None, features: str = "mode
     builder = DiagramBuilder()
     sys = builder.AddNamedSystem("tool_system", dut)
     names = ("tool_robot.state", "tool_robot.q_ref", "q_feedback", "q_estimate", "image_features",
-             "desired_features", "sigma_min", "damping", "active_source", "view_margin", "features_lost",
+             "desired_features", "sigma_min", "damping", "singularity_measure", "active_source", "view_margin", "features_lost",
              "reference_frames", "reference_rms_px")
     logs = {n: LogVectorOutput(sys.GetOutputPort(n), builder, log_period) for n in names}
     root = builder.Build()
@@ -350,6 +350,7 @@ def tool_metrics(dut, series, scenario: ToolScenario, wall: float) -> dict:
         "sigma_min_normalised": {"min": float(series["sigma_min"][1:, 0].min()),
                                  "final": float(series["sigma_min"][-1, 0])},
         "dls_damping": {"max": float(series["damping"][:, 0].max()), "final": float(series["damping"][-1, 0])},
+        "dls_measure": _dls_measure(scenario, series),
         "estimation_failures": int(dut.controller.estimation_failures),
         "switches": len(dut.switch.switch_log),
         **_limit_flags(t, series["tool_robot.state"], series["features_lost"][:, 0], scenario.lost_timeout),
@@ -527,6 +528,7 @@ def visual_metrics(dut, series, scenario, wall) -> dict:
         "steady_state_error_px_note": "final_feature_error_px: max over the 9 coordinates at the end of the run",
         "sigma_min_normalised_final": float(series["sigma_min"][-1, 0]),
         "dls_damping": {"max": float(series["damping"][:, 0].max()), "final": float(series["damping"][-1, 0])},
+        "dls_measure": _dls_measure(scenario, series),
         "stable": bool(is_stable(q) and np.isfinite(e_norm[-1])),
         "wall_time_s": float(wall),
         "sim_time_s": float(scenario.duration),
@@ -590,6 +592,12 @@ def run(name: str, *, out=None, features: str = "model", duration: float | None 
         if meshcat is not None:
             (out / "recording.html").write_text(meshcat.StaticHtml())
     return metrics
+
+
+def _dls_measure(scenario, series) -> dict:
+    """What eq. (6.34)'s lambda followed: its kind and the measure's minimum (after the first update) and final."""
+    m = series["singularity_measure"][:, 0]
+    return {"kind": scenario.dls_measure, "min": float(m[min(1, len(m) - 1):].min()), "final": float(m[-1])}
 
 
 _LENGTHS = ("a1", "L1", "L2", "L3", "L4", "Lt")

@@ -6,6 +6,7 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from vsdrake.control.adaptive import AdaptiveYoulaLaw
+from vsdrake.kinematics import singularity_measure
 from vsdrake.maps.mimo import ToolModel, VisualModel, h_jacobian, hbar, phi, psi_jacobian
 
 __all__ = ["AdaptiveYoulaController"]
@@ -18,7 +19,10 @@ class AdaptiveYoulaController(LeafSystem):
     ``hbar`` for a :class:`ToolModel`, eq. 6.28 ``phi`` for a :class:`VisualModel`)
     or read the encoders (``estimate="encoders"``), linearise (J_H 6x6 / J_Psi 9x6),
     SVD + smooth DLS (eqs. 6.30-6.35), and advance the fixed filter C(s)
-    (see :mod:`vsdrake.control.adaptive`). With the two on-axis tool markers J_H has
+    (see :mod:`vsdrake.control.adaptive`). Eq. (6.34)'s lambda follows the arm's
+    :func:`~vsdrake.kinematics.singularity_measure` at q~ (``dls_measure="kinematic"``,
+    section 6.3: damping near a singular configuration) or, with
+    ``dls_measure="features"``, J's own sigma_min / sigma_1 (errata X4). With the two on-axis tool markers J_H has
     rank 5: joint 6 gets no feedback (its estimate is kept from ``q_initial``).
 
     If any ``features_valid`` entry is < 0.5 or a feature is NaN, the filter gets zero
@@ -39,8 +43,10 @@ class AdaptiveYoulaController(LeafSystem):
         - sigma_min
         - damping
         - features_lost
+        - singularity_measure
 
-    ``q`` (6) is read only with ``estimate="encoders"``. ``feedback_points`` (marker
+    ``sigma_min`` is J's sigma_min / sigma_1, ``singularity_measure`` the value eq. (6.34) was
+    evaluated at. ``q`` (6) is read only with ``estimate="encoders"``. ``feedback_points`` (marker
     indices) restricts the feedback to those markers' errors: ``(0, 1)`` for the visual
     system is the reading of eq. (6.33)'s zero block in output coordinates that reproduces
     section 7.2.1 (R3 not fed back; docs/errata.md X12).
@@ -48,8 +54,11 @@ class AdaptiveYoulaController(LeafSystem):
 
     def __init__(self, model, q_initial, *, period: float = 0.002, zeta: float = 1.5, omega_n: float = 10.0,
                  tau_in: float = 0.01, estimate: str = "features", refine: bool = False, feedback_points=None,
-                 **dls):
+                 dls_measure: str = "kinematic", **dls):
         super().__init__()
+        if dls_measure not in ("kinematic", "features"):
+            raise ValueError(f"dls_measure must be 'kinematic' (the arm's singularity measure) or 'features' "
+                             f"(J's sigma_min / sigma_1); got {dls_measure!r}")
         if isinstance(model, ToolModel):
             self._rank = model.observable_rank
             self._estimate_fn = lambda f, q_prev: hbar(f, model, q_prev, refine=refine)
@@ -60,6 +69,9 @@ class AdaptiveYoulaController(LeafSystem):
             jacobian = lambda q: psi_jacobian(q, model)  # noqa: E731
         else:
             raise TypeError(f"model must be a ToolModel or a VisualModel; got {type(model).__name__}")
+        params = model.params
+        self._measure_fn = ((lambda q: float(singularity_measure(q, params))) if dls_measure == "kinematic"
+                            else (lambda q: None))
         self._jacobian_fn = jacobian
         #: indices of the markers whose errors are fed back (default: all)
         points = tuple(range(model.n_points)) if feedback_points is None else tuple(feedback_points)
@@ -96,11 +108,12 @@ class AdaptiveYoulaController(LeafSystem):
         # loggers and the downstream Adder read them without calling into Python.
         self._groups = {}
         for name, init in (("filter", np.zeros(nx)), ("q_feedback", np.zeros(6)), ("q_estimate", q_initial),
-                           ("sigma_min", np.zeros(1)), ("damping", np.zeros(1)), ("features_lost", np.zeros(1))):
+                           ("sigma_min", np.zeros(1)), ("damping", np.zeros(1)), ("features_lost", np.zeros(1)),
+                           ("singularity_measure", np.zeros(1))):
             self._groups[name] = self.DeclareDiscreteState(np.array(init, float))
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update_controller)
         self.DeclareForcedDiscreteUpdateEvent(self._update_controller)  # for tests and single steps
-        for name in ("q_feedback", "q_estimate", "sigma_min", "damping", "features_lost"):
+        for name in ("q_feedback", "q_estimate", "sigma_min", "damping", "features_lost", "singularity_measure"):
             self.DeclareStateOutputPort(name, self._groups[name])
         #: number of failed estimates (estimate kept from the previous update)
         self.estimation_failures = 0
@@ -126,9 +139,11 @@ class AdaptiveYoulaController(LeafSystem):
             x_next, y = self.law.A @ x, self.law.C @ x
         else:
             error = self._desired_port.Eval(context) - f
-            x_next, y, inv = self.law.step(x, self._jacobian_fn(q_est), error, rank=self._rank)
+            x_next, y, inv = self.law.step(x, self._jacobian_fn(q_est), error, rank=self._rank,
+                                           damping_sigma=self._measure_fn(q_est))
             discrete_state.set_value(g["sigma_min"], [inv.sigma_min])
             discrete_state.set_value(g["damping"], [inv.lam])
+            discrete_state.set_value(g["singularity_measure"], [inv.damping_sigma])
         discrete_state.set_value(g["filter"], x_next)
         discrete_state.set_value(g["q_feedback"], y)
         discrete_state.set_value(g["q_estimate"], q_est)
