@@ -1,10 +1,13 @@
-"""The fast scenarios still produce exactly the metrics frozen in ``metrics_2026-12-17-constellation.json``.
+"""The fast scenarios still produce exactly the metrics frozen in ``metrics_2026-12-17-kinematic-dls.json``.
 
-Two golden files: ``metrics_2026-12-17.json`` was frozen before the reference scene's tool marker
+Three golden files: ``metrics_2026-12-17.json`` was frozen before the reference scene's tool marker
 layout changed from the dissertation's two on-axis markers to the "constellation" (docs/errata.md
-V11); ``metrics_2026-12-17-constellation.json`` after. With ``--set tool_layout=dissertation`` the
-tool scenarios must still reproduce the first file to the last digit (only keys added since may be
-new): the layout change moved exactly what it should, and nothing else.
+V11); ``metrics_2026-12-17-constellation.json`` after it, and before eq. (6.34)'s damping followed the
+arm's singularity measure instead of the feature Jacobian's (errata X4);
+``metrics_2026-12-17-kinematic-dls.json`` (the current one) after that. With ``--set
+dls_measure=features`` the MIMO scenarios must still reproduce the second file, and with ``--set
+tool_layout=dissertation`` besides the tool scenarios the first, to the last digit (only keys added
+since may be new): each change moved exactly what it should, and nothing else.
 
 The golden file was written by ``tools/freeze_golden.py`` (its header has the commit, the code
 version and the package versions). Each test here re-runs one scenario the way the script does
@@ -122,6 +125,22 @@ def test_fast_scenario_metrics_equal_the_golden_file_exactly(name, golden, this_
 @pytest.mark.parametrize("name", ["tool-scenario-1", "tool-scenario-2", "tool-scenario-3"])
 def test_dissertation_layout_reproduces_the_metrics_frozen_before_the_layout_change(name, this_repository, tmp_path):
     before = freeze_golden.load_golden(freeze_golden.BEFORE_CONSTELLATION)["scenarios"][name]["metrics"]
-    now = freeze_golden.run_scenario_metrics(name, workdir=tmp_path, extra_args=["--set", "tool_layout=dissertation"])
+    now = freeze_golden.run_scenario_metrics(name, workdir=tmp_path, extra_args=[
+        "--set", "tool_layout=dissertation", "--set", "dls_measure=features"])
+    changed = [d for d in freeze_golden.diff(before, now, name) if ": new (" not in d]
+    assert not changed, "\n".join(changed[:60])
+
+
+MIMO = [n for n in FAST if n.startswith(("tool-scenario", "visual-scenario"))]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", MIMO)
+def test_feature_dls_reading_reproduces_the_metrics_frozen_before_the_kinematic_one(name, this_repository, tmp_path):
+    """docs/errata.md X4: eq. (6.34)'s lambda now follows the arm's singularity measure; with
+    ``dls_measure=features`` (lambda from the feature Jacobian's sigma_min / sigma_1, as before) every MIMO
+    scenario reproduces the file frozen before that change to the last digit (only new keys may appear)."""
+    before = freeze_golden.load_golden(freeze_golden.BEFORE_KINEMATIC_DLS)["scenarios"][name]["metrics"]
+    now = freeze_golden.run_scenario_metrics(name, workdir=tmp_path, extra_args=["--set", "dls_measure=features"])
     changed = [d for d in freeze_golden.diff(before, now, name) if ": new (" not in d]
     assert not changed, "\n".join(changed[:60])

@@ -11,6 +11,7 @@ from vsdrake.kinematics import (
     forward_kinematics,
     geometric_jacobian,
     link_transforms,
+    singularity_measure,
 )
 
 deg = np.deg2rad
@@ -100,6 +101,29 @@ def test_wrist_singularity_rank():
     # q5 = 0 aligns joints 4 and 6 (section 3.4.2): the Jacobian loses rank.
     q = deg([10, 20, -30, 40, 0, 50])
     assert np.linalg.matrix_rank(geometric_jacobian(q), tol=1e-9) == 5
+
+
+def test_singularity_measure_vanishes_at_the_wrist_singularity_linearly():
+    """sigma_min / sigma_1 of the length-normalised geometric Jacobian: 0 at q5 = 0 (rank 5), and for small
+    q5 proportional to sin q5 (the wrist's lost direction opens linearly)."""
+    q = deg([10, 20, -30, 40, 0, 50])
+    assert singularity_measure(q) < 1e-12
+    m = [float(singularity_measure(q + [0, 0, 0, 0, e, 0])) for e in (1e-4, 2e-4, 4e-4)]
+    assert m[1] / m[0] == pytest.approx(2.0, rel=1e-3) and m[2] / m[1] == pytest.approx(2.0, rel=1e-3)
+    assert 0.05 < singularity_measure(deg([10, 20, -30, 40, 30, 50])) < 1.0
+
+
+def test_singularity_measure_does_not_depend_on_the_unit_of_length():
+    """Every D-H length x k (the same arm in other units; the default length L2 + L4 scales with it) gives
+    the same measure, which a fixed length in metres would not."""
+    k = 1000.0
+    mm = IRB4600.scaled(**{n: k for n in ("a1", "L1", "L2", "L3", "L4", "Lt")})
+    q = np.random.default_rng(3).uniform(JOINT_LIMITS[:, 0], JOINT_LIMITS[:, 1], size=(20, 6))
+    assert_allclose(singularity_measure(q, mm), singularity_measure(q), rtol=1e-9)
+    assert not np.allclose(singularity_measure(q, mm, length=1.0), singularity_measure(q, length=1.0), rtol=1e-3)
+    assert_allclose(singularity_measure(q)[3], singularity_measure(q[3]))  # batch = one by one
+    with pytest.raises(ValueError, match="length must be a finite length > 0 m"):
+        singularity_measure(q[0], length=0.0)
 
 
 @pytest.mark.parametrize(
