@@ -44,7 +44,7 @@ from vsdrake.diagrams.rendered_features import sphere_detector_params  # noqa: E
 from vsdrake.diagrams.stereo_rig import LENSES, build_stereo_rig  # noqa: E402
 from vsdrake.kinematics import UnreachablePoseError, inverse_kinematics  # noqa: E402
 from vsdrake.maps import ToolModel, VisualModel, h_map, points_in_camera_visual, psi, tool_points_in_camera  # noqa: E402
-from vsdrake.scenarios.scene import TOOL_LAYOUTS, load_scene  # noqa: E402
+from vsdrake.models.scene import TOOL_LAYOUTS, load_scene  # noqa: E402
 from vsdrake.vision import (  # noqa: E402
     REFERENCE_MARKERS,
     TOOL_MARKERS,

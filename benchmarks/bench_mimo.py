@@ -26,7 +26,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from vsdrake.scenarios.scene import load_scene  # noqa: E402
+from vsdrake.models.scene import load_scene  # noqa: E402
 
 
 def _time_us(fn, n: int, repeat: int) -> float:

@@ -25,15 +25,8 @@ import time
 import numpy as np
 
 from vsdrake.search.algorithm import FieldEnvironment, SearchConfig, dissertation_field, explorable_set, run_search
-from vsdrake.search.energy import (
-    EnergyModel,
-    calibrated_scale,
-    energy_cost,
-    energy_matrix,
-    mass_matrix_diagonals,
-    simulate_move_energy,
-    table_4_1_move,
-)
+from vsdrake.diagrams.energy import calibrated_scale, mass_matrix_diagonals, simulate_move_energy
+from vsdrake.search.energy import EnergyModel, energy_cost, energy_matrix, table_4_1_move
 from vsdrake.search.space import build_operational_space
 
 
@@ -103,7 +96,8 @@ def bench_energy_rate(out, space, quick):
 
 def bench_fast_iterations(out, quick):
     from vsdrake.search.algorithm import CameraSearch
-    from vsdrake.search.problem import central_node, space_and_energy
+    from vsdrake.diagrams.search import space_and_energy
+    from vsdrake.search.problem import central_node
 
     for res in ((0.05,) if quick else (0.025, 0.0185)):
         space, E, _ = space_and_energy(res)
@@ -126,8 +120,8 @@ def bench_fast_iterations(out, quick):
 
 def bench_rendered(out, quick):
     from vsdrake.camera import ZED2
-    from vsdrake.search.environment import RenderedEnvironment
-    from vsdrake.search.problem import make_problem
+    from vsdrake.diagrams.rendered_environment import RenderedEnvironment
+    from vsdrake.diagrams.search import make_problem
 
     p = make_problem(resolution=0.05 if quick else 0.025, max_iterations=2 if quick else 8)
     for w, h in ((320, 180),) if quick else ((480, 270), (960, 540)):
@@ -162,7 +156,7 @@ def bench_rendered(out, quick):
 
 def bench_diagram(out, quick):
     from vsdrake.diagrams.search import build_camera_search, simulate_camera_search
-    from vsdrake.search.problem import make_problem
+    from vsdrake.diagrams.search import make_problem
 
     p = make_problem(resolution=0.05, max_iterations=0 if quick else 10)
     run = simulate_camera_search(build_camera_search(p), max_time=10.0)

@@ -32,7 +32,8 @@ _REPO = Path(__file__).resolve().parents[1]
 if str(_REPO) not in sys.path:
     sys.path.insert(0, str(_REPO))
 
-from vsdrake.scenarios.siso import DEFAULT_METHODS, DEFAULT_ZETAS, SISO_CONFIGS, simulate_response  # noqa: E402
+from vsdrake.diagrams.siso import DEFAULT_METHODS, DEFAULT_ZETAS  # noqa: E402
+from vsdrake.scenarios.siso import SISO_CONFIGS, simulate_response  # noqa: E402
 
 
 def bench(zetas, methods, duration):

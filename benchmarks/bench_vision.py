@@ -27,7 +27,7 @@ from vsdrake.camera import ZED2  # noqa: E402
 from vsdrake.diagrams.scene import set_scene_positions  # noqa: E402
 from vsdrake.diagrams.stereo_rig import build_stereo_rig, stereo_images  # noqa: E402
 from vsdrake.maps import ToolModel, VisualModel, h_map, psi  # noqa: E402
-from vsdrake.scenarios.scene import load_scene  # noqa: E402
+from vsdrake.models.scene import load_scene  # noqa: E402
 from vsdrake.vision import (  # noqa: E402
     REFERENCE_MARKERS,
     TOOL_MARKERS,

@@ -47,7 +47,7 @@ CELLS = [
         from vsdrake.kinematics import BRANCH_NAMES, all_ik_solutions, forward_kinematics, ik_branches, inverse_kinematics
         from vsdrake.maps import ToolModel, VisualModel, camera_pose, h_jacobian, h_map, hbar, phi, psi, psi_jacobian
         from vsdrake.maps import tool_points_in_camera
-        from vsdrake.scenarios.scene import load_scene
+        from vsdrake.models.scene import load_scene
 
         # The CI smoke test sets VSDRAKE_SMOKE=1: shorter animations, fewer samples.
         running_as_notebook = os.environ.get("VSDRAKE_SMOKE") != "1"

@@ -45,7 +45,7 @@ CELLS = [
         from vsdrake.diagrams.stereo_rig import build_stereo_rig, stereo_images
         from vsdrake.kinematics import inverse_kinematics
         from vsdrake.maps import ToolModel, VisualModel, h_map, psi
-        from vsdrake.scenarios.scene import load_scene, look_at
+        from vsdrake.models.scene import load_scene, look_at
         from vsdrake.vision import (REFERENCE_MARKERS, TOOL_MARKERS, NoiseField, add_image_noise, average_images,
                                     detect_stereo_features, estimate_noise_sigma, pictures_needed)
 

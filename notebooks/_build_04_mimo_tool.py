@@ -46,10 +46,10 @@ CELLS = [
             gain_filter_response,
             smooth_damping,
         )
-        from vsdrake.diagrams.tool_system import build_tool_system
+        from vsdrake.diagrams.tool_system import build_tool_system, simulate_tool
         from vsdrake.maps.mimo import ToolModel, h_jacobian
-        from vsdrake.scenarios.mimo import DISSERTATION_CLAIMS, run, simulate_tool, tool_metrics, tool_scenario
-        from vsdrake.scenarios.scene import load_scene
+        from vsdrake.models.scene import load_scene
+        from vsdrake.scenarios.mimo import DISSERTATION_CLAIMS, run, tool_metrics, tool_scenario
 
         SMOKE = os.environ.get("VSDRAKE_SMOKE") == "1"
         meshcat = None
@@ -75,7 +75,9 @@ CELLS = [
 
         At one operating point, the controller's frequency response computed as J_DLS^+ C(s) and computed
         the long way (SVD, one Youla design per channel with python-control, recombined by eqs. 6.16-6.19)
-        agree to rounding. The DLS gain only changes where sigma_min / sigma_1 is below sigma_th + delta.
+        agree to rounding. The DLS gain only changes where eq. (6.34)'s measure is below sigma_th + delta: the arm's
+        singularity measure (`vsdrake.kinematics.singularity_measure`, docs/errata.md X4), not J_H's own
+        sigma_min / sigma_1, which is small at every working pose (the camera's weak depth direction).
         """
     ),
     code(
@@ -146,14 +148,16 @@ CELLS = [
         d2, s2, wall = simulate_tool(sc2)
         m2 = tool_metrics(d2, s2, sc2, wall)
         print({k: m2[k] for k in ("settling_time_s", "features_out_of_view_s", "switch_log", "final_position_error_mm",
-                                  "final_orientation_error_deg", "sigma_min_normalised", "dls_damping")})
+                                  "final_orientation_error_deg", "sigma_min_normalised", "dls_measure", "dls_damping")})
         t = s2["t"]
         fig, axs = plt.subplots(1, 3, figsize=(15, 3.2))
         axs[0].plot(t, s2["view_margin"][:, 0]); axs[0].axhline(0, color="k", lw=0.5)
         axs[0].set_title("view margin (px)"); axs[0].set_xlim(0, 0.05)
         axs[1].plot(t, s2["active_source"][:, 0]); axs[1].set_title("active source (1 = measured)")
         axs[1].set_xlim(0, 0.05)
-        axs[2].semilogy(t[1:], s2["sigma_min"][1:, 0]); axs[2].set_title("sigma_min / sigma_1")
+        axs[2].semilogy(t[1:], s2["sigma_min"][1:, 0], label="J_H's sigma_min / sigma_1")
+        axs[2].semilogy(t[1:], s2["singularity_measure"][1:, 0], label="arm's singularity measure (eq. 6.34)")
+        axs[2].axhline(0.011, color="k", lw=0.5); axs[2].legend(); axs[2].set_title("damping band: below 0.011")
         for ax in axs: ax.set_xlabel("t (s)"); ax.grid(True)
         plt.tight_layout(); plt.show()
         '''

@@ -40,8 +40,8 @@ CELLS = [
         from vsdrake.search.algorithm import FieldEnvironment, SearchConfig, run_search
         from vsdrake.search.analysis import (
             TABLE_4_2, TABLE_4_3, Trials, baseline_table, energy_threshold_table, sensitivity_table)
-        from vsdrake.search.energy import table_4_1
-        from vsdrake.search.problem import make_problem
+        from vsdrake.diagrams.energy import table_4_1
+        from vsdrake.diagrams.search import make_problem
 
         SMOKE = os.environ.get("VSDRAKE_SMOKE", "") not in ("", "0")
         SEEDS = range(3 if SMOKE else 20)
@@ -188,7 +188,7 @@ CELLS = [
     ),
     code(
         r'''
-        from vsdrake.search.environment import RenderedEnvironment
+        from vsdrake.diagrams.rendered_environment import RenderedEnvironment
         from vsdrake.vision import add_image_noise
 
 

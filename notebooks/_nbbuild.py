@@ -4,6 +4,8 @@ Each generator keeps its notebook's cells as raw strings so they can be reviewed
 as plain Python; ``write_notebook`` stores the notebook without outputs.
 """
 
+import hashlib
+from pathlib import Path
 from textwrap import dedent
 
 import nbformat
@@ -19,6 +21,9 @@ def code(text):
 
 
 def write_notebook(cells, path):
+    # deterministic cell ids (notebook name + position), so regenerating an unchanged notebook changes nothing
+    for i, cell in enumerate(cells):
+        cell["id"] = hashlib.sha1(f"{Path(path).name}:{i}".encode()).hexdigest()[:8]
     nb = new_notebook(cells=cells)
     nb.metadata["kernelspec"] = {"display_name": "Python 3", "language": "python", "name": "python3"}
     nb.metadata["language_info"] = {"name": "python"}

@@ -34,7 +34,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 import bench_detection as bench  # noqa: E402
 from vsdrake.camera import ZED2  # noqa: E402
 from vsdrake.maps import VisualModel, psi  # noqa: E402
-from vsdrake.scenarios.scene import load_scene  # noqa: E402
+from vsdrake.models.scene import load_scene  # noqa: E402
 
 
 def analyse(out: Path) -> dict:

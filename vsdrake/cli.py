@@ -19,6 +19,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+from vsdrake.sweeps import commands as sweep_commands
+from vsdrake.scenarios.registry import get_scenario, parse_set, scenarios
+from vsdrake.diagrams.scene import build_scene, demo_trajectory, record_scene_animation
+from vsdrake.models.scene import load_scene
+from vsdrake.scenarios.claims import collect_claims, format_claims
+from vsdrake.config import ConfigError
+
 __all__ = ["Subcommand", "Scenario", "SUBCOMMANDS", "SCENARIOS", "subcommand", "build_parser", "main", "run_view"]
 
 
@@ -70,7 +77,6 @@ def subcommand(name: str, help: str, configure: Callable[[argparse.ArgumentParse
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``vsdrake`` argument parser with every registered subcommand."""
-    _register_sweep_commands()
     parser = argparse.ArgumentParser(prog="vsdrake", description="Multi-robot visual servoing on Drake.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
@@ -102,19 +108,6 @@ def main(argv=None, *, meshcat=None) -> int:
     return 2  # pragma: no cover
 
 
-def _register_sweep_commands() -> None:
-    """``sweep`` and ``report`` live in :mod:`vsdrake.sweeps.commands`; they register themselves into
-    *this* module's table (also when it runs as ``python -m vsdrake.cli``, i.e. as ``__main__``)."""
-    if "sweep" in SUBCOMMANDS:
-        return
-    import vsdrake.cli as cli_module
-    import vsdrake.sweeps.commands  # noqa: F401  (registers into vsdrake.cli.SUBCOMMANDS)
-
-    if cli_module.SUBCOMMANDS is not SUBCOMMANDS:  # running as __main__: copy the registrations over
-        for name in ("sweep", "report"):
-            SUBCOMMANDS.setdefault(name, cli_module.SUBCOMMANDS[name])
-
-
 # -- list -------------------------------------------------------------------------------
 @subcommand("list", "list the available commands and scenarios")
 def _cmd_list(args) -> int:
@@ -122,7 +115,6 @@ def _cmd_list(args) -> int:
     width = max(len(n) for n in SUBCOMMANDS)
     for cmd in SUBCOMMANDS.values():
         print(f"  {cmd.name:<{width}}  {cmd.help}")
-    from vsdrake.scenarios.registry import scenarios
 
     runnable = scenarios()
     print("scenarios:")
@@ -169,8 +161,6 @@ def run_view(
     """
     from pydrake.geometry import Meshcat, StartMeshcat
 
-    from vsdrake.diagrams.scene import build_scene, demo_trajectory, record_scene_animation
-    from vsdrake.scenarios.scene import load_scene
 
     out = sys.stdout if out is None else out
     if not (duration > 0):
@@ -244,7 +234,6 @@ def _configure_run(p: argparse.ArgumentParser) -> None:
 def run_scenario(name, *, out=None, meshcat=None, zetas=None, method=None, duration=None, overrides=None,
                  scenario_file=None, features=None, stream=None) -> dict:
     """Run one registered scenario; write its outputs to ``out``; print a summary; return its metrics."""
-    from vsdrake.scenarios.registry import get_scenario
 
     stream = sys.stdout if stream is None else stream
     entry = get_scenario(name)
@@ -257,7 +246,6 @@ def run_scenario(name, *, out=None, meshcat=None, zetas=None, method=None, durat
     print(f"{name}: " + ", ".join(f"{k}={metrics[k]:.4g}" if isinstance(metrics.get(k), float) else f"{k}={metrics.get(k)}"
                                    for k in keys if k in metrics), file=stream)
     print(f"wrote {out}/metrics.json", file=stream)
-    from vsdrake.scenarios.claims import collect_claims, format_claims
 
     options = dict(overrides or {})
     options.update({k: v for k, v in (("duration", duration), ("zeta", zetas), ("method", method),
@@ -271,9 +259,6 @@ def run_scenario(name, *, out=None, meshcat=None, zetas=None, method=None, durat
 
 @subcommand("run", "run a scenario and write metrics.json, time series and plots to --out", _configure_run)
 def _cmd_run(args) -> int:
-    from vsdrake.config import ConfigError
-    from vsdrake.scenarios.registry import parse_set
-
     meshcat = args._meshcat
     if args.meshcat and meshcat is None:
         from pydrake.geometry import StartMeshcat
@@ -305,6 +290,10 @@ def _cmd_run(args) -> int:
     return 0
 
 
+
+# -- sweep, report (vsdrake.sweeps.commands) ----------------------------------------------
+subcommand("sweep", sweep_commands.SWEEP_HELP, sweep_commands.configure_sweep)(sweep_commands.run_sweep_command)
+subcommand("report", sweep_commands.REPORT_HELP, sweep_commands.configure_report)(sweep_commands.run_report_command)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -16,7 +16,7 @@ from vsdrake.control.adaptive import (
     smooth_damping,
 )
 from vsdrake.maps.mimo import ToolModel, VisualModel, h_jacobian, h_map, psi, psi_jacobian
-from vsdrake.scenarios.scene import load_scene
+from vsdrake.models.scene import load_scene
 
 DESIGN = dict(zeta=1.5, omega_n=10.0, tau_in=0.01)
 S_POINTS = np.r_[1j * np.logspace(-2, 3, 11), -1.0 + 3j, 0.5]  # avoid the filter's integrator pole at 0

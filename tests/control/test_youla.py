@@ -15,16 +15,15 @@ from vsdrake.control.youla import (
     feedback_linearization_design,
     feedforward_filter,
     inner_loop_design,
-    inner_loop_model_system,
     inner_loop_printed_controller,
     inner_loop_T,
     model_linearization_tool_design,
     model_linearization_visual_design,
     realize,
-    to_linear_system,
     tool_gain_K1,
     youla_design,
 )
+from vsdrake.systems.linear import inner_loop_model_system, to_linear_system
 
 TAU = 0.01  # section 5.1
 s = control.TransferFunction.s

@@ -24,7 +24,7 @@ from vsdrake.diagrams.scene import (
 )
 from vsdrake.kinematics import IRB4600, JOINT_LIMITS, InvalidJointError, forward_kinematics
 from vsdrake.models.cell import reference_marker_centers
-from vsdrake.scenarios.scene import TOOL_LAYOUTS, load_scene
+from vsdrake.models.scene import TOOL_LAYOUTS, load_scene
 
 deg = np.deg2rad
 DOC_SCENE_MD = Path(__file__).resolve().parents[2] / "docs" / "scene.md"

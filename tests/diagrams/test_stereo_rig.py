@@ -23,7 +23,7 @@ from vsdrake.diagrams.stereo_rig import (
     camera_info,
     stereo_images,
 )
-from vsdrake.scenarios.scene import load_scene
+from vsdrake.models.scene import load_scene
 
 
 @pytest.fixture(scope="module")

@@ -10,7 +10,7 @@ from numpy.testing import assert_allclose
 from vsdrake.diagrams.tool_system import TargetError, ToolScenario, build_tool_system, view_margin_px
 from vsdrake.kinematics import forward_kinematics, singularity_measure
 from vsdrake.maps.mimo import ToolModel, h_jacobian, h_map, tool_points_in_camera
-from vsdrake.scenarios.scene import load_scene
+from vsdrake.models.scene import load_scene
 from vsdrake.systems.adaptive import AdaptiveYoulaController
 
 
@@ -294,7 +294,8 @@ def test_sampled_switch_and_default_accuracy_match_the_continuous_reference():
     """The default (sampled switch, RK3 accuracy 1e-3) against the continuous witness-located switch
     at accuracy 1e-6, on tool-scenario-2 (out of view, one hand-over): the switch moves to the
     next controller sample (<= 2 ms later) and the tool trajectory agrees to 0.05 mm."""
-    from vsdrake.scenarios.mimo import simulate_tool, tool_scenario
+    from vsdrake.diagrams.tool_system import simulate_tool
+    from vsdrake.scenarios.mimo import tool_scenario
 
     duration = 0.6
     runs = {}
@@ -377,7 +378,8 @@ def test_tool_scenario_1_rendered_features_converge_like_model_features(scene):
     The logged features are the controller's: the latest frame carried to the sample by the encoders, so
     they are compared with the analytic map at the same sample.
     """
-    from vsdrake.scenarios.mimo import simulate_tool, tool_metrics, tool_scenario
+    from vsdrake.diagrams.tool_system import simulate_tool
+    from vsdrake.scenarios.mimo import tool_metrics, tool_scenario
 
     duration = 0.3
     runs = {}
@@ -418,7 +420,8 @@ def test_passing_through_the_wrist_singularity(scene):
     first one), so the nearest update sees the arm's singularity measure at the start, 0.013: just outside
     eq. (6.34)'s band (0.011), undamped, and still bounded. (J_H's own sigma_min / sigma_1 is < 0.011 all
     along; read on it, errata X4's first reading, the damping acts everywhere.)"""
-    from vsdrake.scenarios.mimo import simulate_tool, tool_metrics
+    from vsdrake.diagrams.tool_system import simulate_tool
+    from vsdrake.scenarios.mimo import tool_metrics
 
     q_t = np.rad2deg(scene.q_T_target())
     sc = ToolScenario(q_start_deg=list(q_t + [0, 0, 0, 0, -40, 0]), duration=0.5, scene=scene)
@@ -443,7 +446,8 @@ def test_rendered_hand_over_from_out_of_view(scene):
     """tool-scenario-2 through rendered images (30 fps): the markers enter the view at 1.4 ms, but the first
     frame that shows them is the one at 33.3 ms; the switch waits for a complete measurement and then hands
     over without a step. No NaN ever reaches the controller (review finding: a NaN offset never decayed)."""
-    from vsdrake.scenarios.mimo import simulate_tool, tool_metrics, tool_scenario
+    from vsdrake.diagrams.tool_system import simulate_tool
+    from vsdrake.scenarios.mimo import tool_metrics, tool_scenario
 
     sc = tool_scenario("tool-scenario-2", duration=0.3, scene=scene)
     dut, s, wall = simulate_tool(sc, features="rendered")

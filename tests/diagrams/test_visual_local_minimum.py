@@ -21,9 +21,9 @@ from scipy.spatial.transform import Rotation
 
 from vsdrake.control.adaptive import dls_inverse
 from vsdrake.kinematics import IRB4600, UnreachablePoseError
-from vsdrake.maps import local_minima as lm
+from vsdrake.analysis import local_minima as lm
 from vsdrake.maps.mimo import VisualModel, camera_pose, psi, psi_jacobian
-from vsdrake.scenarios.scene import load_scene
+from vsdrake.models.scene import load_scene
 
 #: visual-scenario-1's start (vsdrake.scenarios.mimo.VISUAL_START_OFFSET_DEG), relative to q-bar_V
 SCENARIO_START_OFFSET_DEG = [10.0, -5.0, 5.0, 10.0, -10.0, 10.0]
@@ -169,7 +169,7 @@ def test_literal_table_7_2_geometry_has_no_local_minimum_for_the_adaptive_law():
     # still reaches all nine coordinates from both printed starts.
     from vsdrake.camera import ZED2
     from vsdrake.maps.mimo import points_in_camera_visual
-    from vsdrake.scenarios.scene import translation
+    from vsdrake.models.scene import translation
 
     model = VisualModel(p_VR=np.array([[-0.5, 0, 0], [0, 0, 0.5], [2, -2, 0.0]]), X_EC=translation([0, 0, 0.017]))
 

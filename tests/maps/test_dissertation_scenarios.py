@@ -5,7 +5,7 @@ import pytest
 
 from vsdrake.camera import ZED2
 from vsdrake.maps import VisualModel, points_in_camera_visual
-from vsdrake.scenarios.scene import translation
+from vsdrake.models.scene import translation
 
 # Section 7.2.1: the three "virtual points" in the visual system's inertial frame.
 P_VR_CH7 = np.array([[-0.5, 0.0, 0.0], [0.0, 0.0, 0.5], [2.0, -2.0, 0.0]])

@@ -23,7 +23,7 @@ from vsdrake.maps import (
     rigid_registration,
     tool_points_in_camera,
 )
-from vsdrake.scenarios.scene import load_scene
+from vsdrake.models.scene import load_scene
 
 SCENE = load_scene()  # the reference scene: the "constellation" tool markers (rank 6)
 #: The same cell with section 6.1's two on-axis tool markers (scene.TOOL_LAYOUTS["dissertation"]):

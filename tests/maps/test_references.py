@@ -19,7 +19,7 @@ from vsdrake.maps.references import (
     reference_tied_features,
     target_markers_in_base,
 )
-from vsdrake.scenarios.scene import load_scene
+from vsdrake.models.scene import load_scene
 
 MOUNT = [2.0, 0.0, 0.0, 0.0, 0.2, 0.0]
 

@@ -31,8 +31,8 @@ from vsdrake.models import (
 )
 from vsdrake.models import generate
 from vsdrake.models.cell import cell_sdf, screwdriver_sdf, zed2_sdf
-from vsdrake.models.loading import add_irb4600, add_model_from_string, as_rigid_transform
-from vsdrake.scenarios.scene import Scene, ToolConfig, load_scene
+from vsdrake.diagrams.loading import add_irb4600, add_model_from_string, as_rigid_transform
+from vsdrake.models.scene import Scene, ToolConfig, load_scene
 
 N_RANDOM = 120
 
@@ -301,7 +301,7 @@ def test_rig_generators_reject_bad_input():
         cell_sdf(Scene(bolt=[2.83, 0.0, 0.1]))
     with pytest.raises(ModelError, match="scene must be a Scene"):
         cell_sdf({"L_VT": 4.2})
-    # Scene-level validation (vsdrake.scenarios.scene) stops a non-positive L_VT first.
+    # Scene-level validation (vsdrake.models.scene) stops a non-positive L_VT first.
     with pytest.raises(ConfigError, match="L_VT must be > 0"):
         Scene(L_VT=0.0)
 

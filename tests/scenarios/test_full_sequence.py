@@ -10,7 +10,7 @@ from vsdrake.config import ConfigError
 from vsdrake.kinematics import forward_kinematics
 from vsdrake.maps.mimo import VisualModel, points_in_camera_visual
 from vsdrake.scenarios import sequence
-from vsdrake.scenarios.scene import load_scene
+from vsdrake.models.scene import load_scene
 
 #: A coarse search grid (51 nodes) and short stages keep the end-to-end run to a few seconds.
 QUICK = dict(features="model", search_driver="library", resolution=0.05, stage2_duration=1.0, stage3_duration=0.5)

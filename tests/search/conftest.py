@@ -1,6 +1,7 @@
 import pytest
 
-from vsdrake.search.energy import EnergyModel, calibrated_scale, energy_matrix, mass_matrix_diagonals
+from vsdrake.diagrams.energy import calibrated_scale, mass_matrix_diagonals
+from vsdrake.search.energy import EnergyModel, energy_matrix
 from vsdrake.search.space import build_operational_space
 
 

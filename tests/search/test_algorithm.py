@@ -146,7 +146,7 @@ def test_bad_input(space, calibrated_E):
 
 
 def test_problem_bad_input():
-    from vsdrake.search.problem import make_problem
+    from vsdrake.diagrams.search import make_problem
 
     with pytest.raises(ValueError, match="E_bound must be a finite energy >= 0"):
         make_problem(resolution=0.05, energy_bound=-1.0)

@@ -15,7 +15,7 @@ from vsdrake.diagrams.search import build_camera_search, simulate_camera_search
 from vsdrake.kinematics import forward_kinematics
 from vsdrake.search.algorithm import CameraSearch, FieldEnvironment, SearchConfig, dissertation_field, run_search
 from vsdrake.search.energy import unit_response
-from vsdrake.search.problem import make_problem
+from vsdrake.diagrams.search import make_problem
 from vsdrake.systems.search import CameraSearchDriver, FieldNoiseLevel, NoiseLevelEstimator, PicturesNeeded
 from vsdrake.vision import add_image_noise
 

@@ -5,14 +5,12 @@ import pytest
 from numpy.testing import assert_allclose
 
 import control
+from vsdrake.diagrams.energy import mass_matrix_diagonals, simulate_move_energy, table_4_1
 from vsdrake.search.energy import (
     EnergyModel,
     energy_cost,
     energy_matrix,
-    mass_matrix_diagonals,
     response_integrals,
-    simulate_move_energy,
-    table_4_1,
     table_4_1_move,
     unit_response,
 )

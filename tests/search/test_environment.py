@@ -5,7 +5,8 @@ import pytest
 from numpy.testing import assert_allclose
 
 from vsdrake.search.algorithm import FieldEnvironment, dissertation_field, field_sigma, validated_sigma
-from vsdrake.search.environment import RenderedEnvironment, estimate_pictures_from_images
+from vsdrake.diagrams.rendered_environment import RenderedEnvironment
+from vsdrake.search.environment import estimate_pictures_from_images
 from vsdrake.vision import add_image_noise
 
 #: Six nodes spread over the N range of the two-minima field (sigma 3.0 ... 11.5 at sigma_target = 1).

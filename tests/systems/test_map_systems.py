@@ -7,7 +7,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from vsdrake.maps import ToolModel, VisualModel, h_map, psi
-from vsdrake.scenarios.scene import load_scene
+from vsdrake.models.scene import load_scene
 from vsdrake.systems import CameraAndToolMap, CameraOnRobotMap
 
 SCENE = load_scene()

@@ -11,7 +11,7 @@ from pydrake.systems.primitives import ConstantVectorSource
 from vsdrake.camera import ZED2
 from vsdrake.maps.mimo import ToolModel, VisualModel, h_map, psi
 from vsdrake.maps.references import mount_error_transform, target_markers_in_base
-from vsdrake.scenarios.scene import load_scene
+from vsdrake.models.scene import load_scene
 from vsdrake.systems.maps import ReferenceTiedTarget
 from vsdrake.systems.vision import TrackedPrediction
 

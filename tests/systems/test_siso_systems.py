@@ -13,10 +13,10 @@ from vsdrake.control.feedback_linearization import (
     ToolFLModel,
     VisualFLModel,
     derive_R_G,
-    state_transformation_system,
     tool_R_G,
     visual_R_G,
 )
+from vsdrake.systems.linear import state_transformation_system
 from vsdrake.control.youla import ParameterRangeError
 from vsdrake.maps.siso import siso_bearing, siso_camera_and_tool, siso_camera_on_robot
 from vsdrake.systems.siso import (

@@ -13,7 +13,7 @@ from pydrake.systems.sensors import ImageRgba8U
 
 from vsdrake.camera import ZED2
 from vsdrake.maps import ToolModel, VisualModel, h_map, psi
-from vsdrake.scenarios.scene import load_scene
+from vsdrake.models.scene import load_scene
 from vsdrake.systems import CameraAndToolMap, CameraOnRobotMap
 from vsdrake.systems.vision import FeaturesFromImages, ImageAverager, ImageNoise
 from vsdrake.vision import TOOL_MARKERS, NoiseField

@@ -14,7 +14,7 @@ from vsdrake.diagrams.scene import CellHandles, scene_plant, set_scene_positions
 from vsdrake.diagrams.stereo_rig import build_stereo_rig, stereo_images
 from vsdrake.kinematics import inverse_kinematics
 from vsdrake.maps import ToolModel, VisualModel, h_map, points_in_camera_visual, psi, tool_points_in_camera
-from vsdrake.scenarios.scene import load_scene
+from vsdrake.models.scene import load_scene
 
 #: Poses: q-bar_V and the tool's hover pose (tip HOVER m above the bolt head, the approach phase;
 #: at q_T_target itself the tip touches the bolt and random joint offsets would push I2 into it),

@@ -50,6 +50,7 @@ from dataclasses import dataclass
 
 import control
 import numpy as np
+from vsdrake.control.youla import inner_loop_T, model_linearization_design, second_order_T
 
 __all__ = [
     "DEFAULT_LAMBDA_MAX",
@@ -260,7 +261,6 @@ def direct_controller_response(J, s_points, *, zeta, omega_n, tau_in, rank=None,
         T, S and Gc follow literally from (6.16)-(6.19) (S = I - T is n_out x n_out,
         invertible because the padded channels have T = 0, S = 1).
     """
-    from vsdrake.control.youla import inner_loop_T, model_linearization_design, second_order_T
 
     if damping not in ("control_law", "youla"):
         raise ValueError(f"damping must be 'control_law' or 'youla'; got {damping!r}")

@@ -52,7 +52,7 @@ __all__ = [
     "tool_R_G",
     "VisualFLModel",
     "ToolFLModel",
-    "state_transformation_system",
+    "state_transformation_realization",
     "derive_R_G",
 ]
 
@@ -187,22 +187,21 @@ class ToolFLModel:
         return self.angle_from_feature(y) - (3 * self.tau * Wd + W)
 
 
-def state_transformation_system(tau: float = DEFAULT_TAU_IN):
-    """The state transformation block of Fig. 5.7 (eqs. 5.44-5.46) as a Drake ``LinearSystem``.
+def state_transformation_realization(tau: float = DEFAULT_TAU_IN):
+    """(A, B, C, D, 0) of the state transformation block of Fig. 5.7 (eqs. 5.44-5.46); the Drake
+    ``LinearSystem`` is :func:`vsdrake.systems.linear.state_transformation_system`.
 
     Input [q, q_dot], output [W, W', W'']: W = q/(3 tau s + 1), W' = q_dot/(3 tau s + 1),
     W'' = s q_dot/(3 tau s + 1) = (q_dot - W')/(3 tau). Exact (for zero initial
     conditions) because q = (3 tau s + 1) W.
     """
-    from pydrake.systems.primitives import LinearSystem
-
     tau = _pos("tau", tau)
     k = 1.0 / (3 * tau)
     A = -k * np.eye(2)
     B = k * np.eye(2)
     C = np.array([[1.0, 0.0], [0.0, 1.0], [0.0, -k]])
     D = np.array([[0.0, 0.0], [0.0, 0.0], [0.0, k]])
-    return LinearSystem(A, B, C, D, 0.0)
+    return A, B, C, D, 0.0
 
 
 def derive_R_G(kind: str = "visual"):

@@ -49,8 +49,8 @@ __all__ = [
     "YoulaDesign",
     "youla_design",
     "realize",
-    "to_linear_system",
-    "inner_loop_model_system",
+    "tf_realization",
+    "inner_loop_model_realization",
     "inner_loop_T",
     "inner_loop_design",
     "inner_loop_printed_controller",
@@ -471,9 +471,10 @@ def _block_diag(M: np.ndarray, n: int) -> np.ndarray:
     return np.kron(np.eye(n), M)
 
 
-def to_linear_system(tf: control.TransferFunction, n_channels: int = 1, *, time_period: float | None = None,
-                     discretization: str = "zoh"):
-    """A Drake ``LinearSystem`` realising ``tf`` on each of ``n_channels`` channels (tf ⊗ I_n).
+def tf_realization(tf: control.TransferFunction, n_channels: int = 1, *, time_period: float | None = None,
+                   discretization: str = "zoh"):
+    """(A, B, C, D, dt) realising ``tf`` on each of ``n_channels`` channels (tf ⊗ I_n); the Drake
+    ``LinearSystem`` of these matrices is :func:`vsdrake.systems.linear.to_linear_system`.
 
     Parameters
     ----------
@@ -488,11 +489,8 @@ def to_linear_system(tf: control.TransferFunction, n_channels: int = 1, *, time_
 
     Returns
     -------
-    pydrake.systems.primitives.LinearSystem
-        Minimal realisation, block-diagonal over the channels.
+    (A, B, C, D, dt) : minimal realisation, block-diagonal over the channels; dt = 0 for continuous time.
     """
-    from pydrake.systems.primitives import LinearSystem
-
     if not isinstance(n_channels, (int, np.integer)) or n_channels < 1:
         raise ValueError(f"n_channels must be a positive integer; got {n_channels!r}")
     dt = 0.0
@@ -506,19 +504,18 @@ def to_linear_system(tf: control.TransferFunction, n_channels: int = 1, *, time_
         tf = control.c2d(tf, time_period, method=discretization)
         dt = float(time_period)
     A, B, C, D = realize(tf)
-    return LinearSystem(_block_diag(A, n_channels), _block_diag(B, n_channels), _block_diag(C, n_channels),
-                        _block_diag(D, n_channels), dt)
+    return (_block_diag(A, n_channels), _block_diag(B, n_channels), _block_diag(C, n_channels),
+            _block_diag(D, n_channels), dt)
 
 
-def inner_loop_model_system(tau: float = DEFAULT_TAU_IN, n_channels: int = 1, *, with_rate: bool = False):
-    """The closed inner joint loop T_inner ⊗ I_n as a Drake ``LinearSystem``.
+def inner_loop_model_realization(tau: float = DEFAULT_TAU_IN, n_channels: int = 1, *, with_rate: bool = False):
+    """(A, B, C, D, 0) of the closed inner joint loop T_inner ⊗ I_n (the ``LinearSystem`` is
+    :func:`vsdrake.systems.linear.inner_loop_model_system`).
 
     With ``with_rate`` the output is [q; q_dot] (size 2n): T_inner has relative
     degree 2, so q_dot = C A x has no feedthrough (what the feedback-linearisation
     state transformation, eqs. 5.44-5.46, reads).
     """
-    from pydrake.systems.primitives import LinearSystem
-
     A, B, C, D = realize(inner_loop_T(tau))
     if with_rate:
         if np.any(np.abs(C @ B) > 0) or np.any(D):
@@ -528,9 +525,9 @@ def inner_loop_model_system(tau: float = DEFAULT_TAU_IN, n_channels: int = 1, *,
         # outputs stacked as [q_1..q_n, qd_1..qd_n]
         Cb = np.vstack([_block_diag(C[:1], n_channels), _block_diag(C[1:], n_channels)])
         Db = np.zeros((2 * n_channels, n_channels))
-        return LinearSystem(_block_diag(A, n_channels), _block_diag(B, n_channels), Cb, Db, 0.0)
-    return LinearSystem(_block_diag(A, n_channels), _block_diag(B, n_channels), _block_diag(C, n_channels),
-                        _block_diag(D, n_channels), 0.0)
+        return _block_diag(A, n_channels), _block_diag(B, n_channels), Cb, Db, 0.0
+    return (_block_diag(A, n_channels), _block_diag(B, n_channels), _block_diag(C, n_channels),
+            _block_diag(D, n_channels), 0.0)
 
 
 # ---------------------------------------------------------------------------- validation

@@ -21,8 +21,10 @@ from pydrake.systems.primitives import Adder, Demultiplexer, Gain, MatrixGain, M
 from vsdrake.diagrams.scene import CAMERA_ROBOT, TOOL_ROBOT, add_cell, add_robots_and_payloads
 from vsdrake.kinematics import IRB4600, RobotParameters
 from vsdrake.models.irb4600 import IRB4600_ACTUATOR, IRB4600_INERTIA, ActuatorParameters, InertialParameters
-from vsdrake.scenarios.scene import Scene, load_scene
+from vsdrake.models.scene import Scene, load_scene
 from vsdrake.systems.inner_loop import ActuatorModel, FeedbackLinearization
+from vsdrake.control.youla import inner_loop_design
+from vsdrake.systems.linear import to_linear_system
 
 __all__ = ["scaled_inertia", "controller_model", "inner_controller", "InnerLoop", "add_inner_loop", "build_inner_loop"]
 
@@ -70,7 +72,6 @@ def inner_controller(tau: float, n_channels: int):
 
     See docs/errata.md: the printed eq. (5.17) is unstable.
     """
-    from vsdrake.control.youla import inner_loop_design, to_linear_system
 
     return to_linear_system(inner_loop_design(tau).Gc, n_channels=n_channels)
 

@@ -22,7 +22,7 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.systems.framework import DiagramBuilder
 
 from vsdrake.kinematics import IRB4600, RobotParameters, validate_q
-from vsdrake.models.loading import (
+from vsdrake.diagrams.loading import (
     add_cell_fixtures,
     add_irb4600,
     add_reference_markers,
@@ -30,7 +30,7 @@ from vsdrake.models.loading import (
     add_zed2,
     as_rigid_transform,
 )
-from vsdrake.scenarios.scene import Scene, load_scene
+from vsdrake.models.scene import Scene, load_scene
 
 __all__ = [
     "CAMERA_ROBOT",

@@ -30,7 +30,11 @@ from pydrake.systems.primitives import ConstantVectorSource, LinearSystem
 from vsdrake.diagrams.inner_loop import add_inner_loop
 from vsdrake.diagrams.scene import CAMERA_ROBOT, TOOL_ROBOT
 from vsdrake.search.algorithm import CameraSearch, SearchResult
-from vsdrake.search.problem import SearchProblem
+from vsdrake.diagrams.energy import calibrated_scale, mass_matrix_diagonals
+from vsdrake.search.algorithm import SearchConfig
+from vsdrake.search.energy import EnergyModel, energy_matrix
+from vsdrake.search.problem import SearchProblem, central_node, make_field
+from vsdrake.search.space import build_operational_space
 from vsdrake.systems.search import (
     CameraPosition,
     CameraSearchDriver,
@@ -39,8 +43,58 @@ from vsdrake.systems.search import (
     NoiseLevelEstimator,
     PicturesNeeded,
 )
+from vsdrake.models.scene import load_scene
+from vsdrake.diagrams.stereo_rig import add_stereo_rig
+from vsdrake.search.environment import default_search_camera
+from vsdrake.systems.vision import ImageNoise
+from vsdrake.vision.noise import NoiseField
 
-__all__ = ["MODES", "CameraSearchHandles", "build_camera_search", "simulate_camera_search", "DiagramSearchRun"]
+__all__ = ["MODES", "CameraSearchHandles", "build_camera_search", "simulate_camera_search", "DiagramSearchRun",
+           "space_and_energy", "make_problem"]
+
+_CACHE: dict = {}
+
+
+def space_and_energy(resolution: float = 0.025, tau_delay: float = 0.0, *, calibrate: bool = True):
+    """(space, energy matrix, scale) for the reference scene, cached per (resolution, tau_delay, calibrate)."""
+    key = (float(resolution), float(tau_delay), bool(calibrate))
+    if key not in _CACHE:
+        space = build_operational_space(resolution=resolution)
+        model = EnergyModel(tau_delay=tau_delay)
+        scale = calibrated_scale(model) if calibrate else 1.0
+        E = energy_matrix(space.q, model, M_diag=mass_matrix_diagonals(space.q)) * scale
+        E.setflags(write=False)
+        _CACHE[key] = (space, E, scale)
+    return _CACHE[key]
+
+
+def make_problem(
+    *,
+    resolution: float = 0.025,
+    tau_delay: float = 0.0,
+    field: str | object = "dissertation",
+    seed: int = 0,
+    sigma_target: float = 1.0,
+    energy_bound: float = 12.0,
+    energy_threshold: float = 1.0,
+    k_est: float = 5.0,
+    k_sd: float = 50.0,
+    max_iterations: int = 500,
+    start: int | None = None,
+    scene=None,
+    calibrate: bool = True,
+) -> SearchProblem:
+    """Section 4.4's problem on the reference scene's operational space (defaults: E_bound = 12 W s,
+    E_T = 1 W s, K_est = 5, K_sd = 50 1/m, the two-minima field, start at the central node).
+
+    ``field`` is a name of :data:`FIELDS` (seeded by ``seed``) or a NoiseField / callable.
+    """
+    config = SearchConfig(E_bound=energy_bound, E_T=energy_threshold, K_est=k_est, K_sd=k_sd,
+                          max_iterations=max_iterations, seed=seed)
+    space, E, scale = space_and_energy(resolution, tau_delay, calibrate=calibrate)
+    noise = make_field(field, space.nodes, seed) if isinstance(field, str) else field
+    start = central_node(space.nodes) if start is None else start
+    return SearchProblem(space, E, noise, float(sigma_target), config, start, scale, float(tau_delay), scene)
 
 #: Where N comes from: the field directly ("fast") or rendered images and Algorithm 1 ("rendered").
 MODES = ("fast", "rendered")
@@ -108,7 +162,6 @@ def build_camera_search(
     estimator_options : dict, optional
         Keyword arguments of :func:`vsdrake.vision.estimate_noise_sigma` (rendered mode).
     """
-    from vsdrake.scenarios.scene import load_scene
 
     if mode not in MODES:
         raise ValueError(f"mode must be one of {list(MODES)}; got {mode!r}")
@@ -151,11 +204,6 @@ def build_camera_search(
         builder.Connect(position.GetOutputPort("camera_position"), level.GetInputPort("camera_position"))
         sigma_port = level.GetOutputPort("noise_sigma")
     else:
-        from vsdrake.diagrams.stereo_rig import add_stereo_rig
-        from vsdrake.search.environment import default_search_camera
-        from vsdrake.systems.vision import ImageNoise
-        from vsdrake.vision.noise import NoiseField
-
         if not isinstance(problem.field, NoiseField):
             raise TypeError("rendered mode needs a NoiseField (ImageNoise evaluates it); got "
                             f"{type(problem.field).__name__}")

@@ -41,8 +41,11 @@ from pydrake.systems.sensors import CameraInfo, RgbdSensor
 
 from vsdrake.camera.stereo import ZED2, StereoCamera
 from vsdrake.diagrams.scene import CAMERA_ROBOT, TOOL_ROBOT, add_cell
-from vsdrake.scenarios.scene import Scene, load_scene
+from vsdrake.models.scene import Scene, load_scene
 from vsdrake.systems.vision import SupersampledStereoWindows
+from vsdrake.maps import ToolModel, VisualModel
+from vsdrake.systems.maps import CameraAndToolMap, CameraOnRobotMap
+from vsdrake.systems.vision import FeaturesFromImages
 
 __all__ = [
     "LENSES",
@@ -340,9 +343,6 @@ def add_feature_source(
     System
         Its ports ``image_features`` and ``features_valid`` are the features.
     """
-    from vsdrake.maps import ToolModel, VisualModel
-    from vsdrake.systems.maps import CameraAndToolMap, CameraOnRobotMap
-    from vsdrake.systems.vision import FeaturesFromImages
 
     if markers not in ("tool", "reference"):
         raise ValueError(f"markers must be one of ['reference', 'tool']; got {markers!r}")

@@ -27,8 +27,10 @@ from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Adder, ConstantVectorSource, MatrixGain
 
 from vsdrake.control.adaptive import DEFAULT_DELTA, DEFAULT_LAMBDA_MAX, DEFAULT_SIGMA_TH
-from vsdrake.control.youla import feedforward_filter, to_linear_system
+from vsdrake.control.youla import feedforward_filter
+from vsdrake.systems.linear import to_linear_system
 from vsdrake.camera.stereo import StereoCamera
+from vsdrake.diagrams.simulation import DEFAULT_LOG_PERIOD, simulate_logged, simulator_config
 from vsdrake.diagrams.rendered_features import (
     RENDERED_DEFAULT_FPS,
     add_frame_prediction,
@@ -49,13 +51,14 @@ from vsdrake.diagrams.rendered_features import (
 from vsdrake.kinematics import IRB4600, UnreachablePoseError, inverse_kinematics
 from vsdrake.maps.mimo import ToolModel, VisualModel, h_map, psi, tool_points_in_camera
 from vsdrake.maps.references import mount_error_transform, target_markers_in_base
-from vsdrake.scenarios.scene import TOOL_LAYOUTS, Scene, load_scene
+from vsdrake.models.scene import TOOL_LAYOUTS, Scene, load_scene
 from vsdrake.systems.adaptive import AdaptiveYoulaController
 from vsdrake.systems.maps import CameraAndToolMap, CameraOnRobotMap, ReferenceTiedTarget
 from vsdrake.systems.switch import MEASURED, BumplessSwitch
 from vsdrake.systems.vision import FeaturesFromImages
 
-__all__ = ["ToolScenario", "TargetError", "build_tool_system", "set_initial_conditions", "view_margin_px"]
+__all__ = ["ToolScenario", "TargetError", "build_tool_system", "set_initial_conditions", "simulate_tool",
+           "view_margin_px", "TOOL_LOGGED_OUTPUTS"]
 
 
 class TargetError(ValueError):
@@ -108,7 +111,7 @@ class ToolScenario:
     #: {"L2": 0.9}. The plant and the measured features use them; the controller, IK,
     #: feature estimator and hbar keep the nominal model.
     plant_tool_robot_scale: dict | None = None
-    #: Tool marker layout (a key of vsdrake.scenarios.scene.TOOL_LAYOUTS, e.g. "dissertation" for section
+    #: Tool marker layout (a key of vsdrake.models.scene.TOOL_LAYOUTS, e.g. "dissertation" for section
     #: 6.1's two on-axis markers, rank 5); None keeps the scene's (the reference scene: "constellation").
     tool_layout: str | None = None
     #: Carry each camera frame's features forward to the controller's updates by the encoders
@@ -457,3 +460,26 @@ def set_initial_conditions(diagram, context) -> None:
     plant.SetPositions(pc, np.r_[diagram.q_V, diagram.q_T_start])
     plant.SetVelocities(pc, np.zeros(12))
     initialize_frame_holds(diagram.frame_holds, context)
+
+
+#: The tool loop's logged outputs (simulate_tool's series).
+TOOL_LOGGED_OUTPUTS = ("tool_robot.state", "tool_robot.q_ref", "q_feedback", "q_estimate", "image_features",
+                       "desired_features", "sigma_min", "damping", "singularity_measure", "active_source",
+                       "view_margin", "features_lost", "reference_frames", "reference_rms_px")
+
+
+def simulate_tool(scenario: ToolScenario, *, meshcat=None, features: str = "model",
+                  log_period: float = DEFAULT_LOG_PERIOD, accuracy: float | None = None):
+    """Simulate; return (diagram, series dict of arrays with key 't', wall time s).
+
+    ``accuracy`` of the error-controlled RK3 integrator: default 1e-3 with the sampled
+    switch (trajectories within 1e-4 deg of a 1e-7 reference; tests/diagrams/test_tool_system.py),
+    1e-4 with the continuous switch (its witness isolation needs it).
+    """
+    if accuracy is None:
+        accuracy = 1e-4 if scenario.switch == "continuous" else 1e-3
+    dut = build_tool_system(scenario, meshcat, features=features)
+    series, wall = simulate_logged(dut, "tool_system", TOOL_LOGGED_OUTPUTS, scenario.duration,
+                                   simulator_config(accuracy), meshcat=meshcat, log_period=log_period,
+                                   initialize=set_initial_conditions)
+    return dut, series, wall

@@ -22,7 +22,9 @@ from pydrake.systems.primitives import Adder, ConstantVectorSource, MatrixGain
 
 from vsdrake.camera.stereo import StereoCamera
 from vsdrake.control.adaptive import DEFAULT_DELTA, DEFAULT_LAMBDA_MAX, DEFAULT_SIGMA_TH
-from vsdrake.control.youla import feedforward_filter, to_linear_system
+from vsdrake.control.youla import feedforward_filter
+from vsdrake.systems.linear import to_linear_system
+from vsdrake.diagrams.simulation import DEFAULT_LOG_PERIOD, simulate_logged, simulator_config
 from vsdrake.diagrams.rendered_features import (
     RENDERED_DEFAULT_FPS,
     add_frame_prediction,
@@ -43,12 +45,12 @@ from vsdrake.diagrams.rendered_features import (
 from vsdrake.kinematics import IRB4600
 from vsdrake.maps.mimo import VisualModel, points_in_camera_visual, psi
 from vsdrake.maps.references import mount_error_transform
-from vsdrake.scenarios.scene import Scene, load_scene
+from vsdrake.models.scene import Scene, load_scene
 from vsdrake.systems.adaptive import AdaptiveYoulaController
 from vsdrake.systems.maps import CameraOnRobotMap
 from vsdrake.systems.vision import FeaturesFromImages
 
-__all__ = ["VisualScenario", "build_visual_system", "set_initial_conditions", "simulate_visual"]
+__all__ = ["VisualScenario", "build_visual_system", "set_initial_conditions", "simulate_visual", "VISUAL_LOGGED_OUTPUTS"]
 
 
 @dataclass
@@ -317,28 +319,16 @@ def set_initial_conditions(diagram, context) -> None:
     initialize_frame_holds(diagram.frame_holds, context)
 
 
-def simulate_visual(scenario: VisualScenario, *, meshcat=None, features: str = "model", log_period: float = 0.002,
-                    accuracy: float = 1e-3, **build_options):
+#: The visual loop's logged outputs (simulate_visual's series).
+VISUAL_LOGGED_OUTPUTS = ("camera_robot.state", "q_feedback", "image_features", "desired_features", "features_valid",
+                         "features_lost", "sigma_min", "damping", "singularity_measure")
+
+
+def simulate_visual(scenario: VisualScenario, *, meshcat=None, features: str = "model",
+                    log_period: float = DEFAULT_LOG_PERIOD, accuracy: float = 1e-3, **build_options):
     """Simulate; return (diagram, series dict of arrays with key 't', wall time s)."""
-    from pydrake.systems.analysis import Simulator
-    from pydrake.systems.primitives import LogVectorOutput
-
-    from vsdrake.scenarios.output import advance_recorded
-
     dut = build_visual_system(scenario, meshcat, features=features, **build_options)
-    builder = DiagramBuilder()
-    sys = builder.AddNamedSystem("visual_system", dut)
-    names = ("camera_robot.state", "q_feedback", "image_features", "desired_features", "features_valid",
-             "features_lost", "sigma_min", "damping", "singularity_measure")
-    logs = {n: LogVectorOutput(sys.GetOutputPort(n), builder, log_period) for n in names}
-    root = builder.Build()
-    context = root.CreateDefaultContext()
-    set_initial_conditions(dut, context)
-    context.SetAccuracy(accuracy)
-    simulator = Simulator(root, context)
-    simulator.get_mutable_integrator().set_target_accuracy(accuracy)
-    wall = advance_recorded(simulator, scenario.duration, meshcat)
-    series = {"t": logs["camera_robot.state"].FindLog(context).sample_times().copy()}
-    for n, log in logs.items():
-        series[n] = log.FindLog(context).data().T.copy()
+    series, wall = simulate_logged(dut, "visual_system", VISUAL_LOGGED_OUTPUTS, scenario.duration,
+                                   simulator_config(accuracy), meshcat=meshcat, log_period=log_period,
+                                   initialize=set_initial_conditions)
     return dut, series, wall

@@ -322,7 +322,7 @@ class ToolModel:
         params: RobotParameters = IRB4600,
         camera_params: RobotParameters = IRB4600,
     ):
-        """Build from a :class:`~vsdrake.scenarios.scene.Scene`; ``q_V`` defaults to q-bar_V."""
+        """Build from a :class:`~vsdrake.models.scene.Scene`; ``q_V`` defaults to q-bar_V."""
         q_V = scene.q_V_nominal(camera_params) if q_V is None else validate_q(q_V)
         X_VC = forward_kinematics(q_V, camera_params) @ scene.X_EC
         return cls(p_TeI=scene.tool.p_TeI, X_VC=X_VC, X_VT=scene.X_VT, camera=camera, params=params)

@@ -1,8 +1,9 @@
-"""Model generators and loaders: IRB 4600 URDF, ZED 2, screwdriver, markers, cell.
+"""The cell described: the Scene schema (:mod:`vsdrake.models.scene`, scene YAML into typed dataclasses) and
+the model generators: IRB 4600 URDF, ZED 2, screwdriver, markers, cell.
 
 The generator functions are pure numpy and return model text;
 ``python -m vsdrake.models.generate`` writes the committed files in
-``models/``. The ``add_*`` loaders (Drake) live in :mod:`vsdrake.models.loading`.
+``models/``. The ``add_*`` loaders (Drake) live in :mod:`vsdrake.diagrams.loading`.
 """
 
 from vsdrake.models.irb4600 import (  # noqa: F401

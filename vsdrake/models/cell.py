@@ -1,7 +1,7 @@
 """SDFormat generators for the ZED 2, the screwdriver, the markers and the cell.
 
 Pure numpy: each function returns SDFormat text built from the reference
-:class:`~vsdrake.scenarios.scene.Scene` (``models/scene.yaml``). The committed
+:class:`~vsdrake.models.scene.Scene` (``models/scene.yaml``). The committed
 files in ``models/`` are these functions' output for the default scene
 (``python -m vsdrake.models.generate``).
 
@@ -33,7 +33,7 @@ import numpy as np
 from vsdrake.camera.stereo import ZED2
 from vsdrake.models._xml import Rgba, escape_comment, fmt, fmt_vec
 from vsdrake.models.irb4600 import ModelError
-from vsdrake.scenarios.scene import Scene, ToolConfig
+from vsdrake.models.scene import Scene, ToolConfig
 
 __all__ = [
     "RED",

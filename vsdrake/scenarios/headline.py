@@ -21,6 +21,7 @@ import numpy as np
 
 from vsdrake.scenarios.mimo import R1R2_DEMO_START_OFFSET_DEG
 from vsdrake.scenarios.output import json_safe, write_metrics
+from vsdrake.scenarios import mimo
 
 __all__ = ["HEADLINE_SCENARIOS", "HEADLINE_RUNS", "run", "results_table"]
 
@@ -128,7 +129,6 @@ def results_table(rows: list[dict]) -> str:
 def run(name: str = "headline", *, out=None, duration=None, meshcat=None, features: str = "model",
         stream=None) -> dict:
     """Run the headline scenarios into ``out``; return {"rows": [...], "all_agree": bool, ...}."""
-    from vsdrake.scenarios import mimo
 
     if name != "headline":
         raise ValueError(f"unknown scenario {name!r}; valid: ['headline']")

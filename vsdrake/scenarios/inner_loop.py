@@ -14,7 +14,12 @@ import numpy as np
 
 from vsdrake.config import ConfigError, load_yaml
 from vsdrake.control.metrics import settling_time, step_metrics
-from vsdrake.scenarios.output import advance_recorded, save_figure, write_metrics, write_timeseries
+from vsdrake.diagrams.simulation import advance_recorded
+from vsdrake.scenarios.output import save_figure, write_metrics, write_timeseries
+from vsdrake.diagrams.inner_loop import build_inner_loop
+from vsdrake.kinematics import forward_kinematics
+from vsdrake.models.scene import load_scene
+from vsdrake.systems.inner_loop import motor_electrics
 
 __all__ = ["InnerLoopStepScenario", "load_inner_loop_scenario", "run_inner_loop_step", "t_inner_step"]
 
@@ -77,7 +82,6 @@ def _simulate(config: InnerLoopStepScenario, scene, meshcat=None):
     from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
     from pydrake.systems.primitives import LogVectorOutput
 
-    from vsdrake.diagrams.inner_loop import build_inner_loop
 
     diagram = build_inner_loop(
         scene,
@@ -134,8 +138,6 @@ def run_inner_loop_step(config: InnerLoopStepScenario | None = None, *, out=None
 
     Returns the metrics dict (also written to ``out/metrics.json`` when ``out`` is given).
     """
-    from vsdrake.kinematics import forward_kinematics
-    from vsdrake.scenarios.scene import load_scene
 
     config = config or load_inner_loop_scenario()
     scene = scene or load_scene()
@@ -172,7 +174,6 @@ def run_inner_loop_step(config: InnerLoopStepScenario | None = None, *, out=None
             "final_position_error_mm": float(dist[-1] * 1e3),
             "final_orientation_error_deg": float(rot_err[-1]),
         }
-    from vsdrake.systems.inner_loop import motor_electrics
 
     _, u = series["actuation"]
     q_dot = np.hstack([x_cam[:, 6:], x_tool[:, 6:]])

@@ -12,14 +12,18 @@ from pathlib import Path
 import numpy as np
 
 from vsdrake.control.metrics import is_stable, overshoot_pct, settling_time
-from vsdrake.diagrams.tool_system import ToolScenario, build_tool_system, set_initial_conditions
+from vsdrake.diagrams.tool_system import ToolScenario, simulate_tool
 from vsdrake.kinematics import forward_kinematics
-from vsdrake.maps.mimo import VisualModel, points_in_camera_visual, psi
+from vsdrake.maps.mimo import points_in_camera_visual, psi
 from vsdrake.maps.observability import tool_observability
-from vsdrake.scenarios.output import advance_recorded, save_figure, write_metrics, write_timeseries
-from vsdrake.scenarios.scene import load_scene
+from vsdrake.scenarios.output import save_figure, write_metrics, write_timeseries
+from vsdrake.models.scene import load_scene
+from vsdrake.models.scene import DEFAULT_SCENE_PATH
+from vsdrake.models.irb4600 import IRB4600_MAX_SPEED_DEG_S
+from vsdrake.diagrams.visual_system import VisualScenario, simulate_visual
+from vsdrake.kinematics import JOINT_LIMITS, inverse_kinematics
 
-__all__ = ["MIMO_SCENARIOS", "DISSERTATION_CLAIMS", "tool_scenario", "simulate_tool", "tool_metrics", "run"]
+__all__ = ["MIMO_SCENARIOS", "DISSERTATION_CLAIMS", "tool_scenario", "tool_metrics", "run"]
 
 #: Start of tool-scenario-1 in the reference scene, relative to the target joints (deg).
 #: Table 7.1's printed start ([9.09, 10.43, 8.55, 9.70, 8.63, 8.79] deg) belongs to the
@@ -118,7 +122,6 @@ for _n in ("1", "2"):
 
 def printed_scene():
     """The dissertation's literal chapter-7 geometry (models/scene_printed.yaml)."""
-    from vsdrake.scenarios.scene import DEFAULT_SCENE_PATH
 
     return load_scene(Path(DEFAULT_SCENE_PATH).with_name(PRINTED_SCENE))
 
@@ -158,8 +161,6 @@ def tool_scenario(name: str, *, duration: float | None = None, **overrides) -> T
             q_start = list(TABLE_7_1_SCENARIO_1_START_DEG)
             kw.setdefault("d_q_deg", list(_TABLE_7_1_D_Q))
         else:
-            from vsdrake.kinematics import inverse_kinematics
-
             q_start = list(np.rad2deg(inverse_kinematics(np.asarray(SCENARIO_2_START_POSE))))
             kw.setdefault("d_q_deg", [0.0] * 6 if name == "tool-scenario-2-printed" else list(_TABLE_7_1_D_Q))
         if duration is not None:
@@ -170,48 +171,11 @@ def tool_scenario(name: str, *, duration: float | None = None, **overrides) -> T
         offset = SCENARIO_1_START_OFFSET_DEG if start_offset is None else start_offset
         q_start = np.rad2deg(scene.q_T_target()) + np.asarray(offset)
     else:
-        from vsdrake.kinematics import inverse_kinematics
-
         q_start = np.rad2deg(inverse_kinematics(np.asarray(SCENARIO_2_START_POSE)))
         kw.setdefault("d_q_deg", [0.0] * 6 if name == "tool-scenario-2" else list(_TABLE_7_1_D_Q))
     if duration is not None:
         kw["duration"] = duration
     return ToolScenario(q_start_deg=list(q_start), scene=scene, **kw)
-
-
-def simulate_tool(scenario: ToolScenario, *, meshcat=None, features: str = "model", log_period: float = 0.002,
-                  accuracy: float | None = None):
-    """Simulate; return (diagram, series dict of arrays with key 't', wall time s).
-
-    ``accuracy`` of the error-controlled RK3 integrator: default 1e-3 with the sampled
-    switch (trajectories within 1e-4 deg of a 1e-7 reference; tests/diagrams/test_tool_system.py),
-    1e-4 with the continuous switch (its witness isolation needs it).
-    """
-    if accuracy is None:
-        accuracy = 1e-4 if scenario.switch == "continuous" else 1e-3
-    from pydrake.systems.analysis import Simulator
-    from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.primitives import LogVectorOutput
-
-    dut = build_tool_system(scenario, meshcat, features=features)
-    builder = DiagramBuilder()
-    sys = builder.AddNamedSystem("tool_system", dut)
-    names = ("tool_robot.state", "tool_robot.q_ref", "q_feedback", "q_estimate", "image_features",
-             "desired_features", "sigma_min", "damping", "singularity_measure", "active_source", "view_margin", "features_lost",
-             "reference_frames", "reference_rms_px")
-    logs = {n: LogVectorOutput(sys.GetOutputPort(n), builder, log_period) for n in names}
-    root = builder.Build()
-    context = root.CreateDefaultContext()
-    set_initial_conditions(dut, context)
-    context.SetAccuracy(accuracy)  # also the witness isolation of the continuous switch
-    simulator = Simulator(root, context)
-    simulator.get_mutable_integrator().set_target_accuracy(accuracy)
-    wall = advance_recorded(simulator, scenario.duration, meshcat)
-    data = {n: log.FindLog(context) for n, log in logs.items()}
-    series = {"t": data["tool_robot.state"].sample_times().copy()}
-    for n, d in data.items():
-        series[n] = d.data().T.copy()
-    return dut, series, wall
 
 
 def _longest_run_s(t, mask) -> float:
@@ -226,7 +190,6 @@ def _longest_run_s(t, mask) -> float:
 
 def _limit_flags(t, state, features_lost, lost_timeout) -> dict:
     """Joint-speed and lost-marker flags shared by both systems' metrics (``flags`` lists what is wrong)."""
-    from vsdrake.models.irb4600 import IRB4600_MAX_SPEED_DEG_S
 
     speed = np.rad2deg(np.abs(state[:, 6:12])).max(axis=0)
     limits = np.asarray(IRB4600_MAX_SPEED_DEG_S)
@@ -414,8 +377,6 @@ def _plot(out, series, dut, scenario):
 
 
 def visual_scenario(name: str, *, duration: float | None = None, **overrides):
-    from vsdrake.diagrams.visual_system import VisualScenario
-
     valid = set(VisualScenario.__dataclass_fields__)
     bad = sorted(set(overrides) - valid)
     if bad:
@@ -538,7 +499,6 @@ def visual_metrics(dut, series, scenario, wall) -> dict:
 
 def _printed_flags(name: str, metrics: dict, dut) -> None:
     """What the literal chapter-7 scenarios get wrong, in metrics['printed'] and metrics['flags']."""
-    from vsdrake.kinematics import JOINT_LIMITS
 
     printed, flags = {}, metrics.setdefault("flags", [])
     if name.startswith("tool-"):
@@ -568,8 +528,6 @@ def run(name: str, *, out=None, features: str = "model", duration: float | None 
         plots: bool = True, **kw) -> dict:
     """Run a MIMO scenario; write metrics.json, timeseries.csv and plots to ``out`` (if given)."""
     if name.startswith("visual-") and name in MIMO_SCENARIOS:
-        from vsdrake.diagrams.visual_system import simulate_visual
-
         scenario = visual_scenario(name, duration=duration, **kw)
         dut, series, wall = simulate_visual(scenario, meshcat=meshcat, features=features)
         metrics = visual_metrics(dut, series, scenario, wall)
@@ -629,8 +587,6 @@ def _visual_sweep_point(args):
     length, scale, duration = args
 
     def v_errors(d):
-        from vsdrake.diagrams.visual_system import simulate_visual
-
         scenario = visual_scenario("visual-scenario-1", duration=d, plant_camera_robot_scale={length: scale})
         dut, series, wall = simulate_visual(scenario)
         f, f_des = series["image_features"][-1], series["desired_features"][-1]

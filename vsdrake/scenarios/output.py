@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["write_metrics", "write_timeseries", "save_figure", "json_safe", "advance_recorded"]
+__all__ = ["write_metrics", "write_timeseries", "save_figure", "json_safe"]
 
 
 def json_safe(value):
@@ -77,22 +77,3 @@ def save_figure(out, fig, name: str) -> Path:
     fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
     return path
-
-
-def advance_recorded(simulator, duration: float, meshcat=None) -> float:
-    """Initialize and advance ``simulator`` to ``duration``, recording to ``meshcat`` if given.
-
-    Returns the wall time (s) of the advance alone (initialisation excluded).
-    """
-    import time
-
-    if meshcat is not None:
-        meshcat.StartRecording()
-    simulator.Initialize()
-    wall0 = time.perf_counter()
-    simulator.AdvanceTo(duration)
-    wall = time.perf_counter() - wall0
-    if meshcat is not None:
-        meshcat.StopRecording()
-        meshcat.PublishRecording()
-    return wall

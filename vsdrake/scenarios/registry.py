@@ -10,6 +10,8 @@ from typing import Callable
 import yaml
 
 from vsdrake.config import ConfigError, from_dict
+from vsdrake.scenarios import siso
+from vsdrake.scenarios.inner_loop import load_inner_loop_scenario, run_inner_loop_step
 
 __all__ = ["ScenarioEntry", "scenarios", "get_scenario", "apply_overrides"]
 
@@ -42,7 +44,6 @@ def apply_overrides(config, overrides: dict):
 def _inner_loop_entry() -> ScenarioEntry:
     def run(out, *, meshcat=None, zetas=None, method=None, duration=None, overrides=None, scenario_file=None,
             features=None):
-        from vsdrake.scenarios.inner_loop import load_inner_loop_scenario, run_inner_loop_step
 
         if zetas or method:
             raise ConfigError("inner-loop-step has no outer loop: --zeta and --method do not apply")
@@ -65,13 +66,8 @@ def _inner_loop_entry() -> ScenarioEntry:
 
 
 def _siso_entries() -> list[ScenarioEntry]:
-    try:
-        from vsdrake.scenarios import siso
-    except ImportError:  # pragma: no cover - the SISO module is optional during development
-        return []
     entries = []
     for name, description in siso.SISO_SCENARIOS.items():
-
         def run(out, *, meshcat=None, zetas=None, method=None, duration=None, overrides=None, scenario_file=None,
                 features=None, _n=name):
             if overrides or scenario_file or features is not None:
@@ -92,7 +88,6 @@ def _module_entries(module_name: str, table_name: str, options: tuple[str, ...])
         return []
     entries = []
     for name, description in getattr(module, table_name).items():
-
         def run(out, *, meshcat=None, zetas=None, method=None, duration=None, overrides=None, scenario_file=None,
                 features=None, _n=name, _m=module):
             if scenario_file or zetas or method:

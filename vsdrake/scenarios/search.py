@@ -30,6 +30,13 @@ import numpy as np
 
 from vsdrake.config import ConfigError
 from vsdrake.scenarios.output import write_metrics
+from vsdrake.diagrams.search import build_camera_search, make_problem, simulate_camera_search, space_and_energy
+from vsdrake.search.algorithm import FieldEnvironment, avg_dis_new, run_search
+from vsdrake.search.space import camera_poses
+from vsdrake.search.analysis import regime
+from vsdrake.search.baselines import brute_force, cheapest_first, gp_lcb, greedy_nearest_best
+from vsdrake.camera import ZED2
+from vsdrake.diagrams.rendered_environment import RenderedEnvironment
 
 __all__ = ["SEARCH_SCENARIOS", "MODES", "DRIVERS", "CameraLocation", "locate_camera", "run", "setup"]
 
@@ -47,7 +54,6 @@ DRIVERS = ("library", "diagram")
 
 def setup(resolution: float = 0.025, tau_delay: float = 0.0):
     """(space, calibrated energy matrix, scale), cached per (resolution, tau_delay)."""
-    from vsdrake.search.problem import space_and_energy
 
     return space_and_energy(resolution, tau_delay)
 
@@ -150,9 +156,6 @@ def locate_camera(
     """
     from dataclasses import replace
 
-    from vsdrake.search.algorithm import FieldEnvironment, run_search
-    from vsdrake.search.problem import make_problem
-    from vsdrake.search.space import camera_poses
 
     _check_choice("mode", mode, MODES)
     _check_choice("driver", driver, DRIVERS)
@@ -172,14 +175,10 @@ def locate_camera(
         if mode == "fast":
             env = field_env
         else:
-            from vsdrake.search.environment import RenderedEnvironment
-
             env = RenderedEnvironment(P, problem.q, problem.field, problem.sigma_target, scene=problem.scene,
                                       camera=camera, seed=int(seed))
         result = run_search(P, problem.energy, env, problem.config, start=problem.start)
     else:
-        from vsdrake.diagrams.search import build_camera_search, simulate_camera_search
-
         env = None
         diagram = build_camera_search(problem, meshcat, mode=mode, camera=camera, noise_seed=int(seed))
         if meshcat is not None:
@@ -212,9 +211,6 @@ def run(name: str, *, out=None, duration=None, energy_threshold: float = 1.0, k_
     ``camera_width``: rendered-mode image width in pixels (16:9). ``baselines``: also run brute
     force, cheapest-first, greedy and GP-LCB on the fast-mode environment.
     """
-    from vsdrake.search.algorithm import FieldEnvironment, avg_dis_new
-    from vsdrake.search.analysis import regime
-    from vsdrake.search.baselines import brute_force, cheapest_first, gp_lcb, greedy_nearest_best
 
     if name not in SEARCH_SCENARIOS:
         raise ConfigError(f"unknown search scenario {name!r}; valid names: {sorted(SEARCH_SCENARIOS)}")
@@ -234,8 +230,6 @@ def run(name: str, *, out=None, duration=None, energy_threshold: float = 1.0, k_
         raise ConfigError(f"camera_width must be a multiple of 16 in [64, 1920] (16:9 images); got {camera_width!r}")
     camera = None
     if mode == "rendered":
-        from vsdrake.camera import ZED2
-
         camera = ZED2.scaled(int(camera_width), int(camera_width) * 9 // 16)
     wall0 = time.perf_counter()
     loc = locate_camera(mode=mode, driver=driver, field=field, seed=seed, sigma_target=sigma_target,

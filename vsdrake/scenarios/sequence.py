@@ -9,7 +9,7 @@ stage 2, camera adjustment (section 2.4, Fig. 2.4; chapter 6.2)
     found joints ``q_V``. At the found node the camera looks straight down (section 4.3.3's
     search orientation), so reference marker R2 is out of view. The target keeps the found
     centre ``p_VC`` and re-aims the camera with the construction of q-bar_V
-    (:func:`~vsdrake.scenarios.scene.look_at` towards the scene's ``camera.look_at``, next to
+    (:func:`~vsdrake.models.scene.look_at` towards the scene's ``camera.look_at``, next to
     the bolt), converted to joints by the analytic IK nearest the found joints
     (:func:`camera_adjustment_target`). The start may have R1..R3 out of view
     (``require_start_in_view=False``): the feedforward moves the camera, the feedback holds
@@ -59,6 +59,19 @@ import numpy as np
 
 from vsdrake.config import ConfigError
 from vsdrake.scenarios.output import json_safe, write_metrics, write_timeseries
+from vsdrake.kinematics import UnreachablePoseError, forward_kinematics, inverse_kinematics
+from vsdrake.maps.mimo import ToolModel, VisualModel, points_in_camera_visual, tool_points_in_camera
+from vsdrake.models.scene import load_scene, look_at as look_at_pose
+from vsdrake.scenarios.search import CameraLocation, locate_camera
+from vsdrake.diagrams.search import build_camera_search, make_problem, simulate_camera_search
+from vsdrake.search.algorithm import FieldEnvironment
+from vsdrake.search.space import camera_poses
+from vsdrake.control.metrics import is_stable, settling_time
+from vsdrake.scenarios.mimo import _plot, _plot_visual, tool_metrics, tool_scenario, visual_metrics
+from vsdrake.scenarios.output import save_figure
+from vsdrake.diagrams.scene import build_scene, set_scene_positions
+from vsdrake.diagrams.visual_system import VisualScenario, simulate_visual
+from vsdrake.diagrams.tool_system import simulate_tool
 
 __all__ = [
     "SEQUENCE_SCENARIOS",
@@ -131,7 +144,7 @@ def camera_adjustment_target(p_VC, q_V_found, scene=None, *, look_at=None):
     Returns
     -------
     X_VC : (4, 4)
-        Camera pose (:func:`~vsdrake.scenarios.scene.look_at`: baseline horizontal).
+        Camera pose (:func:`~vsdrake.models.scene.look_at`: baseline horizontal).
     q_V_target : (6,)
         Camera-robot joints (rad) with ``FK(q) X_EC = X_VC``.
 
@@ -141,10 +154,6 @@ def camera_adjustment_target(p_VC, q_V_found, scene=None, *, look_at=None):
         The pose is outside the camera robot's workspace or joint limits, or R1..R3 are not all in
         view there (phi, and so stage 2's feedback, needs all three).
     """
-    from vsdrake.kinematics import UnreachablePoseError, inverse_kinematics
-    from vsdrake.maps.mimo import VisualModel, points_in_camera_visual
-    from vsdrake.scenarios.scene import load_scene
-    from vsdrake.scenarios.scene import look_at as look_at_pose
 
     scene = load_scene() if scene is None else scene
     p_VC = np.asarray(p_VC, float)
@@ -185,15 +194,10 @@ def _locate(scene, meshcat, *, mode, driver, seed, resolution, field, q_tool, ma
     ``locate_camera`` has no tool-robot keyword (its diagram holds the tool on its target); the
     diagram branch below is its own, with ``q_tool`` passed to ``build_camera_search``.
     """
-    from vsdrake.scenarios.search import CameraLocation, locate_camera
-    from vsdrake.search.problem import make_problem
 
     problem = make_problem(resolution=resolution, field=field, seed=seed, scene=scene).with_config(tie_break="random")
     if driver == "library":
         return locate_camera(scene, mode=mode, driver="library", seed=seed, problem=problem)
-    from vsdrake.diagrams.search import build_camera_search, simulate_camera_search
-    from vsdrake.search.algorithm import FieldEnvironment
-    from vsdrake.search.space import camera_poses
 
     diagram = build_camera_search(problem, meshcat, mode=mode, noise_seed=int(seed), q_tool=q_tool)
     diagram_run = simulate_camera_search(diagram, max_time=max_time)  # recorded if run() started a recording
@@ -253,10 +257,6 @@ def _first_time(t, mask):
 
 
 def _stage2_metrics(dut, series, scenario, wall, *, loc, q_target, X_VC, look_at, n_used, cap, features) -> dict:
-    from vsdrake.control.metrics import is_stable, settling_time
-    from vsdrake.kinematics import forward_kinematics
-    from vsdrake.scenarios.mimo import visual_metrics
-
     m = visual_metrics(dut, series, scenario, wall)
     t, q = series["t"], series["camera_robot.state"][:, :6]
     valid = series["features_valid"] > 0.5
@@ -333,8 +333,6 @@ def _plot_stage2(out, series, scenario, q_target):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from vsdrake.scenarios.mimo import _plot_visual
-    from vsdrake.scenarios.output import save_figure
 
     _plot_visual(out, series, "full-sequence stage 2", scenario)
     t = series["t"]
@@ -354,9 +352,6 @@ def _plot_stage2(out, series, scenario, q_target):
 
 # -- stage 3 ---------------------------------------------------------------------------------------
 def _stage3_metrics(dut, series, scenario, wall, *, q_V, features) -> dict:
-    from vsdrake.control.metrics import is_stable
-    from vsdrake.scenarios.mimo import tool_metrics
-
     m = tool_metrics(dut, series, scenario, wall)
     t = series["t"]
     f = series["image_features"]
@@ -384,7 +379,6 @@ def _stage3_metrics(dut, series, scenario, wall, *, q_V, features) -> dict:
 # -- recording -------------------------------------------------------------------------------------
 def _replay(meshcat, scene_diagram, t_offset, t, q_V, q_T):
     """Replay a logged trajectory into the current Meshcat animation at ``t_offset + t``."""
-    from vsdrake.diagrams.scene import set_scene_positions
 
     t = np.asarray(t, float)
     frames = np.arange(0.0, t[-1] + 0.5 / RECORDING_FPS, 1.0 / RECORDING_FPS)
@@ -475,7 +469,6 @@ def run(name: str = "full-sequence", *, out=None, duration=None, meshcat=None, f
     stream = sys.stdout if stream is None else stream
     out = Path("results") / name if out is None else Path(out)
 
-    from vsdrake.scenarios.scene import load_scene
 
     scene = load_scene()
     look_at = np.asarray(scene.camera.look_at if look_at is None else look_at, float)
@@ -529,7 +522,6 @@ def run(name: str = "full-sequence", *, out=None, duration=None, meshcat=None, f
             + f" [{wall:.1f} s wall]", file=stream, flush=True)
         return True
 
-    from vsdrake.scenarios.mimo import tool_scenario
 
     stage3 = tool_scenario("tool-scenario-1", scene=scene, duration=durations["stage3_duration"])
     q_T_start = np.deg2rad(np.asarray(stage3.q_start_deg, float))
@@ -558,9 +550,6 @@ def run(name: str = "full-sequence", *, out=None, duration=None, meshcat=None, f
 
     # -- stage 2 ------------------------------------------------------------------------------------
     def stage2(sub):
-        from vsdrake.diagrams.visual_system import VisualScenario, simulate_visual
-        from vsdrake.maps.mimo import ToolModel, tool_points_in_camera
-
         X_VC, q_target = camera_adjustment_target(loc.p_VC, loc.q_V, scene, look_at=look_at)
         tool_model = ToolModel.from_scene(scene, q_V=q_target)  # fail now rather than after stage 2
         if not np.all(tool_model.camera.visible(tool_points_in_camera(scene.q_T_target(), tool_model))):
@@ -600,8 +589,6 @@ def run(name: str = "full-sequence", *, out=None, duration=None, meshcat=None, f
 
     # -- stage 3 ------------------------------------------------------------------------------------
     def stage3_body(sub):
-        from vsdrake.scenarios.mimo import _plot, simulate_tool
-
         q_V = state["q_V_final"]
         scenario = tool_scenario("tool-scenario-1", scene=scene, duration=durations["stage3_duration"],
                                  q_V_deg=np.rad2deg(q_V).tolist())
@@ -627,8 +614,6 @@ def run(name: str = "full-sequence", *, out=None, duration=None, meshcat=None, f
         t0 = time.perf_counter()
         replays = [state[k] for k in ("replay2", "replay3") if k in state]
         if replays:
-            from vsdrake.diagrams.scene import build_scene
-
             scene_diagram = build_scene(scene, meshcat)
             for args in replays:
                 _replay(meshcat, scene_diagram, *args)

@@ -56,14 +56,11 @@ import numpy as np
 
 from vsdrake.control.metrics import is_stable, step_metrics
 from vsdrake.control.youla import ParameterRangeError
-from vsdrake.maps.siso import siso_bearing
+from vsdrake.diagrams.siso import METHODS, SisoToolConfig, SisoVisualConfig
+from vsdrake.diagrams.siso import build_siso_tool, build_siso_visual
+from vsdrake.scenarios.output import save_figure, write_metrics, write_timeseries
 
 __all__ = [
-    "METHODS",
-    "DEFAULT_METHODS",
-    "DEFAULT_ZETAS",
-    "SisoVisualConfig",
-    "SisoToolConfig",
     "SISO_CONFIGS",
     "SISO_SCENARIOS",
     "SisoResponse",
@@ -71,177 +68,6 @@ __all__ = [
     "simulate_response",
     "run",
 ]
-
-#: Controller variants (section 5.4): name -> description.
-METHODS: dict[str, str] = {
-    "ml": "model linearisation, feedback only (Figs. 5.8/5.14, eqs. 5.55/5.76)",
-    "ml_ff": "model linearisation + feedforward (Figs. 5.5/5.12, eq. 5.22)",
-    "fl": "feedback linearisation (Figs. 5.7/5.13, eqs. 5.29-5.47)",
-    "fl_ff": "feedback linearisation + feedforward (section 5.4: 'unstable', not plotted there)",
-}
-#: The three variants the figures show.
-DEFAULT_METHODS = ("ml", "ml_ff", "fl")
-#: Six damping ratios: three underdamped, critical, two overdamped (section 5.4).
-DEFAULT_ZETAS = (0.3, 0.5, 0.7, 1.0, 1.5, 2.0)
-
-
-def _check_common(cfg):
-    if not (0 < cfg.alpha_deg < 180):
-        raise ParameterRangeError(f"{cfg.name}: alpha_deg must be in (0, 180); got {cfg.alpha_deg}")
-    for k in ("F", "tau_in", "omega_n", "duration"):
-        v = getattr(cfg, k)
-        if not (np.isfinite(v) and v > 0):
-            raise ParameterRangeError(f"{cfg.name}: {k} must be a finite number > 0; got {v!r}")
-    for k in ("tau_ext", "tau_forward"):
-        v = getattr(cfg, k)
-        if v is not None and not (np.isfinite(v) and v > 0):
-            raise ParameterRangeError(f"{cfg.name}: {k} must be > 0 s or None (default); got {v!r}")
-    if not cfg.zetas or any(not (np.isfinite(z) and z > 0) for z in cfg.zetas):
-        raise ParameterRangeError(f"{cfg.name}: every zeta must be > 0; got {list(cfg.zetas)}")
-    bad = [m for m in cfg.methods if m not in METHODS]
-    if bad or not cfg.methods:
-        raise ParameterRangeError(f"{cfg.name}: unknown methods {bad}; valid methods: {', '.join(METHODS)}")
-    if cfg.fl_disturbance not in ("measured", "zero"):
-        raise ParameterRangeError(f"{cfg.name}: fl_disturbance must be 'measured' or 'zero'; got {cfg.fl_disturbance!r}")
-
-
-@dataclass(frozen=True, kw_only=True)
-class _SisoLoopOptions:
-    """The options both SISO cases share (keyword-only; see :class:`SisoVisualConfig`)."""
-
-    description: str = ""
-    figure: str = ""
-    F: float = 2.8
-    alpha_deg: float = 120.0
-    tau_in: float = 0.01
-    omega_n: float = 10.0
-    tau_ext: float | None = None
-    tau_forward: float | None = None
-    duration: float = 8.0
-    zetas: tuple[float, ...] = DEFAULT_ZETAS
-    methods: tuple[str, ...] = DEFAULT_METHODS
-    fl_disturbance: str = "measured"
-
-
-@dataclass(frozen=True)
-class SisoVisualConfig(_SisoLoopOptions):
-    """A section 5.4 case: the SISO camera-on-robot loop.
-
-    Attributes
-    ----------
-    phi_deg : float
-        Initial bearing phi of the reference point (eq. 3.169), |phi| <= alpha/2 (eq. 3.178).
-    d_deg : float
-        Joint disturbance d_qV added to the inner-loop output (eq. 5.28).
-    F, alpha_deg : float
-        Focal length (mm) and angle of view (deg) (section 5.4: 2.8 mm, 120 deg).
-    tau_in, omega_n, tau_ext, tau_forward : float
-        Inner-loop time constant (0.01 s), outer bandwidth (10 rad/s),
-        extra pole of eq. 5.40 (default 1/(10 omega_n)) and eq. 5.23's
-        tau_forward (default 0.1 tau_in).
-    duration : float
-        Simulated time per response (s).
-    zetas, methods : tuple
-        The family (``run`` can override both).
-    fl_disturbance : {"measured", "zero"}
-        How the feedback-linearisation interface obtains d (see
-        :class:`vsdrake.systems.siso.FeedbackLinearizationInterface`).
-    """
-
-    name: str
-    phi_deg: float
-    d_deg: float
-
-    def __post_init__(self):
-        _check_common(self)
-        half = self.alpha_deg / 2
-        if not abs(self.phi_deg) <= half + 1e-12:
-            raise ParameterRangeError(
-                f"{self.name}: phi_deg = {self.phi_deg} is out of range; the reference point must start in view, "
-                f"|phi| <= alpha/2 = {half:g} deg (eq. 3.178), i.e. phi_deg in [{-half:g}, {half:g}]"
-            )
-        if not abs(self.phi_deg + self.d_deg) < 90:
-            raise ParameterRangeError(
-                f"{self.name}: phi_deg + d_deg = {self.phi_deg + self.d_deg} puts the point behind the camera; "
-                "need |phi + d| < 90 deg"
-            )
-
-    @property
-    def output_name(self) -> str:
-        return "O_z^C (deg)"
-
-
-@dataclass(frozen=True)
-class SisoToolConfig(_SisoLoopOptions):
-    """A section 5.5 case: the SISO camera-and-tool loop with feature estimation.
-
-    Attributes
-    ----------
-    q_V_bar_deg : float
-        The static camera joint angle.
-    d_deg : float
-        Joint disturbance d_qT.
-    q_T_target_deg : float
-        Target tool angle; v-bar = H(q_T-bar). Must be in view and on the
-        monotonic branch |q_T| < acos(L_t/L_VT) of eq. 3.187.
-    L_VT, L_t : float
-        Distance between the robots and tool length (m).
-    switch_time_constant : float
-        Offset-decay time constant of the bumpless switch (s).
-    Other attributes as :class:`SisoVisualConfig`.
-    """
-
-    name: str
-    q_V_bar_deg: float
-    d_deg: float
-    q_T_target_deg: float = 50.0
-    L_VT: float = 4.2
-    L_t: float = 0.135
-    switch_time_constant: float = 0.05
-
-    def __post_init__(self):
-        _check_common(self)
-        for k in ("L_VT", "L_t", "switch_time_constant"):
-            v = getattr(self, k)
-            if not (np.isfinite(v) and v > 0):
-                raise ParameterRangeError(f"{self.name}: {k} must be a finite number > 0; got {v!r}")
-        if self.L_t >= self.L_VT:
-            raise ParameterRangeError(f"{self.name}: need L_t < L_VT; got L_t = {self.L_t}, L_VT = {self.L_VT}")
-        if not abs(self.q_V_bar_deg) < 90:
-            raise ParameterRangeError(f"{self.name}: q_V_bar_deg must be in (-90, 90); got {self.q_V_bar_deg}")
-        branch = math.degrees(math.acos(self.L_t / self.L_VT))
-        if not abs(self.q_T_target_deg) < branch:
-            raise ParameterRangeError(
-                f"{self.name}: q_T_target_deg = {self.q_T_target_deg} is off the monotonic branch of eq. 3.187; "
-                f"valid range is (-{branch:.2f}, {branch:.2f}) deg (|q_T| < acos(L_t/L_VT))"
-            )
-        b = math.degrees(float(siso_bearing(math.radians(self.q_T_target_deg), math.radians(self.q_V_bar_deg),
-                                            self.L_VT, self.L_t)))
-        if abs(b) > self.alpha_deg / 2:
-            raise ParameterRangeError(
-                f"{self.name}: the target tool angle {self.q_T_target_deg} deg is out of view (bearing {b:.2f} deg, "
-                f"|bearing| must be <= alpha/2 = {self.alpha_deg / 2:g} deg)"
-            )
-
-    @property
-    def output_name(self) -> str:
-        return "q~_T (deg)"
-
-    def view_interval_deg(self, n: int = 36001) -> list[tuple[float, float]]:
-        """Intervals of q_T in [-180, 180] deg where I1 is in view (|bearing| <= alpha/2)."""
-        q = np.linspace(-np.pi, np.pi, n)
-        ok = np.abs(siso_bearing(q, math.radians(self.q_V_bar_deg), self.L_VT, self.L_t)) <= math.radians(
-            self.alpha_deg / 2)
-        out, start = [], None
-        for i, v in enumerate(ok):
-            if v and start is None:
-                start = i
-            if (not v or i == n - 1) and start is not None:
-                end = i if v else i - 1
-                out.append((math.degrees(q[start]), math.degrees(q[end])))
-                start = None
-        return out
-
 
 SISO_CONFIGS: dict[str, SisoVisualConfig | SisoToolConfig] = {
     "siso-visual-case1": SisoVisualConfig(
@@ -340,7 +166,6 @@ def simulate_response(config, method: str, zeta: float, *, duration: float | Non
     from pydrake.systems.framework import DiagramBuilder, EventStatus
     from pydrake.systems.primitives import LogVectorOutput
 
-    from vsdrake.diagrams.siso import build_siso_tool, build_siso_visual
 
     tool = isinstance(config, SisoToolConfig)
     duration = float(config.duration if duration is None else duration)
@@ -561,7 +386,6 @@ def run(name: str, *, out: Path, zetas: list[float] | None = None, method: str |
     dict
         The metrics written to ``out/metrics.json``.
     """
-    from vsdrake.scenarios.output import save_figure, write_metrics, write_timeseries
 
     cfg = scenario_config(name)
     if method is not None and method not in METHODS:

@@ -39,6 +39,9 @@ dissertation did not include it either).
 
 ``model="literal"`` uses eq. (4.20) as printed (J_m/r, B/r with r = 1/N, i.e. J_m N and B N
 on the joint side) for comparison with Table 4.1.
+
+This module is pure numpy. What needs Drake (the mass-matrix diagonals, the simulated move, Table 4.1
+with the link inertias, the calibration to it) is :mod:`vsdrake.diagrams.energy`.
 """
 
 from __future__ import annotations
@@ -50,28 +53,27 @@ from functools import lru_cache
 import numpy as np
 from scipy.linalg import solve_continuous_lyapunov
 
+from vsdrake.kinematics import inverse_kinematics
 from vsdrake.models.irb4600 import IRB4600_ACTUATOR, ActuatorParameters
+from vsdrake.search.space import camera_poses
 
 __all__ = [
     "unit_response",
     "response_integrals",
     "settling_time",
+    "check_taus",
     "EnergyModel",
     "energy_weights",
     "energy_cost",
     "energy_matrix",
-    "mass_matrix_diagonals",
-    "simulate_move_energy",
     "TABLE_4_1",
     "P_INITIAL",
     "P_FINAL",
     "table_4_1_move",
-    "table_4_1",
-    "calibrated_scale",
 ]
 
 
-def _check_taus(tau, tau_d):
+def check_taus(tau, tau_d):
     if not (math.isfinite(tau) and tau > 0):
         raise ValueError(f"tau_in must be > 0 s; got {tau!r}")
     if not (math.isfinite(tau_d) and tau_d >= 0):
@@ -83,7 +85,7 @@ def unit_response(t, tau: float = 0.01, tau_d: float = 0.0):
 
     At tau_d == tau (|tau_d - tau| < 1e-4 tau) the repeated-pole limit is used.
     """
-    _check_taus(tau, tau_d)
+    check_taus(tau, tau_d)
     t = np.asarray(t, float)
     e = np.exp(-t / tau)
     if tau_d == 0:
@@ -136,14 +138,14 @@ def _h2_squared(num, den) -> float:
 @lru_cache(maxsize=256)
 def response_integrals(tau: float = 0.01, tau_d: float = 0.0) -> tuple[float, float]:
     """(I_vv, I_qq) = (int v_hat^2 dt, int q_dot_hat^2 dt) of a unit move, exact."""
-    _check_taus(tau, tau_d)
+    check_taus(tau, tau_d)
     (nq, dq), (nv, dv) = _transfer_functions(tau, tau_d)
     return _h2_squared(nv, dv), _h2_squared(nq, dq)
 
 
 def settling_time(tau: float = 0.01, tau_d: float = 0.0, band: float = 0.02) -> float:
     """2 % settling time of the unit move q_hat (last time |q_hat - 1| > band)."""
-    _check_taus(tau, tau_d)
+    check_taus(tau, tau_d)
     T = 12 * tau + 10 * tau_d
     t = np.linspace(0, T, 200001)
     q, _, _ = unit_response(t, tau, tau_d)
@@ -166,7 +168,7 @@ class EnergyModel:
     model: str = "reflected"
 
     def __post_init__(self):
-        _check_taus(self.tau_in, self.tau_delay)
+        check_taus(self.tau_in, self.tau_delay)
         if self.model not in ("reflected", "literal"):
             raise ValueError(f"model must be 'reflected' or 'literal'; got {self.model!r}")
 
@@ -228,99 +230,6 @@ def energy_matrix(q, model: EnergyModel = EnergyModel(), *, M_diag=None, rows=No
     return energy_cost(qi[:, None, :], q[None, :, :], model, M_diag_a=Mi[:, None, :], M_diag_b=M_diag[None, :, :])
 
 
-def mass_matrix_diagonals(q, scene=None) -> np.ndarray:
-    """Diagonal of the camera robot's M(q) (kg m^2, reflected rotor inertia included) from Drake."""
-    from vsdrake.diagrams.inner_loop import controller_model
-    from vsdrake.scenarios.scene import load_scene
-
-    plant = controller_model(scene or load_scene())
-    ctx = plant.CreateDefaultContext()
-    q = np.atleast_2d(np.asarray(q, float))
-    out = np.empty_like(q)
-    n = plant.num_positions()
-    for i, qi in enumerate(q):
-        x = np.zeros(n)
-        x[:6] = qi
-        plant.SetPositions(ctx, x)
-        out[i] = np.diag(plant.CalcMassMatrix(ctx))[:6]
-    return out
-
-
-def simulate_move_energy(q_a, q_b, tau_delay: float, *, tau_in: float = 0.01, duration: float | None = None,
-                         scene=None, max_step: float = 1e-3, accuracy: float = 1e-6) -> dict:
-    """Integrate the electrical power of the full Drake inner loop (MultibodyPlant) for q_a -> q_b.
-
-    The camera robot's q_ref is the delayed input of eq. (4.42) (a first-order ``LinearSystem``
-    started at q_a; a step when tau_delay = 0); the tool robot holds still. Returns the camera
-    robot's energies (W s): ``total`` (gravity included), ``motion`` (the gravity torque
-    -tau_g(q(t)) removed from u before computing V and i, i.e. the part eq. (4.19) attributes
-    to the move, comparable with :func:`energy_cost`), and ``hold`` = energy of holding q_a for
-    the same time (reference).
-    """
-    from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
-    from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.primitives import ConstantVectorSource, LinearSystem, LogVectorOutput
-
-    from vsdrake.diagrams.inner_loop import build_inner_loop
-    from vsdrake.scenarios.scene import load_scene
-    from vsdrake.systems.inner_loop import motor_electrics
-
-    _check_taus(tau_in, tau_delay)
-    q_a = np.asarray(q_a, float)
-    q_b = np.asarray(q_b, float)
-    scene = scene or load_scene()
-    duration = duration or (12 * tau_in + 8 * tau_delay)
-    inner = build_inner_loop(scene, tau=tau_in)
-    builder = DiagramBuilder()
-    loop = builder.AddNamedSystem("inner_loop", inner)
-    q_tool = scene.q_T_target()
-    target = builder.AddSystem(ConstantVectorSource(q_b))
-    if tau_delay > 0:
-        filt = builder.AddNamedSystem(
-            "delayed_reference",
-            LinearSystem(-np.eye(6) / tau_delay, np.eye(6) / tau_delay, np.eye(6), np.zeros((6, 6))),
-        )
-        builder.Connect(target.get_output_port(), filt.get_input_port())
-        builder.Connect(filt.get_output_port(), loop.GetInputPort("camera_robot.q_ref"))
-    else:
-        filt = None
-        builder.Connect(target.get_output_port(), loop.GetInputPort("camera_robot.q_ref"))
-    tool_ref = builder.AddSystem(ConstantVectorSource(q_tool))
-    builder.Connect(tool_ref.get_output_port(), loop.GetInputPort("tool_robot.q_ref"))
-    for name in ("camera_robot.d_q", "tool_robot.d_q"):
-        z = builder.AddSystem(ConstantVectorSource(np.zeros(6)))
-        builder.Connect(z.get_output_port(), loop.GetInputPort(name))
-    log_x = LogVectorOutput(loop.GetOutputPort("camera_robot.state"), builder, 1e-4)
-    log_u = LogVectorOutput(loop.GetOutputPort("actuation"), builder, 1e-4)
-    diagram = builder.Build()
-    ctx = diagram.CreateDefaultContext()
-    plant = inner.GetSubsystemByName("plant")
-    pctx = plant.GetMyContextFromRoot(ctx)
-    plant.SetPositions(pctx, np.r_[q_a, q_tool])
-    if filt is not None:
-        filt.GetMyMutableContextFromRoot(ctx).SetContinuousState(q_a)
-    sim = Simulator(diagram, ctx)
-    ResetIntegratorFromFlags(sim, "runge_kutta3", max_step)
-    sim.get_mutable_integrator().set_target_accuracy(accuracy)
-    sim.AdvanceTo(duration)
-    t = log_x.FindLog(ctx).sample_times()
-    x = log_x.FindLog(ctx).data().T
-    u = log_u.FindLog(ctx).data().T[:, :6]
-    # gravity torque along the simulated path (camera robot joints)
-    g = np.empty_like(u)
-    c2 = plant.CreateDefaultContext()
-    for i, qi in enumerate(x[:, :6]):
-        plant.SetPositions(c2, np.r_[qi, q_tool])
-        g[i] = -plant.CalcGravityGeneralizedForces(c2)[:6]
-    trap = getattr(np, "trapezoid", None) or np.trapz
-    _, _, P = motor_electrics(u, x[:, 6:])
-    _, _, Pm = motor_electrics(u - g, x[:, 6:])
-    _, _, Ph = motor_electrics(np.broadcast_to(g[0], u.shape), np.zeros_like(u))
-    return {"total": float(trap(P.sum(1), t)), "motion": float(trap(Pm.sum(1), t)),
-            "hold": float(trap(Ph.sum(1), t)), "duration": float(duration),
-            "final_error_rad": float(np.abs(x[-1, :6] - q_b).max())}
-
-
 #: Table 4.1 as printed: tau_delay (s) -> (E (W s), t_s (s)).
 TABLE_4_1 = {0.0: (10.895, 0.07), 0.2: (0.102, 0.73), 0.4: (0.030, 1.42), 0.6: (0.016, 2.11), 0.8: (0.011, 2.80),
              1.0: (0.009, 3.49)}
@@ -335,37 +244,7 @@ def table_4_1_move(L_CE: float = 0.017):
     down, baseline along X-bar_V; R_VC = diag(1, -1, -1)); ee = C + L_CE up. q_a by Table 3.2's
     default branch, q_b the branch nearest q_a.
     """
-    from vsdrake.kinematics import inverse_kinematics
-    from vsdrake.search.space import camera_poses
-
     X = camera_poses([P_INITIAL, P_FINAL])
     X[:, :3, 3] -= L_CE * X[:, :3, 2]
     q_a = inverse_kinematics(X[0])
     return q_a, inverse_kinematics(X[1], q_prev=q_a)
-
-
-def table_4_1(tau_delays=(0.0, 0.2, 0.4, 0.6, 0.8, 1.0), model: str = "reflected", with_links: bool = True):
-    """Rows (tau_delay, E closed form W s, t_s s, printed E, printed t_s) for the Table 4.1 move."""
-    q_a, q_b = table_4_1_move()
-    M = mass_matrix_diagonals([q_a, q_b]) if with_links else [None, None]
-    rows = []
-    for td in tau_delays:
-        m = EnergyModel(tau_delay=td, model=model)
-        E = float(energy_cost(q_a, q_b, m, M_diag_a=M[0], M_diag_b=M[1]))
-        printed = TABLE_4_1.get(float(td), (float("nan"), float("nan")))
-        rows.append((float(td), E, settling_time(m.tau_in, td), *printed))
-    return rows
-
-
-def calibrated_scale(model: EnergyModel = EnergyModel()) -> float:
-    """Factor that maps this model's E(P_initial, P_final) onto Table 4.1's printed value at model.tau_delay.
-
-    The physical model gives 10^4-10^9 times Table 4.1 (docs/errata.md section 12); section 4.4's
-    E_bound = 12 W s is only meaningful on the dissertation's energy scale, so its reproduction
-    multiplies the energy matrix by this factor (a unit calibration, not a change of the model's shape).
-    """
-    if float(model.tau_delay) not in TABLE_4_1:
-        raise ValueError(f"Table 4.1 has no row for tau_delay = {model.tau_delay}; rows: {sorted(TABLE_4_1)}")
-    q_a, q_b = table_4_1_move()
-    M = mass_matrix_diagonals([q_a, q_b])
-    return TABLE_4_1[float(model.tau_delay)][0] / float(energy_cost(q_a, q_b, model, M_diag_a=M[0], M_diag_b=M[1]))

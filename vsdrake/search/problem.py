@@ -6,9 +6,11 @@ the environment's noise field sigma(p_VC) (chapter 4; W = V-bar), sigma_target, 
 configuration and the start node.
 
 Energies: the closed-form cost of :mod:`vsdrake.search.energy` (physical model, mass-matrix
-diagonals from Drake), multiplied by :func:`~vsdrake.search.energy.calibrated_scale` so the
+diagonals from Drake), multiplied by :func:`~vsdrake.diagrams.energy.calibrated_scale` so the
 Table 4.1 move costs the printed value at the same tau_delay (docs/errata.md section 12, E7:
-on the physical scale section 4.4's E_bound = 12 W s allows no move at all).
+on the physical scale section 4.4's E_bound = 12 W s allows no move at all). The reference
+problem itself (:func:`~vsdrake.diagrams.search.make_problem`) needs those Drake mass matrices, so
+it is built in :mod:`vsdrake.diagrams.search`.
 """
 
 from __future__ import annotations
@@ -17,15 +19,13 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from vsdrake.search.algorithm import SearchConfig, dissertation_field, random_field
+from vsdrake.search.algorithm import SearchConfig, dissertation_field, random_field, two_minima_field
 from vsdrake.search.space import OperationalSpace
 
-__all__ = ["SearchProblem", "FIELDS", "make_field", "space_and_energy", "make_problem", "central_node"]
+__all__ = ["SearchProblem", "FIELDS", "make_field", "central_node"]
 
 #: Noise-field families: the dissertation's two-minima setting and seeded random fields.
 FIELDS = ("dissertation", "random", "two_minima")
-
-_CACHE: dict = {}
 
 
 @dataclass(frozen=True)
@@ -95,8 +95,6 @@ def central_node(nodes) -> int:
 def make_field(kind: str, nodes, seed: int = 0, *, base_sigma: float = 12.0):
     """A noise field over ``nodes``: ``"dissertation"`` (two minima, one global; seed-free),
     ``"random"`` (three random wells) or ``"two_minima"`` (two random wells, one deeper), seeded."""
-    from vsdrake.search.algorithm import two_minima_field
-
     if kind == "dissertation":
         return dissertation_field(nodes, base_sigma)
     if kind == "random":
@@ -104,48 +102,3 @@ def make_field(kind: str, nodes, seed: int = 0, *, base_sigma: float = 12.0):
     if kind == "two_minima":
         return two_minima_field(nodes, seed, base_sigma=base_sigma)
     raise ValueError(f"field must be one of {list(FIELDS)}; got {kind!r}")
-
-
-def space_and_energy(resolution: float = 0.025, tau_delay: float = 0.0, *, calibrate: bool = True):
-    """(space, energy matrix, scale) for the reference scene, cached per (resolution, tau_delay, calibrate)."""
-    from vsdrake.search.energy import EnergyModel, calibrated_scale, energy_matrix, mass_matrix_diagonals
-    from vsdrake.search.space import build_operational_space
-
-    key = (float(resolution), float(tau_delay), bool(calibrate))
-    if key not in _CACHE:
-        space = build_operational_space(resolution=resolution)
-        model = EnergyModel(tau_delay=tau_delay)
-        scale = calibrated_scale(model) if calibrate else 1.0
-        E = energy_matrix(space.q, model, M_diag=mass_matrix_diagonals(space.q)) * scale
-        E.setflags(write=False)
-        _CACHE[key] = (space, E, scale)
-    return _CACHE[key]
-
-
-def make_problem(
-    *,
-    resolution: float = 0.025,
-    tau_delay: float = 0.0,
-    field: str | object = "dissertation",
-    seed: int = 0,
-    sigma_target: float = 1.0,
-    energy_bound: float = 12.0,
-    energy_threshold: float = 1.0,
-    k_est: float = 5.0,
-    k_sd: float = 50.0,
-    max_iterations: int = 500,
-    start: int | None = None,
-    scene=None,
-    calibrate: bool = True,
-) -> SearchProblem:
-    """Section 4.4's problem on the reference scene's operational space (defaults: E_bound = 12 W s,
-    E_T = 1 W s, K_est = 5, K_sd = 50 1/m, the two-minima field, start at the central node).
-
-    ``field`` is a name of :data:`FIELDS` (seeded by ``seed``) or a NoiseField / callable.
-    """
-    config = SearchConfig(E_bound=energy_bound, E_T=energy_threshold, K_est=k_est, K_sd=k_sd,
-                          max_iterations=max_iterations, seed=seed)
-    space, E, scale = space_and_energy(resolution, tau_delay, calibrate=calibrate)
-    noise = make_field(field, space.nodes, seed) if isinstance(field, str) else field
-    start = central_node(space.nodes) if start is None else start
-    return SearchProblem(space, E, noise, float(sigma_target), config, start, scale, float(tau_delay), scene)

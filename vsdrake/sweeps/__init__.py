@@ -17,25 +17,24 @@ The pieces: :mod:`~vsdrake.sweeps.spec` (the typed sweep file and its expansion 
 
 from vsdrake.sweeps.spec import SweepError, SweepFile, Task, expand, load_sweep, sweep_from_dict
 from vsdrake.sweeps.version import code_version
+from vsdrake.sweeps.runner import run_sweep as _run
+from vsdrake.sweeps.report import load_results, write_report as _write
 
 
 def run_sweep(*args, **kwargs):
     """:func:`vsdrake.sweeps.runner.run_sweep` (imports Dask on first use)."""
-    from vsdrake.sweeps.runner import run_sweep as _run
 
     return _run(*args, **kwargs)
 
 
 def write_report(*args, **kwargs):
     """:func:`vsdrake.sweeps.report.write_report`."""
-    from vsdrake.sweeps.report import write_report as _write
 
     return _write(*args, **kwargs)
 
 
 def read_results(directory):
     """The sweep's tasks joined with their rows (pandas): :func:`vsdrake.sweeps.report.load_results`."""
-    from vsdrake.sweeps.report import load_results
 
     return load_results(directory)[0]
 

@@ -1,19 +1,23 @@
-"""``vsdrake sweep`` and ``vsdrake report`` (registered with :func:`vsdrake.cli.subcommand`)."""
+"""``vsdrake sweep`` and ``vsdrake report``: their arguments and actions (:mod:`vsdrake.cli` registers them)."""
 
 from __future__ import annotations
 
 import argparse
 import sys
 from pathlib import Path
+from vsdrake.sweeps.runner import plan, run_sweep
+from vsdrake.sweeps.report import write_report
 
-from vsdrake.cli import subcommand
+__all__ = ["EXIT_INTERRUPTED", "SWEEP_HELP", "REPORT_HELP", "configure_sweep", "run_sweep_command",
+           "configure_report", "run_report_command"]
 
-__all__ = []
+SWEEP_HELP = "run a batch sweep (sweeps/*.yaml) on Dask: a LocalCluster or --scheduler"
+REPORT_HELP = "summarise a sweep directory: tables, curves (PNG) and an HTML page"
 
 EXIT_INTERRUPTED = 130
 
 
-def _configure_sweep(p: argparse.ArgumentParser) -> None:
+def configure_sweep(p: argparse.ArgumentParser) -> None:
     p.add_argument("file", type=Path, help="sweep YAML (see sweeps/*.yaml and docs/sweeps.md)")
     p.add_argument("--out", type=Path, required=True, help="sweep directory: Parquet rows, manifest (re-run to resume)")
     p.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
@@ -33,10 +37,7 @@ def _configure_sweep(p: argparse.ArgumentParser) -> None:
                    help="progress display (default: a bar on a terminal, log lines otherwise)")
 
 
-@subcommand("sweep", "run a batch sweep (sweeps/*.yaml) on Dask: a LocalCluster or --scheduler", _configure_sweep)
-def _cmd_sweep(args) -> int:
-    from vsdrake.sweeps.runner import plan, run_sweep
-
+def run_sweep_command(args) -> int:
     if args.workers is not None and args.workers < 1:
         raise ValueError(f"--workers must be >= 1; got {args.workers}")
     if args.dry_run:
@@ -63,15 +64,12 @@ def _cmd_sweep(args) -> int:
     return EXIT_INTERRUPTED if result.interrupted else 0
 
 
-def _configure_report(p: argparse.ArgumentParser) -> None:
+def configure_report(p: argparse.ArgumentParser) -> None:
     p.add_argument("dir", type=Path, help="sweep directory written by `vsdrake sweep`")
     p.add_argument("--out", type=Path, default=None, help="report directory (default: DIR/report)")
 
 
-@subcommand("report", "summarise a sweep directory: tables, curves (PNG) and an HTML page", _configure_report)
-def _cmd_report(args) -> int:
-    from vsdrake.sweeps.report import write_report
-
+def run_report_command(args) -> int:
     report = write_report(args.dir, args.out)
     print(f"{report.finished} of {report.total} task(s) finished ({report.failed} failed)", file=sys.stdout)
     for line in report.highlights:

@@ -42,6 +42,7 @@ from vsdrake.sweeps.task import FAILED, OK, CodeVersionMismatch, run_task
 from vsdrake.sweeps.targets import get_target, to_plain
 from vsdrake.sweeps.version import _hashed_version
 from vsdrake.sweeps.version import git_describe
+from vsdrake.sweeps.spec import _canonical
 
 __all__ = ["SweepResult", "plan", "run_sweep", "default_workers", "CONNECT_TIMEOUT_S"]
 
@@ -261,8 +262,6 @@ def _write_sweep_files(out: Path, sweep: SweepFile, tasks: list[Task], versions:
 
 
 def _failure_row(task: Task, version: str, error_type: str, message: str) -> dict:
-    from vsdrake.sweeps.spec import _canonical
-
     row = {"task_key": task.key, "scenario": task.scenario, "code_version": version, "status": FAILED,
            "error_type": error_type, "error_message": message, "error_traceback": None, "sample": task.sample,
            "seed": task.seed, "kwargs_json": _canonical(task.kwargs)}

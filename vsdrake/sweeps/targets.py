@@ -31,6 +31,12 @@ import numpy as np
 from vsdrake.config import ConfigError
 from vsdrake.sweeps.schema import typed_value
 from vsdrake.sweeps.version import code_version
+from vsdrake.models.scene import load_scene
+from vsdrake.scenarios.inner_loop import InnerLoopStepScenario, load_inner_loop_scenario, run_inner_loop_step
+from vsdrake.scenarios import mimo, search
+from vsdrake.diagrams.tool_system import ToolScenario
+from vsdrake.diagrams.visual_system import VisualScenario
+from vsdrake.scenarios.registry import apply_overrides
 
 __all__ = ["Target", "get_target", "sweepable_scenarios", "to_plain"]
 
@@ -59,8 +65,6 @@ def to_plain(value):
 
 @functools.lru_cache(maxsize=1)
 def _default_scene():
-    from vsdrake.scenarios.scene import load_scene
-
     return load_scene()
 
 
@@ -138,27 +142,17 @@ class Target:
         if self.kind == "python":
             return _python_function(self.scenario)
         if self.kind in ("tool", "visual"):
-            from vsdrake.scenarios import mimo
-
             return mimo.run
         if self.kind == "search":
-            from vsdrake.scenarios import search
-
             return search.run
         return None
 
     def _config_class(self):
         if self.kind == "tool":
-            from vsdrake.diagrams.tool_system import ToolScenario
-
             return ToolScenario
         if self.kind == "visual":
-            from vsdrake.diagrams.visual_system import VisualScenario
-
             return VisualScenario
         if self.kind == "inner-loop":
-            from vsdrake.scenarios.inner_loop import InnerLoopStepScenario
-
             return InnerLoopStepScenario
         return None
 
@@ -189,8 +183,6 @@ class Target:
         """The scenario's configuration object for plain ``kwargs`` (nothing simulated)."""
         kw = self.convert(kwargs)
         if self.kind in ("tool", "visual"):
-            from vsdrake.scenarios import mimo
-
             features = kw.pop("features", "model")
             if features not in ("model", "rendered"):
                 raise ConfigError(f"features must be 'model' or 'rendered'; got {features!r}")
@@ -198,9 +190,6 @@ class Target:
             make = mimo.tool_scenario if self.kind == "tool" else mimo.visual_scenario
             config = make(self.scenario, duration=kw.pop("duration", None), **kw)
         elif self.kind == "inner-loop":
-            from vsdrake.scenarios.inner_loop import load_inner_loop_scenario
-            from vsdrake.scenarios.registry import apply_overrides
-
             config = apply_overrides(load_inner_loop_scenario(), to_plain(kw))
         elif self.kind == "python":
             sig = inspect.signature(self._run_function())
@@ -240,50 +229,29 @@ class Target:
         self._run_function()
         self._config_class()
         if self.kind == "search":
-            from vsdrake.scenarios import search
-
             search.setup()
-        if self.kind in ("tool", "visual"):
-            import vsdrake.diagrams.inner_loop  # noqa: F401  (pydrake and the plant builders)
 
     def run(self, kwargs: dict) -> dict:
         """Simulate once with plain ``kwargs``; return the scenario's metrics dict."""
         kw = self.convert(kwargs)
         if self.kind in ("tool", "visual"):
-            from vsdrake.scenarios import mimo
-
             kw.setdefault("scene", _default_scene())
             return mimo.run(self.scenario, out=None, plots=False, **kw)
         if self.kind == "search":
-            from vsdrake.scenarios import search
-
             return search.run(self.scenario, out=None, **kw)
         if self.kind == "python":
             metrics = self._run_function()(**kw)
             if not isinstance(metrics, dict):
                 raise TypeError(f"{self.scenario} returned {type(metrics).__name__}, not a metrics dict")
             return metrics
-        from vsdrake.scenarios.inner_loop import run_inner_loop_step
 
         return run_inner_loop_step(self.config(kwargs), out=None, scene=_default_scene())
 
 
 def sweepable_scenarios() -> dict[str, str]:
     """Scenario name -> kind, for every registered scenario a sweep can run."""
-    table = {}
-    try:
-        from vsdrake.scenarios.mimo import MIMO_SCENARIOS
-
-        for name in MIMO_SCENARIOS:
-            table[name] = "tool" if name.startswith("tool-") else "visual"
-    except ImportError:  # pragma: no cover
-        pass
-    try:
-        from vsdrake.scenarios.search import SEARCH_SCENARIOS
-
-        table.update({name: "search" for name in SEARCH_SCENARIOS})
-    except ImportError:  # pragma: no cover
-        pass
+    table = {name: "tool" if name.startswith("tool-") else "visual" for name in mimo.MIMO_SCENARIOS}
+    table.update({name: "search" for name in search.SEARCH_SCENARIOS})
     table["inner-loop-step"] = "inner-loop"
     return table
 

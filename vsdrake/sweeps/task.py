@@ -13,6 +13,8 @@ import os
 import socket
 import time
 import traceback
+from vsdrake.sweeps.spec import _canonical, parse_path
+from vsdrake.sweeps.targets import get_target
 
 __all__ = ["run_task", "CodeVersionMismatch", "MissingMetricError", "select_metrics", "flatten_scalars",
            "RUN_INFO_COLUMNS", "OK", "FAILED"]
@@ -70,8 +72,6 @@ def flatten_scalars(metrics: dict, prefix: str = "") -> dict:
 
 
 def _lookup(metrics: dict, path: str):
-    from vsdrake.sweeps.spec import parse_path
-
     root, steps = parse_path(path)
     if root not in metrics:
         raise KeyError(path)
@@ -120,8 +120,6 @@ def run_task(payload: dict) -> dict:
     CodeVersionMismatch
         This worker's :func:`~vsdrake.sweeps.version.code_version` is not the client's.
     """
-    from vsdrake.sweeps.spec import _canonical
-    from vsdrake.sweeps.targets import get_target
 
     target = get_target(payload["scenario"])
     mine = target.code_version()

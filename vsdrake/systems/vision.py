@@ -32,6 +32,7 @@ from vsdrake.vision.detection import (
 )
 from vsdrake.vision.noise import NoiseField, add_image_noise
 from vsdrake.vision.supersampling import bin_window, marker_window_half_size, window_geometry
+from vsdrake.maps import ToolModel, VisualModel, h_map, psi
 
 __all__ = ["ImageNoise", "ImageAverager", "FeaturesFromImages", "SupersampledStereoWindows", "CameraFeedCut",
            "TrackedPrediction"]
@@ -307,7 +308,6 @@ class FeaturesFromImages(LeafSystem):
     @classmethod
     def for_tool(cls, scene, camera: StereoCamera = ZED2, *, q_V=None, q_T=None, **kwargs) -> "FeaturesFromImages":
         """I1, I2 (I3 if ``scene.tool.use_third_marker``), predicted by H at q_T (default q_T_target)."""
-        from vsdrake.maps import ToolModel, h_map
 
         model = ToolModel.from_scene(scene, q_V=q_V, camera=camera)
         q_T = scene.q_T_target() if q_T is None else q_T
@@ -317,7 +317,6 @@ class FeaturesFromImages(LeafSystem):
     @classmethod
     def for_reference(cls, scene, camera: StereoCamera = ZED2, *, q_V=None, **kwargs) -> "FeaturesFromImages":
         """R1..R3, predicted by Psi at q_V (default q-bar_V)."""
-        from vsdrake.maps import VisualModel, psi
 
         model = VisualModel.from_scene(scene, camera=camera)
         q_V = scene.q_V_nominal() if q_V is None else q_V

@@ -7,7 +7,7 @@ from vsdrake.camera import ZED2
 from vsdrake.config import ConfigError
 from vsdrake.kinematics import IRB4600, fk_residual
 from vsdrake.maps import ToolModel, VisualModel, points_in_camera_visual, tool_points_in_camera
-from vsdrake.scenarios.scene import Scene, load_scene
+from vsdrake.models.scene import Scene, load_scene
 
 P = IRB4600
 PC, PJ_TOOL, PJ_CAMERA = 0.017, 0.127, 0.034

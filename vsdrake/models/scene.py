@@ -13,12 +13,12 @@ Pure numpy (no Drake). Frames, in monogram notation:
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 
 import numpy as np
 
 from vsdrake.config import ConfigError, load_yaml
 from vsdrake.resources import data_dir
+from vsdrake.kinematics import IRB4600, inverse_kinematics
 
 __all__ = [
     "CameraPlacement",
@@ -226,7 +226,6 @@ class Scene:
 
     def q_V_nominal(self, params=None) -> np.ndarray:
         """q-bar_V: camera-robot joints of the nominal camera pose (Table 3.2 selection)."""
-        from vsdrake.kinematics import IRB4600, inverse_kinematics
 
         return inverse_kinematics(self.X_VE_camera_nominal, params=params or IRB4600)
 
@@ -243,8 +242,6 @@ class Scene:
         return np.linalg.inv(self.X_VT) @ X_VE
 
     def q_T_target(self, params=None) -> np.ndarray:
-        from vsdrake.kinematics import IRB4600, inverse_kinematics
-
         return inverse_kinematics(self.X_TTe_target, params=params or IRB4600)
 
 

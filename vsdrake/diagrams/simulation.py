@@ -1,0 +1,75 @@
+"""One way to simulate a vsdrake diagram: Drake's ``SimulatorConfig``, ``LogVectorOutput`` and a Meshcat recording.
+
+:func:`simulate_logged` wraps ``system`` in a root diagram with one ``VectorLogSink`` per named output
+port, applies a ``SimulatorConfig`` (``ApplySimulatorConfig``: the integrator, its accuracy and maximum
+step), records to Meshcat if one is given (:func:`advance_recorded`) and returns the logged series as
+arrays. The MIMO loops' ``simulate_tool`` / ``simulate_visual`` are this function with their own port
+lists and initial conditions.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput
+
+__all__ = ["DEFAULT_LOG_PERIOD", "simulator_config", "advance_recorded", "simulate_logged"]
+
+#: Log period of the MIMO runs' series (s): the controller's period.
+DEFAULT_LOG_PERIOD = 0.002
+
+
+def simulator_config(accuracy: float, *, integration_scheme: str = "runge_kutta3",
+                     max_step_size: float = 0.1) -> SimulatorConfig:
+    """The error-controlled integrator of the MIMO runs (Drake's default scheme and step, the given accuracy)."""
+    if not (accuracy > 0):
+        raise ValueError(f"accuracy must be > 0; got {accuracy!r}")
+    return SimulatorConfig(integration_scheme=integration_scheme, max_step_size=max_step_size, accuracy=accuracy,
+                           use_error_control=True)
+
+
+def advance_recorded(simulator, duration: float, meshcat=None) -> float:
+    """Initialize and advance ``simulator`` to ``duration``, recording to ``meshcat`` if given.
+
+    Returns the wall time (s) of the advance alone (initialisation excluded).
+    """
+    if meshcat is not None:
+        meshcat.StartRecording()
+    simulator.Initialize()
+    wall0 = time.perf_counter()
+    simulator.AdvanceTo(duration)
+    wall = time.perf_counter() - wall0
+    if meshcat is not None:
+        meshcat.StopRecording()
+        meshcat.PublishRecording()
+    return wall
+
+
+def simulate_logged(system, name: str, outputs: Sequence[str], duration: float, config: SimulatorConfig, *,
+                    meshcat=None, log_period: float = DEFAULT_LOG_PERIOD,
+                    initialize: Callable | None = None) -> tuple[dict, float]:
+    """Simulate ``system`` (added as ``name``) for ``duration`` s; return (series, wall time s).
+
+    ``series`` maps "t" (the sample times of the first output's log) and every name in ``outputs`` to an
+    array (samples x size). ``initialize(system, root_context)`` sets initial conditions. The context's
+    accuracy is set to ``config.accuracy`` too (witness isolation uses it).
+    """
+    builder = DiagramBuilder()
+    sys = builder.AddNamedSystem(name, system)
+    logs = {n: LogVectorOutput(sys.GetOutputPort(n), builder, log_period) for n in outputs}
+    root = builder.Build()
+    context = root.CreateDefaultContext()
+    if initialize is not None:
+        initialize(system, context)
+    context.SetAccuracy(config.accuracy)
+    simulator = Simulator(root, context)
+    ApplySimulatorConfig(config, simulator)
+    wall = advance_recorded(simulator, duration, meshcat)
+    data = {n: log.FindLog(context) for n, log in logs.items()}
+    series = {"t": data[outputs[0]].sample_times().copy()}
+    for n, d in data.items():
+        series[n] = d.data().T.copy()
+    return series, wall
