@@ -16,10 +16,14 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorC
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
-__all__ = ["DEFAULT_LOG_PERIOD", "simulator_config", "advance_recorded", "simulate_logged"]
+__all__ = ["DEFAULT_LOG_PERIOD", "INITIAL_STEP_SIZE_TARGET", "simulator_config", "advance_recorded", "simulate_logged"]
 
 #: Log period of the MIMO runs' series (s): the controller's period.
 DEFAULT_LOG_PERIOD = 0.002
+#: The first step the error-controlled integrator tries (s): what Drake's default ``Simulator`` requests
+#: (pydrake 1.51: 1e-4 s), and ``ApplySimulatorConfig`` leaves unset (it has no field for it). Kept, so
+#: the metrics stay those of the runs before the change to ``SimulatorConfig``, to the last digit.
+INITIAL_STEP_SIZE_TARGET = 1e-4
 
 
 def simulator_config(accuracy: float, *, integration_scheme: str = "runge_kutta3",
@@ -67,6 +71,8 @@ def simulate_logged(system, name: str, outputs: Sequence[str], duration: float, 
     context.SetAccuracy(config.accuracy)
     simulator = Simulator(root, context)
     ApplySimulatorConfig(config, simulator)
+    if config.use_error_control:
+        simulator.get_mutable_integrator().request_initial_step_size_target(INITIAL_STEP_SIZE_TARGET)
     wall = advance_recorded(simulator, duration, meshcat)
     data = {n: log.FindLog(context) for n, log in logs.items()}
     series = {"t": data[outputs[0]].sample_times().copy()}
