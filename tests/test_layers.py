@@ -2,7 +2,7 @@
 
 Layers, lowest first (docs/architecture.md):
 
-0. ``config``, ``resources``: typed YAML loading, package data;
+0. ``config``, ``resources``, ``errors``: typed YAML loading, package data, the VsdrakeError family;
 1. pure math and the cell's description, no pydrake: ``camera``, ``kinematics``, ``vision``, ``maps``,
    ``control``, ``search``, ``analysis``, ``models``;
 2. ``systems``: the LeafSystems;
@@ -26,7 +26,7 @@ import pytest
 PACKAGE = Path(__file__).resolve().parents[1] / "vsdrake"
 
 LAYERS = (
-    ("config", "resources"),
+    ("config", "resources", "errors"),
     ("camera", "kinematics", "vision", "maps", "control", "search", "analysis", "models"),
     ("systems",),
     ("diagrams",),

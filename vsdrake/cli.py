@@ -25,6 +25,7 @@ from vsdrake.diagrams.scene import build_scene, demo_trajectory, record_scene_an
 from vsdrake.models.scene import load_scene
 from vsdrake.scenarios.claims import collect_claims, format_claims
 from vsdrake.config import ConfigError
+from vsdrake.errors import InvalidArgumentError
 
 __all__ = ["Subcommand", "Scenario", "SUBCOMMANDS", "SCENARIOS", "subcommand", "build_parser", "main", "run_view"]
 
@@ -68,7 +69,7 @@ def subcommand(name: str, help: str, configure: Callable[[argparse.ArgumentParse
 
     def register(run: Callable[[argparse.Namespace], int]):
         if name in SUBCOMMANDS:
-            raise ValueError(f"subcommand {name!r} is already registered")
+            raise InvalidArgumentError(f"subcommand {name!r} is already registered")
         SUBCOMMANDS[name] = Subcommand(name, help, run, configure)
         return run
 
@@ -164,9 +165,9 @@ def run_view(
 
     out = sys.stdout if out is None else out
     if not (duration > 0):
-        raise ValueError(f"--duration must be > 0 s; got {duration}")
+        raise InvalidArgumentError(f"--duration must be > 0 s; got {duration}")
     if not (fps > 0):
-        raise ValueError(f"--fps must be > 0; got {fps}")
+        raise InvalidArgumentError(f"--fps must be > 0; got {fps}")
     scene = load_scene(scene) if (scene is None or isinstance(scene, (str, Path))) else scene
     if meshcat is None:
         meshcat = Meshcat(port) if port is not None else StartMeshcat()
@@ -239,7 +240,7 @@ def run_scenario(name, *, out=None, meshcat=None, zetas=None, method=None, durat
     entry = get_scenario(name)
     out = Path(out) if out is not None else Path("results") / name
     if zetas is not None and any(not (z > 0) for z in zetas):
-        raise ValueError(f"--zeta values must be > 0; got {zetas}")
+        raise InvalidArgumentError(f"--zeta values must be > 0; got {zetas}")
     metrics = entry.run(out, meshcat=meshcat, zetas=zetas, method=method, duration=duration,
                         overrides=overrides, scenario_file=scenario_file, features=features)
     keys = ("settling_time_s", "overshoot_pct", "steady_state_error", "stable", "wall_time_s", "sim_time_s")

@@ -14,11 +14,12 @@ import typing
 from pathlib import Path
 
 import yaml
+from vsdrake.errors import VsdrakeError
 
 __all__ = ["ConfigError", "from_dict", "load_yaml"]
 
 
-class ConfigError(ValueError):
+class ConfigError(VsdrakeError, ValueError):
     """A configuration file or dictionary does not match its schema."""
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from importlib import resources
 from pathlib import Path
+from vsdrake.errors import InvalidArgumentError
 
 __all__ = ["DATA_FOLDERS", "data_dir"]
 
@@ -19,7 +20,7 @@ DATA_FOLDERS = ("models", "sweeps")
 def data_dir(name: str) -> Path:
     """The folder ``name`` (``"models"`` or ``"sweeps"``): the package's copy if it has one, else the checkout's."""
     if name not in DATA_FOLDERS:
-        raise ValueError(f"unknown data folder {name!r}; valid: {list(DATA_FOLDERS)}")
+        raise InvalidArgumentError(f"unknown data folder {name!r}; valid: {list(DATA_FOLDERS)}")
     bundled = resources.files("vsdrake").joinpath("_data", name)
     if bundled.is_dir():
         return Path(str(bundled))

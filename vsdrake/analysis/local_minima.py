@@ -38,6 +38,7 @@ from scipy.spatial.transform import Rotation
 from vsdrake.control.adaptive import DEFAULT_DELTA, DEFAULT_LAMBDA_MAX, DEFAULT_SIGMA_TH
 from vsdrake.kinematics import inverse_kinematics
 from vsdrake.maps.mimo import VisualModel, points_in_camera_visual, psi, psi_jacobian
+from vsdrake.errors import InvalidArgumentError
 
 __all__ = [
     "FlowResult",
@@ -186,11 +187,11 @@ def gauss_newton_flow(q0, model: VisualModel, target, *, inverse: str = "pinv", 
     FlowResult
     """
     if inverse not in ("pinv", "dls"):
-        raise ValueError(f"inverse must be 'pinv' or 'dls'; got {inverse!r}")
+        raise InvalidArgumentError(f"inverse must be 'pinv' or 'dls'; got {inverse!r}")
     if jacobian not in ("current", "target", "start"):
-        raise ValueError(f"jacobian must be 'current', 'target' or 'start'; got {jacobian!r}")
+        raise InvalidArgumentError(f"jacobian must be 'current', 'target' or 'start'; got {jacobian!r}")
     if (jacobian == "target" or feedforward_tau is not None) and q_target is None:
-        raise ValueError("q_target is needed for jacobian='target' and for feedforward_tau")
+        raise InvalidArgumentError("q_target is needed for jacobian='target' and for feedforward_tau")
     q0 = np.asarray(q0, float)
     single = q0.ndim == 1
     q0 = np.atleast_2d(q0)
@@ -198,7 +199,7 @@ def gauss_newton_flow(q0, model: VisualModel, target, *, inverse: str = "pinv", 
     target = np.asarray(target, float)
     w = np.ones(9) if output_weights is None else np.asarray(output_weights, float)
     if w.shape != (9,):
-        raise ValueError(f"output_weights must have 9 entries; got shape {w.shape}")
+        raise InvalidArgumentError(f"output_weights must have 9 entries; got shape {w.shape}")
 
     def inv(J):  # the controller is designed for the weighted plant W J (rank 5 if R3 is dropped)
         WJ = w[:, None] * J

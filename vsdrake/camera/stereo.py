@@ -21,6 +21,7 @@ from dataclasses import dataclass, replace
 import math
 
 import numpy as np
+from vsdrake.errors import InvalidArgumentError, VsdrakeError
 
 __all__ = [
     "StereoCamera",
@@ -32,15 +33,15 @@ __all__ = [
 ]
 
 
-class InvalidDisparityError(ValueError):
+class InvalidDisparityError(VsdrakeError, ValueError):
     """Raised when triangulating features with zero or negative disparity u_l - u_r."""
 
 
-class PointBehindCameraError(ValueError):
+class PointBehindCameraError(VsdrakeError, ValueError):
     """Raised when projecting a point that is not in front of both lenses (Z <= 0)."""
 
 
-class InvalidPointError(ValueError):
+class InvalidPointError(VsdrakeError, ValueError):
     """Raised for a point array of the wrong shape or with non-finite values."""
 
 
@@ -52,7 +53,7 @@ def marker_depth_limit(f_u: float, marker_diameter: float, min_marker_px: float)
     N_H = 5 px this gives 2.467 m, the dissertation's 2.47 m.
     """
     if marker_diameter <= 0 or min_marker_px <= 0 or f_u <= 0:
-        raise ValueError(
+        raise InvalidArgumentError(
             f"f_u, marker_diameter and min_marker_px must be > 0; got {f_u}, {marker_diameter}, {min_marker_px}"
         )
     return f_u * marker_diameter / min_marker_px
@@ -100,11 +101,11 @@ class StereoCamera:
         for name in ("f_u", "f_v", "baseline", "min_depth", "max_depth"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
-                raise ValueError(f"StereoCamera.{name} must be a finite positive number; got {v!r}")
+                raise InvalidArgumentError(f"StereoCamera.{name} must be a finite positive number; got {v!r}")
         if int(self.width) <= 0 or int(self.height) <= 0:
-            raise ValueError(f"image size must be positive; got {self.width} x {self.height}")
+            raise InvalidArgumentError(f"image size must be positive; got {self.width} x {self.height}")
         if self.max_depth <= self.min_depth:
-            raise ValueError(f"max_depth ({self.max_depth}) must exceed min_depth ({self.min_depth})")
+            raise InvalidArgumentError(f"max_depth ({self.max_depth}) must exceed min_depth ({self.min_depth})")
 
     def scaled(self, width: int, height: int) -> "StereoCamera":
         """The same optics at another resolution (intrinsics scaled), e.g. 960 x 540."""

@@ -51,6 +51,7 @@ from dataclasses import dataclass
 import control
 import numpy as np
 from vsdrake.control.youla import inner_loop_T, model_linearization_design, second_order_T
+from vsdrake.errors import InvalidArgumentError
 
 __all__ = [
     "DEFAULT_LAMBDA_MAX",
@@ -77,7 +78,7 @@ DEFAULT_SIGMA_TH = 1e-3
 def _check_positive(name, value, allow_zero=False):
     v = float(value)
     if not np.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
-        raise ValueError(f"{name} must be a finite number {'>=' if allow_zero else '>'} 0; got {value!r}")
+        raise InvalidArgumentError(f"{name} must be a finite number {'>=' if allow_zero else '>'} 0; got {value!r}")
     return v
 
 
@@ -89,7 +90,7 @@ def smooth_damping(sigma_min: float, *, lambda_max: float = DEFAULT_LAMBDA_MAX, 
     sigma_th = _check_positive("sigma_th", sigma_th, allow_zero=True)
     s = float(sigma_min)
     if not np.isfinite(s):
-        raise ValueError(f"sigma_min must be finite; got {sigma_min!r}")
+        raise InvalidArgumentError(f"sigma_min must be finite; got {sigma_min!r}")
     if s > sigma_th + delta:
         return 0.0
     if s <= sigma_th:
@@ -150,22 +151,22 @@ def dls_inverse(J, *, rank: int | None = None, lambda_max: float = DEFAULT_LAMBD
     """
     J = np.asarray(J, float)
     if J.ndim != 2 or J.shape[0] < J.shape[1]:
-        raise ValueError(f"J must be a 2-D (n_out, n_in) matrix with n_out >= n_in; got shape {J.shape}")
+        raise InvalidArgumentError(f"J must be a 2-D (n_out, n_in) matrix with n_out >= n_in; got shape {J.shape}")
     if not np.all(np.isfinite(J)):
-        raise ValueError("J has non-finite entries")
+        raise InvalidArgumentError("J has non-finite entries")
     n_in = J.shape[1]
     r = n_in if rank is None else int(rank)
     if not 1 <= r <= n_in:
-        raise ValueError(f"rank must be in 1..{n_in}; got {rank!r}")
+        raise InvalidArgumentError(f"rank must be in 1..{n_in}; got {rank!r}")
     U, s, Vt = np.linalg.svd(J, full_matrices=True)
     scale = float(s[0]) if sigma_scale is None else _check_positive("sigma_scale", sigma_scale)
     if scale == 0:
-        raise ValueError("J is zero: no direction is observable")
+        raise InvalidArgumentError("J is zero: no direction is observable")
     s_r = s[:r]
     sigma_min = float(s_r[-1] / scale)
     measure = sigma_min if damping_sigma is None else float(damping_sigma)
     if not (np.isfinite(measure) and measure >= 0):
-        raise ValueError(f"damping_sigma must be None or a finite number >= 0; got {damping_sigma!r}")
+        raise InvalidArgumentError(f"damping_sigma must be None or a finite number >= 0; got {damping_sigma!r}")
     lam = smooth_damping(measure, lambda_max=lambda_max, delta=delta, sigma_th=sigma_th)
     lam_abs = lam * scale
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -180,7 +181,7 @@ def outer_loop_filter_polynomials(zeta: float, omega_n: float, tau_in: float):
     wn = _check_positive("omega_n", omega_n)
     tau = _check_positive("tau_in", tau_in)
     if not 1.0 / wn > tau:
-        raise ValueError(f"the outer loop must be slower than the inner one: 1/omega_n = {1/wn:g} s <= tau_in = {tau:g} s")
+        raise InvalidArgumentError(f"the outer loop must be slower than the inner one: 1/omega_n = {1/wn:g} s <= tau_in = {tau:g} s")
     num = wn**2 * np.polymul(np.polymul([tau, 1.0], [tau, 1.0]), [tau, 1.0])
     den = np.polymul([3 * tau, 1.0], [1.0, 2 * zeta * wn, 0.0])
     return num, den
@@ -204,7 +205,7 @@ class AdaptiveYoulaLaw:
                  sigma_th: float = DEFAULT_SIGMA_TH, sigma_scale: float | None = None):
         self.period = _check_positive("period", period)
         if self.period > 0.1 / omega_n:
-            raise ValueError(f"period {period} s is too long for omega_n = {omega_n} rad/s (need <= {0.1/omega_n:g} s)")
+            raise InvalidArgumentError(f"period {period} s is too long for omega_n = {omega_n} rad/s (need <= {0.1/omega_n:g} s)")
         self.zeta, self.omega_n, self.tau_in = float(zeta), float(omega_n), float(tau_in)
         self.n_in = int(n_in)
         self.dls_options = dict(lambda_max=lambda_max, delta=delta, sigma_th=sigma_th, sigma_scale=sigma_scale)
@@ -220,7 +221,7 @@ class AdaptiveYoulaLaw:
     def gain(self, J, rank: int | None = None, damping_sigma: float | None = None) -> DlsInverse:
         J = np.asarray(J, float)
         if J.shape[1] != self.n_in:
-            raise ValueError(f"J must have {self.n_in} columns; got {J.shape}")
+            raise InvalidArgumentError(f"J must have {self.n_in} columns; got {J.shape}")
         return dls_inverse(J, rank=rank, damping_sigma=damping_sigma, **self.dls_options)
 
     def step(self, x, J, error, rank: int | None = None, damping_sigma: float | None = None):
@@ -263,7 +264,7 @@ def direct_controller_response(J, s_points, *, zeta, omega_n, tau_in, rank=None,
     """
 
     if damping not in ("control_law", "youla"):
-        raise ValueError(f"damping must be 'control_law' or 'youla'; got {damping!r}")
+        raise InvalidArgumentError(f"damping must be 'control_law' or 'youla'; got {damping!r}")
     J = np.asarray(J, float)
     n_out, n_in = J.shape
     inv = dls_inverse(J, rank=rank, **dls)

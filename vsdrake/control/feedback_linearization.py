@@ -45,6 +45,7 @@ import numpy as np
 
 from vsdrake.control.youla import DEFAULT_TAU_IN, ParameterRangeError
 from vsdrake.maps.siso import siso_camera_and_tool, siso_camera_and_tool_inverse, siso_camera_on_robot
+from vsdrake.errors import InvalidArgumentError
 
 __all__ = [
     "theta_dot_dot_terms",
@@ -229,7 +230,7 @@ def derive_R_G(kind: str = "visual"):
         Q = L_t * sp.sin(theta) / (L_VT - L_t * sp.cos(theta))
         y = F * (Q + sp.tan(qV)) / (1 - Q * sp.tan(qV))  # eq. 3.187 literally
     else:
-        raise ValueError(f"kind must be 'visual' or 'tool'; got {kind!r}")
+        raise InvalidArgumentError(f"kind must be 'visual' or 'tool'; got {kind!r}")
     Wddd = (u - W - 3 * tau * Wd - 3 * tau**2 * Wdd) / tau**3  # eq. 5.25 / E6
 
     def ddt(expr):

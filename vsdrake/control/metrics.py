@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from vsdrake.errors import InvalidArgumentError
 
 __all__ = ["settling_time", "overshoot_pct", "steady_state_error", "is_stable", "step_metrics"]
 
@@ -11,9 +12,9 @@ def _validate(t, y):
     t = np.asarray(t, float)
     y = np.asarray(y, float)
     if t.ndim != 1 or y.shape[0] != t.shape[0]:
-        raise ValueError(f"t must be 1-D and y must have len(t) rows; got t {t.shape}, y {y.shape}")
+        raise InvalidArgumentError(f"t must be 1-D and y must have len(t) rows; got t {t.shape}, y {y.shape}")
     if t.size < 2 or np.any(np.diff(t) <= 0):
-        raise ValueError("t must have at least two strictly increasing samples")
+        raise InvalidArgumentError("t must have at least two strictly increasing samples")
     return t, y
 
 

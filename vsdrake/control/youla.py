@@ -42,6 +42,7 @@ from dataclasses import dataclass
 
 import control
 import numpy as np
+from vsdrake.errors import InvalidArgumentError, VsdrakeError
 
 __all__ = [
     "YoulaError",
@@ -80,11 +81,11 @@ _VERIFY_RTOL = 1e-9
 _UNSTABLE_ATOL = 1e-9
 
 
-class YoulaError(ValueError):
+class YoulaError(VsdrakeError, ValueError):
     """A Youla design is impossible: interpolation conditions, properness, stability."""
 
 
-class ParameterRangeError(ValueError):
+class ParameterRangeError(VsdrakeError, ValueError):
     """A design parameter (tau, zeta, omega_n, phi, ...) is outside its valid range."""
 
 
@@ -492,15 +493,15 @@ def tf_realization(tf: control.TransferFunction, n_channels: int = 1, *, time_pe
     (A, B, C, D, dt) : minimal realisation, block-diagonal over the channels; dt = 0 for continuous time.
     """
     if not isinstance(n_channels, (int, np.integer)) or n_channels < 1:
-        raise ValueError(f"n_channels must be a positive integer; got {n_channels!r}")
+        raise InvalidArgumentError(f"n_channels must be a positive integer; got {n_channels!r}")
     dt = 0.0
     if tf.dt not in (0, None, True):
         dt = float(tf.dt)
         if time_period is not None and not math.isclose(time_period, dt):
-            raise ValueError(f"time_period {time_period} differs from the discrete tf's dt {dt}")
+            raise InvalidArgumentError(f"time_period {time_period} differs from the discrete tf's dt {dt}")
     elif time_period is not None:
         if not (np.isfinite(time_period) and time_period > 0):
-            raise ValueError(f"time_period must be a positive number of seconds; got {time_period!r}")
+            raise InvalidArgumentError(f"time_period must be a positive number of seconds; got {time_period!r}")
         tf = control.c2d(tf, time_period, method=discretization)
         dt = float(time_period)
     A, B, C, D = realize(tf)

@@ -24,6 +24,7 @@ from vsdrake.search.energy import (
     table_4_1_move,
 )
 from vsdrake.systems.inner_loop import motor_electrics
+from vsdrake.errors import InvalidArgumentError
 
 __all__ = ["mass_matrix_diagonals", "simulate_move_energy", "table_4_1", "calibrated_scale"]
 
@@ -131,7 +132,7 @@ def calibrated_scale(model: EnergyModel = EnergyModel()) -> float:
     multiplies the energy matrix by this factor (a unit calibration, not a change of the model's shape).
     """
     if float(model.tau_delay) not in TABLE_4_1:
-        raise ValueError(f"Table 4.1 has no row for tau_delay = {model.tau_delay}; rows: {sorted(TABLE_4_1)}")
+        raise InvalidArgumentError(f"Table 4.1 has no row for tau_delay = {model.tau_delay}; rows: {sorted(TABLE_4_1)}")
     q_a, q_b = table_4_1_move()
     M = mass_matrix_diagonals([q_a, q_b])
     return TABLE_4_1[float(model.tau_delay)][0] / float(energy_cost(q_a, q_b, model, M_diag_a=M[0], M_diag_b=M[1]))

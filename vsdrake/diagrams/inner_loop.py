@@ -25,6 +25,7 @@ from vsdrake.models.scene import Scene, load_scene
 from vsdrake.systems.inner_loop import ActuatorModel, FeedbackLinearization
 from vsdrake.control.youla import inner_loop_design
 from vsdrake.systems.linear import to_linear_system
+from vsdrake.errors import InvalidArgumentError
 
 __all__ = ["scaled_inertia", "controller_model", "inner_controller", "InnerLoop", "add_inner_loop", "build_inner_loop"]
 
@@ -32,7 +33,7 @@ __all__ = ["scaled_inertia", "controller_model", "inner_controller", "InnerLoop"
 def scaled_inertia(mass_scale: float, inertia: InertialParameters = IRB4600_INERTIA) -> InertialParameters:
     """Table A.1 inertial data with every link mass (and so every rotational inertia) scaled."""
     if not (np.isfinite(mass_scale) and mass_scale > 0):
-        raise ValueError(f"mass_scale must be a positive number; got {mass_scale}")
+        raise InvalidArgumentError(f"mass_scale must be a positive number; got {mass_scale}")
     return dataclasses.replace(
         inertia,
         masses=tuple(m * mass_scale for m in inertia.masses),
@@ -116,10 +117,10 @@ def add_inner_loop(
     same SceneGraph (e.g. the stereo rig's RgbdSensors). Returns :class:`InnerLoop`.
     """
     if not (np.isfinite(tau) and tau > 0):
-        raise ValueError(f"tau must be > 0 s; got {tau}")
+        raise InvalidArgumentError(f"tau must be > 0 s; got {tau}")
     scene = load_scene() if scene is None else scene
     if not (np.isfinite(plant_rotor_inertia_scale) and plant_rotor_inertia_scale > 0):
-        raise ValueError(f"plant_rotor_inertia_scale must be a positive number; got {plant_rotor_inertia_scale}")
+        raise InvalidArgumentError(f"plant_rotor_inertia_scale must be a positive number; got {plant_rotor_inertia_scale}")
     # The plant's rotor inertia (Table A.4, scaled for robustness studies); ``actuator`` only feeds the
     # ActuatorModel's electrical outputs, and the controller model keeps Table A.4.
     plant_actuator = dataclasses.replace(IRB4600_ACTUATOR, J_a=IRB4600_ACTUATOR.J_a * plant_rotor_inertia_scale,
@@ -136,10 +137,10 @@ def add_inner_loop(
     n = plant.num_positions()
     model = controller_model(scene, mass_scale=controller_mass_scale)
     if model.num_positions() != n:
-        raise ValueError("controller model and plant disagree on the number of joints")
+        raise InvalidArgumentError("controller model and plant disagree on the number of joints")
 
     if feedback_linearization not in ("drake", "python"):
-        raise ValueError(f"feedback_linearization must be 'drake' or 'python'; got {feedback_linearization!r}")
+        raise InvalidArgumentError(f"feedback_linearization must be 'drake' or 'python'; got {feedback_linearization!r}")
     # e = q_ref - (q + d_q), all in C++ primitives (no Python callback in the loop).
     select_q = np.hstack([np.eye(n), np.zeros((n, n))])
     neg_q = builder.AddNamedSystem("negative_q", MatrixGain(-select_q))
@@ -176,7 +177,7 @@ def add_inner_loop(
     # Generalized forces (velocity order) go straight to the actuation inputs: valid because
     # the actuation matrix is the identity (one actuator per joint, camera robot first).
     if not np.array_equal(plant.MakeActuationMatrix(), np.eye(n)):
-        raise ValueError("the inner loop needs the plant's actuation matrix to be the identity")
+        raise InvalidArgumentError("the inner loop needs the plant's actuation matrix to be the identity")
     builder.Connect(fl_u, split.get_input_port(0))
     for k, instance in enumerate((handles.camera_robot, handles.tool_robot)):
         builder.Connect(split.get_output_port(k), plant.get_actuation_input_port(instance))

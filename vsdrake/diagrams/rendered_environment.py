@@ -26,6 +26,7 @@ from vsdrake.models.scene import load_scene
 from vsdrake.search.algorithm import field_sigma
 from vsdrake.search.environment import default_search_camera, estimate_pictures_from_images
 from vsdrake.vision.noise import add_image_noise
+from vsdrake.errors import InvalidArgumentError
 
 __all__ = ["RenderedEnvironment"]
 
@@ -60,13 +61,13 @@ class RenderedEnvironment:
     def __init__(self, nodes, q, field, sigma_target: float, *, scene=None, camera=None, q_tool=None,
                  seed: int = 0, estimator_options: dict | None = None):
         if not (np.isfinite(sigma_target) and sigma_target > 0):
-            raise ValueError(f"sigma_target must be a finite number > 0; got {sigma_target!r}")
+            raise InvalidArgumentError(f"sigma_target must be a finite number > 0; got {sigma_target!r}")
         if int(seed) != seed or seed < 0:
-            raise ValueError(f"seed must be an integer >= 0; got {seed!r}")
+            raise InvalidArgumentError(f"seed must be an integer >= 0; got {seed!r}")
         self.nodes = np.asarray(nodes, float)
         self.q = np.asarray(q, float)
         if self.q.shape != (len(self.nodes), 6):
-            raise ValueError(f"q must be ({len(self.nodes)}, 6), one IK solution per node; got {self.q.shape}")
+            raise InvalidArgumentError(f"q must be ({len(self.nodes)}, 6), one IK solution per node; got {self.q.shape}")
         self.field = field
         self.sigma_target = float(sigma_target)
         self.scene = load_scene() if scene is None else scene

@@ -23,6 +23,7 @@ from vsdrake.maps.references import mount_error_transform
 from vsdrake.systems.maps import FramePrediction
 from vsdrake.systems.vision import CameraFeedCut, ImageAverager, ImageNoise, TrackedPrediction
 from vsdrake.vision.detection import DetectorParams
+from vsdrake.errors import InvalidArgumentError, InvalidTypeError
 
 __all__ = ["RenderedFeatures", "default_rig_camera", "pixel_rescale", "add_rendered_features", "add_frame_sampling",
            "initialize_frame_holds", "RENDERED_DEFAULT_FPS", "RENDERED_DEFAULT_SUPERSAMPLE", "resolve_supersample", "add_frame_prediction", "rendered_detector_kwargs", "sphere_detector_params", "validate_run_options", "add_plant_loops", "attach_run_handles", "check_feature_options", "rig_camera_for", "add_tracked_prediction",
@@ -52,7 +53,7 @@ def resolve_supersample(features: str, supersample: int | None) -> int:
     if supersample is None:
         return RENDERED_DEFAULT_SUPERSAMPLE if features == "rendered" else 1
     if isinstance(supersample, bool) or int(supersample) != supersample or supersample < 1:
-        raise ValueError(f"supersample must be None or an integer >= 1 (rays per pixel side); got {supersample!r}")
+        raise InvalidArgumentError(f"supersample must be None or an integer >= 1 (rays per pixel side); got {supersample!r}")
     return int(supersample)
 
 
@@ -80,11 +81,11 @@ def sphere_detector_params(marker_diameter: float = 0.012):
 def pixel_rescale(rig_camera: StereoCamera, model_camera: StereoCamera, n_points: int):
     """(D, y0) with model pixels = D rig pixels + y0 ([u_l, u_r, v] per point; NaN stays NaN)."""
     if not isinstance(rig_camera, StereoCamera):
-        raise TypeError(f"camera must be a vsdrake StereoCamera; got {type(rig_camera).__name__}")
+        raise InvalidTypeError(f"camera must be a vsdrake StereoCamera; got {type(rig_camera).__name__}")
     expected = model_camera.scaled(rig_camera.width, rig_camera.height)
     if not all(np.isclose(getattr(expected, f), getattr(rig_camera, f), rtol=1e-12, atol=1e-9)
                for f in expected.__dataclass_fields__):
-        raise ValueError("camera must be the model camera at another resolution, e.g. ZED2.scaled(960, 540); got "
+        raise InvalidArgumentError("camera must be the model camera at another resolution, e.g. ZED2.scaled(960, 540); got "
                          f"{rig_camera!r}")
     su, sv = rig_camera.width / model_camera.width, rig_camera.height / model_camera.height
     # rig u' = (u + 1/2) s - 1/2  <=>  u = (u' + 1/2) / s - 1/2 (StereoCamera.scaled)
@@ -149,7 +150,7 @@ def add_rendered_features(builder, loop, detector, rig_camera: StereoCamera, mod
     # product would spread it to every marker: 0 x NaN = NaN)
     d = np.diag(D).copy()
     if int(supersample) != supersample or supersample < 1:
-        raise ValueError(f"supersample must be an integer >= 1 (rays per pixel side); got {supersample!r}")
+        raise InvalidArgumentError(f"supersample must be an integer >= 1 (rays per pixel side); got {supersample!r}")
     if rig is None:
         rig = add_stereo_rig(builder, loop.plant, loop.scene_graph, rig_camera,
                              lens_frames=(loop.handles.camera_left, loop.handles.camera_right), export=False,
@@ -165,13 +166,13 @@ def add_rendered_features(builder, loop, detector, rig_camera: StereoCamera, mod
     name = detector.get_name() or f"{prefix}feature_detector"
     detector = builder.AddNamedSystem(name, detector)
     if image_noise is not None and not isinstance(image_noise, (int, float)):
-        raise TypeError("image_noise must be a sigma in grey levels (a number): a NoiseField would need the camera "
+        raise InvalidTypeError("image_noise must be a sigma in grey levels (a number): a NoiseField would need the camera "
                         "position wired to ImageNoise's camera_position port (vsdrake.diagrams.search does that); "
                         f"got {type(image_noise).__name__}")
     if int(average_frames) != average_frames or average_frames < 1:
-        raise ValueError(f"average_frames must be an integer >= 1; got {average_frames!r}")
+        raise InvalidArgumentError(f"average_frames must be an integer >= 1; got {average_frames!r}")
     if average_frames > 1 and frame_period is None:
-        raise ValueError("average_frames > 1 needs frame_period (s between the averaged frames)")
+        raise InvalidArgumentError("average_frames > 1 needs frame_period (s between the averaged frames)")
     averagers = []
     for k, lens in enumerate(("left", "right")):
         image = sources[lens]
@@ -262,7 +263,7 @@ def add_frame_sampling(builder, image_features, features_valid, n_points: int, p
     ``cut_time``: the camera feed is cut there (the holds keep the last frame; a test of the loop).
     """
     if not (np.isfinite(period) and period > 0):
-        raise ValueError(f"frame period must be a finite number of seconds > 0; got {period!r}")
+        raise InvalidArgumentError(f"frame period must be a finite number of seconds > 0; got {period!r}")
     hold_f = _frame_hold(builder, f"{prefix}frame_hold_features", period, 3 * n_points, cut_time)
     hold_v = _frame_hold(builder, f"{prefix}frame_hold_valid", period, n_points, cut_time)
     builder.Connect(image_features, hold_f.get_input_port())
@@ -300,9 +301,9 @@ def initialize_frame_holds(holds, root_context) -> None:
 def check_feature_options(features: str, camera, detector_options, supersample: int | None = None) -> None:
     """The ``features`` / ``camera`` / ``detector_options`` / ``supersample`` arguments of the MIMO diagram builders."""
     if features not in ("model", "rendered"):
-        raise ValueError(f"features must be 'model' or 'rendered'; got {features!r}")
+        raise InvalidArgumentError(f"features must be 'model' or 'rendered'; got {features!r}")
     if features == "model" and (camera is not None or detector_options is not None or supersample not in (None, 1)):
-        raise ValueError("camera, detector_options and supersample apply to features='rendered' only")
+        raise InvalidArgumentError("camera, detector_options and supersample apply to features='rendered' only")
 
 
 def rig_camera_for(camera, model) -> StereoCamera:
@@ -315,22 +316,22 @@ def rig_camera_for(camera, model) -> StereoCamera:
 def validate_run_options(scenario) -> None:
     """Checks shared by ToolScenario and VisualScenario (duration, plant errors, lost timeout, frame rate)."""
     if not (np.isfinite(scenario.duration) and scenario.duration > 0):
-        raise ValueError(f"duration must be > 0 s; got {scenario.duration!r}")
+        raise InvalidArgumentError(f"duration must be > 0 s; got {scenario.duration!r}")
     for name in ("plant_mass_scale", "plant_rotor_inertia_scale"):
         v = getattr(scenario, name)
         if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
-            raise ValueError(f"{name} must be a positive number (1 = nominal); got {v!r}")
+            raise InvalidArgumentError(f"{name} must be a positive number (1 = nominal); got {v!r}")
     if not (np.isfinite(scenario.lost_timeout) and scenario.lost_timeout > 0):
-        raise ValueError(f"lost_timeout must be > 0 s; got {scenario.lost_timeout!r}")
+        raise InvalidArgumentError(f"lost_timeout must be > 0 s; got {scenario.lost_timeout!r}")
     if scenario.camera_fps is not None and not (np.isfinite(scenario.camera_fps) and scenario.camera_fps > 0):
-        raise ValueError(f"camera_fps must be None or a frame rate > 0; got {scenario.camera_fps!r}")
+        raise InvalidArgumentError(f"camera_fps must be None or a frame rate > 0; got {scenario.camera_fps!r}")
     for name in ("dls_lambda_max", "dls_delta", "dls_sigma_th"):
         v = getattr(scenario, name)
         if not (isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) and v >= 0
                 and (v > 0 or name != "dls_delta")):
-            raise ValueError(f"{name} must be a finite number >= 0 (dls_delta > 0; eq. 6.34); got {v!r}")
+            raise InvalidArgumentError(f"{name} must be a finite number >= 0 (dls_delta > 0; eq. 6.34); got {v!r}")
     if scenario.dls_measure not in ("kinematic", "features"):
-        raise ValueError(f"dls_measure must be 'kinematic' (the arm's singularity measure) or 'features' (the "
+        raise InvalidArgumentError(f"dls_measure must be 'kinematic' (the arm's singularity measure) or 'features' (the "
                          f"feature Jacobian's sigma_min / sigma_1, errata X4); got {scenario.dls_measure!r}")
 
 

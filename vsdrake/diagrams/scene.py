@@ -31,6 +31,7 @@ from vsdrake.diagrams.loading import (
     as_rigid_transform,
 )
 from vsdrake.models.scene import Scene, load_scene
+from vsdrake.errors import InvalidArgumentError, InvalidTypeError
 
 __all__ = [
     "CAMERA_ROBOT",
@@ -194,9 +195,9 @@ def add_cell(
     """
     scene = load_scene() if scene is None else scene
     if not isinstance(scene, Scene):
-        raise TypeError(f"scene must be a vsdrake Scene; got {type(scene).__name__}")
+        raise InvalidTypeError(f"scene must be a vsdrake Scene; got {type(scene).__name__}")
     if not (np.isfinite(time_step) and time_step >= 0):
-        raise ValueError(f"time_step must be >= 0 s; got {time_step}")
+        raise InvalidArgumentError(f"time_step must be >= 0 s; got {time_step}")
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=time_step)
     plant.set_name("plant")
     scene_graph.set_name("scene_graph")
@@ -326,9 +327,9 @@ def demo_trajectory(scene: Scene | None = None, *, duration: float = 4.0, fps: f
         Joint angles (rad).
     """
     if not (np.isfinite(duration) and duration > 0):
-        raise ValueError(f"duration must be > 0 s; got {duration}")
+        raise InvalidArgumentError(f"duration must be > 0 s; got {duration}")
     if not (np.isfinite(fps) and fps > 0):
-        raise ValueError(f"fps must be > 0; got {fps}")
+        raise InvalidArgumentError(f"fps must be > 0; got {fps}")
     scene = load_scene() if scene is None else scene
     n = max(2, int(round(duration * fps)) + 1)
     times = np.linspace(0.0, duration, n)
@@ -351,7 +352,7 @@ def record_scene_animation(diagram, meshcat, times, q_V, q_T, *, context=None) -
     q_V = np.asarray(q_V, dtype=float)
     q_T = np.asarray(q_T, dtype=float)
     if not (q_V.shape == q_T.shape == (len(times), 6)):
-        raise ValueError(f"q_V and q_T must have shape ({len(times)}, 6); got {q_V.shape} and {q_T.shape}")
+        raise InvalidArgumentError(f"q_V and q_T must have shape ({len(times)}, 6); got {q_V.shape} and {q_T.shape}")
     context = diagram.CreateDefaultContext() if context is None else context
     fps = (len(times) - 1) / (times[-1] - times[0]) if len(times) > 1 and times[-1] > times[0] else 30.0
     meshcat.StartRecording(frames_per_second=float(fps))

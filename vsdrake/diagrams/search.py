@@ -48,6 +48,7 @@ from vsdrake.diagrams.stereo_rig import add_stereo_rig
 from vsdrake.search.environment import default_search_camera
 from vsdrake.systems.vision import ImageNoise
 from vsdrake.vision.noise import NoiseField
+from vsdrake.errors import InvalidArgumentError, InvalidTypeError
 
 __all__ = ["MODES", "CameraSearchHandles", "build_camera_search", "simulate_camera_search", "DiagramSearchRun",
            "space_and_energy", "make_problem"]
@@ -164,9 +165,9 @@ def build_camera_search(
     """
 
     if mode not in MODES:
-        raise ValueError(f"mode must be one of {list(MODES)}; got {mode!r}")
+        raise InvalidArgumentError(f"mode must be one of {list(MODES)}; got {mode!r}")
     if not isinstance(problem, SearchProblem):
-        raise TypeError(f"problem must be a SearchProblem; got {type(problem).__name__}")
+        raise InvalidTypeError(f"problem must be a SearchProblem; got {type(problem).__name__}")
     scene = load_scene() if problem.scene is None else problem.scene
     q_tool = scene.q_T_target() if q_tool is None else np.asarray(q_tool, float)
     builder = DiagramBuilder()
@@ -205,7 +206,7 @@ def build_camera_search(
         sigma_port = level.GetOutputPort("noise_sigma")
     else:
         if not isinstance(problem.field, NoiseField):
-            raise TypeError("rendered mode needs a NoiseField (ImageNoise evaluates it); got "
+            raise InvalidTypeError("rendered mode needs a NoiseField (ImageNoise evaluates it); got "
                             f"{type(problem.field).__name__}")
         camera = default_search_camera() if camera is None else camera
         rig = add_stereo_rig(builder, plant, loop.scene_graph, camera,

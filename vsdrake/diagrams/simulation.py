@@ -15,6 +15,7 @@ from collections.abc import Callable, Sequence
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
+from vsdrake.errors import InvalidArgumentError
 
 __all__ = ["DEFAULT_LOG_PERIOD", "INITIAL_STEP_SIZE_TARGET", "simulator_config", "advance_recorded", "simulate_logged"]
 
@@ -30,7 +31,7 @@ def simulator_config(accuracy: float, *, integration_scheme: str = "runge_kutta3
                      max_step_size: float = 0.1) -> SimulatorConfig:
     """The error-controlled integrator of the MIMO runs (Drake's default scheme and step, the given accuracy)."""
     if not (accuracy > 0):
-        raise ValueError(f"accuracy must be > 0; got {accuracy!r}")
+        raise InvalidArgumentError(f"accuracy must be > 0; got {accuracy!r}")
     return SimulatorConfig(integration_scheme=integration_scheme, max_step_size=max_step_size, accuracy=accuracy,
                            use_error_control=True)
 

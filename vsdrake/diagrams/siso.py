@@ -61,6 +61,7 @@ from vsdrake.systems.siso import (
     SisoCameraOnRobot,
     SisoCameraOnRobotInverse,
 )
+from vsdrake.errors import InvalidArgumentError
 
 __all__ = ["METHODS", "DEFAULT_METHODS", "DEFAULT_ZETAS", "SisoVisualConfig", "SisoToolConfig", "build_siso_visual",
            "build_siso_tool", "outer_controller_design"]
@@ -240,7 +241,7 @@ class SisoToolConfig(_SisoLoopOptions):
 
 def _check_method(method: str) -> str:
     if method not in METHODS:
-        raise ValueError(f"unknown SISO method {method!r}; valid methods: {', '.join(METHODS)}")
+        raise InvalidArgumentError(f"unknown SISO method {method!r}; valid methods: {', '.join(METHODS)}")
     return method
 
 

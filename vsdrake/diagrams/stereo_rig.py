@@ -46,6 +46,7 @@ from vsdrake.systems.vision import SupersampledStereoWindows
 from vsdrake.maps import ToolModel, VisualModel
 from vsdrake.systems.maps import CameraAndToolMap, CameraOnRobotMap
 from vsdrake.systems.vision import FeaturesFromImages
+from vsdrake.errors import InvalidArgumentError, InvalidTypeError
 
 __all__ = [
     "LENSES",
@@ -110,7 +111,7 @@ def camera_info(camera: StereoCamera = ZED2) -> CameraInfo:
     The principal point is shifted by :data:`VTK_PRINCIPAL_POINT_SHIFT` (see there).
     """
     if not isinstance(camera, StereoCamera):
-        raise TypeError(f"camera must be a vsdrake StereoCamera; got {type(camera).__name__}")
+        raise InvalidTypeError(f"camera must be a vsdrake StereoCamera; got {type(camera).__name__}")
     shift = VTK_PRINCIPAL_POINT_SHIFT
     return CameraInfo(
         int(camera.width), int(camera.height), camera.f_u, camera.f_v, camera.c_u + shift, camera.c_v + shift
@@ -163,7 +164,7 @@ def add_stereo_rig(
     if lens_frames is None:
         lens_frames = tuple(plant.GetFrameByName(name) for name in LENSES)
     if len(lens_frames) != 2:
-        raise ValueError(f"lens_frames must be (left, right); got {len(lens_frames)} frames")
+        raise InvalidArgumentError(f"lens_frames must be (left, right); got {len(lens_frames)} frames")
     core = RenderCameraCore(renderer_name, info, ClippingRange(*_CLIPPING), RigidTransform())
     color = ColorRenderCamera(core, False)
     depth = DepthRenderCamera(core, DepthRange(_CLIPPING[0] + 0.01, _CLIPPING[1] - 0.1))
@@ -345,9 +346,9 @@ def add_feature_source(
     """
 
     if markers not in ("tool", "reference"):
-        raise ValueError(f"markers must be one of ['reference', 'tool']; got {markers!r}")
+        raise InvalidArgumentError(f"markers must be one of ['reference', 'tool']; got {markers!r}")
     if features not in ("model", "rendered"):
-        raise ValueError(f"features must be one of ['model', 'rendered']; got {features!r}")
+        raise InvalidArgumentError(f"features must be one of ['model', 'rendered']; got {features!r}")
     scene = load_scene() if scene is None else scene
     n_tool = sum(1 for k in (1, 2, 3) if plant.HasFrameNamed(f"I{k}", plant.GetModelInstanceByName("screwdriver")))
     if scene.tool.use_third_marker != (n_tool == 3):
@@ -368,7 +369,7 @@ def add_feature_source(
     if rig is None:
         rig = add_stereo_rig(builder, plant, scene_graph, camera, export=False)
     if rig.camera != camera:
-        raise ValueError("rig.camera differs from camera: the detector must use the rig's intrinsics")
+        raise InvalidArgumentError("rig.camera differs from camera: the detector must use the rig's intrinsics")
     factory = FeaturesFromImages.for_tool if markers == "tool" else FeaturesFromImages.for_reference
     system = builder.AddSystem(factory(scene, camera=camera, **(detector_options or {})))
     system.set_name(f"{markers}_feature_detector")

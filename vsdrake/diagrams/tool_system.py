@@ -56,12 +56,13 @@ from vsdrake.systems.adaptive import AdaptiveYoulaController
 from vsdrake.systems.maps import CameraAndToolMap, CameraOnRobotMap, ReferenceTiedTarget
 from vsdrake.systems.switch import MEASURED, BumplessSwitch
 from vsdrake.systems.vision import FeaturesFromImages
+from vsdrake.errors import InvalidArgumentError, VsdrakeError
 
 __all__ = ["ToolScenario", "TargetError", "build_tool_system", "set_initial_conditions", "simulate_tool",
            "view_margin_px", "TOOL_LOGGED_OUTPUTS"]
 
 
-class TargetError(ValueError):
+class TargetError(VsdrakeError, ValueError):
     """The tool target cannot be reached or observed."""
 
 
@@ -138,27 +139,27 @@ class ToolScenario:
     def __post_init__(self):
         q = np.asarray(self.q_start_deg, float)
         if q.shape != (6,) or not np.all(np.isfinite(q)):
-            raise ValueError(f"q_start_deg must be 6 finite angles; got {self.q_start_deg!r}")
+            raise InvalidArgumentError(f"q_start_deg must be 6 finite angles; got {self.q_start_deg!r}")
         d = np.asarray(self.d_q_deg, float)
         if d.shape != (6,) or not np.all(np.isfinite(d)):
-            raise ValueError(f"d_q_deg must be 6 finite angles; got {self.d_q_deg!r}")
+            raise InvalidArgumentError(f"d_q_deg must be 6 finite angles; got {self.d_q_deg!r}")
         validate_run_options(self)
         if self.q_V_deg is not None and (np.asarray(self.q_V_deg, float).shape != (6,)
                                          or not np.all(np.isfinite(self.q_V_deg))):
-            raise ValueError(f"q_V_deg must be None or 6 finite angles; got {self.q_V_deg!r}")
+            raise InvalidArgumentError(f"q_V_deg must be None or 6 finite angles; got {self.q_V_deg!r}")
         if self.switch not in ("sampled", "continuous"):
-            raise ValueError(f"switch must be 'sampled' or 'continuous'; got {self.switch!r}")
+            raise InvalidArgumentError(f"switch must be 'sampled' or 'continuous'; got {self.switch!r}")
         if self.camera_cut_s is not None and not (np.isfinite(self.camera_cut_s) and self.camera_cut_s >= 0):
-            raise ValueError(f"camera_cut_s must be None or a time >= 0 s; got {self.camera_cut_s!r}")
+            raise InvalidArgumentError(f"camera_cut_s must be None or a time >= 0 s; got {self.camera_cut_s!r}")
         if self.camera_mount_error is not None:
             mount_error_transform(self.camera_mount_error)  # MountErrorError names what is wrong
         if self.tool_target not in (None, "references", "model"):
-            raise ValueError(f"tool_target must be None, 'references' or 'model'; got {self.tool_target!r}")
+            raise InvalidArgumentError(f"tool_target must be None, 'references' or 'model'; got {self.tool_target!r}")
         if isinstance(self.reference_frames, bool) or int(self.reference_frames) != self.reference_frames \
                 or self.reference_frames < 1:
-            raise ValueError(f"reference_frames must be an integer >= 1; got {self.reference_frames!r}")
+            raise InvalidArgumentError(f"reference_frames must be an integer >= 1; got {self.reference_frames!r}")
         if self.tool_layout is not None and self.tool_layout not in TOOL_LAYOUTS:
-            raise ValueError(f"tool_layout must be None or one of {sorted(TOOL_LAYOUTS)}; got {self.tool_layout!r}")
+            raise InvalidArgumentError(f"tool_layout must be None or one of {sorted(TOOL_LAYOUTS)}; got {self.tool_layout!r}")
 
     def resolved_tool_target(self, features: str) -> str:
         """``tool_target`` with None resolved for ``features`` (see the field)."""
@@ -273,7 +274,7 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
     check_feature_options(features, camera, detector_options, supersample)
     supersample = resolve_supersample(features, supersample)
     if inner_loop != "plant":
-        raise ValueError(f"inner_loop must be 'plant'; got {inner_loop!r}")
+        raise InvalidArgumentError(f"inner_loop must be 'plant'; got {inner_loop!r}")
     scene = scenario.resolved_scene()
     q_V = scene.q_V_nominal() if scenario.q_V_deg is None else np.deg2rad(np.asarray(scenario.q_V_deg, float))
     model = ToolModel.from_scene(scene, q_V=q_V)
@@ -353,7 +354,7 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
     held_valid = None
     fps = scenario.camera_fps if (scenario.camera_fps is not None or features == "model") else RENDERED_DEFAULT_FPS
     if fps is None and scenario.camera_cut_s is not None:
-        raise ValueError("camera_cut_s needs camera frames: set camera_fps (model features measure continuously)")
+        raise InvalidArgumentError("camera_cut_s needs camera frames: set camera_fps (model features measure continuously)")
     if fps is not None:  # the latest camera frame
         measured_port, measured_valid, holds = add_frame_sampling(builder, measured_port, measured_valid,
                                                                   model.n_points, 1.0 / fps,
@@ -366,7 +367,7 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
             holds = holds + q_holds
     if tracked is not None:  # the held (and encoder-carried) detection centres the next frame's windows
         if held_valid is None:
-            raise ValueError("rendered features need camera frames (camera_fps)")
+            raise InvalidArgumentError("rendered features need camera frames (camera_fps)")
         builder.Connect(measured_port, tracked.GetInputPort("tracked_features"))
         builder.Connect(held_valid, tracked.GetInputPort("tracked_valid"))
     if features == "model":

@@ -49,6 +49,7 @@ from vsdrake.models.scene import Scene, load_scene
 from vsdrake.systems.adaptive import AdaptiveYoulaController
 from vsdrake.systems.maps import CameraOnRobotMap
 from vsdrake.systems.vision import FeaturesFromImages
+from vsdrake.errors import InvalidArgumentError
 
 __all__ = ["VisualScenario", "build_visual_system", "set_initial_conditions", "simulate_visual", "VISUAL_LOGGED_OUTPUTS"]
 
@@ -125,30 +126,30 @@ class VisualScenario:
         for name in ("q_start_offset_deg", "d_q_deg"):
             v = np.asarray(getattr(self, name), float)
             if v.shape != (6,) or not np.all(np.isfinite(v)):
-                raise ValueError(f"{name} must be 6 finite angles; got {getattr(self, name)!r}")
+                raise InvalidArgumentError(f"{name} must be 6 finite angles; got {getattr(self, name)!r}")
         validate_run_options(self)
         if self.camera_mount_error is not None:
             mount_error_transform(self.camera_mount_error)  # MountErrorError names what is wrong
         for name in ("q_start_deg", "q_target_deg"):
             v = getattr(self, name)
             if v is not None and (np.asarray(v, float).shape != (6,) or not np.all(np.isfinite(v))):
-                raise ValueError(f"{name} must be None or 6 finite angles; got {v!r}")
+                raise InvalidArgumentError(f"{name} must be None or 6 finite angles; got {v!r}")
         if self.q_start_deg is not None and np.any(np.asarray(self.q_start_offset_deg, float) != 0):
-            raise ValueError("conflicting options: q_start_deg and a non-zero q_start_offset_deg; give one")
+            raise InvalidArgumentError("conflicting options: q_start_deg and a non-zero q_start_offset_deg; give one")
         if self.average_mode not in ("running", "block"):
-            raise ValueError(f"average_mode must be 'running' or 'block'; got {self.average_mode!r}")
+            raise InvalidArgumentError(f"average_mode must be 'running' or 'block'; got {self.average_mode!r}")
         if int(self.average_frames) != self.average_frames or self.average_frames < 1:
-            raise ValueError(f"average_frames must be an integer >= 1; got {self.average_frames!r}")
+            raise InvalidArgumentError(f"average_frames must be an integer >= 1; got {self.average_frames!r}")
         if self.image_noise_sigma is not None and not (np.isfinite(self.image_noise_sigma)
                                                        and self.image_noise_sigma >= 0):
-            raise ValueError(f"image_noise_sigma must be None or >= 0 grey levels; got {self.image_noise_sigma!r}")
+            raise InvalidArgumentError(f"image_noise_sigma must be None or >= 0 grey levels; got {self.image_noise_sigma!r}")
         if self.estimate not in ("features", "encoders"):
-            raise ValueError(f"estimate must be 'features' or 'encoders'; got {self.estimate!r}")
+            raise InvalidArgumentError(f"estimate must be 'features' or 'encoders'; got {self.estimate!r}")
         if self.literal_projection and self.estimate != "encoders":
-            raise ValueError("conflicting options: literal_projection needs estimate='encoders' (phi cannot "
+            raise InvalidArgumentError("conflicting options: literal_projection needs estimate='encoders' (phi cannot "
                              "triangulate points behind the camera)")
         if not isinstance(self.feedforward, bool):
-            raise ValueError(f"feedforward must be true or false; got {self.feedforward!r}")
+            raise InvalidArgumentError(f"feedforward must be true or false; got {self.feedforward!r}")
 
 
 def build_visual_system(scenario: VisualScenario, meshcat=None, *, features: str = "model",
@@ -198,7 +199,7 @@ def build_visual_system(scenario: VisualScenario, meshcat=None, *, features: str
     check_feature_options(features, camera, detector_options, supersample)
     supersample = resolve_supersample(features, supersample)
     if scenario.literal_projection and features != "model":
-        raise ValueError("conflicting options: literal_projection (points behind the camera) cannot be rendered; "
+        raise InvalidArgumentError("conflicting options: literal_projection (points behind the camera) cannot be rendered; "
                          "use features='model'")
     scene = scenario.scene or load_scene()
     model = VisualModel.from_scene(scene, literal_projection=scenario.literal_projection)
@@ -206,7 +207,7 @@ def build_visual_system(scenario: VisualScenario, meshcat=None, *, features: str
     true_model = VisualModel.from_scene(scene, params=true_params, literal_projection=scenario.literal_projection)
     true_model = replace(true_model, X_EC=true_model.X_EC @ mount_error_transform(scenario.camera_mount_error))
     if features == "model" and (scenario.image_noise_sigma is not None or scenario.average_frames != 1):
-        raise ValueError("image_noise_sigma and average_frames apply to features='rendered' only")
+        raise InvalidArgumentError("image_noise_sigma and average_frames apply to features='rendered' only")
     q_bar = scene.q_V_nominal() if scenario.q_target_deg is None else np.deg2rad(np.asarray(scenario.q_target_deg))
     q0 = (q_bar + np.deg2rad(np.asarray(scenario.q_start_offset_deg, float)) if scenario.q_start_deg is None
           else np.deg2rad(np.asarray(scenario.q_start_deg, float)))
@@ -214,7 +215,7 @@ def build_visual_system(scenario: VisualScenario, meshcat=None, *, features: str
     for label, q in checks if not scenario.literal_projection else ():
         vis = true_model.camera.visible(points_in_camera_visual(q, true_model))
         if not np.all(vis):
-            raise ValueError(f"reference markers R1..R3 not all in view at the {label} pose (visible: {vis.tolist()})"
+            raise InvalidArgumentError(f"reference markers R1..R3 not all in view at the {label} pose (visible: {vis.tolist()})"
                              "; phi cannot estimate the camera pose")
     q_T = scene.q_T_target() if scenario.q_T_deg is None else np.deg2rad(np.asarray(scenario.q_T_deg, float))
     if features == "rendered":

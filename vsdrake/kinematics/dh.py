@@ -17,6 +17,7 @@ import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+from vsdrake.errors import InvalidArgumentError, VsdrakeError
 
 __all__ = [
     "RobotParameters",
@@ -33,7 +34,7 @@ __all__ = [
 ]
 
 
-class InvalidJointError(ValueError):
+class InvalidJointError(VsdrakeError, ValueError):
     """Raised for a joint vector of the wrong shape or with non-finite entries."""
 
 
@@ -78,7 +79,7 @@ class RobotParameters:
         valid = {"a1", "L1", "L2", "L3", "L4", "Lt"}
         unknown = set(factors) - valid
         if unknown:
-            raise ValueError(f"unknown length(s) {sorted(unknown)}; valid names are {sorted(valid)}")
+            raise InvalidArgumentError(f"unknown length(s) {sorted(unknown)}; valid names are {sorted(valid)}")
         return replace(self, **{k: getattr(self, k) * v for k, v in factors.items()})
 
     @property
@@ -332,7 +333,7 @@ def singularity_measure(q, params: RobotParameters = IRB4600, *, length: float |
     """
     L = float(params.L2 + params.L4) if length is None else float(length)
     if not (np.isfinite(L) and L > 0):
-        raise ValueError(f"length must be a finite length > 0 m; got {length!r}")
+        raise InvalidArgumentError(f"length must be a finite length > 0 m; got {length!r}")
     J = geometric_jacobian(q, params)
     J = np.concatenate([J[..., :3, :] / L, J[..., 3:, :]], axis=-2)
     s = np.linalg.svd(J, compute_uv=False)

@@ -33,6 +33,7 @@ import math
 import numpy as np
 
 from vsdrake.kinematics.dh import IRB4600, InvalidJointError, RobotParameters, forward_kinematics, validate_q
+from vsdrake.errors import VsdrakeError
 
 __all__ = [
     "UnreachablePoseError",
@@ -63,11 +64,11 @@ _ELBOW_TOL = 1e-12
 _LIMIT_TOL = 1e-9
 
 
-class InvalidPoseError(ValueError):
+class InvalidPoseError(VsdrakeError, ValueError):
     """Raised for a pose that is not a finite homogeneous transform of shape (..., 4, 4)."""
 
 
-class UnreachablePoseError(ValueError):
+class UnreachablePoseError(VsdrakeError, ValueError):
     """Raised when no IK branch reaches the pose within the Table A.2 joint limits."""
 
 

@@ -28,6 +28,7 @@ from vsdrake.kinematics import (
     inverse_kinematics,
     validate_q,
 )
+from vsdrake.errors import VsdrakeError
 
 __all__ = [
     "VisualModel",
@@ -45,7 +46,7 @@ __all__ = [
 ]
 
 
-class FeatureError(ValueError):
+class FeatureError(VsdrakeError, ValueError):
     """Raised for an image-feature vector of the wrong size or with non-finite entries."""
 
 

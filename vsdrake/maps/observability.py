@@ -19,6 +19,7 @@ import numpy as np
 
 from vsdrake.kinematics import forward_kinematics, geometric_jacobian, validate_q
 from vsdrake.maps.mimo import ToolModel, h_jacobian
+from vsdrake.errors import InvalidArgumentError
 
 __all__ = ["ToolObservability", "tool_observability"]
 
@@ -67,7 +68,7 @@ def tool_observability(q_T, model: ToolModel, *, tip=(0.0, 0.0, 0.127), sigma_px
         that of the observable part (largest / smallest non-zero singular value).
     """
     if not (np.isfinite(sigma_px) and sigma_px > 0):
-        raise ValueError(f"sigma_px must be > 0; got {sigma_px!r}")
+        raise InvalidArgumentError(f"sigma_px must be > 0; got {sigma_px!r}")
     q_T = validate_q(q_T)
     J = h_jacobian(q_T, model)
     _, s, Vt = np.linalg.svd(J, full_matrices=False)

@@ -7,6 +7,7 @@ should come out in (2.8 mm in section 5.4, or f_v in pixels).
 from __future__ import annotations
 
 import numpy as np
+from vsdrake.errors import InvalidArgumentError, VsdrakeError
 
 __all__ = [
     "SisoDomainError",
@@ -22,14 +23,14 @@ __all__ = [
 ]
 
 
-class SisoDomainError(ValueError):
+class SisoDomainError(VsdrakeError, ValueError):
     """An image coordinate or angle outside the domain of a SISO map."""
 
 
 def _check_positive(**kw):
     for k, v in kw.items():
         if not (np.isfinite(v) and v > 0):
-            raise ValueError(f"{k} must be a finite positive number; got {v!r}")
+            raise InvalidArgumentError(f"{k} must be a finite positive number; got {v!r}")
 
 
 def siso_camera_on_robot(q_V, phi, F):
@@ -107,5 +108,5 @@ def siso_camera_and_tool_inverse(v, q_V_bar, L_VT, L_t, F):
 def siso_in_view(bearing, alpha):
     """|bearing| <= alpha / 2: the point is inside the angle of field (eq. 3.176)."""
     if not (0 < alpha < np.pi):
-        raise ValueError(f"angle of field alpha must be in (0, pi) rad; got {alpha}")
+        raise InvalidArgumentError(f"angle of field alpha must be in (0, pi) rad; got {alpha}")
     return np.abs(np.asarray(bearing)) <= alpha / 2

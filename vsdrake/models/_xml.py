@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from vsdrake.errors import InvalidArgumentError
 
 __all__ = [
     "fmt",
@@ -31,7 +32,7 @@ def fmt(x: float) -> str:
     """A float as text: 15 significant digits, no ``-0``, no ``6e-17`` noise."""
     x = float(x)
     if not math.isfinite(x):
-        raise ValueError(f"cannot write a non-finite number ({x!r}) into a model file")
+        raise InvalidArgumentError(f"cannot write a non-finite number ({x!r}) into a model file")
     if abs(x) < _SNAP:
         return "0"
     # Snap values that are integers up to round-off (e.g. 0.9999999999999999).

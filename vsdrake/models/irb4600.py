@@ -41,6 +41,7 @@ from vsdrake.models._xml import (
     rpy_from_rotation,
     transform,
 )
+from vsdrake.errors import VsdrakeError
 
 __all__ = [
     "ModelError",
@@ -75,7 +76,7 @@ _METAL = Rgba(0.62, 0.62, 0.64, 1.0)
 _NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")
 
 
-class ModelError(ValueError):
+class ModelError(VsdrakeError, ValueError):
     """Invalid input to a model generator or loader (bad length, name, inertia...)."""
 
 

@@ -19,6 +19,7 @@ import numpy as np
 from vsdrake.config import ConfigError, load_yaml
 from vsdrake.resources import data_dir
 from vsdrake.kinematics import IRB4600, inverse_kinematics
+from vsdrake.errors import InvalidArgumentError
 
 __all__ = [
     "CameraPlacement",
@@ -48,7 +49,7 @@ def look_at(p_WC, p_WT) -> np.ndarray:
     z = np.asarray(p_WT, float) - p_WC
     n = np.linalg.norm(z)
     if n == 0:
-        raise ValueError("look_at target coincides with the camera position")
+        raise InvalidArgumentError("look_at target coincides with the camera position")
     z /= n
     x = np.cross(z, [0.0, 0.0, 1.0])
     if np.linalg.norm(x) < 1e-9:  # looking straight down/up: baseline along +y of W

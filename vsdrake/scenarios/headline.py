@@ -22,6 +22,7 @@ import numpy as np
 from vsdrake.scenarios.mimo import R1R2_DEMO_START_OFFSET_DEG
 from vsdrake.scenarios.output import json_safe, write_metrics
 from vsdrake.scenarios import mimo
+from vsdrake.errors import InvalidArgumentError
 
 __all__ = ["HEADLINE_SCENARIOS", "HEADLINE_RUNS", "run", "results_table"]
 
@@ -131,7 +132,7 @@ def run(name: str = "headline", *, out=None, duration=None, meshcat=None, featur
     """Run the headline scenarios into ``out``; return {"rows": [...], "all_agree": bool, ...}."""
 
     if name != "headline":
-        raise ValueError(f"unknown scenario {name!r}; valid: ['headline']")
+        raise InvalidArgumentError(f"unknown scenario {name!r}; valid: ['headline']")
     stream = sys.stdout if stream is None else stream
     out = Path("results") if out is None else Path(out)
     rows = []

@@ -22,6 +22,7 @@ from vsdrake.models.scene import DEFAULT_SCENE_PATH
 from vsdrake.models.irb4600 import IRB4600_MAX_SPEED_DEG_S
 from vsdrake.diagrams.visual_system import VisualScenario, simulate_visual
 from vsdrake.kinematics import JOINT_LIMITS, inverse_kinematics
+from vsdrake.errors import InvalidArgumentError
 
 __all__ = ["MIMO_SCENARIOS", "DISSERTATION_CLAIMS", "tool_scenario", "tool_metrics", "run"]
 
@@ -135,24 +136,24 @@ def tool_scenario(name: str, *, duration: float | None = None, **overrides) -> T
       of :data:`SCENARIO_1_START_OFFSET_DEG`.
     """
     if name not in MIMO_SCENARIOS or not name.startswith("tool-"):
-        raise ValueError(f"unknown MIMO scenario {name!r}; valid names: {sorted(MIMO_SCENARIOS)}")
+        raise InvalidArgumentError(f"unknown MIMO scenario {name!r}; valid names: {sorted(MIMO_SCENARIOS)}")
     valid = (set(ToolScenario.__dataclass_fields__) - {"q_start_deg"}) | {"bolt", "start_offset_deg"}
     bad = sorted(set(overrides) - valid)
     if bad:
-        raise ValueError(f"unknown option(s) {bad} for {name}; valid options: {sorted(valid)}")
+        raise InvalidArgumentError(f"unknown option(s) {bad} for {name}; valid options: {sorted(valid)}")
     kw = dict(overrides)
     bolt = kw.pop("bolt", None)
     start_offset = kw.pop("start_offset_deg", None)
     if start_offset is not None:
         start_offset = np.asarray(start_offset, float)
         if name != "tool-scenario-1":
-            raise ValueError(f"start_offset_deg applies to tool-scenario-1 only (the others start at Table 7.1's "
+            raise InvalidArgumentError(f"start_offset_deg applies to tool-scenario-1 only (the others start at Table 7.1's "
                              f"pose); got it for {name}")
         if start_offset.shape != (6,) or not np.all(np.isfinite(start_offset)):
-            raise ValueError(f"start_offset_deg must be 6 finite angles (deg); got {overrides['start_offset_deg']!r}")
+            raise InvalidArgumentError(f"start_offset_deg must be 6 finite angles (deg); got {overrides['start_offset_deg']!r}")
     if bolt is not None:
         if name.endswith("-printed"):
-            raise ValueError(f"bolt applies to the reference-scene scenarios, not {name} (its target is printed)")
+            raise InvalidArgumentError(f"bolt applies to the reference-scene scenarios, not {name} (its target is printed)")
         kw["scene"] = replace(kw.get("scene") or load_scene(), bolt=bolt)  # the Scene validates it
     if name.endswith("-printed"):
         kw.setdefault("scene", printed_scene())
@@ -380,7 +381,7 @@ def visual_scenario(name: str, *, duration: float | None = None, **overrides):
     valid = set(VisualScenario.__dataclass_fields__)
     bad = sorted(set(overrides) - valid)
     if bad:
-        raise ValueError(f"unknown option(s) {bad} for {name}; valid options: {sorted(valid)}")
+        raise InvalidArgumentError(f"unknown option(s) {bad} for {name}; valid options: {sorted(valid)}")
     kw = dict(overrides)
     kw.setdefault("d_q_deg", [1.0] * 6 if name.startswith("visual-scenario-2") else [0.0] * 6)
     if name in TABLE_7_2:
@@ -614,10 +615,10 @@ def robustness_sweep(lengths=("L2", "L4"), scales=(0.5, 0.6, 0.7, 0.8, 0.9, 1.0,
     from concurrent.futures import ProcessPoolExecutor
 
     if system not in ("tool", "visual"):
-        raise ValueError(f"system must be 'tool' or 'visual'; got {system!r}")
+        raise InvalidArgumentError(f"system must be 'tool' or 'visual'; got {system!r}")
     for length in lengths:
         if length not in _LENGTHS:
-            raise ValueError(f"unknown length {length!r}; valid names: {sorted(_LENGTHS)}")
+            raise InvalidArgumentError(f"unknown length {length!r}; valid names: {sorted(_LENGTHS)}")
     jobs = [(length, float(s), duration) for length in lengths for s in scales]
     point = _sweep_point if system == "tool" else _visual_sweep_point
     with ProcessPoolExecutor(max_workers=workers) as pool:

@@ -8,6 +8,7 @@ import os
 from pathlib import Path
 
 import numpy as np
+from vsdrake.errors import InvalidArgumentError
 
 __all__ = ["write_metrics", "write_timeseries", "save_figure", "json_safe"]
 
@@ -57,7 +58,7 @@ def write_timeseries(out, t, columns: dict, name: str = "timeseries.csv") -> Pat
         if a.ndim == 1:
             a = a[:, None]
         if a.shape[0] != t.shape[0]:
-            raise ValueError(f"column {key!r} has {a.shape[0]} rows, t has {t.shape[0]}")
+            raise InvalidArgumentError(f"column {key!r} has {a.shape[0]} rows, t has {t.shape[0]}")
         header += [key] if a.shape[1] == 1 else [f"{key}[{i}]" for i in range(a.shape[1])]
         data.append(a)
     path = Path(out) / name

@@ -72,6 +72,7 @@ from vsdrake.scenarios.output import save_figure
 from vsdrake.diagrams.scene import build_scene, set_scene_positions
 from vsdrake.diagrams.visual_system import VisualScenario, simulate_visual
 from vsdrake.diagrams.tool_system import simulate_tool
+from vsdrake.errors import VsdrakeError
 
 __all__ = [
     "SEQUENCE_SCENARIOS",
@@ -105,11 +106,11 @@ RECORDING_FPS = 64.0
 _DEFAULT_STAGE_DURATION_S = 2.0
 
 
-class HandOverError(ValueError):
+class HandOverError(VsdrakeError, ValueError):
     """A stage's result cannot be handed to the next stage (unreachable, or markers not in view)."""
 
 
-class SequenceError(ValueError):
+class SequenceError(VsdrakeError, ValueError):
     """A stage failed; raised by :func:`run` after every output (and the summary) is written.
 
     ``metrics`` holds the summary that ``OUT/metrics.json`` has.

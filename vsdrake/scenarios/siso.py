@@ -59,6 +59,7 @@ from vsdrake.control.youla import ParameterRangeError
 from vsdrake.diagrams.siso import METHODS, SisoToolConfig, SisoVisualConfig
 from vsdrake.diagrams.siso import build_siso_tool, build_siso_visual
 from vsdrake.scenarios.output import save_figure, write_metrics, write_timeseries
+from vsdrake.errors import InvalidArgumentError
 
 __all__ = [
     "SISO_CONFIGS",
@@ -98,13 +99,13 @@ SISO_SCENARIOS: dict[str, str] = {k: v.description for k, v in SISO_CONFIGS.item
 def scenario_config(name: str, **overrides) -> SisoVisualConfig | SisoToolConfig:
     """The config of scenario ``name`` with optional field overrides (validated)."""
     if name not in SISO_CONFIGS:
-        raise ValueError(f"unknown SISO scenario {name!r}; valid names: {', '.join(SISO_CONFIGS)}")
+        raise InvalidArgumentError(f"unknown SISO scenario {name!r}; valid names: {', '.join(SISO_CONFIGS)}")
     cfg = SISO_CONFIGS[name]
     if overrides:
         valid = {f.name for f in dataclasses.fields(cfg)}
         bad = sorted(set(overrides) - valid)
         if bad:
-            raise ValueError(f"unknown field(s) {bad} for {name}; valid fields: {', '.join(sorted(valid))}")
+            raise InvalidArgumentError(f"unknown field(s) {bad} for {name}; valid fields: {', '.join(sorted(valid))}")
         cfg = dataclasses.replace(cfg, **overrides)
     return cfg
 
@@ -389,7 +390,7 @@ def run(name: str, *, out: Path, zetas: list[float] | None = None, method: str |
 
     cfg = scenario_config(name)
     if method is not None and method not in METHODS:
-        raise ValueError(f"unknown SISO method {method!r}; valid methods: {', '.join(METHODS)}")
+        raise InvalidArgumentError(f"unknown SISO method {method!r}; valid methods: {', '.join(METHODS)}")
     methods = [method] if method else list(cfg.methods)
     zetas = list(cfg.zetas if zetas is None else zetas)
     if not zetas or any(not (np.isfinite(z) and z > 0) for z in zetas):

@@ -26,6 +26,7 @@ from scipy.special import ndtr
 
 from vsdrake.vision.averaging import pictures_needed as _pictures_needed
 from vsdrake.vision.noise import NoiseField, NoiseWell
+from vsdrake.errors import InvalidArgumentError, InvalidTypeError
 
 __all__ = [
     "SearchConfig",
@@ -77,17 +78,17 @@ class SearchConfig:
 
     def __post_init__(self):
         if not (math.isfinite(self.E_bound) and self.E_bound >= 0):
-            raise ValueError(f"E_bound must be a finite energy >= 0 W s; got {self.E_bound!r}")
+            raise InvalidArgumentError(f"E_bound must be a finite energy >= 0 W s; got {self.E_bound!r}")
         if not (math.isfinite(self.E_T) and self.E_T >= 0):
-            raise ValueError(f"E_T must be a finite energy >= 0 W s; got {self.E_T!r}")
+            raise InvalidArgumentError(f"E_T must be a finite energy >= 0 W s; got {self.E_T!r}")
         if not (math.isfinite(self.K_est) and self.K_est > 0):
-            raise ValueError(f"K_est must be > 0 (eq. 4.1); got {self.K_est!r}")
+            raise InvalidArgumentError(f"K_est must be > 0 (eq. 4.1); got {self.K_est!r}")
         if not (math.isfinite(self.K_sd) and self.K_sd >= 0):
-            raise ValueError(f"K_sd must be >= 0 1/m (eq. 4.13); got {self.K_sd!r}")
+            raise InvalidArgumentError(f"K_sd must be >= 0 1/m (eq. 4.13); got {self.K_sd!r}")
         if not (isinstance(self.max_iterations, (int, np.integer)) and self.max_iterations >= 0):
-            raise ValueError(f"max_iterations must be an integer >= 0; got {self.max_iterations!r}")
+            raise InvalidArgumentError(f"max_iterations must be an integer >= 0; got {self.max_iterations!r}")
         if self.tie_break not in ("random", "first"):
-            raise ValueError(f"tie_break must be 'random' or 'first'; got {self.tie_break!r}")
+            raise InvalidArgumentError(f"tie_break must be 'random' or 'first'; got {self.tie_break!r}")
 
 
 @dataclass
@@ -125,11 +126,11 @@ def validated_sigma(sigma, positions, label: str = "node") -> np.ndarray:
     P = np.atleast_2d(np.asarray(positions, float))
     s = np.asarray(sigma, float).reshape(-1)
     if s.size != len(P):
-        raise ValueError(f"the noise field returned {s.size} values for {len(P)} positions")
+        raise InvalidArgumentError(f"the noise field returned {s.size} values for {len(P)} positions")
     bad = ~np.isfinite(s) | (s < 0)
     if bad.any():
         i = int(np.nonzero(bad)[0][0])
-        raise ValueError(
+        raise InvalidArgumentError(
             f"the noise field returned an invalid sigma {float(s[i])!r} at {label} {i} {P[i].tolist()} "
             f"({int(bad.sum())} {label}(s)); sigma must be finite and >= 0"
         )
@@ -140,7 +141,7 @@ def sigma_function(field):
     """The p -> sigma function of a NoiseField (``.sigma``) or a callable; TypeError otherwise."""
     fn = field.sigma if hasattr(field, "sigma") else field
     if not callable(fn):
-        raise TypeError(f"field must be a NoiseField or a callable p -> sigma; got {type(field).__name__}")
+        raise InvalidTypeError(f"field must be a NoiseField or a callable p -> sigma; got {type(field).__name__}")
     return fn
 
 
@@ -158,7 +159,7 @@ class FieldEnvironment:
 
     def __init__(self, nodes, field, sigma_target: float):
         if not (np.isfinite(sigma_target) and sigma_target > 0):
-            raise ValueError(f"sigma_target must be a finite number > 0; got {sigma_target!r}")
+            raise InvalidArgumentError(f"sigma_target must be a finite number > 0; got {sigma_target!r}")
         self.nodes = np.asarray(nodes, float)
         self.sigma = field_sigma(field, self.nodes)
         self.sigma_target = float(sigma_target)
@@ -174,18 +175,18 @@ def estimate_pictures(nodes, explored_idx, explored_N, K_est: float) -> np.ndarr
     P = np.asarray(nodes, float)
     idx = np.asarray(explored_idx, int)
     if len(idx) == 0:
-        raise ValueError("eq. (4.1) needs at least one explored node")
+        raise InvalidArgumentError("eq. (4.1) needs at least one explored node")
     return idw_estimate(np.linalg.norm(P[:, None, :] - P[idx][None, :, :], axis=-1), explored_N, K_est)
 
 
 def idw_estimate(distances, explored_N, K_est: float) -> np.ndarray:
     """Eq. (4.1) from the distances ED(P_x, P_i) (n, n_explored) of n nodes to the explored ones."""
     if not (np.isfinite(K_est) and K_est > 0):
-        raise ValueError(f"K_est must be > 0 (eq. 4.1); got {K_est!r}")
+        raise InvalidArgumentError(f"K_est must be > 0 (eq. 4.1); got {K_est!r}")
     D = np.asarray(distances, float)
     Ne = np.asarray(explored_N, float)
     if D.ndim != 2 or D.shape[1] != len(Ne) or len(Ne) == 0:
-        raise ValueError(f"distances must be (n, {len(Ne)}) for {len(Ne)} explored node(s); got {D.shape}")
+        raise InvalidArgumentError(f"distances must be (n, {len(Ne)}) for {len(Ne)} explored node(s); got {D.shape}")
     zero = D == 0
     with np.errstate(divide="ignore"):
         logD = np.log(np.where(zero, 1.0, D))
@@ -203,7 +204,7 @@ def clipped_normal_mean(mu, sigma, m) -> np.ndarray:
     mu, sigma, m = np.broadcast_arrays(np.asarray(mu, float), np.asarray(sigma, float), np.asarray(m, float))
     shape = mu.shape
     if np.any(sigma < 0):
-        raise ValueError("sigma must be >= 0")
+        raise InvalidArgumentError("sigma must be >= 0")
     out = np.atleast_1d(np.minimum(mu, m).astype(float))
     mu, sigma, m = np.atleast_1d(mu), np.atleast_1d(sigma), np.atleast_1d(m)
     pos = sigma > 0
@@ -238,7 +239,7 @@ def feasible_set(E_from_current, E_bound: float) -> np.ndarray:
 def explorable_set(E_from_current, E_to_best, E_bound: float, E_T: float) -> np.ndarray:
     """Eqs. (4.6)/(4.9): feasible if E_bound > E_T, else E(P_c, P) + E(P, P_exp_min) <= E_bound."""
     if E_bound < 0:
-        raise ValueError(f"E_bound must be >= 0 W s; got {E_bound!r}")
+        raise InvalidArgumentError(f"E_bound must be >= 0 W s; got {E_bound!r}")
     E1 = np.asarray(E_from_current)
     if E_bound > E_T:
         return E1 <= E_bound
@@ -265,7 +266,7 @@ def initial_nodes(nodes, resolution: float | None = None, *, perpendicular_tol: 
     """
     P = np.asarray(nodes, float)
     if len(P) < 4:
-        raise ValueError(f"need at least 4 nodes for the initial set; got {len(P)}")
+        raise InvalidArgumentError(f"need at least 4 nodes for the initial set; got {len(P)}")
     if resolution is None:
         D = np.linalg.norm(P[:, None] - P[None], axis=-1)
         np.fill_diagonal(D, np.inf)
@@ -287,7 +288,7 @@ def initial_nodes(nodes, resolution: float | None = None, *, perpendicular_tol: 
     used[[i, j]] = True
     ok &= ~used[:, None] & ~used[None, :]
     if not ok.any():
-        raise ValueError("no boundary node pair is perpendicular to the first one within the tolerance")
+        raise InvalidArgumentError("no boundary node pair is perpendicular to the first one within the tolerance")
     k, l = np.unravel_index(np.argmax(np.where(ok, D, -1)), D.shape)
     return [int(bidx[i]), int(bidx[j]), int(bidx[k]), int(bidx[l])]
 
@@ -341,23 +342,23 @@ class CameraSearch:
         E = np.asarray(energy, float)
         m = len(P)
         if P.ndim != 2 or P.shape[1] != 3 or m == 0:
-            raise ValueError(f"nodes must be a non-empty (m, 3) array of positions; got shape {P.shape}")
+            raise InvalidArgumentError(f"nodes must be a non-empty (m, 3) array of positions; got shape {P.shape}")
         if E.shape != (m, m) or not np.all(np.isfinite(E)) or np.any(E < 0):
-            raise ValueError(f"energy must be a finite non-negative ({m}, {m}) matrix")
+            raise InvalidArgumentError(f"energy must be a finite non-negative ({m}, {m}) matrix")
         if not isinstance(config, SearchConfig):
-            raise TypeError(f"config must be a SearchConfig; got {type(config).__name__}")
+            raise InvalidTypeError(f"config must be a SearchConfig; got {type(config).__name__}")
         if int(start) != start or not 0 <= start < m:
-            raise ValueError(f"start must index a node (0..{m - 1}); got {start}")
+            raise InvalidArgumentError(f"start must index a node (0..{m - 1}); got {start}")
         self.nodes, self.energy, self.config, self.start = P, E, config, int(start)
         if distances is None:
             distances = np.linalg.norm(P[:, None, :] - P[None, :, :], axis=-1)  # eq. (4.4), once
         self._distances = np.asarray(distances, float)
         if self._distances.shape != (m, m):
-            raise ValueError(f"distances must be ({m}, {m}); got {self._distances.shape}")
+            raise InvalidArgumentError(f"distances must be ({m}, {m}); got {self._distances.shape}")
         self.initial = [int(i) for i in (initial_nodes(P) if initial is None else initial)]
         bad = [i for i in self.initial if not 0 <= i < m]
         if bad:
-            raise ValueError(f"initial nodes must index nodes (0..{m - 1}); got {bad}")
+            raise InvalidArgumentError(f"initial nodes must index nodes (0..{m - 1}); got {bad}")
 
     # -- helpers -----------------------------------------------------------------
     def _best(self, st: SearchState):
@@ -369,7 +370,7 @@ class CameraSearch:
     @staticmethod
     def _check_pictures(N, node) -> int:
         if N is None or isinstance(N, bool) or not np.isfinite(N) or int(N) != N or N < 1:
-            raise ValueError(f"the number of pictures at node {node} must be an integer >= 1; got {N!r}")
+            raise InvalidArgumentError(f"the number of pictures at node {node} must be an integer >= 1; got {N!r}")
         return int(N)
 
     # -- protocol ----------------------------------------------------------------
@@ -554,7 +555,7 @@ def two_minima_field(nodes, seed: int, *, base_sigma: float = 12.0, max_tries: i
         field = NoiseField(base_sigma=base_sigma, wells=wells, min_sigma=0.5)
         if len(lattice_local_minima(P, field.sigma(P))) == 2:
             return field
-    raise ValueError(f"no two-minima field found in {max_tries} draws for these {len(P)} nodes")  # pragma: no cover
+    raise InvalidArgumentError(f"no two-minima field found in {max_tries} draws for these {len(P)} nodes")  # pragma: no cover
 
 
 def lattice_local_minima(nodes, values, resolution: float | None = None) -> np.ndarray:

@@ -29,6 +29,7 @@ from vsdrake.search.algorithm import (
 )
 from vsdrake.search.baselines import brute_force, cheapest_first, gp_lcb, greedy_nearest_best
 from vsdrake.search.problem import central_node, make_field
+from vsdrake.errors import InvalidArgumentError
 
 __all__ = [
     "TABLE_4_2",
@@ -94,7 +95,7 @@ class Trials:
         self.energy = np.asarray(energy, float)
         self.seeds = [int(s) for s in seeds]
         if not self.seeds:
-            raise ValueError("Trials needs at least one seed")
+            raise InvalidArgumentError("Trials needs at least one seed")
         self.field = field
         self.initial = initial_nodes(self.nodes)
         self.distances = np.linalg.norm(self.nodes[:, None] - self.nodes[None], axis=-1)
@@ -131,7 +132,7 @@ class Trials:
             elif name == "gp_lcb":
                 out.append(gp_lcb(self.nodes, self.energy, t.environment, start=t.start, E_bound=E_bound, **kw))
             else:
-                raise ValueError("baseline must be one of ['brute_force', 'cheapest_first', 'gp_lcb', "
+                raise InvalidArgumentError("baseline must be one of ['brute_force', 'cheapest_first', 'gp_lcb', "
                                  f"'greedy_nearest_best']; got {name!r}")
         return out
 
@@ -172,7 +173,7 @@ def sensitivity_table(trials: Trials, parameter: str, values=SENSITIVITY_VALUES,
     Defaults are section 4.4's: E_bound = 20 W s, E_T = 2 W s, K_est = 5, K_sd = 50 1/m.
     """
     if parameter not in ("K_est", "K_sd"):
-        raise ValueError(f"parameter must be 'K_est' or 'K_sd'; got {parameter!r}")
+        raise InvalidArgumentError(f"parameter must be 'K_est' or 'K_sd'; got {parameter!r}")
     rows = []
     for v in values:
         kw = {"K_est": K_est, "K_sd": K_sd, parameter: float(v)}

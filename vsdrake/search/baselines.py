@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from vsdrake.search.algorithm import SearchResult
+from vsdrake.errors import InvalidArgumentError
 
 __all__ = ["brute_force", "greedy_nearest_best", "cheapest_first", "gp_lcb"]
 
@@ -81,7 +82,7 @@ def _guarded_walk(choose, energy, environment, start, E_bound, max_iterations):
     """Shared loop: ``choose(cur, candidates, explored) -> node``; candidates keep the return guarantee."""
     E = np.asarray(energy, float)
     if not (np.isfinite(E_bound) and E_bound >= 0):
-        raise ValueError(f"E_bound must be a finite energy >= 0 W s; got {E_bound!r}")
+        raise InvalidArgumentError(f"E_bound must be a finite energy >= 0 W s; got {E_bound!r}")
     m = len(E)
     cur = int(start)
     budget = float(E_bound)
@@ -153,11 +154,11 @@ def gp_lcb(nodes, energy, environment, *, start: int = 0, E_bound: float = 12.0,
     """
     P = np.asarray(nodes, float)
     if not (np.isfinite(kappa) and kappa >= 0):
-        raise ValueError(f"kappa must be a finite number >= 0; got {kappa!r}")
+        raise InvalidArgumentError(f"kappa must be a finite number >= 0; got {kappa!r}")
     if length_scale is None:
         length_scale = 0.1 * float(np.linalg.norm(P.max(0) - P.min(0)))
     if not (np.isfinite(length_scale) and length_scale > 0):
-        raise ValueError(f"length_scale must be > 0 m; got {length_scale!r}")
+        raise InvalidArgumentError(f"length_scale must be > 0 m; got {length_scale!r}")
 
     def choose(cur, cand, explored):
         idx = np.fromiter(explored.keys(), int)

@@ -56,6 +56,7 @@ from scipy.linalg import solve_continuous_lyapunov
 from vsdrake.kinematics import inverse_kinematics
 from vsdrake.models.irb4600 import IRB4600_ACTUATOR, ActuatorParameters
 from vsdrake.search.space import camera_poses
+from vsdrake.errors import InvalidArgumentError
 
 __all__ = [
     "unit_response",
@@ -75,9 +76,9 @@ __all__ = [
 
 def check_taus(tau, tau_d):
     if not (math.isfinite(tau) and tau > 0):
-        raise ValueError(f"tau_in must be > 0 s; got {tau!r}")
+        raise InvalidArgumentError(f"tau_in must be > 0 s; got {tau!r}")
     if not (math.isfinite(tau_d) and tau_d >= 0):
-        raise ValueError(f"tau_delay must be >= 0 s; got {tau_d!r}")
+        raise InvalidArgumentError(f"tau_delay must be >= 0 s; got {tau_d!r}")
 
 
 def unit_response(t, tau: float = 0.01, tau_d: float = 0.0):
@@ -170,7 +171,7 @@ class EnergyModel:
     def __post_init__(self):
         check_taus(self.tau_in, self.tau_delay)
         if self.model not in ("reflected", "literal"):
-            raise ValueError(f"model must be 'reflected' or 'literal'; got {self.model!r}")
+            raise InvalidArgumentError(f"model must be 'reflected' or 'literal'; got {self.model!r}")
 
     @property
     def rotor_inertia(self) -> float:

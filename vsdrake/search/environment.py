@@ -16,6 +16,7 @@ import numpy as np
 from vsdrake.camera import ZED2
 from vsdrake.vision.averaging import pictures_needed
 from vsdrake.vision.noise_estimation import estimate_noise_sigma
+from vsdrake.errors import InvalidArgumentError
 
 __all__ = ["default_search_camera", "estimate_pictures_from_images"]
 
@@ -35,9 +36,9 @@ def estimate_pictures_from_images(images, sigma_target: float, **estimator_optio
     ``estimator_options`` go to :func:`vsdrake.vision.estimate_noise_sigma` (e.g. ``weak_texture``).
     """
     if not (np.isfinite(sigma_target) and sigma_target > 0):
-        raise ValueError(f"sigma_target must be a finite number > 0; got {sigma_target!r}")
+        raise InvalidArgumentError(f"sigma_target must be a finite number > 0; got {sigma_target!r}")
     images = list(images)
     if not images:
-        raise ValueError("estimate_pictures_from_images needs at least one image")
+        raise InvalidArgumentError("estimate_pictures_from_images needs at least one image")
     sigma = float(np.mean([estimate_noise_sigma(img, **estimator_options) for img in images]))
     return sigma, pictures_needed(sigma, sigma_target)

@@ -21,6 +21,7 @@ import numpy as np
 
 from vsdrake.search.algorithm import SearchConfig, dissertation_field, random_field, two_minima_field
 from vsdrake.search.space import OperationalSpace
+from vsdrake.errors import InvalidArgumentError
 
 __all__ = ["SearchProblem", "FIELDS", "make_field", "central_node"]
 
@@ -67,11 +68,11 @@ class SearchProblem:
         m = len(self.space.nodes)
         E = np.asarray(self.energy, float)
         if E.shape != (m, m):
-            raise ValueError(f"energy must be ({m}, {m}) for {m} nodes; got {E.shape}")
+            raise InvalidArgumentError(f"energy must be ({m}, {m}) for {m} nodes; got {E.shape}")
         if not (np.isfinite(self.sigma_target) and self.sigma_target > 0):
-            raise ValueError(f"sigma_target must be a finite number > 0; got {self.sigma_target!r}")
+            raise InvalidArgumentError(f"sigma_target must be a finite number > 0; got {self.sigma_target!r}")
         if int(self.start) != self.start or not 0 <= self.start < m:
-            raise ValueError(f"start must index a node (0..{m - 1}); got {self.start!r}")
+            raise InvalidArgumentError(f"start must index a node (0..{m - 1}); got {self.start!r}")
 
     @property
     def nodes(self) -> np.ndarray:
@@ -101,4 +102,4 @@ def make_field(kind: str, nodes, seed: int = 0, *, base_sigma: float = 12.0):
         return random_field(nodes, seed, base_sigma=base_sigma)
     if kind == "two_minima":
         return two_minima_field(nodes, seed, base_sigma=base_sigma)
-    raise ValueError(f"field must be one of {list(FIELDS)}; got {kind!r}")
+    raise InvalidArgumentError(f"field must be one of {list(FIELDS)}; got {kind!r}")

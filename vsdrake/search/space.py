@@ -27,6 +27,7 @@ import numpy as np
 
 from vsdrake.camera.stereo import ZED2, StereoCamera
 from vsdrake.kinematics import IRB4600, RobotParameters, ik_branches
+from vsdrake.errors import InvalidArgumentError, VsdrakeError
 
 __all__ = [
     "EmptyOperationalSpaceError",
@@ -46,7 +47,7 @@ __all__ = [
 R_VC_DOWN = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
 
 
-class EmptyOperationalSpaceError(ValueError):
+class EmptyOperationalSpaceError(VsdrakeError, ValueError):
     """The detectable cone and the dexterous sphere do not overlap (eq. 4.70 violated)."""
 
 
@@ -256,7 +257,7 @@ def build_operational_space(
         For a non-positive resolution.
     """
     if not (np.isfinite(resolution) and resolution > 0):
-        raise ValueError(f"resolution must be a positive number of metres; got {resolution!r}")
+        raise InvalidArgumentError(f"resolution must be a positive number of metres; got {resolution!r}")
     g = g or geometry()
     zlo, zhi = z_range(g)
     ymax = float(np.nanmax(y_range(g, np.linspace(zlo, zhi, 64))))

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 from vsdrake.sweeps.runner import plan, run_sweep
 from vsdrake.sweeps.report import write_report
+from vsdrake.errors import InvalidArgumentError
 
 __all__ = ["EXIT_INTERRUPTED", "SWEEP_HELP", "REPORT_HELP", "configure_sweep", "run_sweep_command",
            "configure_report", "run_report_command"]
@@ -39,7 +40,7 @@ def configure_sweep(p: argparse.ArgumentParser) -> None:
 
 def run_sweep_command(args) -> int:
     if args.workers is not None and args.workers < 1:
-        raise ValueError(f"--workers must be >= 1; got {args.workers}")
+        raise InvalidArgumentError(f"--workers must be >= 1; got {args.workers}")
     if args.dry_run:
         sweep, tasks = plan(args.file, studies=args.study)
         print(f"{sweep.name}: {len(tasks)} task(s) of {sweep.scenario}")

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import sys
 import time
+from vsdrake.errors import InvalidArgumentError
 
 __all__ = ["Progress", "format_duration"]
 
@@ -34,7 +35,7 @@ class Progress:
 
     def __init__(self, total: int, *, mode: str = "auto", stream=None, interval: float = 10.0, label: str = "sweep"):
         if mode not in ("auto", "bar", "log", "none"):
-            raise ValueError(f"progress mode must be auto, bar, log or none; got {mode!r}")
+            raise InvalidArgumentError(f"progress mode must be auto, bar, log or none; got {mode!r}")
         self.stream = sys.stderr if stream is None else stream
         if mode == "auto":
             mode = "bar" if getattr(self.stream, "isatty", lambda: False)() else "log"

@@ -37,6 +37,7 @@ from vsdrake.scenarios import mimo, search
 from vsdrake.diagrams.tool_system import ToolScenario
 from vsdrake.diagrams.visual_system import VisualScenario
 from vsdrake.scenarios.registry import apply_overrides
+from vsdrake.errors import InvalidTypeError
 
 __all__ = ["Target", "get_target", "sweepable_scenarios", "to_plain"]
 
@@ -242,7 +243,7 @@ class Target:
         if self.kind == "python":
             metrics = self._run_function()(**kw)
             if not isinstance(metrics, dict):
-                raise TypeError(f"{self.scenario} returned {type(metrics).__name__}, not a metrics dict")
+                raise InvalidTypeError(f"{self.scenario} returned {type(metrics).__name__}, not a metrics dict")
             return metrics
 
         return run_inner_loop_step(self.config(kwargs), out=None, scene=_default_scene())

@@ -15,6 +15,7 @@ import time
 import traceback
 from vsdrake.sweeps.spec import _canonical, parse_path
 from vsdrake.sweeps.targets import get_target
+from vsdrake.errors import VsdrakeError
 
 __all__ = ["run_task", "CodeVersionMismatch", "MissingMetricError", "select_metrics", "flatten_scalars",
            "RUN_INFO_COLUMNS", "OK", "FAILED"]
@@ -28,11 +29,11 @@ RUN_INFO_COLUMNS = ("wall_time_s", "cpu_time_s", "worker", "started_at", "ended_
 _MAX_TRACEBACK = 4000
 
 
-class CodeVersionMismatch(RuntimeError):
+class CodeVersionMismatch(VsdrakeError, RuntimeError):
     """The worker's vsdrake code differs from the client's: its rows would be mislabelled."""
 
 
-class MissingMetricError(KeyError):
+class MissingMetricError(VsdrakeError, KeyError):
     """A requested metric is not in the scenario's results."""
 
     def __str__(self):

@@ -8,6 +8,7 @@ from pydrake.systems.framework import LeafSystem
 from vsdrake.control.adaptive import AdaptiveYoulaLaw
 from vsdrake.kinematics import singularity_measure
 from vsdrake.maps.mimo import ToolModel, VisualModel, h_jacobian, hbar, phi, psi_jacobian
+from vsdrake.errors import InvalidArgumentError, InvalidTypeError
 
 __all__ = ["AdaptiveYoulaController"]
 
@@ -57,7 +58,7 @@ class AdaptiveYoulaController(LeafSystem):
                  dls_measure: str = "kinematic", **dls):
         super().__init__()
         if dls_measure not in ("kinematic", "features"):
-            raise ValueError(f"dls_measure must be 'kinematic' (the arm's singularity measure) or 'features' "
+            raise InvalidArgumentError(f"dls_measure must be 'kinematic' (the arm's singularity measure) or 'features' "
                              f"(J's sigma_min / sigma_1); got {dls_measure!r}")
         if isinstance(model, ToolModel):
             self._rank = model.observable_rank
@@ -68,7 +69,7 @@ class AdaptiveYoulaController(LeafSystem):
             self._estimate_fn = lambda f, q_prev: phi(f, model, q_prev, refine=refine)
             jacobian = lambda q: psi_jacobian(q, model)  # noqa: E731
         else:
-            raise TypeError(f"model must be a ToolModel or a VisualModel; got {type(model).__name__}")
+            raise InvalidTypeError(f"model must be a ToolModel or a VisualModel; got {type(model).__name__}")
         params = model.params
         self._measure_fn = ((lambda q: float(singularity_measure(q, params))) if dls_measure == "kinematic"
                             else (lambda q: None))
@@ -78,7 +79,7 @@ class AdaptiveYoulaController(LeafSystem):
         if (not points or len(set(points)) != len(points)
                 or not all(isinstance(i, (int, np.integer)) and not isinstance(i, bool) and 0 <= i < model.n_points
                            for i in points)):
-            raise ValueError(f"feedback_points must be distinct integer marker indices in 0..{model.n_points - 1}; "
+            raise InvalidArgumentError(f"feedback_points must be distinct integer marker indices in 0..{model.n_points - 1}; "
                              f"got {feedback_points!r}")
         self.feedback_points = tuple(int(i) for i in points)
         if len(self.feedback_points) < model.n_points:
@@ -91,11 +92,11 @@ class AdaptiveYoulaController(LeafSystem):
             self._rank = min(self._rank, 3 * len(self.feedback_points) - 1 if len(self.feedback_points) == 2
                              else 3 * len(self.feedback_points))
         if estimate not in ("features", "encoders"):
-            raise ValueError(f"estimate must be 'features' or 'encoders'; got {estimate!r}")
+            raise InvalidArgumentError(f"estimate must be 'features' or 'encoders'; got {estimate!r}")
         self._estimate = estimate
         q_initial = np.asarray(q_initial, float)
         if q_initial.shape != (6,) or not np.all(np.isfinite(q_initial)):
-            raise ValueError(f"q_initial must be 6 finite joint angles; got {q_initial!r}")
+            raise InvalidArgumentError(f"q_initial must be 6 finite joint angles; got {q_initial!r}")
         self.law = AdaptiveYoulaLaw(zeta=zeta, omega_n=omega_n, tau_in=tau_in, period=period, **dls)
         self.period = float(period)
         n_f = 3 * model.n_points

@@ -8,6 +8,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
 from vsdrake.kinematics import IRB4600, RobotParameters, inverse_kinematics, validate_q
+from vsdrake.errors import InvalidArgumentError
 
 __all__ = ["IkFeedforward"]
 
@@ -43,9 +44,9 @@ class IkFeedforward(LeafSystem):
         super().__init__()
         q_initial = validate_q(q_initial, "q_initial")
         if q_initial.shape != (6,):
-            raise ValueError(f"q_initial must have shape (6,); got {q_initial.shape}")
+            raise InvalidArgumentError(f"q_initial must have shape (6,); got {q_initial.shape}")
         if not (np.isfinite(period) and period > 0):
-            raise ValueError(f"period must be > 0 s; got {period}")
+            raise InvalidArgumentError(f"period must be > 0 s; got {period}")
         self._params = params
         self._pose_port = self.DeclareAbstractInputPort("target_pose", AbstractValue.Make(RigidTransform()))
         self._state = self.DeclareDiscreteState(q_initial)

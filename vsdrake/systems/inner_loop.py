@@ -12,6 +12,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from vsdrake.models.irb4600 import IRB4600_ACTUATOR, ActuatorParameters
+from vsdrake.errors import InvalidArgumentError
 
 __all__ = ["FeedbackLinearization", "ActuatorModel", "joint_damping_vector", "motor_electrics"]
 
@@ -57,15 +58,15 @@ class FeedbackLinearization(LeafSystem):
     def __init__(self, model):
         super().__init__()
         if not model.is_finalized():
-            raise ValueError("FeedbackLinearization needs a finalized MultibodyPlant as its model")
+            raise InvalidArgumentError("FeedbackLinearization needs a finalized MultibodyPlant as its model")
         self._model = model
         self._model_context = model.CreateDefaultContext()
         nq, nv, nu = model.num_positions(), model.num_velocities(), model.num_actuators()
         if nq != nv:
-            raise ValueError(f"the model must have nq == nv (revolute joints only); got nq={nq}, nv={nv}")
+            raise InvalidArgumentError(f"the model must have nq == nv (revolute joints only); got nq={nq}, nv={nv}")
         B = model.MakeActuationMatrix()
         if B.shape != (nv, nu) or not np.allclose(np.abs(B).sum(axis=1), 1.0):
-            raise ValueError("every generalized velocity of the model needs exactly one actuator")
+            raise InvalidArgumentError("every generalized velocity of the model needs exactly one actuator")
         self._B_pinv = np.linalg.pinv(B)
         self._damping = joint_damping_vector(model)
         self._nq = nq

@@ -18,6 +18,7 @@ from vsdrake.maps.mimo import (
     tool_points_in_camera,
 )
 from vsdrake.maps.references import reference_tied_features
+from vsdrake.errors import InvalidArgumentError, InvalidTypeError
 
 __all__ = ["CameraOnRobotMap", "CameraAndToolMap", "FramePrediction", "ReferenceTiedTarget"]
 
@@ -155,9 +156,9 @@ class FramePrediction(LeafSystem):
     def __init__(self, feature_map, n_points: int):
         super().__init__()
         if not callable(feature_map):
-            raise TypeError(f"feature_map must be callable q -> features; got {type(feature_map).__name__}")
+            raise InvalidTypeError(f"feature_map must be callable q -> features; got {type(feature_map).__name__}")
         if int(n_points) != n_points or n_points < 1:
-            raise ValueError(f"n_points must be an integer >= 1; got {n_points!r}")
+            raise InvalidArgumentError(f"n_points must be an integer >= 1; got {n_points!r}")
         self._map = feature_map
         self._frame = self.DeclareVectorInputPort("frame_features", 3 * int(n_points))
         self._frame_q = self.DeclareVectorInputPort("frame_q", 6)
@@ -220,9 +221,9 @@ class ReferenceTiedTarget(LeafSystem):
         super().__init__()
         self._cut = np.inf if cut_time is None else float(cut_time)
         if not (np.isfinite(period) and period > 0):
-            raise ValueError(f"period must be > 0 s; got {period!r}")
+            raise InvalidArgumentError(f"period must be > 0 s; got {period!r}")
         if isinstance(num_frames, bool) or int(num_frames) != num_frames or num_frames < 1:
-            raise ValueError(f"num_frames must be an integer >= 1; got {num_frames!r}")
+            raise InvalidArgumentError(f"num_frames must be an integer >= 1; got {num_frames!r}")
         self._p_BR = np.asarray(p_BR, float)
         self._p_BI = np.asarray(p_BI_target, float)
         self._camera = camera
@@ -230,7 +231,7 @@ class ReferenceTiedTarget(LeafSystem):
         n_ref, k = self._p_BR.shape[0], self._p_BI.shape[0]
         fallback = np.asarray(fallback, float)
         if fallback.shape != (3 * k,):
-            raise ValueError(f"fallback must hold {3 * k} features; got shape {fallback.shape}")
+            raise InvalidArgumentError(f"fallback must hold {3 * k} features; got shape {fallback.shape}")
         self._n_ref, self._k = n_ref, k
         m = 3 * n_ref
         #: state slices: per-marker sums of the averaged readings, readings per marker, tracks, rms, desired

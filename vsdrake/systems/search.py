@@ -26,6 +26,7 @@ from vsdrake.search.algorithm import CameraSearch, SearchResult, SearchState, fi
 from vsdrake.vision.averaging import pictures_needed
 from vsdrake.vision.detection import as_rgb
 from vsdrake.vision.noise_estimation import estimate_noise_sigma
+from vsdrake.errors import InvalidArgumentError, InvalidTypeError
 
 __all__ = ["CameraPosition", "FieldNoiseLevel", "NoiseLevelEstimator", "PicturesNeeded", "CameraSearchDriver",
            "DriverLog"]
@@ -136,7 +137,7 @@ class PicturesNeeded(LeafSystem):
     def __init__(self, sigma_target: float):
         super().__init__()
         if not (np.isfinite(sigma_target) and sigma_target > 0):
-            raise ValueError(f"sigma_target must be a finite number > 0; got {sigma_target!r}")
+            raise InvalidArgumentError(f"sigma_target must be a finite number > 0; got {sigma_target!r}")
         self._sigma_target = float(sigma_target)
         self._sigma_port = self.DeclareVectorInputPort(name="noise_sigma", size=1)
         self.DeclareVectorOutputPort("pictures_needed", 1, self._calc_pictures_needed)
@@ -208,14 +209,14 @@ class CameraSearchDriver(LeafSystem):
                  v_tolerance: float = 1e-4, max_move_time: float = 2.0):
         super().__init__()
         if not isinstance(search, CameraSearch):
-            raise TypeError(f"search must be a CameraSearch; got {type(search).__name__}")
+            raise InvalidTypeError(f"search must be a CameraSearch; got {type(search).__name__}")
         q_nodes = np.asarray(q_nodes, float)
         if q_nodes.shape != (len(search.nodes), 6) or not np.all(np.isfinite(q_nodes)):
-            raise ValueError(f"q_nodes must be a finite ({len(search.nodes)}, 6) array; got {q_nodes.shape}")
+            raise InvalidArgumentError(f"q_nodes must be a finite ({len(search.nodes)}, 6) array; got {q_nodes.shape}")
         for name, v in (("period", period), ("q_tolerance", q_tolerance), ("v_tolerance", v_tolerance),
                         ("max_move_time", max_move_time)):
             if not (np.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be a finite number > 0; got {v!r}")
+                raise InvalidArgumentError(f"{name} must be a finite number > 0; got {v!r}")
         self._search = search
         self._q_nodes = q_nodes
         self._q_tol, self._v_tol, self._max_move = float(q_tolerance), float(v_tolerance), float(max_move_time)
@@ -274,7 +275,7 @@ class CameraSearchDriver(LeafSystem):
     def _measure(self, context) -> int:
         N = float(self._pictures_port.Eval(context)[0])
         if not (np.isfinite(N) and N >= 1 and N == int(N)):
-            raise ValueError(f"pictures_needed must be an integer >= 1; got {N!r}")
+            raise InvalidArgumentError(f"pictures_needed must be an integer >= 1; got {N!r}")
         return int(N)
 
     def _calc_q_ref(self, context, output):

@@ -20,6 +20,7 @@ from vsdrake.control.feedback_linearization import ToolFLModel, VisualFLModel
 from vsdrake.control.youla import ParameterRangeError
 from vsdrake.maps.siso import siso_camera_and_tool_inverse, siso_camera_on_robot_inverse
 from vsdrake.systems.switch import BumplessSwitch  # noqa: F401  (re-export)
+from vsdrake.errors import InvalidArgumentError
 
 __all__ = [
     "SisoCameraOnRobot",
@@ -278,7 +279,7 @@ class FeedbackLinearizationInterface(LeafSystem):
     def __init__(self, model: VisualFLModel | ToolFLModel, disturbance_estimate: str = "measured"):
         super().__init__()
         if disturbance_estimate not in ("measured", "zero"):
-            raise ValueError(f"disturbance_estimate must be 'measured' or 'zero'; got {disturbance_estimate!r}")
+            raise InvalidArgumentError(f"disturbance_estimate must be 'measured' or 'zero'; got {disturbance_estimate!r}")
         self._model = model
         self._measured = disturbance_estimate == "measured"
         self._U_port = self.DeclareVectorInputPort(name="virtual_input", size=1)

@@ -40,6 +40,7 @@ from pydrake.systems.framework import (
     UnrestrictedUpdateEvent,
     WitnessFunctionDirection,
 )
+from vsdrake.errors import InvalidArgumentError
 
 __all__ = ["BumplessSwitch", "MEASURED", "ESTIMATED"]
 
@@ -93,11 +94,11 @@ class BumplessSwitch(LeafSystem):
     def __init__(self, size: int = 1, time_constant: float = 0.05, period: float | None = None):
         super().__init__()
         if not (isinstance(size, (int, np.integer)) and size >= 1):
-            raise ValueError(f"size must be a positive integer; got {size!r}")
+            raise InvalidArgumentError(f"size must be a positive integer; got {size!r}")
         if not (np.isfinite(time_constant) and time_constant > 0):
-            raise ValueError(f"time_constant must be a finite number of seconds > 0; got {time_constant!r}")
+            raise InvalidArgumentError(f"time_constant must be a finite number of seconds > 0; got {time_constant!r}")
         if period is not None and not (np.isfinite(period) and period > 0):
-            raise ValueError(f"period must be None (continuous) or a finite number of seconds > 0; got {period!r}")
+            raise InvalidArgumentError(f"period must be None (continuous) or a finite number of seconds > 0; got {period!r}")
         self._n = int(size)
         self.time_constant = float(time_constant)
         self.period = None if period is None else float(period)

@@ -33,6 +33,7 @@ from vsdrake.vision.detection import (
 from vsdrake.vision.noise import NoiseField, add_image_noise
 from vsdrake.vision.supersampling import bin_window, marker_window_half_size, window_geometry
 from vsdrake.maps import ToolModel, VisualModel, h_map, psi
+from vsdrake.errors import InvalidArgumentError
 
 __all__ = ["ImageNoise", "ImageAverager", "FeaturesFromImages", "SupersampledStereoWindows", "CameraFeedCut",
            "TrackedPrediction"]
@@ -95,7 +96,7 @@ class ImageNoise(LeafSystem):
         super().__init__()
         self._field = noise_field if isinstance(noise_field, NoiseField) else NoiseField.constant(float(noise_field))
         if int(seed) != seed or seed < 0:
-            raise ValueError(f"seed must be an integer >= 0; got {seed!r}")
+            raise InvalidArgumentError(f"seed must be an integer >= 0; got {seed!r}")
         self._seed = int(seed)
         self._gain = poisson_gain
         self._default_position = np.asarray(default_position, float)
@@ -157,13 +158,13 @@ class ImageAverager(LeafSystem):
                  motion_size: int = 0, motion_tolerance_px: float = 0.05):
         super().__init__()
         if int(num_frames) != num_frames or num_frames < 1:
-            raise ValueError(f"num_frames must be an integer >= 1; got {num_frames!r}")
+            raise InvalidArgumentError(f"num_frames must be an integer >= 1; got {num_frames!r}")
         if not (np.isfinite(period) and period > 0):
-            raise ValueError(f"period must be > 0 s; got {period!r}")
+            raise InvalidArgumentError(f"period must be > 0 s; got {period!r}")
         if mode not in ("block", "running"):
-            raise ValueError(f"mode must be 'block' or 'running'; got {mode!r}")
+            raise InvalidArgumentError(f"mode must be 'block' or 'running'; got {mode!r}")
         if not (np.isfinite(motion_tolerance_px) and motion_tolerance_px > 0):
-            raise ValueError(f"motion_tolerance_px must be > 0; got {motion_tolerance_px!r}")
+            raise InvalidArgumentError(f"motion_tolerance_px must be > 0; got {motion_tolerance_px!r}")
         self._n = int(num_frames)
         self._mode = mode
         self._tol = float(motion_tolerance_px)
@@ -279,11 +280,11 @@ class FeaturesFromImages(LeafSystem):
         super().__init__()
         self._markers = tuple(markers)
         if not self._markers or not all(isinstance(m, MarkerSpec) for m in self._markers):
-            raise ValueError("markers must be a non-empty sequence of MarkerSpec")
+            raise InvalidArgumentError("markers must be a non-empty sequence of MarkerSpec")
         n = len(self._markers)
         nominal = np.asarray(nominal_features, float).reshape(-1)
         if nominal.size != 3 * n:
-            raise ValueError(f"nominal_features must have {3 * n} entries; got {nominal.size}")
+            raise InvalidArgumentError(f"nominal_features must have {3 * n} entries; got {nominal.size}")
         self._nominal = nominal
         self._camera = camera
         self._params = params
@@ -391,13 +392,13 @@ class SupersampledStereoWindows(LeafSystem):
         super().__init__()
         k = int(samples_per_pixel)
         if k != samples_per_pixel or k < 2:
-            raise ValueError(f"samples_per_pixel must be an integer >= 2; got {samples_per_pixel!r}")
+            raise InvalidArgumentError(f"samples_per_pixel must be an integer >= 2; got {samples_per_pixel!r}")
         if int(n_markers) != n_markers or n_markers < 1:
-            raise ValueError(f"n_markers must be an integer >= 1; got {n_markers!r}")
+            raise InvalidArgumentError(f"n_markers must be an integer >= 1; got {n_markers!r}")
         if not (np.isfinite(marker_diameter) and marker_diameter > 0):
-            raise ValueError(f"marker_diameter must be > 0 m; got {marker_diameter!r}")
+            raise InvalidArgumentError(f"marker_diameter must be > 0 m; got {marker_diameter!r}")
         if len(lenses) != 2:
-            raise ValueError(f"lenses must be (left, right); got {len(lenses)}")
+            raise InvalidArgumentError(f"lenses must be (left, right); got {len(lenses)}")
         self._camera, self._k, self._n = camera, k, int(n_markers)
         self._lenses = tuple(lenses)
         self._diameter, self._margin, self._renderer = float(marker_diameter), float(margin_px), renderer_name
@@ -466,9 +467,9 @@ class CameraFeedCut(LeafSystem):
     def __init__(self, period: float, size: int, cut_time: float):
         super().__init__()
         if not (np.isfinite(period) and period > 0):
-            raise ValueError(f"period must be > 0 s; got {period!r}")
+            raise InvalidArgumentError(f"period must be > 0 s; got {period!r}")
         if not (np.isfinite(cut_time) and cut_time >= 0):
-            raise ValueError(f"cut_time must be >= 0 s; got {cut_time!r}")
+            raise InvalidArgumentError(f"cut_time must be >= 0 s; got {cut_time!r}")
         self._cut = float(cut_time)
         self._input = self.DeclareVectorInputPort("u0", int(size))
         self._state = self.DeclareDiscreteState(int(size))
@@ -515,7 +516,7 @@ class TrackedPrediction(LeafSystem):
     def __init__(self, n_points: int):
         super().__init__()
         if int(n_points) != n_points or n_points < 1:
-            raise ValueError(f"n_points must be an integer >= 1; got {n_points!r}")
+            raise InvalidArgumentError(f"n_points must be an integer >= 1; got {n_points!r}")
         self._n = int(n_points)
         self._tracked = self.DeclareVectorInputPort("tracked_features", 3 * self._n)
         self._valid = self.DeclareVectorInputPort("tracked_valid", self._n)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from vsdrake.errors import InvalidArgumentError, InvalidTypeError
 
 __all__ = ["average_images", "pictures_needed", "averaged_sigma"]
 
@@ -31,28 +32,28 @@ def average_images(frames) -> np.ndarray:
     if isinstance(frames, np.ndarray):
         stack = frames
         if stack.ndim < 3:
-            raise ValueError(f"frames must be a sequence of images or an (N, H, W[, C]) array; got shape {stack.shape}")
+            raise InvalidArgumentError(f"frames must be a sequence of images or an (N, H, W[, C]) array; got shape {stack.shape}")
     else:
         frames = list(frames)
         if not frames:
-            raise ValueError("average_images needs at least one frame")
+            raise InvalidArgumentError("average_images needs at least one frame")
         shapes = {np.shape(f) for f in frames}
         if len(shapes) != 1:
-            raise ValueError(f"all frames must have the same shape; got {sorted(shapes)}")
+            raise InvalidArgumentError(f"all frames must have the same shape; got {sorted(shapes)}")
         stack = np.stack([np.asarray(f) for f in frames])
     if stack.shape[0] < 1:
-        raise ValueError("average_images needs at least one frame")
+        raise InvalidArgumentError("average_images needs at least one frame")
     if stack.dtype == bool or not (np.issubdtype(stack.dtype, np.integer) or np.issubdtype(stack.dtype, np.floating)):
-        raise TypeError(f"frames must be uint8 or float images; got dtype {stack.dtype}")
+        raise InvalidTypeError(f"frames must be uint8 or float images; got dtype {stack.dtype}")
     return stack.mean(axis=0, dtype=np.float64)
 
 
 def averaged_sigma(sigma: float, n: int) -> float:
     """sigma / sqrt(N): the noise left after averaging N frames (eq. 1.5)."""
     if not (np.isfinite(sigma) and sigma >= 0):
-        raise ValueError(f"sigma must be a finite number >= 0; got {sigma!r}")
+        raise InvalidArgumentError(f"sigma must be a finite number >= 0; got {sigma!r}")
     if int(n) != n or n < 1:
-        raise ValueError(f"the number of frames must be an integer >= 1; got {n!r}")
+        raise InvalidArgumentError(f"the number of frames must be an integer >= 1; got {n!r}")
     return float(sigma) / math.sqrt(n)
 
 
@@ -66,9 +67,9 @@ def pictures_needed(sigma: float, sigma_target: float) -> int:
         ``sigma`` is negative or not finite.
     """
     if not (np.isfinite(sigma_target) and sigma_target > 0):
-        raise ValueError(f"sigma_target must be a finite number > 0; got {sigma_target!r}")
+        raise InvalidArgumentError(f"sigma_target must be a finite number > 0; got {sigma_target!r}")
     if not (np.isfinite(sigma) and sigma >= 0):
-        raise ValueError(f"sigma must be a finite number >= 0; got {sigma!r}")
+        raise InvalidArgumentError(f"sigma must be a finite number >= 0; got {sigma!r}")
     ratio2 = (float(sigma) / float(sigma_target)) ** 2
     # Guard against round-off such as (0.3 / 0.1)^2 = 9.000000000000002.
     return max(1, math.ceil(ratio2 * (1 - 1e-12)))

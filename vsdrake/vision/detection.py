@@ -47,6 +47,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from vsdrake.camera.stereo import ZED2, StereoCamera
+from vsdrake.errors import InvalidArgumentError, VsdrakeError
 
 __all__ = [
     "COLOURS",
@@ -76,7 +77,7 @@ _REFINE_METHODS = ("centroid", "circle", "silhouette", "sphere")
 COLOURS = {"red": 0, "green": 1, "blue": 2}
 
 
-class ImageFormatError(ValueError):
+class ImageFormatError(VsdrakeError, ValueError):
     """Raised for an image of the wrong shape or dtype."""
 
 
@@ -89,7 +90,7 @@ class MarkerSpec:
 
     def __post_init__(self):
         if self.colour not in COLOURS:
-            raise ValueError(f"marker colour must be one of {sorted(COLOURS)}; got {self.colour!r}")
+            raise InvalidArgumentError(f"marker colour must be one of {sorted(COLOURS)}; got {self.colour!r}")
 
 
 #: R1..R3: red reference markers (docs/scene.md).
@@ -168,15 +169,15 @@ class DetectorParams:
         for name in positive:
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
-                raise ValueError(f"DetectorParams.{name} must be > 0; got {v!r}")
+                raise InvalidArgumentError(f"DetectorParams.{name} must be > 0; got {v!r}")
         if not 0 < self.gate_fraction < 0.5:
-            raise ValueError(f"DetectorParams.gate_fraction must be in (0, 0.5); got {self.gate_fraction!r}")
+            raise InvalidArgumentError(f"DetectorParams.gate_fraction must be in (0, 0.5); got {self.gate_fraction!r}")
         if self.refine not in _REFINE_METHODS:
-            raise ValueError(f"DetectorParams.refine must be one of {sorted(_REFINE_METHODS)}; got {self.refine!r}")
+            raise InvalidArgumentError(f"DetectorParams.refine must be one of {sorted(_REFINE_METHODS)}; got {self.refine!r}")
         if self.max_shift_px is not None and not self.max_shift_px > 0:
-            raise ValueError(f"DetectorParams.max_shift_px must be > 0 or None; got {self.max_shift_px!r}")
+            raise InvalidArgumentError(f"DetectorParams.max_shift_px must be > 0 or None; got {self.max_shift_px!r}")
         if int(self.max_candidates) < 1:
-            raise ValueError(f"DetectorParams.max_candidates must be >= 1; got {self.max_candidates!r}")
+            raise InvalidArgumentError(f"DetectorParams.max_candidates must be >= 1; got {self.max_candidates!r}")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -216,7 +217,7 @@ def colour_score(rgb, colour: str, chroma_penalty: float = 2.0) -> np.ndarray:
     images a float32 score.
     """
     if colour not in COLOURS:
-        raise ValueError(f"colour must be one of {sorted(COLOURS)}; got {colour!r}")
+        raise InvalidArgumentError(f"colour must be one of {sorted(COLOURS)}; got {colour!r}")
     ch = COLOURS[colour]
     o1, o2 = [c for c in range(3) if c != ch]
     x = np.asarray(rgb)
@@ -422,9 +423,9 @@ def silhouette_center(rgb, colour: str, u0: float, v0: float, radius: float, *, 
     marker has no silhouette there.
     """
     if colour not in COLOURS:
-        raise ValueError(f"colour must be one of {sorted(COLOURS)}; got {colour!r}")
+        raise InvalidArgumentError(f"colour must be one of {sorted(COLOURS)}; got {colour!r}")
     if not (np.isfinite(radius) and radius > 0):
-        raise ValueError(f"radius must be > 0 px; got {radius!r}")
+        raise InvalidArgumentError(f"radius must be > 0 px; got {radius!r}")
     r_out = float(radius) + float(margin)
     uc, vc = float(u0), float(v0)
     total = 0.0
@@ -481,7 +482,7 @@ def sphere_silhouette_fit(rgb, colour: str, u0: float, v0: float, depth: float, 
     Returns (u, v) or None when the silhouette cannot be measured there.
     """
     if not (np.isfinite(depth) and depth > 0):
-        raise ValueError(f"depth must be > 0 m; got {depth!r}")
+        raise InvalidArgumentError(f"depth must be > 0 m; got {depth!r}")
     radius_px = camera.f_u * 0.5 * diameter / depth
     x = np.array([float(u0), float(v0)])
     for attempt in range(2):  # a start more than 0.5 px off: refit on the window around the first fit
@@ -862,10 +863,10 @@ def detect_stereo_features(
     """
     markers = tuple(markers)
     if not markers or not all(isinstance(m, MarkerSpec) for m in markers):
-        raise ValueError("markers must be a non-empty sequence of MarkerSpec")
+        raise InvalidArgumentError("markers must be a non-empty sequence of MarkerSpec")
     pred = np.asarray(predicted, float)
     if pred.size != 3 * len(markers):
-        raise ValueError(f"predicted must hold [u_l, u_r, v] for {len(markers)} markers; got shape {pred.shape}")
+        raise InvalidArgumentError(f"predicted must hold [u_l, u_r, v] for {len(markers)} markers; got shape {pred.shape}")
     pred = pred.reshape(len(markers), 3)
     left = as_rgb(left_image, camera)
     right = as_rgb(right_image, camera)

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
+from vsdrake.errors import InvalidArgumentError, InvalidTypeError
 
 __all__ = ["NoiseWell", "NoiseField", "add_image_noise", "as_generator"]
 
@@ -29,7 +30,7 @@ def as_generator(rng) -> np.random.Generator:
     if isinstance(rng, np.random.Generator):
         return rng
     if rng is None:
-        raise ValueError("pass a seed or a numpy Generator: the noise must be reproducible")
+        raise InvalidArgumentError("pass a seed or a numpy Generator: the noise must be reproducible")
     return np.random.default_rng(rng)
 
 
@@ -48,11 +49,11 @@ class NoiseWell:
     def __post_init__(self):
         c = np.asarray(self.center, float)
         if c.shape != (3,) or not np.all(np.isfinite(c)):
-            raise ValueError(f"NoiseWell.center must be three finite numbers (m); got {self.center!r}")
+            raise InvalidArgumentError(f"NoiseWell.center must be three finite numbers (m); got {self.center!r}")
         if not np.isfinite(self.depth):
-            raise ValueError(f"NoiseWell.depth must be finite; got {self.depth!r}")
+            raise InvalidArgumentError(f"NoiseWell.depth must be finite; got {self.depth!r}")
         if not (np.isfinite(self.width) and self.width > 0):
-            raise ValueError(f"NoiseWell.width must be > 0 m; got {self.width!r}")
+            raise InvalidArgumentError(f"NoiseWell.width must be > 0 m; got {self.width!r}")
         object.__setattr__(self, "center", tuple(float(x) for x in c))
 
 
@@ -79,7 +80,7 @@ class NoiseField:
         for name in ("base_sigma", "min_sigma"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
-                raise ValueError(f"NoiseField.{name} must be a finite number >= 0; got {v!r}")
+                raise InvalidArgumentError(f"NoiseField.{name} must be a finite number >= 0; got {v!r}")
         wells = tuple(w if isinstance(w, NoiseWell) else NoiseWell(**w) for w in self.wells)
         object.__setattr__(self, "wells", wells)
 
@@ -107,7 +108,7 @@ class NoiseField:
         """sigma at camera position(s) ``p_WC`` of shape (3,) or (..., 3)."""
         p = np.asarray(p_WC, float)
         if p.ndim == 0 or p.shape[-1] != 3 or not np.all(np.isfinite(p)):
-            raise ValueError(f"p_WC must be finite with shape (..., 3); got shape {p.shape}")
+            raise InvalidArgumentError(f"p_WC must be finite with shape (..., 3); got shape {p.shape}")
         s = np.full(p.shape[:-1], float(self.base_sigma))
         for w in self.wells:
             d2 = np.sum((p - np.asarray(w.center)) ** 2, axis=-1)
@@ -148,13 +149,13 @@ def add_image_noise(
     """
     img = np.asarray(image)
     if img.dtype == bool or not (np.issubdtype(img.dtype, np.integer) or np.issubdtype(img.dtype, np.floating)):
-        raise TypeError(f"image must be uint8 or float grey levels; got dtype {img.dtype}")
+        raise InvalidTypeError(f"image must be uint8 or float grey levels; got dtype {img.dtype}")
     if img.ndim not in (2, 3) or (img.ndim == 3 and img.shape[2] not in (1, 3, 4)):
-        raise ValueError(f"image must have shape (H, W), (H, W, 3) or (H, W, 4); got {img.shape}")
+        raise InvalidArgumentError(f"image must have shape (H, W), (H, W, 3) or (H, W, 4); got {img.shape}")
     if not (np.isfinite(sigma) and sigma >= 0):
-        raise ValueError(f"sigma must be a finite number >= 0; got {sigma!r}")
+        raise InvalidArgumentError(f"sigma must be a finite number >= 0; got {sigma!r}")
     if poisson_gain is not None and not (np.isfinite(poisson_gain) and poisson_gain > 0):
-        raise ValueError(f"poisson_gain must be > 0 (or None); got {poisson_gain!r}")
+        raise InvalidArgumentError(f"poisson_gain must be > 0 (or None); got {poisson_gain!r}")
     rng = as_generator(rng)
     has_alpha = img.ndim == 3 and img.shape[2] == 4
     color = img[..., :3] if has_alpha else img

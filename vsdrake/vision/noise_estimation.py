@@ -36,6 +36,7 @@ import cv2
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 from scipy.stats import gamma
+from vsdrake.errors import InvalidArgumentError, InvalidTypeError
 
 __all__ = ["estimate_noise_sigma", "noise_eigenvalues", "algorithm1_sigma", "auto_stride"]
 
@@ -47,15 +48,15 @@ _WEAK_TEXTURE_ITERATIONS = 3
 def _validate(image):
     img = np.asarray(image)
     if img.dtype == bool or not (np.issubdtype(img.dtype, np.integer) or np.issubdtype(img.dtype, np.floating)):
-        raise TypeError(f"image must be an integer (e.g. uint8) or float array; got dtype {img.dtype}")
+        raise InvalidTypeError(f"image must be an integer (e.g. uint8) or float array; got dtype {img.dtype}")
     if img.ndim == 3 and img.shape[2] == 4:
         img = img[..., :3]  # RGBA: the alpha channel carries no noise
     if img.ndim == 3 and img.shape[2] == 1:
         img = img[..., 0]
     if img.ndim not in (2, 3) or (img.ndim == 3 and img.shape[2] != 3):
-        raise ValueError(f"image must be grey (H, W) or colour (H, W, 3|4); got shape {np.shape(image)}")
+        raise InvalidArgumentError(f"image must be grey (H, W) or colour (H, W, 3|4); got shape {np.shape(image)}")
     if not np.all(np.isfinite(img)):
-        raise ValueError("image contains non-finite values (NaN or inf)")
+        raise InvalidArgumentError("image contains non-finite values (NaN or inf)")
     return img
 
 
@@ -107,11 +108,11 @@ def noise_eigenvalues(image, *, patch_size: int = 7, stride: int = 3) -> np.ndar
     stack = img[..., None] if img.ndim == 2 else img
     d = int(patch_size)
     if stack.shape[0] < d or stack.shape[1] < d:
-        raise ValueError(f"image of shape {img.shape[:2]} is smaller than one {d} x {d} patch")
+        raise InvalidArgumentError(f"image of shape {img.shape[:2]} is smaller than one {d} x {d} patch")
     X = _patch_matrix(stack, d, int(stride))
     X -= X.mean(axis=0, dtype=np.float64).astype(np.float32)
     if X.shape[0] < 2 * X.shape[1]:
-        raise ValueError(
+        raise InvalidArgumentError(
             f"only {X.shape[0]} patches for {X.shape[1]} dimensions: use a larger image, a smaller "
             "patch_size or a smaller stride"
         )
@@ -133,12 +134,12 @@ def algorithm1_sigma(eigenvalues) -> float:
 def _estimate(stack, d: int, stride: int, weak_texture: bool) -> float:
     """sigma of one grey channel (H, W, 1) or of joint colour patches (H, W, c)."""
     if stack.shape[0] < d or stack.shape[1] < d:
-        raise ValueError(f"image of shape {stack.shape[:2]} is smaller than one {d} x {d} patch")
+        raise InvalidArgumentError(f"image of shape {stack.shape[:2]} is smaller than one {d} x {d} patch")
     X = _patch_matrix(stack, d, stride)
     X -= X.mean(axis=0, dtype=np.float64).astype(np.float32)  # centre before the float32 product
     r = X.shape[1]
     if X.shape[0] < 2 * r:
-        raise ValueError(
+        raise InvalidArgumentError(
             f"only {X.shape[0]} patches for {r} dimensions: use a larger image, a smaller patch_size "
             "or a smaller stride"
         )
@@ -209,13 +210,13 @@ def estimate_noise_sigma(
     """
     img = _validate(image)
     if int(patch_size) != patch_size or patch_size < 2:
-        raise ValueError(f"patch_size must be an integer >= 2; got {patch_size!r}")
+        raise InvalidArgumentError(f"patch_size must be an integer >= 2; got {patch_size!r}")
     if stride is None:
         stride = auto_stride(img.shape, int(patch_size), max_patches)
     if int(stride) != stride or stride < 1:
-        raise ValueError(f"stride must be an integer >= 1; got {stride!r}")
+        raise InvalidArgumentError(f"stride must be an integer >= 1; got {stride!r}")
     if channels not in ("separate", "joint"):
-        raise ValueError(f"channels must be one of ['joint', 'separate']; got {channels!r}")
+        raise InvalidArgumentError(f"channels must be one of ['joint', 'separate']; got {channels!r}")
     d, s = int(patch_size), int(stride)
     if img.ndim == 2:
         return _estimate(img[..., None], d, s, weak_texture)

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vsdrake.camera.stereo import StereoCamera
+from vsdrake.errors import InvalidArgumentError
 
 __all__ = ["WindowGeometry", "window_geometry", "virtual_rays", "bin_window", "marker_window_half_size"]
 
@@ -66,7 +67,7 @@ class WindowGeometry:
 def marker_window_half_size(camera: StereoCamera, depth: float, marker_diameter: float, margin_px: float = 6.0) -> int:
     """Half-size (sensor pixels) of a window that holds a marker of ``marker_diameter`` at ``depth``."""
     if not (np.isfinite(depth) and depth > 0):
-        raise ValueError(f"depth must be > 0 m; got {depth!r}")
+        raise InvalidArgumentError(f"depth must be > 0 m; got {depth!r}")
     radius = camera.f_u * marker_diameter / 2 / depth
     return int(np.ceil(radius + margin_px))
 
@@ -96,15 +97,15 @@ def window_geometry(camera: StereoCamera, u: float, v: float, half: int, samples
     """
     k = int(samples_per_pixel)
     if k != samples_per_pixel or k < 1:
-        raise ValueError(f"samples_per_pixel must be an integer >= 1; got {samples_per_pixel!r}")
+        raise InvalidArgumentError(f"samples_per_pixel must be an integer >= 1; got {samples_per_pixel!r}")
     if int(half) != half or half < 1:
-        raise ValueError(f"half must be an integer >= 1; got {half!r}")
+        raise InvalidArgumentError(f"half must be an integer >= 1; got {half!r}")
     W, H = int(camera.width), int(camera.height)
     uc, vc = int(round(u)), int(round(v))
     x0, x1 = max(uc - half, 0), min(uc + half, W - 1)
     y0, y1 = max(vc - half, 0), min(vc + half, H - 1)
     if x1 < x0 or y1 < y0:
-        raise ValueError(f"window centre ({u}, {v}) +- {half} px lies outside the {W} x {H} image")
+        raise InvalidArgumentError(f"window centre ({u}, {v}) +- {half} px lies outside the {W} x {H} image")
     width, height = x1 - x0 + 1, y1 - y0 + 1
     inv = np.array([1 / camera.f_u, 1 / camera.f_v])
 
@@ -164,7 +165,7 @@ def bin_window(geometry: WindowGeometry, virtual_image) -> np.ndarray:
     """
     img = np.asarray(virtual_image, float)
     if img.shape[:2] != (geometry.size, geometry.size):
-        raise ValueError(f"virtual image must be {geometry.size} x {geometry.size}; got {img.shape[:2]}")
+        raise InvalidArgumentError(f"virtual image must be {geometry.size} x {geometry.size}; got {img.shape[:2]}")
     flat = img.reshape(geometry.size * geometry.size, -1)
     keep = geometry.bins >= 0
     b = geometry.bins[keep]
