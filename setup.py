@@ -19,8 +19,12 @@ class BuildPyWithData(build_py):
         for name in ("models", "sweeps"):
             src = ROOT / name
             if src.is_dir():  # an sdist without them builds a wheel without them (data_dir then explains)
-                shutil.copytree(src, Path(self.build_lib) / "vsdrake" / "_data" / name, dirs_exist_ok=True,
-                                ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+                shutil.copytree(
+                    src,
+                    Path(self.build_lib) / "vsdrake" / "_data" / name,
+                    dirs_exist_ok=True,
+                    ignore=shutil.ignore_patterns("__pycache__", "*.pyc"),
+                )
 
 
 setup(cmdclass={"build_py": BuildPyWithData})

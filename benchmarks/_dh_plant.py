@@ -69,9 +69,13 @@ def build_dh_plant(params: RobotParameters = IRB4600, with_limits: bool = True) 
         a, alpha, d, offset = table[i]
         body = plant.AddRigidBody(f"link{i + 1}", inertia)
         F = plant.AddFrame(
-            FixedOffsetFrame(f"joint{i + 1}_parent", parent.body_frame(), RigidTransform(RotationMatrix.MakeZRotation(offset)))
+            FixedOffsetFrame(
+                f"joint{i + 1}_parent", parent.body_frame(), RigidTransform(RotationMatrix.MakeZRotation(offset))
+            )
         )
-        M = plant.AddFrame(FixedOffsetFrame(f"joint{i + 1}_child", body.body_frame(), _fixed_part(a, alpha, d).inverse()))
+        M = plant.AddFrame(
+            FixedOffsetFrame(f"joint{i + 1}_child", body.body_frame(), _fixed_part(a, alpha, d).inverse())
+        )
         if with_limits:
             joint = RevoluteJoint(f"joint{i + 1}", F, M, [0.0, 0.0, 1.0], limits[i, 0], limits[i, 1])
         else:

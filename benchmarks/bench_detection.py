@@ -39,8 +39,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from vsdrake.camera import ZED2  # noqa: E402
-from vsdrake.diagrams.scene import CellHandles, scene_plant, set_scene_positions  # noqa: E402
 from vsdrake.diagrams.rendered_features import sphere_detector_params  # noqa: E402
+from vsdrake.diagrams.scene import CellHandles, scene_plant, set_scene_positions  # noqa: E402
 from vsdrake.diagrams.stereo_rig import LENSES, build_stereo_rig  # noqa: E402
 from vsdrake.kinematics import UnreachablePoseError, inverse_kinematics  # noqa: E402
 from vsdrake.maps import ToolModel, VisualModel, h_map, points_in_camera_visual, psi, tool_points_in_camera  # noqa: E402
@@ -88,14 +88,14 @@ class PoseSet:
             self._render_group(scene, min(per_bolt, n_poses - len(self.poses)))
 
     def _render_group(self, scene, n):
-        diagram = build_stereo_rig(scene, camera=ZED2, export_label_images=True, supersample=self.k,
-                                   supersample_markers=len(MARKERS))
+        diagram = build_stereo_rig(
+            scene, camera=ZED2, export_label_images=True, supersample=self.k, supersample_markers=len(MARKERS)
+        )
         context = diagram.CreateDefaultContext()
         handles = CellHandles.from_plant(scene_plant(diagram))
         labels = [int(f.body().index()) for f in handles.reference_markers_frames + handles.tool_markers]
         visual = VisualModel.from_scene(scene, camera=ZED2)
         target = scene.X_TTe_target
-        p_C_cam = np.asarray(scene.camera.position, float)
         made, tries = 0, 0
         while made < n and tries < 60 * n:
             tries += 1
@@ -115,20 +115,31 @@ class PoseSet:
             radius = ZED2.f_u * scene.marker_diameter / 2 / p_C[:, 2]
             if not np.all(ZED2.visible(p_C, margin_px=float(radius.max()) + 3)):
                 continue
-            truth = np.vstack([psi(q_V, visual, allow_behind=True).reshape(-1, 3),
-                               h_map(q_T, tool, allow_behind=True).reshape(-1, 3)])
+            truth = np.vstack(
+                [psi(q_V, visual, allow_behind=True).reshape(-1, 3), h_map(q_T, tool, allow_behind=True).reshape(-1, 3)]
+            )
             set_scene_positions(diagram, context, q_V=q_V, q_T=q_T)
             diagram.GetInputPort("predicted_features").FixValue(context, truth.ravel())
             images = {}
             for lens in LENSES:
                 images[lens] = np.array(diagram.GetOutputPort(f"{lens}.rgb_image").Eval(context).data[:, :, :3])
                 images[lens + ".point"] = np.array(
-                    diagram.GetOutputPort(f"{lens}.point_sampled_rgb_image").Eval(context).data[:, :, :3])
+                    diagram.GetOutputPort(f"{lens}.point_sampled_rgb_image").Eval(context).data[:, :, :3]
+                )
                 lab = np.array(diagram.GetOutputPort(f"{lens}.label_image").Eval(context).data[:, :, 0])
                 images[lens + ".visible"] = np.array([np.count_nonzero(lab == i) for i in labels]) / (np.pi * radius**2)
             visible = np.minimum(images[LENSES[0] + ".visible"], images[LENSES[1] + ".visible"])
-            self.poses.append(dict(q_V=q_V, q_T=q_T, truth=truth, p_C=p_C, images=images, visible=visible,
-                                   bolt=np.asarray(scene.bolt, float)))
+            self.poses.append(
+                dict(
+                    q_V=q_V,
+                    q_T=q_T,
+                    truth=truth,
+                    p_C=p_C,
+                    images=images,
+                    visible=visible,
+                    bolt=np.asarray(scene.bolt, float),
+                )
+            )
             made += 1
         if made < n:
             raise RuntimeError(f"only {made} of {n} poses in view after {tries} tries")
@@ -139,7 +150,9 @@ def detect(pose, method: str, *, noise: float = 0.0, frames: int = 1, rng=None):
     point = method in ("circle", "silhouette-k1")
     left, right = (pose["images"][lens + (".point" if point else "")] for lens in LENSES)
     if noise > 0:
-        left, right = (average_images([add_image_noise(img, noise, rng) for _ in range(frames)]) for img in (left, right))
+        left, right = (
+            average_images([add_image_noise(img, noise, rng) for _ in range(frames)]) for img in (left, right)
+        )
     refine = {"circle": "circle", "silhouette-k1": "silhouette"}.get(method, method.split("-")[0])
     params = sphere_detector_params() if refine == "sphere" else DetectorParams(refine=refine)
     prediction = pose["truth"] + 0.6  # a tracking prediction off by 0.6 px
@@ -156,16 +169,35 @@ def error_table(poses, errors, *, min_visible: float = 0.9):
         e = e[ok]
         if len(e) == 0:
             out[m.name] = {"poses": int(vis.sum()), "valid_fraction": float(ok.mean()) if len(ok) else float("nan")}
-            out[m.name].update({key: float("nan") for key in ("rms_u_l", "rms_u_r", "rms_v", "mean_u_l", "mean_u_r",
-                                                             "mean_v", "disparity_rms", "disparity_p95", "max_abs")})
+            out[m.name].update(
+                {
+                    key: float("nan")
+                    for key in (
+                        "rms_u_l",
+                        "rms_u_r",
+                        "rms_v",
+                        "mean_u_l",
+                        "mean_u_r",
+                        "mean_v",
+                        "disparity_rms",
+                        "disparity_p95",
+                        "max_abs",
+                    )
+                }
+            )
             continue
         d = np.abs(e[:, 0] - e[:, 1])
         out[m.name] = {
-            "poses": int(vis.sum()), "valid_fraction": float(ok.mean()) if len(ok) else float("nan"),
-            "rms_u_l": float(np.sqrt(np.mean(e[:, 0] ** 2))), "rms_u_r": float(np.sqrt(np.mean(e[:, 1] ** 2))),
-            "rms_v": float(np.sqrt(np.mean(e[:, 2] ** 2))), "mean_u_l": float(e[:, 0].mean()),
-            "mean_u_r": float(e[:, 1].mean()), "mean_v": float(e[:, 2].mean()),
-            "disparity_rms": float(np.sqrt(np.mean(d**2))), "disparity_p95": float(np.percentile(d, 95)),
+            "poses": int(vis.sum()),
+            "valid_fraction": float(ok.mean()) if len(ok) else float("nan"),
+            "rms_u_l": float(np.sqrt(np.mean(e[:, 0] ** 2))),
+            "rms_u_r": float(np.sqrt(np.mean(e[:, 1] ** 2))),
+            "rms_v": float(np.sqrt(np.mean(e[:, 2] ** 2))),
+            "mean_u_l": float(e[:, 0].mean()),
+            "mean_u_r": float(e[:, 1].mean()),
+            "mean_v": float(e[:, 2].mean()),
+            "disparity_rms": float(np.sqrt(np.mean(d**2))),
+            "disparity_p95": float(np.percentile(d, 95)),
             "max_abs": float(np.abs(e).max()),
         }
     return out
@@ -183,14 +215,30 @@ def cramer_rao(pose, sigma: float, frames: int = 1):
     return np.array(out)
 
 
-def run(n_poses: int = 120, seed: int = 0, k: int = 5, noise_poses: int = 30, sigmas=(2.0, 5.0, 10.0), frames=10,
-        layout: str | None = None):
+def run(
+    n_poses: int = 120,
+    seed: int = 0,
+    k: int = 5,
+    noise_poses: int = 30,
+    sigmas=(2.0, 5.0, 10.0),
+    frames=10,
+    layout: str | None = None,
+):
     t0 = time.perf_counter()
     ps = PoseSet(n_poses, seed, k=k, layout=layout)
     render_s = time.perf_counter() - t0
     methods = ("circle", "silhouette-k1", f"silhouette-k{k}", f"sphere-k{k}")
-    result = {"poses": len(ps.poses), "k": k, "seed": seed, "tool_layout": ps.layout, "render_s": render_s,
-              "goals": GOALS, "noise_free": {}, "noisy": {}, "occluded": {}}
+    result = {
+        "poses": len(ps.poses),
+        "k": k,
+        "seed": seed,
+        "tool_layout": ps.layout,
+        "render_s": render_s,
+        "goals": GOALS,
+        "noise_free": {},
+        "noisy": {},
+        "occluded": {},
+    }
     visible = np.array([p["visible"] for p in ps.poses])
     result["visible_fraction_median"] = dict(zip([m.name for m in MARKERS], np.median(visible, axis=0).tolist()))
     for method in methods:
@@ -214,19 +262,30 @@ def run(n_poses: int = 120, seed: int = 0, k: int = 5, noise_poses: int = 30, si
 
 def _print(result):
     k = result["k"]
-    print(f"{result['poses']} poses (seed {result['seed']}, tool layout {result['tool_layout']}), renders {result['render_s']:.0f} s; fully visible markers only")
+    print(
+        f"{result['poses']} poses (seed {result['seed']}, tool layout {result['tool_layout']}), renders {result['render_s']:.0f} s; fully visible markers only"
+    )
     print("median visible fraction:", {n: round(v, 2) for n, v in result["visible_fraction_median"].items()})
-    print(f"{'method':16s} {'marker':6s} {'n':>4s} {'valid':>6s} {'u_l':>7s} {'u_r':>7s} {'v':>7s} {'disp':>7s} {'d p95':>7s}  goal")
+    print(
+        f"{'method':16s} {'marker':6s} {'n':>4s} {'valid':>6s} {'u_l':>7s} {'u_r':>7s} {'v':>7s} {'disp':>7s} {'d p95':>7s}  goal"
+    )
     for method, table in result["noise_free"].items():
         for name, r in table.items():
-            ok = (max(r["rms_u_l"], r["rms_u_r"], r["rms_v"]) <= GOALS["coordinate_rms"]
-                  and r["disparity_rms"] <= GOALS["disparity_rms"] and r["disparity_p95"] <= GOALS["disparity_p95"])
-            print(f"{method:16s} {name:6s} {r['poses']:4d} {r['valid_fraction']:6.2f} {r['rms_u_l']:7.3f} {r['rms_u_r']:7.3f} "
-                  f"{r['rms_v']:7.3f} {r['disparity_rms']:7.3f} {r['disparity_p95']:7.3f}  {'met' if ok else 'NOT met'}")
+            ok = (
+                max(r["rms_u_l"], r["rms_u_r"], r["rms_v"]) <= GOALS["coordinate_rms"]
+                and r["disparity_rms"] <= GOALS["disparity_rms"]
+                and r["disparity_p95"] <= GOALS["disparity_p95"]
+            )
+            print(
+                f"{method:16s} {name:6s} {r['poses']:4d} {r['valid_fraction']:6.2f} {r['rms_u_l']:7.3f} {r['rms_u_r']:7.3f} "
+                f"{r['rms_v']:7.3f} {r['disparity_rms']:7.3f} {r['disparity_p95']:7.3f}  {'met' if ok else 'NOT met'}"
+            )
     print("\nall poses, occluded markers included (sphere-k%d):" % k)
     for name, r in result["occluded"][f"sphere-k{k}"].items():
-        print(f"  {name:6s} n {r['poses']:4d} valid {r['valid_fraction']:.2f} max coord RMS "
-              f"{max(r['rms_u_l'], r['rms_u_r'], r['rms_v']):.3f} disp RMS {r['disparity_rms']:.3f}")
+        print(
+            f"  {name:6s} n {r['poses']:4d} valid {r['valid_fraction']:.2f} max coord RMS "
+            f"{max(r['rms_u_l'], r['rms_u_r'], r['rms_v']):.3f} disp RMS {r['disparity_rms']:.3f}"
+        )
     print(f"\nnoise (sphere-k{k}): u_l RMS / CRB of u (px)")
     for key, table in result["noisy"].items():
         print(f"  {key:14s} " + "  ".join(f"{n} {r['rms_u_l']:.3f}/{r['crb_u']:.3f}" for n, r in table.items()))
@@ -238,7 +297,9 @@ def main(argv=None):
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--k", type=int, default=5, help="rays per pixel side of the integrated windows (default 5)")
     parser.add_argument("--noise-poses", type=int, default=30, help="poses of the noise study (default 30)")
-    parser.add_argument("--layout", choices=sorted(TOOL_LAYOUTS), help="tool marker layout (default: the reference scene's)")
+    parser.add_argument(
+        "--layout", choices=sorted(TOOL_LAYOUTS), help="tool marker layout (default: the reference scene's)"
+    )
     parser.add_argument("--json", type=Path, help="write the results to this JSON file")
     args = parser.parse_args(argv)
     if args.poses < 1 or args.k < 2 or args.noise_poses < 1:

@@ -149,9 +149,7 @@ def bench_opw(X, q_true, q_prev, n_single, repeat, results, notes):
     results["opw_reach_fk_residual_max"] = float(res_all.max())
     qb = robot.batch_inverse(poses)
     okb = np.all(np.isfinite(qb), axis=-1)
-    results["opw_batch_inverse_fk_residual_max"] = float(
-        np.abs(forward_kinematics(qb[okb]) - X[okb]).max()
-    )
+    results["opw_batch_inverse_fk_residual_max"] = float(np.abs(forward_kinematics(qb[okb]) - X[okb]).max())
     results["opw_batch_inverse_nan_rows"] = int((~okb).sum())
     ours = ik_branches(X)
     n_bad, worst = match_branch_sets(ours, J, in_lim)
@@ -231,9 +229,7 @@ def main(argv=None):
     Q = ik_branches(X)
     ok = np.all(np.isfinite(Q), axis=-1)
     Xrep = np.broadcast_to(X[:, None], Q.shape[:2] + (4, 4))
-    results["vsdrake_ik_branches_fk_residual_max"] = float(
-        np.abs(forward_kinematics(Q[ok]) - Xrep[ok]).max()
-    )
+    results["vsdrake_ik_branches_fk_residual_max"] = float(np.abs(forward_kinematics(Q[ok]) - Xrep[ok]).max())
 
     # --- vsdrake single pose.
     ns = min(args.n_single, args.n)
@@ -274,8 +270,10 @@ def main(argv=None):
 
 def print_table(r):
     n = r["n"]
-    print(f"IRB 4600-45/2.05 IK benchmark, {n} random in-limit poses (seed {r['seed']}), "
-          f"Python {r['python']} on {r['machine']}")
+    print(
+        f"IRB 4600-45/2.05 IK benchmark, {n} random in-limit poses (seed {r['seed']}), "
+        f"Python {r['python']} on {r['machine']}"
+    )
     print()
     rows = [("vsdrake ik_branches (batch, 8 branches)", "vsdrake_ik_branches_us")]
     if "opw_reach_us" in r:
@@ -310,19 +308,17 @@ def print_table(r):
     print("-" * 71)
     if "ratio_vsdrake_branches_over_opw_reach" in r:
         x = r["ratio_vsdrake_branches_over_opw_reach"]
-        print(f"{'vsdrake ik_branches / opw reach (1 thread)':58s} {x:12.2f}x"
-              f"   ({'opw' if x > 1 else 'vsdrake'} faster)")
+        print(
+            f"{'vsdrake ik_branches / opw reach (1 thread)':58s} {x:12.2f}x   ({'opw' if x > 1 else 'vsdrake'} faster)"
+        )
     if "ratio_drake_cold_over_vsdrake_single" in r:
         x = r["ratio_drake_cold_over_vsdrake_single"]
-        print(f"{'Drake IK cold / vsdrake single (goal >= 100x)':58s} {x:12.1f}x   "
-              f"{'PASS' if x >= 100 else 'FAIL'}")
+        print(f"{'Drake IK cold / vsdrake single (goal >= 100x)':58s} {x:12.1f}x   {'PASS' if x >= 100 else 'FAIL'}")
         x = r["ratio_drake_warm_over_vsdrake_single_qprev"]
-        print(f"{'Drake IK warm / vsdrake single with q_prev':58s} {x:12.1f}x   "
-              f"{'PASS' if x >= 100 else 'FAIL'}")
+        print(f"{'Drake IK warm / vsdrake single with q_prev':58s} {x:12.1f}x   {'PASS' if x >= 100 else 'FAIL'}")
     for key, label in (("vsdrake_ik_single_us", "no q_prev"), ("vsdrake_ik_single_qprev_us", "q_prev")):
         g = r[key]
-        print(f"{'vsdrake single-pose goal <= 50 us (' + label + ')':58s} {g:12.3f}    "
-              f"{'PASS' if g <= 50 else 'FAIL'}")
+        print(f"{'vsdrake single-pose goal <= 50 us (' + label + ')':58s} {g:12.3f}    {'PASS' if g <= 50 else 'FAIL'}")
     print()
     print("accuracy / consistency (max abs entry of FK(q) - X in OUR forward_kinematics)")
     print("-" * 71)
@@ -332,11 +328,15 @@ def print_table(r):
         print(f"{'opw FK vs our FK (same q, convention check)':58s} {r['opw_fk_vs_ours_max_abs']:12.3g}")
         print(f"{'opw reach solutions (all existing branches)':58s} {r['opw_reach_fk_residual_max']:12.3g}")
         print(f"{'opw batch_inverse solutions':58s} {r['opw_batch_inverse_fk_residual_max']:12.3g}")
-        print(f"{'in-limit branches: vsdrake / opw':58s} "
-              f"{r['vsdrake_branches_valid']:>6d} / {r['opw_reach_branches_in_limits']}")
-        print(f"{'poses whose in-limit branch sets differ (1e-9 rad)':58s} "
-              f"{r['opw_vs_vsdrake_branch_set_mismatch_poses']:12d}"
-              f"   (max dev {r['opw_vs_vsdrake_branch_set_max_dev_rad']:.2g} rad)")
+        print(
+            f"{'in-limit branches: vsdrake / opw':58s} "
+            f"{r['vsdrake_branches_valid']:>6d} / {r['opw_reach_branches_in_limits']}"
+        )
+        print(
+            f"{'poses whose in-limit branch sets differ (1e-9 rad)':58s} "
+            f"{r['opw_vs_vsdrake_branch_set_mismatch_poses']:12d}"
+            f"   (max dev {r['opw_vs_vsdrake_branch_set_max_dev_rad']:.2g} rad)"
+        )
     if "drake_cold_us" in r:
         nd = r["drake_n_poses"]
         print(f"{'Drake plant FK vs our FK':58s} {r['drake_plant_fk_vs_ours_max_abs']:12.3g}")
@@ -345,9 +345,11 @@ def print_table(r):
             ("drake_warm", "Drake IK warm"),
             ("drake_constraints_warm", "Drake IK constraints, warm"),
         ):
-            print(f"{label + ': converged <1e-9 / <1e-8 / <1e-4 of ' + str(nd):58s} "
-                  f"{r[key + '_fk_lt_1e-9']:4d} / {r[key + '_fk_lt_1e-8']:4d} / {r[key + '_fk_lt_1e-4']:4d}"
-                  f"   (max converged resid {r[key + '_fk_residual_max_converged']:.2g})")
+            print(
+                f"{label + ': converged <1e-9 / <1e-8 / <1e-4 of ' + str(nd):58s} "
+                f"{r[key + '_fk_lt_1e-9']:4d} / {r[key + '_fk_lt_1e-8']:4d} / {r[key + '_fk_lt_1e-4']:4d}"
+                f"   (max converged resid {r[key + '_fk_residual_max_converged']:.2g})"
+            )
     for note in r["notes"]:
         print("NOTE:", note)
 

@@ -55,11 +55,15 @@ def main(argv=None):
             "us_per_derivative": 1e6 * best["wall_time_s"] / max(best["derivative_evaluations"], 1),
         }
         r = results[name]
-        print(f"{name:<24} {r['realtime_factor']:>10.2f} {r['wall_time_s']:>8.3f} {r['derivative_evaluations']:>7d} "
-              f"{r['max_deviation_from_T_inner_pct_of_step']:>18.4f}")
+        print(
+            f"{name:<24} {r['realtime_factor']:>10.2f} {r['wall_time_s']:>8.3f} {r['derivative_evaluations']:>7d} "
+            f"{r['max_deviation_from_T_inner_pct_of_step']:>18.4f}"
+        )
     ratio = results["drake_fl_rk2_1ms"]["realtime_factor"] / results["python_fl_rk2_1ms"]["realtime_factor"]
-    print(f"\nC++ InverseDynamics vs Python FeedbackLinearization: {ratio:.2f}x faster; goal >= 10x real time: "
-          f"{'PASS' if results['drake_fl_rk2_1ms']['realtime_factor'] >= 10 else 'FAIL'}")
+    print(
+        f"\nC++ InverseDynamics vs Python FeedbackLinearization: {ratio:.2f}x faster; goal >= 10x real time: "
+        f"{'PASS' if results['drake_fl_rk2_1ms']['realtime_factor'] >= 10 else 'FAIL'}"
+    )
     results["ratio_drake_over_python_fl"] = ratio
     if args.profile:
         prof = cProfile.Profile()

@@ -128,8 +128,13 @@ def scenario_ratio(features: str, duration: float, repeat: int, profile: bool = 
         m = run("tool-scenario-1", duration=duration, features=features, plots=False, **overrides)
         if best is None or m["wall_time_s"] < best["wall_time_s"]:
             best = m
-    out = {"sim_s": duration, "wall_s": best["wall_time_s"], "sim_per_wall": duration / best["wall_time_s"],
-           "settling_time_s": best["settling_time_s"], "final_position_error_mm": best["final_position_error_mm"]}
+    out = {
+        "sim_s": duration,
+        "wall_s": best["wall_time_s"],
+        "sim_per_wall": duration / best["wall_time_s"],
+        "settling_time_s": best["settling_time_s"],
+        "final_position_error_mm": best["final_position_error_mm"],
+    }
     if profile:
         import vsdrake.scenarios.mimo as mimo
 
@@ -163,19 +168,23 @@ def main(argv=None):
 
     res = {"controller": controller_update_times(args.n, args.repeat)}
     res["tool_scenario_1_model_2ms"] = scenario_ratio("model", args.duration, args.repeat, profile=True)
-    res["tool_scenario_1_model_100Hz"] = scenario_ratio("model", args.duration, args.repeat,
-                                                        controller_period=0.01, camera_fps=100.0)
-    res["tool_scenario_1_rendered_960x540_60fps"] = scenario_ratio("rendered", args.rendered_duration, 1,
-                                                                   profile=True)
+    res["tool_scenario_1_model_100Hz"] = scenario_ratio(
+        "model", args.duration, args.repeat, controller_period=0.01, camera_fps=100.0
+    )
+    res["tool_scenario_1_rendered_960x540_60fps"] = scenario_ratio("rendered", args.rendered_duration, 1, profile=True)
     for k, v in res["controller"].items():
         print(f"{k:34s} {v:9.1f} us")
     for k in ("tool_scenario_1_model_2ms", "tool_scenario_1_model_100Hz", "tool_scenario_1_rendered_960x540_60fps"):
         r = res[k]
-        print(f"{k:40s} sim/wall {r['sim_per_wall']:6.3f}x real time  (settling {r['settling_time_s']} s, "
-              f"final error {r['final_position_error_mm']:.3f} mm)")
+        print(
+            f"{k:40s} sim/wall {r['sim_per_wall']:6.3f}x real time  (settling {r['settling_time_s']} s, "
+            f"final error {r['final_position_error_mm']:.3f} mm)"
+        )
         if "profile_python_s" in r:
-            print(f"    profile: wall {r['profile_wall_s']:.3f} s, Drake + dispatch {r['profile_drake_and_dispatch_s']:.3f} s,"
-                  f" Python {r['profile_python_s']}")
+            print(
+                f"    profile: wall {r['profile_wall_s']:.3f} s, Drake + dispatch {r['profile_drake_and_dispatch_s']:.3f} s,"
+                f" Python {r['profile_python_s']}"
+            )
     if args.json:
         args.json.write_text(json.dumps(res, indent=2))
     return res

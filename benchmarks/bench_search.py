@@ -24,8 +24,8 @@ import time
 
 import numpy as np
 
-from vsdrake.search.algorithm import FieldEnvironment, SearchConfig, dissertation_field, explorable_set, run_search
 from vsdrake.diagrams.energy import calibrated_scale, mass_matrix_diagonals, simulate_move_energy
+from vsdrake.search.algorithm import FieldEnvironment, SearchConfig, dissertation_field, explorable_set, run_search
 from vsdrake.search.energy import EnergyModel, energy_cost, energy_matrix, table_4_1_move
 from vsdrake.search.space import build_operational_space
 
@@ -63,8 +63,10 @@ def bench_explorable(out, quick):
     E = energy_matrix(space.q, model, M_diag=M)
     out["energy_matrix_ms"] = 1e3 * (time.perf_counter() - t0)
     out["energy_evaluations_per_s_matrix"] = m * m / (out["energy_matrix_ms"] / 1e3)
-    print(f"full energy matrix ({m} x {m}): {out['energy_matrix_ms']:.1f} ms -> "
-          f"{out['energy_evaluations_per_s_matrix']:.3g} evaluations/s")
+    print(
+        f"full energy matrix ({m} x {m}): {out['energy_matrix_ms']:.1f} ms -> "
+        f"{out['energy_evaluations_per_s_matrix']:.3g} evaluations/s"
+    )
     out["explorable_precomputed_us"] = 1e6 * best_of(lambda: explorable_set(E[cur], E[:, best], 5.0, 10.0), n=50)
     print(f"explorable set, {m} nodes, precomputed matrix: {out['explorable_precomputed_us']:.1f} us")
     return space, E * calibrated_scale(model)
@@ -78,8 +80,10 @@ def bench_energy_rate(out, space, quick):
     qa, qb = space.q[0], space.q[-1]
     t_one = best_of(lambda: energy_cost(qa, qb, model), n=200)
     out["energy_cost_single_us"] = 1e6 * t_one
-    print(f"energy row (1 x {m}): {t_row * 1e3:.3f} ms -> {m / t_row:.3g} evaluations/s; "
-          f"one energy_cost call: {t_one * 1e6:.1f} us")
+    print(
+        f"energy row (1 x {m}): {t_row * 1e3:.3f} ms -> {m / t_row:.3g} evaluations/s; "
+        f"one energy_cost call: {t_one * 1e6:.1f} us"
+    )
     if quick:
         return
     q_a, q_b = table_4_1_move()
@@ -90,16 +94,18 @@ def bench_energy_rate(out, space, quick):
     closed = float(energy_cost(q_a, q_b, model, M_diag_a=M[0], M_diag_b=M[1]))
     out["energy_simulated_move_s"] = t_sim
     out["energy_closed_form_vs_simulation_speedup"] = t_sim / t_one
-    print(f"peer: Drake inner-loop simulation of the Table 4.1 move: {t_sim:.2f} s "
-          f"({sim['motion']:.5g} vs closed form {closed:.5g} W s) -> closed form {t_sim / t_one:.3g}x faster")
+    print(
+        f"peer: Drake inner-loop simulation of the Table 4.1 move: {t_sim:.2f} s "
+        f"({sim['motion']:.5g} vs closed form {closed:.5g} W s) -> closed form {t_sim / t_one:.3g}x faster"
+    )
 
 
 def bench_fast_iterations(out, quick):
-    from vsdrake.search.algorithm import CameraSearch
     from vsdrake.diagrams.search import space_and_energy
+    from vsdrake.search.algorithm import CameraSearch
     from vsdrake.search.problem import central_node
 
-    for res in ((0.05,) if quick else (0.025, 0.0185)):
+    for res in (0.05,) if quick else (0.025, 0.0185):
         space, E, _ = space_and_energy(res)
         P = space.nodes
         env = FieldEnvironment(P, dissertation_field(P), 1.0)
@@ -114,8 +120,10 @@ def bench_fast_iterations(out, quick):
         key = f"fast_ms_per_iteration_{len(P)}_nodes"
         out[key] = 1e3 * t / moves
         out[f"fast_setup_ms_{len(P)}_nodes"] = 1e3 * t_setup
-        print(f"fast-mode search on {len(P)} nodes: setup (initial nodes, distances) {t_setup * 1e3:.1f} ms, then "
-              f"{moves} moves in {t * 1e3:.1f} ms -> {out[key]:.2f} ms/iteration")
+        print(
+            f"fast-mode search on {len(P)} nodes: setup (initial nodes, distances) {t_setup * 1e3:.1f} ms, then "
+            f"{moves} moves in {t * 1e3:.1f} ms -> {out[key]:.2f} ms/iteration"
+        )
 
 
 def bench_rendered(out, quick):
@@ -136,9 +144,11 @@ def bench_rendered(out, quick):
         out[key + "_s_per_iteration"] = t / moves
         out[key + "_render_s"] = float(np.mean([x["render_s"] for x in rec]))
         out[key + "_estimate_s"] = float(np.mean([x["estimate_s"] for x in rec]))
-        print(f"rendered-mode search {w} x {h}: {moves} moves, {len(rec)} renders in {t:.2f} s -> "
-              f"{t / moves * 1e3:.0f} ms/iteration (render pair {out[key + '_render_s'] * 1e3:.0f} ms, "
-              f"Algorithm 1 on both {out[key + '_estimate_s'] * 1e3:.0f} ms)")
+        print(
+            f"rendered-mode search {w} x {h}: {moves} moves, {len(rec)} renders in {t:.2f} s -> "
+            f"{t / moves * 1e3:.0f} ms/iteration (render pair {out[key + '_render_s'] * 1e3:.0f} ms, "
+            f"Algorithm 1 on both {out[key + '_estimate_s'] * 1e3:.0f} ms)"
+        )
     if quick:
         return
     from skimage.restoration import estimate_sigma
@@ -149,23 +159,26 @@ def bench_rendered(out, quick):
     t_a1 = best_of(lambda: estimate_noise_sigma(img), n=5)
     t_sk = best_of(lambda: estimate_sigma(img, channel_axis=-1, average_sigmas=True), n=5)
     out["algorithm1_960x540_ms"], out["skimage_estimate_sigma_960x540_ms"] = 1e3 * t_a1, 1e3 * t_sk
-    print(f"Algorithm 1 on one 960 x 540 colour image: {t_a1 * 1e3:.1f} ms; peer skimage estimate_sigma: "
-          f"{t_sk * 1e3:.1f} ms (ratio {t_a1 / t_sk:.2f}); sigma 8: {estimate_noise_sigma(img):.3f} vs "
-          f"{estimate_sigma(img, channel_axis=-1, average_sigmas=True):.3f}")
+    print(
+        f"Algorithm 1 on one 960 x 540 colour image: {t_a1 * 1e3:.1f} ms; peer skimage estimate_sigma: "
+        f"{t_sk * 1e3:.1f} ms (ratio {t_a1 / t_sk:.2f}); sigma 8: {estimate_noise_sigma(img):.3f} vs "
+        f"{estimate_sigma(img, channel_axis=-1, average_sigmas=True):.3f}"
+    )
 
 
 def bench_diagram(out, quick):
-    from vsdrake.diagrams.search import build_camera_search, simulate_camera_search
-    from vsdrake.diagrams.search import make_problem
+    from vsdrake.diagrams.search import build_camera_search, make_problem, simulate_camera_search
 
     p = make_problem(resolution=0.05, max_iterations=0 if quick else 10)
     run = simulate_camera_search(build_camera_search(p), max_time=10.0)
     moves = len(run.result.path) - 1
     out["diagram_fast_wall_s_per_move"] = run.wall_time / moves
     out["diagram_fast_sim_s_per_move"] = run.sim_time / moves
-    print(f"diagram driver (fast, inner loop on the MultibodyPlant): {moves} moves, {run.sim_time:.2f} s simulated in "
-          f"{run.wall_time:.2f} s wall -> {run.wall_time / moves:.2f} s/move, real-time factor "
-          f"{run.sim_time / run.wall_time:.2f}")
+    print(
+        f"diagram driver (fast, inner loop on the MultibodyPlant): {moves} moves, {run.sim_time:.2f} s simulated in "
+        f"{run.wall_time:.2f} s wall -> {run.wall_time / moves:.2f} s/move, real-time factor "
+        f"{run.sim_time / run.wall_time:.2f}"
+    )
 
 
 def main(argv=None):

@@ -46,8 +46,17 @@ def bench(zetas, methods, duration):
                 r = simulate_response(cfg, method, z, duration=duration)
                 sim += r.sim_time_s
                 wall += r.wall_time_s
-            rows.append(dict(scenario=name, method=method, runs=len(zetas), sim_time_s=sim, wall_time_s=wall,
-                             outer_wall_s=time.perf_counter() - t0, ratio=sim / wall if wall else float("nan")))
+            rows.append(
+                dict(
+                    scenario=name,
+                    method=method,
+                    runs=len(zetas),
+                    sim_time_s=sim,
+                    wall_time_s=wall,
+                    outer_wall_s=time.perf_counter() - t0,
+                    ratio=sim / wall if wall else float("nan"),
+                )
+            )
     return rows
 
 
@@ -64,8 +73,9 @@ def profile(methods, duration):
             st.sort_stats("tottime").print_stats(8)
             total = sum(v[2] for v in st.stats.values())
             vs = sum(v[2] for k, v in st.stats.items() if "vsdrake" in k[0])
-            out[f"{name}/{method}"] = dict(wall_s=r.wall_time_s, python_vsdrake_tottime_s=vs, total_tottime_s=total,
-                                           top=s.getvalue())
+            out[f"{name}/{method}"] = dict(
+                wall_s=r.wall_time_s, python_vsdrake_tottime_s=vs, total_tottime_s=total, top=s.getvalue()
+            )
     return out
 
 
@@ -80,18 +90,29 @@ def main(argv=None):
     rows = bench(a.zetas, a.methods, a.duration)
     print(f"{'scenario':20s} {'method':6s} {'runs':>4s} {'sim s':>8s} {'wall s':>8s} {'sim/wall':>9s}")
     for r in rows:
-        print(f"{r['scenario']:20s} {r['method']:6s} {r['runs']:4d} {r['sim_time_s']:8.2f} {r['wall_time_s']:8.2f} "
-              f"{r['ratio']:9.1f}")
+        print(
+            f"{r['scenario']:20s} {r['method']:6s} {r['runs']:4d} {r['sim_time_s']:8.2f} {r['wall_time_s']:8.2f} "
+            f"{r['ratio']:9.1f}"
+        )
     tot_sim, tot_wall = sum(r["sim_time_s"] for r in rows), sum(r["wall_time_s"] for r in rows)
-    print(f"{'total':20s} {'':6s} {sum(r['runs'] for r in rows):4d} {tot_sim:8.2f} {tot_wall:8.2f} "
-          f"{tot_sim / tot_wall:9.1f}")
-    result = dict(platform=platform.platform(), python=platform.python_version(), rows=rows,
-                  total_sim_time_s=tot_sim, total_wall_time_s=tot_wall)
+    print(
+        f"{'total':20s} {'':6s} {sum(r['runs'] for r in rows):4d} {tot_sim:8.2f} {tot_wall:8.2f} "
+        f"{tot_sim / tot_wall:9.1f}"
+    )
+    result = dict(
+        platform=platform.platform(),
+        python=platform.python_version(),
+        rows=rows,
+        total_sim_time_s=tot_sim,
+        total_wall_time_s=tot_wall,
+    )
     if a.profile:
         prof = profile(a.methods, a.duration or 2.0)
         for k, v in prof.items():
-            print(f"\n=== {k}: wall {v['wall_s']:.2f} s, vsdrake Python callbacks {v['python_vsdrake_tottime_s']:.2f} s "
-                  f"of {v['total_tottime_s']:.2f} s profiled\n{v['top']}")
+            print(
+                f"\n=== {k}: wall {v['wall_s']:.2f} s, vsdrake Python callbacks {v['python_vsdrake_tottime_s']:.2f} s "
+                f"of {v['total_tottime_s']:.2f} s profiled\n{v['top']}"
+            )
         result["profile"] = {k: {kk: vv for kk, vv in v.items() if kk != "top"} for k, v in prof.items()}
     if a.json:
         a.json.write_text(json.dumps(result, indent=2))

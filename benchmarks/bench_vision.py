@@ -78,16 +78,20 @@ def main(argv=None):
         result[f"render_pair_{key}_best_ms"] = best
         pairs[key] = (cam, pair)
     for key, (cam, (left, right)) in pairs.items():
-        nominal = np.concatenate([
-            psi(scene.q_V_nominal(), VisualModel.from_scene(scene, camera=cam)),
-            h_map(scene.q_T_target(), ToolModel.from_scene(scene, camera=cam)),
-        ])
+        nominal = np.concatenate(
+            [
+                psi(scene.q_V_nominal(), VisualModel.from_scene(scene, camera=cam)),
+                h_map(scene.q_T_target(), ToolModel.from_scene(scene, camera=cam)),
+            ]
+        )
         noisy = (add_image_noise(left, 5.0, 1), add_image_noise(right, 5.0, 2))
         det = detect_stereo_features(*noisy, markers, nominal, cam)
         result[f"detect_{key}_all_found"] = bool(det.valid.all())
         tracked = np.where(np.isfinite(det.flat_features), det.flat_features, nominal)
         for mode, roi in (("full", False), ("roi", True)):
-            best, mean = _best_and_mean(lambda: detect_stereo_features(*noisy, markers, tracked, cam, roi=roi), args.repeat)
+            best, mean = _best_and_mean(
+                lambda: detect_stereo_features(*noisy, markers, tracked, cam, roi=roi), args.repeat
+            )
             result[f"detect_{key}_{mode}_ms"] = mean
             result[f"detect_{key}_{mode}_best_ms"] = best
     left = pairs["1080p"][1][0]
@@ -113,30 +117,45 @@ def main(argv=None):
             fn()
             result[f"{name}_best_ms"], result[f"{name}_ms"] = _best_and_mean(fn, args.repeat)
         for kind in ("colour", "grey"):
-            result[f"noise_ratio_vsdrake_over_skimage_{kind}"] = result[f"noise_vsdrake_{kind}_ms"] / result[f"noise_skimage_{kind}_ms"]
+            result[f"noise_ratio_vsdrake_over_skimage_{kind}"] = (
+                result[f"noise_vsdrake_{kind}_ms"] / result[f"noise_skimage_{kind}_ms"]
+            )
 
     rows = [
         ("Stereo-pair render, 1920 x 1080", f"{result['render_pair_1080p_ms']:.0f} ms", ""),
         ("Stereo-pair render, 960 x 540", f"{result['render_pair_540p_ms']:.0f} ms", ""),
         ("Detection, full frame, 1080p", f"{result['detect_1080p_full_ms']:.1f} ms", ""),
-        ("Detection, ROI tracking, 1080p", f"{result['detect_1080p_roi_ms']:.1f} ms",
-         "goal <= 30 ms " + ("met" if result["detect_1080p_roi_ms"] <= 30 else "NOT met")),
+        (
+            "Detection, ROI tracking, 1080p",
+            f"{result['detect_1080p_roi_ms']:.1f} ms",
+            "goal <= 30 ms " + ("met" if result["detect_1080p_roi_ms"] <= 30 else "NOT met"),
+        ),
         ("Detection, full frame, 540p", f"{result['detect_540p_full_ms']:.1f} ms", ""),
         ("Detection, ROI tracking, 540p", f"{result['detect_540p_roi_ms']:.1f} ms", ""),
-        ("Noise estimation, 1080p colour (vsdrake)", f"{result['noise_vsdrake_colour_ms']:.0f} ms",
-         "goal <= 200 ms " + ("met" if result["noise_vsdrake_colour_ms"] <= 200 else "NOT met")),
+        (
+            "Noise estimation, 1080p colour (vsdrake)",
+            f"{result['noise_vsdrake_colour_ms']:.0f} ms",
+            "goal <= 200 ms " + ("met" if result["noise_vsdrake_colour_ms"] <= 200 else "NOT met"),
+        ),
         ("Noise estimation, 1080p grey (vsdrake)", f"{result['noise_vsdrake_grey_ms']:.0f} ms", ""),
     ]
     if estimate_sigma is not None:
         for kind in ("colour", "grey"):
             ratio = result[f"noise_ratio_vsdrake_over_skimage_{kind}"]
-            rows.append((f"Noise estimation, 1080p {kind} (skimage)", f"{result[f'noise_skimage_{kind}_ms']:.0f} ms",
-                         f"vsdrake/skimage = {ratio:.2f}x (goal <= 4x " + ("met)" if ratio <= 4 else "NOT met)")))
+            rows.append(
+                (
+                    f"Noise estimation, 1080p {kind} (skimage)",
+                    f"{result[f'noise_skimage_{kind}_ms']:.0f} ms",
+                    f"vsdrake/skimage = {ratio:.2f}x (goal <= 4x " + ("met)" if ratio <= 4 else "NOT met)"),
+                )
+            )
     print(f"{'What':44s} {'mean':>10s}  note")
     for what, value, note in rows:
         print(f"{what:44s} {value:>10s}  {note}")
-    print(f"sigma = 10 frame: vsdrake estimates {result['noise_estimate_vsdrake']:.3f}"
-          + (f", skimage {result['noise_estimate_skimage']:.3f}" if estimate_sigma is not None else ""))
+    print(
+        f"sigma = 10 frame: vsdrake estimates {result['noise_estimate_vsdrake']:.3f}"
+        + (f", skimage {result['noise_estimate_skimage']:.3f}" if estimate_sigma is not None else "")
+    )
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(result, indent=2))

@@ -34,7 +34,7 @@ CELLS = [
         """
     ),
     code(
-        r'''
+        r"""
         import dataclasses
         import os
 
@@ -58,12 +58,12 @@ CELLS = [
         VISUAL_MODEL = VisualModel.from_scene(SCENE)  # Psi: q_V -> features of R1..R3
         TOOL_MODEL = ToolModel.from_scene(SCENE)  # H: q_T -> features of I1, I2, I3 (the constellation)
         np.set_printoptions(precision=4, suppress=True)
-        '''
+        """
     ),
     code(
-        r'''
+        r"""
         meshcat = StartMeshcat()
-        '''
+        """
     ),
     md(
         """

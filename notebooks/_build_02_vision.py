@@ -65,9 +65,9 @@ CELLS = [
         '''
     ),
     code(
-        r'''
+        r"""
         meshcat = StartMeshcat()
-        '''
+        """
     ),
     md(
         """
@@ -78,7 +78,7 @@ CELLS = [
         """
     ),
     code(
-        r'''
+        r"""
         diagram = build_stereo_rig(SCENE, meshcat)
         context = diagram.CreateDefaultContext()
         diagram.ForcedPublish(context)
@@ -98,7 +98,7 @@ CELLS = [
 
 
         show_pair(LEFT, RIGHT, F_MODEL, "(yellow: analytic marker positions)")
-        '''
+        """
     ),
     md(
         """
@@ -107,7 +107,7 @@ CELLS = [
         """
     ),
     code(
-        r'''
+        r"""
         def show_crops(img, features, names, half=12, col=0, title=""):
             fig, axes = plt.subplots(1, len(names), figsize=(2.2 * len(names), 2.4))
             for ax, f, name in zip(axes, features, names):
@@ -122,7 +122,7 @@ CELLS = [
 
 
         show_crops(LEFT, F_MODEL, [m.name for m in MARKERS], title="left lens, + = analytic centre")
-        '''
+        """
     ),
     md(
         """
@@ -141,7 +141,7 @@ CELLS = [
         """
     ),
     code(
-        r'''
+        r"""
         FIELD = NoiseField.two_wells(base_sigma=12.0)
         P_NOMINAL = np.asarray(SCENE.camera.position, float)
         P_WELL = np.array([1.55, 0.35, 1.35])
@@ -160,7 +160,7 @@ CELLS = [
 
 
         noise_field_map()
-        '''
+        """
     ),
     code(
         r'''
@@ -204,7 +204,7 @@ CELLS = [
         """
     ),
     code(
-        r'''
+        r"""
         def averaging_demo(sigma=12.0, sigma_target=2.0, n_max=64 if running_as_notebook else 16, seed=1):
             rng = np.random.default_rng(seed)
             crop = LEFT[400:700, 800:1200].astype(float)
@@ -221,7 +221,7 @@ CELLS = [
 
 
         averaging_demo()
-        '''
+        """
     ),
     md(
         """
@@ -234,7 +234,7 @@ CELLS = [
         """
     ),
     code(
-        r'''
+        r"""
         def sigma_estimates(seed=2):
             rng = np.random.default_rng(seed)
             sigmas = [1, 2, 5, 10, 20, 40] if running_as_notebook else [2, 10, 40]
@@ -259,7 +259,7 @@ CELLS = [
 
 
         sigma_estimates()
-        '''
+        """
     ),
     md(
         """
@@ -272,7 +272,7 @@ CELLS = [
         """
     ),
     code(
-        r'''
+        r"""
         def detection_demo(seed=3):
             rng = np.random.default_rng(seed)
             _, left, right, sigma = IMAGES["nominal"]
@@ -287,7 +287,7 @@ CELLS = [
 
 
         DETECTION = detection_demo()
-        '''
+        """
     ),
     md(
         """

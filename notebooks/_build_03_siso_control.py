@@ -84,7 +84,7 @@ CELLS = [
         """
     ),
     code(
-        r'''
+        r"""
         def bode_T_S_Y(design, title, ax):
             w = np.logspace(-1, 4, 400)
             for name in ("T", "S", "Y"):
@@ -110,7 +110,7 @@ CELLS = [
 
 
         show_bode()
-        '''
+        """
     ),
     md(
         """
@@ -122,7 +122,7 @@ CELLS = [
         """
     ),
     code(
-        r'''
+        r"""
         def show_inner_loop():
             tau = 0.01
             G = control.tf([1], [1, 0, 0])
@@ -143,7 +143,7 @@ CELLS = [
 
 
         show_inner_loop()
-        '''
+        """
     ),
     md(
         """
@@ -156,7 +156,7 @@ CELLS = [
         """
     ),
     code(
-        r'''
+        r"""
         def family(name, methods=("ml", "fl", "ml_ff")):
             cfg = SISO_CONFIGS[name]
             responses = [simulate_response(cfg, m, z, duration=DURATION) for m in methods for z in ZETAS]
@@ -172,13 +172,13 @@ CELLS = [
 
         for name in ("siso-visual-case1", "siso-visual-case2", "siso-visual-case3", "siso-visual-case4"):
             family(name)
-        '''
+        """
     ),
     code(
-        r'''
+        r"""
         tool_case1 = family("siso-tool-case1")
         tool_case2 = family("siso-tool-case2")
-        '''
+        """
     ),
     md(
         """
@@ -191,7 +191,7 @@ CELLS = [
         """
     ),
     code(
-        r'''
+        r"""
         def show_switch():
             cfg = SISO_CONFIGS["siso-tool-case2"]
             for method in ("ml", "fl"):
@@ -205,7 +205,7 @@ CELLS = [
 
 
         show_switch()
-        '''
+        """
     ),
     md(
         """
@@ -219,7 +219,7 @@ CELLS = [
         """
     ),
     code(
-        r'''
+        r"""
         def show_fl_ff():
             rows = ["| case | terminated |", "|---|---|"]
             for name in ("siso-visual-case1", "siso-visual-case2"):
@@ -231,7 +231,7 @@ CELLS = [
 
 
         show_fl_ff()
-        '''
+        """
     ),
     md(
         """
@@ -244,7 +244,7 @@ CELLS = [
         """
     ),
     code(
-        r'''
+        r"""
         def show_zeta_opt():
             phi_deg = np.unique(np.r_[np.arange(1, 61, 10.0 if SMOKE else 1.0), 20.0, 60.0])
             zeta = np.arange(0.1, 1.0 + 1e-9, 0.05 if SMOKE else 0.01)
@@ -271,7 +271,7 @@ CELLS = [
 
 
         show_zeta_opt()
-        '''
+        """
     ),
 ]
 

@@ -34,7 +34,7 @@ CELLS = [
         """
     ),
     code(
-        r'''
+        r"""
         import os
 
         import matplotlib.pyplot as plt
@@ -58,16 +58,16 @@ CELLS = [
 
             meshcat = StartMeshcat()
         scene = load_scene()
-        '''
+        """
     ),
     md("## 1. The diagram"),
     code(
-        r'''
+        r"""
         dut = build_tool_system(tool_scenario("tool-scenario-1"))
         print("subsystems:", [s.get_name() for s in dut.GetSystems()])
         print("outputs:", [dut.get_output_port(i).get_name() for i in range(dut.num_output_ports())])
         print("unobservable joints (feedforward only):", [f"q{j + 1}" for j in dut.unobservable_joints])
-        '''
+        """
     ),
     md(
         """
@@ -81,7 +81,7 @@ CELLS = [
         """
     ),
     code(
-        r'''
+        r"""
         model = ToolModel.from_scene(scene)
         J = h_jacobian(scene.q_T_target() + np.deg2rad([5, -3, 4, 10, 8, 0]), model)
         w = np.logspace(-1, 3, 60)
@@ -98,11 +98,11 @@ CELLS = [
         axs[1].plot(s, [smooth_damping(v) for v in s])
         axs[1].set_xlabel("sigma_min / sigma_1"); axs[1].set_ylabel("lambda (eq. 6.34)"); axs[1].grid(True)
         plt.show()
-        '''
+        """
     ),
     md("## 3. tool-scenario-1 (Table 7.1 scenario 1, Fig. 7.1)"),
     code(
-        r'''
+        r"""
         duration = 0.6 if SMOKE else 2.0
         sc1 = tool_scenario("tool-scenario-1", duration=duration)
         d1, s1, wall = simulate_tool(sc1, meshcat=meshcat)
@@ -115,10 +115,10 @@ CELLS = [
                          else f"| {k} | {m1[k]} | {claims.get(k, '')} |" for k in keys)
         display(Markdown("| metric | vsdrake | dissertation |\n|---|---|---|\n" + rows))
         print("flags:", m1["flags"])
-        '''
+        """
     ),
     code(
-        r'''
+        r"""
         from vsdrake.kinematics import forward_kinematics
 
         t = s1["t"]
@@ -132,7 +132,7 @@ CELLS = [
         axs[3].plot(t, s1["image_features"] - s1["desired_features"])
         axs[3].set_ylim(-20, 20); axs[3].set_title("feature error (px)"); axs[3].set_xlabel("t (s)"); axs[3].grid(True)
         plt.tight_layout(); plt.show()
-        '''
+        """
     ),
     md(
         """
@@ -143,7 +143,7 @@ CELLS = [
     ),
     md("## 4. tool-scenario-2: out of view near the wrist singularity"),
     code(
-        r'''
+        r"""
         sc2 = tool_scenario("tool-scenario-2", duration=0.3 if SMOKE else 1.0)
         d2, s2, wall = simulate_tool(sc2)
         m2 = tool_metrics(d2, s2, sc2, wall)
@@ -160,22 +160,22 @@ CELLS = [
         axs[2].axhline(0.011, color="k", lw=0.5); axs[2].legend(); axs[2].set_title("damping band: below 0.011")
         for ax in axs: ax.set_xlabel("t (s)"); ax.grid(True)
         plt.tight_layout(); plt.show()
-        '''
+        """
     ),
     md("## 5. Rendered images: the same loop through the VTK stereo rig"),
     code(
-        r'''
+        r"""
         scr = tool_scenario("tool-scenario-1", duration=0.1 if SMOKE else 0.5)
         dr, sr, wall_r = simulate_tool(scr, features="rendered")
         mr = tool_metrics(dr, sr, scr, wall_r)
         print(f"rendered ({dr.rig_camera.width}x{dr.rig_camera.height}, {dr.camera_fps:g} fps): "
               f"sim/wall {mr['real_time_factor']:.3f}, position error {mr['final_position_error_mm']:.2f} mm "
               f"after {scr.duration} s, estimation failures {mr['estimation_failures']}")
-        '''
+        """
     ),
     md("## 6. Robustness to the true link lengths (section 7.1.2, Fig. 7.4)"),
     code(
-        r'''
+        r"""
         scales = [0.5, 0.9, 1.1] if SMOKE else [0.5, 0.7, 0.9, 1.0, 1.1, 1.3]
         rows = []
         for length in ("L2", "L4"):
@@ -191,7 +191,7 @@ CELLS = [
         ax.set_xlabel("true length (% of nominal)"); ax.set_ylabel("X steady-state error (%)")
         ax.set_yscale("log"); ax.legend(); ax.grid(True)
         plt.show()
-        '''
+        """
     ),
 ]
 

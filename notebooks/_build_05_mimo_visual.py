@@ -30,7 +30,7 @@ CELLS = [
         """
     ),
     code(
-        r'''
+        r"""
         import os
 
         import matplotlib.pyplot as plt
@@ -42,11 +42,11 @@ CELLS = [
 
         SMOKE = os.environ.get("VSDRAKE_SMOKE") == "1"
         duration = 1.0 if SMOKE else 3.0
-        '''
+        """
     ),
     md("## 1-2. Feedforward + feedback against feedback only (visual-scenario-2: 1 deg step on every joint)"),
     code(
-        r'''
+        r"""
         runs = {}
         for ff in (True, False):
             sc = visual_scenario("visual-scenario-2", duration=duration, feedforward=ff)
@@ -60,10 +60,10 @@ CELLS = [
         display(Markdown("| variant | settling (s) | R1 (px) | R2 (px) | R3 (px) | camera error (mm) |\n"
                          "|---|---|---|---|---|---|\n" + "\n".join(rows)))
         print("dissertation:", DISSERTATION_CLAIMS["visual-scenario-2"])
-        '''
+        """
     ),
     code(
-        r'''
+        r"""
         fig, axs = plt.subplots(1, 2, figsize=(13, 4.5))
         for ax, ff in zip(axs, (True, False)):
             _, s, _ = runs[ff]
@@ -77,7 +77,7 @@ CELLS = [
             ax.set_title("feedforward + feedback" if ff else "feedback only"); ax.legend(); ax.grid(True)
             ax.set_xlabel("u_l (px)"); ax.set_ylabel("v (px)")
         plt.tight_layout(); plt.show()
-        '''
+        """
     ),
     md(
         """
@@ -89,17 +89,17 @@ CELLS = [
         """
     ),
     code(
-        r'''
+        r"""
         sc = VisualScenario(q_start_offset_deg=[10, -5, 5, 10, -10, 10], feedforward=False, duration=duration)
         dut, s, wall = simulate_visual(sc)
         m = visual_metrics(dut, s, sc, wall)
         print("feedback only, per-point final error (px):",
               {k: round(v, 3) for k, v in m["final_feature_error_px_per_point"].items()})
-        '''
+        """
     ),
     md("## 4. Rendered images (VTK, 1920 x 1080, integrated marker windows) against the analytic map"),
     code(
-        r'''
+        r"""
         sc = VisualScenario(q_start_offset_deg=[10, -5, 5, 10, -10, 10], duration=0.1 if SMOKE else 0.5,
                             camera_fps=60.0)
         _, s_m, _ = simulate_visual(sc)
@@ -108,11 +108,11 @@ CELLS = [
         gap = s_r["image_features"][:n] - s_m["image_features"][:n]
         print(f"rendered - model features: RMS {np.sqrt(np.mean(gap ** 2)):.3f} px, max {np.abs(gap).max():.3f} px; "
               f"sim/wall {sc.duration / wall_r:.3f}")
-        '''
+        """
     ),
     md("## 5. Robustness to the camera robot's true L2 / L4 (section 7.2.2)"),
     code(
-        r'''
+        r"""
         from vsdrake.scenarios.mimo import _visual_sweep_point
 
         scales = [0.9, 1.1] if SMOKE else [0.6, 0.8, 0.9, 1.0, 1.1, 1.3]
@@ -126,7 +126,7 @@ CELLS = [
         ax.set_xlabel("true length (% of nominal)"); ax.set_ylabel("steady-state error (%)")
         ax.set_yscale("log"); ax.legend(); ax.grid(True)
         plt.show()
-        '''
+        """
     ),
 ]
 

@@ -30,7 +30,7 @@ CELLS = [
         """
     ),
     code(
-        r'''
+        r"""
         import os
 
         import matplotlib.pyplot as plt
@@ -50,11 +50,11 @@ CELLS = [
         env = FieldEnvironment(P, problem.field, problem.sigma_target)
         display(Markdown(f"nodes: {space.counts}; energy scale to Table 4.1: {problem.energy_scale:.3e}; "
                          f"N from {env.N.min()} (global minimum) to {env.N.max()}; start node {problem.start}"))
-        '''
+        """
     ),
     md("## 1. The operational space in 3D, with the noise field (N at σ_target = 1)"),
     code(
-        r'''
+        r"""
         def show_space():
             fig = plt.figure(figsize=(12, 5))
             ax = fig.add_subplot(1, 2, 1, projection="3d")
@@ -75,11 +75,11 @@ CELLS = [
 
 
         show_space()
-        '''
+        """
     ),
     md("## 2. Table 4.1: energy of the P_initial -> P_final move (closed form, physical model)"),
     code(
-        r'''
+        r"""
         def show_table_4_1():
             lines = ["| tau_delay [s] | E closed form [W s] | t_s [s] | printed E [W s] | printed t_s [s] |",
                      "|---|---|---|---|---|"]
@@ -89,7 +89,7 @@ CELLS = [
 
 
         show_table_4_1()
-        '''
+        """
     ),
     md(
         """
@@ -99,7 +99,7 @@ CELLS = [
         """
     ),
     code(
-        r'''
+        r"""
         def show_paths():
             fig = plt.figure(figsize=(15, 4.5))
             for k, ET in enumerate((0.0, 1.0, 12.0)):
@@ -116,10 +116,10 @@ CELLS = [
 
 
         show_paths()
-        '''
+        """
     ),
     code(
-        r'''
+        r"""
         TRIALS = Trials(P, E, SEEDS, field="two_minima")
 
 
@@ -136,7 +136,7 @@ CELLS = [
 
 
         show_regimes()
-        '''
+        """
     ),
     md(
         """
@@ -147,7 +147,7 @@ CELLS = [
         """
     ),
     code(
-        r'''
+        r"""
         def show_sensitivity():
             for key, printed in (("K_est", TABLE_4_2), ("K_sd", TABLE_4_3)):
                 lines = [f"| {key} | ties | iterations | Avg_Dis_new [m] | success | printed (it., Avg_Dis_new, reached) |",
@@ -161,11 +161,11 @@ CELLS = [
 
 
         show_sensitivity()
-        '''
+        """
     ),
     md("## 5. Baselines on the same fields (E_bound = 12 W s; brute force unbounded)"),
     code(
-        r'''
+        r"""
         def show_baselines():
             t = baseline_table(TRIALS, E_bound=12.0, E_T=2.0)
             lines = ["| method | success | energy [W s] | nodes explored | final N / global N |", "|---|---|---|---|---|"]
@@ -176,7 +176,7 @@ CELLS = [
 
 
         show_baselines()
-        '''
+        """
     ),
     md(
         """
@@ -187,7 +187,7 @@ CELLS = [
         """
     ),
     code(
-        r'''
+        r"""
         from vsdrake.diagrams.rendered_environment import RenderedEnvironment
         from vsdrake.vision import add_image_noise
 
@@ -209,7 +209,7 @@ CELLS = [
 
 
         show_rendered()
-        '''
+        """
     ),
     md(
         """
@@ -222,7 +222,7 @@ CELLS = [
         """
     ),
     code(
-        r'''
+        r"""
         from vsdrake.diagrams.search import build_camera_search, simulate_camera_search
 
 
@@ -242,7 +242,7 @@ CELLS = [
 
 
         show_diagram_search()
-        '''
+        """
     ),
 ]
 

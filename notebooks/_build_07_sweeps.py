@@ -28,7 +28,7 @@ CELLS = [
         """
     ),
     code(
-        r'''
+        r"""
         import os
         import tempfile
         from pathlib import Path
@@ -65,7 +65,7 @@ CELLS = [
         sweep_file.parent.mkdir(parents=True, exist_ok=True)
         sweep_file.write_text(yaml.safe_dump(SWEEP, sort_keys=False))
         display(Markdown(f"sweep file `{sweep_file}`, output `{OUT}`"))
-        '''
+        """
     ),
     md(
         """
@@ -77,7 +77,7 @@ CELLS = [
         """
     ),
     code(
-        r'''
+        r"""
         def run():
             result = run_sweep(sweep_file, OUT, progress="log")
             print(result.summary())
@@ -85,10 +85,10 @@ CELLS = [
 
 
         result = run()
-        '''
+        """
     ),
     code(
-        r'''
+        r"""
         def show_rows():
             df = read_results(OUT)
             cols = ["study", "status", "param.plant_tool_robot_scale.L2", "param.k_est", "seed",
@@ -97,7 +97,7 @@ CELLS = [
 
 
         show_rows()
-        '''
+        """
     ),
     md(
         """
@@ -107,7 +107,7 @@ CELLS = [
         """
     ),
     code(
-        r'''
+        r"""
         def show_report():
             report = write_report(OUT)
             for line in report.highlights:
@@ -121,7 +121,7 @@ CELLS = [
 
 
         show_report()
-        '''
+        """
     ),
 ]
 

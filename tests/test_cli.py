@@ -117,8 +117,24 @@ def test_run_siso_scenario_with_zeta_family(tmp_path):
     from vsdrake.cli import main
 
     out = tmp_path / "siso"
-    assert main(["run", "siso-visual-case1", "--zeta", "0.5", "1.0", "--method", "ml", "--duration", "1.0",
-                 "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "run",
+                "siso-visual-case1",
+                "--zeta",
+                "0.5",
+                "1.0",
+                "--method",
+                "ml",
+                "--duration",
+                "1.0",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["stable"] is True
 
@@ -137,8 +153,10 @@ def test_set_duration_is_duration_for_mimo_scenarios(tmp_path):
 @pytest.mark.parametrize(
     "argv, match",
     [
-        (["run", "tool-scenario-1", "--duration", "0.1", "--set", "duration=0.2"],
-         r"conflicting options: --duration 0.1 and --set duration=0.2"),
+        (
+            ["run", "tool-scenario-1", "--duration", "0.1", "--set", "duration=0.2"],
+            r"conflicting options: --duration 0.1 and --set duration=0.2",
+        ),
         (["run", "no-such-scenario"], "unknown scenario 'no-such-scenario'; available"),
         (["run", "inner-loop-step", "--set", "bogus=1"], r"unknown scenario key\(s\) \['bogus'\]; valid keys"),
         (["run", "inner-loop-step", "--zeta", "1"], "--zeta and --method do not apply"),

@@ -14,8 +14,11 @@ from vsdrake.config import ConfigError
 from vsdrake.errors import InvalidArgumentError, InvalidTypeError, VsdrakeError
 
 PACKAGE = Path(__file__).resolve().parents[1] / "vsdrake"
-MODULES = sorted(".".join(p.relative_to(PACKAGE.parent).with_suffix("").parts).removesuffix(".__init__")
-                 for p in PACKAGE.rglob("*.py") if "_data" not in p.parts and p.name != "__main__.py")
+MODULES = sorted(
+    ".".join(p.relative_to(PACKAGE.parent).with_suffix("").parts).removesuffix(".__init__")
+    for p in PACKAGE.rglob("*.py")
+    if "_data" not in p.parts and p.name != "__main__.py"
+)
 
 
 def test_every_exception_class_vsdrake_defines_is_a_vsdrake_error():
@@ -37,14 +40,19 @@ def test_no_bare_builtin_errors_are_raised():
         if "_data" in path.parts:
             continue
         for node in ast.walk(ast.parse(path.read_text())):
-            if isinstance(node, ast.Raise) and isinstance(node.exc, ast.Call) and \
-                    isinstance(node.exc.func, ast.Name) and node.exc.func.id in ("ValueError", "TypeError"):
+            if (
+                isinstance(node, ast.Raise)
+                and isinstance(node.exc, ast.Call)
+                and isinstance(node.exc.func, ast.Name)
+                and node.exc.func.id in ("ValueError", "TypeError")
+            ):
                 bare.append(f"{path.relative_to(PACKAGE.parent)}:{node.lineno}: {node.exc.func.id}")
     assert not bare, "\n".join(bare)
 
 
-@pytest.mark.parametrize("cls, builtin", [(InvalidArgumentError, ValueError), (InvalidTypeError, TypeError),
-                                          (ConfigError, ValueError)])
+@pytest.mark.parametrize(
+    "cls, builtin", [(InvalidArgumentError, ValueError), (InvalidTypeError, TypeError), (ConfigError, ValueError)]
+)
 def test_the_family_keeps_the_builtin_base(cls, builtin):
     assert issubclass(cls, VsdrakeError) and issubclass(cls, builtin)
 

@@ -73,14 +73,20 @@ IMPORTS = _imports()
 
 
 def test_every_subpackage_has_a_layer():
-    units = {_unit(".".join(p.relative_to(PACKAGE.parent).with_suffix("").parts))
-             for p in PACKAGE.rglob("*.py") if "_data" not in p.parts}
+    units = {
+        _unit(".".join(p.relative_to(PACKAGE.parent).with_suffix("").parts))
+        for p in PACKAGE.rglob("*.py")
+        if "_data" not in p.parts
+    }
     assert units <= set(RANK), f"give these a layer in tests/test_layers.py: {sorted(units - set(RANK))}"
 
 
 def test_imports_only_point_down():
-    up = [f"{f}:{line}: {unit} (layer {RANK[unit]}) imports {name} (layer {RANK[_unit(name)]})"
-          for f, line, unit, name, _ in IMPORTS if name.startswith("vsdrake") and RANK[_unit(name)] > RANK[unit]]
+    up = [
+        f"{f}:{line}: {unit} (layer {RANK[unit]}) imports {name} (layer {RANK[_unit(name)]})"
+        for f, line, unit, name, _ in IMPORTS
+        if name.startswith("vsdrake") and RANK[_unit(name)] > RANK[unit]
+    ]
     assert not up, "imports that climb a layer:\n" + "\n".join(up)
 
 
@@ -120,18 +126,23 @@ def test_no_circle_between_subpackages():
 
 
 def test_the_math_layers_do_not_import_pydrake():
-    bad = [f"{f}:{line}: {name}" for f, line, unit, name, _ in IMPORTS
-           if name.startswith("pydrake") and unit in NO_PYDRAKE]
+    bad = [
+        f"{f}:{line}: {name}" for f, line, unit, name, _ in IMPORTS if name.startswith("pydrake") and unit in NO_PYDRAKE
+    ]
     assert not bad, "pydrake in the pure layers:\n" + "\n".join(bad)
 
 
 def test_vsdrake_imports_are_at_the_top_of_each_module():
-    hidden = [f"{f}:{line}: {name}" for f, line, _unit_, name, top in IMPORTS
-              if name.startswith("vsdrake") and not top and f not in LAZY]
+    hidden = [
+        f"{f}:{line}: {name}"
+        for f, line, _unit_, name, top in IMPORTS
+        if name.startswith("vsdrake") and not top and f not in LAZY
+    ]
     assert not hidden, f"{len(hidden)} function-local vsdrake imports:\n" + "\n".join(hidden)
 
 
-@pytest.mark.parametrize("case, expected", [("vsdrake.maps.mimo", "maps"), ("vsdrake", "__init__"),
-                                            ("vsdrake.cli", "cli")])
+@pytest.mark.parametrize(
+    "case, expected", [("vsdrake.maps.mimo", "maps"), ("vsdrake", "__init__"), ("vsdrake.cli", "cli")]
+)
 def test_unit_of_a_module(case, expected):
     assert _unit(case) == expected

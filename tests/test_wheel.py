@@ -24,13 +24,20 @@ pytestmark = pytest.mark.slow
 @pytest.fixture(scope="module")
 def wheel_env(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("wheel")
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(tmp / "dist"), str(ROOT)],
-                   check=True, cwd=tmp)
+    subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(tmp / "dist"), str(ROOT)],
+        check=True,
+        cwd=tmp,
+    )
     (wheel,) = (tmp / "dist").glob("vsdrake-*.whl")
     subprocess.run([sys.executable, "-m", "venv", str(tmp / "venv")], check=True)
     python = tmp / "venv" / "bin" / "python"
-    purelib = subprocess.run([str(python), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
-                             check=True, capture_output=True, text=True).stdout.strip()
+    purelib = subprocess.run(
+        [str(python), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout.strip()
     Path(purelib, "_vsdrake_test_deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
     subprocess.run([str(python), "-m", "pip", "install", "-q", "--no-deps", str(wheel)], check=True)
     work = tmp / "work"
@@ -44,9 +51,18 @@ def _run(python, work, *args):
 
 def test_the_wheel_is_the_vsdrake_that_runs(wheel_env):
     python, purelib, work = wheel_env
-    where = subprocess.run([str(python), "-c", "import vsdrake, vsdrake.resources as r; print(vsdrake.__file__); "
-                            "print(r.data_dir('models')); print(r.data_dir('sweeps'))"],
-                           cwd=work, check=True, capture_output=True, text=True).stdout.split()
+    where = subprocess.run(
+        [
+            str(python),
+            "-c",
+            "import vsdrake, vsdrake.resources as r; print(vsdrake.__file__); "
+            "print(r.data_dir('models')); print(r.data_dir('sweeps'))",
+        ],
+        cwd=work,
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout.split()
     assert all(Path(p).is_relative_to(purelib) for p in where), where
     assert not any(Path(p).is_relative_to(ROOT) for p in where)
 
@@ -62,7 +78,21 @@ def test_a_scenario_runs_from_the_wheel(wheel_env):
 def test_a_shipped_sweep_runs_from_the_wheel(wheel_env):
     python, purelib, work = wheel_env
     sweep = purelib / "vsdrake" / "_data" / "sweeps" / "disturbance.yaml"
-    proc = _run(python, work, "sweep", str(sweep), "--study", "table-7.1-direction", "--limit", "1", "--workers", "1",
-                "--progress", "none", "--out", "sw")
+    proc = _run(
+        python,
+        work,
+        "sweep",
+        str(sweep),
+        "--study",
+        "table-7.1-direction",
+        "--limit",
+        "1",
+        "--workers",
+        "1",
+        "--progress",
+        "none",
+        "--out",
+        "sw",
+    )
     assert proc.returncode == 0, proc.stderr
     assert "1 ok, 0 failed" in proc.stdout

@@ -63,7 +63,7 @@ FORMAT = 1
 SKIPPED = {
     "scene": "run by `vsdrake view` (a Meshcat animation), not by `vsdrake run`; it writes no metrics",
     "headline": "composite: re-runs tool-scenario-1..3 and visual-scenario-1..2 (+ feedback only), captured "
-                "individually",
+    "individually",
 }
 
 #: Extra ``vsdrake run`` options per scenario (all others: none, i.e. the shipped defaults).
@@ -111,8 +111,9 @@ def child_env() -> dict:
 
 
 def _python(code: str) -> str:
-    r = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=child_env(), capture_output=True, text=True,
-                       check=True)
+    r = subprocess.run(
+        [sys.executable, "-c", code], cwd=REPO, env=child_env(), capture_output=True, text=True, check=True
+    )
     return r.stdout.strip()
 
 
@@ -124,8 +125,9 @@ def check_vsdrake_is_this_repository() -> None:
 
 def runnable_scenarios() -> list[str]:
     """The ``vsdrake run`` scenarios in registry order, without :data:`SKIPPED`."""
-    names = json.loads(_python("import json; from vsdrake.scenarios.registry import scenarios; "
-                               "print(json.dumps(list(scenarios())))"))
+    names = json.loads(
+        _python("import json; from vsdrake.scenarios.registry import scenarios; print(json.dumps(list(scenarios())))")
+    )
     return [n for n in names if n not in SKIPPED]
 
 
@@ -137,8 +139,13 @@ def command(name: str) -> list[str]:
 def run_raw(name: str, out: Path, extra_args=()) -> dict[str, dict]:
     """Run scenario ``name`` into ``out`` in a fresh process; return {relative path: metrics.json contents}."""
     out = Path(out)
-    r = subprocess.run([sys.executable, "-m", "vsdrake", *command(name), *extra_args, "--out", str(out)], cwd=REPO,
-                       env=child_env(), capture_output=True, text=True)
+    r = subprocess.run(
+        [sys.executable, "-m", "vsdrake", *command(name), *extra_args, "--out", str(out)],
+        cwd=REPO,
+        env=child_env(),
+        capture_output=True,
+        text=True,
+    )
     if r.returncode != 0:
         raise RuntimeError(f"vsdrake {' '.join(command(name))} failed ({r.returncode}):\n{r.stdout}\n{r.stderr}")
     found = {p.relative_to(out).as_posix(): json.loads(p.read_text()) for p in sorted(out.rglob("metrics.json"))}
@@ -183,8 +190,9 @@ def strip(value, path: str = "", stripped: dict | None = None):
     return value
 
 
-def run_scenario_metrics(name: str, stripped: dict | None = None, workdir: Path | None = None,
-                         extra_args=()) -> dict[str, dict]:
+def run_scenario_metrics(
+    name: str, stripped: dict | None = None, workdir: Path | None = None, extra_args=()
+) -> dict[str, dict]:
     """Run ``name`` (fresh process, temporary directory); return its stripped metrics by relative path.
 
     This is what the golden file holds under ``scenarios[name]["metrics"]``; ``extra_args`` are more
@@ -237,16 +245,22 @@ def _git(*args: str) -> str:
 
 
 def header(names: list[str], stripped: dict) -> dict:
-    versions = json.loads(_python(
-        "import json, platform; from importlib import metadata as m; from vsdrake.sweeps import version as v; "
-        "print(json.dumps({'code_version': v.code_version(), 'python': platform.python_version(), "
-        "**{n: v._package_version(n) for n in ('drake', 'numpy', 'scipy', 'control', 'opencv-python-headless')}}))"))
-    dirty = [line for line in _git("status", "--porcelain", "--untracked-files=all", "--", "vsdrake", "models")
-             .splitlines() if line.strip() and "__pycache__" not in line]
+    versions = json.loads(
+        _python(
+            "import json, platform; from importlib import metadata as m; from vsdrake.sweeps import version as v; "
+            "print(json.dumps({'code_version': v.code_version(), 'python': platform.python_version(), "
+            "**{n: v._package_version(n) for n in ('drake', 'numpy', 'scipy', 'control', 'opencv-python-headless')}}))"
+        )
+    )
+    dirty = [
+        line
+        for line in _git("status", "--porcelain", "--untracked-files=all", "--", "vsdrake", "models").splitlines()
+        if line.strip() and "__pycache__" not in line
+    ]
     return {
         "format": FORMAT,
         "what": "stripped metrics.json of every `vsdrake run` scenario in its default mode, by scenario and by "
-                "path relative to --out; written by tools/freeze_golden.py",
+        "path relative to --out; written by tools/freeze_golden.py",
         "git_commit": _git("rev-parse", "HEAD").strip(),
         "tree_changes_under_vsdrake_and_models": dirty,
         "vsdrake_code_version": versions.pop("code_version"),
@@ -256,15 +270,17 @@ def header(names: list[str], stripped: dict) -> dict:
         "scenarios": {n: "vsdrake " + " ".join(command(n)) for n in names},
         "skipped": SKIPPED,
         "floats": "json of Python floats (repr: round-trips to the same double); NaN is written by vsdrake as "
-                  "null and +-inf as \"inf\"/\"-inf\"",
-        "stripped_keys": {k: {"reason": "; ".join(sorted(v["reasons"])), "occurrences": v["occurrences"]}
-                          for k, v in sorted(stripped.items())},
+        'null and +-inf as "inf"/"-inf"',
+        "stripped_keys": {
+            k: {"reason": "; ".join(sorted(v["reasons"])), "occurrences": v["occurrences"]}
+            for k, v in sorted(stripped.items())
+        },
         "strip_rules": {
             "keys": STRIPPED,
             "key_patterns": STRIPPED_PATTERNS,
             "values": "any string value that is an absolute path: " + PATH_REASON,
             "kept": "simulated times (settling_time_s, sim_time_s, peak_time_s, t_s, ...) are deterministic and "
-                    "kept; sim_time_s is simulated seconds (summed over runs in the SISO scenarios)",
+            "kept; sim_time_s is simulated seconds (summed over runs in the SISO scenarios)",
         },
         "nondeterministic": NONDETERMINISTIC or "none found: two freezes on the same machine gave identical files",
     }
@@ -292,8 +308,10 @@ def freeze(names: list[str], jobs: int = 1, log=sys.stderr) -> dict:
             e["reasons"] |= v["reasons"]
             e["occurrences"] += v["occurrences"]
     print(f"ran {len(names)} scenarios in {time.perf_counter() - t_all:.1f} s", file=log, flush=True)
-    return {"header": header(names, stripped),
-            "scenarios": {n: {"command": "vsdrake " + " ".join(command(n)), "metrics": per[n]} for n in names}}
+    return {
+        "header": header(names, stripped),
+        "scenarios": {n: {"command": "vsdrake " + " ".join(command(n)), "metrics": per[n]} for n in names},
+    }
 
 
 def dumps(doc: dict) -> str:
@@ -302,11 +320,20 @@ def dumps(doc: dict) -> str:
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--out", type=Path, default=GOLDEN, help=f"golden file to write (default: {GOLDEN.relative_to(REPO)})")
+    p.add_argument(
+        "--out", type=Path, default=GOLDEN, help=f"golden file to write (default: {GOLDEN.relative_to(REPO)})"
+    )
     p.add_argument("--only", nargs="+", default=None, metavar="NAME", help="just these scenarios")
     p.add_argument("--jobs", type=int, default=1, help="scenarios run at the same time (default 1)")
-    p.add_argument("--compare", nargs="?", const=GOLDEN, type=Path, default=None, metavar="GOLDEN",
-                   help="do not write: re-run and list the differences from GOLDEN (default: the golden file)")
+    p.add_argument(
+        "--compare",
+        nargs="?",
+        const=GOLDEN,
+        type=Path,
+        default=None,
+        metavar="GOLDEN",
+        help="do not write: re-run and list the differences from GOLDEN (default: the golden file)",
+    )
     args = p.parse_args(argv)
     names = runnable_scenarios()
     if args.only:

@@ -32,6 +32,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 import bench_detection as bench  # noqa: E402
+
 from vsdrake.camera import ZED2  # noqa: E402
 from vsdrake.maps import VisualModel, psi  # noqa: E402
 from vsdrake.models.scene import load_scene  # noqa: E402
@@ -60,11 +61,13 @@ def analyse(out: Path) -> dict:
     bench.set_scene_positions(diagram, context, q_V=q[-1], q_T=q_T)
     truth = psi(q[-1], model).reshape(3, 3)
     diagram.GetInputPort("predicted_features").FixValue(context, truth.ravel())
-    images = {lens: np.array(diagram.GetOutputPort(f"{lens}.rgb_image").Eval(context).data[:, :, :3])
-              for lens in bench.LENSES}
+    images = {
+        lens: np.array(diagram.GetOutputPort(f"{lens}.rgb_image").Eval(context).data[:, :, :3]) for lens in bench.LENSES
+    }
     crb = bench.cramer_rao({"images": images, "truth": truth}, sigma, frames)
     return {
-        "sigma_grey_levels": sigma, "frames_averaged": frames,
+        "sigma_grey_levels": sigma,
+        "frames_averaged": frames,
         "samples_last_0_5_s": int(last.sum()),
         "measurement_error_std_px": np.round(meas_err.std(axis=0), 4).tolist(),
         "measurement_error_mean_px": np.round(meas_err.mean(axis=0), 4).tolist(),

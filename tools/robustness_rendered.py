@@ -46,6 +46,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tools"))
 
 from freeze_golden import run_raw  # noqa: E402  (the golden file's runner: one fresh process per run)
+
 from vsdrake.scenarios.headline import HEADLINE_RUNS, derived_metrics  # noqa: E402
 
 TOOL = ("tool-scenario-1", "tool-scenario-2", "tool-scenario-3")
@@ -84,9 +85,11 @@ def cases(only=None) -> list[tuple[str, str, dict]]:
     # with unseen d_q and mount errors
     rng = np.random.default_rng(SEED + 1)
     for k in range(3):
-        opts = {**_unseen(rng, True), "bolt": [round(rng.uniform(2.65, 3.1), 3), round(rng.uniform(-0.25, 0.25), 3),
-                                               0.0],
-                "start_offset_deg": rng.uniform(-20, 20, 6).round(1).tolist()}
+        opts = {
+            **_unseen(rng, True),
+            "bolt": [round(rng.uniform(2.65, 3.1), 3), round(rng.uniform(-0.25, 0.25), 3), 0.0],
+            "start_offset_deg": rng.uniform(-20, 20, 6).round(1).tolist(),
+        }
         if not only or "tool-scenario-1" in only:
             out.append(("tool-scenario-1", f"unseen bolt + start {k + 1}", opts))
     return out
@@ -104,8 +107,11 @@ def _run(name: str, options: dict, d: Path, features: str):
     finished run of the same case (``case.json`` + ``metrics.json``) is reused, so an interrupted table
     resumes where it stopped. Returns (derived metrics, None) or (None, the error's last line)."""
     case = {"scenario": name, "features": features, "options": options}
-    if (d / "metrics.json").is_file() and (d / "case.json").is_file() and \
-            json.loads((d / "case.json").read_text()) == case:
+    if (
+        (d / "metrics.json").is_file()
+        and (d / "case.json").is_file()
+        and json.loads((d / "case.json").read_text()) == case
+    ):
         return derived_metrics(json.loads((d / "metrics.json").read_text())), None
     args = ["--features", features]
     for k, v in options.items():
@@ -137,18 +143,30 @@ def run_case(name: str, label: str, options: dict, out: Path) -> dict:
 
 
 def table(rows) -> str:
-    lines = ["| scenario | case | rendered: tool position (mm) | tool axis (deg) | image (px) | goals | "
-             "model features: position (mm) | axis (deg) | image (px) |",
-             "|---|---|---|---|---|---|---|---|---|"]
-    keys = ("max_position_error_last_0_5_s_mm", "max_orientation_error_last_0_5_s_deg",
-            "max_true_feature_error_last_0_5_s_px")
+    lines = [
+        "| scenario | case | rendered: tool position (mm) | tool axis (deg) | image (px) | goals | "
+        "model features: position (mm) | axis (deg) | image (px) |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    keys = (
+        "max_position_error_last_0_5_s_mm",
+        "max_orientation_error_last_0_5_s_deg",
+        "max_true_feature_error_last_0_5_s_px",
+    )
     for r in rows:
+
         def f(v, k):
             return f"{v[k]:.3f}" if isinstance(v.get(k), float) else "-"
+
         v, mv = r.get("values", {}), r.get("model_values", {})
         verdict = "error: " + r["error"] if "error" in r else ("PASS" if r["passed"] else "**FAIL**")
-        lines.append(f"| {r['scenario']} | {r['case']} | " + " | ".join(f(v, k) for k in keys) + f" | {verdict} | "
-                     + " | ".join(f(mv, k) for k in keys) + " |")
+        lines.append(
+            f"| {r['scenario']} | {r['case']} | "
+            + " | ".join(f(v, k) for k in keys)
+            + f" | {verdict} | "
+            + " | ".join(f(mv, k) for k in keys)
+            + " |"
+        )
     return "\n".join(lines)
 
 
@@ -158,8 +176,14 @@ def main(argv=None) -> int:
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--only", nargs="*", default=None, help="scenarios to run (default: all)")
     p.add_argument("--case", default=None, help="only the cases whose label contains this text")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=JSON",
-                   help="a scenario option added to every case, e.g. --set dls_lambda_max=0 (use its own --out)")
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=JSON",
+        help="a scenario option added to every case, e.g. --set dls_lambda_max=0 (use its own --out)",
+    )
     args = p.parse_args(argv)
     extra = {}
     for item in args.overrides:
@@ -167,8 +191,9 @@ def main(argv=None) -> int:
         if not sep:
             p.error(f"--set takes KEY=VALUE (a JSON value); got {item!r}")
         extra[key] = json.loads(value)
-    todo = [(n, label, {**opts, **extra}) for n, label, opts in cases(args.only)
-            if args.case is None or args.case in label]
+    todo = [
+        (n, label, {**opts, **extra}) for n, label, opts in cases(args.only) if args.case is None or args.case in label
+    ]
     with ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:
         rows = list(pool.map(lambda c: run_case(*c, args.out), todo))
     args.out.mkdir(parents=True, exist_ok=True)

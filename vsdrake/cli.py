@@ -19,13 +19,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from vsdrake.sweeps import commands as sweep_commands
-from vsdrake.scenarios.registry import get_scenario, parse_set, scenarios
+from vsdrake.config import ConfigError
 from vsdrake.diagrams.scene import build_scene, demo_trajectory, record_scene_animation
+from vsdrake.errors import InvalidArgumentError
 from vsdrake.models.scene import load_scene
 from vsdrake.scenarios.claims import collect_claims, format_claims
-from vsdrake.config import ConfigError
-from vsdrake.errors import InvalidArgumentError
+from vsdrake.scenarios.registry import get_scenario, parse_set, scenarios
+from vsdrake.sweeps import commands as sweep_commands
 
 __all__ = ["Subcommand", "Scenario", "SUBCOMMANDS", "SCENARIOS", "subcommand", "build_parser", "main", "run_view"]
 
@@ -162,7 +162,6 @@ def run_view(
     """
     from pydrake.geometry import Meshcat, StartMeshcat
 
-
     out = sys.stdout if out is None else out
     if not (duration > 0):
         raise InvalidArgumentError(f"--duration must be > 0 s; got {duration}")
@@ -215,16 +214,31 @@ def _configure_run(p: argparse.ArgumentParser) -> None:
     p.add_argument("--zeta", type=float, nargs="+", default=None, help="outer-loop damping ratio(s)")
     p.add_argument("--method", default=None, help="controller variant (SISO scenarios)")
     p.add_argument("--duration", type=float, default=None, help="simulated time (s)")
-    p.add_argument("--features", choices=("model", "rendered"), default=None,
-                   help="image features from the analytic model or from rendered images (camera scenarios)")
+    p.add_argument(
+        "--features",
+        choices=("model", "rendered"),
+        default=None,
+        help="image features from the analytic model or from rendered images (camera scenarios)",
+    )
     p.add_argument("--scenario-file", type=Path, default=None, help="scenario YAML instead of the shipped one")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a scenario field, e.g. --set controller_mass_scale=0.8")
-    p.add_argument("--check", action="store_true",
-                   help="exit with status 1 when any of the run's claims fails (they are printed either way)")
-    p.add_argument("--feedback-only", action="store_true",
-                   help="visual scenarios: feedback only, no feedforward (section 6.2; shorthand for "
-                        "--set feedforward=false)")
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a scenario field, e.g. --set controller_mass_scale=0.8",
+    )
+    p.add_argument(
+        "--check",
+        action="store_true",
+        help="exit with status 1 when any of the run's claims fails (they are printed either way)",
+    )
+    p.add_argument(
+        "--feedback-only",
+        action="store_true",
+        help="visual scenarios: feedback only, no feedforward (section 6.2; shorthand for --set feedforward=false)",
+    )
     search = p.add_argument_group("camera-search options (shorthands for --set)")
     search.add_argument("--energy-threshold", type=float, default=None, help="E_T (W s), eqs. 4.7-4.10")
     search.add_argument("--k-est", type=float, default=None, help="K_est of eq. 4.1")
@@ -232,8 +246,19 @@ def _configure_run(p: argparse.ArgumentParser) -> None:
     search.add_argument("--seed", type=int, default=None, help="random seed")
 
 
-def run_scenario(name, *, out=None, meshcat=None, zetas=None, method=None, duration=None, overrides=None,
-                 scenario_file=None, features=None, stream=None) -> dict:
+def run_scenario(
+    name,
+    *,
+    out=None,
+    meshcat=None,
+    zetas=None,
+    method=None,
+    duration=None,
+    overrides=None,
+    scenario_file=None,
+    features=None,
+    stream=None,
+) -> dict:
     """Run one registered scenario; write its outputs to ``out``; print a summary; return its metrics."""
 
     stream = sys.stdout if stream is None else stream
@@ -241,16 +266,36 @@ def run_scenario(name, *, out=None, meshcat=None, zetas=None, method=None, durat
     out = Path(out) if out is not None else Path("results") / name
     if zetas is not None and any(not (z > 0) for z in zetas):
         raise InvalidArgumentError(f"--zeta values must be > 0; got {zetas}")
-    metrics = entry.run(out, meshcat=meshcat, zetas=zetas, method=method, duration=duration,
-                        overrides=overrides, scenario_file=scenario_file, features=features)
+    metrics = entry.run(
+        out,
+        meshcat=meshcat,
+        zetas=zetas,
+        method=method,
+        duration=duration,
+        overrides=overrides,
+        scenario_file=scenario_file,
+        features=features,
+    )
     keys = ("settling_time_s", "overshoot_pct", "steady_state_error", "stable", "wall_time_s", "sim_time_s")
-    print(f"{name}: " + ", ".join(f"{k}={metrics[k]:.4g}" if isinstance(metrics.get(k), float) else f"{k}={metrics.get(k)}"
-                                   for k in keys if k in metrics), file=stream)
+    print(
+        f"{name}: "
+        + ", ".join(
+            f"{k}={metrics[k]:.4g}" if isinstance(metrics.get(k), float) else f"{k}={metrics.get(k)}"
+            for k in keys
+            if k in metrics
+        ),
+        file=stream,
+    )
     print(f"wrote {out}/metrics.json", file=stream)
 
     options = dict(overrides or {})
-    options.update({k: v for k, v in (("duration", duration), ("zeta", zetas), ("method", method),
-                                      ("scenario_file", scenario_file)) if v is not None})
+    options.update(
+        {
+            k: v
+            for k, v in (("duration", duration), ("zeta", zetas), ("method", method), ("scenario_file", scenario_file))
+            if v is not None
+        }
+    )
     claims = collect_claims(name, metrics, features, options)
     print(format_claims(claims), file=stream)
     metrics = dict(metrics)
@@ -270,8 +315,10 @@ def _cmd_run(args) -> int:
     for key in ("energy_threshold", "k_est", "k_sd", "seed"):
         if getattr(args, key) is not None:
             if key in overrides and overrides[key] != getattr(args, key):
-                raise ConfigError(f"conflicting options: --{key.replace('_', '-')} {getattr(args, key)} and "
-                                  f"--set {key}={overrides[key]}; give one")
+                raise ConfigError(
+                    f"conflicting options: --{key.replace('_', '-')} {getattr(args, key)} and "
+                    f"--set {key}={overrides[key]}; give one"
+                )
             overrides[key] = getattr(args, key)
     if args.feedback_only:
         if not args.name.startswith("visual-"):
@@ -280,16 +327,24 @@ def _cmd_run(args) -> int:
             raise ConfigError("conflicting options: --feedback-only and --set feedforward=true; give one")
         overrides["feedforward"] = False
     if args.duration is not None and "duration" in overrides and overrides["duration"] != args.duration:
-        raise ConfigError(f"conflicting options: --duration {args.duration} and --set duration={overrides['duration']}"
-                          "; give one")
-    metrics = run_scenario(args.name, out=args.out, meshcat=meshcat if args.meshcat or args._meshcat else None,
-                           zetas=args.zeta, method=args.method, duration=args.duration,
-                           overrides=overrides, scenario_file=args.scenario_file, features=args.features)
+        raise ConfigError(
+            f"conflicting options: --duration {args.duration} and --set duration={overrides['duration']}; give one"
+        )
+    metrics = run_scenario(
+        args.name,
+        out=args.out,
+        meshcat=meshcat if args.meshcat or args._meshcat else None,
+        zetas=args.zeta,
+        method=args.method,
+        duration=args.duration,
+        overrides=overrides,
+        scenario_file=args.scenario_file,
+        features=args.features,
+    )
     if args.check and not metrics["_claims_passed"]:
         print(f"{args.name}: a claim failed (--check)", file=sys.stderr)
         return 1
     return 0
-
 
 
 # -- sweep, report (vsdrake.sweeps.commands) ----------------------------------------------

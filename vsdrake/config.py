@@ -14,6 +14,7 @@ import typing
 from pathlib import Path
 
 import yaml
+
 from vsdrake.errors import VsdrakeError
 
 __all__ = ["ConfigError", "from_dict", "load_yaml"]
@@ -44,8 +45,9 @@ def _convert(value, hint, path: str):
                 return _convert(value, a, path)
             except ConfigError as e:
                 errors.append(str(e))
-        raise ConfigError(f"{path}: value {value!r} matches none of {[_type_name(a) for a in args]}: "
-                          + "; ".join(errors))
+        raise ConfigError(
+            f"{path}: value {value!r} matches none of {[_type_name(a) for a in args]}: " + "; ".join(errors)
+        )
     if dataclasses.is_dataclass(hint):
         return from_dict(hint, value, path)
     if origin in (list, tuple):
@@ -85,8 +87,9 @@ def _convert(value, hint, path: str):
 def from_dict(cls, data: dict, path: str = ""):
     """Build dataclass ``cls`` from ``data``, validating keys and types recursively."""
     if not isinstance(data, dict):
-        raise ConfigError(f"{path or cls.__name__}: expected a mapping for {cls.__name__}, got "
-                          f"{type(data).__name__} {data!r}")
+        raise ConfigError(
+            f"{path or cls.__name__}: expected a mapping for {cls.__name__}, got {type(data).__name__} {data!r}"
+        )
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
     unknown = sorted(set(data) - set(fields))
     if unknown:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from importlib import resources
 from pathlib import Path
+
 from vsdrake.errors import InvalidArgumentError
 
 __all__ = ["DATA_FOLDERS", "data_dir"]
@@ -27,5 +28,7 @@ def data_dir(name: str) -> Path:
     checkout = Path(__file__).resolve().parents[1] / name
     if checkout.is_dir():
         return checkout
-    raise FileNotFoundError(f"vsdrake's {name}/ folder is neither in the installed package ({bundled}) nor in a "
-                            f"checkout ({checkout}); reinstall vsdrake from its wheel or run from the repository")
+    raise FileNotFoundError(
+        f"vsdrake's {name}/ folder is neither in the installed package ({bundled}) nor in a "
+        f"checkout ({checkout}); reinstall vsdrake from its wheel or run from the repository"
+    )

@@ -15,9 +15,24 @@ ROOT = Path(__file__).resolve().parents[2]
 def test_bench_ik_runs(tmp_path):
     out = tmp_path / "bench.json"
     subprocess.run(
-        [sys.executable, str(ROOT / "benchmarks" / "bench_ik.py"), "--n", "200", "--n-single", "50",
-         "--n-drake", "3", "--repeat", "1", "--json", str(out)],
-        check=True, cwd=ROOT, capture_output=True, timeout=300,
+        [
+            sys.executable,
+            str(ROOT / "benchmarks" / "bench_ik.py"),
+            "--n",
+            "200",
+            "--n-single",
+            "50",
+            "--n-drake",
+            "3",
+            "--repeat",
+            "1",
+            "--json",
+            str(out),
+        ],
+        check=True,
+        cwd=ROOT,
+        capture_output=True,
+        timeout=300,
     )
     result = json.loads(out.read_text())
     assert result["drake_cold_us"] > 0
@@ -33,9 +48,24 @@ def test_bench_ik_runs(tmp_path):
 def test_bench_mimo_runs(tmp_path):
     out = tmp_path / "bench_mimo.json"
     subprocess.run(
-        [sys.executable, str(ROOT / "benchmarks" / "bench_mimo.py"), "--repeat", "1", "--duration", "0.2",
-         "--rendered-duration", "0.05", "--n", "20", "--json", str(out)],
-        check=True, cwd=ROOT, capture_output=True, timeout=600,
+        [
+            sys.executable,
+            str(ROOT / "benchmarks" / "bench_mimo.py"),
+            "--repeat",
+            "1",
+            "--duration",
+            "0.2",
+            "--rendered-duration",
+            "0.05",
+            "--n",
+            "20",
+            "--json",
+            str(out),
+        ],
+        check=True,
+        cwd=ROOT,
+        capture_output=True,
+        timeout=600,
     )
     result = json.loads(out.read_text())
     assert result["controller"]["tool_6x6_update_us"] > 0 and result["controller"]["visual_9x6_update_us"] > 0

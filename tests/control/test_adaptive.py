@@ -103,8 +103,9 @@ def test_undamped_inverse_is_the_pseudo_inverse(J_Psi):
     assert_allclose(inv.J_pinv, np.linalg.pinv(J_Psi), rtol=1e-9, atol=1e-12)
 
 
-@pytest.mark.parametrize("case", ["tool_target", "tool_in_band", "tool_undamped", "tool6_target", "visual_nominal",
-                                  "visual_in_band"])
+@pytest.mark.parametrize(
+    "case", ["tool_target", "tool_in_band", "tool_undamped", "tool6_target", "visual_nominal", "visual_in_band"]
+)
 def test_gain_filter_equals_direct_svd_youla(case, J_H, J_H6, J_Psi):
     if case == "tool6_target":  # the constellation layout: rank 6, no structural zero
         J, rank = J_H6, 6
@@ -202,8 +203,10 @@ def test_near_wrist_singularity_bounded_and_continuous(layout, scene, dissertati
         if prev is not None:
             max_jump = max(max_jump, np.abs(u - prev).max())
         prev = u
-    print(f"{layout}, q5 in [-3, 3] deg: max |J+ e| = {max_norm:.3g} rad/px-sum, max change per 0.01 deg = {max_jump:.3g}, "
-          f"lambda_max reached = {lam_max:.4f}")
+    print(
+        f"{layout}, q5 in [-3, 3] deg: max |J+ e| = {max_norm:.3g} rad/px-sum, max change per 0.01 deg = {max_jump:.3g}, "
+        f"lambda_max reached = {lam_max:.4f}"
+    )
     assert lam_max == 0.01  # the damping is fully on at the singularity
     assert max_norm < 0.01  # rad of correction input per px: bounded through q5 = 0
     assert max_jump < 1e-4  # per 0.01 deg of q5: continuous (the DLS blend has no switch)

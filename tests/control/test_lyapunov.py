@@ -61,8 +61,10 @@ def test_brute_force_zeta_opt_at_20_and_60_deg():
     # dissertation: "zeta_opt ~ 1 in case 1 (20 deg) and ~ 0.5 in case 2 (60 deg)" (from six zetas)
     r = brute_force_zeta_opt(phi=[PHI20, PHI60])  # zeta grid [0.1:0.01:1], RK4, dt = 1 ms, 8 s
     est = zeta_opt_estimate(np.array([PHI20, PHI60]))
-    print(f"\nbrute force: shortest 2% settling at zeta = {r.zeta_opt_settling}, "
-          f"smallest zeta with overshoot <= 0.1% = {r.zeta_opt_no_overshoot}; eq. 5.98: {est.round(3)}")
+    print(
+        f"\nbrute force: shortest 2% settling at zeta = {r.zeta_opt_settling}, "
+        f"smallest zeta with overshoot <= 0.1% = {r.zeta_opt_no_overshoot}; eq. 5.98: {est.round(3)}"
+    )
     # measured, not tuned (see docs/errata.md section 9)
     assert_allclose(r.zeta_opt_settling, [0.74, 0.42], atol=0.011)
     assert_allclose(r.zeta_opt_no_overshoot, [0.86, 0.47], atol=0.011)
@@ -78,7 +80,7 @@ def test_reduced_loop_rhs_is_the_linearisation_near_zero():
     # near the equilibrium: zeta_eff = zeta / cos(phi), wn_eff = wn cos(phi)
     x1, x2 = 1e-6, 0.0
     _, a = reduced_loop_rhs(x1, x2, 0.5, PHI60, WN)
-    assert a == pytest.approx(-(math.cos(PHI60) * WN) ** 2 * x1, rel=1e-9)
+    assert a == pytest.approx(-((math.cos(PHI60) * WN) ** 2) * x1, rel=1e-9)
 
 
 def test_bad_inputs():

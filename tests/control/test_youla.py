@@ -58,8 +58,10 @@ W = np.logspace(-2, 4, 121)
 DESIGNS = {
     "inner": inner_loop_design(TAU),
     **{f"fl_zeta{z}": feedback_linearization_design(z) for z in (0.3, 0.7, 1.0, 2.0)},
-    **{f"ml_visual_phi{p}_zeta{z}": model_linearization_visual_design(z, math.radians(p)) for p, z in
-       ((20, 0.5), (20, 1.0), (60, 0.5), (60, 2.0))},
+    **{
+        f"ml_visual_phi{p}_zeta{z}": model_linearization_visual_design(z, math.radians(p))
+        for p, z in ((20, 0.5), (20, 1.0), (60, 0.5), (60, 2.0))
+    },
     "ml_tool_case1": model_linearization_tool_design(0.7, math.radians(-5)),
     "ml_tool_case2": model_linearization_tool_design(1.0, math.radians(-65), L_VT=1.0),
 }
@@ -257,8 +259,11 @@ def test_non_proper_design_rejected():
 
 
 def test_interpolation_violation_rejected():
-    with pytest.raises(YoulaError, match=r"interpolation conditions \(eqs. 5.10-5.11\) at G's unstable pole s = 0 "
-                                         r"of multiplicity 2.*T\^\(1\)\(0\) = 0 \(got -0.02\)"):
+    with pytest.raises(
+        YoulaError,
+        match=r"interpolation conditions \(eqs. 5.10-5.11\) at G's unstable pole s = 0 "
+        r"of multiplicity 2.*T\^\(1\)\(0\) = 0 \(got -0.02\)",
+    ):
         youla_design(G_DOUBLE_INTEGRATOR, control.tf([1], [TAU**2, 2 * TAU, 1]))
     with pytest.raises(YoulaError, match=r"T\(1\) = 1 \(got 0.5\)"):
         youla_design(control.tf([1], [1, -1]), control.tf([1], [1, 1]))

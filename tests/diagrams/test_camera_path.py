@@ -29,7 +29,8 @@ def test_frame_prediction_restores_the_continuous_loop(tmp_path):
     # Without prediction the 33 ms frame hold slows the loop: 0.30 mm held over [1.5, 2] s.
     assert held["max_position_error_last_0_5_s_mm"] > 3 * continuous["max_position_error_last_0_5_s_mm"]
     assert predicted["max_position_error_last_0_5_s_mm"] == pytest.approx(
-        continuous["max_position_error_last_0_5_s_mm"], rel=0.1)
+        continuous["max_position_error_last_0_5_s_mm"], rel=0.1
+    )
     assert predicted["final_position_error_mm"] == pytest.approx(continuous["final_position_error_mm"], abs=0.005)
 
 
@@ -88,8 +89,9 @@ def test_a_camera_mount_error_needs_the_reference_tied_target(tmp_path):
     assert nominal["tool_target"] == "model"  # no mount error, model features: the same target either way
     # physics: |0.2 deg| x ~1.9 m (camera to bolt) plus the 2 mm offset's share: 5 ... 10 mm
     assert 5.0 < model["max_position_error_last_0_5_s_mm"] < 10.0
-    assert tied["max_position_error_last_0_5_s_mm"] == pytest.approx(nominal["max_position_error_last_0_5_s_mm"],
-                                                                     abs=1e-3)
+    assert tied["max_position_error_last_0_5_s_mm"] == pytest.approx(
+        nominal["max_position_error_last_0_5_s_mm"], abs=1e-3
+    )
     assert tied["max_orientation_error_last_0_5_s_deg"] <= 0.1
 
 

@@ -11,8 +11,8 @@ from pydrake.systems.controllers import InverseDynamics
 from vsdrake.config import ConfigError
 from vsdrake.diagrams.inner_loop import build_inner_loop, controller_model, scaled_inertia
 from vsdrake.models.irb4600 import IRB4600_ACTUATOR
-from vsdrake.scenarios.inner_loop import load_inner_loop_scenario, run_inner_loop_step, t_inner_step
 from vsdrake.models.scene import load_scene
+from vsdrake.scenarios.inner_loop import load_inner_loop_scenario, run_inner_loop_step, t_inner_step
 from vsdrake.systems.inner_loop import ActuatorModel, FeedbackLinearization, joint_damping_vector, motor_electrics
 
 SCENE = load_scene()

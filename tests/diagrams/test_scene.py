@@ -487,8 +487,9 @@ def test_rendered_tool_markers_are_visible_but_not_on_the_flange_face(scene, dis
     }
     counts = _rendered_marker_pixels(scene)
     on_axis = _rendered_marker_pixels(dissertation_scene)  # with its optional I3 = (0.04, 0, 0.0635)
-    literal = _rendered_marker_pixels(replace(dissertation_scene, tool=replace(dissertation_scene.tool,
-                                                                               markers=[[0, 0, 0], [0, 0, 0.0635]])))
+    literal = _rendered_marker_pixels(
+        replace(dissertation_scene, tool=replace(dissertation_scene.tool, markers=[[0, 0, 0], [0, 0, 0.0635]]))
+    )
     for layout, rendered in (("constellation", counts), ("dissertation", on_axis)):
         for name, n in doc[layout].items():
             assert rendered["left"][name] == pytest.approx(n, abs=3), (layout, name)
@@ -509,7 +510,10 @@ def test_rendered_tool_markers_are_visible_but_not_on_the_flange_face(scene, dis
         assert min(on_axis[lens][k] for k in ("I1", "I2", "I3")) >= 15
         for k, area in zip(("I1", "I2"), disc_on_axis):
             assert on_axis[lens][k] < 0.75 * area, (lens, k, on_axis[lens][k], area)
-        assert abs(on_axis[lens]["I1"] - on_axis["left"]["I1"]) <= 2 and abs(on_axis[lens]["I2"] - on_axis["left"]["I2"]) <= 2
+        assert (
+            abs(on_axis[lens]["I1"] - on_axis["left"]["I1"]) <= 2
+            and abs(on_axis[lens]["I2"] - on_axis["left"]["I2"]) <= 2
+        )
         # Section 6.1's literal layout: I1 on the flange face is hidden; its I2 is the dissertation layout's I1 point.
         assert literal[lens]["I1"] == 0
         assert literal[lens]["I2"] == pytest.approx(on_axis[lens]["I1"], abs=2)

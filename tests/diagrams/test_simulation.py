@@ -30,8 +30,9 @@ def test_simulate_logged_logs_every_output_and_initializes():
         integ = system.GetSubsystemByName("integrator")
         integ.set_integral_value(integ.GetMyMutableContextFromRoot(root_context), [1.0])
 
-    series, wall = simulate_logged(_ramp(), "ramp", ("x",), 0.5, simulator_config(1e-6), log_period=0.1,
-                                   initialize=initialize)
+    series, wall = simulate_logged(
+        _ramp(), "ramp", ("x",), 0.5, simulator_config(1e-6), log_period=0.1, initialize=initialize
+    )
     assert set(series) == {"t", "x"} and wall >= 0
     np.testing.assert_allclose(series["t"], np.arange(0, 0.51, 0.1), atol=1e-12)
     np.testing.assert_allclose(series["x"][:, 0], 1.0 + 2.0 * series["t"], rtol=1e-9)

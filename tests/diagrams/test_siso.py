@@ -36,7 +36,7 @@ def test_scenario_registry():
     assert (t1.q_V_bar_deg, t1.d_deg, t1.L_VT) == (-5, -10, 4.2)
     assert (t2.q_V_bar_deg, t2.d_deg, t2.L_VT) == (-65, 15, 1.0)
     assert t1.view_interval_deg() == [(-180.0, 180.0)]  # always in view
-    (lo, hi), = t2.view_interval_deg()
+    ((lo, hi),) = t2.view_interval_deg()
     assert lo == pytest.approx(35.21, abs=0.02) and hi == pytest.approx(134.79, abs=0.02)  # section 5.5's interval
 
 
@@ -46,8 +46,14 @@ def test_builders_export_the_documented_ports(method):
     t = build_siso_tool(SISO_CONFIGS["siso-tool-case2"], method=method, zeta=0.7)
     for d, plant in ((v, "camera"), (t, "camera_and_tool")):
         names = {d.get_output_port(i).get_name() for i in range(d.num_output_ports())}
-        assert {f"{plant}.bearing", f"{plant}.image_features", "inner_loop.q", "disturbed_joint.q",
-                "outer_controller.q_feedback", "feedback.image_features"} <= names
+        assert {
+            f"{plant}.bearing",
+            f"{plant}.image_features",
+            "inner_loop.q",
+            "disturbed_joint.q",
+            "outer_controller.q_feedback",
+            "feedback.image_features",
+        } <= names
         assert ("feedforward.q_ff" in names) == method.endswith("_ff")
         assert ("nonlinear_interface.disturbance_estimate" in names) == method.startswith("fl")
         assert d.num_input_ports() == 0
@@ -130,7 +136,7 @@ def test_tool_case_2_switch_hands_over_without_a_step():
     assert ev["source_gap"] == pytest.approx(0.404, abs=0.01)  # mm: what a hard switch would inject
     fb = r.signals["feedback.image_features"]
     steps = np.abs(np.diff(fb))
-    near = steps[k - 3:k + 3]
+    near = steps[k - 3 : k + 3]
     assert near.max() < 0.05 * ev["source_gap"]  # no step in the logged 1 ms samples either
     # after the hand-over the loop runs on the measurement: the offset decays with the stated 0.05 s
     off = r.signals["switch.transfer_offset"]
@@ -156,9 +162,14 @@ def family():
 def _table(family, name):
     rows = [f"{name}:"]
     for method in ("ml", "ml_ff", "fl"):
-        rows.append("  " + method.ljust(6) + "  ".join(
-            f"z={z}: Ts={family[name, method, z]['settling_time_s']:.3f}s OS={family[name, method, z]['overshoot_pct']:.1f}%"
-            for z in ZETAS))
+        rows.append(
+            "  "
+            + method.ljust(6)
+            + "  ".join(
+                f"z={z}: Ts={family[name, method, z]['settling_time_s']:.3f}s OS={family[name, method, z]['overshoot_pct']:.1f}%"
+                for z in ZETAS
+            )
+        )
     return "\n".join(rows)
 
 
@@ -218,8 +229,10 @@ def test_feedback_linearisation_overshoots_more(family):
 @pytest.mark.slow
 def test_zeta_opt_of_the_model_linearisation_loop(family):
     # text: zeta_opt ~ 1 (case 1) and ~ 0.5 (case 2), the smallest of its six zetas without overshoot
-    assert family["siso-visual-case1", "ml", 0.7]["overshoot_pct"] > 1 and family[
-        "siso-visual-case1", "ml", 1.0]["overshoot_pct"] == 0
+    assert (
+        family["siso-visual-case1", "ml", 0.7]["overshoot_pct"] > 1
+        and family["siso-visual-case1", "ml", 1.0]["overshoot_pct"] == 0
+    )
     assert family["siso-visual-case2", "ml", 0.5]["overshoot_pct"] == 0
 
 
@@ -240,7 +253,9 @@ def test_run_writes_metrics_timeseries_and_plots(tmp_path):
         assert key in m
     assert m["sim_time_s"] == pytest.approx(0.5)
     assert set(m["runs"]) == {"ml"} and set(m["runs"]["ml"]) == {"1"}
-    assert json.loads((tmp_path / "metrics.json").read_text())["runs"]["ml"]["1"]["switch_events"][0]["to"] == "measured"
+    assert (
+        json.loads((tmp_path / "metrics.json").read_text())["runs"]["ml"]["1"]["switch_events"][0]["to"] == "measured"
+    )
     header = (tmp_path / "timeseries.csv").read_text().splitlines()[0].split(",")
     assert header[:2] == ["t", "ml/zeta=1/y_deg"]
     for png in ("responses.png", "responses_X.png", "switch_ml.png"):

@@ -35,8 +35,14 @@ def rig():
 def test_ports_sensors_and_image_size(rig):
     diagram, context = rig
     outputs = [diagram.get_output_port(i).get_name() for i in range(diagram.num_output_ports())]
-    assert outputs == ["camera_robot.state", "tool_robot.state", "camera_left.rgb_image", "camera_left.label_image",
-                       "camera_right.rgb_image", "camera_right.label_image"]
+    assert outputs == [
+        "camera_robot.state",
+        "tool_robot.state",
+        "camera_left.rgb_image",
+        "camera_left.label_image",
+        "camera_right.rgb_image",
+        "camera_right.label_image",
+    ]
     assert diagram.get_name() == "stereo_rig"
     plant = diagram.GetSubsystemByName("plant")
     for lens in LENSES:
@@ -44,7 +50,9 @@ def test_ports_sensors_and_image_size(rig):
         frame = plant.GetFrameByName(lens)
         # The sensor sits on the lens frame with the identity (RgbdSensor and vsdrake share +x right, +y down, +z forward).
         assert sensor.default_parent_frame_id() == plant.GetBodyFrameIdOrThrow(frame.body().index())
-        assert_allclose(sensor.default_X_PB().GetAsMatrix4(), frame.GetFixedPoseInBodyFrame().GetAsMatrix4(), atol=1e-12)
+        assert_allclose(
+            sensor.default_X_PB().GetAsMatrix4(), frame.GetFixedPoseInBodyFrame().GetAsMatrix4(), atol=1e-12
+        )
         info = sensor.default_color_render_camera().core().intrinsics()
         assert (info.width(), info.height()) == (1920, 1080)
         assert info.focal_x() == pytest.approx(ZED2.f_u) and info.focal_y() == pytest.approx(ZED2.f_v)
@@ -64,8 +72,16 @@ def test_half_resolution_rig():
 
 def _sphere_centroid(camera, p_C, radius):
     """Render one red sphere at p_C in front of a sensor made with camera_info(camera)."""
-    from pydrake.geometry import (ClippingRange, ColorRenderCamera, DepthRange, DepthRenderCamera,
-                                  MakeRenderEngineVtk, RenderCameraCore, RenderEngineVtkParams, SceneGraph)
+    from pydrake.geometry import (
+        ClippingRange,
+        ColorRenderCamera,
+        DepthRange,
+        DepthRenderCamera,
+        MakeRenderEngineVtk,
+        RenderCameraCore,
+        RenderEngineVtkParams,
+        SceneGraph,
+    )
     from pydrake.systems.sensors import RgbdSensor
 
     builder = DiagramBuilder()
@@ -76,8 +92,14 @@ def _sphere_centroid(camera, p_C, radius):
     plant.Finalize()
     scene_graph.AddRenderer("vtk", MakeRenderEngineVtk(RenderEngineVtkParams()))
     core = RenderCameraCore("vtk", camera_info(camera), ClippingRange(0.05, 10.0), RigidTransform())
-    sensor = builder.AddSystem(RgbdSensor(SceneGraph.world_frame_id(), RigidTransform(), ColorRenderCamera(core, False),
-                                          DepthRenderCamera(core, DepthRange(0.06, 9.9))))
+    sensor = builder.AddSystem(
+        RgbdSensor(
+            SceneGraph.world_frame_id(),
+            RigidTransform(),
+            ColorRenderCamera(core, False),
+            DepthRenderCamera(core, DepthRange(0.06, 9.9)),
+        )
+    )
     builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
@@ -115,8 +137,9 @@ def _feature_diagram(features, markers, scene):
     return diagram.GetOutputPort("image_features").Eval(context), diagram.GetOutputPort("features_valid").Eval(context)
 
 
-@pytest.mark.parametrize("markers, layout, n", [("tool", "constellation", 3), ("tool", "dissertation", 2),
-                                               ("reference", "constellation", 3)])
+@pytest.mark.parametrize(
+    "markers, layout, n", [("tool", "constellation", 3), ("tool", "dissertation", 2), ("reference", "constellation", 3)]
+)
 def test_model_and_rendered_features_agree(markers, layout, n):
     # The reference scene (constellation tool markers), and section 6.1's on-axis markers.
     scene = load_scene()
@@ -145,4 +168,6 @@ def test_bad_options_and_reuse():
     first = add_stereo_rig(builder, plant, scene_graph, export=False)
     assert first.exported == () and scene_graph.HasRenderer("vtk")
     with pytest.raises(ValueError, match="rig.camera differs from camera"):
-        add_feature_source(builder, plant, scene_graph, scene, features="rendered", rig=first, camera=ZED2.scaled(960, 540))
+        add_feature_source(
+            builder, plant, scene_graph, scene, features="rendered", rig=first, camera=ZED2.scaled(960, 540)
+        )

@@ -170,24 +170,32 @@ def test_rendered_features_options(scene):
     with pytest.raises(ValueError, match="features='rendered' only"):
         build_tool_system(_scenario(scene), camera=ZED2.scaled(960, 540))
     with pytest.raises(ValueError, match="model camera at another resolution"):
-        build_tool_system(_scenario(scene), features="rendered", camera=ZED2.scaled(960, 540).__class__(
-            **{**ZED2.scaled(960, 540).__dict__, "f_u": 500.0}))
+        build_tool_system(
+            _scenario(scene),
+            features="rendered",
+            camera=ZED2.scaled(960, 540).__class__(**{**ZED2.scaled(960, 540).__dict__, "f_u": 500.0}),
+        )
     with pytest.raises(TypeError, match="StereoCamera"):
         build_tool_system(_scenario(scene), features="rendered", camera="zed2")
     dut = build_tool_system(_scenario(scene), features="rendered")
     # the rendered defaults: the ZED 2's HD1080 mode, integrated windows, the sphere fit (docs/errata.md V11)
     assert dut.rig_camera == ZED2 and dut.camera_fps == 30.0 and dut.supersample == 5
     assert dut.detector.params.refine == "sphere"
-    for name in ("camera_left", "camera_right", "tool_feature_detector", "plant", "supersampled_windows",
-                 "frame_prediction"):
+    for name in (
+        "camera_left",
+        "camera_right",
+        "tool_feature_detector",
+        "plant",
+        "supersampled_windows",
+        "frame_prediction",
+    ):
         dut.GetSubsystemByName(name)
     point_sampled = build_tool_system(_scenario(scene), features="rendered", supersample=1)
     assert point_sampled.detector.params.refine == "circle"
     with pytest.raises(ValueError, match="supersample must be None or an integer >= 1"):
         build_tool_system(_scenario(scene), features="rendered", supersample=0)
     outputs = [dut.get_output_port(i).get_name() for i in range(dut.num_output_ports())]
-    assert outputs == [build_tool_system(_scenario(scene)).get_output_port(i).get_name()
-                       for i in range(len(outputs))]
+    assert outputs == [build_tool_system(_scenario(scene)).get_output_port(i).get_name() for i in range(len(outputs))]
 
 
 def test_view_margin_sign_and_continuity(scene, model):
@@ -202,7 +210,9 @@ def test_scenario_bad_names_and_options():
     from vsdrake.scenarios.mimo import MIMO_SCENARIOS, run, tool_scenario
 
     assert "tool-scenario-1" in MIMO_SCENARIOS
-    with pytest.raises(ValueError, match="valid names: \\['tool-scenario-1', 'tool-scenario-1-printed', 'tool-scenario-2'"):
+    with pytest.raises(
+        ValueError, match="valid names: \\['tool-scenario-1', 'tool-scenario-1-printed', 'tool-scenario-2'"
+    ):
         tool_scenario("tool-scenario-9")
     with pytest.raises(ValueError, match="unknown option\\(s\\) \\['zetta'\\]"):
         run("tool-scenario-1", zetta=2.0)
@@ -242,8 +252,17 @@ def test_tool_scenario_1_converges(scenario_1):
     assert m["final_joint_error_deg"][5] == pytest.approx(-0.3, abs=1e-6)
     assert_allclose(m["final_joint_error_deg"][:5], 0.0, atol=0.01)
     on_disk = json.loads((out / "metrics.json").read_text())
-    for key in ("settling_time_s", "overshoot_pct", "final_position_error_mm", "final_orientation_error_deg",
-                "final_feature_error_px", "features_out_of_view_s", "stable", "wall_time_s", "sim_time_s"):
+    for key in (
+        "settling_time_s",
+        "overshoot_pct",
+        "final_position_error_mm",
+        "final_orientation_error_deg",
+        "final_feature_error_px",
+        "features_out_of_view_s",
+        "stable",
+        "wall_time_s",
+        "sim_time_s",
+    ):
         assert key in on_disk
     assert (out / "timeseries.csv").exists() and (out / "tool_pose.png").exists()
 
@@ -254,9 +273,11 @@ def test_tool_scenario_1_with_the_constellation_corrects_joint_6(scene):
     from vsdrake.scenarios.mimo import run
 
     m = run("tool-scenario-1", duration=2.0, plots=False, scene=scene)
-    print(f"\ntool-scenario-1, constellation: settling {m['settling_time_s']:.3f} s, overshoot {m['overshoot_pct']:.2f} %, "
-          f"final position error {m['final_position_error_mm']:.4f} mm, full orientation error "
-          f"{m['final_orientation_error_full_deg']:.4f} deg, joint errors {np.round(m['final_joint_error_deg'], 4)} deg")
+    print(
+        f"\ntool-scenario-1, constellation: settling {m['settling_time_s']:.3f} s, overshoot {m['overshoot_pct']:.2f} %, "
+        f"final position error {m['final_position_error_mm']:.4f} mm, full orientation error "
+        f"{m['final_orientation_error_full_deg']:.4f} deg, joint errors {np.round(m['final_joint_error_deg'], 4)} deg"
+    )
     assert m["stable"] and m["estimation_failures"] == 0
     assert m["unobservable_joints"] == []
     assert m["final_position_error_mm"] <= 1.0
@@ -273,11 +294,13 @@ def test_start_out_of_view_near_wrist_singularity(name):
 
     m = run(name, duration=1.5)
     sw = m["switch_log"]
-    print(f"\n{name}: settling {m['settling_time_s']:.3f} s (dissertation: < 1 s), overshoot {m['overshoot_pct']:.2f} %, "
-          f"out of view {m['features_out_of_view_s']:.3f} s, switches {sw}, final position error "
-          f"{m['final_position_error_mm']:.4f} mm, tool-axis error {m['final_orientation_error_deg']:.4f} deg, "
-          f"sigma_min/sigma_1 min {m['sigma_min_normalised']['min']:.2e}, max DLS lambda {m['dls_damping']['max']}, "
-          f"max q_feedback step {m['max_q_feedback_step_deg_per_log_sample']:.4f} deg/2 ms")
+    print(
+        f"\n{name}: settling {m['settling_time_s']:.3f} s (dissertation: < 1 s), overshoot {m['overshoot_pct']:.2f} %, "
+        f"out of view {m['features_out_of_view_s']:.3f} s, switches {sw}, final position error "
+        f"{m['final_position_error_mm']:.4f} mm, tool-axis error {m['final_orientation_error_deg']:.4f} deg, "
+        f"sigma_min/sigma_1 min {m['sigma_min_normalised']['min']:.2e}, max DLS lambda {m['dls_damping']['max']}, "
+        f"max q_feedback step {m['max_q_feedback_step_deg_per_log_sample']:.4f} deg/2 ms"
+    )
     assert m["stable"]
     assert m["features_out_of_view_s"] > 0
     assert len(sw) == 1 and sw[0]["from"] == "estimated" and sw[0]["to"] == "measured"
@@ -308,8 +331,10 @@ def test_sampled_switch_and_default_accuracy_match_the_continuous_reference():
     print(f"\nswitch at {t_c:.5f} s (witness) vs {t_s:.3f} s (sampled)")
     assert len(d_s.switch.switch_log) == len(d_c.switch.switch_log) == 1
     assert 0.0 <= t_s - t_c <= 0.002 + 1e-9
-    p = {k: (d.tool_model.X_VT @ forward_kinematics(s["tool_robot.state"][:, :6]))[:, :3, 3]
-         for k, (d, s) in runs.items()}
+    p = {
+        k: (d.tool_model.X_VT @ forward_kinematics(s["tool_robot.state"][:, :6]))[:, :3, 3]
+        for k, (d, s) in runs.items()
+    }
     n = min(len(p["sampled"]), len(p["continuous"]))
     dev_mm = np.abs(p["sampled"][:n] - p["continuous"][:n]).max() * 1e3
     print(f"max tool-position deviation {dev_mm:.4f} mm over {duration} s")
@@ -322,8 +347,10 @@ def test_model_mismatch_l2_90_percent():
     from vsdrake.scenarios.mimo import run
 
     m = run("tool-scenario-1", duration=2.0, plots=False, plant_tool_robot_scale={"L2": 0.9})
-    print(f"\nL2 = 90 %: X error {m['steady_state_error_x_pct']:.4f} % (dissertation: < 1 % over 50-110 %), "
-          f"position error {m['final_position_error_mm']:.3f} mm at 2 s")
+    print(
+        f"\nL2 = 90 %: X error {m['steady_state_error_x_pct']:.4f} % (dissertation: < 1 % over 50-110 %), "
+        f"position error {m['final_position_error_mm']:.3f} mm at 2 s"
+    )
     assert m["stable"]
     assert m["steady_state_error_x_pct"] < 1.0
 
@@ -343,10 +370,14 @@ def test_a_link_length_error_is_slow_to_remove_only_when_eq_6_34_damps_the_worki
     features = run("tool-scenario-1", plots=False, dls_measure="features", **error)
     kinematic = run("tool-scenario-1", plots=False, **error)
     off = run("tool-scenario-1", plots=False, dls_lambda_max=0.0, **error)
-    held = {k: m["max_position_error_last_0_5_s_mm"] for k, m in
-            (("features", features), ("kinematic", kinematic), ("off", off))}
-    print(f"\nL2 x 0.95, held over the last 0.5 s of 2 s: {held} mm; lambda at the end (features reading) "
-          f"{features['dls_damping']['final']:.4f}, arm's measure {kinematic['dls_measure']['final']:.3f}")
+    held = {
+        k: m["max_position_error_last_0_5_s_mm"]
+        for k, m in (("features", features), ("kinematic", kinematic), ("off", off))
+    }
+    print(
+        f"\nL2 x 0.95, held over the last 0.5 s of 2 s: {held} mm; lambda at the end (features reading) "
+        f"{features['dls_damping']['final']:.4f}, arm's measure {kinematic['dls_measure']['final']:.3f}"
+    )
     assert features["dls_damping"]["final"] == pytest.approx(0.0053, abs=3e-4)  # eq. 6.34 at 0.0057
     assert kinematic["dls_measure"]["final"] == pytest.approx(0.1236, abs=1e-3)
     assert kinematic["dls_damping"]["max"] == 0.0 and off["dls_damping"]["max"] == 0.0
@@ -356,8 +387,12 @@ def test_a_link_length_error_is_slow_to_remove_only_when_eq_6_34_damps_the_worki
 
 
 def test_dls_options_are_validated():
-    for bad in ({"dls_lambda_max": -0.01}, {"dls_delta": 0.0}, {"dls_sigma_th": float("nan")},
-                {"dls_lambda_max": "0.01"}):
+    for bad in (
+        {"dls_lambda_max": -0.01},
+        {"dls_delta": 0.0},
+        {"dls_sigma_th": float("nan")},
+        {"dls_lambda_max": "0.01"},
+    ):
         with pytest.raises(ValueError, match=f"{next(iter(bad))} must be a finite number >= 0"):
             ToolScenario(q_start_deg=[0.0] * 6, **bad)
 
@@ -384,8 +419,9 @@ def test_tool_scenario_1_rendered_features_converge_like_model_features(scene):
     duration = 0.3
     runs = {}
     for features in ("model", "rendered"):
-        scenario = tool_scenario("tool-scenario-1", duration=duration, scene=scene, camera_fps=30.0,
-                                 frame_prediction=True)
+        scenario = tool_scenario(
+            "tool-scenario-1", duration=duration, scene=scene, camera_fps=30.0, frame_prediction=True
+        )
         dut, series, wall = simulate_tool(scenario, features=features)
         runs[features] = (dut, series, tool_metrics(dut, series, scenario, wall))
     dut, series, m = runs["rendered"]
@@ -393,18 +429,20 @@ def test_tool_scenario_1_rendered_features_converge_like_model_features(scene):
     rendered, model = series["image_features"], series_model["image_features"]
     feature_gap = np.abs(rendered - model)
     position_gap_mm = 1e3 * np.abs(series["tool_robot.state"][:, :6] - series_model["tool_robot.state"][:, :6]).max()
-    print(f"\ntool-scenario-1, {duration} s, rendered features ({dut.rig_camera.width}x{dut.rig_camera.height}, "
-          f"{dut.camera_fps:g} fps): final position error {m['final_position_error_mm']:.3f} mm (model features "
-          f"{m_model['final_position_error_mm']:.3f} mm), settling {m['settling_time_s']:.3f} s (model "
-          f"{m_model['settling_time_s']:.3f} s), rendered - model features max {feature_gap.max():.3f} px, "
-          f"rms {np.sqrt(np.mean(feature_gap ** 2)):.3f} px, max joint gap to model run {position_gap_mm:.4f} mrad, "
-          f"sim/wall {m['real_time_factor']:.3f} (model {m_model['real_time_factor']:.2f})")
+    print(
+        f"\ntool-scenario-1, {duration} s, rendered features ({dut.rig_camera.width}x{dut.rig_camera.height}, "
+        f"{dut.camera_fps:g} fps): final position error {m['final_position_error_mm']:.3f} mm (model features "
+        f"{m_model['final_position_error_mm']:.3f} mm), settling {m['settling_time_s']:.3f} s (model "
+        f"{m_model['settling_time_s']:.3f} s), rendered - model features max {feature_gap.max():.3f} px, "
+        f"rms {np.sqrt(np.mean(feature_gap**2)):.3f} px, max joint gap to model run {position_gap_mm:.4f} mrad, "
+        f"sim/wall {m['real_time_factor']:.3f} (model {m_model['real_time_factor']:.2f})"
+    )
     assert m["stable"] and m["estimation_failures"] == 0
     assert m["switches"] == 0 and m["features_out_of_view_s"] == 0.0
     assert np.all(np.isfinite(rendered))
     # The two loops see the same features up to the detector's error (0.01-0.04 px per coordinate on the
     # benchmark poses) and the small trajectory difference it causes.
-    assert np.sqrt(np.mean(feature_gap ** 2)) < 0.1
+    assert np.sqrt(np.mean(feature_gap**2)) < 0.1
     assert feature_gap.max() < 0.5
     # and the closed loop follows the model-features run: same settling, same error after 0.3 s
     assert m["settling_time_s"] == pytest.approx(m_model["settling_time_s"], abs=0.01)

@@ -19,9 +19,9 @@ import pytest
 from numpy.testing import assert_allclose
 from scipy.spatial.transform import Rotation
 
+from vsdrake.analysis import local_minima as lm
 from vsdrake.control.adaptive import dls_inverse
 from vsdrake.kinematics import IRB4600, UnreachablePoseError
-from vsdrake.analysis import local_minima as lm
 from vsdrake.maps.mimo import VisualModel, camera_pose, psi, psi_jacobian
 from vsdrake.models.scene import load_scene
 
@@ -158,8 +158,9 @@ def test_classic_ibvs_jacobian_choices_do_not_stop_short_either(setup):
     model, q_bar, target = setup
     for offset in (SCENARIO_START_OFFSET_DEG, DEMO_START_OFFSET_DEG):
         for jacobian in ("target", "start"):
-            res = lm.gauss_newton_flow(_offset(q_bar, offset), model, target, jacobian=jacobian, q_target=q_bar,
-                                       t_max=100)
+            res = lm.gauss_newton_flow(
+                _offset(q_bar, offset), model, target, jacobian=jacobian, q_target=q_bar, t_max=100
+            )
             assert res.status == "matched", (offset, jacobian)
 
 
@@ -177,14 +178,17 @@ def test_literal_table_7_2_geometry_has_no_local_minimum_for_the_adaptive_law():
         p = points_in_camera_visual(q, model)
         X, Y, Z = p[..., 0], p[..., 1], p[..., 2]
         hb = ZED2.baseline / 2
-        return np.stack([ZED2.f_u * (X + hb) / Z + ZED2.c_u, ZED2.f_u * (X - hb) / Z + ZED2.c_u,
-                         ZED2.f_v * Y / Z + ZED2.c_v], -1).ravel()
+        return np.stack(
+            [ZED2.f_u * (X + hb) / Z + ZED2.c_u, ZED2.f_u * (X - hb) / Z + ZED2.c_u, ZED2.f_v * Y / Z + ZED2.c_v], -1
+        ).ravel()
 
     def jac(q, h=1e-7):
         return np.stack([(features(q + h * d) - features(q - h * d)) / (2 * h) for d in np.eye(6)], axis=1)
 
-    for start, final in (([0] * 6, [0.48, 2.21, 2.05, -82.68, 9.46, 77.47]),
-                         ([42.40, 21.20, 4.58, -2.86, 66.46, -42.40], [45, 18.59, 4.35, 0, 67.06, -45])):
+    for start, final in (
+        ([0] * 6, [0.48, 2.21, 2.05, -82.68, 9.46, 77.47]),
+        ([42.40, 21.20, 4.58, -2.86, 66.46, -42.40], [45, 18.59, 4.35, 0, 67.06, -45]),
+    ):
         q, target = np.deg2rad(start), features(np.deg2rad(final))
         for _ in range(300):
             q = q + 0.1 * np.linalg.pinv(jac(q)) @ (target - features(q))
@@ -239,8 +243,10 @@ def _run(offset, feedforward, duration, **options):
 def test_diagram_feedback_only_matches_all_nine_from_the_demo_start():
     fb = _run(DEMO_START_OFFSET_DEG, False, 4.0)
     ff = _run(DEMO_START_OFFSET_DEG, True, 3.0)
-    print(f"\nfeedback only (4 s): {fb['final_feature_error_px_per_point']}; "
-          f"feedforward+feedback (3 s): {ff['final_feature_error_px_per_point']}")
+    print(
+        f"\nfeedback only (4 s): {fb['final_feature_error_px_per_point']}; "
+        f"feedforward+feedback (3 s): {ff['final_feature_error_px_per_point']}"
+    )
     assert fb["stable"] and ff["stable"] and fb["features_out_of_view_s"] == 0.0
     assert max(fb["final_feature_error_px_per_point"].values()) <= 0.5  # measured 0.151 / 0.137 / 0.053
     assert max(ff["final_feature_error_px_per_point"].values()) <= 0.01
@@ -254,8 +260,10 @@ def test_diagram_r1_r2_only_feedback_reproduces_fig_7_6():
     # Feedforward + feedback: all nine.
     fb = _run(DEMO_START_OFFSET_DEG, False, 4.0, feedback_points=[0, 1])
     ff = _run(DEMO_START_OFFSET_DEG, True, 3.0, feedback_points=[0, 1])
-    print(f"\nR1/R2-only feedback (4 s): {fb['final_feature_error_px_per_point']}; "
-          f"with feedforward (3 s): {ff['final_feature_error_px_per_point']}")
+    print(
+        f"\nR1/R2-only feedback (4 s): {fb['final_feature_error_px_per_point']}; "
+        f"with feedforward (3 s): {ff['final_feature_error_px_per_point']}"
+    )
     pp = fb["final_feature_error_px_per_point"]
     assert fb["stable"] and fb["features_out_of_view_s"] == 0.0
     assert pp["R1"] <= 0.5 and pp["R2"] <= 0.5  # measured 0.385 / 0.212

@@ -88,14 +88,29 @@ def test_diff_is_exact_and_names_the_key_paths():
 
 def test_strip_removes_wall_times_and_paths_and_keeps_simulated_times():
     stripped = {}
-    m = {"settling_time_s": 0.25, "sim_time_s": 2.0, "wall_time_s": 1.7, "real_time_factor": 1.2,
-         "stages": {"s1": {"out": "/tmp/x/s1", "stage_wall_time_s": 3.0, "status": "completed"}},
-         "recording": {"path": "/tmp/x/recording.html"}, "runs": [{"wall_time_s": 1.0, "stable": True}]}
+    m = {
+        "settling_time_s": 0.25,
+        "sim_time_s": 2.0,
+        "wall_time_s": 1.7,
+        "real_time_factor": 1.2,
+        "stages": {"s1": {"out": "/tmp/x/s1", "stage_wall_time_s": 3.0, "status": "completed"}},
+        "recording": {"path": "/tmp/x/recording.html"},
+        "runs": [{"wall_time_s": 1.0, "stable": True}],
+    }
     assert freeze_golden.strip(m, "", stripped) == {
-        "settling_time_s": 0.25, "sim_time_s": 2.0, "stages": {"s1": {"status": "completed"}},
-        "recording": {}, "runs": [{"stable": True}]}
+        "settling_time_s": 0.25,
+        "sim_time_s": 2.0,
+        "stages": {"s1": {"status": "completed"}},
+        "recording": {},
+        "runs": [{"stable": True}],
+    }
     assert {k: v["occurrences"] for k, v in stripped.items()} == {
-        "wall_time_s": 2, "real_time_factor": 1, "out": 1, "stage_wall_time_s": 1, "path": 1}
+        "wall_time_s": 2,
+        "real_time_factor": 1,
+        "out": 1,
+        "stage_wall_time_s": 1,
+        "path": 1,
+    }
 
 
 # -- the golden file ---------------------------------------------------------------------------
@@ -118,15 +133,18 @@ def test_fast_scenario_metrics_equal_the_golden_file_exactly(name, golden, this_
     assert not differences, (
         f"{len(differences)} metric(s) of {name} differ from {freeze_golden.GOLDEN.name} (frozen at "
         f"{golden['header']['git_commit'][:12]}); if intended, re-freeze with `python tools/freeze_golden.py`:\n"
-        + "\n".join(differences[:60]) + ("\n..." if len(differences) > 60 else ""))
+        + "\n".join(differences[:60])
+        + ("\n..." if len(differences) > 60 else "")
+    )
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["tool-scenario-1", "tool-scenario-2", "tool-scenario-3"])
 def test_dissertation_layout_reproduces_the_metrics_frozen_before_the_layout_change(name, this_repository, tmp_path):
     before = freeze_golden.load_golden(freeze_golden.BEFORE_CONSTELLATION)["scenarios"][name]["metrics"]
-    now = freeze_golden.run_scenario_metrics(name, workdir=tmp_path, extra_args=[
-        "--set", "tool_layout=dissertation", "--set", "dls_measure=features"])
+    now = freeze_golden.run_scenario_metrics(
+        name, workdir=tmp_path, extra_args=["--set", "tool_layout=dissertation", "--set", "dls_measure=features"]
+    )
     changed = [d for d in freeze_golden.diff(before, now, name) if ": new (" not in d]
     assert not changed, "\n".join(changed[:60])
 

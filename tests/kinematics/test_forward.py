@@ -37,9 +37,7 @@ def test_table_7_1_scenario_1_start():
     # Printed to 2 decimals of a degree, so agreement is to ~3e-3. The printed d_z = 1.717 is a
     # typo for 1.171 (text of section 7.1.1 and FK agree; docs/errata.md).
     dut = forward_kinematics(deg([9.09, 10.43, 8.55, 9.70, 8.63, 8.79]))
-    printed = np.array(
-        [[-0.489, -0.026, 0.872, 1.404], [0.243, 0.956, 0.165, 0.228], [-0.838, 0.293, -0.461, 1.171]]
-    )
+    printed = np.array([[-0.489, -0.026, 0.872, 1.404], [0.243, 0.956, 0.165, 0.228], [-0.838, 0.293, -0.461, 1.171]])
     assert_allclose(dut[:3], printed, atol=3e-3)
 
 
@@ -60,7 +58,9 @@ def test_table_7_2_visual_poses():
         atol=1e-2,
     )
     s2_init = forward_kinematics(deg([42.40, 21.20, 4.58, -2.86, 66.46, -42.40]))
-    assert_allclose(s2_init[:3, 1:], [[-0.998, 0.002, 1.064], [0.070, -0.060, 0.964], [-0.007, -0.998, 0.939]], atol=2e-3)
+    assert_allclose(
+        s2_init[:3, 1:], [[-0.998, 0.002, 1.064], [0.070, -0.060, 0.964], [-0.007, -0.998, 0.939]], atol=2e-3
+    )
     assert_allclose(s2_init[:3, 0], [-0.070, -0.996, +0.060], atol=2e-3)  # printed n_z has the wrong sign
     s2_final = forward_kinematics(deg([45, 18.59, 4.35, 0, 67.06, -45]))
     assert_allclose(s2_final[:3, 3], [1, 1, 1], atol=2e-3)

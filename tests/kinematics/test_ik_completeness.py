@@ -58,11 +58,13 @@ def _joint_distance(a, b):
 def test_dh_plant_matches_forward_kinematics(dh):
     """Sanity: Drake's multibody FK of the D-H plant equals our closed form to 1e-9."""
     rng = np.random.default_rng(7)
-    q = np.vstack([
-        np.zeros((1, 6)),
-        _random_q(rng, 200),
-        rng.uniform(-2 * np.pi, 2 * np.pi, size=(50, 6)),  # beyond the limits too
-    ])
+    q = np.vstack(
+        [
+            np.zeros((1, 6)),
+            _random_q(rng, 200),
+            rng.uniform(-2 * np.pi, 2 * np.pi, size=(50, 6)),  # beyond the limits too
+        ]
+    )
     desired = forward_kinematics(q)
     actual = np.array([dh.forward_kinematics(x) for x in q])
     assert_allclose(actual, desired, rtol=0.0, atol=1e-9)

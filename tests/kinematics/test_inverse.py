@@ -174,8 +174,16 @@ def test_estimation_is_continuous_through_shoulder_singularity():
 
     q2s = brentq(lambda q2: p.L2 * np.sin(q2) + p.forearm * np.sin(q2 + q3 + p.forearm_angle) + p.a1, deg(-89), deg(60))
     q2 = np.linspace(q2s - deg(3), q2s + deg(3), 301)
-    qs = np.column_stack([np.full_like(q2, deg(35)), q2, np.full_like(q2, q3), np.full_like(q2, deg(20)),
-                          np.full_like(q2, deg(40)), np.full_like(q2, deg(10))])
+    qs = np.column_stack(
+        [
+            np.full_like(q2, deg(35)),
+            q2,
+            np.full_like(q2, q3),
+            np.full_like(q2, deg(20)),
+            np.full_like(q2, deg(40)),
+            np.full_like(q2, deg(10)),
+        ]
+    )
     est, X = _track(qs)
     assert np.all(np.isfinite(est))
     assert fk_residual(est, X).max() < 1e-8

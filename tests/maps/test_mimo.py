@@ -190,7 +190,9 @@ def test_round_trip_with_half_pixel_noise(record_property):
     flipped = float(np.mean(axis_deg > 20))
     record_property("tool_axis_median_deg", float(np.median(axis_deg)))
     record_property("tool_axis_flipped_fraction", flipped)
-    print(f"tool axis: median {np.median(axis_deg):.2f} deg (first-order {predicted_median_deg:.2f}), {100 * flipped:.0f}% > 20 deg")
+    print(
+        f"tool axis: median {np.median(axis_deg):.2f} deg (first-order {predicted_median_deg:.2f}), {100 * flipped:.0f}% > 20 deg"
+    )
     assert 0.7 * predicted_median_deg < np.median(axis_deg) < 1.4 * predicted_median_deg
     assert flipped < 0.15
     # Every estimate fits the noisy image at least as well as the true joints (no local minima).
@@ -229,8 +231,10 @@ def test_noise_spread_matches_cramer_rao_in_the_linear_regime():
     J = h_jacobian(Q_T, TM6)
     predicted = sigma * np.sqrt(np.diag(np.linalg.inv(J.T @ J)))
     measured = np.sqrt(np.mean((qt6 - Q_T) ** 2, axis=0))
-    print(f"constellation, sigma = {sigma} px: tool joints RMS {np.rad2deg(measured)} deg, "
-          f"first-order {np.rad2deg(predicted)} deg")
+    print(
+        f"constellation, sigma = {sigma} px: tool joints RMS {np.rad2deg(measured)} deg, "
+        f"first-order {np.rad2deg(predicted)} deg"
+    )
     assert np.all((measured > 0.75 * predicted) & (measured < 1.33 * predicted)), (measured, predicted)
 
 

@@ -10,6 +10,7 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import DiagramBuilder
 
 from vsdrake.config import ConfigError
+from vsdrake.diagrams.loading import add_irb4600, add_model_from_string, as_rigid_transform
 from vsdrake.diagrams.scene import add_cell
 from vsdrake.kinematics import (
     IRB4600,
@@ -25,13 +26,12 @@ from vsdrake.models import (
     ActuatorParameters,
     InertialParameters,
     ModelError,
+    generate,
     irb4600_urdf,
     nearest_valid_principal_moments,
     scaled_parameters,
 )
-from vsdrake.models import generate
 from vsdrake.models.cell import cell_sdf, screwdriver_sdf, zed2_sdf
-from vsdrake.diagrams.loading import add_irb4600, add_model_from_string, as_rigid_transform
 from vsdrake.models.scene import Scene, ToolConfig, load_scene
 
 N_RANDOM = 120

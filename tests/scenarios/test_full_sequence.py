@@ -9,8 +9,8 @@ from numpy.testing import assert_allclose
 from vsdrake.config import ConfigError
 from vsdrake.kinematics import forward_kinematics
 from vsdrake.maps.mimo import VisualModel, points_in_camera_visual
-from vsdrake.scenarios import sequence
 from vsdrake.models.scene import load_scene
+from vsdrake.scenarios import sequence
 
 #: A coarse search grid (51 nodes) and short stages keep the end-to-end run to a few seconds.
 QUICK = dict(features="model", search_driver="library", resolution=0.05, stage2_duration=1.0, stage3_duration=0.5)
@@ -100,8 +100,11 @@ def test_stage_3_holds_the_camera_where_stage_2_left_it(quick_run):
 def test_a_found_position_without_the_markers_in_view_is_a_clear_error():
     scene = load_scene()
     # 2.2 m back from the workpiece R2 is beyond the ZED 2's 2.47 m depth range
-    with pytest.raises(sequence.HandOverError, match=r"R1\.\.R3 are not all in view from the found camera position "
-                                                     r"\[0\.7, 0\.0, 1\.0\] m .*visible: \[True, False, True\]"):
+    with pytest.raises(
+        sequence.HandOverError,
+        match=r"R1\.\.R3 are not all in view from the found camera position "
+        r"\[0\.7, 0\.0, 1\.0\] m .*visible: \[True, False, True\]",
+    ):
         sequence.camera_adjustment_target([0.7, 0.0, 1.0], scene.q_V_nominal(), scene)
     with pytest.raises(sequence.HandOverError, match="cannot put the camera at .* outside the workspace"):
         sequence.camera_adjustment_target([2.4, 0.0, 0.35], scene.q_V_nominal(), scene)
@@ -109,10 +112,18 @@ def test_a_found_position_without_the_markers_in_view_is_a_clear_error():
 
 def test_a_failed_stage_is_written_and_stops_the_sequence(tmp_path):
     # aiming the camera away from the workpiece: stage 2 cannot start, stage 3 must not run
-    with pytest.raises(sequence.SequenceError, match="stopped at stage2_camera_adjustment: HandOverError: reference "
-                                                     "markers R1..R3 are not all in view") as info:
-        sequence.run("full-sequence", out=tmp_path, look_at=[0.0, -3.0, 0.0], record=False,
-                     stream=open("/dev/null", "w"), **QUICK)
+    with pytest.raises(
+        sequence.SequenceError,
+        match="stopped at stage2_camera_adjustment: HandOverError: reference markers R1..R3 are not all in view",
+    ) as info:
+        sequence.run(
+            "full-sequence",
+            out=tmp_path,
+            look_at=[0.0, -3.0, 0.0],
+            record=False,
+            stream=open("/dev/null", "w"),
+            **QUICK,
+        )
     summary = _read(tmp_path / "metrics.json")
     assert summary == info.value.metrics
     assert not summary["completed"] and not summary["passed"]
@@ -163,9 +174,17 @@ def test_rendered_stage_2_through_noisy_averaged_images(tmp_path):
     measured where the feedforward has already put the camera within 0.01 deg of the target), so
     the model features' 0.5 px claim is not the test's bound.
     """
-    summary = sequence.run("full-sequence", out=tmp_path, features="rendered", search_driver="library",
-                           resolution=0.05, stage2_duration=0.6, stage3_duration=0.1, record=False,
-                           stream=open("/dev/null", "w"))
+    summary = sequence.run(
+        "full-sequence",
+        out=tmp_path,
+        features="rendered",
+        search_driver="library",
+        resolution=0.05,
+        stage2_duration=0.6,
+        stage3_duration=0.1,
+        record=False,
+        stream=open("/dev/null", "w"),
+    )
     s2 = _read(tmp_path / "stage2_camera_adjustment" / "metrics.json")
     avg = s2["averaging"]
     assert avg["applies"] and avg["average_frames_used"] == min(summary["found"]["pictures_needed"], 16)

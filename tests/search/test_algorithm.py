@@ -111,9 +111,14 @@ def test_energy_return_guarantee_on_100_random_runs(coarse_space, coarse_E):
         field = random_field(P, seed=run) if run % 2 else two_minima_field(P, seed=run)
         env = FieldEnvironment(P, field, 1.0)
         E_bound = float(rng.uniform(0.5, 12.0))
-        cfg = SearchConfig(E_bound=E_bound, E_T=float(rng.uniform(0.0, 1.5 * E_bound)),
-                           K_est=float(rng.uniform(1, 20)), K_sd=float(rng.uniform(1, 90)), seed=run,
-                           tie_break="first" if run % 3 == 0 else "random")
+        cfg = SearchConfig(
+            E_bound=E_bound,
+            E_T=float(rng.uniform(0.0, 1.5 * E_bound)),
+            K_est=float(rng.uniform(1, 20)),
+            K_sd=float(rng.uniform(1, 90)),
+            seed=run,
+            tie_break="first" if run % 3 == 0 else "random",
+        )
         r = run_search(P, coarse_E, env, cfg, start=int(rng.integers(len(P))))
         rem = np.array(r.energy_remaining)
         assert (rem >= -1e-9).all()

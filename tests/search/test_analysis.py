@@ -53,8 +53,10 @@ def test_regime_classification():
 
 def test_fig_4_16_energy_threshold_regimes(trials):
     rows = _by(energy_threshold_table(trials, (0.0, 0.25, 0.5, 1.0, 2.0, 3.0, 12.0)), "E_T")
-    print("\nE_T  success aggressive conservative:",
-          [(et, r["success_rate"], r["aggressive_rate"], r["conservative_rate"]) for et, r in rows.items()])
+    print(
+        "\nE_T  success aggressive conservative:",
+        [(et, r["success_rate"], r["aggressive_rate"], r["conservative_rate"]) for et, r in rows.items()],
+    )
     assert all(r["within_bound"] for r in rows.values())
     # E_T < 0.5 W s, "too aggressive": explored the global minimum but could not return (measured 90 % at E_T = 0)
     assert rows[0.0]["aggressive_rate"] >= 0.8 and rows[0.0]["success_rate"] <= 0.1
@@ -76,8 +78,9 @@ def test_tables_4_2_and_4_3_sensitivity(trials):
     for name, rows, printed in (("K_est", kest, TABLE_4_2), ("K_sd", ksd, TABLE_4_3)):
         print(f"\n{name}: value (iterations, Avg_Dis_new, success) measured | printed")
         for v, r in rows.items():
-            print(f"  {v:4g}: ({r['iterations']:.1f}, {r['avg_dis_new_m']:.3f}, {r['success_rate']:.2f})"
-                  f" | {printed[v]}")
+            print(
+                f"  {v:4g}: ({r['iterations']:.1f}, {r['avg_dis_new_m']:.3f}, {r['success_rate']:.2f}) | {printed[v]}"
+            )
     # Reproduced (Table 4.2): too small a K_est explores the most, in the fewest iterations, and fails most.
     # measured K_est = 1: Avg_Dis_new 0.085 m (others 0.058-0.064), 38 iterations (61-65), success 25 % (80-90 %)
     others = [kest[v] for v in (90, 70, 50, 30, 10, 5)]
@@ -102,8 +105,10 @@ def test_table_4_3_trend_with_matlab_tie_breaking(trials):
     """Eq. (4.16) is N_exp_min exactly wherever K_sd ED_min << N_tilde - N_exp_min, so eq. (4.17) has many
     minimisers; MATLAB's min takes the lowest index. With that rule Table 4.3's trend reproduces."""
     ksd = _by(sensitivity_table(trials, "K_sd", tie_break="first"), "K_sd")
-    print("\nK_sd (first-index ties): ", [(v, round(r["iterations"], 1), round(r["avg_dis_new_m"], 4),
-                                           r["success_rate"]) for v, r in ksd.items()])
+    print(
+        "\nK_sd (first-index ties): ",
+        [(v, round(r["iterations"], 1), round(r["avg_dis_new_m"], 4), r["success_rate"]) for v, r in ksd.items()],
+    )
     adn = [ksd[v]["avg_dis_new_m"] for v in (90, 70, 50, 30, 10)]
     its = [ksd[v]["iterations"] for v in (90, 70, 50, 30, 10)]
     # measured K_sd 90 -> 10: Avg_Dis_new 0.059, 0.055, 0.044, 0.039, 0.035 m (printed 0.086 ... 0.060);
@@ -118,8 +123,10 @@ def test_baselines_side_by_side(trials):
     t = baseline_table(trials, E_bound=12.0, E_T=2.0)
     print("\nmethod: success, energy W s, nodes explored, final N / global N")
     for name, r in t.items():
-        print(f"  {name:20s} {r['success_rate']:.2f} {r['energy_used_ws']:8.2f} {r['nodes_explored']:6.1f} "
-              f"{r['final_over_global']:.3f}")
+        print(
+            f"  {name:20s} {r['success_rate']:.2f} {r['energy_used_ws']:8.2f} {r['nodes_explored']:6.1f} "
+            f"{r['final_over_global']:.3f}"
+        )
     s = t["search"]
     assert s["within_bound"] and all(t[n]["within_bound"] for n in ("cheapest_first", "greedy_nearest_best", "gp_lcb"))
     # less energy than brute force: measured 11.99 vs 1096 W s (all 401 nodes), 1/91
@@ -153,8 +160,9 @@ def test_tie_break_rules_hand_case():
     E = 0.001 * np.abs(np.subtract.outer(np.arange(5), np.arange(5))).astype(float)
     # one explored node (N = 10): eq. (4.1) gives 10 everywhere; K_sd = 0 makes eq. (4.16) min(10, 10): a 4-way tie
     for tie_break, seed, expected in (("first", 0, 1), ("random", 7, 1 + int(np.random.default_rng(7).integers(4)))):
-        search = CameraSearch(P, E, SearchConfig(E_bound=1.0, E_T=0.0, K_sd=0.0, tie_break=tie_break, seed=seed),
-                              start=0, initial=[])
+        search = CameraSearch(
+            P, E, SearchConfig(E_bound=1.0, E_T=0.0, K_sd=0.0, tie_break=tie_break, seed=seed), start=0, initial=[]
+        )
         state = search.begin(10)
         assert search.decide(state) == expected, tie_break
     with pytest.raises(ValueError, match="tie_break must be 'random' or 'first'"):

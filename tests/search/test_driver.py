@@ -11,11 +11,10 @@ from pydrake.systems.primitives import ConstantVectorSource, MatrixGain
 from pydrake.systems.sensors import ImageRgba8U
 
 from vsdrake.camera import ZED2
-from vsdrake.diagrams.search import build_camera_search, simulate_camera_search
+from vsdrake.diagrams.search import build_camera_search, make_problem, simulate_camera_search
 from vsdrake.kinematics import forward_kinematics
 from vsdrake.search.algorithm import CameraSearch, FieldEnvironment, SearchConfig, dissertation_field, run_search
 from vsdrake.search.energy import unit_response
-from vsdrake.diagrams.search import make_problem
 from vsdrake.systems.search import CameraSearchDriver, FieldNoiseLevel, NoiseLevelEstimator, PicturesNeeded
 from vsdrake.vision import add_image_noise
 
@@ -93,8 +92,9 @@ def _ideal_robot_diagram(search, q_nodes, N, **driver_options):
 def _simulate_until_done(diagram, t_max):
     sim = Simulator(diagram)
     done = diagram.GetOutputPort("search_done")
-    sim.set_monitor(lambda c: EventStatus.ReachedTermination(diagram, "done") if done.Eval(c)[0] else
-                    EventStatus.DidNothing())
+    sim.set_monitor(
+        lambda c: EventStatus.ReachedTermination(diagram, "done") if done.Eval(c)[0] else EventStatus.DidNothing()
+    )
     sim.AdvanceTo(t_max)
     return sim.get_context()
 

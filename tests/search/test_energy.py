@@ -1,10 +1,10 @@
 """Section 4.2.4: closed-form joint response and energy cost."""
 
+import control
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-import control
 from vsdrake.diagrams.energy import mass_matrix_diagonals, simulate_move_energy, table_4_1
 from vsdrake.search.energy import (
     EnergyModel,

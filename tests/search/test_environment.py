@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from vsdrake.search.algorithm import FieldEnvironment, dissertation_field, field_sigma, validated_sigma
 from vsdrake.diagrams.rendered_environment import RenderedEnvironment
+from vsdrake.search.algorithm import FieldEnvironment, dissertation_field, field_sigma, validated_sigma
 from vsdrake.search.environment import estimate_pictures_from_images
 from vsdrake.vision import add_image_noise
 
@@ -31,8 +31,9 @@ def rendered(space):
 
 def _relative_sigma_errors(env, nodes):
     # the 8-bit camera rounds: the image's noise is sqrt(sigma^2 + 1/12) (errata V6)
-    return np.array([env.records[k]["sigma_estimated"] / np.hypot(env.records[k]["sigma_field"], 12**-0.5) - 1
-                     for k in nodes])
+    return np.array(
+        [env.records[k]["sigma_estimated"] / np.hypot(env.records[k]["sigma_field"], 12**-0.5) - 1 for k in nodes]
+    )
 
 
 def test_rendered_n_agrees_with_fast_n(rendered, fast, probe_nodes):
@@ -50,8 +51,9 @@ def test_rendered_n_agrees_with_fast_n(rendered, fast, probe_nodes):
 
 
 def test_literal_algorithm_1_is_unbiased_on_the_flat_cell(space, fast, probe_nodes):
-    env = RenderedEnvironment(space.nodes, space.q, dissertation_field(space.nodes), 1.0, seed=3,
-                              estimator_options={"weak_texture": False})
+    env = RenderedEnvironment(
+        space.nodes, space.q, dissertation_field(space.nodes), 1.0, seed=3, estimator_options={"weak_texture": False}
+    )
     N_r = np.array([env.pictures_needed(k) for k in probe_nodes])
     N_f = fast.N[probe_nodes]
     err = _relative_sigma_errors(env, probe_nodes)

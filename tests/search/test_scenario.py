@@ -9,8 +9,15 @@ from numpy.testing import assert_allclose
 from vsdrake.config import ConfigError
 from vsdrake.scenarios.search import SEARCH_SCENARIOS, run
 
-KEYS = ("reached_global_minimum", "iterations", "energy_used_ws", "energy_bound_ws", "final_pictures_needed",
-        "global_min_pictures_needed", "avg_dis_new_m")
+KEYS = (
+    "reached_global_minimum",
+    "iterations",
+    "energy_used_ws",
+    "energy_bound_ws",
+    "final_pictures_needed",
+    "global_min_pictures_needed",
+    "avg_dis_new_m",
+)
 
 
 def test_camera_search_metrics(tmp_path):
@@ -49,8 +56,25 @@ def test_camera_search_rendered_through_the_cli(tmp_path):
     from vsdrake.cli import main
 
     out = tmp_path / "rendered"
-    assert main(["run", "camera-search", "--features", "rendered", "--out", str(out), "--set", "resolution=0.05",
-                 "--set", "camera_width=320", "--set", "baselines=false"]) == 0
+    assert (
+        main(
+            [
+                "run",
+                "camera-search",
+                "--features",
+                "rendered",
+                "--out",
+                str(out),
+                "--set",
+                "resolution=0.05",
+                "--set",
+                "camera_width=320",
+                "--set",
+                "baselines=false",
+            ]
+        )
+        == 0
+    )
     m = json.loads((out / "metrics.json").read_text())
     for k in KEYS:
         assert k in m

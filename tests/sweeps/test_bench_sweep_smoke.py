@@ -17,8 +17,23 @@ def test_bench_sweep_runs(tmp_path):
 
     out = tmp_path / "bench.json"
     env = dict(os.environ, **{ENV_OVERRIDE: f"{_hashed_version()}-pinned"})  # the tree may be edited meanwhile
-    subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_sweep.py"), "--tasks", "4", "--duration", "0.05",
-                    "--json", str(out)], check=True, cwd=ROOT, capture_output=True, timeout=600, env=env)
+    subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "benchmarks" / "bench_sweep.py"),
+            "--tasks",
+            "4",
+            "--duration",
+            "0.05",
+            "--json",
+            str(out),
+        ],
+        check=True,
+        cwd=ROOT,
+        capture_output=True,
+        timeout=600,
+        env=env,
+    )
     result = json.loads(out.read_text())
     for workers in ("1", "2"):
         (run,) = result["runs"][workers]

@@ -44,9 +44,14 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-SEARCH_40 = {"scenario": "camera-search", "seed": 9, "samples": 20,
-             "base": {"field": "random", "energy_bound": 20.0, "energy_threshold": 2.0},
-             "parameters": {"k_est": [5, 50]}, "metrics": ["reached_global_minimum", "iterations"]}
+SEARCH_40 = {
+    "scenario": "camera-search",
+    "seed": 9,
+    "samples": 20,
+    "base": {"field": "random", "energy_bound": 20.0, "energy_threshold": 2.0},
+    "parameters": {"k_est": [5, 50]},
+    "metrics": ["reached_global_minimum", "iterations"],
+}
 
 
 @pytest.mark.slow
@@ -55,8 +60,15 @@ def test_ctrl_c_keeps_finished_rows_and_the_same_command_resumes(tmp_path):
     out = tmp_path / "out"
     cmd = vsdrake("sweep", sweep, "--out", out, "--workers", 2, "--progress", "log")
     # its own session: SIGINT to the process group, as a terminal's Ctrl-C (the cluster's workers get it too)
-    proc = subprocess.Popen(cmd, cwd=tmp_path, env=env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            start_new_session=True, text=True)
+    proc = subprocess.Popen(
+        cmd,
+        cwd=tmp_path,
+        env=env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+        text=True,
+    )
     try:
         deadline = time.monotonic() + 180
         while len(store.finished_keys(out)) < 4 and time.monotonic() < deadline and proc.poll() is None:
@@ -90,19 +102,52 @@ def test_ctrl_c_keeps_finished_rows_and_the_same_command_resumes(tmp_path):
 def test_scheduler_option_runs_on_a_separately_started_dask_cluster(tmp_path):
     port = free_port()
     address = f"tcp://127.0.0.1:{port}"
-    scheduler = subprocess.Popen([sys.executable, "-m", "dask", "scheduler", "--host", "127.0.0.1", "--port", str(port),
-                                  "--no-dashboard"], cwd=tmp_path, env=env(), stdout=subprocess.DEVNULL,
-                                 stderr=subprocess.DEVNULL)
-    worker = subprocess.Popen([sys.executable, "-m", "dask", "worker", address, "--nthreads", "1", "--nworkers", "1",
-                               "--no-dashboard", "--death-timeout", "60"], cwd=tmp_path, env=env(),
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    scheduler = subprocess.Popen(
+        [sys.executable, "-m", "dask", "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+        cwd=tmp_path,
+        env=env(),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    worker = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "dask",
+            "worker",
+            address,
+            "--nthreads",
+            "1",
+            "--nworkers",
+            "1",
+            "--no-dashboard",
+            "--death-timeout",
+            "60",
+        ],
+        cwd=tmp_path,
+        env=env(),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     try:
-        sweep = write(tmp_path, "remote", {"scenario": "python:vsdrake_sweep_fixtures:quadratic",
-                                           "parameters": {"x": [0.0, 0.5, 1.0, 1.5]}, "metrics": ["y"]})
+        sweep = write(
+            tmp_path,
+            "remote",
+            {
+                "scenario": "python:vsdrake_sweep_fixtures:quadratic",
+                "parameters": {"x": [0.0, 0.5, 1.0, 1.5]},
+                "metrics": ["y"],
+            },
+        )
         out = tmp_path / "out"
-        r = subprocess.run(vsdrake("sweep", sweep, "--out", out, "--scheduler", address, "--workers", 1,
-                                   "--connect-timeout", 60), cwd=tmp_path, env=env(), capture_output=True, text=True,
-                           timeout=300)
+        r = subprocess.run(
+            vsdrake("sweep", sweep, "--out", out, "--scheduler", address, "--workers", 1, "--connect-timeout", 60),
+            cwd=tmp_path,
+            env=env(),
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
         assert r.returncode == 0, r.stdout + r.stderr
         assert f"1 worker(s) ready (scheduler {address})" in r.stderr
         df = store.read_rows(out)
@@ -122,15 +167,25 @@ def test_scheduler_option_runs_on_a_separately_started_dask_cluster(tmp_path):
                 proc.kill()
 
 
-@pytest.mark.parametrize("data, match", [
-    ("scenario: [unclosed\n", r"not valid YAML"),
-    ({"scenario": "tool-scenario-1", "parameter": {"zeta": [1.0]}}, r"unknown key\(s\) \['parameter'\]; valid keys are"),
-    ({"scenario": "tool-scenario-1", "parameters": {"zeta_typo": [1.0]}},
-     r"unknown parameter\(s\) \['zeta_typo'\] for tool-scenario-1; valid names are \['X_TTe_target', "),
-    ({"scenario": "tool-scenario-1", "parameters": {"zeta": {"grid": {"start": 1.0, "stop": 2.0, "num": 0}}}},
-     r"parameters\.zeta\.grid: empty grid: num must be >= 1; got 0"),
-    ({"scenario": "tool-scenario-1", "parameters": {"zeta": []}}, r"parameters\.zeta: empty grid"),
-])
+@pytest.mark.parametrize(
+    "data, match",
+    [
+        ("scenario: [unclosed\n", r"not valid YAML"),
+        (
+            {"scenario": "tool-scenario-1", "parameter": {"zeta": [1.0]}},
+            r"unknown key\(s\) \['parameter'\]; valid keys are",
+        ),
+        (
+            {"scenario": "tool-scenario-1", "parameters": {"zeta_typo": [1.0]}},
+            r"unknown parameter\(s\) \['zeta_typo'\] for tool-scenario-1; valid names are \['X_TTe_target', ",
+        ),
+        (
+            {"scenario": "tool-scenario-1", "parameters": {"zeta": {"grid": {"start": 1.0, "stop": 2.0, "num": 0}}}},
+            r"parameters\.zeta\.grid: empty grid: num must be >= 1; got 0",
+        ),
+        ({"scenario": "tool-scenario-1", "parameters": {"zeta": []}}, r"parameters\.zeta: empty grid"),
+    ],
+)
 def test_bad_sweep_files_exit_2_with_a_message_and_write_nothing(tmp_path, capsys, data, match):
     path = tmp_path / "bad.yaml"
     path.write_text(data if isinstance(data, str) else yaml.safe_dump(data))

@@ -19,8 +19,12 @@ SWEEP = {
     "samples": 5,
     "studies": [
         {"name": "line", "parameters": {"x": {"grid": {"start": -2.0, "stop": 2.0, "step": 0.5}}}},
-        {"name": "grid", "samples": 1, "base": {"fail_above": 1.0},
-         "parameters": {"x": [0.0, 1.0, 2.0], "sleep_s": [0.0, 0.001]}},
+        {
+            "name": "grid",
+            "samples": 1,
+            "base": {"fail_above": 1.0},
+            "parameters": {"x": [0.0, 1.0, 2.0], "sleep_s": [0.0, 0.001]},
+        },
     ],
     "metrics": ["y", "noise", "nested.abs_x", "ok"],
     "report": {
@@ -62,8 +66,17 @@ def test_report_tables_ranges_and_figures(sweep_dir, tmp_path):
     assert ranges.loc["line", "robust range"] == "-1 .. 1"
     assert ranges.loc["grid", "robust range"] == "<= 0 .. 1"
     line = dut.tables["table_0_line"].set_index("x")
-    assert line["success_rate"].to_dict() == {-2.0: 0.0, -1.5: 0.0, -1.0: 1.0, -0.5: 1.0, 0.0: 1.0, 0.5: 1.0,
-                                              1.0: 1.0, 1.5: 0.0, 2.0: 0.0}
+    assert line["success_rate"].to_dict() == {
+        -2.0: 0.0,
+        -1.5: 0.0,
+        -1.0: 1.0,
+        -0.5: 1.0,
+        0.0: 1.0,
+        0.5: 1.0,
+        1.0: 1.0,
+        1.5: 0.0,
+        2.0: 0.0,
+    }
     assert (line["runs"] == 5).all()
     np.testing.assert_allclose(line.loc[2.0, "y (mean)"], 4.0, atol=0.02)  # x^2 + N(0, 0.01)
     grid = dut.tables["table_1_grid"].set_index("x")
@@ -72,8 +85,13 @@ def test_report_tables_ranges_and_figures(sweep_dir, tmp_path):
     curve = (tmp_path / "report" / "curve_0_line.csv").read_text().splitlines()
     assert curve[0] == "param.x,n,median,p10,p90,min,max,mean" and len(curve) == 10
     page = dut.html.read_text()
-    for text in ("<h1>Sweep quad</h1>", "Robustness ranges", '<img src="curve_0_line.png">', "ArithmeticError",
-                 f"{len(tasks) - 1} of {len(tasks)} tasks finished"):
+    for text in (
+        "<h1>Sweep quad</h1>",
+        "Robustness ranges",
+        '<img src="curve_0_line.png">',
+        "ArithmeticError",
+        f"{len(tasks) - 1} of {len(tasks)} tasks finished",
+    ):
         assert text in page
 
 
@@ -109,9 +127,13 @@ def test_success_criteria_apply_to_the_studies_that_have_the_metric():
     from vsdrake.sweeps.report import success_mask
     from vsdrake.sweeps.spec import Criterion
 
-    df = pd.DataFrame({"study": ["tool", "tool", "tool", "search", "search"],
-                       "status": ["ok", "ok", "failed", "ok", "ok"],
-                       "metric.err": [0.5, 2.0, None, None, None],
-                       "metric.found": [None, None, None, True, False]})
+    df = pd.DataFrame(
+        {
+            "study": ["tool", "tool", "tool", "search", "search"],
+            "status": ["ok", "ok", "failed", "ok", "ok"],
+            "metric.err": [0.5, 2.0, None, None, None],
+            "metric.found": [None, None, None, True, False],
+        }
+    )
     dut = success_mask(df, [Criterion("err", max=1.0), Criterion("found", equals=True)])
     assert dut.tolist() == [True, False, False, True, False]

@@ -29,8 +29,14 @@ def client():
     # tests run, and a worker the nanny restarts would otherwise (rightly) refuse the tasks.
     previous = os.environ.get(ENV_OVERRIDE)
     os.environ[ENV_OVERRIDE] = f"{_hashed_version()}-pinned"
-    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None,
-                           silence_logs=logging.ERROR)
+    cluster = LocalCluster(
+        n_workers=2,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address=None,
+        silence_logs=logging.ERROR,
+    )
     c = Client(cluster)
     yield c
     c.close()
@@ -52,13 +58,26 @@ MIXED = {
     "seed": 5,
     "scenario": "camera-search",
     "studies": [
-        {"name": "search", "samples": 4, "base": {"field": "random", "energy_bound": 20.0, "energy_threshold": 2.0},
-         "parameters": {"k_est": [5, 50]},
-         "metrics": ["reached_global_minimum", "iterations", "energy_used_ws", "avg_dis_new_m"]},
-        {"name": "tool", "scenario": "tool-scenario-1", "base": {"duration": 0.1},
-         "parameters": {"plant_tool_robot_scale.L2": {"grid": {"start": 0.6, "stop": 1.3, "step": 0.1}}},
-         "metrics": ["steady_state_error_x_pct", "final_position_error_mm", "final_orientation_error_deg",
-                     "overshoot_pct", "stable"]},
+        {
+            "name": "search",
+            "samples": 4,
+            "base": {"field": "random", "energy_bound": 20.0, "energy_threshold": 2.0},
+            "parameters": {"k_est": [5, 50]},
+            "metrics": ["reached_global_minimum", "iterations", "energy_used_ws", "avg_dis_new_m"],
+        },
+        {
+            "name": "tool",
+            "scenario": "tool-scenario-1",
+            "base": {"duration": 0.1},
+            "parameters": {"plant_tool_robot_scale.L2": {"grid": {"start": 0.6, "stop": 1.3, "step": 0.1}}},
+            "metrics": [
+                "steady_state_error_x_pct",
+                "final_position_error_mm",
+                "final_orientation_error_deg",
+                "overshoot_pct",
+                "stable",
+            ],
+        },
     ],
 }
 
@@ -91,10 +110,18 @@ def test_a_sweep_run_twice_gives_identical_parquet_content(tmp_path, client):
 
 
 def test_a_failing_task_is_a_row_and_the_others_finish(tmp_path, client):
-    sweep = write(tmp_path, "camera", {
-        "scenario": "visual-scenario-1", "base": {"duration": 0.1},
-        "parameters": {"scene.camera.position": [[1.6, 0.0, 1.45], [1.6, 0.0, 1.40], [0.2, 0.0, 3.6], [1.55, 0.0, 1.45]]},
-        "metrics": ["final_feature_error_px", "stable"]})
+    sweep = write(
+        tmp_path,
+        "camera",
+        {
+            "scenario": "visual-scenario-1",
+            "base": {"duration": 0.1},
+            "parameters": {
+                "scene.camera.position": [[1.6, 0.0, 1.45], [1.6, 0.0, 1.40], [0.2, 0.0, 3.6], [1.55, 0.0, 1.45]]
+            },
+            "metrics": ["final_feature_error_px", "stable"],
+        },
+    )
     result = run_sweep(sweep, tmp_path / "out", client=client, progress="none")
     assert (result.ran, result.ok, result.failed) == (4, 3, 1)
     df = store.read_rows(tmp_path / "out")
@@ -112,14 +139,21 @@ def test_a_failing_task_is_a_row_and_the_others_finish(tmp_path, client):
 
 
 def test_a_worker_killed_mid_task_has_its_task_retried(tmp_path, client):
-    sweep = write(tmp_path, "kill", {
-        "scenario": "tool-scenario-1", "base": {"duration": 0.6},
-        "parameters": {"plant_tool_robot_scale.L2": [0.8, 0.9, 1.0, 1.1, 1.2, 1.3]},
-        "metrics": ["steady_state_error_x_pct", "stable"]})
+    sweep = write(
+        tmp_path,
+        "kill",
+        {
+            "scenario": "tool-scenario-1",
+            "base": {"duration": 0.6},
+            "parameters": {"plant_tool_robot_scale.L2": [0.8, 0.9, 1.0, 1.1, 1.2, 1.3]},
+            "metrics": ["steady_state_error_x_pct", "stable"],
+        },
+    )
     pids = client.run(os.getpid)
     box = {}
-    thread = threading.Thread(target=lambda: box.update(result=run_sweep(sweep, tmp_path / "out", client=client,
-                                                                         progress="none")))
+    thread = threading.Thread(
+        target=lambda: box.update(result=run_sweep(sweep, tmp_path / "out", client=client, progress="none"))
+    )
     thread.start()
 
     def executing(dask_worker):
@@ -149,9 +183,12 @@ def test_a_worker_killed_mid_task_has_its_task_retried(tmp_path, client):
 
 
 def test_resume_runs_only_what_is_missing(tmp_path, client):
-    data = {"scenario": "python:vsdrake_sweep_fixtures:quadratic", "samples": 2,
-            "studies": [{"name": "a", "parameters": {"x": [0.0, 0.5]}}, {"name": "b", "parameters": {"x": [1.0, 1.5]}}],
-            "metrics": ["y", "noise"]}
+    data = {
+        "scenario": "python:vsdrake_sweep_fixtures:quadratic",
+        "samples": 2,
+        "studies": [{"name": "a", "parameters": {"x": [0.0, 0.5]}}, {"name": "b", "parameters": {"x": [1.0, 1.5]}}],
+        "metrics": ["y", "noise"],
+    }
     sweep = write(tmp_path, "resume", data)
     first = run_sweep(sweep, tmp_path / "out", client=client, progress="none", studies=["a"])
     assert (first.total, first.ran) == (4, 4)
@@ -167,9 +204,19 @@ def test_resume_runs_only_what_is_missing(tmp_path, client):
 
 
 def test_a_metric_the_scenario_does_not_produce_stops_the_sweep(tmp_path, client):
-    sweep = write(tmp_path, "metric", {"scenario": "python:vsdrake_sweep_fixtures:quadratic",
-                                       "parameters": {"x": [0.0, 1.0]}, "metrics": ["y", "settling_time_s"]})
-    with pytest.raises(SweepError, match=r"metric 'settling_time_s' is not in the results; scalar metrics are "
-                                         r"\['nested\.abs_x', 'noise', 'ok', 'y'\]; fix the sweep's metrics list"):
+    sweep = write(
+        tmp_path,
+        "metric",
+        {
+            "scenario": "python:vsdrake_sweep_fixtures:quadratic",
+            "parameters": {"x": [0.0, 1.0]},
+            "metrics": ["y", "settling_time_s"],
+        },
+    )
+    with pytest.raises(
+        SweepError,
+        match=r"metric 'settling_time_s' is not in the results; scalar metrics are "
+        r"\['nested\.abs_x', 'noise', 'ok', 'y'\]; fix the sweep's metrics list",
+    ):
         run_sweep(sweep, tmp_path / "out", client=client, progress="none")
     assert not list((tmp_path / "out/rows").glob("*"))

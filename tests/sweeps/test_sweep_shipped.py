@@ -20,8 +20,12 @@ STUDIES = [(path, study.name) for path in SHIPPED for study in load_sweep(path).
 
 
 def test_the_issue_s_sweeps_are_shipped():
-    assert {p.name for p in SHIPPED} >= {"robustness-tool.yaml", "robustness-visual.yaml", "search-sensitivity.yaml",
-                                        "disturbance.yaml"}
+    assert {p.name for p in SHIPPED} >= {
+        "robustness-tool.yaml",
+        "robustness-visual.yaml",
+        "search-sensitivity.yaml",
+        "disturbance.yaml",
+    }
 
 
 @pytest.mark.parametrize("path, study", STUDIES, ids=[f"{p.stem}:{s}" for p, s in STUDIES])

@@ -18,11 +18,13 @@ def tool_sweep(**kw):
 
 
 def test_grid_list_and_times_expand_as_a_product():
-    sweep = tool_sweep(parameters={
-        "plant_tool_robot_scale.L2": {"grid": {"start": 0.5, "stop": 1.3, "num": 9}},
-        "zeta": [1.0, 1.5],
-        "d_q_deg": {"grid": {"start": 0, "stop": 2, "step": 0.5}, "times": [0.1, 0.5, 0.2, 0.3, -0.1, 0.3]},
-    })
+    sweep = tool_sweep(
+        parameters={
+            "plant_tool_robot_scale.L2": {"grid": {"start": 0.5, "stop": 1.3, "num": 9}},
+            "zeta": [1.0, 1.5],
+            "d_q_deg": {"grid": {"start": 0, "stop": 2, "step": 0.5}, "times": [0.1, 0.5, 0.2, 0.3, -0.1, 0.3]},
+        }
+    )
     dut = expand(sweep, VERSION)
     assert len(dut) == 9 * 2 * 5
     scales = sorted({t.params["plant_tool_robot_scale.L2"] for t in dut})
@@ -42,21 +44,25 @@ def test_zip_pairs_axes_and_rejects_unequal_lengths():
 
 
 def test_nested_and_indexed_parameters_start_from_the_scenario_defaults():
-    sweep = sweep_from_dict({"scenario": "tool-scenario-2", "parameters": {
-        "d_q_deg[1]": [2.0], "scene.camera.position[2]": [1.4]}})
+    sweep = sweep_from_dict(
+        {"scenario": "tool-scenario-2", "parameters": {"d_q_deg[1]": [2.0], "scene.camera.position[2]": [1.4]}}
+    )
     (dut,) = expand(sweep, VERSION)
     assert dut.kwargs["d_q_deg"] == [0.0, 2.0, 0.0, 0.0, 0.0, 0.0]  # tool-scenario-2's own default is zero
     assert dut.kwargs["scene"]["camera"] == {"position": [1.6, 0.0, 1.4], "look_at": [2.87, 0.0, 0.05]}
 
 
 def test_random_parameters_are_seeded_by_name_and_sample_not_by_order():
-    spec = {"plant_tool_robot_scale.L2": {"grid": {"start": 0.9, "stop": 1.1, "num": 3}},
-            "plant_tool_robot_scale.L4": {"normal": {"mean": 1.0, "std": 0.05, "low": 0.9, "high": 1.1}}}
+    spec = {
+        "plant_tool_robot_scale.L2": {"grid": {"start": 0.9, "stop": 1.1, "num": 3}},
+        "plant_tool_robot_scale.L4": {"normal": {"mean": 1.0, "std": 0.05, "low": 0.9, "high": 1.1}},
+    }
     a = expand(tool_sweep(seed=3, samples=4, parameters=spec), VERSION)
     b = expand(tool_sweep(seed=3, samples=4, parameters=dict(reversed(list(spec.items())))), VERSION)
     c = expand(tool_sweep(seed=4, samples=4, parameters=spec), VERSION)
-    draws = lambda tasks: sorted((t.params["plant_tool_robot_scale.L2"], t.sample, t.params["plant_tool_robot_scale.L4"])
-                                 for t in tasks)
+    draws = lambda tasks: sorted(
+        (t.params["plant_tool_robot_scale.L2"], t.sample, t.params["plant_tool_robot_scale.L4"]) for t in tasks
+    )
     assert draws(a) == draws(b)  # the order parameters are listed in does not matter
     assert draws(a) != draws(c)  # the sweep seed does
     l4 = np.array([d[2] for d in draws(a)])
@@ -69,8 +75,15 @@ def test_random_parameters_are_seeded_by_name_and_sample_not_by_order():
 
 
 def test_scenario_seed_is_derived_per_sample_and_recorded():
-    sweep = sweep_from_dict({"scenario": "camera-search", "seed": 11, "samples": 3, "base": {"field": "random"},
-                             "parameters": {"k_est": [1, 5]}})
+    sweep = sweep_from_dict(
+        {
+            "scenario": "camera-search",
+            "seed": 11,
+            "samples": 3,
+            "base": {"field": "random"},
+            "parameters": {"k_est": [1, 5]},
+        }
+    )
     dut = expand(sweep, VERSION)
     assert len(dut) == 6
     by_sample = {}
@@ -97,9 +110,16 @@ def test_task_key_covers_parameters_metrics_and_code_version():
 
 
 def test_studies_pool_their_tasks_and_share_identical_runs():
-    sweep = sweep_from_dict({"scenario": "camera-search", "base": {"k_est": 5.0, "k_sd": 50.0}, "studies": [
-        {"name": "K_est", "parameters": {"k_est": [1, 5]}},
-        {"name": "K_sd", "parameters": {"k_sd": [50, 10]}}]})
+    sweep = sweep_from_dict(
+        {
+            "scenario": "camera-search",
+            "base": {"k_est": 5.0, "k_sd": 50.0},
+            "studies": [
+                {"name": "K_est", "parameters": {"k_est": [1, 5]}},
+                {"name": "K_sd", "parameters": {"k_sd": [50, 10]}},
+            ],
+        }
+    )
     dut = expand(sweep, VERSION)
     assert len(dut) == 3  # k_est = 5 with k_sd = 50 is one run of both studies
     shared = [t for t in dut if len(t.studies) == 2]
@@ -118,48 +138,84 @@ def test_grid_points():
     assert GridSpec(1.0, 0.0, step=-0.5).points() == [1.0, 0.5, 0.0]
 
 
-@pytest.mark.parametrize("data, match", [
-    ({"scenario": "tool-scenario-1", "bogus": 1},
-     r"unknown key\(s\) \['bogus'\]; valid keys are \['base', 'combine', 'common_random_numbers', 'description', "
-     r"'metrics', 'name', 'parameters', 'report', 'retries', 'samples', 'scenario', 'seed', 'studies'\]"),
-    ({"base": {}}, r"scenario: required key is missing"),
-    ({"scenario": "nope"}, r"scenario 'nope' cannot be swept; sweepable scenarios are \['camera-search', "),
-    ({"scenario": "tool-scenario-1", "parameters": {"zeta": {"grid": {"start": 1, "stop": 2}}}},
-     r"parameters\.zeta\.grid: give exactly one of num and step"),
-    ({"scenario": "tool-scenario-1", "parameters": {"zeta": {"grid": {"start": 1, "stop": 2, "num": 0}}}},
-     r"parameters\.zeta\.grid: empty grid: num must be >= 1; got 0"),
-    ({"scenario": "tool-scenario-1", "parameters": {"zeta": {"grid": {"start": 1, "stop": 0, "step": 0.1}}}},
-     r"parameters\.zeta\.grid: empty grid: no step of 0\.1 leads from 1\.0 to 0\.0"),
-    ({"scenario": "tool-scenario-1", "parameters": {"zeta": []}}, r"parameters\.zeta: empty grid: values is an empty list"),
-    ({"scenario": "tool-scenario-1", "parameters": {"zeta": {"values": [1], "uniform": [0, 1]}}},
-     r"parameters\.zeta: give exactly one of \['values', 'grid', 'uniform', 'loguniform', 'normal', 'choice'\]; "
-     r"got \['values', 'uniform'\]"),
-    ({"scenario": "tool-scenario-1", "parameters": {"zeta": {"grid": {"start": 1, "stop": 2, "num": 2, "stpe": 1}}}},
-     r"parameters\.zeta\.grid: unknown key\(s\) \['stpe'\]; valid keys are \['log', 'num', 'start', 'step', 'stop'\]"),
-    ({"scenario": "tool-scenario-1", "parameters": {"zeta": {"uniform": [2, 1]}}},
-     r"parameters\.zeta: uniform needs low < high; got \[2\.0, 1\.0\]"),
-    ({"scenario": "tool-scenario-1", "parameters": {"zeta": [1]}, "studies": [{"name": "a"}]},
-     r"give parameters or studies, not both"),
-    ({"scenario": "tool-scenario-1", "metrics": []}, r"metrics is an empty list"),
-    ({"scenario": "tool-scenario-1", "samples": "many"}, r"samples: expected an integer, got str 'many'"),
-    ({"scenario": "tool-scenario-1", "report": {"curves": [{"x": "zeta"}]}}, r"report\.curves\[0\]\.y: required key"),
-])
+@pytest.mark.parametrize(
+    "data, match",
+    [
+        (
+            {"scenario": "tool-scenario-1", "bogus": 1},
+            r"unknown key\(s\) \['bogus'\]; valid keys are \['base', 'combine', 'common_random_numbers', 'description', "
+            r"'metrics', 'name', 'parameters', 'report', 'retries', 'samples', 'scenario', 'seed', 'studies'\]",
+        ),
+        ({"base": {}}, r"scenario: required key is missing"),
+        ({"scenario": "nope"}, r"scenario 'nope' cannot be swept; sweepable scenarios are \['camera-search', "),
+        (
+            {"scenario": "tool-scenario-1", "parameters": {"zeta": {"grid": {"start": 1, "stop": 2}}}},
+            r"parameters\.zeta\.grid: give exactly one of num and step",
+        ),
+        (
+            {"scenario": "tool-scenario-1", "parameters": {"zeta": {"grid": {"start": 1, "stop": 2, "num": 0}}}},
+            r"parameters\.zeta\.grid: empty grid: num must be >= 1; got 0",
+        ),
+        (
+            {"scenario": "tool-scenario-1", "parameters": {"zeta": {"grid": {"start": 1, "stop": 0, "step": 0.1}}}},
+            r"parameters\.zeta\.grid: empty grid: no step of 0\.1 leads from 1\.0 to 0\.0",
+        ),
+        (
+            {"scenario": "tool-scenario-1", "parameters": {"zeta": []}},
+            r"parameters\.zeta: empty grid: values is an empty list",
+        ),
+        (
+            {"scenario": "tool-scenario-1", "parameters": {"zeta": {"values": [1], "uniform": [0, 1]}}},
+            r"parameters\.zeta: give exactly one of \['values', 'grid', 'uniform', 'loguniform', 'normal', 'choice'\]; "
+            r"got \['values', 'uniform'\]",
+        ),
+        (
+            {
+                "scenario": "tool-scenario-1",
+                "parameters": {"zeta": {"grid": {"start": 1, "stop": 2, "num": 2, "stpe": 1}}},
+            },
+            r"parameters\.zeta\.grid: unknown key\(s\) \['stpe'\]; valid keys are \['log', 'num', 'start', 'step', 'stop'\]",
+        ),
+        (
+            {"scenario": "tool-scenario-1", "parameters": {"zeta": {"uniform": [2, 1]}}},
+            r"parameters\.zeta: uniform needs low < high; got \[2\.0, 1\.0\]",
+        ),
+        (
+            {"scenario": "tool-scenario-1", "parameters": {"zeta": [1]}, "studies": [{"name": "a"}]},
+            r"give parameters or studies, not both",
+        ),
+        ({"scenario": "tool-scenario-1", "metrics": []}, r"metrics is an empty list"),
+        ({"scenario": "tool-scenario-1", "samples": "many"}, r"samples: expected an integer, got str 'many'"),
+        (
+            {"scenario": "tool-scenario-1", "report": {"curves": [{"x": "zeta"}]}},
+            r"report\.curves\[0\]\.y: required key",
+        ),
+    ],
+)
 def test_invalid_sweep_files_name_the_key_and_the_valid_names(data, match):
     with pytest.raises(SweepError, match=match):
         sweep_from_dict(data)
 
 
-@pytest.mark.parametrize("parameters, match", [
-    ({"plant_tool_robot_scale.L9": [1.0]},
-     r"unknown length\(s\) \['L9'\]; valid names are \['L1', 'L2', 'L3', 'L4', 'Lt', 'a1'\]"),
-    ({"zeta": ["fast"]}, r"point \{\"zeta\":\"fast\"\}: zeta: expected a number, got str 'fast'"),
-    ({"d_q_deg[7]": [1.0]}, r"d_q_deg\[7\]: index 7 is out of range for a list of 6"),
-    ({"d_q_deg": [[1.0, 2.0]]}, r"d_q_deg must be 6 finite angles"),
-    ({"scene.camera.positio": [[1, 2, 3]]}, r"scene\.camera: unknown key\(s\) \['positio'\]; valid keys are "
-                                            r"\['look_at', 'position'\]"),
-    ({"features": ["drawn"]}, r"features must be 'model' or 'rendered'; got 'drawn'"),
-    ({"zeta..x": [1]}, r"parameter name 'zeta\.\.x' is not option\(\.key \| \[index\]\)\*"),
-])
+@pytest.mark.parametrize(
+    "parameters, match",
+    [
+        (
+            {"plant_tool_robot_scale.L9": [1.0]},
+            r"unknown length\(s\) \['L9'\]; valid names are \['L1', 'L2', 'L3', 'L4', 'Lt', 'a1'\]",
+        ),
+        ({"zeta": ["fast"]}, r"point \{\"zeta\":\"fast\"\}: zeta: expected a number, got str 'fast'"),
+        ({"d_q_deg[7]": [1.0]}, r"d_q_deg\[7\]: index 7 is out of range for a list of 6"),
+        ({"d_q_deg": [[1.0, 2.0]]}, r"d_q_deg must be 6 finite angles"),
+        (
+            {"scene.camera.positio": [[1, 2, 3]]},
+            r"scene\.camera: unknown key\(s\) \['positio'\]; valid keys are "
+            r"\['look_at', 'position'\]",
+        ),
+        ({"features": ["drawn"]}, r"features must be 'model' or 'rendered'; got 'drawn'"),
+        ({"zeta..x": [1]}, r"parameter name 'zeta\.\.x' is not option\(\.key \| \[index\]\)\*"),
+    ],
+)
 def test_unknown_or_invalid_parameters_are_rejected_at_load_time(parameters, match):
     with pytest.raises(SweepError, match=match):
         expand(tool_sweep(parameters=parameters), VERSION)
@@ -172,8 +228,10 @@ def test_an_unknown_parameter_lists_the_scenario_s_fields_and_run_keywords():
     from vsdrake.diagrams.tool_system import ToolScenario
 
     valid = sorted({f.name for f in dataclasses.fields(ToolScenario)} - {"q_start_deg"} | {"features", "duration"})
-    with pytest.raises(SweepError, match=re.escape(f"parameters: unknown parameter(s) ['zetaa'] for tool-scenario-1; "
-                                                   f"valid names are {valid}")):
+    with pytest.raises(
+        SweepError,
+        match=re.escape(f"parameters: unknown parameter(s) ['zetaa'] for tool-scenario-1; valid names are {valid}"),
+    ):
         expand(tool_sweep(parameters={"zetaa": [1.0]}), VERSION)
 
 
@@ -205,14 +263,23 @@ def test_parse_path():
 
 
 def test_python_function_targets_use_the_signature(tmp_path):
-    sweep = sweep_from_dict({"scenario": "python:vsdrake_sweep_fixtures:quadratic",
-                             "parameters": {"x": {"grid": {"start": -1, "stop": 1, "num": 3}}}, "samples": 2})
+    sweep = sweep_from_dict(
+        {
+            "scenario": "python:vsdrake_sweep_fixtures:quadratic",
+            "parameters": {"x": {"grid": {"start": -1, "stop": 1, "num": 3}}},
+            "samples": 2,
+        }
+    )
     dut = expand(sweep, VERSION)
     assert len(dut) == 6 and all(t.kwargs["seed"] == t.seed for t in dut)
-    with pytest.raises(SweepError, match=r"unknown parameter\(s\) \['y'\] for python:vsdrake_sweep_fixtures:"
-                                         r"quadratic; valid names are \['fail_above', 'seed', 'sleep_s', 'x'\]"):
-        expand(sweep_from_dict({"scenario": "python:vsdrake_sweep_fixtures:quadratic",
-                                "parameters": {"y": [1]}}), VERSION)
+    with pytest.raises(
+        SweepError,
+        match=r"unknown parameter\(s\) \['y'\] for python:vsdrake_sweep_fixtures:"
+        r"quadratic; valid names are \['fail_above', 'seed', 'sleep_s', 'x'\]",
+    ):
+        expand(
+            sweep_from_dict({"scenario": "python:vsdrake_sweep_fixtures:quadratic", "parameters": {"y": [1]}}), VERSION
+        )
     with pytest.raises(SweepError, match=r"expected python:package\.module:function"):
         sweep_from_dict({"scenario": "python:vsdrake_sweep_fixtures:nope"})
     assert math.isfinite(dut[0].kwargs["x"])

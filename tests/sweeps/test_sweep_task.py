@@ -15,10 +15,14 @@ def payloads(data):
 def test_tool_run_row_matches_a_direct_scenario_run():
     from vsdrake.scenarios import mimo
 
-    (payload,) = payloads({"scenario": "tool-scenario-1", "base": {"duration": 0.1},
-                           "parameters": {"plant_tool_robot_scale.L2": [0.8]},
-                           "metrics": ["steady_state_error_x_pct", "per_axis.x.step_m", "final_position_error_xyz_mm[2]",
-                                       "stable"]})
+    (payload,) = payloads(
+        {
+            "scenario": "tool-scenario-1",
+            "base": {"duration": 0.1},
+            "parameters": {"plant_tool_robot_scale.L2": [0.8]},
+            "metrics": ["steady_state_error_x_pct", "per_axis.x.step_m", "final_position_error_xyz_mm[2]", "stable"],
+        }
+    )
     dut = run_task(payload)
     assert dut["status"] == "ok" and dut["error_type"] is None
     assert dut["param.plant_tool_robot_scale.L2"] == 0.8
@@ -32,8 +36,13 @@ def test_tool_run_row_matches_a_direct_scenario_run():
 
 
 def test_unreachable_camera_pose_is_a_failure_row_with_its_message():
-    (payload,) = payloads({"scenario": "visual-scenario-1", "base": {"duration": 0.1},
-                           "parameters": {"scene.camera.position": [[0.2, 0.0, 3.6]]}})
+    (payload,) = payloads(
+        {
+            "scenario": "visual-scenario-1",
+            "base": {"duration": 0.1},
+            "parameters": {"scene.camera.position": [[0.2, 0.0, 3.6]]},
+        }
+    )
     dut = run_task(payload)
     assert dut["status"] == "failed"
     assert dut["error_type"] == "UnreachablePoseError"
@@ -44,8 +53,14 @@ def test_unreachable_camera_pose_is_a_failure_row_with_its_message():
 
 
 def test_python_target_raises_into_a_failure_row_and_keeps_nested_metrics():
-    ok, bad = payloads({"scenario": "python:vsdrake_sweep_fixtures:quadratic", "base": {"fail_above": 1.5},
-                        "parameters": {"x": [1.0, 2.0]}, "metrics": ["y", "nested.abs_x", "series[1]", "ok"]})
+    ok, bad = payloads(
+        {
+            "scenario": "python:vsdrake_sweep_fixtures:quadratic",
+            "base": {"fail_above": 1.5},
+            "parameters": {"x": [1.0, 2.0]},
+            "metrics": ["y", "nested.abs_x", "series[1]", "ok"],
+        }
+    )
     row = run_task(ok)
     assert row["status"] == "ok" and row["metric.nested.abs_x"] == 1.0 and row["metric.series[1]"] == 2.0
     row = run_task(bad)
@@ -54,19 +69,25 @@ def test_python_target_raises_into_a_failure_row_and_keeps_nested_metrics():
 
 
 def test_missing_metric_lists_the_available_ones():
-    (payload,) = payloads({"scenario": "python:vsdrake_sweep_fixtures:quadratic", "parameters": {"x": [1.0]},
-                           "metrics": ["why"]})
+    (payload,) = payloads(
+        {"scenario": "python:vsdrake_sweep_fixtures:quadratic", "parameters": {"x": [1.0]}, "metrics": ["why"]}
+    )
     row = run_task(payload)
     assert row["error_type"] == "MissingMetricError"
-    assert row["error_message"] == ("metric 'why' is not in the results; scalar metrics are "
-                                    "['nested.abs_x', 'noise', 'ok', 'y']")
+    assert row["error_message"] == (
+        "metric 'why' is not in the results; scalar metrics are ['nested.abs_x', 'noise', 'ok', 'y']"
+    )
     with pytest.raises(KeyError, match=r"metric 'series' is a list, not a scalar; pick an element with series\[i\]"):
         select_metrics({"series": [1, 2]}, ["series"])
 
 
 def test_all_scalar_metrics_are_kept_by_default():
     assert flatten_scalars({"a": 1, "b": {"c": 2.0, "d": [1, 2], "e": {"f": None}}, "g": "x"}) == {
-        "a": 1, "b.c": 2.0, "b.e.f": None, "g": "x"}
+        "a": 1,
+        "b.c": 2.0,
+        "b.e.f": None,
+        "g": "x",
+    }
 
 
 def test_a_worker_with_other_code_refuses_the_task():

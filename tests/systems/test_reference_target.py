@@ -37,8 +37,14 @@ def _target_diagram(num_frames, period=0.1):
     tool = ToolModel.from_scene(scene, q_V=q_V)
     E = mount_error_transform([2, 0, 0, 0, 0.2, 0])
     f_true = psi(q_V, replace(visual, X_EC=visual.X_EC @ E))
-    target = ReferenceTiedTarget(scene.p_VR, target_markers_in_base(scene.X_VT @ scene.X_TTe_target, tool.markers),
-                                 ZED2, h_map(q_T, tool), period, num_frames=num_frames)
+    target = ReferenceTiedTarget(
+        scene.p_VR,
+        target_markers_in_base(scene.X_VT @ scene.X_TTe_target, tool.markers),
+        ZED2,
+        h_map(q_T, tool),
+        period,
+        num_frames=num_frames,
+    )
     builder = DiagramBuilder()
     builder.AddSystem(target)
     feats = builder.AddSystem(ConstantVectorSource(f_true))
@@ -85,7 +91,8 @@ def test_each_reference_marker_is_tracked_from_the_frames_that_see_it():
     ctx = sim.get_mutable_context()
     tctx = target.GetMyContextFromRoot(ctx)
     set_valid = lambda v: valid_src.get_mutable_source_value(valid_src.GetMyMutableContextFromRoot(ctx)).set_value(  # noqa: E731
-        np.asarray(v, float))
+        np.asarray(v, float)
+    )
     set_valid([1, 0, 1])  # R2 hidden at the start
     sim.Initialize()
     assert np.array_equal(target.GetOutputPort("desired_features").Eval(tctx), model)  # R2 never seen yet

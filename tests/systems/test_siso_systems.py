@@ -16,9 +16,9 @@ from vsdrake.control.feedback_linearization import (
     tool_R_G,
     visual_R_G,
 )
-from vsdrake.systems.linear import state_transformation_system
 from vsdrake.control.youla import ParameterRangeError
 from vsdrake.maps.siso import siso_bearing, siso_camera_and_tool, siso_camera_on_robot
+from vsdrake.systems.linear import state_transformation_system
 from vsdrake.systems.siso import (
     BumplessSwitch,
     FeatureEstimator,
@@ -59,7 +59,8 @@ def test_camera_and_tool_plant(q_deg):
     q = math.radians(q_deg)
     dut = SisoCameraAndTool(QV2, LVT2, LT, F, ALPHA)
     assert _eval(dut, "image_features", q=q)[0] == pytest.approx(
-        float(siso_camera_and_tool(q, QV2, LVT2, LT, F)), rel=1e-12, abs=1e-12)
+        float(siso_camera_and_tool(q, QV2, LVT2, LT, F)), rel=1e-12, abs=1e-12
+    )
     assert _eval(dut, "bearing", q=q)[0] == pytest.approx(float(siso_bearing(q, QV2, LVT2, LT)), abs=1e-14)
     X, Y = _eval(dut, "p_VI", q=q)
     # eq. 3.184's camera coordinates from p_VI
@@ -165,8 +166,11 @@ def _printed_tool_R(W, Wd, Wdd, *, q_V_bar, d, L_VT, L_t, F, tau):
     B = L_t * L_VT * math.sin(theta) * (L_t**2 - L_VT**2) / D**2
     b = sigma + q_V_bar
     sec2 = 1 / math.cos(b) ** 2
-    return (2 * F * sec2 * math.tan(b) * thd**2 * A**2 + F * sec2 * thd * B
-            - F * sec2 * (8 * Wdd + 9 * Wd / tau + 3 * W / tau**2) * A)
+    return (
+        2 * F * sec2 * math.tan(b) * thd**2 * A**2
+        + F * sec2 * thd * B
+        - F * sec2 * (8 * Wdd + 9 * Wd / tau + 3 * W / tau**2) * A
+    )
 
 
 def test_printed_eq_5_67_misses_a_square():
@@ -179,9 +183,16 @@ def test_printed_eq_5_67_misses_a_square():
     thd = 3 * TAU * x[2] + x[1]  # theta' = 3.6 rad/s: the printed term is off by a factor 1/theta'
     # the printed term is wrong by F sec^2 B (theta' - theta'^2): far beyond the finite-difference error
     assert abs(printed - fd) > 100 * abs(R - fd)
-    assert printed - R == pytest.approx(model.F / math.cos(
-        math.atan2(LT * math.sin(x[0] + 3 * TAU * x[1] + d), LVT2 - LT * math.cos(x[0] + 3 * TAU * x[1] + d)) + QV2
-    ) ** 2 * (thd - thd**2) * tool_B(x[0] + 3 * TAU * x[1] + d), rel=1e-9)
+    assert printed - R == pytest.approx(
+        model.F
+        / math.cos(
+            math.atan2(LT * math.sin(x[0] + 3 * TAU * x[1] + d), LVT2 - LT * math.cos(x[0] + 3 * TAU * x[1] + d)) + QV2
+        )
+        ** 2
+        * (thd - thd**2)
+        * tool_B(x[0] + 3 * TAU * x[1] + d),
+        rel=1e-9,
+    )
 
 
 def tool_B(theta):
@@ -197,15 +208,23 @@ def test_R_G_match_sympy_derivation(kind):
     fR, fG = sp.lambdify(args, R, "math"), sp.lambdify(args, G, "math")
     rng = np.random.default_rng(2)
     for _ in range(5):
-        vals = dict(W=rng.uniform(-0.5, 0.8), Wd=rng.uniform(-2, 2), Wdd=rng.uniform(-20, 20), u=0.0, tau=TAU, F=F,
-                    d=rng.uniform(-0.3, 0.3))
+        vals = dict(
+            W=rng.uniform(-0.5, 0.8),
+            Wd=rng.uniform(-2, 2),
+            Wdd=rng.uniform(-20, 20),
+            u=0.0,
+            tau=TAU,
+            F=F,
+            d=rng.uniform(-0.3, 0.3),
+        )
         if kind == "visual":
             vals["phi"] = 0.35
             r, g = visual_R_G(vals["W"], vals["Wd"], vals["Wdd"], phi=0.35, d=vals["d"], F=F, tau=TAU)
         else:
             vals.update(q_V=QV2, L_VT=LVT2, L_t=LT)
-            r, g = tool_R_G(vals["W"], vals["Wd"], vals["Wdd"], q_V_bar=QV2, d=vals["d"], L_VT=LVT2, L_t=LT, F=F,
-                            tau=TAU)
+            r, g = tool_R_G(
+                vals["W"], vals["Wd"], vals["Wdd"], q_V_bar=QV2, d=vals["d"], L_VT=LVT2, L_t=LT, F=F, tau=TAU
+            )
         a = [vals[k] for k in S]
         assert fR(*a) == pytest.approx(r, rel=1e-11, abs=1e-9)
         assert fG(*a) == pytest.approx(g, rel=1e-12)
@@ -296,7 +315,9 @@ def test_bumpless_switch_has_no_step_at_a_switch():
     assert_allclose(times, [0.5, 1.5], atol=1e-6)
     assert [(e[1], e[2]) for e in dut.switch_log] == [(0.0, 1.0), (1.0, 0.0)]
     assert max(e[3] for e in dut.switch_log) < 1e-12  # output before == after, at the event
-    assert active[t < 0.499].max() == 0 and active[(t > 0.501) & (t < 1.499)].min() == 1 and active[t > 1.501].max() == 0
+    assert (
+        active[t < 0.499].max() == 0 and active[(t > 0.501) & (t < 1.499)].min() == 1 and active[t > 1.501].max() == 0
+    )
     # in the log (1e-4 s samples) the largest sample-to-sample change is bounded by the slope
     # (|cos t| + gap/time_constant) dt = 2.1e-3: no step, against the unit gap a hard switch injects
     assert np.max(np.abs(np.diff(y))) < (1 + 1 / tc) * 1e-4 * 1.01
@@ -354,7 +375,8 @@ class _LateDetection(LeafSystem):
     def __init__(self):
         super().__init__()
         self.DeclareVectorOutputPort(
-            "measured", 2, lambda c, o: o.SetFromVector([np.nan if c.get_time() < 0.05 else 1.0, 2.0]))
+            "measured", 2, lambda c, o: o.SetFromVector([np.nan if c.get_time() < 0.05 else 1.0, 2.0])
+        )
         self.DeclareVectorOutputPort("estimated", 2, lambda c, o: o.SetFromVector([3.0, 4.0]))
         self.DeclareVectorOutputPort("margin", 1, lambda c, o: o.SetAtIndex(0, c.get_time() - 0.02))
 

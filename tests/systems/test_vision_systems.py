@@ -125,7 +125,10 @@ def test_features_from_images_has_the_map_system_ports_and_values(layout, n):
         assert dut.GetOutputPort(name).size() == model_system.GetOutputPort(name).size()
     assert dut.GetOutputPort("image_features").size() == 3 * n
     assert [dut.get_input_port(i).get_name() for i in range(dut.num_input_ports())] == [
-        "left_rgb_image", "right_rgb_image", "predicted_features"]
+        "left_rgb_image",
+        "right_rgb_image",
+        "predicted_features",
+    ]
     assert dut.markers == TOOL_MARKERS[:n]
     truth = h_map(scene.q_T_target(), ToolModel.from_scene(scene, camera=cam))
     context = dut.CreateDefaultContext()
@@ -148,7 +151,10 @@ def test_features_from_images_has_the_map_system_ports_and_values(layout, n):
 def test_features_from_images_flags_missing_markers_and_bad_images():
     cam = ZED2.scaled(480, 270)
     dut = FeaturesFromImages.for_reference(SCENE, cam, roi=True)
-    assert dut.GetOutputPort("image_features").size() == CameraOnRobotMap(VisualModel.from_scene(SCENE)).GetOutputPort("image_features").size()
+    assert (
+        dut.GetOutputPort("image_features").size()
+        == CameraOnRobotMap(VisualModel.from_scene(SCENE)).GetOutputPort("image_features").size()
+    )
     context = dut.CreateDefaultContext()
     empty = rgba(np.full((cam.height, cam.width, 3), 150, np.uint8))
     dut.GetInputPort("left_rgb_image").FixValue(context, empty)

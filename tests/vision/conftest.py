@@ -55,8 +55,12 @@ class Renderer:
     def features(self, q_V, q_T):
         tool_model = ToolModel.from_scene(self.scene, q_V=q_V, camera=self.camera)
         p_C = np.vstack([points_in_camera_visual(q_V, self.visual_model), tool_points_in_camera(q_T, tool_model)])
-        f = np.vstack([psi(q_V, self.visual_model, allow_behind=True).reshape(-1, 3),
-                       h_map(q_T, tool_model, allow_behind=True).reshape(-1, 3)])
+        f = np.vstack(
+            [
+                psi(q_V, self.visual_model, allow_behind=True).reshape(-1, 3),
+                h_map(q_T, tool_model, allow_behind=True).reshape(-1, 3),
+            ]
+        )
         return f, p_C
 
     def render(self, q_V, q_T) -> Render:

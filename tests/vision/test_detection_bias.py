@@ -82,8 +82,10 @@ def test_sphere_fit_meets_the_per_pose_bounds_on_every_marker(tables, marker):
 @pytest.mark.parametrize("method", ["circle", "silhouette-k1"])
 def test_point_sampled_renders_stay_above_the_bounds(tables, method):
     # The floor of a 0/1 silhouette (~0.08 px RMS): no estimator on these images meets 0.05 px on every marker.
-    worst = max(max(tables[method][m]["rms_u_l"], tables[method][m]["rms_u_r"], tables[method][m]["rms_v"])
-                for m in ("R1", "R2", "R3"))
+    worst = max(
+        max(tables[method][m]["rms_u_l"], tables[method][m]["rms_u_r"], tables[method][m]["rms_v"])
+        for m in ("R1", "R2", "R3")
+    )
     assert 0.05 < worst < 0.3
 
 
@@ -98,8 +100,10 @@ def test_constellation_markers_are_not_occluded(pose_set):
     # No shaft or arm in front of I1..I3: every disc is rendered whole in both lenses at every pose
     # (the label-image count over the analytic disc area; pixelation alone gives +-10 %).
     visible = np.array([p["visible"] for p in pose_set.poses])
-    print(f"\nconstellation I1..I3 visible fraction: median {np.round(np.median(visible[:, 3:], axis=0), 3)}, "
-          f"min {np.round(visible[:, 3:].min(axis=0), 3)}")
+    print(
+        f"\nconstellation I1..I3 visible fraction: median {np.round(np.median(visible[:, 3:], axis=0), 3)}, "
+        f"min {np.round(visible[:, 3:].min(axis=0), 3)}"
+    )
     assert visible[:, 3:].min() >= 0.9
 
 
@@ -121,14 +125,20 @@ def test_an_off_centre_window_biases_the_window_path_toward_its_centre():
     diagram = bench.build_stereo_rig(scene, camera=ZED2, supersample=5, supersample_markers=len(bench.MARKERS))
     context = diagram.CreateDefaultContext()
     q_V, q_T = scene.q_V_nominal(), scene.q_T_target()
-    truth = np.vstack([bench.psi(q_V, bench.VisualModel.from_scene(scene)).reshape(-1, 3),
-                       bench.h_map(q_T, bench.ToolModel.from_scene(scene, q_V=q_V)).reshape(-1, 3)])
+    truth = np.vstack(
+        [
+            bench.psi(q_V, bench.VisualModel.from_scene(scene)).reshape(-1, 3),
+            bench.h_map(q_T, bench.ToolModel.from_scene(scene, q_V=q_V)).reshape(-1, 3),
+        ]
+    )
     bench.set_scene_positions(diagram, context, q_V=q_V, q_T=q_T)
     errors = {}
     for offset in (0.0, 6.0):
         diagram.GetInputPort("predicted_features").FixValue(context, (truth + offset).ravel())
-        images = {lens: np.array(diagram.GetOutputPort(f"{lens}.rgb_image").Eval(context).data[:, :, :3])
-                  for lens in bench.LENSES}
+        images = {
+            lens: np.array(diagram.GetOutputPort(f"{lens}.rgb_image").Eval(context).data[:, :, :3])
+            for lens in bench.LENSES
+        }
         errors[offset] = (bench.detect({"images": images, "truth": truth}, "sphere-k5") - truth)[3:]  # I1..I3
     assert np.abs(errors[0.0]).max() <= 0.03
     assert np.all(errors[6.0] >= 0.04) and np.all(errors[6.0] <= 0.15)

@@ -42,21 +42,30 @@ def comparison(nominal_render):
     for name, img in _images(nominal_render).items():
         for sigma in SIGMAS:
             x = img.astype(float) + rng.normal(0.0, sigma, img.shape)
-            rows.append((name, sigma, estimate_noise_sigma(x), estimate_noise_sigma(x, weak_texture=False), _skimage_sigma(x)))
+            rows.append(
+                (name, sigma, estimate_noise_sigma(x), estimate_noise_sigma(x, weak_texture=False), _skimage_sigma(x))
+            )
     return rows
 
 
 def test_relative_error_and_bias_against_skimage(comparison):
     print("\nimage            sigma   vsdrake (err %)   Alg. 1 as printed   skimage (err %)")
     for name, s, ours, lit, sk in comparison:
-        print(f"{name:15s} {s:5g} {ours:9.3f} ({100 * (ours - s) / s:+6.1f}) {lit:9.3f} ({100 * (lit - s) / s:+6.1f})"
-              f" {sk:9.3f} ({100 * (sk - s) / s:+6.1f})")
-    rel = {k: np.array([(r[i] - r[1]) / r[1] for r in comparison if r[1] >= 5]) for k, i in (("ours", 2), ("lit", 3), ("sk", 4))}
+        print(
+            f"{name:15s} {s:5g} {ours:9.3f} ({100 * (ours - s) / s:+6.1f}) {lit:9.3f} ({100 * (lit - s) / s:+6.1f})"
+            f" {sk:9.3f} ({100 * (sk - s) / s:+6.1f})"
+        )
+    rel = {
+        k: np.array([(r[i] - r[1]) / r[1] for r in comparison if r[1] >= 5])
+        for k, i in (("ours", 2), ("lit", 3), ("sk", 4))
+    }
     bias = {k: 100 * v.mean() for k, v in rel.items()}
     wins = sum(abs(r[2] - r[1]) < abs(r[4] - r[1]) for r in comparison)
-    print(f"sigma >= 5: max |rel. error| vsdrake {100 * np.abs(rel['ours']).max():.1f} %, Algorithm 1 as printed "
-          f"{100 * np.abs(rel['lit']).max():.1f} %, skimage {100 * np.abs(rel['sk']).max():.1f} %; mean signed bias "
-          f"vsdrake {bias['ours']:+.2f} %, Algorithm 1 as printed {bias['lit']:+.2f} %, skimage {bias['sk']:+.2f} %")
+    print(
+        f"sigma >= 5: max |rel. error| vsdrake {100 * np.abs(rel['ours']).max():.1f} %, Algorithm 1 as printed "
+        f"{100 * np.abs(rel['lit']).max():.1f} %, skimage {100 * np.abs(rel['sk']).max():.1f} %; mean signed bias "
+        f"vsdrake {bias['ours']:+.2f} %, Algorithm 1 as printed {bias['lit']:+.2f} %, skimage {bias['sk']:+.2f} %"
+    )
     print(f"vsdrake closer to the truth than skimage in {wins} of {len(comparison)} (image, sigma) cases")
     assert np.abs(rel["ours"]).max() <= 0.10  # the requirement, sigma >= 5
     assert abs(bias["ours"]) <= 3.0

@@ -48,11 +48,22 @@ def test_noise_field_has_two_minima_and_validates():
     assert s.shape == (81, 91)
     # Local minima on the grid: lower than all 8 neighbours.
     core = s[1:-1, 1:-1]
-    neighbours = np.stack([s[1 + i : s.shape[0] - 1 + i, 1 + j : s.shape[1] - 1 + j] for i in (-1, 0, 1) for j in (-1, 0, 1) if i or j])
+    neighbours = np.stack(
+        [s[1 + i : s.shape[0] - 1 + i, 1 + j : s.shape[1] - 1 + j] for i in (-1, 0, 1) for j in (-1, 0, 1) if i or j]
+    )
     assert np.count_nonzero(np.all(core < neighbours, axis=0)) == 2
-    assert field.sigma([1.6, 0.0, 1.45]) == pytest.approx(12.0 - 6.0 - 9.0 * np.exp(-0.5 * (0.05**2 + 0.35**2 + 0.1**2) / 0.12**2) + 6.0 * np.exp(-0.5 * (0.15**2 + 0.45**2) / 0.2**2), rel=1e-9)
+    assert field.sigma([1.6, 0.0, 1.45]) == pytest.approx(
+        12.0
+        - 6.0
+        - 9.0 * np.exp(-0.5 * (0.05**2 + 0.35**2 + 0.1**2) / 0.12**2)
+        + 6.0 * np.exp(-0.5 * (0.15**2 + 0.45**2) / 0.2**2),
+        rel=1e-9,
+    )
     assert NoiseField.constant(4.0)([9, 9, 9]) == 4.0
-    assert NoiseField(base_sigma=1.0, wells=[{"center": (0, 0, 0), "depth": 5.0, "width": 1.0}], min_sigma=0.5)([0, 0, 0]) == 0.5
+    assert (
+        NoiseField(base_sigma=1.0, wells=[{"center": (0, 0, 0), "depth": 5.0, "width": 1.0}], min_sigma=0.5)([0, 0, 0])
+        == 0.5
+    )
     with pytest.raises(ValueError, match="base_sigma must be a finite number >= 0"):
         NoiseField(base_sigma=-1.0)
     with pytest.raises(ValueError, match="width must be > 0 m"):

@@ -32,7 +32,9 @@ def test_detected_features_match_the_analytic_model(renderer, poses):
     err = found - truth  # (poses, 6 markers, [u_l, u_r, v]), pixels
     rms = _rms(err)
     per_marker = np.sqrt(np.mean(err**2, axis=(0, 2)))
-    print(f"\nmodel<->render over {len(poses)} poses x 6 markers: RMS {rms:.3f} px (goal 0.1), max {np.abs(err).max():.2f} px")
+    print(
+        f"\nmodel<->render over {len(poses)} poses x 6 markers: RMS {rms:.3f} px (goal 0.1), max {np.abs(err).max():.2f} px"
+    )
     print("  per marker RMS (R1 R2 R3 I1 I2 I3):", np.round(per_marker, 3))
     print("  per coordinate RMS (u_l u_r v):", np.round(np.sqrt(np.mean(err**2, axis=(0, 1))), 3))
     print("  mean signed (u_l u_r v):", np.round(err.mean(axis=(0, 1)), 3))
@@ -54,9 +56,11 @@ def test_triangulated_markers_match_within_millimetres(renderer, poses):
     d_err = (found[..., 0] - found[..., 1]) - (truth[..., 0] - truth[..., 1])
     z = p_true[..., 2]
     predicted_z = np.sqrt(np.mean((z**2 / (ZED2.f_u * ZED2.baseline) * d_err * 1000) ** 2))
-    print(f"\ntriangulation at Z = {z.min():.2f} .. {z.max():.2f} m: RMS (X, Y, Z) = {np.round(rms_xyz, 2)} mm, "
-          f"|error| RMS {np.sqrt(np.mean(norm**2)):.2f} mm, max {norm.max():.2f} mm; "
-          f"disparity error RMS {_rms(d_err):.3f} px -> Z RMS {predicted_z:.2f} mm predicted")
+    print(
+        f"\ntriangulation at Z = {z.min():.2f} .. {z.max():.2f} m: RMS (X, Y, Z) = {np.round(rms_xyz, 2)} mm, "
+        f"|error| RMS {np.sqrt(np.mean(norm**2)):.2f} mm, max {norm.max():.2f} mm; "
+        f"disparity error RMS {_rms(d_err):.3f} px -> Z RMS {predicted_z:.2f} mm predicted"
+    )
     assert rms_xyz[0] <= 1.0 and rms_xyz[1] <= 1.0  # lateral: sub-millimetre
     assert rms_xyz[2] <= 5.0  # depth: the stereo baseline's weak direction
     assert norm.max() <= 15.0
@@ -111,8 +115,10 @@ def test_detection_under_noise(renderer, poses, sigma):
                     d = np.hypot(cand[:, None, 0] - r.truth[None, :, col], cand[:, None, 1] - r.truth[None, :, 2])
                     false_markers += int(np.sum(d.min(axis=1) > 3.0))
     rms = float(np.sqrt(np.nanmean(np.square(errors))))
-    print(f"\nsigma = {sigma:g}: all 6 markers found in {found}/{total} frames, {false_markers} false markers, "
-          f"centre error RMS {rms:.3f} px")
+    print(
+        f"\nsigma = {sigma:g}: all 6 markers found in {found}/{total} frames, {false_markers} false markers, "
+        f"centre error RMS {rms:.3f} px"
+    )
     assert found >= 0.99 * total
     assert false_markers == 0
     assert rms <= 0.25
@@ -147,7 +153,9 @@ def test_centre_error_falls_with_averaged_frames(renderer, poses):
     floor = float(np.sqrt(np.mean(np.square(clean_err))))
     # The noise-induced part, sqrt(rms^2 - floor^2), should fall like 1/sqrt(N).
     noise_part = {N: np.sqrt(max(table[N] ** 2 - floor**2, 0.0)) for N in table}
-    print(f"\nsigma = 10: centre error RMS vs N averaged frames {table} (noise-free {floor:.3f} px); "
-          f"noise part {dict((k, round(v, 3)) for k, v in noise_part.items())}")
+    print(
+        f"\nsigma = 10: centre error RMS vs N averaged frames {table} (noise-free {floor:.3f} px); "
+        f"noise part {dict((k, round(v, 3)) for k, v in noise_part.items())}"
+    )
     assert table[1] > table[4] > table[16] >= floor - 0.01
     assert noise_part[16] <= 0.5 * noise_part[1]

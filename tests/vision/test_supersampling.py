@@ -10,7 +10,13 @@ import numpy as np
 import pytest
 
 from vsdrake.camera import ZED2
-from vsdrake.vision import bin_window, marker_window_half_size, silhouette_center, sphere_image_centre_offset, window_geometry
+from vsdrake.vision import (
+    bin_window,
+    marker_window_half_size,
+    silhouette_center,
+    sphere_image_centre_offset,
+    window_geometry,
+)
 from vsdrake.vision.supersampling import virtual_rays
 
 RHO = 0.006  # marker radius (m)
@@ -148,7 +154,9 @@ def test_sphere_fit_resists_a_shaded_arm_that_biases_the_centroid():
         centre = np.array([rng.uniform(-0.4, 0.4) * z, rng.uniform(-0.25, 0.25) * z, z])
         u, v = ZED2.f_u * centre[0] / z + ZED2.c_u, ZED2.f_v * centre[1] / z + ZED2.c_v
         g = window_geometry(ZED2, u, v, marker_window_half_size(ZED2, z, 2 * RHO), 5)
-        arm = np.array([np.cos(rng.uniform(0, 2 * np.pi)), np.sin(rng.uniform(0, 2 * np.pi)), 0.3])  # away from the camera
+        arm = np.array(
+            [np.cos(rng.uniform(0, 2 * np.pi)), np.sin(rng.uniform(0, 2 * np.pi)), 0.3]
+        )  # away from the camera
         virtual = _with_arm(virtual_rays(g.R_LV, g.size, g.focal), centre, arm).reshape(g.size, g.size, 3)
         window = bin_window(g, virtual)
         c = silhouette_center(window, "red", u - g.x0, v - g.y0, ZED2.f_u * RHO / z, margin=2.5)

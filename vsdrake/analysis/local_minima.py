@@ -36,9 +36,9 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from vsdrake.control.adaptive import DEFAULT_DELTA, DEFAULT_LAMBDA_MAX, DEFAULT_SIGMA_TH
+from vsdrake.errors import InvalidArgumentError
 from vsdrake.kinematics import inverse_kinematics
 from vsdrake.maps.mimo import VisualModel, points_in_camera_visual, psi, psi_jacobian
-from vsdrake.errors import InvalidArgumentError
 
 __all__ = [
     "FlowResult",
@@ -106,8 +106,9 @@ def cost_hessian(q, model: VisualModel, target, *, step: float = 1e-6):
     return 0.5 * (H + H.T), J.T @ J
 
 
-def dls_pinv(J, *, lambda_max: float = DEFAULT_LAMBDA_MAX, delta: float = DEFAULT_DELTA,
-             sigma_th: float = DEFAULT_SIGMA_TH) -> np.ndarray:
+def dls_pinv(
+    J, *, lambda_max: float = DEFAULT_LAMBDA_MAX, delta: float = DEFAULT_DELTA, sigma_th: float = DEFAULT_SIGMA_TH
+) -> np.ndarray:
     """Batched smooth-DLS inverse (eqs. 6.32-6.34) on the normalised singular values sigma_i / sigma_1.
 
     The same law as :func:`vsdrake.control.adaptive.dls_inverse` (full rank), vectorised over
@@ -115,8 +116,11 @@ def dls_pinv(J, *, lambda_max: float = DEFAULT_LAMBDA_MAX, delta: float = DEFAUL
     """
     U, s, Vt = np.linalg.svd(np.asarray(J, float), full_matrices=False)
     s_min = s[..., -1] / s[..., 0]
-    lam = np.where(s_min > sigma_th + delta, 0.0,
-                   np.where(s_min <= sigma_th, lambda_max, lambda_max * (1 - (s_min - sigma_th) / delta)))
+    lam = np.where(
+        s_min > sigma_th + delta,
+        0.0,
+        np.where(s_min <= sigma_th, lambda_max, lambda_max * (1 - (s_min - sigma_th) / delta)),
+    )
     lam_abs = lam[..., None] * s[..., :1]
     g = s / (s**2 + lam_abs**2)  # eq. (6.32)
     return np.swapaxes(Vt, -1, -2) @ (g[..., :, None] * np.swapaxes(U, -1, -2))
@@ -146,10 +150,23 @@ class FlowResult:
     path: np.ndarray | None = None
 
 
-def gauss_newton_flow(q0, model: VisualModel, target, *, inverse: str = "pinv", jacobian: str = "current",
-                      q_target=None, output_weights=None, feedforward_tau: float | None = None, dt: float = 0.1,
-                      t_max: float = 60.0, tol_px: float = 1e-6, step_tol: float = 1e-10,
-                      stop_if_out_of_view: bool = True, record_every: int | None = None) -> FlowResult:
+def gauss_newton_flow(
+    q0,
+    model: VisualModel,
+    target,
+    *,
+    inverse: str = "pinv",
+    jacobian: str = "current",
+    q_target=None,
+    output_weights=None,
+    feedforward_tau: float | None = None,
+    dt: float = 0.1,
+    t_max: float = 60.0,
+    tol_px: float = 1e-6,
+    step_tol: float = 1e-10,
+    stop_if_out_of_view: bool = True,
+    record_every: int | None = None,
+) -> FlowResult:
     """Explicit-Euler integration of q' = J^+ W (s* - Psi(q)) from a batch of starts.
 
     This is the quasi-static limit of the feedback-only loop (the inner loop and C(s) only add
@@ -251,11 +268,18 @@ def gauss_newton_flow(q0, model: VisualModel, target, *, inverse: str = "pinv", 
     q = q_of(q_fb, t)
     e = feature_residual(q, model, target)
     pp = np.abs(e.reshape(n, 3, 3)).max(axis=2)
-    res = FlowResult(q=q, residual=e, residual_px_per_point=pp, status=status, t=t,
-                     path=np.array(path) if record_every else None)
+    res = FlowResult(
+        q=q, residual=e, residual_px_per_point=pp, status=status, t=t, path=np.array(path) if record_every else None
+    )
     if single:
-        res = FlowResult(q=q[0], residual=e[0], residual_px_per_point=pp[0], status=status[0], t=t[0],
-                         path=res.path[:, 0] if record_every else None)
+        res = FlowResult(
+            q=q[0],
+            residual=e[0],
+            residual_px_per_point=pp[0],
+            status=status[0],
+            t=t[0],
+            path=res.path[:, 0] if record_every else None,
+        )
     return res
 
 
@@ -360,8 +384,9 @@ def pose_jacobian(X_VC, model: VisualModel) -> np.ndarray:
 
 def _retract(X_VC, d):
     X = np.array(X_VC, float, copy=True)
-    X[..., :3, :3] = Rotation.from_rotvec(d[..., 3:].reshape(-1, 3)).as_matrix().reshape(d.shape[:-1] + (3, 3)) \
-        @ X[..., :3, :3]
+    X[..., :3, :3] = (
+        Rotation.from_rotvec(d[..., 3:].reshape(-1, 3)).as_matrix().reshape(d.shape[:-1] + (3, 3)) @ X[..., :3, :3]
+    )
     X[..., :3, 3] += d[..., :3]
     return X
 
@@ -395,8 +420,9 @@ def pose_levenberg_marquardt(X0_VC, model: VisualModel, target, *, iterations: i
         g = np.einsum("nij,ni->nj", J, np.where(np.isfinite(e), e, 0.0))
         diag = np.einsum("nii->ni", A)
         d = np.zeros((n, 6))
-        d[ok] = np.linalg.solve(A[ok] + mu[ok, None, None] * (np.eye(6) * (diag[ok, :, None] + 1e-12)),
-                                g[ok][..., None])[..., 0]
+        d[ok] = np.linalg.solve(
+            A[ok] + mu[ok, None, None] * (np.eye(6) * (diag[ok, :, None] + 1e-12)), g[ok][..., None]
+        )[..., 0]
         X_try = _retract(X, d)
         e_try, c_try = res(X_try)
         better = c_try < c
@@ -405,9 +431,18 @@ def pose_levenberg_marquardt(X0_VC, model: VisualModel, target, *, iterations: i
     return X, e
 
 
-def pose_space_minima(model: VisualModel, target, *, n_starts: int = 500, seed: int = 0,
-                      distance=(0.6, 2.5), aim_sigma: float = 0.3, iterations: int = 300,
-                      grad_tol: float = 1e-4, cluster_tol: float = 1e-4) -> list[dict]:
+def pose_space_minima(
+    model: VisualModel,
+    target,
+    *,
+    n_starts: int = 500,
+    seed: int = 0,
+    distance=(0.6, 2.5),
+    aim_sigma: float = 0.3,
+    iterations: int = 300,
+    grad_tol: float = 1e-4,
+    cluster_tol: float = 1e-4,
+) -> list[dict]:
     """All minima of V over free camera poses found from ``n_starts`` random starts.
 
     Starts: camera positions at ``distance`` (m) from the markers' centroid in uniformly random
@@ -425,8 +460,9 @@ def pose_space_minima(model: VisualModel, target, *, n_starts: int = 500, seed: 
     u = rng.normal(size=(n_starts, 3))
     u /= np.linalg.norm(u, axis=1, keepdims=True)
     p = c + rng.uniform(*distance, size=(n_starts, 1)) * u
-    X0 = np.stack([look_at(p[k], c + rng.normal(scale=aim_sigma, size=3), rng.uniform(-np.pi, np.pi))
-                   for k in range(n_starts)])
+    X0 = np.stack(
+        [look_at(p[k], c + rng.normal(scale=aim_sigma, size=3), rng.uniform(-np.pi, np.pi)) for k in range(n_starts)]
+    )
     X, e = pose_levenberg_marquardt(X0, model, target, iterations=iterations)
     found: list[dict] = []
     for k in range(n_starts):
@@ -478,8 +514,9 @@ def _pose_gradient_and_hessian(X_VC, model, target, step=1e-6):
     return grad(np.zeros(6)), 0.5 * (H + H.T)
 
 
-def refine_pose_critical_point(X0_VC, model: VisualModel, target, *, iterations: int = 100,
-                               max_step: float = 0.1, grad_tol: float = 1e-9) -> np.ndarray:
+def refine_pose_critical_point(
+    X0_VC, model: VisualModel, target, *, iterations: int = 100, max_step: float = 0.1, grad_tol: float = 1e-9
+) -> np.ndarray:
     """Newton's method on the pose-space gradient of V from X0_VC: converges to the nearby
     critical point of any kind (minimum or saddle). Steps are capped at ``max_step`` (m / rad)."""
     X = np.array(X0_VC, float)

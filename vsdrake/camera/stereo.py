@@ -16,11 +16,11 @@ map onto it):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 
-import math
-
 import numpy as np
+
 from vsdrake.errors import InvalidArgumentError, VsdrakeError
 
 __all__ = [
@@ -238,9 +238,7 @@ class StereoCamera:
         with np.errstate(invalid="ignore"):
             lo, hi_u, hi_v = -0.5 + margin_px, self.width - 0.5 - margin_px, self.height - 0.5 - margin_px
             inside = (
-                np.all((f[..., :2] >= lo) & (f[..., :2] <= hi_u), axis=-1)
-                & (f[..., 2] >= lo)
-                & (f[..., 2] <= hi_v)
+                np.all((f[..., :2] >= lo) & (f[..., :2] <= hi_u), axis=-1) & (f[..., 2] >= lo) & (f[..., 2] <= hi_v)
             )
         return (Z > 0) & inside & (Z >= self.min_depth) & (Z <= self.max_depth)
 
@@ -261,8 +259,15 @@ class StereoCamera:
             u_l = self.f_u * (X + half_b) / Z + self.c_u
             u_r = self.f_u * (X - half_b) / Z + self.c_u
             v = self.f_v * Y / Z + self.c_v
-            m = min(m, u_r + 0.5, hi_u - u_l, v + 0.5, hi_v - v,
-                    self.f_u * (Z - self.min_depth), self.f_u * (self.max_depth - Z))
+            m = min(
+                m,
+                u_r + 0.5,
+                hi_u - u_l,
+                v + 0.5,
+                hi_v - v,
+                self.f_u * (Z - self.min_depth),
+                self.f_u * (self.max_depth - Z),
+            )
         return m if math.isfinite(m) else -1e6
 
 

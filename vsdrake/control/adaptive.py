@@ -50,6 +50,7 @@ from dataclasses import dataclass
 
 import control
 import numpy as np
+
 from vsdrake.control.youla import inner_loop_T, model_linearization_design, second_order_T
 from vsdrake.errors import InvalidArgumentError
 
@@ -82,8 +83,13 @@ def _check_positive(name, value, allow_zero=False):
     return v
 
 
-def smooth_damping(sigma_min: float, *, lambda_max: float = DEFAULT_LAMBDA_MAX, delta: float = DEFAULT_DELTA,
-                   sigma_th: float = DEFAULT_SIGMA_TH) -> float:
+def smooth_damping(
+    sigma_min: float,
+    *,
+    lambda_max: float = DEFAULT_LAMBDA_MAX,
+    delta: float = DEFAULT_DELTA,
+    sigma_th: float = DEFAULT_SIGMA_TH,
+) -> float:
     """Eq. (6.34): 0 above sigma_th + delta, lambda_max below sigma_th, linear in between."""
     lambda_max = _check_positive("lambda_max", lambda_max, allow_zero=True)
     delta = _check_positive("delta", delta)
@@ -130,12 +136,19 @@ class DlsInverse:
     @property
     def unobserved_directions(self) -> np.ndarray:
         """Joint-space directions with zero feedback gain (columns), (n_in, n_in - rank)."""
-        return self.Vt[self.rank:].T
+        return self.Vt[self.rank :].T
 
 
-def dls_inverse(J, *, rank: int | None = None, lambda_max: float = DEFAULT_LAMBDA_MAX, delta: float = DEFAULT_DELTA,
-                sigma_th: float = DEFAULT_SIGMA_TH, sigma_scale: float | None = None,
-                damping_sigma: float | None = None) -> DlsInverse:
+def dls_inverse(
+    J,
+    *,
+    rank: int | None = None,
+    lambda_max: float = DEFAULT_LAMBDA_MAX,
+    delta: float = DEFAULT_DELTA,
+    sigma_th: float = DEFAULT_SIGMA_TH,
+    sigma_scale: float | None = None,
+    damping_sigma: float | None = None,
+) -> DlsInverse:
     """SVD of J (eq. 6.30) and the smooth DLS inverse (eqs. 6.32-6.34).
 
     Parameters
@@ -181,7 +194,9 @@ def outer_loop_filter_polynomials(zeta: float, omega_n: float, tau_in: float):
     wn = _check_positive("omega_n", omega_n)
     tau = _check_positive("tau_in", tau_in)
     if not 1.0 / wn > tau:
-        raise InvalidArgumentError(f"the outer loop must be slower than the inner one: 1/omega_n = {1/wn:g} s <= tau_in = {tau:g} s")
+        raise InvalidArgumentError(
+            f"the outer loop must be slower than the inner one: 1/omega_n = {1 / wn:g} s <= tau_in = {tau:g} s"
+        )
     num = wn**2 * np.polymul(np.polymul([tau, 1.0], [tau, 1.0]), [tau, 1.0])
     den = np.polymul([3 * tau, 1.0], [1.0, 2 * zeta * wn, 0.0])
     return num, den
@@ -200,12 +215,24 @@ class AdaptiveYoulaLaw:
     changes with the operating point.
     """
 
-    def __init__(self, *, zeta: float = 1.5, omega_n: float = 10.0, tau_in: float = 0.01, period: float = 0.002,
-                 n_in: int = 6, lambda_max: float = DEFAULT_LAMBDA_MAX, delta: float = DEFAULT_DELTA,
-                 sigma_th: float = DEFAULT_SIGMA_TH, sigma_scale: float | None = None):
+    def __init__(
+        self,
+        *,
+        zeta: float = 1.5,
+        omega_n: float = 10.0,
+        tau_in: float = 0.01,
+        period: float = 0.002,
+        n_in: int = 6,
+        lambda_max: float = DEFAULT_LAMBDA_MAX,
+        delta: float = DEFAULT_DELTA,
+        sigma_th: float = DEFAULT_SIGMA_TH,
+        sigma_scale: float | None = None,
+    ):
         self.period = _check_positive("period", period)
         if self.period > 0.1 / omega_n:
-            raise InvalidArgumentError(f"period {period} s is too long for omega_n = {omega_n} rad/s (need <= {0.1/omega_n:g} s)")
+            raise InvalidArgumentError(
+                f"period {period} s is too long for omega_n = {omega_n} rad/s (need <= {0.1 / omega_n:g} s)"
+            )
         self.zeta, self.omega_n, self.tau_in = float(zeta), float(omega_n), float(tau_in)
         self.n_in = int(n_in)
         self.dls_options = dict(lambda_max=lambda_max, delta=delta, sigma_th=sigma_th, sigma_scale=sigma_scale)
@@ -247,8 +274,7 @@ def gain_filter_response(J, s_points, *, zeta, omega_n, tau_in, rank=None, **dls
     return c[:, None, None] * inv.J_pinv[None]
 
 
-def direct_controller_response(J, s_points, *, zeta, omega_n, tau_in, rank=None, damping: str = "control_law",
-                               **dls):
+def direct_controller_response(J, s_points, *, zeta, omega_n, tau_in, rank=None, damping: str = "control_law", **dls):
     """Gc(s) from SVD -> per-channel Youla -> eqs. (6.16)-(6.19), evaluated at complex ``s_points``.
 
     Independent of :func:`gain_filter_response`: every channel is designed with

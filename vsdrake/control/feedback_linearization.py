@@ -44,8 +44,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from vsdrake.control.youla import DEFAULT_TAU_IN, ParameterRangeError
-from vsdrake.maps.siso import siso_camera_and_tool, siso_camera_and_tool_inverse, siso_camera_on_robot
 from vsdrake.errors import InvalidArgumentError
+from vsdrake.maps.siso import siso_camera_and_tool, siso_camera_and_tool_inverse, siso_camera_on_robot
 
 __all__ = [
     "theta_dot_dot_terms",
@@ -167,8 +167,9 @@ class ToolFLModel:
 
     def R_G(self, W, Wd, Wdd, d=0.0):
         xp = math if _scalars(W, Wd, Wdd, d) else np
-        return tool_R_G(W, Wd, Wdd, q_V_bar=self.q_V_bar, d=d, L_VT=self.L_VT, L_t=self.L_t, F=self.F,
-                        tau=self.tau, xp=xp)
+        return tool_R_G(
+            W, Wd, Wdd, q_V_bar=self.q_V_bar, d=d, L_VT=self.L_VT, L_t=self.L_t, F=self.F, tau=self.tau, xp=xp
+        )
 
     def angle_from_feature(self, y):
         """theta = q~_T from the corrected inverse (principal branch |theta| < acos(L_t/L_VT)).

@@ -104,8 +104,13 @@ def beta_est(zeta, phi, *, omega_n: float = DEFAULT_OMEGA_N, k2_coefficient: flo
     return k3 / (lambda_max(z, omega_n) + k2_coefficient * c)
 
 
-def zeta_opt_estimate(phi, *, omega_n: float = DEFAULT_OMEGA_N, k2_coefficient: float = PRINTED_K2_COEFFICIENT,
-                      zeta_bounds: tuple[float, float] = (1e-3, 20.0)):
+def zeta_opt_estimate(
+    phi,
+    *,
+    omega_n: float = DEFAULT_OMEGA_N,
+    k2_coefficient: float = PRINTED_K2_COEFFICIENT,
+    zeta_bounds: tuple[float, float] = (1e-3, 20.0),
+):
     """zeta maximising beta_est at fixed phi (eq. 5.98: d beta_est / d zeta = 0)."""
     from scipy.optimize import minimize_scalar
 
@@ -113,8 +118,12 @@ def zeta_opt_estimate(phi, *, omega_n: float = DEFAULT_OMEGA_N, k2_coefficient: 
     _check(1.0, phis, omega_n)
     out = np.empty_like(phis)
     for i, p in enumerate(phis):
-        r = minimize_scalar(lambda z: -float(beta_est(z, p, omega_n=omega_n, k2_coefficient=k2_coefficient)),
-                            bounds=zeta_bounds, method="bounded", options={"xatol": 1e-10})
+        r = minimize_scalar(
+            lambda z: -float(beta_est(z, p, omega_n=omega_n, k2_coefficient=k2_coefficient)),
+            bounds=zeta_bounds,
+            method="bounded",
+            options={"xatol": 1e-10},
+        )
         out[i] = r.x
     return out if np.ndim(phi) else float(out[0])
 
@@ -150,8 +159,16 @@ class BruteForceResult:
     overshoot_tol_pct: float
 
 
-def brute_force_zeta_opt(phi=None, zeta=None, *, omega_n: float = DEFAULT_OMEGA_N, duration: float = 8.0,
-                         dt: float = 1e-3, band: float = 0.02, overshoot_tol_pct: float = 0.1) -> BruteForceResult:
+def brute_force_zeta_opt(
+    phi=None,
+    zeta=None,
+    *,
+    omega_n: float = DEFAULT_OMEGA_N,
+    duration: float = 8.0,
+    dt: float = 1e-3,
+    band: float = 0.02,
+    overshoot_tol_pct: float = 0.1,
+) -> BruteForceResult:
     """Simulate the reduced nonlinear loop for every (phi, zeta) and pick zeta_opt(phi).
 
     Defaults are the dissertation's grids: phi in [1:1:60] deg, zeta in [0.1:0.01:1].

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+
 from vsdrake.errors import InvalidArgumentError
 
 __all__ = ["settling_time", "overshoot_pct", "steady_state_error", "is_stable", "step_metrics"]

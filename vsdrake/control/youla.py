@@ -42,6 +42,7 @@ from dataclasses import dataclass
 
 import control
 import numpy as np
+
 from vsdrake.errors import InvalidArgumentError, VsdrakeError
 
 __all__ = [
@@ -99,7 +100,7 @@ def _trim(p: np.ndarray, rtol: float = 1e-14) -> np.ndarray:
     if scale == 0.0:
         return np.array([0.0])
     nz = np.nonzero(np.abs(p) > rtol * scale)[0]
-    return p[nz[0]:] if nz.size else np.array([0.0])
+    return p[nz[0] :] if nz.size else np.array([0.0])
 
 
 def _deg(p: np.ndarray) -> int:
@@ -189,7 +190,9 @@ def _deflate(p: np.ndarray, factor: np.ndarray, what: str) -> np.ndarray:
     q, r = np.polydiv(p, factor)
     scale = np.max(np.abs(p))
     if r.size and np.max(np.abs(r)) > 1e-7 * scale:
-        raise YoulaError(f"internal cancellation failed for {what}: remainder {np.max(np.abs(r)):.3g} (scale {scale:.3g})")
+        raise YoulaError(
+            f"internal cancellation failed for {what}: remainder {np.max(np.abs(r)):.3g} (scale {scale:.3g})"
+        )
     return _trim(q)
 
 
@@ -472,8 +475,9 @@ def _block_diag(M: np.ndarray, n: int) -> np.ndarray:
     return np.kron(np.eye(n), M)
 
 
-def tf_realization(tf: control.TransferFunction, n_channels: int = 1, *, time_period: float | None = None,
-                   discretization: str = "zoh"):
+def tf_realization(
+    tf: control.TransferFunction, n_channels: int = 1, *, time_period: float | None = None, discretization: str = "zoh"
+):
     """(A, B, C, D, dt) realising ``tf`` on each of ``n_channels`` channels (tf ⊗ I_n); the Drake
     ``LinearSystem`` of these matrices is :func:`vsdrake.systems.linear.to_linear_system`.
 
@@ -505,8 +509,13 @@ def tf_realization(tf: control.TransferFunction, n_channels: int = 1, *, time_pe
         tf = control.c2d(tf, time_period, method=discretization)
         dt = float(time_period)
     A, B, C, D = realize(tf)
-    return (_block_diag(A, n_channels), _block_diag(B, n_channels), _block_diag(C, n_channels),
-            _block_diag(D, n_channels), dt)
+    return (
+        _block_diag(A, n_channels),
+        _block_diag(B, n_channels),
+        _block_diag(C, n_channels),
+        _block_diag(D, n_channels),
+        dt,
+    )
 
 
 def inner_loop_model_realization(tau: float = DEFAULT_TAU_IN, n_channels: int = 1, *, with_rate: bool = False):
@@ -527,8 +536,13 @@ def inner_loop_model_realization(tau: float = DEFAULT_TAU_IN, n_channels: int = 
         Cb = np.vstack([_block_diag(C[:1], n_channels), _block_diag(C[1:], n_channels)])
         Db = np.zeros((2 * n_channels, n_channels))
         return _block_diag(A, n_channels), _block_diag(B, n_channels), Cb, Db, 0.0
-    return (_block_diag(A, n_channels), _block_diag(B, n_channels), _block_diag(C, n_channels),
-            _block_diag(D, n_channels), 0.0)
+    return (
+        _block_diag(A, n_channels),
+        _block_diag(B, n_channels),
+        _block_diag(C, n_channels),
+        _block_diag(D, n_channels),
+        0.0,
+    )
 
 
 # ---------------------------------------------------------------------------- validation
@@ -606,8 +620,9 @@ def _zeta_omega(zeta, omega_n):
     return zeta, omega_n
 
 
-def feedback_linearization_T(zeta: float, omega_n: float = DEFAULT_OMEGA_N,
-                             tau_ext: float | None = None) -> control.TransferFunction:
+def feedback_linearization_T(
+    zeta: float, omega_n: float = DEFAULT_OMEGA_N, tau_ext: float | None = None
+) -> control.TransferFunction:
     """T = ((wn^2 tau_ext + 2 zeta wn) s + wn^2) / ((s^2 + 2 zeta wn s + wn^2)(tau_ext s + 1)) (eq. 5.40).
 
     ``tau_ext`` defaults to 1/(10 omega_n) (eq. 5.41: 1/omega_n = 10 tau_ext).
@@ -619,8 +634,9 @@ def feedback_linearization_T(zeta: float, omega_n: float = DEFAULT_OMEGA_N,
     return _tf(num, den)
 
 
-def feedback_linearization_design(zeta: float, omega_n: float = DEFAULT_OMEGA_N,
-                                  tau_ext: float | None = None) -> YoulaDesign:
+def feedback_linearization_design(
+    zeta: float, omega_n: float = DEFAULT_OMEGA_N, tau_ext: float | None = None
+) -> YoulaDesign:
     """Outer loop for the feedback-linearised plant 1/s^2 (eqs. 5.37-5.43; tool: eq. 5.72).
 
     Gc = ((wn^2 tau_ext + 2 zeta wn) s + wn^2) / (tau_ext s + 2 zeta wn tau_ext + 1).
@@ -635,8 +651,9 @@ def second_order_T(zeta: float, omega_n: float = DEFAULT_OMEGA_N) -> control.Tra
     return _tf([wn**2], [1.0, 2 * zeta * wn, wn**2])
 
 
-def model_linearization_design(zeta: float, gain: float, *, tau_in: float = DEFAULT_TAU_IN,
-                               omega_n: float = DEFAULT_OMEGA_N, name: str = "") -> YoulaDesign:
+def model_linearization_design(
+    zeta: float, gain: float, *, tau_in: float = DEFAULT_TAU_IN, omega_n: float = DEFAULT_OMEGA_N, name: str = ""
+) -> YoulaDesign:
     """Outer loop for the linearised plant G = gain * T_inner (eqs. 5.51-5.55, 5.76).
 
     Gc = (1/gain) (tau s + 1)^3 / (3 tau s + 1) * wn^2 / (s^2 + 2 zeta wn s).
@@ -664,18 +681,28 @@ def tool_gain_K1(q_V_bar: float, L_VT: float, L_t: float, F: float) -> float:
     return F * (1 + math.tan(q_V_bar) ** 2) * (L_VT * L_t - L_t**2) / (L_VT - L_t) ** 2
 
 
-def model_linearization_visual_design(zeta: float, phi: float, *, F: float = 2.8, tau_in: float = DEFAULT_TAU_IN,
-                                      omega_n: float = DEFAULT_OMEGA_N) -> YoulaDesign:
+def model_linearization_visual_design(
+    zeta: float, phi: float, *, F: float = 2.8, tau_in: float = DEFAULT_TAU_IN, omega_n: float = DEFAULT_OMEGA_N
+) -> YoulaDesign:
     """Visual-system outer loop with the model linearised at q_V = 0 (eqs. 5.48-5.55)."""
     C1 = camera_gain_C1(phi, F)
-    return model_linearization_design(zeta, C1, tau_in=tau_in, omega_n=omega_n,
-                                      name=f"model linearisation (visual), zeta = {zeta:g}")
+    return model_linearization_design(
+        zeta, C1, tau_in=tau_in, omega_n=omega_n, name=f"model linearisation (visual), zeta = {zeta:g}"
+    )
 
 
-def model_linearization_tool_design(zeta: float, q_V_bar: float, *, L_VT: float = 4.2, L_t: float = 0.135,
-                                    F: float = 2.8, tau_in: float = DEFAULT_TAU_IN,
-                                    omega_n: float = DEFAULT_OMEGA_N) -> YoulaDesign:
+def model_linearization_tool_design(
+    zeta: float,
+    q_V_bar: float,
+    *,
+    L_VT: float = 4.2,
+    L_t: float = 0.135,
+    F: float = 2.8,
+    tau_in: float = DEFAULT_TAU_IN,
+    omega_n: float = DEFAULT_OMEGA_N,
+) -> YoulaDesign:
     """Tool-system outer loop with the model linearised at q_T = 0 (eqs. 5.73-5.77)."""
     K1 = tool_gain_K1(q_V_bar, L_VT, L_t, F)
-    return model_linearization_design(zeta, K1, tau_in=tau_in, omega_n=omega_n,
-                                      name=f"model linearisation (tool), zeta = {zeta:g}")
+    return model_linearization_design(
+        zeta, K1, tau_in=tau_in, omega_n=omega_n, name=f"model linearisation (tool), zeta = {zeta:g}"
+    )

@@ -14,6 +14,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LinearSystem, LogVectorOutput
 
 from vsdrake.diagrams.inner_loop import build_inner_loop, controller_model
+from vsdrake.errors import InvalidArgumentError
 from vsdrake.models.scene import load_scene
 from vsdrake.search.energy import (
     TABLE_4_1,
@@ -24,7 +25,6 @@ from vsdrake.search.energy import (
     table_4_1_move,
 )
 from vsdrake.systems.inner_loop import motor_electrics
-from vsdrake.errors import InvalidArgumentError
 
 __all__ = ["mass_matrix_diagonals", "simulate_move_energy", "table_4_1", "calibrated_scale"]
 
@@ -44,8 +44,17 @@ def mass_matrix_diagonals(q, scene=None) -> np.ndarray:
     return out
 
 
-def simulate_move_energy(q_a, q_b, tau_delay: float, *, tau_in: float = 0.01, duration: float | None = None,
-                         scene=None, max_step: float = 1e-3, accuracy: float = 1e-6) -> dict:
+def simulate_move_energy(
+    q_a,
+    q_b,
+    tau_delay: float,
+    *,
+    tau_in: float = 0.01,
+    duration: float | None = None,
+    scene=None,
+    max_step: float = 1e-3,
+    accuracy: float = 1e-6,
+) -> dict:
     """Integrate the electrical power of the full Drake inner loop (MultibodyPlant) for q_a -> q_b.
 
     The camera robot's q_ref is the delayed input of eq. (4.42) (a first-order ``LinearSystem``
@@ -106,9 +115,13 @@ def simulate_move_energy(q_a, q_b, tau_delay: float, *, tau_in: float = 0.01, du
     _, _, P = motor_electrics(u, x[:, 6:])
     _, _, Pm = motor_electrics(u - g, x[:, 6:])
     _, _, Ph = motor_electrics(np.broadcast_to(g[0], u.shape), np.zeros_like(u))
-    return {"total": float(trap(P.sum(1), t)), "motion": float(trap(Pm.sum(1), t)),
-            "hold": float(trap(Ph.sum(1), t)), "duration": float(duration),
-            "final_error_rad": float(np.abs(x[-1, :6] - q_b).max())}
+    return {
+        "total": float(trap(P.sum(1), t)),
+        "motion": float(trap(Pm.sum(1), t)),
+        "hold": float(trap(Ph.sum(1), t)),
+        "duration": float(duration),
+        "final_error_rad": float(np.abs(x[-1, :6] - q_b).max()),
+    }
 
 
 def table_4_1(tau_delays=(0.0, 0.2, 0.4, 0.6, 0.8, 1.0), model: str = "reflected", with_links: bool = True):

@@ -14,18 +14,18 @@ import numpy as np
 from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Role
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.controllers import InverseDynamics
+from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Adder, Demultiplexer, Gain, MatrixGain, Multiplexer
 
+from vsdrake.control.youla import inner_loop_design
 from vsdrake.diagrams.scene import CAMERA_ROBOT, TOOL_ROBOT, add_cell, add_robots_and_payloads
+from vsdrake.errors import InvalidArgumentError
 from vsdrake.kinematics import IRB4600, RobotParameters
 from vsdrake.models.irb4600 import IRB4600_ACTUATOR, IRB4600_INERTIA, ActuatorParameters, InertialParameters
 from vsdrake.models.scene import Scene, load_scene
 from vsdrake.systems.inner_loop import ActuatorModel, FeedbackLinearization
-from vsdrake.control.youla import inner_loop_design
 from vsdrake.systems.linear import to_linear_system
-from vsdrake.errors import InvalidArgumentError
 
 __all__ = ["scaled_inertia", "controller_model", "inner_controller", "InnerLoop", "add_inner_loop", "build_inner_loop"]
 
@@ -120,11 +120,16 @@ def add_inner_loop(
         raise InvalidArgumentError(f"tau must be > 0 s; got {tau}")
     scene = load_scene() if scene is None else scene
     if not (np.isfinite(plant_rotor_inertia_scale) and plant_rotor_inertia_scale > 0):
-        raise InvalidArgumentError(f"plant_rotor_inertia_scale must be a positive number; got {plant_rotor_inertia_scale}")
+        raise InvalidArgumentError(
+            f"plant_rotor_inertia_scale must be a positive number; got {plant_rotor_inertia_scale}"
+        )
     # The plant's rotor inertia (Table A.4, scaled for robustness studies); ``actuator`` only feeds the
     # ActuatorModel's electrical outputs, and the controller model keeps Table A.4.
-    plant_actuator = dataclasses.replace(IRB4600_ACTUATOR, J_a=IRB4600_ACTUATOR.J_a * plant_rotor_inertia_scale,
-                                         J_g=IRB4600_ACTUATOR.J_g * plant_rotor_inertia_scale)
+    plant_actuator = dataclasses.replace(
+        IRB4600_ACTUATOR,
+        J_a=IRB4600_ACTUATOR.J_a * plant_rotor_inertia_scale,
+        J_g=IRB4600_ACTUATOR.J_g * plant_rotor_inertia_scale,
+    )
     plant, scene_graph, handles = add_cell(
         builder,
         scene,
@@ -140,7 +145,9 @@ def add_inner_loop(
         raise InvalidArgumentError("controller model and plant disagree on the number of joints")
 
     if feedback_linearization not in ("drake", "python"):
-        raise InvalidArgumentError(f"feedback_linearization must be 'drake' or 'python'; got {feedback_linearization!r}")
+        raise InvalidArgumentError(
+            f"feedback_linearization must be 'drake' or 'python'; got {feedback_linearization!r}"
+        )
     # e = q_ref - (q + d_q), all in C++ primitives (no Python callback in the loop).
     select_q = np.hstack([np.eye(n), np.zeros((n, n))])
     neg_q = builder.AddNamedSystem("negative_q", MatrixGain(-select_q))

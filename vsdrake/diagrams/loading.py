@@ -9,7 +9,6 @@ strings generated in memory; the nominal IRB 4600 is parsed from the committed
 
 from __future__ import annotations
 
-
 import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser

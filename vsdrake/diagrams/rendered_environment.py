@@ -22,11 +22,11 @@ import numpy as np
 
 from vsdrake.diagrams.scene import set_scene_positions
 from vsdrake.diagrams.stereo_rig import build_stereo_rig, stereo_images
+from vsdrake.errors import InvalidArgumentError
 from vsdrake.models.scene import load_scene
 from vsdrake.search.algorithm import field_sigma
 from vsdrake.search.environment import default_search_camera, estimate_pictures_from_images
 from vsdrake.vision.noise import add_image_noise
-from vsdrake.errors import InvalidArgumentError
 
 __all__ = ["RenderedEnvironment"]
 
@@ -58,8 +58,19 @@ class RenderedEnvironment:
         node -> {"sigma_field", "sigma_estimated", "N", "render_s", "estimate_s"}.
     """
 
-    def __init__(self, nodes, q, field, sigma_target: float, *, scene=None, camera=None, q_tool=None,
-                 seed: int = 0, estimator_options: dict | None = None):
+    def __init__(
+        self,
+        nodes,
+        q,
+        field,
+        sigma_target: float,
+        *,
+        scene=None,
+        camera=None,
+        q_tool=None,
+        seed: int = 0,
+        estimator_options: dict | None = None,
+    ):
         if not (np.isfinite(sigma_target) and sigma_target > 0):
             raise InvalidArgumentError(f"sigma_target must be a finite number > 0; got {sigma_target!r}")
         if int(seed) != seed or seed < 0:
@@ -67,7 +78,9 @@ class RenderedEnvironment:
         self.nodes = np.asarray(nodes, float)
         self.q = np.asarray(q, float)
         if self.q.shape != (len(self.nodes), 6):
-            raise InvalidArgumentError(f"q must be ({len(self.nodes)}, 6), one IK solution per node; got {self.q.shape}")
+            raise InvalidArgumentError(
+                f"q must be ({len(self.nodes)}, 6), one IK solution per node; got {self.q.shape}"
+            )
         self.field = field
         self.sigma_target = float(sigma_target)
         self.scene = load_scene() if scene is None else scene
@@ -92,9 +105,16 @@ class RenderedEnvironment:
         t0 = time.perf_counter()
         clean = self.render(index)
         t1 = time.perf_counter()
-        noisy = [add_image_noise(img, sigma, np.random.default_rng([self.seed, index, lens]))
-                 for lens, img in enumerate(clean)]
+        noisy = [
+            add_image_noise(img, sigma, np.random.default_rng([self.seed, index, lens]))
+            for lens, img in enumerate(clean)
+        ]
         sigma_a, N = estimate_pictures_from_images(noisy, self.sigma_target, **self.estimator_options)
-        self.records[index] = {"sigma_field": sigma, "sigma_estimated": sigma_a, "N": int(N),
-                               "render_s": t1 - t0, "estimate_s": time.perf_counter() - t1}
+        self.records[index] = {
+            "sigma_field": sigma,
+            "sigma_estimated": sigma_a,
+            "N": int(N),
+            "render_s": t1 - t0,
+            "estimate_s": time.perf_counter() - t1,
+        }
         return int(N)

@@ -19,15 +19,33 @@ from pydrake.systems.primitives import Adder, ConstantVectorSource, Gain, ZeroOr
 from vsdrake.camera.stereo import ZED2, StereoCamera
 from vsdrake.diagrams.inner_loop import add_inner_loop, build_inner_loop
 from vsdrake.diagrams.stereo_rig import add_stereo_rig, add_supersampled_windows
+from vsdrake.errors import InvalidArgumentError, InvalidTypeError
 from vsdrake.maps.references import mount_error_transform
 from vsdrake.systems.maps import FramePrediction
 from vsdrake.systems.vision import CameraFeedCut, ImageAverager, ImageNoise, TrackedPrediction
 from vsdrake.vision.detection import DetectorParams
-from vsdrake.errors import InvalidArgumentError, InvalidTypeError
 
-__all__ = ["RenderedFeatures", "default_rig_camera", "pixel_rescale", "add_rendered_features", "add_frame_sampling",
-           "initialize_frame_holds", "RENDERED_DEFAULT_FPS", "RENDERED_DEFAULT_SUPERSAMPLE", "resolve_supersample", "add_frame_prediction", "rendered_detector_kwargs", "sphere_detector_params", "validate_run_options", "add_plant_loops", "attach_run_handles", "check_feature_options", "rig_camera_for", "add_tracked_prediction",
-           "mount_error_lens_poses"]
+__all__ = [
+    "RenderedFeatures",
+    "default_rig_camera",
+    "pixel_rescale",
+    "add_rendered_features",
+    "add_frame_sampling",
+    "initialize_frame_holds",
+    "RENDERED_DEFAULT_FPS",
+    "RENDERED_DEFAULT_SUPERSAMPLE",
+    "resolve_supersample",
+    "add_frame_prediction",
+    "rendered_detector_kwargs",
+    "sphere_detector_params",
+    "validate_run_options",
+    "add_plant_loops",
+    "attach_run_handles",
+    "check_feature_options",
+    "rig_camera_for",
+    "add_tracked_prediction",
+    "mount_error_lens_poses",
+]
 
 #: Frame rate of the rendered camera when a scenario does not set one: the ZED 2's rate in its
 #: HD1080 mode (30 fps), the rig's default resolution.
@@ -53,7 +71,9 @@ def resolve_supersample(features: str, supersample: int | None) -> int:
     if supersample is None:
         return RENDERED_DEFAULT_SUPERSAMPLE if features == "rendered" else 1
     if isinstance(supersample, bool) or int(supersample) != supersample or supersample < 1:
-        raise InvalidArgumentError(f"supersample must be None or an integer >= 1 (rays per pixel side); got {supersample!r}")
+        raise InvalidArgumentError(
+            f"supersample must be None or an integer >= 1 (rays per pixel side); got {supersample!r}"
+        )
     return int(supersample)
 
 
@@ -83,10 +103,13 @@ def pixel_rescale(rig_camera: StereoCamera, model_camera: StereoCamera, n_points
     if not isinstance(rig_camera, StereoCamera):
         raise InvalidTypeError(f"camera must be a vsdrake StereoCamera; got {type(rig_camera).__name__}")
     expected = model_camera.scaled(rig_camera.width, rig_camera.height)
-    if not all(np.isclose(getattr(expected, f), getattr(rig_camera, f), rtol=1e-12, atol=1e-9)
-               for f in expected.__dataclass_fields__):
-        raise InvalidArgumentError("camera must be the model camera at another resolution, e.g. ZED2.scaled(960, 540); got "
-                         f"{rig_camera!r}")
+    if not all(
+        np.isclose(getattr(expected, f), getattr(rig_camera, f), rtol=1e-12, atol=1e-9)
+        for f in expected.__dataclass_fields__
+    ):
+        raise InvalidArgumentError(
+            f"camera must be the model camera at another resolution, e.g. ZED2.scaled(960, 540); got {rig_camera!r}"
+        )
     su, sv = rig_camera.width / model_camera.width, rig_camera.height / model_camera.height
     # rig u' = (u + 1/2) s - 1/2  <=>  u = (u' + 1/2) / s - 1/2 (StereoCamera.scaled)
     scale = np.tile([1 / su, 1 / su, 1 / sv], n_points)
@@ -105,11 +128,25 @@ class RenderedFeatures:
     features_valid: object
 
 
-def add_rendered_features(builder, loop, detector, rig_camera: StereoCamera, model_camera: StereoCamera,
-                          predicted_features, *, prefix: str = "", image_noise=None, average_frames: int = 1,
-                          frame_period: float | None = None, seed: int = 0, supersample: int = 1,
-                          average_mode: str = "block", motion_features=None, rig=None,
-                          lens_poses=None) -> RenderedFeatures:
+def add_rendered_features(
+    builder,
+    loop,
+    detector,
+    rig_camera: StereoCamera,
+    model_camera: StereoCamera,
+    predicted_features,
+    *,
+    prefix: str = "",
+    image_noise=None,
+    average_frames: int = 1,
+    frame_period: float | None = None,
+    seed: int = 0,
+    supersample: int = 1,
+    average_mode: str = "block",
+    motion_features=None,
+    rig=None,
+    lens_poses=None,
+) -> RenderedFeatures:
     """Wire rig -> [windows] -> [ImageNoise -> ImageAverager] -> detector -> model pixels into ``builder``.
 
     With ``supersample`` = k >= 2 the rig's frames pass through
@@ -152,23 +189,39 @@ def add_rendered_features(builder, loop, detector, rig_camera: StereoCamera, mod
     if int(supersample) != supersample or supersample < 1:
         raise InvalidArgumentError(f"supersample must be an integer >= 1 (rays per pixel side); got {supersample!r}")
     if rig is None:
-        rig = add_stereo_rig(builder, loop.plant, loop.scene_graph, rig_camera,
-                             lens_frames=(loop.handles.camera_left, loop.handles.camera_right), export=False,
-                             lens_poses=lens_poses)
+        rig = add_stereo_rig(
+            builder,
+            loop.plant,
+            loop.scene_graph,
+            rig_camera,
+            lens_frames=(loop.handles.camera_left, loop.handles.camera_right),
+            export=False,
+            lens_poses=lens_poses,
+        )
     sources = {"left": rig.left.color_image_output_port(), "right": rig.right.color_image_output_port()}
     windows = None
     if supersample > 1:
-        windows = add_supersampled_windows(builder, loop.plant, loop.scene_graph, rig, n, samples_per_pixel=int(supersample),
-                                           marker_diameter=detector.params.marker_diameter,
-                                           lens_frames=(loop.handles.camera_left, loop.handles.camera_right),
-                                           lens_poses=rig.lens_poses, name=f"{prefix}supersampled_windows")
+        windows = add_supersampled_windows(
+            builder,
+            loop.plant,
+            loop.scene_graph,
+            rig,
+            n,
+            samples_per_pixel=int(supersample),
+            marker_diameter=detector.params.marker_diameter,
+            lens_frames=(loop.handles.camera_left, loop.handles.camera_right),
+            lens_poses=rig.lens_poses,
+            name=f"{prefix}supersampled_windows",
+        )
         sources = {side: windows.GetOutputPort(f"{side}_rgb_image") for side in sources}
     name = detector.get_name() or f"{prefix}feature_detector"
     detector = builder.AddNamedSystem(name, detector)
     if image_noise is not None and not isinstance(image_noise, (int, float)):
-        raise InvalidTypeError("image_noise must be a sigma in grey levels (a number): a NoiseField would need the camera "
-                        "position wired to ImageNoise's camera_position port (vsdrake.diagrams.search does that); "
-                        f"got {type(image_noise).__name__}")
+        raise InvalidTypeError(
+            "image_noise must be a sigma in grey levels (a number): a NoiseField would need the camera "
+            "position wired to ImageNoise's camera_position port (vsdrake.diagrams.search does that); "
+            f"got {type(image_noise).__name__}"
+        )
     if int(average_frames) != average_frames or average_frames < 1:
         raise InvalidArgumentError(f"average_frames must be an integer >= 1; got {average_frames!r}")
     if average_frames > 1 and frame_period is None:
@@ -177,14 +230,16 @@ def add_rendered_features(builder, loop, detector, rig_camera: StereoCamera, mod
     for k, lens in enumerate(("left", "right")):
         image = sources[lens]
         if image_noise is not None:
-            noise = builder.AddNamedSystem(f"{prefix}{lens}_image_noise", ImageNoise(image_noise, rig_camera,
-                                                                                   seed=int(seed) + k))
+            noise = builder.AddNamedSystem(
+                f"{prefix}{lens}_image_noise", ImageNoise(image_noise, rig_camera, seed=int(seed) + k)
+            )
             builder.Connect(image, noise.GetInputPort("rgb_image"))
             image = noise.GetOutputPort("rgb_image")
         if average_frames > 1:
-            avg = builder.AddNamedSystem(f"{prefix}{lens}_image_averager",
-                                         ImageAverager(int(average_frames), frame_period, rig_camera, mode=average_mode,
-                                                       motion_size=3 * n))
+            avg = builder.AddNamedSystem(
+                f"{prefix}{lens}_image_averager",
+                ImageAverager(int(average_frames), frame_period, rig_camera, mode=average_mode, motion_size=3 * n),
+            )
             builder.Connect(image, avg.GetInputPort("rgb_image"))
             averagers.append(avg)
             image = avg.GetOutputPort("rgb_image")
@@ -194,8 +249,10 @@ def add_rendered_features(builder, loop, detector, rig_camera: StereoCamera, mod
     rig_offset = builder.AddNamedSystem(f"{prefix}predicted_features_offset", Adder(2, 3 * n))
     builder.Connect(predicted_features, to_rig.get_input_port())
     builder.Connect(to_rig.get_output_port(), rig_offset.get_input_port(0))
-    builder.Connect(builder.AddNamedSystem(f"{prefix}rig_pixel_offset", ConstantVectorSource(-y0 / d))
-                    .get_output_port(), rig_offset.get_input_port(1))
+    builder.Connect(
+        builder.AddNamedSystem(f"{prefix}rig_pixel_offset", ConstantVectorSource(-y0 / d)).get_output_port(),
+        rig_offset.get_input_port(1),
+    )
     builder.Connect(rig_offset.get_output_port(), detector.GetInputPort("predicted_features"))
     motion = rig_offset.get_output_port()
     if motion_features is not None and average_mode == "running" and averagers:
@@ -211,8 +268,10 @@ def add_rendered_features(builder, loop, detector, rig_camera: StereoCamera, mod
     measured = builder.AddNamedSystem(f"{prefix}rendered_features", Adder(2, 3 * n))
     builder.Connect(detector.GetOutputPort("image_features"), to_model.get_input_port())
     builder.Connect(to_model.get_output_port(), measured.get_input_port(0))
-    builder.Connect(builder.AddNamedSystem(f"{prefix}model_pixel_offset", ConstantVectorSource(y0))
-                    .get_output_port(), measured.get_input_port(1))
+    builder.Connect(
+        builder.AddNamedSystem(f"{prefix}model_pixel_offset", ConstantVectorSource(y0)).get_output_port(),
+        measured.get_input_port(1),
+    )
     return RenderedFeatures(rig, detector, measured.get_output_port(), detector.GetOutputPort("features_valid"))
 
 
@@ -251,8 +310,16 @@ def _frame_hold(builder, name, period, size, cut_time):
     return builder.AddNamedSystem(name, CameraFeedCut(period, size, cut_time))
 
 
-def add_frame_sampling(builder, image_features, features_valid, n_points: int, period: float, *, prefix: str = "",
-                       cut_time: float | None = None):
+def add_frame_sampling(
+    builder,
+    image_features,
+    features_valid,
+    n_points: int,
+    period: float,
+    *,
+    prefix: str = "",
+    cut_time: float | None = None,
+):
     """Hold the features of the latest camera frame: one ``ZeroOrderHold`` each for features and validity.
 
     A camera delivers a frame every ``period`` s (1 / fps); the controller, which may run
@@ -271,8 +338,17 @@ def add_frame_sampling(builder, image_features, features_valid, n_points: int, p
     return hold_f.get_output_port(), hold_v.get_output_port(), [hold_f, hold_v]
 
 
-def add_frame_prediction(builder, held_features, q_port, feature_map, n_points: int, period: float, *,
-                         prefix: str = "", cut_time: float | None = None):
+def add_frame_prediction(
+    builder,
+    held_features,
+    q_port,
+    feature_map,
+    n_points: int,
+    period: float,
+    *,
+    prefix: str = "",
+    cut_time: float | None = None,
+):
     """Carry the held frame's features forward by the encoders (:class:`~vsdrake.systems.maps.FramePrediction`).
 
     Holds ``q_port`` (the encoders) at the frame instants, beside the features' hold; returns
@@ -327,18 +403,29 @@ def validate_run_options(scenario) -> None:
         raise InvalidArgumentError(f"camera_fps must be None or a frame rate > 0; got {scenario.camera_fps!r}")
     for name in ("dls_lambda_max", "dls_delta", "dls_sigma_th"):
         v = getattr(scenario, name)
-        if not (isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) and v >= 0
-                and (v > 0 or name != "dls_delta")):
+        if not (
+            isinstance(v, (int, float))
+            and not isinstance(v, bool)
+            and np.isfinite(v)
+            and v >= 0
+            and (v > 0 or name != "dls_delta")
+        ):
             raise InvalidArgumentError(f"{name} must be a finite number >= 0 (dls_delta > 0; eq. 6.34); got {v!r}")
     if scenario.dls_measure not in ("kinematic", "features"):
-        raise InvalidArgumentError(f"dls_measure must be 'kinematic' (the arm's singularity measure) or 'features' (the "
-                         f"feature Jacobian's sigma_min / sigma_1, errata X4); got {scenario.dls_measure!r}")
+        raise InvalidArgumentError(
+            f"dls_measure must be 'kinematic' (the arm's singularity measure) or 'features' (the "
+            f"feature Jacobian's sigma_min / sigma_1, errata X4); got {scenario.dls_measure!r}"
+        )
 
 
 def dls_options(scenario) -> dict:
     """The AdaptiveYoulaController's eq. (6.34) keywords from a scenario's dls_* fields."""
-    return dict(lambda_max=scenario.dls_lambda_max, delta=scenario.dls_delta, sigma_th=scenario.dls_sigma_th,
-                dls_measure=scenario.dls_measure)
+    return dict(
+        lambda_max=scenario.dls_lambda_max,
+        delta=scenario.dls_delta,
+        sigma_th=scenario.dls_sigma_th,
+        dls_measure=scenario.dls_measure,
+    )
 
 
 def add_plant_loops(builder, scene, meshcat, scenario, features: str, **robot_params):
@@ -348,8 +435,12 @@ def add_plant_loops(builder, scene, meshcat, scenario, features: str, **robot_pa
     ``robot_params``: ``plant_camera_robot_params`` / ``plant_tool_robot_params``. Returns
     (input port by name, output port by name, InnerLoop or None, nested diagram or None).
     """
-    errors = dict(tau=scenario.tau_in, plant_mass_scale=scenario.plant_mass_scale,
-                  plant_rotor_inertia_scale=scenario.plant_rotor_inertia_scale, **robot_params)
+    errors = dict(
+        tau=scenario.tau_in,
+        plant_mass_scale=scenario.plant_mass_scale,
+        plant_rotor_inertia_scale=scenario.plant_rotor_inertia_scale,
+        **robot_params,
+    )
     if features == "model":
         inner = builder.AddNamedSystem("inner_loop", build_inner_loop(scene, meshcat, **errors))
         return inner.GetInputPort, inner.GetOutputPort, None, inner

@@ -21,7 +21,6 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.systems.framework import DiagramBuilder
 
-from vsdrake.kinematics import IRB4600, RobotParameters, validate_q
 from vsdrake.diagrams.loading import (
     add_cell_fixtures,
     add_irb4600,
@@ -30,8 +29,9 @@ from vsdrake.diagrams.loading import (
     add_zed2,
     as_rigid_transform,
 )
-from vsdrake.models.scene import Scene, load_scene
 from vsdrake.errors import InvalidArgumentError, InvalidTypeError
+from vsdrake.kinematics import IRB4600, RobotParameters, validate_q
+from vsdrake.models.scene import Scene, load_scene
 
 __all__ = [
     "CAMERA_ROBOT",

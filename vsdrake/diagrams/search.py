@@ -27,12 +27,15 @@ from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import ConstantVectorSource, LinearSystem
 
+from vsdrake.diagrams.energy import calibrated_scale, mass_matrix_diagonals
 from vsdrake.diagrams.inner_loop import add_inner_loop
 from vsdrake.diagrams.scene import CAMERA_ROBOT, TOOL_ROBOT
-from vsdrake.search.algorithm import CameraSearch, SearchResult
-from vsdrake.diagrams.energy import calibrated_scale, mass_matrix_diagonals
-from vsdrake.search.algorithm import SearchConfig
+from vsdrake.diagrams.stereo_rig import add_stereo_rig
+from vsdrake.errors import InvalidArgumentError, InvalidTypeError
+from vsdrake.models.scene import load_scene
+from vsdrake.search.algorithm import CameraSearch, SearchConfig, SearchResult
 from vsdrake.search.energy import EnergyModel, energy_matrix
+from vsdrake.search.environment import default_search_camera
 from vsdrake.search.problem import SearchProblem, central_node, make_field
 from vsdrake.search.space import build_operational_space
 from vsdrake.systems.search import (
@@ -43,15 +46,18 @@ from vsdrake.systems.search import (
     NoiseLevelEstimator,
     PicturesNeeded,
 )
-from vsdrake.models.scene import load_scene
-from vsdrake.diagrams.stereo_rig import add_stereo_rig
-from vsdrake.search.environment import default_search_camera
 from vsdrake.systems.vision import ImageNoise
 from vsdrake.vision.noise import NoiseField
-from vsdrake.errors import InvalidArgumentError, InvalidTypeError
 
-__all__ = ["MODES", "CameraSearchHandles", "build_camera_search", "simulate_camera_search", "DiagramSearchRun",
-           "space_and_energy", "make_problem"]
+__all__ = [
+    "MODES",
+    "CameraSearchHandles",
+    "build_camera_search",
+    "simulate_camera_search",
+    "DiagramSearchRun",
+    "space_and_energy",
+    "make_problem",
+]
 
 _CACHE: dict = {}
 
@@ -90,12 +96,14 @@ def make_problem(
 
     ``field`` is a name of :data:`FIELDS` (seeded by ``seed``) or a NoiseField / callable.
     """
-    config = SearchConfig(E_bound=energy_bound, E_T=energy_threshold, K_est=k_est, K_sd=k_sd,
-                          max_iterations=max_iterations, seed=seed)
+    config = SearchConfig(
+        E_bound=energy_bound, E_T=energy_threshold, K_est=k_est, K_sd=k_sd, max_iterations=max_iterations, seed=seed
+    )
     space, E, scale = space_and_energy(resolution, tau_delay, calibrate=calibrate)
     noise = make_field(field, space.nodes, seed) if isinstance(field, str) else field
     start = central_node(space.nodes) if start is None else start
     return SearchProblem(space, E, noise, float(sigma_target), config, start, scale, float(tau_delay), scene)
+
 
 #: Where N comes from: the field directly ("fast") or rendered images and Algorithm 1 ("rendered").
 MODES = ("fast", "rendered")
@@ -178,15 +186,22 @@ def build_camera_search(
         max_move_time = 2.0 + 20.0 * problem.tau_delay
     driver = builder.AddNamedSystem(
         "camera_search_driver",
-        CameraSearchDriver(search, problem.q, period=period, q_tolerance=q_tolerance, v_tolerance=v_tolerance,
-                           max_move_time=max_move_time),
+        CameraSearchDriver(
+            search,
+            problem.q,
+            period=period,
+            q_tolerance=q_tolerance,
+            v_tolerance=v_tolerance,
+            max_move_time=max_move_time,
+        ),
     )
     builder.Connect(loop.outputs[f"{CAMERA_ROBOT}.state"], driver.GetInputPort("state"))
     delayed = None
     if problem.tau_delay > 0:  # eq. (4.42): r(t) = q_a + (q_b - q_a)(1 - exp(-t / tau_delay))
         td = problem.tau_delay
         delayed = builder.AddNamedSystem(
-            "delayed_reference", LinearSystem(-np.eye(6) / td, np.eye(6) / td, np.eye(6), np.zeros((6, 6))))
+            "delayed_reference", LinearSystem(-np.eye(6) / td, np.eye(6) / td, np.eye(6), np.zeros((6, 6)))
+        )
         builder.Connect(driver.GetOutputPort("q_ref"), delayed.get_input_port())
         builder.Connect(delayed.get_output_port(), loop.inputs[f"{CAMERA_ROBOT}.q_ref"])
     else:
@@ -206,18 +221,27 @@ def build_camera_search(
         sigma_port = level.GetOutputPort("noise_sigma")
     else:
         if not isinstance(problem.field, NoiseField):
-            raise InvalidTypeError("rendered mode needs a NoiseField (ImageNoise evaluates it); got "
-                            f"{type(problem.field).__name__}")
+            raise InvalidTypeError(
+                f"rendered mode needs a NoiseField (ImageNoise evaluates it); got {type(problem.field).__name__}"
+            )
         camera = default_search_camera() if camera is None else camera
-        rig = add_stereo_rig(builder, plant, loop.scene_graph, camera,
-                             lens_frames=(loop.handles.camera_left, loop.handles.camera_right), export=False)
+        rig = add_stereo_rig(
+            builder,
+            plant,
+            loop.scene_graph,
+            camera,
+            lens_frames=(loop.handles.camera_left, loop.handles.camera_right),
+            export=False,
+        )
         estimator = builder.AddNamedSystem("noise_level_estimator", NoiseLevelEstimator(camera, estimator_options))
         for k, (lens, sensor) in enumerate(rig.sensors.items()):
             noise = builder.AddNamedSystem(f"{lens}_noise", ImageNoise(problem.field, camera, seed=noise_seed + k))
             builder.Connect(sensor.color_image_output_port(), noise.GetInputPort("rgb_image"))
             builder.Connect(position.GetOutputPort("camera_position"), noise.GetInputPort("camera_position"))
-            builder.Connect(noise.GetOutputPort("rgb_image"),
-                            estimator.GetInputPort("left_rgb_image" if k == 0 else "right_rgb_image"))
+            builder.Connect(
+                noise.GetOutputPort("rgb_image"),
+                estimator.GetInputPort("left_rgb_image" if k == 0 else "right_rgb_image"),
+            )
         sigma_port = estimator.GetOutputPort("noise_sigma")
     pictures = builder.AddNamedSystem("pictures_needed", PicturesNeeded(problem.sigma_target))
     builder.Connect(sigma_port, pictures.GetInputPort("noise_sigma"))
@@ -252,8 +276,9 @@ class DiagramSearchRun:
         return np.array(self.log.arrivals, float)
 
 
-def simulate_camera_search(diagram, *, max_time: float = 60.0, max_step: float = 1e-3,
-                           accuracy: float = 1e-7, context=None) -> DiagramSearchRun:
+def simulate_camera_search(
+    diagram, *, max_time: float = 60.0, max_step: float = 1e-3, accuracy: float = 1e-7, context=None
+) -> DiagramSearchRun:
     """Simulate a :func:`build_camera_search` diagram until the search is over (or ``max_time``).
 
     Places the camera robot at the start node's joints (and the delayed reference's state there),
@@ -277,8 +302,11 @@ def simulate_camera_search(diagram, *, max_time: float = 60.0, max_step: float =
     done_port = diagram.GetOutputPort("search_done")
 
     def monitor(root):
-        return EventStatus.ReachedTermination(diagram, "search done") if done_port.Eval(root)[0] > 0.5 \
+        return (
+            EventStatus.ReachedTermination(diagram, "search done")
+            if done_port.Eval(root)[0] > 0.5
             else EventStatus.DidNothing()
+        )
 
     sim.set_monitor(monitor)
     wall0 = time.perf_counter()

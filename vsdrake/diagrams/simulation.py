@@ -15,6 +15,7 @@ from collections.abc import Callable, Sequence
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
+
 from vsdrake.errors import InvalidArgumentError
 
 __all__ = ["DEFAULT_LOG_PERIOD", "INITIAL_STEP_SIZE_TARGET", "simulator_config", "advance_recorded", "simulate_logged"]
@@ -27,13 +28,15 @@ DEFAULT_LOG_PERIOD = 0.002
 INITIAL_STEP_SIZE_TARGET = 1e-4
 
 
-def simulator_config(accuracy: float, *, integration_scheme: str = "runge_kutta3",
-                     max_step_size: float = 0.1) -> SimulatorConfig:
+def simulator_config(
+    accuracy: float, *, integration_scheme: str = "runge_kutta3", max_step_size: float = 0.1
+) -> SimulatorConfig:
     """The error-controlled integrator of the MIMO runs (Drake's default scheme and step, the given accuracy)."""
     if not (accuracy > 0):
         raise InvalidArgumentError(f"accuracy must be > 0; got {accuracy!r}")
-    return SimulatorConfig(integration_scheme=integration_scheme, max_step_size=max_step_size, accuracy=accuracy,
-                           use_error_control=True)
+    return SimulatorConfig(
+        integration_scheme=integration_scheme, max_step_size=max_step_size, accuracy=accuracy, use_error_control=True
+    )
 
 
 def advance_recorded(simulator, duration: float, meshcat=None) -> float:
@@ -53,9 +56,17 @@ def advance_recorded(simulator, duration: float, meshcat=None) -> float:
     return wall
 
 
-def simulate_logged(system, name: str, outputs: Sequence[str], duration: float, config: SimulatorConfig, *,
-                    meshcat=None, log_period: float = DEFAULT_LOG_PERIOD,
-                    initialize: Callable | None = None) -> tuple[dict, float]:
+def simulate_logged(
+    system,
+    name: str,
+    outputs: Sequence[str],
+    duration: float,
+    config: SimulatorConfig,
+    *,
+    meshcat=None,
+    log_period: float = DEFAULT_LOG_PERIOD,
+    initialize: Callable | None = None,
+) -> tuple[dict, float]:
     """Simulate ``system`` (added as ``name``) for ``duration`` s; return (series, wall time s).
 
     ``series`` maps "t" (the sample times of the first output's log) and every name in ``outputs`` to an

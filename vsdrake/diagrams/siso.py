@@ -42,7 +42,6 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Adder, ConstantVectorSource, Demultiplexer, Gain
 
 from vsdrake.control.feedback_linearization import ToolFLModel, VisualFLModel
-from vsdrake.systems.linear import state_transformation_system
 from vsdrake.control.youla import (
     ParameterRangeError,
     feedback_linearization_design,
@@ -50,8 +49,9 @@ from vsdrake.control.youla import (
     model_linearization_tool_design,
     model_linearization_visual_design,
 )
-from vsdrake.systems.linear import inner_loop_model_system, to_linear_system
+from vsdrake.errors import InvalidArgumentError
 from vsdrake.maps.siso import siso_bearing, siso_camera_and_tool, siso_camera_on_robot
+from vsdrake.systems.linear import inner_loop_model_system, state_transformation_system, to_linear_system
 from vsdrake.systems.siso import (
     BumplessSwitch,
     FeatureEstimator,
@@ -61,10 +61,17 @@ from vsdrake.systems.siso import (
     SisoCameraOnRobot,
     SisoCameraOnRobotInverse,
 )
-from vsdrake.errors import InvalidArgumentError
 
-__all__ = ["METHODS", "DEFAULT_METHODS", "DEFAULT_ZETAS", "SisoVisualConfig", "SisoToolConfig", "build_siso_visual",
-           "build_siso_tool", "outer_controller_design"]
+__all__ = [
+    "METHODS",
+    "DEFAULT_METHODS",
+    "DEFAULT_ZETAS",
+    "SisoVisualConfig",
+    "SisoToolConfig",
+    "build_siso_visual",
+    "build_siso_tool",
+    "outer_controller_design",
+]
 
 
 #: Controller variants (section 5.4): name -> description.
@@ -97,7 +104,9 @@ def _check_common(cfg):
     if bad or not cfg.methods:
         raise ParameterRangeError(f"{cfg.name}: unknown methods {bad}; valid methods: {', '.join(METHODS)}")
     if cfg.fl_disturbance not in ("measured", "zero"):
-        raise ParameterRangeError(f"{cfg.name}: fl_disturbance must be 'measured' or 'zero'; got {cfg.fl_disturbance!r}")
+        raise ParameterRangeError(
+            f"{cfg.name}: fl_disturbance must be 'measured' or 'zero'; got {cfg.fl_disturbance!r}"
+        )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -210,8 +219,9 @@ class SisoToolConfig(_SisoLoopOptions):
                 f"{self.name}: q_T_target_deg = {self.q_T_target_deg} is off the monotonic branch of eq. 3.187; "
                 f"valid range is (-{branch:.2f}, {branch:.2f}) deg (|q_T| < acos(L_t/L_VT))"
             )
-        b = math.degrees(float(siso_bearing(math.radians(self.q_T_target_deg), math.radians(self.q_V_bar_deg),
-                                            self.L_VT, self.L_t)))
+        b = math.degrees(
+            float(siso_bearing(math.radians(self.q_T_target_deg), math.radians(self.q_V_bar_deg), self.L_VT, self.L_t))
+        )
         if abs(b) > self.alpha_deg / 2:
             raise ParameterRangeError(
                 f"{self.name}: the target tool angle {self.q_T_target_deg} deg is out of view (bearing {b:.2f} deg, "
@@ -226,7 +236,8 @@ class SisoToolConfig(_SisoLoopOptions):
         """Intervals of q_T in [-180, 180] deg where I1 is in view (|bearing| <= alpha/2)."""
         q = np.linspace(-np.pi, np.pi, n)
         ok = np.abs(siso_bearing(q, math.radians(self.q_V_bar_deg), self.L_VT, self.L_t)) <= math.radians(
-            self.alpha_deg / 2)
+            self.alpha_deg / 2
+        )
         out, start = [], None
         for i, v in enumerate(ok):
             if v and start is None:
@@ -236,7 +247,6 @@ class SisoToolConfig(_SisoLoopOptions):
                 out.append((math.degrees(q[start]), math.degrees(q[end])))
                 start = None
         return out
-
 
 
 def _check_method(method: str) -> str:
@@ -251,10 +261,18 @@ def outer_controller_design(config: SisoVisualConfig | SisoToolConfig, method: s
     if method.startswith("fl"):
         return feedback_linearization_design(zeta, config.omega_n, config.tau_ext)
     if isinstance(config, SisoVisualConfig):
-        return model_linearization_visual_design(zeta, math.radians(config.phi_deg), F=config.F,
-                                                 tau_in=config.tau_in, omega_n=config.omega_n)
-    return model_linearization_tool_design(zeta, math.radians(config.q_V_bar_deg), L_VT=config.L_VT, L_t=config.L_t,
-                                           F=config.F, tau_in=config.tau_in, omega_n=config.omega_n)
+        return model_linearization_visual_design(
+            zeta, math.radians(config.phi_deg), F=config.F, tau_in=config.tau_in, omega_n=config.omega_n
+        )
+    return model_linearization_tool_design(
+        zeta,
+        math.radians(config.q_V_bar_deg),
+        L_VT=config.L_VT,
+        L_t=config.L_t,
+        F=config.F,
+        tau_in=config.tau_in,
+        omega_n=config.omega_n,
+    )
 
 
 def _build(config, method, zeta, fl_disturbance, plant, plant_name, inverse, fl_model, v_bar, tool):
@@ -283,8 +301,9 @@ def _build(config, method, zeta, fl_disturbance, plant, plant_name, inverse, fl_
 
     # fed-back feature: the measurement (visual) or the bumpless switch (tool)
     if tool:
-        est = b.AddNamedSystem("estimator", FeatureEstimator(math.radians(config.q_V_bar_deg), config.L_VT,
-                                                             config.L_t, config.F))
+        est = b.AddNamedSystem(
+            "estimator", FeatureEstimator(math.radians(config.q_V_bar_deg), config.L_VT, config.L_t, config.F)
+        )
         switch = b.AddNamedSystem("switch", BumplessSwitch(1, config.switch_time_constant))
         b.Connect(split.get_output_port(0), est.GetInputPort("q"))
         b.Connect(plant.GetOutputPort("image_features"), switch.GetInputPort("measured_features"))
@@ -336,8 +355,9 @@ def _build(config, method, zeta, fl_disturbance, plant, plant_name, inverse, fl_
     return diagram
 
 
-def build_siso_visual(config: SisoVisualConfig, meshcat=None, *, method: str = "ml", zeta: float = 1.0,
-                      fl_disturbance: str | None = None):
+def build_siso_visual(
+    config: SisoVisualConfig, meshcat=None, *, method: str = "ml", zeta: float = 1.0, fl_disturbance: str | None = None
+):
     """The SISO camera-movement-adjustment cascade (Figs. 5.4, 5.7, 5.8) as a Diagram.
 
     Parameters
@@ -356,12 +376,23 @@ def build_siso_visual(config: SisoVisualConfig, meshcat=None, *, method: str = "
     phi = math.radians(config.phi_deg)
     plant = SisoCameraOnRobot(phi, config.F, math.radians(config.alpha_deg))
     v_bar = float(siso_camera_on_robot(-phi, phi, config.F))  # target O_z = 0: q_V-bar = -phi, v-bar = 0
-    return _build(config, method, zeta, fl_disturbance or config.fl_disturbance, plant, "camera",
-                  SisoCameraOnRobotInverse(phi, config.F), VisualFLModel(phi, config.F, config.tau_in), v_bar, False)
+    return _build(
+        config,
+        method,
+        zeta,
+        fl_disturbance or config.fl_disturbance,
+        plant,
+        "camera",
+        SisoCameraOnRobotInverse(phi, config.F),
+        VisualFLModel(phi, config.F, config.tau_in),
+        v_bar,
+        False,
+    )
 
 
-def build_siso_tool(config: SisoToolConfig, meshcat=None, *, method: str = "ml", zeta: float = 1.0,
-                    fl_disturbance: str | None = None):
+def build_siso_tool(
+    config: SisoToolConfig, meshcat=None, *, method: str = "ml", zeta: float = 1.0, fl_disturbance: str | None = None
+):
     """The SISO tool-manipulation cascade with feature estimation (Figs. 5.11-5.14) as a Diagram.
 
     Parameters as :func:`build_siso_visual`; the target image coordinate is
@@ -370,6 +401,15 @@ def build_siso_tool(config: SisoToolConfig, meshcat=None, *, method: str = "ml",
     qV = math.radians(config.q_V_bar_deg)
     plant = SisoCameraAndTool(qV, config.L_VT, config.L_t, config.F, math.radians(config.alpha_deg))
     v_bar = float(siso_camera_and_tool(math.radians(config.q_T_target_deg), qV, config.L_VT, config.L_t, config.F))
-    return _build(config, method, zeta, fl_disturbance or config.fl_disturbance, plant, "camera_and_tool",
-                  SisoCameraAndToolInverse(qV, config.L_VT, config.L_t, config.F),
-                  ToolFLModel(qV, config.L_VT, config.L_t, config.F, config.tau_in), v_bar, True)
+    return _build(
+        config,
+        method,
+        zeta,
+        fl_disturbance or config.fl_disturbance,
+        plant,
+        "camera_and_tool",
+        SisoCameraAndToolInverse(qV, config.L_VT, config.L_t, config.F),
+        ToolFLModel(qV, config.L_VT, config.L_t, config.F, config.tau_in),
+        v_bar,
+        True,
+    )

@@ -41,12 +41,11 @@ from pydrake.systems.sensors import CameraInfo, RgbdSensor
 
 from vsdrake.camera.stereo import ZED2, StereoCamera
 from vsdrake.diagrams.scene import CAMERA_ROBOT, TOOL_ROBOT, add_cell
-from vsdrake.models.scene import Scene, load_scene
-from vsdrake.systems.vision import SupersampledStereoWindows
-from vsdrake.maps import ToolModel, VisualModel
-from vsdrake.systems.maps import CameraAndToolMap, CameraOnRobotMap
-from vsdrake.systems.vision import FeaturesFromImages
 from vsdrake.errors import InvalidArgumentError, InvalidTypeError
+from vsdrake.maps import ToolModel, VisualModel
+from vsdrake.models.scene import Scene, load_scene
+from vsdrake.systems.maps import CameraAndToolMap, CameraOnRobotMap
+from vsdrake.systems.vision import FeaturesFromImages, SupersampledStereoWindows
 
 __all__ = [
     "LENSES",
@@ -187,9 +186,19 @@ def add_stereo_rig(
     return StereoRig(sensors[0], sensors[1], camera, renderer_name, tuple(exported), lens_poses)
 
 
-def add_supersampled_windows(builder, plant, scene_graph, rig: StereoRig, n_markers: int, *, samples_per_pixel: int = 3,
-                             marker_diameter: float = 0.012, lens_frames=None, lens_poses=None,
-                             name: str = "supersampled_windows"):
+def add_supersampled_windows(
+    builder,
+    plant,
+    scene_graph,
+    rig: StereoRig,
+    n_markers: int,
+    *,
+    samples_per_pixel: int = 3,
+    marker_diameter: float = 0.012,
+    lens_frames=None,
+    lens_poses=None,
+    name: str = "supersampled_windows",
+):
     """Add :class:`~vsdrake.systems.vision.SupersampledStereoWindows` behind ``rig``'s sensors.
 
     Its ``left_rgb_image`` / ``right_rgb_image`` outputs are the rig's frames with pixel-area
@@ -202,10 +211,16 @@ def add_supersampled_windows(builder, plant, scene_graph, rig: StereoRig, n_mark
         (plant.GetBodyFrameIdOrThrow(f.body().index()), RigidTransform(f.GetFixedPoseInBodyFrame()) @ X_LS)
         for f, X_LS in zip(lens_frames, offsets)
     )
-    windows = builder.AddSystem(SupersampledStereoWindows(
-        rig.camera, lenses, n_markers, samples_per_pixel=samples_per_pixel, marker_diameter=marker_diameter,
-        renderer_name=rig.renderer_name,
-    ))
+    windows = builder.AddSystem(
+        SupersampledStereoWindows(
+            rig.camera,
+            lenses,
+            n_markers,
+            samples_per_pixel=samples_per_pixel,
+            marker_diameter=marker_diameter,
+            renderer_name=rig.renderer_name,
+        )
+    )
     windows.set_name(name)
     builder.Connect(scene_graph.get_query_output_port(), windows.GetInputPort("geometry_query"))
     builder.Connect(rig.left.color_image_output_port(), windows.GetInputPort("left_rgb_image"))
@@ -255,15 +270,28 @@ def build_stereo_rig(
         builder.ExportInput(plant.get_actuation_input_port(instance), f"{name}.actuation")
         builder.ExportOutput(plant.get_state_output_port(instance), f"{name}.state")
     if supersample == 1:
-        add_stereo_rig(builder, plant, scene_graph, camera, lens_frames=(handles.camera_left, handles.camera_right),
-                       export_label_images=export_label_images)
+        add_stereo_rig(
+            builder,
+            plant,
+            scene_graph,
+            camera,
+            lens_frames=(handles.camera_left, handles.camera_right),
+            export_label_images=export_label_images,
+        )
     else:
-        rig = add_stereo_rig(builder, plant, scene_graph, camera, lens_frames=(handles.camera_left, handles.camera_right),
-                             export=False)
-        windows = add_supersampled_windows(builder, plant, scene_graph, rig, supersample_markers,
-                                           samples_per_pixel=supersample, marker_diameter=scene.marker_diameter if scene
-                                           else load_scene().marker_diameter,
-                                           lens_frames=(handles.camera_left, handles.camera_right))
+        rig = add_stereo_rig(
+            builder, plant, scene_graph, camera, lens_frames=(handles.camera_left, handles.camera_right), export=False
+        )
+        windows = add_supersampled_windows(
+            builder,
+            plant,
+            scene_graph,
+            rig,
+            supersample_markers,
+            samples_per_pixel=supersample,
+            marker_diameter=scene.marker_diameter if scene else load_scene().marker_diameter,
+            lens_frames=(handles.camera_left, handles.camera_right),
+        )
         builder.ExportInput(windows.GetInputPort("predicted_features"), "predicted_features")
         for lens, sensor, side in ((LENSES[0], rig.left, "left"), (LENSES[1], rig.right, "right")):
             builder.ExportOutput(windows.GetOutputPort(f"{side}_rgb_image"), f"{lens}.rgb_image")
@@ -285,14 +313,10 @@ def stereo_images(diagram, context, *, labels: bool = False):
     Returns ``(left_rgb, right_rgb)``, each (H, W, 3) uint8, or with
     ``labels=True`` also ``(left_label, right_label)`` (H, W) int16.
     """
-    rgb = tuple(
-        np.array(diagram.GetOutputPort(f"{lens}.rgb_image").Eval(context).data[:, :, :3]) for lens in LENSES
-    )
+    rgb = tuple(np.array(diagram.GetOutputPort(f"{lens}.rgb_image").Eval(context).data[:, :, :3]) for lens in LENSES)
     if not labels:
         return rgb
-    lab = tuple(
-        np.array(diagram.GetOutputPort(f"{lens}.label_image").Eval(context).data[:, :, 0]) for lens in LENSES
-    )
+    lab = tuple(np.array(diagram.GetOutputPort(f"{lens}.label_image").Eval(context).data[:, :, 0]) for lens in LENSES)
     return rgb, lab
 
 

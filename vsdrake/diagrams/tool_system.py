@@ -26,11 +26,9 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Adder, ConstantVectorSource, MatrixGain
 
+from vsdrake.camera.stereo import StereoCamera
 from vsdrake.control.adaptive import DEFAULT_DELTA, DEFAULT_LAMBDA_MAX, DEFAULT_SIGMA_TH
 from vsdrake.control.youla import feedforward_filter
-from vsdrake.systems.linear import to_linear_system
-from vsdrake.camera.stereo import StereoCamera
-from vsdrake.diagrams.simulation import DEFAULT_LOG_PERIOD, simulate_logged, simulator_config
 from vsdrake.diagrams.rendered_features import (
     RENDERED_DEFAULT_FPS,
     add_frame_prediction,
@@ -48,18 +46,27 @@ from vsdrake.diagrams.rendered_features import (
     rig_camera_for,
     validate_run_options,
 )
+from vsdrake.diagrams.simulation import DEFAULT_LOG_PERIOD, simulate_logged, simulator_config
+from vsdrake.errors import InvalidArgumentError, VsdrakeError
 from vsdrake.kinematics import IRB4600, UnreachablePoseError, inverse_kinematics
 from vsdrake.maps.mimo import ToolModel, VisualModel, h_map, psi, tool_points_in_camera
 from vsdrake.maps.references import mount_error_transform, target_markers_in_base
 from vsdrake.models.scene import TOOL_LAYOUTS, Scene, load_scene
 from vsdrake.systems.adaptive import AdaptiveYoulaController
+from vsdrake.systems.linear import to_linear_system
 from vsdrake.systems.maps import CameraAndToolMap, CameraOnRobotMap, ReferenceTiedTarget
 from vsdrake.systems.switch import MEASURED, BumplessSwitch
 from vsdrake.systems.vision import FeaturesFromImages
-from vsdrake.errors import InvalidArgumentError, VsdrakeError
 
-__all__ = ["ToolScenario", "TargetError", "build_tool_system", "set_initial_conditions", "simulate_tool",
-           "view_margin_px", "TOOL_LOGGED_OUTPUTS"]
+__all__ = [
+    "ToolScenario",
+    "TargetError",
+    "build_tool_system",
+    "set_initial_conditions",
+    "simulate_tool",
+    "view_margin_px",
+    "TOOL_LOGGED_OUTPUTS",
+]
 
 
 class TargetError(VsdrakeError, ValueError):
@@ -144,8 +151,9 @@ class ToolScenario:
         if d.shape != (6,) or not np.all(np.isfinite(d)):
             raise InvalidArgumentError(f"d_q_deg must be 6 finite angles; got {self.d_q_deg!r}")
         validate_run_options(self)
-        if self.q_V_deg is not None and (np.asarray(self.q_V_deg, float).shape != (6,)
-                                         or not np.all(np.isfinite(self.q_V_deg))):
+        if self.q_V_deg is not None and (
+            np.asarray(self.q_V_deg, float).shape != (6,) or not np.all(np.isfinite(self.q_V_deg))
+        ):
             raise InvalidArgumentError(f"q_V_deg must be None or 6 finite angles; got {self.q_V_deg!r}")
         if self.switch not in ("sampled", "continuous"):
             raise InvalidArgumentError(f"switch must be 'sampled' or 'continuous'; got {self.switch!r}")
@@ -155,11 +163,16 @@ class ToolScenario:
             mount_error_transform(self.camera_mount_error)  # MountErrorError names what is wrong
         if self.tool_target not in (None, "references", "model"):
             raise InvalidArgumentError(f"tool_target must be None, 'references' or 'model'; got {self.tool_target!r}")
-        if isinstance(self.reference_frames, bool) or int(self.reference_frames) != self.reference_frames \
-                or self.reference_frames < 1:
+        if (
+            isinstance(self.reference_frames, bool)
+            or int(self.reference_frames) != self.reference_frames
+            or self.reference_frames < 1
+        ):
             raise InvalidArgumentError(f"reference_frames must be an integer >= 1; got {self.reference_frames!r}")
         if self.tool_layout is not None and self.tool_layout not in TOOL_LAYOUTS:
-            raise InvalidArgumentError(f"tool_layout must be None or one of {sorted(TOOL_LAYOUTS)}; got {self.tool_layout!r}")
+            raise InvalidArgumentError(
+                f"tool_layout must be None or one of {sorted(TOOL_LAYOUTS)}; got {self.tool_layout!r}"
+            )
 
     def resolved_tool_target(self, features: str) -> str:
         """``tool_target`` with None resolved for ``features`` (see the field)."""
@@ -207,13 +220,22 @@ def _target_joints(X_TTe, q_start, params):
         return inverse_kinematics(X_TTe, q_prev=q_start, params=params)
     except UnreachablePoseError as exc:
         p = np.asarray(X_TTe)[:3, 3]
-        raise TargetError(f"tool target at {np.round(p, 4).tolist()} m (tool-robot base frame) is outside the "
-                          f"tool robot's workspace: {exc}") from exc
+        raise TargetError(
+            f"tool target at {np.round(p, 4).tolist()} m (tool-robot base frame) is outside the "
+            f"tool robot's workspace: {exc}"
+        ) from exc
 
 
-def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "model", inner_loop: str = "plant",
-                      camera: StereoCamera | None = None, detector_options: dict | None = None,
-                      supersample: int | None = None):
+def build_tool_system(
+    scenario: ToolScenario,
+    meshcat=None,
+    *,
+    features: str = "model",
+    inner_loop: str = "plant",
+    camera: StereoCamera | None = None,
+    detector_options: dict | None = None,
+    supersample: int | None = None,
+):
     """Build the closed tool-manipulation system.
 
     .. pydrake_system::
@@ -283,8 +305,10 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
     q_target = _target_joints(X_target, q0, IRB4600)
     p_target = tool_points_in_camera(q_target, model)
     if not np.all(model.camera.visible(p_target)):
-        raise TargetError("the camera cannot see the tool markers at the target pose "
-                          f"(visible: {model.camera.visible(p_target).tolist()}); no feature target is defined")
+        raise TargetError(
+            "the camera cannot see the tool markers at the target pose "
+            f"(visible: {model.camera.visible(p_target).tolist()}); no feature target is defined"
+        )
     p_desired = h_map(q_target, model)
     d_q = np.deg2rad(np.asarray(scenario.d_q_deg, float))
 
@@ -298,8 +322,9 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
         rig_camera = rig_camera_for(camera, model)
 
     builder = DiagramBuilder()
-    inner_in, inner_out, loop, inner = add_plant_loops(builder, scene, meshcat, scenario, features,
-                                                       plant_tool_robot_params=true_params)
+    inner_in, inner_out, loop, inner = add_plant_loops(
+        builder, scene, meshcat, scenario, features, plant_tool_robot_params=true_params
+    )
     src = lambda name, v: builder.AddNamedSystem(name, ConstantVectorSource(np.asarray(v, float)))  # noqa: E731
     builder.Connect(src("camera_q_ref", q_V).get_output_port(), inner_in("camera_robot.q_ref"))
     builder.Connect(src("camera_d_q", np.zeros(6)).get_output_port(), inner_in("camera_robot.d_q"))
@@ -317,16 +342,31 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
     if features == "model":
         measured = builder.AddNamedSystem("camera_and_tool_map", CameraAndToolMap(true_model))
         builder.Connect(q_true.get_output_port(), measured.GetInputPort("q"))
-        measured_port, measured_valid = measured.GetOutputPort("image_features"), measured.GetOutputPort("features_valid")
+        measured_port, measured_valid = (
+            measured.GetOutputPort("image_features"),
+            measured.GetOutputPort("features_valid"),
+        )
     else:
-        detector = FeaturesFromImages.for_tool(scene, camera=rig_camera, q_V=q_V, q_T=q_target,
-                                               **rendered_detector_kwargs(scene, supersample, detector_options))
+        detector = FeaturesFromImages.for_tool(
+            scene,
+            camera=rig_camera,
+            q_V=q_V,
+            q_T=q_target,
+            **rendered_detector_kwargs(scene, supersample, detector_options),
+        )
         detector.set_name("tool_feature_detector")
         # the windows follow the last detection (the estimate only for a marker not yet detected)
         tracked = add_tracked_prediction(builder, estimated.GetOutputPort("image_features"), model.n_points)
-        rendered = add_rendered_features(builder, loop, detector, rig_camera, model.camera,
-                                         tracked.GetOutputPort("predicted_features"), supersample=supersample,
-                                         lens_poses=mount_error_lens_poses(rig_camera, scenario.camera_mount_error))
+        rendered = add_rendered_features(
+            builder,
+            loop,
+            detector,
+            rig_camera,
+            model.camera,
+            tracked.GetOutputPort("predicted_features"),
+            supersample=supersample,
+            lens_poses=mount_error_lens_poses(rig_camera, scenario.camera_mount_error),
+        )
         detector, measured_port, measured_valid = rendered.detector, rendered.image_features, rendered.features_valid
     # -- the reference markers R1..R3 (the reference-tied target) --
     visual_model = VisualModel.from_scene(scene)
@@ -335,35 +375,59 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
         if features == "model":
             q_V_true = builder.AddNamedSystem("camera_q", MatrixGain(select_q))
             builder.Connect(inner_out("camera_robot.state"), q_V_true.get_input_port())
-            ref_map = builder.AddNamedSystem("reference_map", CameraOnRobotMap(
-                replace(visual_model, X_EC=visual_model.X_EC @ E_mount)))
+            ref_map = builder.AddNamedSystem(
+                "reference_map", CameraOnRobotMap(replace(visual_model, X_EC=visual_model.X_EC @ E_mount))
+            )
             builder.Connect(q_V_true.get_output_port(), ref_map.GetInputPort("q"))
-            reference_port, reference_valid = ref_map.GetOutputPort("image_features"), ref_map.GetOutputPort(
-                "features_valid")
+            reference_port, reference_valid = (
+                ref_map.GetOutputPort("image_features"),
+                ref_map.GetOutputPort("features_valid"),
+            )
         else:
             ref_detector = FeaturesFromImages.for_reference(
-                scene, camera=rig_camera, q_V=q_V, **rendered_detector_kwargs(scene, supersample, detector_options))
+                scene, camera=rig_camera, q_V=q_V, **rendered_detector_kwargs(scene, supersample, detector_options)
+            )
             ref_detector.set_name("reference_feature_detector")
-            ref_tracked = add_tracked_prediction(builder, src("reference_prediction", psi(q_V, visual_model))
-                                                 .get_output_port(), visual_model.n_points, prefix="reference_")
-            ref = add_rendered_features(builder, loop, ref_detector, rig_camera, model.camera,
-                                        ref_tracked.GetOutputPort("predicted_features"), prefix="reference_",
-                                        supersample=supersample, rig=rendered.rig)
+            ref_tracked = add_tracked_prediction(
+                builder,
+                src("reference_prediction", psi(q_V, visual_model)).get_output_port(),
+                visual_model.n_points,
+                prefix="reference_",
+            )
+            ref = add_rendered_features(
+                builder,
+                loop,
+                ref_detector,
+                rig_camera,
+                model.camera,
+                ref_tracked.GetOutputPort("predicted_features"),
+                prefix="reference_",
+                supersample=supersample,
+                rig=rendered.rig,
+            )
             reference_port, reference_valid = ref.image_features, ref.features_valid
     holds = []
     held_valid = None
     fps = scenario.camera_fps if (scenario.camera_fps is not None or features == "model") else RENDERED_DEFAULT_FPS
     if fps is None and scenario.camera_cut_s is not None:
-        raise InvalidArgumentError("camera_cut_s needs camera frames: set camera_fps (model features measure continuously)")
+        raise InvalidArgumentError(
+            "camera_cut_s needs camera frames: set camera_fps (model features measure continuously)"
+        )
     if fps is not None:  # the latest camera frame
-        measured_port, measured_valid, holds = add_frame_sampling(builder, measured_port, measured_valid,
-                                                                  model.n_points, 1.0 / fps,
-                                                                  cut_time=scenario.camera_cut_s)
+        measured_port, measured_valid, holds = add_frame_sampling(
+            builder, measured_port, measured_valid, model.n_points, 1.0 / fps, cut_time=scenario.camera_cut_s
+        )
         held_valid = measured_valid
         if scenario.frame_prediction if scenario.frame_prediction is not None else features == "rendered":
             measured_port, q_holds = add_frame_prediction(
-                builder, measured_port, q_enc.get_output_port(), lambda q: h_map(q, model, allow_behind=True),
-                model.n_points, 1.0 / fps, cut_time=scenario.camera_cut_s)
+                builder,
+                measured_port,
+                q_enc.get_output_port(),
+                lambda q: h_map(q, model, allow_behind=True),
+                model.n_points,
+                1.0 / fps,
+                cut_time=scenario.camera_cut_s,
+            )
             holds = holds + q_holds
     if tracked is not None:  # the held (and encoder-carried) detection centres the next frame's windows
         if held_valid is None:
@@ -375,22 +439,44 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
     else:  # visibility of the true markers, from the (true) analytic map
         margin = builder.AddNamedSystem("view_margin", CameraAndToolMap(true_model))
         builder.Connect(q_true.get_output_port(), margin.GetInputPort("q"))
-    switch = builder.AddNamedSystem("bumpless_switch",
-                                    BumplessSwitch(3 * model.n_points, scenario.switch_time_constant,
-                                                   scenario.controller_period if scenario.switch == "sampled"
-                                                   else None))
+    switch = builder.AddNamedSystem(
+        "bumpless_switch",
+        BumplessSwitch(
+            3 * model.n_points,
+            scenario.switch_time_constant,
+            scenario.controller_period if scenario.switch == "sampled" else None,
+        ),
+    )
     builder.Connect(measured_port, switch.GetInputPort("measured_features"))
     builder.Connect(estimated.GetOutputPort("image_features"), switch.GetInputPort("estimated_features"))
     builder.Connect(margin.GetOutputPort("view_margin"), switch.GetInputPort("view_margin"))
 
-    controller = builder.AddNamedSystem("adaptive_youla_controller", AdaptiveYoulaController(
-        model, q0, period=scenario.controller_period, zeta=scenario.zeta, omega_n=scenario.omega_n,
-        tau_in=scenario.tau_in, estimate=scenario.estimate, **dls_options(scenario)))
+    controller = builder.AddNamedSystem(
+        "adaptive_youla_controller",
+        AdaptiveYoulaController(
+            model,
+            q0,
+            period=scenario.controller_period,
+            zeta=scenario.zeta,
+            omega_n=scenario.omega_n,
+            tau_in=scenario.tau_in,
+            estimate=scenario.estimate,
+            **dls_options(scenario),
+        ),
+    )
     if tool_target == "references":
-        desired = builder.AddNamedSystem("reference_tied_target", ReferenceTiedTarget(
-            visual_model.p_VR, target_markers_in_base(scene.X_VT @ X_target, model.markers), model.camera,
-            p_desired, 1.0 / (fps or RENDERED_DEFAULT_FPS), num_frames=scenario.reference_frames,
-            cut_time=scenario.camera_cut_s))
+        desired = builder.AddNamedSystem(
+            "reference_tied_target",
+            ReferenceTiedTarget(
+                visual_model.p_VR,
+                target_markers_in_base(scene.X_VT @ X_target, model.markers),
+                model.camera,
+                p_desired,
+                1.0 / (fps or RENDERED_DEFAULT_FPS),
+                num_frames=scenario.reference_frames,
+                cut_time=scenario.camera_cut_s,
+            ),
+        )
         builder.Connect(reference_port, desired.GetInputPort("reference_features"))
         builder.Connect(reference_valid, desired.GetInputPort("reference_valid"))
         if features == "rendered":  # the reference windows follow the seeded / averaged detections
@@ -399,12 +485,15 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
     else:
         desired = src("desired_features", p_desired)
     builder.Connect(switch.GetOutputPort("image_features"), controller.GetInputPort("image_features"))
-    desired_port = desired.GetOutputPort("desired_features") if tool_target == "references" else desired.get_output_port()
+    desired_port = (
+        desired.GetOutputPort("desired_features") if tool_target == "references" else desired.get_output_port()
+    )
     builder.Connect(desired_port, controller.GetInputPort("desired_features"))
     if features == "model":
         # The switch always delivers a measurement or an estimate, so every fed-back feature is valid.
-        builder.Connect(src("features_valid", np.ones(model.n_points)).get_output_port(),
-                        controller.GetInputPort("features_valid"))
+        builder.Connect(
+            src("features_valid", np.ones(model.n_points)).get_output_port(), controller.GetInputPort("features_valid")
+        )
     else:  # a marker the detector misses while measuring is invalid (the controller then holds)
         valid = builder.AddNamedSystem("features_valid", _FedBackValid(model.n_points))
         builder.Connect(switch.GetOutputPort("active_source"), valid.GetInputPort("active_source"))
@@ -413,8 +502,9 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
     builder.Connect(q_enc.get_output_port(), controller.GetInputPort("q"))
 
     # Feedforward (section 6.1.2): the step q_ff - q_T0 through T_forward, from rest at q_T0.
-    t_fwd = builder.AddNamedSystem("t_forward", to_linear_system(
-        feedforward_filter(scenario.tau_in, scenario.tau_forward), n_channels=6))
+    t_fwd = builder.AddNamedSystem(
+        "t_forward", to_linear_system(feedforward_filter(scenario.tau_in, scenario.tau_forward), n_channels=6)
+    )
     builder.Connect(src("q_ff_step", q_target - q0).get_output_port(), t_fwd.get_input_port())
     q_ref = builder.AddNamedSystem("tool_q_ref", Adder(3, 6))
     builder.Connect(src("q_T_start", q0).get_output_port(), q_ref.get_input_port(0))
@@ -432,8 +522,9 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
     builder.ExportOutput(measured_port, "measured_features")
     builder.ExportOutput(desired_port, "desired_features")
     for name, value in (("reference_frames", 0.0), ("reference_rms_px", np.nan)):  # the reference-tied target's
-        builder.ExportOutput(desired.GetOutputPort(name) if tool_target == "references"
-                             else src(name, [value]).get_output_port(), name)
+        builder.ExportOutput(
+            desired.GetOutputPort(name) if tool_target == "references" else src(name, [value]).get_output_port(), name
+        )
     builder.ExportOutput(margin.GetOutputPort("view_margin"), "view_margin")
     diagram = builder.Build()
     diagram.set_name("tool_system")
@@ -449,8 +540,16 @@ def build_tool_system(scenario: ToolScenario, meshcat=None, *, features: str = "
     diagram.camera_mount_error = E_mount
     diagram.true_tool_model = true_model
     diagram.unobservable_joints = [5] if model.observable_rank == 5 else []
-    attach_run_handles(diagram, features=features, fps=fps, holds=holds, loop=loop, inner=inner,
-                       rig_camera=rig_camera if loop else None, detector=detector if loop else None)
+    attach_run_handles(
+        diagram,
+        features=features,
+        fps=fps,
+        holds=holds,
+        loop=loop,
+        inner=inner,
+        rig_camera=rig_camera if loop else None,
+        detector=detector if loop else None,
+    )
     return diagram
 
 
@@ -464,13 +563,32 @@ def set_initial_conditions(diagram, context) -> None:
 
 
 #: The tool loop's logged outputs (simulate_tool's series).
-TOOL_LOGGED_OUTPUTS = ("tool_robot.state", "tool_robot.q_ref", "q_feedback", "q_estimate", "image_features",
-                       "desired_features", "sigma_min", "damping", "singularity_measure", "active_source",
-                       "view_margin", "features_lost", "reference_frames", "reference_rms_px")
+TOOL_LOGGED_OUTPUTS = (
+    "tool_robot.state",
+    "tool_robot.q_ref",
+    "q_feedback",
+    "q_estimate",
+    "image_features",
+    "desired_features",
+    "sigma_min",
+    "damping",
+    "singularity_measure",
+    "active_source",
+    "view_margin",
+    "features_lost",
+    "reference_frames",
+    "reference_rms_px",
+)
 
 
-def simulate_tool(scenario: ToolScenario, *, meshcat=None, features: str = "model",
-                  log_period: float = DEFAULT_LOG_PERIOD, accuracy: float | None = None):
+def simulate_tool(
+    scenario: ToolScenario,
+    *,
+    meshcat=None,
+    features: str = "model",
+    log_period: float = DEFAULT_LOG_PERIOD,
+    accuracy: float | None = None,
+):
     """Simulate; return (diagram, series dict of arrays with key 't', wall time s).
 
     ``accuracy`` of the error-controlled RK3 integrator: default 1e-3 with the sampled
@@ -480,7 +598,14 @@ def simulate_tool(scenario: ToolScenario, *, meshcat=None, features: str = "mode
     if accuracy is None:
         accuracy = 1e-4 if scenario.switch == "continuous" else 1e-3
     dut = build_tool_system(scenario, meshcat, features=features)
-    series, wall = simulate_logged(dut, "tool_system", TOOL_LOGGED_OUTPUTS, scenario.duration,
-                                   simulator_config(accuracy), meshcat=meshcat, log_period=log_period,
-                                   initialize=set_initial_conditions)
+    series, wall = simulate_logged(
+        dut,
+        "tool_system",
+        TOOL_LOGGED_OUTPUTS,
+        scenario.duration,
+        simulator_config(accuracy),
+        meshcat=meshcat,
+        log_period=log_period,
+        initialize=set_initial_conditions,
+    )
     return dut, series, wall

@@ -23,8 +23,6 @@ from pydrake.systems.primitives import Adder, ConstantVectorSource, MatrixGain
 from vsdrake.camera.stereo import StereoCamera
 from vsdrake.control.adaptive import DEFAULT_DELTA, DEFAULT_LAMBDA_MAX, DEFAULT_SIGMA_TH
 from vsdrake.control.youla import feedforward_filter
-from vsdrake.systems.linear import to_linear_system
-from vsdrake.diagrams.simulation import DEFAULT_LOG_PERIOD, simulate_logged, simulator_config
 from vsdrake.diagrams.rendered_features import (
     RENDERED_DEFAULT_FPS,
     add_frame_prediction,
@@ -42,16 +40,24 @@ from vsdrake.diagrams.rendered_features import (
     rig_camera_for,
     validate_run_options,
 )
+from vsdrake.diagrams.simulation import DEFAULT_LOG_PERIOD, simulate_logged, simulator_config
+from vsdrake.errors import InvalidArgumentError
 from vsdrake.kinematics import IRB4600
 from vsdrake.maps.mimo import VisualModel, points_in_camera_visual, psi
 from vsdrake.maps.references import mount_error_transform
 from vsdrake.models.scene import Scene, load_scene
 from vsdrake.systems.adaptive import AdaptiveYoulaController
+from vsdrake.systems.linear import to_linear_system
 from vsdrake.systems.maps import CameraOnRobotMap
 from vsdrake.systems.vision import FeaturesFromImages
-from vsdrake.errors import InvalidArgumentError
 
-__all__ = ["VisualScenario", "build_visual_system", "set_initial_conditions", "simulate_visual", "VISUAL_LOGGED_OUTPUTS"]
+__all__ = [
+    "VisualScenario",
+    "build_visual_system",
+    "set_initial_conditions",
+    "simulate_visual",
+    "VISUAL_LOGGED_OUTPUTS",
+]
 
 
 @dataclass
@@ -140,21 +146,32 @@ class VisualScenario:
             raise InvalidArgumentError(f"average_mode must be 'running' or 'block'; got {self.average_mode!r}")
         if int(self.average_frames) != self.average_frames or self.average_frames < 1:
             raise InvalidArgumentError(f"average_frames must be an integer >= 1; got {self.average_frames!r}")
-        if self.image_noise_sigma is not None and not (np.isfinite(self.image_noise_sigma)
-                                                       and self.image_noise_sigma >= 0):
-            raise InvalidArgumentError(f"image_noise_sigma must be None or >= 0 grey levels; got {self.image_noise_sigma!r}")
+        if self.image_noise_sigma is not None and not (
+            np.isfinite(self.image_noise_sigma) and self.image_noise_sigma >= 0
+        ):
+            raise InvalidArgumentError(
+                f"image_noise_sigma must be None or >= 0 grey levels; got {self.image_noise_sigma!r}"
+            )
         if self.estimate not in ("features", "encoders"):
             raise InvalidArgumentError(f"estimate must be 'features' or 'encoders'; got {self.estimate!r}")
         if self.literal_projection and self.estimate != "encoders":
-            raise InvalidArgumentError("conflicting options: literal_projection needs estimate='encoders' (phi cannot "
-                             "triangulate points behind the camera)")
+            raise InvalidArgumentError(
+                "conflicting options: literal_projection needs estimate='encoders' (phi cannot "
+                "triangulate points behind the camera)"
+            )
         if not isinstance(self.feedforward, bool):
             raise InvalidArgumentError(f"feedforward must be true or false; got {self.feedforward!r}")
 
 
-def build_visual_system(scenario: VisualScenario, meshcat=None, *, features: str = "model",
-                        camera: StereoCamera | None = None, detector_options: dict | None = None,
-                      supersample: int | None = None):
+def build_visual_system(
+    scenario: VisualScenario,
+    meshcat=None,
+    *,
+    features: str = "model",
+    camera: StereoCamera | None = None,
+    detector_options: dict | None = None,
+    supersample: int | None = None,
+):
     """Build the closed visual system.
 
     .. pydrake_system::
@@ -199,8 +216,10 @@ def build_visual_system(scenario: VisualScenario, meshcat=None, *, features: str
     check_feature_options(features, camera, detector_options, supersample)
     supersample = resolve_supersample(features, supersample)
     if scenario.literal_projection and features != "model":
-        raise InvalidArgumentError("conflicting options: literal_projection (points behind the camera) cannot be rendered; "
-                         "use features='model'")
+        raise InvalidArgumentError(
+            "conflicting options: literal_projection (points behind the camera) cannot be rendered; "
+            "use features='model'"
+        )
     scene = scenario.scene or load_scene()
     model = VisualModel.from_scene(scene, literal_projection=scenario.literal_projection)
     true_params = scenario.plant_camera_params
@@ -209,21 +228,27 @@ def build_visual_system(scenario: VisualScenario, meshcat=None, *, features: str
     if features == "model" and (scenario.image_noise_sigma is not None or scenario.average_frames != 1):
         raise InvalidArgumentError("image_noise_sigma and average_frames apply to features='rendered' only")
     q_bar = scene.q_V_nominal() if scenario.q_target_deg is None else np.deg2rad(np.asarray(scenario.q_target_deg))
-    q0 = (q_bar + np.deg2rad(np.asarray(scenario.q_start_offset_deg, float)) if scenario.q_start_deg is None
-          else np.deg2rad(np.asarray(scenario.q_start_deg, float)))
+    q0 = (
+        q_bar + np.deg2rad(np.asarray(scenario.q_start_offset_deg, float))
+        if scenario.q_start_deg is None
+        else np.deg2rad(np.asarray(scenario.q_start_deg, float))
+    )
     checks = (("start", q0), ("target", q_bar)) if scenario.require_start_in_view else (("target", q_bar),)
     for label, q in checks if not scenario.literal_projection else ():
         vis = true_model.camera.visible(points_in_camera_visual(q, true_model))
         if not np.all(vis):
-            raise InvalidArgumentError(f"reference markers R1..R3 not all in view at the {label} pose (visible: {vis.tolist()})"
-                             "; phi cannot estimate the camera pose")
+            raise InvalidArgumentError(
+                f"reference markers R1..R3 not all in view at the {label} pose (visible: {vis.tolist()})"
+                "; phi cannot estimate the camera pose"
+            )
     q_T = scene.q_T_target() if scenario.q_T_deg is None else np.deg2rad(np.asarray(scenario.q_T_deg, float))
     if features == "rendered":
         rig_camera = rig_camera_for(camera, model)
 
     builder = DiagramBuilder()
-    inner_in, inner_out, loop, inner = add_plant_loops(builder, scene, meshcat, scenario, features,
-                                                       plant_camera_robot_params=true_params)
+    inner_in, inner_out, loop, inner = add_plant_loops(
+        builder, scene, meshcat, scenario, features, plant_camera_robot_params=true_params
+    )
     src = lambda name, v: builder.AddNamedSystem(name, ConstantVectorSource(np.asarray(v, float)))  # noqa: E731
     builder.Connect(src("tool_q_ref", q_T).get_output_port(), inner_in("tool_robot.q_ref"))
     builder.Connect(src("tool_d_q", np.zeros(6)).get_output_port(), inner_in("tool_robot.d_q"))
@@ -240,21 +265,30 @@ def build_visual_system(scenario: VisualScenario, meshcat=None, *, features: str
         builder.Connect(inner_out("q_measured"), q_enc.get_input_port())
         predicted = builder.AddNamedSystem("predicted_features", CameraOnRobotMap(model))
         builder.Connect(q_enc.get_output_port(), predicted.GetInputPort("q"))
-        detector = FeaturesFromImages.for_reference(scene, camera=rig_camera, q_V=q0,
-                                                    **rendered_detector_kwargs(scene, supersample, detector_options))
+        detector = FeaturesFromImages.for_reference(
+            scene, camera=rig_camera, q_V=q0, **rendered_detector_kwargs(scene, supersample, detector_options)
+        )
         detector.set_name("reference_feature_detector")
     fps = scenario.camera_fps if (scenario.camera_fps is not None or features == "model") else RENDERED_DEFAULT_FPS
     tracked = None
     if features == "rendered":
         # the windows follow the last detection; the running average restarts when the encoders move
         tracked = add_tracked_prediction(builder, predicted.GetOutputPort("image_features"), model.n_points)
-        rendered = add_rendered_features(builder, loop, detector, rig_camera, model.camera,
-                                         tracked.GetOutputPort("predicted_features"),
-                                         motion_features=predicted.GetOutputPort("image_features"),
-                                         lens_poses=mount_error_lens_poses(rig_camera, scenario.camera_mount_error),
-                                         image_noise=scenario.image_noise_sigma,
-                                         average_frames=scenario.average_frames, frame_period=1.0 / fps, supersample=supersample,
-                                         average_mode=scenario.average_mode)
+        rendered = add_rendered_features(
+            builder,
+            loop,
+            detector,
+            rig_camera,
+            model.camera,
+            tracked.GetOutputPort("predicted_features"),
+            motion_features=predicted.GetOutputPort("image_features"),
+            lens_poses=mount_error_lens_poses(rig_camera, scenario.camera_mount_error),
+            image_noise=scenario.image_noise_sigma,
+            average_frames=scenario.average_frames,
+            frame_period=1.0 / fps,
+            supersample=supersample,
+            average_mode=scenario.average_mode,
+        )
         features_port, valid_port = rendered.image_features, rendered.features_valid
     # the controller's encoders: q + d_q, like the tool system's (never the true joints)
     q_encoders = builder.AddNamedSystem("camera_q_encoders", MatrixGain(np.hstack([np.eye(6), np.zeros((6, 6))])))
@@ -263,21 +297,37 @@ def build_visual_system(scenario: VisualScenario, meshcat=None, *, features: str
     # one measurement per (averaged) camera image: every frame, or every N frames for block averaging
     frame_period = (scenario.average_frames if scenario.average_mode == "block" else 1) / fps if fps else None
     if fps is not None:
-        features_port, valid_port, holds = add_frame_sampling(builder, features_port, valid_port, model.n_points,
-                                                              frame_period)
+        features_port, valid_port, holds = add_frame_sampling(
+            builder, features_port, valid_port, model.n_points, frame_period
+        )
         held_valid = valid_port
         if scenario.frame_prediction if scenario.frame_prediction is not None else features == "rendered":
             features_port, q_holds = add_frame_prediction(
-                builder, features_port, q_encoders.get_output_port(), lambda q: psi(q, model, allow_behind=True),
-                model.n_points, frame_period)
+                builder,
+                features_port,
+                q_encoders.get_output_port(),
+                lambda q: psi(q, model, allow_behind=True),
+                model.n_points,
+                frame_period,
+            )
             holds = holds + q_holds
     if tracked is not None:  # the held (and encoder-carried) detection centres the next frame's windows
         builder.Connect(features_port, tracked.GetInputPort("tracked_features"))
         builder.Connect(held_valid, tracked.GetInputPort("tracked_valid"))
-    controller = builder.AddNamedSystem("adaptive_youla_controller", AdaptiveYoulaController(
-        model, q0, period=scenario.controller_period, zeta=scenario.zeta, omega_n=scenario.omega_n,
-        tau_in=scenario.tau_in, feedback_points=scenario.feedback_points, estimate=scenario.estimate,
-        **dls_options(scenario)))
+    controller = builder.AddNamedSystem(
+        "adaptive_youla_controller",
+        AdaptiveYoulaController(
+            model,
+            q0,
+            period=scenario.controller_period,
+            zeta=scenario.zeta,
+            omega_n=scenario.omega_n,
+            tau_in=scenario.tau_in,
+            feedback_points=scenario.feedback_points,
+            estimate=scenario.estimate,
+            **dls_options(scenario),
+        ),
+    )
     desired = src("desired_features", psi(q_bar, model))
     builder.Connect(features_port, controller.GetInputPort("image_features"))
     builder.Connect(valid_port, controller.GetInputPort("features_valid"))
@@ -286,8 +336,9 @@ def build_visual_system(scenario: VisualScenario, meshcat=None, *, features: str
     q_ref = builder.AddNamedSystem("camera_q_ref", Adder(3, 6))
     builder.Connect(src("q_V_start", q0).get_output_port(), q_ref.get_input_port(0))
     step = (q_bar - q0) if scenario.feedforward else np.zeros(6)
-    t_fwd = builder.AddNamedSystem("t_forward", to_linear_system(
-        feedforward_filter(scenario.tau_in, scenario.tau_forward), n_channels=6))
+    t_fwd = builder.AddNamedSystem(
+        "t_forward", to_linear_system(feedforward_filter(scenario.tau_in, scenario.tau_forward), n_channels=6)
+    )
     builder.Connect(src("q_ff_step", step).get_output_port(), t_fwd.get_input_port())
     builder.Connect(t_fwd.get_output_port(), q_ref.get_input_port(1))
     builder.Connect(controller.GetOutputPort("q_feedback"), q_ref.get_input_port(2))
@@ -308,8 +359,16 @@ def build_visual_system(scenario: VisualScenario, meshcat=None, *, features: str
     diagram.plant_camera_params = true_params
     diagram.supersample = supersample
     diagram.average_mode = scenario.average_mode
-    attach_run_handles(diagram, features=features, fps=fps, holds=holds, loop=loop, inner=inner,
-                       rig_camera=rig_camera if loop else None, detector=rendered.detector if loop else None)
+    attach_run_handles(
+        diagram,
+        features=features,
+        fps=fps,
+        holds=holds,
+        loop=loop,
+        inner=inner,
+        rig_camera=rig_camera if loop else None,
+        detector=rendered.detector if loop else None,
+    )
     return diagram
 
 
@@ -321,15 +380,38 @@ def set_initial_conditions(diagram, context) -> None:
 
 
 #: The visual loop's logged outputs (simulate_visual's series).
-VISUAL_LOGGED_OUTPUTS = ("camera_robot.state", "q_feedback", "image_features", "desired_features", "features_valid",
-                         "features_lost", "sigma_min", "damping", "singularity_measure")
+VISUAL_LOGGED_OUTPUTS = (
+    "camera_robot.state",
+    "q_feedback",
+    "image_features",
+    "desired_features",
+    "features_valid",
+    "features_lost",
+    "sigma_min",
+    "damping",
+    "singularity_measure",
+)
 
 
-def simulate_visual(scenario: VisualScenario, *, meshcat=None, features: str = "model",
-                    log_period: float = DEFAULT_LOG_PERIOD, accuracy: float = 1e-3, **build_options):
+def simulate_visual(
+    scenario: VisualScenario,
+    *,
+    meshcat=None,
+    features: str = "model",
+    log_period: float = DEFAULT_LOG_PERIOD,
+    accuracy: float = 1e-3,
+    **build_options,
+):
     """Simulate; return (diagram, series dict of arrays with key 't', wall time s)."""
     dut = build_visual_system(scenario, meshcat, features=features, **build_options)
-    series, wall = simulate_logged(dut, "visual_system", VISUAL_LOGGED_OUTPUTS, scenario.duration,
-                                   simulator_config(accuracy), meshcat=meshcat, log_period=log_period,
-                                   initialize=set_initial_conditions)
+    series, wall = simulate_logged(
+        dut,
+        "visual_system",
+        VISUAL_LOGGED_OUTPUTS,
+        scenario.duration,
+        simulator_config(accuracy),
+        meshcat=meshcat,
+        log_period=log_period,
+        initialize=set_initial_conditions,
+    )
     return dut, series, wall

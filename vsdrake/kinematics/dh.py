@@ -17,6 +17,7 @@ import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+
 from vsdrake.errors import InvalidArgumentError, VsdrakeError
 
 __all__ = [
@@ -105,9 +106,7 @@ def validate_q(q, name: str = "q") -> np.ndarray:
     """Return ``q`` as a float array of shape (..., 6), or raise InvalidJointError."""
     q = np.asarray(q, dtype=float)
     if q.ndim == 0 or q.shape[-1] != 6:
-        raise InvalidJointError(
-            f"{name} must have shape (..., 6) (six joint angles in radians); got shape {q.shape}"
-        )
+        raise InvalidJointError(f"{name} must have shape (..., 6) (six joint angles in radians); got shape {q.shape}")
     if not np.all(np.isfinite(q)):
         bad = np.argwhere(~np.isfinite(q))
         raise InvalidJointError(
@@ -248,12 +247,14 @@ def _forward_kinematics_single(q, p: RobotParameters) -> np.ndarray:
     sy = s1 * s23 * m01 - c1 * m11 + s1 * c23 * m21
     sz = c23 * m01 - s23 * m21
     reach = p.L4 * c23 + p.L3 * s23 + p.L2 * s2 + p.a1
-    return np.array([
-        [nx, sx, ax, p.Lt * ax + c1 * reach],
-        [ny, sy, ay, p.Lt * ay + s1 * reach],
-        [nz, sz, az, p.Lt * az - p.L4 * s23 + p.L3 * c23 + p.L2 * c2 + p.L1],
-        [0.0, 0.0, 0.0, 1.0],
-    ])
+    return np.array(
+        [
+            [nx, sx, ax, p.Lt * ax + c1 * reach],
+            [ny, sy, ay, p.Lt * ay + s1 * reach],
+            [nz, sz, az, p.Lt * az - p.L4 * s23 + p.L3 * c23 + p.L2 * c2 + p.L1],
+            [0.0, 0.0, 0.0, 1.0],
+        ]
+    )
 
 
 def _frames_single(q, params: RobotParameters) -> list:
@@ -270,8 +271,14 @@ def _frames_single(q, params: RobotParameters) -> list:
         # Trans_z(d) Trans_x(a): o' = o + d z + a x'
         ox, oy, oz = ox + a * x1x + d * zx, oy + a * x1y + d * zy, oz + a * x1z + d * zz
         # Rot_x(alpha): y'' = ca y' + sa z, z' = -sa y' + ca z
-        yx, yy, yz, zx, zy, zz = (ca * y0x + sa * zx, ca * y0y + sa * zy, ca * y0z + sa * zz,
-                                  ca * zx - sa * y0x, ca * zy - sa * y0y, ca * zz - sa * y0z)
+        yx, yy, yz, zx, zy, zz = (
+            ca * y0x + sa * zx,
+            ca * y0y + sa * zy,
+            ca * y0z + sa * zz,
+            ca * zx - sa * y0x,
+            ca * zy - sa * y0y,
+            ca * zz - sa * y0z,
+        )
         xx, xy, xz = x1x, x1y, x1z
         frames.append(((zx, zy, zz), (ox, oy, oz)))
     return frames
@@ -281,8 +288,9 @@ def _dh_rows(params: RobotParameters):
     """(a, cos alpha, sin alpha, d, theta offset) per joint, cached per parameter set."""
     rows = _DH_ROWS.get(params)
     if rows is None:
-        rows = _DH_ROWS[params] = [(float(a), math.cos(al), math.sin(al), float(d), float(off))
-                                   for a, al, d, off in dh_table(params)]
+        rows = _DH_ROWS[params] = [
+            (float(a), math.cos(al), math.sin(al), float(d), float(off)) for a, al, d, off in dh_table(params)
+        ]
     return rows
 
 

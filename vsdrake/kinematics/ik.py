@@ -32,8 +32,8 @@ import math
 
 import numpy as np
 
-from vsdrake.kinematics.dh import IRB4600, InvalidJointError, RobotParameters, forward_kinematics, validate_q
 from vsdrake.errors import VsdrakeError
+from vsdrake.kinematics.dh import IRB4600, InvalidJointError, RobotParameters, forward_kinematics, validate_q
 
 __all__ = [
     "UnreachablePoseError",
@@ -48,9 +48,7 @@ __all__ = [
 ]
 
 BRANCH_NAMES = tuple(
-    f"{arm}/{wrist}"
-    for arm in ("right-above", "right-below", "left-above", "left-below")
-    for wrist in ("q5>0", "q5<0")
+    f"{arm}/{wrist}" for arm in ("right-above", "right-below", "left-above", "left-below") for wrist in ("q5>0", "q5<0")
 )
 
 #: |sin q5| below which the wrist is treated as singular (Table 3.2, eq. 3.70).
@@ -359,6 +357,7 @@ def inverse_kinematics(X_0E, q_prev=None, params: RobotParameters = IRB4600) -> 
     if best is None:
         raise UnreachablePoseError(_unreachable_message(np.asarray(X, dtype=float), params))
     return np.array(best)
+
 
 # ---------------------------------------------------------------------------
 # Scalar fast path. numpy's per-call overhead dominates for one pose (about

@@ -19,16 +19,16 @@ from functools import cached_property
 import numpy as np
 
 from vsdrake.camera.stereo import ZED2, StereoCamera
+from vsdrake.errors import VsdrakeError
 from vsdrake.kinematics import (
     IRB4600,
-    UnreachablePoseError,
     RobotParameters,
+    UnreachablePoseError,
     forward_kinematics,
     geometric_jacobian,
     inverse_kinematics,
     validate_q,
 )
-from vsdrake.errors import VsdrakeError
 
 __all__ = [
     "VisualModel",
@@ -134,10 +134,12 @@ class VisualModel:
     literal_projection: bool = False
 
     @classmethod
-    def from_scene(cls, scene, camera: StereoCamera = ZED2, params: RobotParameters = IRB4600,
-                   literal_projection: bool = False):
-        return cls(p_VR=scene.p_VR, X_EC=scene.X_EC, camera=camera, params=params,
-                   literal_projection=literal_projection)
+    def from_scene(
+        cls, scene, camera: StereoCamera = ZED2, params: RobotParameters = IRB4600, literal_projection: bool = False
+    ):
+        return cls(
+            p_VR=scene.p_VR, X_EC=scene.X_EC, camera=camera, params=params, literal_projection=literal_projection
+        )
 
     @property
     def n_points(self) -> int:
@@ -158,8 +160,11 @@ def points_in_camera_visual(q_V, model: VisualModel) -> np.ndarray:
 def psi(q_V, model: VisualModel, *, allow_behind: bool = False) -> np.ndarray:
     """Psi: q_V -> p_R, the stacked stereo features of R1..R3, shape (..., 9) (eqs. 3.125-3.129)."""
     p_C = points_in_camera_visual(q_V, model)
-    f = model.camera.project_literal(p_C) if model.literal_projection else model.camera.project(
-        p_C, allow_behind=allow_behind)
+    f = (
+        model.camera.project_literal(p_C)
+        if model.literal_projection
+        else model.camera.project(p_C, allow_behind=allow_behind)
+    )
     return f.reshape(f.shape[:-2] + (-1,))
 
 
@@ -285,7 +290,13 @@ def phi(features, model: VisualModel, q_prev=None, *, refine: bool = True, itera
     q = _initial_ik(X_VE, q_prev, model.params, refine)
     if refine:
         q = _refine_multistart(
-            f, q, q_prev, lambda x, **kw: psi(x, model, **kw), lambda x: psi_jacobian(x, model), np.arange(6), iterations
+            f,
+            q,
+            q_prev,
+            lambda x, **kw: psi(x, model, **kw),
+            lambda x: psi_jacobian(x, model),
+            np.arange(6),
+            iterations,
         )
     return q
 
@@ -492,7 +503,13 @@ def hbar(features, model: ToolModel, q_prior=None, *, refine: bool = True, itera
     if refine:
         free = np.arange(5) if on_axis else np.arange(6)
         q = _refine_multistart(
-            f, q, prior, lambda x, **kw: h_map(x, model, **kw), lambda x: h_jacobian(x, model), free, iterations,
+            f,
+            q,
+            prior,
+            lambda x, **kw: h_map(x, model, **kw),
+            lambda x: h_jacobian(x, model),
+            free,
+            iterations,
             flip_q6=not on_axis,
         )
     return q

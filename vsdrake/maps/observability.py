@@ -17,9 +17,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vsdrake.errors import InvalidArgumentError
 from vsdrake.kinematics import forward_kinematics, geometric_jacobian, validate_q
 from vsdrake.maps.mimo import ToolModel, h_jacobian
-from vsdrake.errors import InvalidArgumentError
 
 __all__ = ["ToolObservability", "tool_observability"]
 
@@ -52,8 +52,9 @@ def _skew(v):
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
-def tool_observability(q_T, model: ToolModel, *, tip=(0.0, 0.0, 0.127), sigma_px: float = 0.1,
-                       rank_tol: float = 1e-9) -> ToolObservability:
+def tool_observability(
+    q_T, model: ToolModel, *, tip=(0.0, 0.0, 0.127), sigma_px: float = 0.1, rank_tol: float = 1e-9
+) -> ToolObservability:
     """Rank and condition number of J_H at ``q_T``, and the predicted tip / tool-axis error at ``sigma_px``.
 
     Parameters

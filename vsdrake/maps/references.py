@@ -28,8 +28,13 @@ from vsdrake.camera.stereo import StereoCamera
 from vsdrake.config import ConfigError
 from vsdrake.maps.mimo import FeatureError, rigid_registration
 
-__all__ = ["MountErrorError", "mount_error_transform", "camera_pose_from_references", "reference_tied_features",
-           "target_markers_in_base"]
+__all__ = [
+    "MountErrorError",
+    "mount_error_transform",
+    "camera_pose_from_references",
+    "reference_tied_features",
+    "target_markers_in_base",
+]
 
 
 class MountErrorError(ConfigError):
@@ -49,8 +54,9 @@ def mount_error_transform(error) -> np.ndarray:
     except (TypeError, ValueError):
         e = np.full(1, np.nan)
     if e.shape != (6,) or not np.all(np.isfinite(e)):
-        raise MountErrorError(f"camera_mount_error must be 6 finite numbers [dx, dy, dz (mm), rx, ry, rz (deg)]; "
-                              f"got {error!r}")
+        raise MountErrorError(
+            f"camera_mount_error must be 6 finite numbers [dx, dy, dz (mm), rx, ry, rz (deg)]; got {error!r}"
+        )
     E = np.eye(4)
     E[:3, :3] = Rotation.from_rotvec(e[3:], degrees=True).as_matrix()
     E[:3, 3] = e[:3] * 1e-3
@@ -94,14 +100,17 @@ def camera_pose_from_references(features, p_BR, camera: StereoCamera, X_BC_guess
     n = p_BR.shape[0]
     f = np.asarray(features, float).ravel()
     if f.shape != (3 * n,) or not np.all(np.isfinite(f)):
-        raise FeatureError(f"expected {3 * n} finite reference features ([u_l, u_r, v] for {n} markers); got "
-                           f"{np.asarray(features).shape} with {int(np.sum(~np.isfinite(f)))} non-finite")
+        raise FeatureError(
+            f"expected {3 * n} finite reference features ([u_l, u_r, v] for {n} markers); got "
+            f"{np.asarray(features).shape} with {int(np.sum(~np.isfinite(f)))} non-finite"
+        )
     if X_BC_guess is None:
         X0, _ = rigid_registration(p_BR, camera.triangulate(f.reshape(n, 3)))
     else:
         X0 = np.asarray(X_BC_guess, float)
-    sol = least_squares(lambda x: _project(_pose(x, X0), p_BR, camera) - f, np.zeros(6), method="lm",
-                        xtol=1e-15, ftol=1e-15, gtol=1e-15)
+    sol = least_squares(
+        lambda x: _project(_pose(x, X0), p_BR, camera) - f, np.zeros(6), method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15
+    )
     X = _pose(sol.x, X0)
     return X, float(np.sqrt(np.mean(sol.fun**2)))
 

@@ -7,6 +7,7 @@ should come out in (2.8 mm in section 5.4, or f_v in pixels).
 from __future__ import annotations
 
 import numpy as np
+
 from vsdrake.errors import InvalidArgumentError, VsdrakeError
 
 __all__ = [

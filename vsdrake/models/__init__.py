@@ -6,6 +6,17 @@ The generator functions are pure numpy and return model text;
 ``models/``. The ``add_*`` loaders (Drake) live in :mod:`vsdrake.diagrams.loading`.
 """
 
+from vsdrake.models.cell import (  # noqa: F401
+    GREEN,
+    PLATE_TOP,
+    RED,
+    cell_sdf,
+    reference_marker_centers,
+    reference_markers_sdf,
+    screwdriver_sdf,
+    tool_marker_positions,
+    zed2_sdf,
+)
 from vsdrake.models.irb4600 import (  # noqa: F401
     ABB_ORANGE,
     IRB4600_ACTUATOR,
@@ -20,15 +31,4 @@ from vsdrake.models.irb4600 import (  # noqa: F401
     nearest_valid_principal_moments,
     scaled_parameters,
     validate_robot_parameters,
-)
-from vsdrake.models.cell import (  # noqa: F401
-    GREEN,
-    PLATE_TOP,
-    RED,
-    cell_sdf,
-    reference_marker_centers,
-    reference_markers_sdf,
-    screwdriver_sdf,
-    tool_marker_positions,
-    zed2_sdf,
 )

@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
 from vsdrake.errors import InvalidArgumentError
 
 __all__ = [

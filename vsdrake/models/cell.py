@@ -93,10 +93,7 @@ def _sphere(radius) -> str:
 
 
 def _visual(name, geometry, color, xyz=(0, 0, 0), rpy=(0, 0, 0), indent="      ") -> str:
-    return (
-        f'{indent}<visual name="{name}">{_pose(xyz, rpy)}'
-        f"<geometry>{geometry}</geometry>{_material(color)}</visual>"
-    )
+    return f'{indent}<visual name="{name}">{_pose(xyz, rpy)}<geometry>{geometry}</geometry>{_material(color)}</visual>'
 
 
 def _inertial(mass, I_diag, com=(0.0, 0.0, 0.0), indent="      ") -> str:

@@ -20,8 +20,8 @@ from pathlib import Path
 from vsdrake.kinematics import IRB4600
 from vsdrake.models.cell import cell_sdf, reference_markers_sdf, screwdriver_sdf, zed2_sdf
 from vsdrake.models.irb4600 import LENGTH_NAMES, ModelError, irb4600_urdf, scaled_parameters
-from vsdrake.resources import data_dir
 from vsdrake.models.scene import Scene, load_scene
+from vsdrake.resources import data_dir
 
 __all__ = ["MODELS_DIR", "generated_models", "write_models", "stale_models", "parse_scale", "main"]
 

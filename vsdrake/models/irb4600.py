@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from vsdrake.errors import VsdrakeError
 from vsdrake.kinematics import IRB4600, RobotParameters, dh_table, link_transforms
 from vsdrake.models._xml import (
     Rgba,
@@ -41,7 +42,6 @@ from vsdrake.models._xml import (
     rpy_from_rotation,
     transform,
 )
-from vsdrake.errors import VsdrakeError
 
 __all__ = [
     "ModelError",

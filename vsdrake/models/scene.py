@@ -17,9 +17,9 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from vsdrake.config import ConfigError, load_yaml
-from vsdrake.resources import data_dir
-from vsdrake.kinematics import IRB4600, inverse_kinematics
 from vsdrake.errors import InvalidArgumentError
+from vsdrake.kinematics import IRB4600, inverse_kinematics
+from vsdrake.resources import data_dir
 
 __all__ = [
     "CameraPlacement",
@@ -93,10 +93,16 @@ class CameraPlacement:
 #: - ``dissertation``: section 6.1's two markers on the tool axis; J_H has rank 5 (rotation about
 #:   the axis is unseen) and the shaft hides ~30 % of each disc (docs/errata.md V3, V11).
 TOOL_LAYOUTS = {
-    "constellation": {"markers": [[-0.04, 0.03, 0.045], [0.04, 0.03, 0.115]], "third_marker": [0.04, 0.03, 0.045],
-                      "use_third_marker": True},
-    "dissertation": {"markers": [[0.0, 0.0, 0.0635], [0.0, 0.0, 0.115]], "third_marker": [0.04, 0.0, 0.0635],
-                     "use_third_marker": False},
+    "constellation": {
+        "markers": [[-0.04, 0.03, 0.045], [0.04, 0.03, 0.115]],
+        "third_marker": [0.04, 0.03, 0.045],
+        "use_third_marker": True,
+    },
+    "dissertation": {
+        "markers": [[0.0, 0.0, 0.0635], [0.0, 0.0, 0.115]],
+        "third_marker": [0.04, 0.0, 0.0635],
+        "use_third_marker": False,
+    },
 }
 
 
@@ -109,12 +115,12 @@ class ToolConfig:
     """
 
     length: float = 0.127
-    markers: list[list[float]] = field(default_factory=lambda: [list(m) for m in TOOL_LAYOUTS["constellation"]["markers"]])
+    markers: list[list[float]] = field(
+        default_factory=lambda: [list(m) for m in TOOL_LAYOUTS["constellation"]["markers"]]
+    )
     third_marker: list[float] = field(default_factory=lambda: list(TOOL_LAYOUTS["constellation"]["third_marker"]))
     use_third_marker: bool = True
-    target_rotation: list[list[float]] = field(
-        default_factory=lambda: [[0, -1, 0], [-1, 0, 0], [0, 0, -1]]
-    )
+    target_rotation: list[list[float]] = field(default_factory=lambda: [[0, -1, 0], [-1, 0, 0], [0, 0, -1]])
 
     def __post_init__(self):
         if not self.length > 0:
@@ -133,15 +139,22 @@ class ToolConfig:
         if name not in TOOL_LAYOUTS:
             raise ConfigError(f"tool layout must be one of {sorted(TOOL_LAYOUTS)}; got {name!r}")
         layout = TOOL_LAYOUTS[name]
-        return replace(self, markers=[list(m) for m in layout["markers"]], third_marker=list(layout["third_marker"]),
-                       use_third_marker=layout["use_third_marker"])
+        return replace(
+            self,
+            markers=[list(m) for m in layout["markers"]],
+            third_marker=list(layout["third_marker"]),
+            use_third_marker=layout["use_third_marker"],
+        )
 
     @property
     def layout(self) -> str | None:
         """The name of the layout these markers are (None for a custom one)."""
         for name, layout in TOOL_LAYOUTS.items():
-            if (np.allclose(self.markers, layout["markers"]) and self.use_third_marker == layout["use_third_marker"]
-                    and (not self.use_third_marker or np.allclose(self.third_marker, layout["third_marker"]))):
+            if (
+                np.allclose(self.markers, layout["markers"])
+                and self.use_third_marker == layout["use_third_marker"]
+                and (not self.use_third_marker or np.allclose(self.third_marker, layout["third_marker"]))
+            ):
                 return name
         return None
 

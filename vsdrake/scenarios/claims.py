@@ -19,8 +19,14 @@ def _from_checks(metrics: dict, prefix: str = "") -> list[dict]:
         if key == "checks" and isinstance(value, dict):
             for name, c in value.items():
                 if isinstance(c, dict) and ("passed" in c or "agrees" in c):
-                    rows.append({"claim": f"{prefix}{name}", "text": c.get("claim", ""), "value": c.get("value"),
-                                 "passed": bool(c.get("passed", c.get("agrees")))})
+                    rows.append(
+                        {
+                            "claim": f"{prefix}{name}",
+                            "text": c.get("claim", ""),
+                            "value": c.get("value"),
+                            "passed": bool(c.get("passed", c.get("agrees"))),
+                        }
+                    )
         elif isinstance(value, dict):
             rows.extend(_from_checks(value, f"{prefix}{key}."))
     return rows
@@ -40,8 +46,10 @@ def collect_claims(name: str, metrics: dict, features: str | None = None, option
             if not isinstance(checks, dict):  # a failed row: its error
                 rows.append({"claim": label, "text": "runs", "value": checks, "passed": False})
                 continue
-            rows.extend({"claim": f"{label}: {k}", "text": c["claim"], "value": c["value"], "passed": bool(c["agrees"])}
-                        for k, c in checks.items())
+            rows.extend(
+                {"claim": f"{label}: {k}", "text": c["claim"], "value": c["value"], "passed": bool(c["agrees"])}
+                for k, c in checks.items()
+            )
         return rows
     rows = _from_checks(metrics)
     if rows:
@@ -52,8 +60,10 @@ def collect_claims(name: str, metrics: dict, features: str | None = None, option
         row_features = row.pop("features", "model")
         if scenario == name and row_features == (features or "model") and row == given:
             m = derived_metrics(metrics)
-            return [{"claim": key, "text": text, "value": m.get(key), "passed": bool(m.get(key) is not None and ok(m[key]))}
-                    for key, (text, ok) in checks.items()]
+            return [
+                {"claim": key, "text": text, "value": m.get(key), "passed": bool(m.get(key) is not None and ok(m[key]))}
+                for key, (text, ok) in checks.items()
+            ]
     return []
 
 

@@ -14,11 +14,11 @@ import numpy as np
 
 from vsdrake.config import ConfigError, load_yaml
 from vsdrake.control.metrics import settling_time, step_metrics
-from vsdrake.diagrams.simulation import advance_recorded
-from vsdrake.scenarios.output import save_figure, write_metrics, write_timeseries
 from vsdrake.diagrams.inner_loop import build_inner_loop
+from vsdrake.diagrams.simulation import advance_recorded
 from vsdrake.kinematics import forward_kinematics
 from vsdrake.models.scene import load_scene
+from vsdrake.scenarios.output import save_figure, write_metrics, write_timeseries
 from vsdrake.systems.inner_loop import motor_electrics
 
 __all__ = ["InnerLoopStepScenario", "load_inner_loop_scenario", "run_inner_loop_step", "t_inner_step"]
@@ -60,7 +60,9 @@ class InnerLoopStepScenario:
         if self.integrator not in INTEGRATORS:
             raise ConfigError(f"integrator {self.integrator!r} is not one of {list(INTEGRATORS)}")
         if self.feedback_linearization not in ("drake", "python"):
-            raise ConfigError(f"feedback_linearization must be 'drake' or 'python'; got {self.feedback_linearization!r}")
+            raise ConfigError(
+                f"feedback_linearization must be 'drake' or 'python'; got {self.feedback_linearization!r}"
+            )
 
 
 def load_inner_loop_scenario(path=None) -> InnerLoopStepScenario:
@@ -81,7 +83,6 @@ def t_inner_step(t, tau: float) -> np.ndarray:
 def _simulate(config: InnerLoopStepScenario, scene, meshcat=None):
     from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
     from pydrake.systems.primitives import LogVectorOutput
-
 
     diagram = build_inner_loop(
         scene,
@@ -189,7 +190,11 @@ def run_inner_loop_step(config: InnerLoopStepScenario | None = None, *, out=None
         "stable": bool(all(m["stable"] for m in per_joint) and np.all(np.isfinite(q))),
         "max_deviation_from_T_inner_pct_of_step": float(dev_pct.max()),
         "per_joint": [
-            dict(m, joint=f"{'camera' if j < 6 else 'tool'}_robot.q{j % 6 + 1}", deviation_from_T_inner_pct=float(dev_pct[j]))
+            dict(
+                m,
+                joint=f"{'camera' if j < 6 else 'tool'}_robot.q{j % 6 + 1}",
+                deviation_from_T_inner_pct=float(dev_pct[j]),
+            )
             for j, m in enumerate(per_joint)
         ],
         "T_inner_reference": {

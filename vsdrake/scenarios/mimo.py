@@ -13,16 +13,14 @@ import numpy as np
 
 from vsdrake.control.metrics import is_stable, overshoot_pct, settling_time
 from vsdrake.diagrams.tool_system import ToolScenario, simulate_tool
-from vsdrake.kinematics import forward_kinematics
+from vsdrake.diagrams.visual_system import VisualScenario, simulate_visual
+from vsdrake.errors import InvalidArgumentError
+from vsdrake.kinematics import JOINT_LIMITS, forward_kinematics, inverse_kinematics
 from vsdrake.maps.mimo import points_in_camera_visual, psi
 from vsdrake.maps.observability import tool_observability
-from vsdrake.scenarios.output import save_figure, write_metrics, write_timeseries
-from vsdrake.models.scene import load_scene
-from vsdrake.models.scene import DEFAULT_SCENE_PATH
 from vsdrake.models.irb4600 import IRB4600_MAX_SPEED_DEG_S
-from vsdrake.diagrams.visual_system import VisualScenario, simulate_visual
-from vsdrake.kinematics import JOINT_LIMITS, inverse_kinematics
-from vsdrake.errors import InvalidArgumentError
+from vsdrake.models.scene import DEFAULT_SCENE_PATH, load_scene
+from vsdrake.scenarios.output import save_figure, write_metrics, write_timeseries
 
 __all__ = ["MIMO_SCENARIOS", "DISSERTATION_CLAIMS", "tool_scenario", "tool_metrics", "run"]
 
@@ -81,23 +79,29 @@ TABLE_7_2 = {
 #: R1/R2-only feedback (feedback_points=[0, 1]) shows section 7.2.1's result (docs/errata.md X12).
 R1R2_DEMO_START_OFFSET_DEG = (-1.5, -5.2, 1.4, 29.7, -3.7, -2.0)
 
-MIMO_SCENARIOS.update({
-    "tool-scenario-1-printed": (
-        "Table 7.1 scenario 1 literally: the dissertation's geometry (models/scene_printed.yaml), start joints "
-        "[9.09, 10.43, 8.55, 9.70, 8.63, 8.79] deg, target pose [[0,-1,0,-1],[-1,0,0,0.2],[0,0,-1,0.3]], d_q of "
-        "Table 7.1; flags what is out of view (the start is 3.4 m from the camera, beyond Z_max)."),
-    "tool-scenario-2-printed": (
-        "Table 7.1 scenario 2 literally: start at the IK of the printed start pose (the printed joints have "
-        "q5 = 177.01 deg, outside joint 5's range: flagged), no disturbance."),
-    "tool-scenario-3-printed": "As tool-scenario-2-printed with the Table 7.1 disturbance.",
-    "visual-scenario-1-printed": (
-        "Table 7.2 scenario 1 literally: Table 7.2's points and joints (q = 0 -> [0.48, 2.21, 2.05, -82.68, 9.46, "
-        "77.47] deg); the points are never in view, so the pinhole formulas are evaluated through Z < 0 "
-        "(literal_projection) and the controller linearises at the encoder angles; flagged."),
-    "visual-scenario-2-printed": (
-        "Table 7.2 scenario 2 literally ([42.40, 21.20, 4.58, -2.86, 66.46, -42.40] -> [45, 18.59, 4.35, 0, 67.06, "
-        "-45] deg, 1 deg step disturbance on every joint), as visual-scenario-1-printed."),
-})
+MIMO_SCENARIOS.update(
+    {
+        "tool-scenario-1-printed": (
+            "Table 7.1 scenario 1 literally: the dissertation's geometry (models/scene_printed.yaml), start joints "
+            "[9.09, 10.43, 8.55, 9.70, 8.63, 8.79] deg, target pose [[0,-1,0,-1],[-1,0,0,0.2],[0,0,-1,0.3]], d_q of "
+            "Table 7.1; flags what is out of view (the start is 3.4 m from the camera, beyond Z_max)."
+        ),
+        "tool-scenario-2-printed": (
+            "Table 7.1 scenario 2 literally: start at the IK of the printed start pose (the printed joints have "
+            "q5 = 177.01 deg, outside joint 5's range: flagged), no disturbance."
+        ),
+        "tool-scenario-3-printed": "As tool-scenario-2-printed with the Table 7.1 disturbance.",
+        "visual-scenario-1-printed": (
+            "Table 7.2 scenario 1 literally: Table 7.2's points and joints (q = 0 -> [0.48, 2.21, 2.05, -82.68, 9.46, "
+            "77.47] deg); the points are never in view, so the pinhole formulas are evaluated through Z < 0 "
+            "(literal_projection) and the controller linearises at the encoder angles; flagged."
+        ),
+        "visual-scenario-2-printed": (
+            "Table 7.2 scenario 2 literally ([42.40, 21.20, 4.58, -2.86, 66.46, -42.40] -> [45, 18.59, 4.35, 0, 67.06, "
+            "-45] deg, 1 deg step disturbance on every joint), as visual-scenario-1-printed."
+        ),
+    }
+)
 
 DISSERTATION_CLAIMS = {
     "tool-scenario-1": {
@@ -106,13 +110,21 @@ DISSERTATION_CLAIMS = {
         "final_position_error_mm": "<= 1 (issue 5)",
         "final_orientation_error_deg": "<= 0.1 on the observable axes (issue 5)",
     },
-    "tool-scenario-2": {"settling_time_s": "< 1 (section 7.1.1)", "overshoot_pct": "larger in some axes",
-                        "switch": "no step (issue 5)"},
-    "tool-scenario-3": {"settling_time_s": "< 1 (section 7.1.1)", "overshoot_pct": "larger in some axes",
-                        "switch": "no step (issue 5)"},
-    "visual-scenario-1": {"settling_time_s": "< 2 with feedforward, < 3 feedback only (section 7.2)",
-                          "final_feature_error_px": "feedforward+feedback: all nine <= 0.5 px; feedback only: R3 "
-                                                    "unmatched (local minimum, section 7.2.1)"},
+    "tool-scenario-2": {
+        "settling_time_s": "< 1 (section 7.1.1)",
+        "overshoot_pct": "larger in some axes",
+        "switch": "no step (issue 5)",
+    },
+    "tool-scenario-3": {
+        "settling_time_s": "< 1 (section 7.1.1)",
+        "overshoot_pct": "larger in some axes",
+        "switch": "no step (issue 5)",
+    },
+    "visual-scenario-1": {
+        "settling_time_s": "< 2 with feedforward, < 3 feedback only (section 7.2)",
+        "final_feature_error_px": "feedforward+feedback: all nine <= 0.5 px; feedback only: R3 "
+        "unmatched (local minimum, section 7.2.1)",
+    },
 }
 DISSERTATION_CLAIMS["visual-scenario-2"] = DISSERTATION_CLAIMS["visual-scenario-1"]
 for _n in ("1", "2", "3"):
@@ -147,13 +159,19 @@ def tool_scenario(name: str, *, duration: float | None = None, **overrides) -> T
     if start_offset is not None:
         start_offset = np.asarray(start_offset, float)
         if name != "tool-scenario-1":
-            raise InvalidArgumentError(f"start_offset_deg applies to tool-scenario-1 only (the others start at Table 7.1's "
-                             f"pose); got it for {name}")
+            raise InvalidArgumentError(
+                f"start_offset_deg applies to tool-scenario-1 only (the others start at Table 7.1's "
+                f"pose); got it for {name}"
+            )
         if start_offset.shape != (6,) or not np.all(np.isfinite(start_offset)):
-            raise InvalidArgumentError(f"start_offset_deg must be 6 finite angles (deg); got {overrides['start_offset_deg']!r}")
+            raise InvalidArgumentError(
+                f"start_offset_deg must be 6 finite angles (deg); got {overrides['start_offset_deg']!r}"
+            )
     if bolt is not None:
         if name.endswith("-printed"):
-            raise InvalidArgumentError(f"bolt applies to the reference-scene scenarios, not {name} (its target is printed)")
+            raise InvalidArgumentError(
+                f"bolt applies to the reference-scene scenarios, not {name} (its target is printed)"
+            )
         kw["scene"] = replace(kw.get("scene") or load_scene(), bolt=bolt)  # the Scene validates it
     if name.endswith("-printed"):
         kw.setdefault("scene", printed_scene())
@@ -201,14 +219,19 @@ def _limit_flags(t, state, features_lost, lost_timeout) -> dict:
         "max_joint_speed_ratio": float((speed / limits).max()),
         "exceeds_joint_speed_limits": bool(np.any(speed > limits)),
         "joint_speed_note": "limits from ABB's IRB 4600-45/2.05 specification; the dissertation's inner loop "
-                            "(and so this model) has no speed or torque limit",
+        "(and so this model) has no speed or torque limit",
         "longest_markers_lost_s": lost_s,
         "lost_timeout_s": float(lost_timeout),
         "markers_lost_timeout_exceeded": bool(lost_s > lost_timeout),
     }
-    out["flags"] = [name for name, bad in (("exceeds_joint_speed_limits", out["exceeds_joint_speed_limits"]),
-                                           ("markers_lost_timeout_exceeded", out["markers_lost_timeout_exceeded"]))
-                    if bad]
+    out["flags"] = [
+        name
+        for name, bad in (
+            ("exceeds_joint_speed_limits", out["exceeds_joint_speed_limits"]),
+            ("markers_lost_timeout_exceeded", out["markers_lost_timeout_exceeded"]),
+        )
+        if bad
+    ]
     return out
 
 
@@ -243,13 +266,19 @@ def tool_metrics(dut, series, scenario: ToolScenario, wall: float) -> dict:
     for k, axis in enumerate("xyz"):
         step = p_target[k] - p[0, k]
         if abs(step) > 0.01:
-            per_axis[axis] = {"step_m": float(step),
-                              "settling_time_s": settling_time(t, p[:, k], p_target[k], p[0, k]),
-                              "overshoot_pct": overshoot_pct(p[:, k], p_target[k], p[0, k])}
+            per_axis[axis] = {
+                "step_m": float(step),
+                "settling_time_s": settling_time(t, p[:, k], p_target[k], p[0, k]),
+                "overshoot_pct": overshoot_pct(p[:, k], p_target[k], p[0, k]),
+            }
             overshoots.append(per_axis[axis]["overshoot_pct"])
         else:  # a (near-)zero step has no meaningful relative settling/overshoot: report the excursion
-            per_axis[axis] = {"step_m": float(step), "settling_time_s": None, "overshoot_pct": None,
-                              "max_excursion_mm": float(np.abs(p[:, k] - p_target[k]).max() * 1e3)}
+            per_axis[axis] = {
+                "step_m": float(step),
+                "settling_time_s": None,
+                "overshoot_pct": None,
+                "max_excursion_mm": float(np.abs(p[:, k] - p_target[k]).max() * 1e3),
+            }
     a, a_target = X[:, :3, 2], X_target[:3, 2]  # tool axis: the observable orientation (rotation about it is not)
     R_err = np.einsum("ji,njk->nik", X_target[:3, :3], X[:, :3, :3])
     full_angle = np.rad2deg(np.arccos(np.clip((np.trace(R_err, axis1=1, axis2=2) - 1) / 2, -1, 1)))
@@ -261,9 +290,15 @@ def tool_metrics(dut, series, scenario: ToolScenario, wall: float) -> dict:
     q_err_final = np.rad2deg(q[-1] - dut.q_T_target)
     q_fb = series["q_feedback"]
     dq_fb_step = np.rad2deg(np.abs(np.diff(q_fb, axis=0))).max() if len(t) > 1 else 0.0
-    switch_log = [{"t_s": float(s[0]), "from": "measured" if s[1] == 1.0 else "estimated",
-                   "to": "measured" if s[2] == 1.0 else "estimated", "output_jump_px": float(s[3])}
-                  for s in dut.switch.switch_log]
+    switch_log = [
+        {
+            "t_s": float(s[0]),
+            "from": "measured" if s[1] == 1.0 else "estimated",
+            "to": "measured" if s[2] == 1.0 else "estimated",
+            "output_jump_px": float(s[3]),
+        }
+        for s in dut.switch.switch_log
+    ]
     observability = tool_observability(dut.q_T_target, dut.tool_model, tip=(0.0, 0.0, scene.tool.length))
     axis_err = np.array([_angle(a_k, a_target) for a_k in a])
     return {
@@ -273,22 +308,36 @@ def tool_metrics(dut, series, scenario: ToolScenario, wall: float) -> dict:
         "max_position_error_last_0_5_s_mm": _held(t, err * 1e3),
         "max_orientation_error_last_0_5_s_deg": _held(t, axis_err),
         "features": dut.features,
-        "rendering": ({"rig": [int(dut.rig_camera.width), int(dut.rig_camera.height)], "supersample": dut.supersample,
-                       "refine": dut.detector.params.refine} if dut.features == "rendered" else None),
+        "rendering": (
+            {
+                "rig": [int(dut.rig_camera.width), int(dut.rig_camera.height)],
+                "supersample": dut.supersample,
+                "refine": dut.detector.params.refine,
+            }
+            if dut.features == "rendered"
+            else None
+        ),
         "tool_layout": scene.tool.layout or "custom",
         "tool_target": dut.tool_target,
-        "reference_target": ({"tied": bool(np.isfinite(series["reference_rms_px"][-1, 0])),
-                              "frames_averaged": int(series["reference_frames"][-1, 0]),
-                              "pose_rms_px": float(series["reference_rms_px"][-1, 0]),
-                              "note": "the camera pose from R1..R3 (tied: every marker seen; fewest readings of any "
-                                      "marker; image residual of the pose; tied false: some marker was never "
-                                      "seen, and the model-generated target was used)"}
-                             if dut.tool_target == "references" else None),
+        "reference_target": (
+            {
+                "tied": bool(np.isfinite(series["reference_rms_px"][-1, 0])),
+                "frames_averaged": int(series["reference_frames"][-1, 0]),
+                "pose_rms_px": float(series["reference_rms_px"][-1, 0]),
+                "note": "the camera pose from R1..R3 (tied: every marker seen; fewest readings of any "
+                "marker; image residual of the pose; tied false: some marker was never "
+                "seen, and the model-generated target was used)",
+            }
+            if dut.tool_target == "references"
+            else None
+        ),
         "camera_mount_error": scenario.camera_mount_error,
         "tool_rank5": observability.rank == 5,
-        "tool_observability": {**observability.as_dict(),
-                               "note": "J_H at the target: rank, condition number, and the first-order tip "
-                                       "position / tool-axis standard deviation for 0.1 px on every feature"},
+        "tool_observability": {
+            **observability.as_dict(),
+            "note": "J_H at the target: rank, condition number, and the first-order tip "
+            "position / tool-axis standard deviation for 0.1 px on every feature",
+        },
         "overshoot_pct": float(max(overshoots) if overshoots else 0.0),
         "per_axis": per_axis,
         "initial_distance_m": dist0,
@@ -299,8 +348,8 @@ def tool_metrics(dut, series, scenario: ToolScenario, wall: float) -> dict:
         "final_orientation_error_deg": float(_angle(a[-1], a_target)),
         "final_orientation_error_full_deg": float(full_angle[-1]),
         "orientation_note": "final_orientation_error_deg is the tool-axis (observable) error; the full error adds "
-                            "the rotation about the tool axis (joint 6, unobservable: feedforward only, so it "
-                            "keeps the joint disturbance d_q6)",
+        "the rotation about the tool axis (joint 6, unobservable: feedforward only, so it "
+        "keeps the joint disturbance d_q6)",
         "final_feature_error_px": float(feat_err[-1]),
         "features_out_of_view_s": float(np.sum(dt[margin < 0])),
         "min_view_margin_px": float(margin.min()),
@@ -308,11 +357,13 @@ def tool_metrics(dut, series, scenario: ToolScenario, wall: float) -> dict:
         "final_joint_error_deg": q_err_final.tolist(),
         "max_q_ref_step_deg_per_log_sample": float(dq_ref_step),
         "max_q_ref_step_note": "dominated by T_forward of a step: its high-frequency gain is "
-                               "tau_in^2/(3 tau_forward^2) = 33, so q_ref first overshoots by ~33x the step",
+        "tau_in^2/(3 tau_forward^2) = 33, so q_ref first overshoots by ~33x the step",
         "max_q_feedback_step_deg_per_log_sample": float(dq_fb_step),
         "switch_log": switch_log,
-        "sigma_min_normalised": {"min": float(series["sigma_min"][1:, 0].min()),
-                                 "final": float(series["sigma_min"][-1, 0])},
+        "sigma_min_normalised": {
+            "min": float(series["sigma_min"][1:, 0].min()),
+            "final": float(series["sigma_min"][-1, 0]),
+        },
         "dls_damping": {"max": float(series["damping"][:, 0].max()), "final": float(series["damping"][-1, 0])},
         "dls_measure": _dls_measure(scenario, series),
         "estimation_failures": int(dut.controller.estimation_failures),
@@ -324,10 +375,15 @@ def tool_metrics(dut, series, scenario: ToolScenario, wall: float) -> dict:
         "wall_time_s": float(wall),
         "sim_time_s": float(scenario.duration),
         "real_time_factor": float(scenario.duration / wall) if wall > 0 else None,
-        "parameters": {"zeta": scenario.zeta, "omega_n": scenario.omega_n, "tau_in": scenario.tau_in,
-                       "controller_period_s": scenario.controller_period, "d_q_deg": list(scenario.d_q_deg),
-                       "q_start_deg": list(scenario.q_start_deg),
-                       "q_target_deg": np.rad2deg(dut.q_T_target).tolist()},
+        "parameters": {
+            "zeta": scenario.zeta,
+            "omega_n": scenario.omega_n,
+            "tau_in": scenario.tau_in,
+            "controller_period_s": scenario.controller_period,
+            "d_q_deg": list(scenario.d_q_deg),
+            "q_start_deg": list(scenario.q_start_deg),
+            "q_target_deg": np.rad2deg(dut.q_T_target).tolist(),
+        },
     }
 
 
@@ -457,22 +513,30 @@ def visual_metrics(dut, series, scenario, wall) -> dict:
     # What the camera really sees at the true pose (analytic projection), against the target: with rendered
     # features the loop's own error (image_features) is the detector's view of it.
     last = np.flatnonzero(t >= t[-1] - 0.5)
-    true_err = np.array([np.abs(psi(q[k], true_vis, allow_behind=True) - series["desired_features"][k]).max()
-                         for k in last])
+    true_err = np.array(
+        [np.abs(psi(q[k], true_vis, allow_behind=True) - series["desired_features"][k]).max() for k in last]
+    )
     rendered = getattr(dut, "features", "model") == "rendered"
     return {
         "final_true_feature_error_px": float(true_err[-1]),
         "max_true_feature_error_last_0_5_s_px": float(true_err.max()),
         "true_feature_error_note": "max over the 9 coordinates of psi(true joints) - target features: the "
-                                   "camera's real error (final_feature_error_px is the loop's measured one)",
+        "camera's real error (final_feature_error_px is the loop's measured one)",
         "features": getattr(dut, "features", "model"),
-        "rendering": ({"rig": [int(dut.rig_camera.width), int(dut.rig_camera.height)],
-                       "supersample": dut.supersample, "refine": dut.detector.params.refine} if rendered else None),
+        "rendering": (
+            {
+                "rig": [int(dut.rig_camera.width), int(dut.rig_camera.height)],
+                "supersample": dut.supersample,
+                "refine": dut.detector.params.refine,
+            }
+            if rendered
+            else None
+        ),
         "settling_time_s": settling_time(t, e_norm, 0.0, e0) if len(measured) else float("inf"),
         "settling_definition": "norm of the 9 feature errors stays within 2% of its first measured value",
         "overshoot_pct": _projected_overshoot_pct(X[:, :3, 3], X_t[:3, 3]),
         "overshoot_definition": "camera position's excursion past the target along the initial offset direction, "
-                                "% of the initial distance",
+        "% of the initial distance",
         "final_position_error_mm": float(pos_err[-1] * 1e3),
         "final_orientation_error_deg": float(ang[-1]),
         "final_feature_error_px": float(np.abs(e[-1]).max()),
@@ -525,8 +589,16 @@ def _printed_flags(name: str, metrics: dict, dut) -> None:
     metrics["printed"] = printed
 
 
-def run(name: str, *, out=None, features: str = "model", duration: float | None = None, meshcat=None,
-        plots: bool = True, **kw) -> dict:
+def run(
+    name: str,
+    *,
+    out=None,
+    features: str = "model",
+    duration: float | None = None,
+    meshcat=None,
+    plots: bool = True,
+    **kw,
+) -> dict:
     """Run a MIMO scenario; write metrics.json, timeseries.csv and plots to ``out`` (if given)."""
     if name.startswith("visual-") and name in MIMO_SCENARIOS:
         scenario = visual_scenario(name, duration=duration, **kw)
@@ -556,7 +628,7 @@ def run(name: str, *, out=None, features: str = "model", duration: float | None 
 def _dls_measure(scenario, series) -> dict:
     """What eq. (6.34)'s lambda followed: its kind and the measure's minimum (after the first update) and final."""
     m = series["singularity_measure"][:, 0]
-    return {"kind": scenario.dls_measure, "min": float(m[min(1, len(m) - 1):].min()), "final": float(m[-1])}
+    return {"kind": scenario.dls_measure, "min": float(m[min(1, len(m) - 1) :].min()), "final": float(m[-1])}
 
 
 _LENGTHS = ("a1", "L1", "L2", "L3", "L4", "Lt")
@@ -598,13 +670,24 @@ def _visual_sweep_point(args):
         return err
 
     m, half = v_errors(duration), v_errors(duration / 2)
-    return {"length": length, "scale": scale, **m,
-            "final_feature_error_px_at_half_duration": half["final_feature_error_px"],
-            "converging": bool(m["final_feature_error_px"] <= half["final_feature_error_px"] + 1e-3)}
+    return {
+        "length": length,
+        "scale": scale,
+        **m,
+        "final_feature_error_px_at_half_duration": half["final_feature_error_px"],
+        "converging": bool(m["final_feature_error_px"] <= half["final_feature_error_px"] + 1e-3),
+    }
 
 
-def robustness_sweep(lengths=("L2", "L4"), scales=(0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3), *,
-                     duration: float = 6.0, workers: int | None = None, out=None, system: str = "tool") -> dict:
+def robustness_sweep(
+    lengths=("L2", "L4"),
+    scales=(0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3),
+    *,
+    duration: float = 6.0,
+    workers: int | None = None,
+    out=None,
+    system: str = "tool",
+) -> dict:
     """Sections 7.1.2 / 7.2.2: steady-state error with the true L2/L4 varied, the controller nominal.
 
     ``system="tool"``: X error (%) of the tool (Fig. 7.4). ``system="visual"``: v1 and v3 errors (%)
@@ -624,12 +707,22 @@ def robustness_sweep(lengths=("L2", "L4"), scales=(0.5, 0.6, 0.7, 0.8, 0.9, 1.0,
     with ProcessPoolExecutor(max_workers=workers) as pool:
         points = list(pool.map(point, jobs))
     keys = ("steady_state_error_x_pct",) if system == "tool" else ("v1_ss_pct", "v3_ss_pct")
-    result = {"system": system, "points": points, "duration_s": duration,
-              "dissertation": ("tool: 50-110% keeps < 1% (section 7.1.2)" if system == "tool"
-                               else "visual: L2 90-110%, L4 60-130% keep < 1% (section 7.2.2)")}
+    result = {
+        "system": system,
+        "points": points,
+        "duration_s": duration,
+        "dissertation": (
+            "tool: 50-110% keeps < 1% (section 7.1.2)"
+            if system == "tool"
+            else "visual: L2 90-110%, L4 60-130% keep < 1% (section 7.2.2)"
+        ),
+    }
     for length in lengths:
-        ok = [p["scale"] for p in points if p["length"] == length and p["converging"] and p["stable"]
-              and all(p[k] < 1.0 for k in keys)]
+        ok = [
+            p["scale"]
+            for p in points
+            if p["length"] == length and p["converging"] and p["stable"] and all(p[k] < 1.0 for k in keys)
+        ]
         result[f"{length}_scales_below_1pct"] = ok
     if out is not None:
         write_metrics(Path(out), result, name=f"robustness_{system}.json")

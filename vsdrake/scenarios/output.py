@@ -8,6 +8,7 @@ import os
 from pathlib import Path
 
 import numpy as np
+
 from vsdrake.errors import InvalidArgumentError
 
 __all__ = ["write_metrics", "write_timeseries", "save_figure", "json_safe"]

@@ -42,8 +42,9 @@ def apply_overrides(config, overrides: dict):
 
 
 def _inner_loop_entry() -> ScenarioEntry:
-    def run(out, *, meshcat=None, zetas=None, method=None, duration=None, overrides=None, scenario_file=None,
-            features=None):
+    def run(
+        out, *, meshcat=None, zetas=None, method=None, duration=None, overrides=None, scenario_file=None, features=None
+    ):
 
         if zetas or method:
             raise ConfigError("inner-loop-step has no outer loop: --zeta and --method do not apply")
@@ -68,10 +69,23 @@ def _inner_loop_entry() -> ScenarioEntry:
 def _siso_entries() -> list[ScenarioEntry]:
     entries = []
     for name, description in siso.SISO_SCENARIOS.items():
-        def run(out, *, meshcat=None, zetas=None, method=None, duration=None, overrides=None, scenario_file=None,
-                features=None, _n=name):
+
+        def run(
+            out,
+            *,
+            meshcat=None,
+            zetas=None,
+            method=None,
+            duration=None,
+            overrides=None,
+            scenario_file=None,
+            features=None,
+            _n=name,
+        ):
             if overrides or scenario_file or features is not None:
-                raise ConfigError(f"{_n} takes --zeta, --method and --duration, not --set, --scenario-file or --features")
+                raise ConfigError(
+                    f"{_n} takes --zeta, --method and --duration, not --set, --scenario-file or --features"
+                )
             return siso.run(_n, out=Path(out), zetas=zetas, method=method, duration=duration)
 
         entries.append(ScenarioEntry(name, description, run, ("zeta", "method", "duration")))
@@ -88,8 +102,20 @@ def _module_entries(module_name: str, table_name: str, options: tuple[str, ...])
         return []
     entries = []
     for name, description in getattr(module, table_name).items():
-        def run(out, *, meshcat=None, zetas=None, method=None, duration=None, overrides=None, scenario_file=None,
-                features=None, _n=name, _m=module):
+
+        def run(
+            out,
+            *,
+            meshcat=None,
+            zetas=None,
+            method=None,
+            duration=None,
+            overrides=None,
+            scenario_file=None,
+            features=None,
+            _n=name,
+            _m=module,
+        ):
             if scenario_file or zetas or method:
                 raise ConfigError(f"{_n} takes --duration, --features and --set KEY=VALUE (its run() keywords)")
             kw = dict(overrides or {})

@@ -28,15 +28,15 @@ from pathlib import Path
 
 import numpy as np
 
+from vsdrake.camera import ZED2
 from vsdrake.config import ConfigError
-from vsdrake.scenarios.output import write_metrics
+from vsdrake.diagrams.rendered_environment import RenderedEnvironment
 from vsdrake.diagrams.search import build_camera_search, make_problem, simulate_camera_search, space_and_energy
+from vsdrake.scenarios.output import write_metrics
 from vsdrake.search.algorithm import FieldEnvironment, avg_dis_new, run_search
-from vsdrake.search.space import camera_poses
 from vsdrake.search.analysis import regime
 from vsdrake.search.baselines import brute_force, cheapest_first, gp_lcb, greedy_nearest_best
-from vsdrake.camera import ZED2
-from vsdrake.diagrams.rendered_environment import RenderedEnvironment
+from vsdrake.search.space import camera_poses
 
 __all__ = ["SEARCH_SCENARIOS", "MODES", "DRIVERS", "CameraLocation", "locate_camera", "run", "setup"]
 
@@ -156,15 +156,24 @@ def locate_camera(
     """
     from dataclasses import replace
 
-
     _check_choice("mode", mode, MODES)
     _check_choice("driver", driver, DRIVERS)
     if meshcat is not None and driver != "diagram":
         raise ConfigError("meshcat needs driver='diagram' (the library driver moves no robot)")
     if problem is None:
-        problem = make_problem(resolution=resolution, tau_delay=tau_delay, field=field, seed=seed,
-                               sigma_target=sigma_target, energy_bound=energy_bound,
-                               energy_threshold=energy_threshold, k_est=k_est, k_sd=k_sd, start=start, scene=scene)
+        problem = make_problem(
+            resolution=resolution,
+            tau_delay=tau_delay,
+            field=field,
+            seed=seed,
+            sigma_target=sigma_target,
+            energy_bound=energy_bound,
+            energy_threshold=energy_threshold,
+            k_est=k_est,
+            k_sd=k_sd,
+            start=start,
+            scene=scene,
+        )
         problem = problem.with_config(tie_break=tie_break)
     elif scene is not None and problem.scene is None:
         problem = replace(problem, scene=scene)
@@ -175,8 +184,9 @@ def locate_camera(
         if mode == "fast":
             env = field_env
         else:
-            env = RenderedEnvironment(P, problem.q, problem.field, problem.sigma_target, scene=problem.scene,
-                                      camera=camera, seed=int(seed))
+            env = RenderedEnvironment(
+                P, problem.q, problem.field, problem.sigma_target, scene=problem.scene, camera=camera, seed=int(seed)
+            )
         result = run_search(P, problem.energy, env, problem.config, start=problem.start)
     else:
         env = None
@@ -191,18 +201,44 @@ def locate_camera(
     node = int(result.final_node)
     X_VC = camera_poses(P[node], problem.space.R_VC)[0]
     g_N = int(field_env.N.min())
-    return CameraLocation(node=node, p_VC=P[node].copy(), X_VC=X_VC, X_VE=problem.space.X_VE[node].copy(),
-                          q_V=problem.q[node].copy(),
-                          pictures_needed=int(result.final_pictures), sigma=float(field_env.sigma[node]),
-                          reached_global_minimum=bool(field_env.N[node] == g_N), global_min_pictures_needed=g_N,
-                          result=result, problem=problem, diagram_run=diagram_run, environment=env)
+    return CameraLocation(
+        node=node,
+        p_VC=P[node].copy(),
+        X_VC=X_VC,
+        X_VE=problem.space.X_VE[node].copy(),
+        q_V=problem.q[node].copy(),
+        pictures_needed=int(result.final_pictures),
+        sigma=float(field_env.sigma[node]),
+        reached_global_minimum=bool(field_env.N[node] == g_N),
+        global_min_pictures_needed=g_N,
+        result=result,
+        problem=problem,
+        diagram_run=diagram_run,
+        environment=env,
+    )
 
 
-def run(name: str, *, out=None, duration=None, energy_threshold: float = 1.0, k_est: float = 5.0,
-        k_sd: float = 50.0, seed: int = 0, energy_bound: float = 12.0, field: str = "dissertation",
-        sigma_target: float = 1.0, resolution: float = 0.025, tau_delay: float = 0.0, mode: str | None = None,
-        features: str | None = None, driver: str = "library", tie_break: str = "random",
-        camera_width: int = 480, baselines: bool = True) -> dict:
+def run(
+    name: str,
+    *,
+    out=None,
+    duration=None,
+    energy_threshold: float = 1.0,
+    k_est: float = 5.0,
+    k_sd: float = 50.0,
+    seed: int = 0,
+    energy_bound: float = 12.0,
+    field: str = "dissertation",
+    sigma_target: float = 1.0,
+    resolution: float = 0.025,
+    tau_delay: float = 0.0,
+    mode: str | None = None,
+    features: str | None = None,
+    driver: str = "library",
+    tie_break: str = "random",
+    camera_width: int = 480,
+    baselines: bool = True,
+) -> dict:
     """Run ``camera-search``; write ``out/metrics.json``; return the metrics.
 
     ``field``: "dissertation" (two minima, one global), "two_minima" or "random" (seeded by ``seed``).
@@ -232,26 +268,49 @@ def run(name: str, *, out=None, duration=None, energy_threshold: float = 1.0, k_
     if mode == "rendered":
         camera = ZED2.scaled(int(camera_width), int(camera_width) * 9 // 16)
     wall0 = time.perf_counter()
-    loc = locate_camera(mode=mode, driver=driver, field=field, seed=seed, sigma_target=sigma_target,
-                        energy_bound=energy_bound, energy_threshold=energy_threshold, k_est=k_est, k_sd=k_sd,
-                        resolution=resolution, tau_delay=tau_delay, tie_break=tie_break, camera=camera)
+    loc = locate_camera(
+        mode=mode,
+        driver=driver,
+        field=field,
+        seed=seed,
+        sigma_target=sigma_target,
+        energy_bound=energy_bound,
+        energy_threshold=energy_threshold,
+        k_est=k_est,
+        k_sd=k_sd,
+        resolution=resolution,
+        tau_delay=tau_delay,
+        tie_break=tie_break,
+        camera=camera,
+    )
     r, problem = loc.result, loc.problem
     P, E, start = problem.nodes, problem.energy, problem.start
     fast = FieldEnvironment(P, problem.field, problem.sigma_target)
     g_N = loc.global_min_pictures_needed
 
     def summary(res):
-        return {"reached_global_minimum": bool(fast.N[res.final_node] == g_N), "iterations": int(res.iterations),
-                "nodes_explored": len(res.explored), "moves": len(res.path) - 1,
-                "energy_used_ws": float(res.energy_used), "final_pictures_needed": int(fast.N[res.final_node]),
-                "within_energy_bound": bool(res.energy_used <= energy_bound + 1e-9)}
+        return {
+            "reached_global_minimum": bool(fast.N[res.final_node] == g_N),
+            "iterations": int(res.iterations),
+            "nodes_explored": len(res.explored),
+            "moves": len(res.path) - 1,
+            "energy_used_ws": float(res.energy_used),
+            "final_pictures_needed": int(fast.N[res.final_node]),
+            "within_energy_bound": bool(res.energy_used <= energy_bound + 1e-9),
+        }
 
     metrics = {
         "scenario": name,
         "reached_global_minimum": loc.reached_global_minimum,
-        "outcome": regime(r, g_N) if mode == "fast" else
-        ("global" if loc.reached_global_minimum else
-         "aggressive" if any(fast.N[k] == g_N for k in r.explored) else "conservative"),
+        "outcome": regime(r, g_N)
+        if mode == "fast"
+        else (
+            "global"
+            if loc.reached_global_minimum
+            else "aggressive"
+            if any(fast.N[k] == g_N for k in r.explored)
+            else "conservative"
+        ),
         "iterations": int(r.iterations),
         "energy_used_ws": float(r.energy_used),
         "energy_bound_ws": float(energy_bound),
@@ -262,14 +321,26 @@ def run(name: str, *, out=None, duration=None, energy_threshold: float = 1.0, k_
         "best_explored_pictures_needed": int(r.best_explored_pictures),
         "ended_at_best_explored": bool(r.ended_at_best),
         "avg_dis_new_m": avg_dis_new(P, r),
-        "k_est": k_est, "k_sd_per_m": k_sd, "seed": seed, "field": field, "sigma_target": sigma_target,
-        "tie_break": tie_break, "mode": mode, "driver": driver,
-        "start_node": int(start), "final_node": int(r.final_node), "final_position_m": P[r.final_node].tolist(),
-        "final_q_rad": loc.q_V.tolist(), "final_X_VC": loc.X_VC.tolist(),
-        "path": [int(i) for i in r.path], "pictures_along_path": [int(n) for n in r.pictures],
+        "k_est": k_est,
+        "k_sd_per_m": k_sd,
+        "seed": seed,
+        "field": field,
+        "sigma_target": sigma_target,
+        "tie_break": tie_break,
+        "mode": mode,
+        "driver": driver,
+        "start_node": int(start),
+        "final_node": int(r.final_node),
+        "final_position_m": P[r.final_node].tolist(),
+        "final_q_rad": loc.q_V.tolist(),
+        "final_X_VC": loc.X_VC.tolist(),
+        "path": [int(i) for i in r.path],
+        "pictures_along_path": [int(n) for n in r.pictures],
         "energy_remaining_along_path_ws": [float(e) for e in r.energy_remaining],
         "skipped_initial_nodes": r.skipped_initial,
-        "nodes": problem.space.counts, "grid_resolution_m": resolution, "tau_delay_s": tau_delay,
+        "nodes": problem.space.counts,
+        "grid_resolution_m": resolution,
+        "tau_delay_s": tau_delay,
         "energy_scale_to_table_4_1": problem.energy_scale,
         "camera_orientation": "optical axis down, baseline along +X_V (R_VC = diag(1, -1, -1)), section 4.3.3",
     }
@@ -289,10 +360,13 @@ def run(name: str, *, out=None, duration=None, energy_threshold: float = 1.0, k_
             metrics["rendered"]["mean_estimate_s"] = float(np.mean([v["estimate_s"] for v in rec.values()]))
     if loc.diagram_run is not None:
         a = loc.diagram_run.arrivals
-        metrics["diagram"] = {"sim_time_s": loc.diagram_run.sim_time, "sim_wall_s": loc.diagram_run.wall_time,
-                              "max_settle_joint_error_rad": float(a[:, 2].max()),
-                              "max_camera_position_error_m": float(np.nanmax(a[:, 4])),
-                              "arrival_times_s": a[:, 0].tolist()}
+        metrics["diagram"] = {
+            "sim_time_s": loc.diagram_run.sim_time,
+            "sim_wall_s": loc.diagram_run.wall_time,
+            "max_settle_joint_error_rad": float(a[:, 2].max()),
+            "max_camera_position_error_m": float(np.nanmax(a[:, 4])),
+            "arrival_times_s": a[:, 0].tolist(),
+        }
     if baselines:
         metrics["baselines_environment"] = "fast (the NoiseField's N)"
         metrics["baselines"] = {
@@ -302,7 +376,8 @@ def run(name: str, *, out=None, duration=None, energy_threshold: float = 1.0, k_
             "gp_lcb": summary(gp_lcb(P, E, fast, start=start, E_bound=energy_bound)),
         }
         metrics["baselines"]["brute_force"]["within_energy_bound"] = bool(
-            metrics["baselines"]["brute_force"]["energy_used_ws"] <= energy_bound)
+            metrics["baselines"]["brute_force"]["energy_used_ws"] <= energy_bound
+        )
     metrics["wall_time_s"] = time.perf_counter() - wall0
     if out is not None:
         out = Path(out)

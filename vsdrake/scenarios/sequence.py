@@ -58,21 +58,21 @@ from pathlib import Path
 import numpy as np
 
 from vsdrake.config import ConfigError
-from vsdrake.scenarios.output import json_safe, write_metrics, write_timeseries
+from vsdrake.control.metrics import is_stable, settling_time
+from vsdrake.diagrams.scene import build_scene, set_scene_positions
+from vsdrake.diagrams.search import build_camera_search, make_problem, simulate_camera_search
+from vsdrake.diagrams.tool_system import simulate_tool
+from vsdrake.diagrams.visual_system import VisualScenario, simulate_visual
+from vsdrake.errors import VsdrakeError
 from vsdrake.kinematics import UnreachablePoseError, forward_kinematics, inverse_kinematics
 from vsdrake.maps.mimo import ToolModel, VisualModel, points_in_camera_visual, tool_points_in_camera
-from vsdrake.models.scene import load_scene, look_at as look_at_pose
+from vsdrake.models.scene import load_scene
+from vsdrake.models.scene import look_at as look_at_pose
+from vsdrake.scenarios.mimo import _plot, _plot_visual, tool_metrics, tool_scenario, visual_metrics
+from vsdrake.scenarios.output import json_safe, save_figure, write_metrics, write_timeseries
 from vsdrake.scenarios.search import CameraLocation, locate_camera
-from vsdrake.diagrams.search import build_camera_search, make_problem, simulate_camera_search
 from vsdrake.search.algorithm import FieldEnvironment
 from vsdrake.search.space import camera_poses
-from vsdrake.control.metrics import is_stable, settling_time
-from vsdrake.scenarios.mimo import _plot, _plot_visual, tool_metrics, tool_scenario, visual_metrics
-from vsdrake.scenarios.output import save_figure
-from vsdrake.diagrams.scene import build_scene, set_scene_positions
-from vsdrake.diagrams.visual_system import VisualScenario, simulate_visual
-from vsdrake.diagrams.tool_system import simulate_tool
-from vsdrake.errors import VsdrakeError
 
 __all__ = [
     "SEQUENCE_SCENARIOS",
@@ -168,15 +168,18 @@ def camera_adjustment_target(p_VC, q_V_found, scene=None, *, look_at=None):
     try:
         q = inverse_kinematics(X_VC @ np.linalg.inv(scene.X_EC), q_prev=np.asarray(q_V_found, float))
     except UnreachablePoseError as exc:
-        raise HandOverError(f"the camera robot cannot put the camera at {np.round(p_VC, 4).tolist()} m aimed at "
-                            f"{np.round(target, 4).tolist()} m: {exc}") from exc
+        raise HandOverError(
+            f"the camera robot cannot put the camera at {np.round(p_VC, 4).tolist()} m aimed at "
+            f"{np.round(target, 4).tolist()} m: {exc}"
+        ) from exc
     model = VisualModel.from_scene(scene)
     visible = model.camera.visible(points_in_camera_visual(q, model))
     if not np.all(visible):
         raise HandOverError(
             f"reference markers R1..R3 are not all in view from the found camera position "
             f"{np.round(p_VC, 4).tolist()} m aimed at {np.round(target, 4).tolist()} m (visible: "
-            f"{np.asarray(visible).tolist()}); stage 2 has no feature target there")
+            f"{np.asarray(visible).tolist()}); stage 2 has no feature target there"
+        )
     return X_VC, q
 
 
@@ -206,11 +209,21 @@ def _locate(scene, meshcat, *, mode, driver, seed, resolution, field, q_tool, ma
     node = int(result.final_node)
     field_env = FieldEnvironment(P, problem.field, problem.sigma_target)
     g_N = int(field_env.N.min())
-    return CameraLocation(node=node, p_VC=P[node].copy(), X_VC=camera_poses(P[node], problem.space.R_VC)[0],
-                          X_VE=problem.space.X_VE[node].copy(), q_V=problem.q[node].copy(),
-                          pictures_needed=int(result.final_pictures), sigma=float(field_env.sigma[node]),
-                          reached_global_minimum=bool(field_env.N[node] == g_N), global_min_pictures_needed=g_N,
-                          result=result, problem=problem, diagram_run=diagram_run, environment=None)
+    return CameraLocation(
+        node=node,
+        p_VC=P[node].copy(),
+        X_VC=camera_poses(P[node], problem.space.R_VC)[0],
+        X_VE=problem.space.X_VE[node].copy(),
+        q_V=problem.q[node].copy(),
+        pictures_needed=int(result.final_pictures),
+        sigma=float(field_env.sigma[node]),
+        reached_global_minimum=bool(field_env.N[node] == g_N),
+        global_min_pictures_needed=g_N,
+        result=result,
+        problem=problem,
+        diagram_run=diagram_run,
+        environment=None,
+    )
 
 
 def _stage1_metrics(loc, *, mode, driver, seed, resolution, field) -> dict:
@@ -218,7 +231,11 @@ def _stage1_metrics(loc, *, mode, driver, seed, resolution, field) -> dict:
     bound = float(problem.config.E_bound)
     m = {
         "stage": "search",
-        "mode": mode, "driver": driver, "seed": seed, "field": field, "grid_resolution_m": resolution,
+        "mode": mode,
+        "driver": driver,
+        "seed": seed,
+        "field": field,
+        "grid_resolution_m": resolution,
         "nodes": problem.space.counts,
         "start_node": int(problem.start),
         "found_node": loc.node,
@@ -241,12 +258,16 @@ def _stage1_metrics(loc, *, mode, driver, seed, resolution, field) -> dict:
     }
     if loc.diagram_run is not None:
         a = loc.diagram_run.arrivals
-        m["diagram"] = {"sim_time_s": loc.diagram_run.sim_time, "sim_wall_s": loc.diagram_run.wall_time,
-                        "final_joint_error_rad": float(a[-1, 2]),
-                        "max_settle_joint_error_rad": float(a[:, 2].max())}
+        m["diagram"] = {
+            "sim_time_s": loc.diagram_run.sim_time,
+            "sim_wall_s": loc.diagram_run.wall_time,
+            "final_joint_error_rad": float(a[-1, 2]),
+            "max_settle_joint_error_rad": float(a[:, 2].max()),
+        }
     m["checks"] = {
-        "within_energy_bound": _check(float(r.energy_used), f"<= E_bound = {bound} W s (section 4.4)",
-                                      float(r.energy_used) <= bound + 1e-9),
+        "within_energy_bound": _check(
+            float(r.energy_used), f"<= E_bound = {bound} W s (section 4.4)", float(r.energy_used) <= bound + 1e-9
+        ),
     }
     return m
 
@@ -273,8 +294,10 @@ def _stage2_metrics(dut, series, scenario, wall, *, loc, q_target, X_VC, look_at
     m["stable"] = bool(is_stable(q) and t_seen is not None and np.all(np.isfinite(e[after])))
     m["settling_time_feature_definition_s"] = m["settling_time_s"]
     m["settling_time_s"] = settling_time(t, dq, 0.0, dq[0])
-    m["settling_definition"] = ("norm of the joint error q_V - q_V_target stays within 2% of its initial value (the "
-                                "feature error is undefined at the start: R2 is out of view)")
+    m["settling_definition"] = (
+        "norm of the joint error q_V - q_V_target stays within 2% of its initial value (the "
+        "feature error is undefined at the start: R2 is out of view)"
+    )
     m["first_all_markers_seen_s"] = t_seen
     if t_seen is not None:  # the first measurement, where the feedforward has already moved the camera
         k = int(np.flatnonzero(seen)[0])
@@ -296,7 +319,8 @@ def _stage2_metrics(dut, series, scenario, wall, *, loc, q_target, X_VC, look_at
         "q_V_target_rad": q_target.tolist(),
         "q_V_target_deg": np.rad2deg(q_target).tolist(),
         "target_position_minus_found_m_max": float(
-            np.abs((forward_kinematics(dut.q_V_target) @ dut.visual_model.X_EC)[:3, 3] - loc.p_VC).max()),
+            np.abs((forward_kinematics(dut.q_V_target) @ dut.visual_model.X_EC)[:3, 3] - loc.p_VC).max()
+        ),
         "q_V_final_rad": q[-1].tolist(),
         "q_V_final_deg": np.rad2deg(q[-1]).tolist(),
         "q_T_held_deg": np.rad2deg(dut.q_T).tolist(),
@@ -312,16 +336,21 @@ def _stage2_metrics(dut, series, scenario, wall, *, loc, q_target, X_VC, look_at
         "averaged_noise_sigma_expected": loc.sigma / np.sqrt(n_used) if features == "rendered" else None,
         "camera_fps": dut.camera_fps,
         # the period of a new (averaged) measurement: every frame with the running average
-        "averaged_image_period_s": ((n_used if dut.average_mode == "block" else 1) / dut.camera_fps
-                                    if features == "rendered" else None),
-        "note": ("model features are noise-free (no averaging)" if features == "model" else
-                 "each lens: noise of the found node's sigma on every frame; 'running': a recursive mean of up "
-                 "to N frames at every frame, restarted when the camera moves; 'block': one average of N frames"),
+        "averaged_image_period_s": (
+            (n_used if dut.average_mode == "block" else 1) / dut.camera_fps if features == "rendered" else None
+        ),
+        "note": (
+            "model features are noise-free (no averaging)"
+            if features == "model"
+            else "each lens: noise of the found node's sigma on every frame; 'running': a recursive mean of up "
+            "to N frames at every frame, restarted when the camera moves; 'block': one average of N frames"
+        ),
     }
     final_err = m["final_feature_error_px"]
     m["checks"] = {
-        "markers_seen_at_end": _check(bool(np.all(valid[-1])), "R1..R3 detected in the final frame",
-                                      bool(np.all(valid[-1]))),
+        "markers_seen_at_end": _check(
+            bool(np.all(valid[-1])), "R1..R3 detected in the final frame", bool(np.all(valid[-1]))
+        ),
         "stable": _check(m["stable"], "bounded joints, finite features once seen", m["stable"]),
         "final_feature_error_px": _check(final_err, "all nine <= 0.5 px (section 7.2)", final_err <= 0.5),
     }
@@ -333,7 +362,6 @@ def _plot_stage2(out, series, scenario, q_target):
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
 
     _plot_visual(out, series, "full-sequence stage 2", scenario)
     t = series["t"]
@@ -361,12 +389,19 @@ def _stage3_metrics(dut, series, scenario, wall, *, q_V, features) -> dict:
     after = t >= (t_first if t_first is not None else np.inf)
     # The library's ``stable`` also needs finite features before the first frame has been detected.
     m["stable_including_first_frame"] = m["stable"]
-    m["stable"] = bool(is_stable(series["tool_robot.state"][:, :6]) and is_stable(series["q_feedback"])
-                       and t_first is not None and np.all(np.isfinite(f[after])))
+    m["stable"] = bool(
+        is_stable(series["tool_robot.state"][:, :6])
+        and is_stable(series["q_feedback"])
+        and t_first is not None
+        and np.all(np.isfinite(f[after]))
+    )
     m["first_finite_features_s"] = t_first
     m.update(stage="tool manipulation", features=features, scenario="full-sequence stage 3 (tool-scenario-1)")
-    m["handover"] = {"q_V_rad": np.asarray(q_V).tolist(), "q_V_deg": np.rad2deg(q_V).tolist(),
-                     "q_V_held_by_tool_system_rad": dut.q_V.tolist()}
+    m["handover"] = {
+        "q_V_rad": np.asarray(q_V).tolist(),
+        "q_V_deg": np.rad2deg(q_V).tolist(),
+        "q_V_held_by_tool_system_rad": dut.q_V.tolist(),
+    }
     checks = {
         "settling_time_s": ("< 0.3 s (section 7.1.1)", lambda v: v < 0.3),
         "final_position_error_mm": ("<= 1 mm (issue 5)", lambda v: v <= 1.0),
@@ -398,11 +433,27 @@ def _check(value, claim, ok) -> dict:
 
 
 # -- the runner ------------------------------------------------------------------------------------
-def run(name: str = "full-sequence", *, out=None, duration=None, meshcat=None, features: str = "rendered",
-        seed: int = 0, search_mode: str = "fast", search_driver: str = "diagram", resolution: float = 0.025,
-        field: str = "dissertation", max_average_frames: int = 16, stage2_duration: float | None = None,
-        stage3_duration: float | None = None, look_at=None, record: bool = True, plots: bool = True,
-        max_search_time: float = 120.0, stream=None) -> dict:
+def run(
+    name: str = "full-sequence",
+    *,
+    out=None,
+    duration=None,
+    meshcat=None,
+    features: str = "rendered",
+    seed: int = 0,
+    search_mode: str = "fast",
+    search_driver: str = "diagram",
+    resolution: float = 0.025,
+    field: str = "dissertation",
+    max_average_frames: int = 16,
+    stage2_duration: float | None = None,
+    stage3_duration: float | None = None,
+    look_at=None,
+    record: bool = True,
+    plots: bool = True,
+    max_search_time: float = 120.0,
+    stream=None,
+) -> dict:
     """Run the three stages into ``out``; return the summary (also ``out/metrics.json``).
 
     Parameters
@@ -470,7 +521,6 @@ def run(name: str = "full-sequence", *, out=None, duration=None, meshcat=None, f
     stream = sys.stdout if stream is None else stream
     out = Path("results") / name if out is None else Path(out)
 
-
     scene = load_scene()
     look_at = np.asarray(scene.camera.look_at if look_at is None else look_at, float)
     if record and meshcat is None:
@@ -487,10 +537,19 @@ def run(name: str = "full-sequence", *, out=None, duration=None, meshcat=None, f
 
     wall0 = time.perf_counter()
     summary = {
-        "scenario": name, "features": features, "search_mode": search_mode, "search_driver": search_driver,
-        "seed": seed, "grid_resolution_m": resolution, "field": field, "durations_s": durations,
+        "scenario": name,
+        "features": features,
+        "search_mode": search_mode,
+        "search_driver": search_driver,
+        "seed": seed,
+        "grid_resolution_m": resolution,
+        "field": field,
+        "durations_s": durations,
         "stages": {s: {"status": "not_run"} for s in STAGES},
-        "completed": False, "passed": False, "failed_stage": None, "error": None,
+        "completed": False,
+        "passed": False,
+        "failed_stage": None,
+        "error": None,
     }
     segments = []  # (stage, t_offset, t, q_V, q_T) for the recording
     t_offset = 0.0
@@ -515,14 +574,26 @@ def run(name: str = "full-sequence", *, out=None, duration=None, meshcat=None, f
         m["stage_wall_time_s"] = wall
         write_metrics(sub, m)
         checks = m.get("checks", {})
-        summary["stages"][key] = {"status": "completed", "passed": all(c["passed"] for c in checks.values()),
-                                  "checks": checks, "wall_time_s": wall, "out": str(sub)}
-        print(f"{key}: " + ", ".join(
-            f"{k}={c['value']:.4g}{'' if c['passed'] else ' (NOT ' + c['claim'] + ')'}"
-            if isinstance(c["value"], float) else f"{k}={c['value']}" for k, c in checks.items())
-            + f" [{wall:.1f} s wall]", file=stream, flush=True)
+        summary["stages"][key] = {
+            "status": "completed",
+            "passed": all(c["passed"] for c in checks.values()),
+            "checks": checks,
+            "wall_time_s": wall,
+            "out": str(sub),
+        }
+        print(
+            f"{key}: "
+            + ", ".join(
+                f"{k}={c['value']:.4g}{'' if c['passed'] else ' (NOT ' + c['claim'] + ')'}"
+                if isinstance(c["value"], float)
+                else f"{k}={c['value']}"
+                for k, c in checks.items()
+            )
+            + f" [{wall:.1f} s wall]",
+            file=stream,
+            flush=True,
+        )
         return True
-
 
     stage3 = tool_scenario("tool-scenario-1", scene=scene, duration=durations["stage3_duration"])
     q_T_start = np.deg2rad(np.asarray(stage3.q_start_deg, float))
@@ -530,21 +601,34 @@ def run(name: str = "full-sequence", *, out=None, duration=None, meshcat=None, f
 
     # -- stage 1 ------------------------------------------------------------------------------------
     def stage1(sub):
-        loc = _locate(scene, meshcat if search_driver == "diagram" else None, mode=search_mode,
-                      driver=search_driver, seed=seed, resolution=resolution, field=field, q_tool=q_T_start,
-                      max_time=max_search_time)
+        loc = _locate(
+            scene,
+            meshcat if search_driver == "diagram" else None,
+            mode=search_mode,
+            driver=search_driver,
+            seed=seed,
+            resolution=resolution,
+            field=field,
+            q_tool=q_T_start,
+            max_time=max_search_time,
+        )
         state["loc"] = loc
-        m = _stage1_metrics(loc, mode=search_mode, driver=search_driver, seed=seed, resolution=resolution,
-                            field=field)
+        m = _stage1_metrics(loc, mode=search_mode, driver=search_driver, seed=seed, resolution=resolution, field=field)
         m["q_T_held_deg"] = np.rad2deg(q_T_start).tolist()
         return m
 
     ok = stage("stage1_search", "search", stage1)
     loc = state.get("loc")
     if loc is not None:
-        summary["found"] = {"node": loc.node, "p_VC_m": loc.p_VC.tolist(), "q_V_rad": loc.q_V.tolist(),
-                            "q_V_deg": np.rad2deg(loc.q_V).tolist(), "pictures_needed": loc.pictures_needed,
-                            "sigma": loc.sigma, "reached_global_minimum": loc.reached_global_minimum}
+        summary["found"] = {
+            "node": loc.node,
+            "p_VC_m": loc.p_VC.tolist(),
+            "q_V_rad": loc.q_V.tolist(),
+            "q_V_deg": np.rad2deg(loc.q_V).tolist(),
+            "pictures_needed": loc.pictures_needed,
+            "sigma": loc.sigma,
+            "reached_global_minimum": loc.reached_global_minimum,
+        }
         if loc.diagram_run is not None and meshcat is not None:
             t_offset = float(loc.diagram_run.sim_time)
             segments.append(("stage1_search", 0.0, t_offset))
@@ -554,24 +638,45 @@ def run(name: str = "full-sequence", *, out=None, duration=None, meshcat=None, f
         X_VC, q_target = camera_adjustment_target(loc.p_VC, loc.q_V, scene, look_at=look_at)
         tool_model = ToolModel.from_scene(scene, q_V=q_target)  # fail now rather than after stage 2
         if not np.all(tool_model.camera.visible(tool_points_in_camera(scene.q_T_target(), tool_model))):
-            raise HandOverError("the tool target would not be in view of the re-aimed camera at "
-                                f"{np.round(loc.p_VC, 4).tolist()} m; stage 3 could not run")
+            raise HandOverError(
+                "the tool target would not be in view of the re-aimed camera at "
+                f"{np.round(loc.p_VC, 4).tolist()} m; stage 3 could not run"
+            )
         n_used = averaging_frames(loc.pictures_needed, max_average_frames)
         noise = dict(image_noise_sigma=loc.sigma, average_frames=n_used) if features == "rendered" else {}
-        scenario = VisualScenario(q_start_deg=np.rad2deg(loc.q_V).tolist(), q_target_deg=np.rad2deg(q_target).tolist(),
-                                  require_start_in_view=False, q_T_deg=np.rad2deg(q_T_start).tolist(),
-                                  duration=durations["stage2_duration"], scene=scene, **noise)
+        scenario = VisualScenario(
+            q_start_deg=np.rad2deg(loc.q_V).tolist(),
+            q_target_deg=np.rad2deg(q_target).tolist(),
+            require_start_in_view=False,
+            q_T_deg=np.rad2deg(q_T_start).tolist(),
+            duration=durations["stage2_duration"],
+            scene=scene,
+            **noise,
+        )
         dut, series, wall = simulate_visual(scenario, features=features)
-        m = _stage2_metrics(dut, series, scenario, wall, loc=loc, q_target=q_target, X_VC=X_VC, look_at=look_at,
-                            n_used=n_used, cap=int(max_average_frames), features=features)
+        m = _stage2_metrics(
+            dut,
+            series,
+            scenario,
+            wall,
+            loc=loc,
+            q_target=q_target,
+            X_VC=X_VC,
+            look_at=look_at,
+            n_used=n_used,
+            cap=int(max_average_frames),
+            features=features,
+        )
         write_timeseries(sub, series["t"], {k: v for k, v in series.items() if k != "t"})
         if plots:
             _plot_stage2(sub, series, scenario, q_target)
         q_final = series["camera_robot.state"][-1, :6]
         state.setdefault("partial", {})["stage2_camera_adjustment"] = m
         if not (m["stable"] and np.all(np.isfinite(q_final)) and m["checks"]["markers_seen_at_end"]["passed"]):
-            raise HandOverError(f"stage 2 ended without a camera pose to hand over (stable: {m['stable']}, markers "
-                                f"valid in the final frame: {m['markers_valid_final']})")
+            raise HandOverError(
+                f"stage 2 ended without a camera pose to hand over (stable: {m['stable']}, markers "
+                f"valid in the final frame: {m['markers_valid_final']})"
+            )
         state["q_V_final"] = q_final.copy()
         state["stage2_series"] = series
         state["q_T_held"] = dut.q_T.copy()
@@ -584,15 +689,20 @@ def run(name: str = "full-sequence", *, out=None, duration=None, meshcat=None, f
         if "stage2_series" in state and meshcat is not None:
             s = state["stage2_series"]
             segments.append(("stage2_camera_adjustment", t_offset, t_offset + s["t"][-1]))
-            state["replay2"] = (t_offset, s["t"], s["camera_robot.state"][:, :6],
-                                np.tile(state["q_T_held"], (len(s["t"]), 1)))
+            state["replay2"] = (
+                t_offset,
+                s["t"],
+                s["camera_robot.state"][:, :6],
+                np.tile(state["q_T_held"], (len(s["t"]), 1)),
+            )
             t_offset += float(s["t"][-1])
 
     # -- stage 3 ------------------------------------------------------------------------------------
     def stage3_body(sub):
         q_V = state["q_V_final"]
-        scenario = tool_scenario("tool-scenario-1", scene=scene, duration=durations["stage3_duration"],
-                                 q_V_deg=np.rad2deg(q_V).tolist())
+        scenario = tool_scenario(
+            "tool-scenario-1", scene=scene, duration=durations["stage3_duration"], q_V_deg=np.rad2deg(q_V).tolist()
+        )
         dut, series, wall = simulate_tool(scenario, features=features)
         m = _stage3_metrics(dut, series, scenario, wall, q_V=q_V, features=features)
         write_timeseries(sub, series["t"], {k: v for k, v in series.items() if k != "t"})
@@ -607,8 +717,12 @@ def run(name: str = "full-sequence", *, out=None, duration=None, meshcat=None, f
         if "stage3_series" in state and meshcat is not None:
             s = state["stage3_series"]
             segments.append(("stage3_tool", t_offset, t_offset + s["t"][-1]))
-            state["replay3"] = (t_offset, s["t"], np.tile(state["q_V_final"], (len(s["t"]), 1)),
-                                s["tool_robot.state"][:, :6])
+            state["replay3"] = (
+                t_offset,
+                s["t"],
+                np.tile(state["q_V_final"], (len(s["t"]), 1)),
+                s["tool_robot.state"][:, :6],
+            )
 
     # -- recording and summary ---------------------------------------------------------------------
     if meshcat is not None:
@@ -623,7 +737,8 @@ def run(name: str = "full-sequence", *, out=None, duration=None, meshcat=None, f
         out.mkdir(parents=True, exist_ok=True)
         (out / "recording.html").write_text(meshcat.StaticHtml())
         summary["recording"] = {
-            "path": str(out / "recording.html"), "frames_per_second": RECORDING_FPS,
+            "path": str(out / "recording.html"),
+            "frames_per_second": RECORDING_FPS,
             "stage_time_offsets_s": {k: [a, b] for k, a, b in segments},
             "how": "stage 1 live (diagram driver), stages 2-3 replayed from their logged joint trajectories",
             "wall_time_s": time.perf_counter() - t0,
@@ -633,9 +748,14 @@ def run(name: str = "full-sequence", *, out=None, duration=None, meshcat=None, f
     summary["wall_time_s"] = time.perf_counter() - wall0
     write_metrics(out, summary)
     summary = json_safe(summary)
-    print(f"full-sequence: completed={summary['completed']}, all checks passed={summary['passed']}, "
-          f"{summary['wall_time_s']:.1f} s wall; wrote {out}/metrics.json", file=stream, flush=True)
+    print(
+        f"full-sequence: completed={summary['completed']}, all checks passed={summary['passed']}, "
+        f"{summary['wall_time_s']:.1f} s wall; wrote {out}/metrics.json",
+        file=stream,
+        flush=True,
+    )
     if not summary["completed"]:
-        raise SequenceError(f"full-sequence stopped at {summary['failed_stage']}: {summary['error']} (outputs in "
-                            f"{out})", summary)
+        raise SequenceError(
+            f"full-sequence stopped at {summary['failed_stage']}: {summary['error']} (outputs in {out})", summary
+        )
     return summary

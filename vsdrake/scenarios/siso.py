@@ -56,10 +56,9 @@ import numpy as np
 
 from vsdrake.control.metrics import is_stable, step_metrics
 from vsdrake.control.youla import ParameterRangeError
-from vsdrake.diagrams.siso import METHODS, SisoToolConfig, SisoVisualConfig
-from vsdrake.diagrams.siso import build_siso_tool, build_siso_visual
-from vsdrake.scenarios.output import save_figure, write_metrics, write_timeseries
+from vsdrake.diagrams.siso import METHODS, SisoToolConfig, SisoVisualConfig, build_siso_tool, build_siso_visual
 from vsdrake.errors import InvalidArgumentError
+from vsdrake.scenarios.output import save_figure, write_metrics, write_timeseries
 
 __all__ = [
     "SISO_CONFIGS",
@@ -72,24 +71,51 @@ __all__ = [
 
 SISO_CONFIGS: dict[str, SisoVisualConfig | SisoToolConfig] = {
     "siso-visual-case1": SisoVisualConfig(
-        "siso-visual-case1", phi_deg=20.0, d_deg=0.0, figure="Fig. 5.16",
-        description="SISO visual loop, phi = 20 deg < alpha/2, no disturbance (Fig. 5.16)"),
+        "siso-visual-case1",
+        phi_deg=20.0,
+        d_deg=0.0,
+        figure="Fig. 5.16",
+        description="SISO visual loop, phi = 20 deg < alpha/2, no disturbance (Fig. 5.16)",
+    ),
     "siso-visual-case2": SisoVisualConfig(
-        "siso-visual-case2", phi_deg=60.0, d_deg=0.0, figure="Fig. 5.17",
-        description="SISO visual loop, phi = alpha/2 = 60 deg, no disturbance (Fig. 5.17)"),
+        "siso-visual-case2",
+        phi_deg=60.0,
+        d_deg=0.0,
+        figure="Fig. 5.17",
+        description="SISO visual loop, phi = alpha/2 = 60 deg, no disturbance (Fig. 5.17)",
+    ),
     "siso-visual-case3": SisoVisualConfig(
-        "siso-visual-case3", phi_deg=20.0, d_deg=5.0, figure="Fig. 5.18",
-        description="SISO visual loop, phi = 20 deg, joint disturbance d = 5 deg (Fig. 5.18)"),
+        "siso-visual-case3",
+        phi_deg=20.0,
+        d_deg=5.0,
+        figure="Fig. 5.18",
+        description="SISO visual loop, phi = 20 deg, joint disturbance d = 5 deg (Fig. 5.18)",
+    ),
     "siso-visual-case4": SisoVisualConfig(
-        "siso-visual-case4", phi_deg=20.0, d_deg=-30.0, figure="Fig. 5.19",
-        description="SISO visual loop, phi = 20 deg, large joint disturbance d = -30 deg (Fig. 5.19)"),
+        "siso-visual-case4",
+        phi_deg=20.0,
+        d_deg=-30.0,
+        figure="Fig. 5.19",
+        description="SISO visual loop, phi = 20 deg, large joint disturbance d = -30 deg (Fig. 5.19)",
+    ),
     "siso-tool-case1": SisoToolConfig(
-        "siso-tool-case1", q_V_bar_deg=-5.0, d_deg=-10.0, figure="Fig. 5.20",
-        description="SISO tool loop, q_V = -5 deg, d = -10 deg, tool always in view (Fig. 5.20)"),
+        "siso-tool-case1",
+        q_V_bar_deg=-5.0,
+        d_deg=-10.0,
+        figure="Fig. 5.20",
+        description="SISO tool loop, q_V = -5 deg, d = -10 deg, tool always in view (Fig. 5.20)",
+    ),
     "siso-tool-case2": SisoToolConfig(
-        "siso-tool-case2", q_V_bar_deg=-65.0, d_deg=15.0, L_VT=1.0, figure="Fig. 5.21",
-        description=("SISO tool loop, q_V = -65 deg, d = 15 deg, L_VT = 1.0 m (reproduces the text's view "
-                     "interval 35.21-134.79 deg): tool starts out of view, estimator + bumpless switch (Fig. 5.21)")),
+        "siso-tool-case2",
+        q_V_bar_deg=-65.0,
+        d_deg=15.0,
+        L_VT=1.0,
+        figure="Fig. 5.21",
+        description=(
+            "SISO tool loop, q_V = -65 deg, d = 15 deg, L_VT = 1.0 m (reproduces the text's view "
+            "interval 35.21-134.79 deg): tool starts out of view, estimator + bumpless switch (Fig. 5.21)"
+        ),
+    ),
 }
 
 #: Scenario name -> one-line description (for ``vsdrake list``).
@@ -138,12 +164,28 @@ class SisoResponse:
 
 
 _LOGGED = {
-    "visual": ["camera.bearing", "camera.image_features", "camera.view_margin", "inner_loop.q", "disturbed_joint.q",
-               "outer_controller.q_feedback", "feedback.image_features"],
-    "tool": ["camera_and_tool.bearing", "camera_and_tool.image_features", "camera_and_tool.view_margin",
-             "camera_and_tool.p_VI", "inner_loop.q", "disturbed_joint.q", "outer_controller.q_feedback",
-             "feedback.image_features", "switch.active_source", "switch.transfer_offset",
-             "estimator.estimated_features"],
+    "visual": [
+        "camera.bearing",
+        "camera.image_features",
+        "camera.view_margin",
+        "inner_loop.q",
+        "disturbed_joint.q",
+        "outer_controller.q_feedback",
+        "feedback.image_features",
+    ],
+    "tool": [
+        "camera_and_tool.bearing",
+        "camera_and_tool.image_features",
+        "camera_and_tool.view_margin",
+        "camera_and_tool.p_VI",
+        "inner_loop.q",
+        "disturbed_joint.q",
+        "outer_controller.q_feedback",
+        "feedback.image_features",
+        "switch.active_source",
+        "switch.transfer_offset",
+        "estimator.estimated_features",
+    ],
 }
 
 #: The divergence monitor stops a run when the point is (almost) behind the camera,
@@ -152,9 +194,16 @@ DIVERGENCE_BEARING_DEG = 89.0
 DIVERGENCE_Q_FEEDBACK_RAD = 1e3
 
 
-def simulate_response(config, method: str, zeta: float, *, duration: float | None = None,
-                      log_period: float = 1e-3, accuracy: float = 1e-7,
-                      fl_disturbance: str | None = None) -> SisoResponse:
+def simulate_response(
+    config,
+    method: str,
+    zeta: float,
+    *,
+    duration: float | None = None,
+    log_period: float = 1e-3,
+    accuracy: float = 1e-7,
+    fl_disturbance: str | None = None,
+) -> SisoResponse:
     """Build the diagram for (config, method, zeta), simulate it, and return the logged response.
 
     The run is stopped early (``terminated`` says why) if the bearing of the
@@ -167,7 +216,6 @@ def simulate_response(config, method: str, zeta: float, *, duration: float | Non
     from pydrake.systems.framework import DiagramBuilder, EventStatus
     from pydrake.systems.primitives import LogVectorOutput
 
-
     tool = isinstance(config, SisoToolConfig)
     duration = float(config.duration if duration is None else duration)
     if not (np.isfinite(duration) and duration > 0):
@@ -178,8 +226,7 @@ def simulate_response(config, method: str, zeta: float, *, duration: float | Non
     builder = DiagramBuilder()
     builder.AddNamedSystem("siso", siso)
     names = [n for n in _LOGGED["tool" if tool else "visual"]]
-    names += [n for n in ("feedforward.q_ff", "nonlinear_interface.disturbance_estimate")
-              if siso.HasOutputPort(n)]
+    names += [n for n in ("feedforward.q_ff", "nonlinear_interface.disturbance_estimate") if siso.HasOutputPort(n)]
     loggers = {n: LogVectorOutput(siso.GetOutputPort(n), builder, log_period) for n in names}
     diagram = builder.Build()
     sim = Simulator(diagram)
@@ -198,18 +245,24 @@ def simulate_response(config, method: str, zeta: float, *, duration: float | Non
     def monitor(root_context):
         b = float(bearing_port.Eval(siso_ctx)[0])
         if not np.isfinite(b) or abs(b) >= math.radians(DIVERGENCE_BEARING_DEG):
-            reason.append(f"diverged at t = {root_context.get_time():.4f} s: |bearing| = "
-                          f"{abs(math.degrees(b)):.2f} deg >= {DIVERGENCE_BEARING_DEG} deg")
+            reason.append(
+                f"diverged at t = {root_context.get_time():.4f} s: |bearing| = "
+                f"{abs(math.degrees(b)):.2f} deg >= {DIVERGENCE_BEARING_DEG} deg"
+            )
             return EventStatus.ReachedTermination(diagram, reason[-1])
         u = float(qfb_port.Eval(siso_ctx)[0])
         if not np.isfinite(u) or abs(u) > DIVERGENCE_Q_FEEDBACK_RAD:
-            reason.append(f"diverged at t = {root_context.get_time():.4f} s: the outer loop commands "
-                          f"|q_feedback| = {abs(u):.3g} rad > {DIVERGENCE_Q_FEEDBACK_RAD:g} rad")
+            reason.append(
+                f"diverged at t = {root_context.get_time():.4f} s: the outer loop commands "
+                f"|q_feedback| = {abs(u):.3g} rad > {DIVERGENCE_Q_FEEDBACK_RAD:g} rad"
+            )
             return EventStatus.ReachedTermination(diagram, reason[-1])
         if tool and abs(float(joint_port.Eval(siso_ctx)[0])) >= fold:
-            reason.append(f"left the monotonic branch at t = {root_context.get_time():.4f} s: |q~_T| reached the "
-                          f"fold of eq. 3.187 at acos(L_t/L_VT) = {math.degrees(fold):.2f} deg, where dv/dq_T = 0 "
-                          "(G = 0 in eq. 5.68; two tool angles give one image coordinate, section 5.3.5)")
+            reason.append(
+                f"left the monotonic branch at t = {root_context.get_time():.4f} s: |q~_T| reached the "
+                f"fold of eq. 3.187 at acos(L_t/L_VT) = {math.degrees(fold):.2f} deg, where dv/dq_T = 0 "
+                "(G = 0 in eq. 5.68; two tool angles give one image coordinate, section 5.3.5)"
+            )
             return EventStatus.ReachedTermination(diagram, reason[-1])
         return EventStatus.DidNothing()
 
@@ -243,9 +296,21 @@ def simulate_response(config, method: str, zeta: float, *, duration: float | Non
         y_final = 0.0
     switch = siso.GetSubsystemByName("switch") if tool else None
     events = list(switch.switch_log) if switch is not None else []
-    return SisoResponse(config.name, method, float(zeta), t, y, float(y[0]), float(y_final), signals,
-                        reason[0] if reason else None, wall, sim_time, events,
-                        fl_disturbance or config.fl_disturbance)
+    return SisoResponse(
+        config.name,
+        method,
+        float(zeta),
+        t,
+        y,
+        float(y[0]),
+        float(y_final),
+        signals,
+        reason[0] if reason else None,
+        wall,
+        sim_time,
+        events,
+        fl_disturbance or config.fl_disturbance,
+    )
 
 
 def response_metrics(r: SisoResponse) -> dict:
@@ -253,25 +318,30 @@ def response_metrics(r: SisoResponse) -> dict:
     finite = np.isfinite(r.y)
     t, y = r.t[finite], r.y[finite]
     stable = r.terminated is None and is_stable(r.y) and bool(finite.all())
-    m = step_metrics(t, y, r.y_final, r.y_initial) if len(t) >= 2 else {
-        "settling_time_s": math.inf, "overshoot_pct": math.nan, "steady_state_error": math.nan, "stable": False}
+    m = (
+        step_metrics(t, y, r.y_final, r.y_initial)
+        if len(t) >= 2
+        else {"settling_time_s": math.inf, "overshoot_pct": math.nan, "steady_state_error": math.nan, "stable": False}
+    )
     step = r.y_final - r.y_initial
     under = float(max(0.0, np.max((r.y_initial - y) * np.sign(step))) / abs(step) * 100) if step else 0.0
     band = 0.02 * abs(step)
-    m.update({
-        "stable": bool(stable and m["stable"]),
-        "converged": bool(stable and abs(y[-1] - r.y_final) <= band),
-        "undershoot_pct": under,
-        "y_initial_deg": r.y_initial,
-        "y_final_target_deg": r.y_final,
-        "y_end_deg": float(y[-1]) if len(y) else math.nan,
-        "y_min_deg": float(np.min(y)) if len(y) else math.nan,
-        "y_max_deg": float(np.max(y)) if len(y) else math.nan,
-        "terminated": r.terminated,
-        "wall_time_s": r.wall_time_s,
-        "sim_time_s": r.sim_time_s,
-        "fl_disturbance": r.fl_disturbance if r.method.startswith("fl") else None,
-    })
+    m.update(
+        {
+            "stable": bool(stable and m["stable"]),
+            "converged": bool(stable and abs(y[-1] - r.y_final) <= band),
+            "undershoot_pct": under,
+            "y_initial_deg": r.y_initial,
+            "y_final_target_deg": r.y_final,
+            "y_end_deg": float(y[-1]) if len(y) else math.nan,
+            "y_min_deg": float(np.min(y)) if len(y) else math.nan,
+            "y_max_deg": float(np.max(y)) if len(y) else math.nan,
+            "terminated": r.terminated,
+            "wall_time_s": r.wall_time_s,
+            "sim_time_s": r.sim_time_s,
+            "fl_disturbance": r.fl_disturbance if r.method.startswith("fl") else None,
+        }
+    )
     if not stable:
         m["settling_time_s"] = math.inf
     if "camera.view_margin" in r.signals:
@@ -279,18 +349,28 @@ def response_metrics(r: SisoResponse) -> dict:
     if "switch.active_source" in r.signals:
         fb = r.signals["feedback.image_features"]
         jumps = np.abs(np.diff(fb[np.isfinite(fb)]))
-        m.update({
-            "switch_events": [{"t_s": e[0], "from": "measured" if e[1] == 1 else "estimated",
-                               "to": "measured" if e[2] == 1 else "estimated", "output_jump": e[3],
-                               "source_gap": None} for e in r.switch_events],
-            "started_in_view": bool(r.signals["switch.active_source"][0] == 1.0),
-            "max_feedback_step_per_sample": float(jumps.max()) if jumps.size else 0.0,
-        })
+        m.update(
+            {
+                "switch_events": [
+                    {
+                        "t_s": e[0],
+                        "from": "measured" if e[1] == 1 else "estimated",
+                        "to": "measured" if e[2] == 1 else "estimated",
+                        "output_jump": e[3],
+                        "source_gap": None,
+                    }
+                    for e in r.switch_events
+                ],
+                "started_in_view": bool(r.signals["switch.active_source"][0] == 1.0),
+                "max_feedback_step_per_sample": float(jumps.max()) if jumps.size else 0.0,
+            }
+        )
         for ev in m["switch_events"]:
             k = int(np.searchsorted(r.t, ev["t_s"]))
             if k < len(r.t):
-                ev["source_gap"] = float(abs(r.signals["camera_and_tool.image_features"][k]
-                                             - r.signals["estimator.estimated_features"][k]))
+                ev["source_gap"] = float(
+                    abs(r.signals["camera_and_tool.image_features"][k] - r.signals["estimator.estimated_features"][k])
+                )
     return m
 
 
@@ -298,9 +378,12 @@ def response_metrics(r: SisoResponse) -> dict:
 
 
 def _method_title(m: str) -> str:
-    return {"ml": "(a) model linearisation, feedback only", "fl": "(b) feedback linearisation",
-            "ml_ff": "(c) model linearisation, feedback + feedforward",
-            "fl_ff": "feedback linearisation + feedforward"}[m]
+    return {
+        "ml": "(a) model linearisation, feedback only",
+        "fl": "(b) feedback linearisation",
+        "ml_ff": "(c) model linearisation, feedback + feedforward",
+        "fl_ff": "feedback linearisation + feedforward",
+    }[m]
 
 
 def plot_family(config, responses: list[SisoResponse], *, what: str = "y", t_max: float | None = None):
@@ -365,8 +448,9 @@ def _smoke() -> bool:
     return os.environ.get("VSDRAKE_SMOKE", "") not in ("", "0")
 
 
-def run(name: str, *, out: Path, zetas: list[float] | None = None, method: str | None = None,
-        duration: float | None = None) -> dict:
+def run(
+    name: str, *, out: Path, zetas: list[float] | None = None, method: str | None = None, duration: float | None = None
+) -> dict:
     """Simulate the family of responses of scenario ``name`` and write metrics, time series and plots.
 
     Parameters
@@ -414,15 +498,17 @@ def run(name: str, *, out: Path, zetas: list[float] | None = None, method: str |
         "methods": methods,
         "zetas": zetas,
         "settling_time_s": max(m["settling_time_s"] for m in flat),
-        "overshoot_pct": max(m["overshoot_pct"] for m in flat if np.isfinite(m["overshoot_pct"])) if any(
-            np.isfinite(m["overshoot_pct"]) for m in flat) else math.nan,
-        "steady_state_error": max(m["steady_state_error"] for m in flat if np.isfinite(m["steady_state_error"])) if any(
-            np.isfinite(m["steady_state_error"]) for m in flat) else math.nan,
+        "overshoot_pct": max(m["overshoot_pct"] for m in flat if np.isfinite(m["overshoot_pct"]))
+        if any(np.isfinite(m["overshoot_pct"]) for m in flat)
+        else math.nan,
+        "steady_state_error": max(m["steady_state_error"] for m in flat if np.isfinite(m["steady_state_error"]))
+        if any(np.isfinite(m["steady_state_error"]) for m in flat)
+        else math.nan,
         "stable": all(m["stable"] for m in flat),
         "wall_time_s": sum(r.wall_time_s for r in responses),
         "sim_time_s": sum(r.sim_time_s for r in responses),
         "aggregate": "settling_time_s, overshoot_pct and steady_state_error are the worst over runs; "
-                     "stable is true only if every run is; times are summed over runs",
+        "stable is true only if every run is; times are summed over runs",
         "fastest": {m: min(per.items(), key=lambda kv: kv[1]["settling_time_s"])[0] for m, per in runs.items()},
         "runs": runs,
     }

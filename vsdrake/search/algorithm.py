@@ -24,9 +24,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.special import ndtr
 
+from vsdrake.errors import InvalidArgumentError, InvalidTypeError
 from vsdrake.vision.averaging import pictures_needed as _pictures_needed
 from vsdrake.vision.noise import NoiseField, NoiseWell
-from vsdrake.errors import InvalidArgumentError, InvalidTypeError
 
 __all__ = [
     "SearchConfig",
@@ -215,8 +215,9 @@ def clipped_normal_mean(mu, sigma, m) -> np.ndarray:
     return out.reshape(shape) if shape else float(out[0])
 
 
-def modified_evaluation(nodes, candidates, explored_idx, explored_N, N_exp_min, K_est, K_sd, *,
-                        distances=None) -> np.ndarray:
+def modified_evaluation(
+    nodes, candidates, explored_idx, explored_N, N_exp_min, K_est, K_sd, *, distances=None
+) -> np.ndarray:
     """N_hat (eq. 4.16) at ``candidates``: clipped expectation with mu = eq. 4.1, sigma = K_sd ED_min (4.13).
 
     ``distances`` optionally gives ED(candidate, explored) (n_candidates, n_explored) precomputed.
@@ -379,12 +380,32 @@ class CameraSearch:
         cur = self.start
         N0 = self._check_pictures(N_start, cur)
         budget = float(self.config.E_bound)
-        res = SearchResult(path=[cur], pictures=[N0], energy_step=[0.0], energy_remaining=[budget],
-                           return_energy=[0.0], guarded=[budget <= self.config.E_T], explored={cur: N0},
-                           final_node=cur, final_pictures=N0, best_explored_node=cur, best_explored_pictures=N0,
-                           iterations=0, energy_used=0.0, energy_bound=budget, initial=list(self.initial))
-        return SearchState(current=cur, budget=budget, explored=res.explored, phase="initial",
-                           initial_left=list(self.initial), rng=np.random.default_rng(self.config.seed), result=res)
+        res = SearchResult(
+            path=[cur],
+            pictures=[N0],
+            energy_step=[0.0],
+            energy_remaining=[budget],
+            return_energy=[0.0],
+            guarded=[budget <= self.config.E_T],
+            explored={cur: N0},
+            final_node=cur,
+            final_pictures=N0,
+            best_explored_node=cur,
+            best_explored_pictures=N0,
+            iterations=0,
+            energy_used=0.0,
+            energy_bound=budget,
+            initial=list(self.initial),
+        )
+        return SearchState(
+            current=cur,
+            budget=budget,
+            explored=res.explored,
+            phase="initial",
+            initial_left=list(self.initial),
+            rng=np.random.default_rng(self.config.seed),
+            result=res,
+        )
 
     def needs_picture(self, state: SearchState, node: int) -> bool:
         """True if ``node`` is unexplored, i.e. :meth:`arrive` needs its N."""
@@ -415,8 +436,16 @@ class CameraSearch:
                 ok = explorable_set(E[state.current], E[:, best], state.budget, cfg.E_T) & unexplored
                 cand = np.nonzero(ok)[0]
                 if len(cand):
-                    Nhat = modified_evaluation(self.nodes, cand, idx, Ne, state.explored[best], cfg.K_est, cfg.K_sd,
-                                               distances=self._distances[np.ix_(cand, idx)])
+                    Nhat = modified_evaluation(
+                        self.nodes,
+                        cand,
+                        idx,
+                        Ne,
+                        state.explored[best],
+                        cfg.K_est,
+                        cfg.K_sd,
+                        distances=self._distances[np.ix_(cand, idx)],
+                    )
                     ties = np.nonzero(Nhat <= Nhat.min() + 1e-12)[0]  # eq. 4.17; the seed breaks exact ties
                     if len(ties) > 1 and cfg.tie_break == "random":
                         pick = ties[state.rng.integers(len(ties))]
@@ -465,8 +494,9 @@ class CameraSearch:
         return res
 
 
-def run_search(nodes, energy, environment, config: SearchConfig, *, start: int = 0, initial=None,
-               distances=None) -> SearchResult:
+def run_search(
+    nodes, energy, environment, config: SearchConfig, *, start: int = 0, initial=None, distances=None
+) -> SearchResult:
     """Run the section 4.2 search to the end (the library loop around :class:`CameraSearch`).
 
     Parameters
@@ -515,8 +545,11 @@ def dissertation_field(nodes, base_sigma: float = 12.0) -> NoiseField:
     local = c + 0.6 * (lo - c)
     glob = c + 0.7 * (hi - c)
     w = 0.18 * ext
-    return NoiseField(base_sigma=base_sigma, wells=(NoiseWell(tuple(local), 0.45 * base_sigma, w),
-                                                    NoiseWell(tuple(glob), 0.75 * base_sigma, w)), min_sigma=0.5)
+    return NoiseField(
+        base_sigma=base_sigma,
+        wells=(NoiseWell(tuple(local), 0.45 * base_sigma, w), NoiseWell(tuple(glob), 0.75 * base_sigma, w)),
+        min_sigma=0.5,
+    )
 
 
 def random_field(nodes, seed: int, *, base_sigma: float = 12.0, n_wells: int = 3) -> NoiseField:
@@ -525,8 +558,11 @@ def random_field(nodes, seed: int, *, base_sigma: float = 12.0, n_wells: int = 3
     P = np.asarray(nodes, float)
     ext = float(np.linalg.norm(P.max(0) - P.min(0)))
     wells = tuple(
-        NoiseWell(tuple(P[rng.integers(len(P))]), float(rng.uniform(0.2, 0.8) * base_sigma),
-                  float(rng.uniform(0.08, 0.2) * ext))
+        NoiseWell(
+            tuple(P[rng.integers(len(P))]),
+            float(rng.uniform(0.2, 0.8) * base_sigma),
+            float(rng.uniform(0.08, 0.2) * ext),
+        )
         for _ in range(n_wells)
     )
     return NoiseField(base_sigma=base_sigma, wells=wells, min_sigma=0.5)
@@ -549,13 +585,16 @@ def two_minima_field(nodes, seed: int, *, base_sigma: float = 12.0, max_tries: i
         d = np.linalg.norm(P - g, axis=1)
         far = np.nonzero(d >= 0.6 * d.max())[0]
         loc = P[far[rng.integers(len(far))]]
-        wells = (NoiseWell(tuple(g), float(rng.uniform(0.65, 0.8) * base_sigma), float(rng.uniform(0.12, 0.18) * ext)),
-                 NoiseWell(tuple(loc), float(rng.uniform(0.35, 0.55) * base_sigma),
-                           float(rng.uniform(0.12, 0.18) * ext)))
+        wells = (
+            NoiseWell(tuple(g), float(rng.uniform(0.65, 0.8) * base_sigma), float(rng.uniform(0.12, 0.18) * ext)),
+            NoiseWell(tuple(loc), float(rng.uniform(0.35, 0.55) * base_sigma), float(rng.uniform(0.12, 0.18) * ext)),
+        )
         field = NoiseField(base_sigma=base_sigma, wells=wells, min_sigma=0.5)
         if len(lattice_local_minima(P, field.sigma(P))) == 2:
             return field
-    raise InvalidArgumentError(f"no two-minima field found in {max_tries} draws for these {len(P)} nodes")  # pragma: no cover
+    raise InvalidArgumentError(
+        f"no two-minima field found in {max_tries} draws for these {len(P)} nodes"
+    )  # pragma: no cover
 
 
 def lattice_local_minima(nodes, values, resolution: float | None = None) -> np.ndarray:

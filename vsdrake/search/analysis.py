@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vsdrake.errors import InvalidArgumentError
 from vsdrake.search.algorithm import (
     FieldEnvironment,
     SearchConfig,
@@ -29,7 +30,6 @@ from vsdrake.search.algorithm import (
 )
 from vsdrake.search.baselines import brute_force, cheapest_first, gp_lcb, greedy_nearest_best
 from vsdrake.search.problem import central_node, make_field
-from vsdrake.errors import InvalidArgumentError
 
 __all__ = [
     "TABLE_4_2",
@@ -45,11 +45,25 @@ __all__ = [
 ]
 
 #: Table 4.2 as printed: K_est -> (iterations, Avg_Dis_new m, reached the global minimum); K_sd = 50.
-TABLE_4_2 = {90: (93, 0.059, False), 70: (83, 0.066, False), 50: (67, 0.073, True), 30: (46, 0.085, True),
-             10: (38, 0.097, True), 5: (47, 0.102, True), 1: (20, 0.131, False)}
+TABLE_4_2 = {
+    90: (93, 0.059, False),
+    70: (83, 0.066, False),
+    50: (67, 0.073, True),
+    30: (46, 0.085, True),
+    10: (38, 0.097, True),
+    5: (47, 0.102, True),
+    1: (20, 0.131, False),
+}
 #: Table 4.3 as printed: K_sd (1/m) -> (iterations, Avg_Dis_new m, reached); K_est = 5.
-TABLE_4_3 = {90: (36, 0.086, False), 70: (62, 0.079, True), 50: (67, 0.073, True), 30: (84, 0.066, True),
-             10: (127, 0.060, True), 5: (176, 0.046, True), 1: (264, 0.037, False)}
+TABLE_4_3 = {
+    90: (36, 0.086, False),
+    70: (62, 0.079, True),
+    50: (67, 0.073, True),
+    30: (84, 0.066, True),
+    10: (127, 0.060, True),
+    5: (176, 0.046, True),
+    1: (264, 0.037, False),
+}
 #: Fig. 4.16 (E_bound = 12 W s, K_est = 5, K_sd = 50): E_T ranges (W s) of the three regimes.
 FIG_4_16_REGIMES = {"aggressive": (0.0, 0.5), "global": (0.5, 3.0), "conservative": (3.0, 12.0)}
 #: The K values of Tables 4.2-4.3.
@@ -89,8 +103,16 @@ class Trials:
         Start node of the seeded-field trials (default: the central node).
     """
 
-    def __init__(self, nodes, energy, seeds=range(20), *, field: str = "two_minima", sigma_target: float = 1.0,
-                 start: int | None = None):
+    def __init__(
+        self,
+        nodes,
+        energy,
+        seeds=range(20),
+        *,
+        field: str = "two_minima",
+        sigma_target: float = 1.0,
+        start: int | None = None,
+    ):
         self.nodes = np.asarray(nodes, float)
         self.energy = np.asarray(energy, float)
         self.seeds = [int(s) for s in seeds]
@@ -104,8 +126,11 @@ class Trials:
         for s in self.seeds:
             if field == "dissertation":
                 st = c if s == 0 else int(np.random.default_rng(s).integers(len(self.nodes)))
-                env = FieldEnvironment(self.nodes, make_field("dissertation", self.nodes), sigma_target) \
-                    if not self.trials else self.trials[0].environment
+                env = (
+                    FieldEnvironment(self.nodes, make_field("dissertation", self.nodes), sigma_target)
+                    if not self.trials
+                    else self.trials[0].environment
+                )
             else:
                 st = c
                 env = FieldEnvironment(self.nodes, make_field(field, self.nodes, s), sigma_target)
@@ -115,8 +140,18 @@ class Trials:
         """The search on every trial (config.seed replaced by the trial's seed)."""
         from dataclasses import replace
 
-        return [run_search(self.nodes, self.energy, t.environment, replace(config, seed=t.seed), start=t.start,
-                           initial=self.initial, distances=self.distances) for t in self.trials]
+        return [
+            run_search(
+                self.nodes,
+                self.energy,
+                t.environment,
+                replace(config, seed=t.seed),
+                start=t.start,
+                initial=self.initial,
+                distances=self.distances,
+            )
+            for t in self.trials
+        ]
 
     def run_baseline(self, name: str, E_bound: float, **kw) -> list[SearchResult]:
         """A baseline of :mod:`vsdrake.search.baselines` on every trial."""
@@ -127,13 +162,16 @@ class Trials:
             elif name == "cheapest_first":
                 out.append(cheapest_first(self.energy, t.environment, start=t.start, E_bound=E_bound, **kw))
             elif name == "greedy_nearest_best":
-                out.append(greedy_nearest_best(self.nodes, self.energy, t.environment, start=t.start,
-                                               E_bound=E_bound, **kw))
+                out.append(
+                    greedy_nearest_best(self.nodes, self.energy, t.environment, start=t.start, E_bound=E_bound, **kw)
+                )
             elif name == "gp_lcb":
                 out.append(gp_lcb(self.nodes, self.energy, t.environment, start=t.start, E_bound=E_bound, **kw))
             else:
-                raise InvalidArgumentError("baseline must be one of ['brute_force', 'cheapest_first', 'gp_lcb', "
-                                 f"'greedy_nearest_best']; got {name!r}")
+                raise InvalidArgumentError(
+                    "baseline must be one of ['brute_force', 'cheapest_first', 'gp_lcb', "
+                    f"'greedy_nearest_best']; got {name!r}"
+                )
         return out
 
 
@@ -159,15 +197,38 @@ def summarize(trials: Trials, results) -> dict:
     }
 
 
-def energy_threshold_table(trials: Trials, thresholds=(0.0, 0.25, 0.5, 1.0, 2.0, 3.0, 6.0, 12.0), *,
-                           E_bound: float = 12.0, K_est: float = 5.0, K_sd: float = 50.0, **config) -> list[dict]:
+def energy_threshold_table(
+    trials: Trials,
+    thresholds=(0.0, 0.25, 0.5, 1.0, 2.0, 3.0, 6.0, 12.0),
+    *,
+    E_bound: float = 12.0,
+    K_est: float = 5.0,
+    K_sd: float = 50.0,
+    **config,
+) -> list[dict]:
     """Fig. 4.16: one row per E_T with :func:`summarize`'s numbers (``E_T`` added)."""
-    return [{"E_T": float(et), **summarize(trials, trials.run(
-        SearchConfig(E_bound=E_bound, E_T=float(et), K_est=K_est, K_sd=K_sd, **config)))} for et in thresholds]
+    return [
+        {
+            "E_T": float(et),
+            **summarize(
+                trials, trials.run(SearchConfig(E_bound=E_bound, E_T=float(et), K_est=K_est, K_sd=K_sd, **config))
+            ),
+        }
+        for et in thresholds
+    ]
 
 
-def sensitivity_table(trials: Trials, parameter: str, values=SENSITIVITY_VALUES, *, E_bound: float = 20.0,
-                      E_T: float = 2.0, K_est: float = 5.0, K_sd: float = 50.0, **config) -> list[dict]:
+def sensitivity_table(
+    trials: Trials,
+    parameter: str,
+    values=SENSITIVITY_VALUES,
+    *,
+    E_bound: float = 20.0,
+    E_T: float = 2.0,
+    K_est: float = 5.0,
+    K_sd: float = 50.0,
+    **config,
+) -> list[dict]:
     """Table 4.2 (``parameter="K_est"``, K_sd fixed) or 4.3 (``"K_sd"``, K_est fixed): one row per value.
 
     Defaults are section 4.4's: E_bound = 20 W s, E_T = 2 W s, K_est = 5, K_sd = 50 1/m.
@@ -177,20 +238,34 @@ def sensitivity_table(trials: Trials, parameter: str, values=SENSITIVITY_VALUES,
     rows = []
     for v in values:
         kw = {"K_est": K_est, "K_sd": K_sd, parameter: float(v)}
-        rows.append({parameter: float(v), **summarize(trials, trials.run(
-            SearchConfig(E_bound=E_bound, E_T=E_T, **kw, **config)))})
+        rows.append(
+            {
+                parameter: float(v),
+                **summarize(trials, trials.run(SearchConfig(E_bound=E_bound, E_T=E_T, **kw, **config))),
+            }
+        )
     return rows
 
 
-def baseline_table(trials: Trials, *, E_bound: float = 12.0, E_T: float = 2.0, K_est: float = 5.0,
-                   K_sd: float = 50.0, baselines=("brute_force", "cheapest_first", "greedy_nearest_best", "gp_lcb"),
-                   **config) -> dict:
+def baseline_table(
+    trials: Trials,
+    *,
+    E_bound: float = 12.0,
+    E_T: float = 2.0,
+    K_est: float = 5.0,
+    K_sd: float = 50.0,
+    baselines=("brute_force", "cheapest_first", "greedy_nearest_best", "gp_lcb"),
+    **config,
+) -> dict:
     """The search and the baselines on the same trials: {method: :func:`summarize` row}.
 
     Brute force is unbounded (it reports what visiting every node costs); the others get E_bound.
     """
-    out = {"search": summarize(trials, trials.run(SearchConfig(E_bound=E_bound, E_T=E_T, K_est=K_est, K_sd=K_sd,
-                                                                **config)))}
+    out = {
+        "search": summarize(
+            trials, trials.run(SearchConfig(E_bound=E_bound, E_T=E_T, K_est=K_est, K_sd=K_sd, **config))
+        )
+    }
     for name in baselines:
         out[name] = summarize(trials, trials.run_baseline(name, np.inf if name == "brute_force" else E_bound))
     return out

@@ -20,8 +20,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from vsdrake.search.algorithm import SearchResult
 from vsdrake.errors import InvalidArgumentError
+from vsdrake.search.algorithm import SearchResult
 
 __all__ = ["brute_force", "greedy_nearest_best", "cheapest_first", "gp_lcb"]
 
@@ -30,12 +30,22 @@ def _result(path, pics, steps, E_bound, explored, iterations=None):
     used = float(np.sum(steps))
     b = min(explored, key=lambda k: (explored[k], k))
     rem = list(E_bound - np.cumsum(steps))
-    return SearchResult(path=path, pictures=pics, energy_step=list(steps), energy_remaining=rem,
-                        return_energy=[0.0] * len(path), guarded=[True] * len(path), explored=explored,
-                        final_node=path[-1], final_pictures=explored[path[-1]], best_explored_node=int(b),
-                        best_explored_pictures=int(explored[b]),
-                        iterations=len(explored) - 1 if iterations is None else int(iterations), energy_used=used,
-                        energy_bound=float(E_bound))
+    return SearchResult(
+        path=path,
+        pictures=pics,
+        energy_step=list(steps),
+        energy_remaining=rem,
+        return_energy=[0.0] * len(path),
+        guarded=[True] * len(path),
+        explored=explored,
+        final_node=path[-1],
+        final_pictures=explored[path[-1]],
+        best_explored_node=int(b),
+        best_explored_pictures=int(explored[b]),
+        iterations=len(explored) - 1 if iterations is None else int(iterations),
+        energy_used=used,
+        energy_bound=float(E_bound),
+    )
 
 
 def brute_force(energy, environment, *, start: int = 0, E_bound: float = np.inf) -> SearchResult:
@@ -63,8 +73,9 @@ def brute_force(energy, environment, *, start: int = 0, E_bound: float = np.inf)
     return _result(path, pics, steps, E_bound, explored)
 
 
-def greedy_nearest_best(nodes, energy, environment, *, start: int = 0, E_bound: float = 12.0,
-                        max_iterations: int = 10_000) -> SearchResult:
+def greedy_nearest_best(
+    nodes, energy, environment, *, start: int = 0, E_bound: float = 12.0, max_iterations: int = 10_000
+) -> SearchResult:
     """Greedy: visit the candidate nearest the best node explored so far (ties: the cheapest move),
     keeping the same return guarantee as the search (eq. 4.9 at every step)."""
     P = np.asarray(nodes, float)
@@ -111,12 +122,14 @@ def _guarded_walk(choose, energy, environment, start, E_bound, max_iterations):
     return _result(path, pics, steps, E_bound, explored)
 
 
-def cheapest_first(energy, environment, *, start: int = 0, E_bound: float = 12.0,
-                   max_iterations: int = 10_000) -> SearchResult:
+def cheapest_first(
+    energy, environment, *, start: int = 0, E_bound: float = 12.0, max_iterations: int = 10_000
+) -> SearchResult:
     """Bounded brute force: the cheapest unexplored node to reach next, always able to return."""
     E = np.asarray(energy, float)
-    return _guarded_walk(lambda cur, cand, explored: cand[np.argmin(E[cur, cand])], E, environment, start,
-                         E_bound, max_iterations)
+    return _guarded_walk(
+        lambda cur, cand, explored: cand[np.argmin(E[cur, cand])], E, environment, start, E_bound, max_iterations
+    )
 
 
 def gp_posterior(X_train, y_train, X_query, length_scale: float):
@@ -144,8 +157,17 @@ def gp_posterior(X_train, y_train, X_query, length_scale: float):
     return mu, np.sqrt(var)
 
 
-def gp_lcb(nodes, energy, environment, *, start: int = 0, E_bound: float = 12.0, kappa: float = 2.0,
-           length_scale: float | None = None, max_iterations: int = 10_000) -> SearchResult:
+def gp_lcb(
+    nodes,
+    energy,
+    environment,
+    *,
+    start: int = 0,
+    E_bound: float = 12.0,
+    kappa: float = 2.0,
+    length_scale: float | None = None,
+    max_iterations: int = 10_000,
+) -> SearchResult:
     """GP-BO baseline: next node = argmin mu - kappa sigma (GP-LCB, Srinivas et al. 2010) among the
     unexplored nodes from which the camera can still return to its best node.
 

@@ -53,10 +53,10 @@ from functools import lru_cache
 import numpy as np
 from scipy.linalg import solve_continuous_lyapunov
 
+from vsdrake.errors import InvalidArgumentError
 from vsdrake.kinematics import inverse_kinematics
 from vsdrake.models.irb4600 import IRB4600_ACTUATOR, ActuatorParameters
 from vsdrake.search.space import camera_poses
-from vsdrake.errors import InvalidArgumentError
 
 __all__ = [
     "unit_response",
@@ -103,7 +103,13 @@ def unit_response(t, tau: float = 0.01, tau_d: float = 0.0):
     k = tau - tau_d
     ed = np.exp(-t / tau_d)
     w = 3 * tau - tau_d
-    q = 1 + t**2 * e / (tau * k) - (tau + tau_d) * t * e / k**2 - tau**2 * (tau - 3 * tau_d) * e / k**3 - tau_d**2 * w * ed / k**3
+    q = (
+        1
+        + t**2 * e / (tau * k)
+        - (tau + tau_d) * t * e / k**2
+        - tau**2 * (tau - 3 * tau_d) * e / k**3
+        - tau_d**2 * w * ed / k**3
+    )
     qd = -(t**2) * e / (tau**2 * k) + w * t * e / (tau * k**2) - tau_d * w * e / k**3 + tau_d * w * ed / k**3
     v = t**2 * e / (tau**3 * k) - (5 * tau - 3 * tau_d) * t * e / (tau**2 * k**2) + w * e / k**3 - w * ed / k**3
     return q, qd, v
@@ -232,8 +238,14 @@ def energy_matrix(q, model: EnergyModel = EnergyModel(), *, M_diag=None, rows=No
 
 
 #: Table 4.1 as printed: tau_delay (s) -> (E (W s), t_s (s)).
-TABLE_4_1 = {0.0: (10.895, 0.07), 0.2: (0.102, 0.73), 0.4: (0.030, 1.42), 0.6: (0.016, 2.11), 0.8: (0.011, 2.80),
-             1.0: (0.009, 3.49)}
+TABLE_4_1 = {
+    0.0: (10.895, 0.07),
+    0.2: (0.102, 0.73),
+    0.4: (0.030, 1.42),
+    0.6: (0.016, 2.11),
+    0.8: (0.011, 2.80),
+    1.0: (0.009, 3.49),
+}
 P_INITIAL = (-0.30, 0.05, 1.20)
 P_FINAL = (-0.45, 0.45, 1.20)
 

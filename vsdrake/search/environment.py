@@ -14,9 +14,9 @@ from __future__ import annotations
 import numpy as np
 
 from vsdrake.camera import ZED2
+from vsdrake.errors import InvalidArgumentError
 from vsdrake.vision.averaging import pictures_needed
 from vsdrake.vision.noise_estimation import estimate_noise_sigma
-from vsdrake.errors import InvalidArgumentError
 
 __all__ = ["default_search_camera", "estimate_pictures_from_images"]
 

@@ -19,9 +19,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from vsdrake.errors import InvalidArgumentError
 from vsdrake.search.algorithm import SearchConfig, dissertation_field, random_field, two_minima_field
 from vsdrake.search.space import OperationalSpace
-from vsdrake.errors import InvalidArgumentError
 
 __all__ = ["SearchProblem", "FIELDS", "make_field", "central_node"]
 

@@ -26,8 +26,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from vsdrake.camera.stereo import ZED2, StereoCamera
-from vsdrake.kinematics import IRB4600, RobotParameters, ik_branches
 from vsdrake.errors import InvalidArgumentError, VsdrakeError
+from vsdrake.kinematics import IRB4600, RobotParameters, ik_branches
 
 __all__ = [
     "EmptyOperationalSpaceError",
@@ -234,8 +234,11 @@ class OperationalSpace:
 
     @property
     def counts(self) -> dict:
-        return {"ideal": int(len(self.ideal_nodes)), "realistic": int(len(self.nodes)),
-                "removed_by_joint_limits": int(len(self.ideal_nodes) - len(self.nodes))}
+        return {
+            "ideal": int(len(self.ideal_nodes)),
+            "realistic": int(len(self.nodes)),
+            "removed_by_joint_limits": int(len(self.ideal_nodes) - len(self.nodes)),
+        }
 
 
 def build_operational_space(

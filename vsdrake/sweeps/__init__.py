@@ -15,10 +15,11 @@ The pieces: :mod:`~vsdrake.sweeps.spec` (the typed sweep file and its expansion 
 (``vsdrake sweep`` / ``vsdrake report``).
 """
 
+from vsdrake.sweeps.report import load_results
+from vsdrake.sweeps.report import write_report as _write
+from vsdrake.sweeps.runner import run_sweep as _run
 from vsdrake.sweeps.spec import SweepError, SweepFile, Task, expand, load_sweep, sweep_from_dict
 from vsdrake.sweeps.version import code_version
-from vsdrake.sweeps.runner import run_sweep as _run
-from vsdrake.sweeps.report import load_results, write_report as _write
 
 
 def run_sweep(*args, **kwargs):
@@ -39,5 +40,15 @@ def read_results(directory):
     return load_results(directory)[0]
 
 
-__all__ = ["SweepError", "SweepFile", "Task", "expand", "load_sweep", "sweep_from_dict", "code_version", "run_sweep",
-           "write_report", "read_results"]
+__all__ = [
+    "SweepError",
+    "SweepFile",
+    "Task",
+    "expand",
+    "load_sweep",
+    "sweep_from_dict",
+    "code_version",
+    "run_sweep",
+    "write_report",
+    "read_results",
+]

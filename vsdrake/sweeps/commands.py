@@ -5,12 +5,20 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
-from vsdrake.sweeps.runner import plan, run_sweep
-from vsdrake.sweeps.report import write_report
-from vsdrake.errors import InvalidArgumentError
 
-__all__ = ["EXIT_INTERRUPTED", "SWEEP_HELP", "REPORT_HELP", "configure_sweep", "run_sweep_command",
-           "configure_report", "run_report_command"]
+from vsdrake.errors import InvalidArgumentError
+from vsdrake.sweeps.report import write_report
+from vsdrake.sweeps.runner import plan, run_sweep
+
+__all__ = [
+    "EXIT_INTERRUPTED",
+    "SWEEP_HELP",
+    "REPORT_HELP",
+    "configure_sweep",
+    "run_sweep_command",
+    "configure_report",
+    "run_report_command",
+]
 
 SWEEP_HELP = "run a batch sweep (sweeps/*.yaml) on Dask: a LocalCluster or --scheduler"
 REPORT_HELP = "summarise a sweep directory: tables, curves (PNG) and an HTML page"
@@ -21,21 +29,49 @@ EXIT_INTERRUPTED = 130
 def configure_sweep(p: argparse.ArgumentParser) -> None:
     p.add_argument("file", type=Path, help="sweep YAML (see sweeps/*.yaml and docs/sweeps.md)")
     p.add_argument("--out", type=Path, required=True, help="sweep directory: Parquet rows, manifest (re-run to resume)")
-    p.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
-                   help="submit to this existing Dask scheduler instead of starting a LocalCluster")
-    p.add_argument("--connect-timeout", type=float, default=10.0, metavar="S",
-                   help="seconds to keep trying to reach --scheduler (default 10)")
-    p.add_argument("--workers", type=int, default=None, metavar="N",
-                   help="LocalCluster workers (default: one single-threaded worker per core); with --scheduler, "
-                        "wait until the cluster has N workers")
-    p.add_argument("--study", action="append", default=None, metavar="NAME",
-                   help="run only this study of the sweep file (repeatable)")
-    p.add_argument("--limit", type=int, default=None, metavar="N",
-                   help="run at most N of the pending tasks (a first look at a large sweep); re-run for the rest")
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="tcp://HOST:PORT",
+        help="submit to this existing Dask scheduler instead of starting a LocalCluster",
+    )
+    p.add_argument(
+        "--connect-timeout",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="seconds to keep trying to reach --scheduler (default 10)",
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        metavar="N",
+        help="LocalCluster workers (default: one single-threaded worker per core); with --scheduler, "
+        "wait until the cluster has N workers",
+    )
+    p.add_argument(
+        "--study",
+        action="append",
+        default=None,
+        metavar="NAME",
+        help="run only this study of the sweep file (repeatable)",
+    )
+    p.add_argument(
+        "--limit",
+        type=int,
+        default=None,
+        metavar="N",
+        help="run at most N of the pending tasks (a first look at a large sweep); re-run for the rest",
+    )
     p.add_argument("--retry-failed", action="store_true", help="also re-run tasks whose row records a failure")
     p.add_argument("--dry-run", action="store_true", help="validate and list the tasks; run nothing, write nothing")
-    p.add_argument("--progress", choices=("auto", "bar", "log", "none"), default="auto",
-                   help="progress display (default: a bar on a terminal, log lines otherwise)")
+    p.add_argument(
+        "--progress",
+        choices=("auto", "bar", "log", "none"),
+        default="auto",
+        help="progress display (default: a bar on a terminal, log lines otherwise)",
+    )
 
 
 def run_sweep_command(args) -> int:
@@ -50,9 +86,17 @@ def run_sweep_command(args) -> int:
             print(f"  ... {len(tasks) - 50} more")
         return 0
     try:
-        result = run_sweep(args.file, args.out, scheduler=args.scheduler, workers=args.workers, studies=args.study,
-                           retry_failed=args.retry_failed, progress=args.progress,
-                           connect_timeout=args.connect_timeout, limit=args.limit)
+        result = run_sweep(
+            args.file,
+            args.out,
+            scheduler=args.scheduler,
+            workers=args.workers,
+            studies=args.study,
+            retry_failed=args.retry_failed,
+            progress=args.progress,
+            connect_timeout=args.connect_timeout,
+            limit=args.limit,
+        )
     except KeyboardInterrupt:  # before the first task was submitted (cluster start, warm-up)
         print("sweep interrupted before any task ran; re-run the same command to start it", flush=True)
         return EXIT_INTERRUPTED

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import sys
 import time
+
 from vsdrake.errors import InvalidArgumentError
 
 __all__ = ["Progress", "format_duration"]
@@ -47,8 +48,9 @@ class Progress:
         if mode == "bar":
             from tqdm import tqdm
 
-            self._bar = tqdm(total=self.total, unit="run", file=self.stream, desc=label, dynamic_ncols=True,
-                             smoothing=0.1)
+            self._bar = tqdm(
+                total=self.total, unit="run", file=self.stream, desc=label, dynamic_ncols=True, smoothing=0.1
+            )
             self._bar.set_postfix_str(self._postfix(), refresh=False)
 
     @property
@@ -69,8 +71,10 @@ class Progress:
     def line(self) -> str:
         rate = self.rate_per_min()
         rate_text = f"{rate:.1f} runs/min" if rate else "- runs/min"
-        return (f"[{self.label}] {self.done}/{self.total} done, {self.failed} failed, {self.remaining} remaining, "
-                f"{rate_text}, ETA {format_duration(self.eta_s())}")
+        return (
+            f"[{self.label}] {self.done}/{self.total} done, {self.failed} failed, {self.remaining} remaining, "
+            f"{rate_text}, ETA {format_duration(self.eta_s())}"
+        )
 
     def update(self, *, failed: bool = False) -> None:
         self.done += 1

@@ -24,8 +24,8 @@ from pathlib import Path
 import numpy as np
 
 from vsdrake.sweeps import store
-from vsdrake.sweeps.spec import ReportSpec, SweepError, SweepFile, _normalise
 from vsdrake.sweeps.schema import typed
+from vsdrake.sweeps.spec import ReportSpec, SweepError, SweepFile, _normalise
 
 __all__ = ["Report", "load_results", "success_mask", "robust_range", "curve_stats", "write_report"]
 
@@ -37,7 +37,7 @@ class Report:
     total: int
     finished: int
     failed: int
-    tables: dict = field(default_factory=dict)   # name -> DataFrame
+    tables: dict = field(default_factory=dict)  # name -> DataFrame
     figures: list = field(default_factory=list)  # PNG paths
     highlights: list = field(default_factory=list)
 
@@ -156,8 +156,17 @@ def curve_stats(df, x: str, y: str, group: str | None = None):
     ok[y] = ok[y].astype(float)
     keys = [group, x] if group else [x]
     g = ok.groupby(keys, dropna=False)[y]
-    stats = pd.DataFrame({"n": g.size(), "median": g.median(), "p10": g.quantile(0.1), "p90": g.quantile(0.9),
-                          "min": g.min(), "max": g.max(), "mean": g.mean()})
+    stats = pd.DataFrame(
+        {
+            "n": g.size(),
+            "median": g.median(),
+            "p10": g.quantile(0.1),
+            "p90": g.quantile(0.9),
+            "min": g.min(),
+            "max": g.max(),
+            "mean": g.mean(),
+        }
+    )
     return stats.reset_index()
 
 
@@ -203,30 +212,55 @@ def write_report(directory, out=None) -> Report:
     df["success"] = success_mask(df, spec.success)
     finished_keys = set(df.loc[df["status"].notna(), "task_key"])
     failed_keys = set(df.loc[df["status"] == "failed", "task_key"])
-    report = Report(out=out, html=out / "index.html", total=int(manifest["n_tasks"]), finished=len(finished_keys),
-                    failed=len(failed_keys))
+    report = Report(
+        out=out,
+        html=out / "index.html",
+        total=int(manifest["n_tasks"]),
+        finished=len(finished_keys),
+        failed=len(failed_keys),
+    )
     sections = []
     if warning:
         report.highlights.append(f"warning: {warning}")
         sections.append(("Warning", f"<p>{html.escape(warning)}</p>", None))
-    criteria = " and ".join(
-        f"{c.metric}" + (f" <= {c.max:g}" if c.max is not None else "") + (f" >= {c.min:g}" if c.min is not None else "")
-        + (f" == {c.equals}" if c.equals is not None else "") for c in spec.success) or "status ok"
+    criteria = (
+        " and ".join(
+            f"{c.metric}"
+            + (f" <= {c.max:g}" if c.max is not None else "")
+            + (f" >= {c.min:g}" if c.min is not None else "")
+            + (f" == {c.equals}" if c.equals is not None else "")
+            for c in spec.success
+        )
+        or "status ok"
+    )
 
     # -- status --------------------------------------------------------------------------
     status = df.groupby("study", sort=False).agg(
-        tasks=("task_key", "size"), finished=("status", lambda s: int(s.notna().sum())),
-        ok=("status", lambda s: int((s == "ok").sum())), failed=("status", lambda s: int((s == "failed").sum())),
+        tasks=("task_key", "size"),
+        finished=("status", lambda s: int(s.notna().sum())),
+        ok=("status", lambda s: int((s == "ok").sum())),
+        failed=("status", lambda s: int((s == "failed").sum())),
         successful=("success", "sum"),
-        median_wall_time_s=("wall_time_s", "median") if "wall_time_s" in df else ("task_key", "size"))
+        median_wall_time_s=("wall_time_s", "median") if "wall_time_s" in df else ("task_key", "size"),
+    )
     status["remaining"] = status["tasks"] - status["finished"]
     status["success_rate"] = status["successful"] / status["finished"].where(status["finished"] > 0)
     report.tables["status"] = status.reset_index()
-    sections.append(("Status", f"<p>{report.finished} of {report.total} tasks finished, {report.failed} failed. "
-                               f"Success: {html.escape(criteria)}.</p>", status.reset_index()))
+    sections.append(
+        (
+            "Status",
+            f"<p>{report.finished} of {report.total} tasks finished, {report.failed} failed. "
+            f"Success: {html.escape(criteria)}.</p>",
+            status.reset_index(),
+        )
+    )
     if failed_keys:
-        fails = df[df["status"] == "failed"].groupby(["study", "error_type"]).agg(
-            runs=("task_key", "size"), example=("error_message", "first")).reset_index()
+        fails = (
+            df[df["status"] == "failed"]
+            .groupby(["study", "error_type"])
+            .agg(runs=("task_key", "size"), example=("error_message", "first"))
+            .reset_index()
+        )
         fails["example"] = fails["example"].str.slice(0, 300)
         report.tables["failures"] = fails
         sections.append(("Failures", "<p>Failed runs by error type (the rows keep message and traceback).</p>", fails))
@@ -249,16 +283,30 @@ def write_report(directory, out=None) -> Report:
             else:
                 lo, hi, at_lo, at_hi = rng
                 text = f"{'<= ' if at_lo else ''}{lo:g} .. {hi:g}{' (grid edge)' if at_hi else ''}"
-            range_lines.append({"study": study, "parameter": r.parameter, "nominal": r.nominal,
-                                "robust range": text, "values": len(per), "runs": int(per["size"].sum()),
-                                "title": r.title})
+            range_lines.append(
+                {
+                    "study": study,
+                    "parameter": r.parameter,
+                    "nominal": r.nominal,
+                    "robust range": text,
+                    "values": len(per),
+                    "runs": int(per["size"].sum()),
+                    "title": r.title,
+                }
+            )
             report.highlights.append(f"{study}: {r.parameter} robust range {text} ({criteria})")
     if range_lines:
         table = pd.DataFrame(range_lines)
         report.tables["ranges"] = table
-        sections.append(("Robustness ranges", f"<p>Contiguous parameter interval around the nominal value over which "
-                                              f"every finished run succeeds ({html.escape(criteria)}); 'grid edge': "
-                                              "the interval reaches the end of the swept grid.</p>", table))
+        sections.append(
+            (
+                "Robustness ranges",
+                f"<p>Contiguous parameter interval around the nominal value over which "
+                f"every finished run succeeds ({html.escape(criteria)}); 'grid edge': "
+                "the interval reaches the end of the swept grid.</p>",
+                table,
+            )
+        )
 
     # -- curves ---------------------------------------------------------------------------
     for i, c in enumerate(spec.curves):
@@ -281,7 +329,7 @@ def write_report(directory, out=None) -> Report:
                 s = s.sort_values(x)
                 xs = s[x].astype(float).to_numpy()
                 label = f"{c.group} = {gv}" if group else c.y
-                line, = ax.plot(xs, s["median"], "o-", ms=3, label=label)
+                (line,) = ax.plot(xs, s["median"], "o-", ms=3, label=label)
                 if (s["n"] > 1).any():
                     ax.fill_between(xs, s["p10"], s["p90"], color=line.get_color(), alpha=0.25, lw=0)
                     ax.fill_between(xs, s["min"], s["max"], color=line.get_color(), alpha=0.1, lw=0)
@@ -292,9 +340,12 @@ def write_report(directory, out=None) -> Report:
             ax.set_xlabel(c.x)
             ax.set_ylabel(c.y)
             n_max = int(stats["n"].max())
-            ax.set_title((c.title or f"{c.y} vs {c.x}") + f" [{study}]"
-                         + (f"\nmedian, 10-90 % and min-max over up to {n_max} runs per point" if n_max > 1 else ""),
-                         fontsize=9)
+            ax.set_title(
+                (c.title or f"{c.y} vs {c.x}")
+                + f" [{study}]"
+                + (f"\nmedian, 10-90 % and min-max over up to {n_max} runs per point" if n_max > 1 else ""),
+                fontsize=9,
+            )
             ax.grid(True, alpha=0.4)
             if group or c.hline is not None:
                 ax.legend(fontsize=8)
@@ -330,14 +381,21 @@ def write_report(directory, out=None) -> Report:
                 extra = [f"metric.{m}" for m in spec.columns if f"metric.{m}" in sub]
                 for m in extra:
                     table[m.removeprefix("metric.") + " (mean)"] = (
-                        sub[sub["status"] == "ok"].groupby(keys)[m].apply(lambda s: s.astype(float).mean()))
+                        sub[sub["status"] == "ok"].groupby(keys)[m].apply(lambda s: s.astype(float).mean())
+                    )
             table = table.reset_index().rename(columns={rows_col: t.rows})
             name = f"table_{i}_{study}"
             report.tables[name] = table
             table.to_csv(out / f"{name}.csv", index=False)
             title = (t.title or f"{t.value} by {t.rows}" + (f" x {t.columns}" if t.columns else "")) + f" [{study}]"
-            sections.append((title, f"<p>{html.escape(t.value)} over the finished runs of each cell "
-                                    f"(success: {html.escape(criteria)}).</p>", table))
+            sections.append(
+                (
+                    title,
+                    f"<p>{html.escape(t.value)} over the finished runs of each cell "
+                    f"(success: {html.escape(criteria)}).</p>",
+                    table,
+                )
+            )
 
     # -- per-parameter statistics (everything else) --------------------------------------------
     metric_cols = [c for c in df.columns if c.startswith("metric.")]

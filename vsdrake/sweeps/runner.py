@@ -37,12 +37,10 @@ import yaml
 
 from vsdrake.sweeps import store
 from vsdrake.sweeps.progress import Progress
-from vsdrake.sweeps.spec import SweepError, SweepFile, Task, expand, load_sweep
-from vsdrake.sweeps.task import FAILED, OK, CodeVersionMismatch, run_task
+from vsdrake.sweeps.spec import SweepError, SweepFile, Task, _canonical, expand, load_sweep
 from vsdrake.sweeps.targets import get_target, to_plain
-from vsdrake.sweeps.version import _hashed_version
-from vsdrake.sweeps.version import git_describe
-from vsdrake.sweeps.spec import _canonical
+from vsdrake.sweeps.task import FAILED, OK, CodeVersionMismatch, run_task
+from vsdrake.sweeps.version import _hashed_version, git_describe
 
 __all__ = ["SweepResult", "plan", "run_sweep", "default_workers", "CONNECT_TIMEOUT_S"]
 
@@ -81,8 +79,10 @@ class SweepResult:
 
     def summary(self) -> str:
         state = "interrupted" if self.interrupted else "finished"
-        text = (f"sweep {state}: {self.ran} run now ({self.ok} ok, {self.failed} failed), {self.skipped} already "
-                f"done, {self.remaining} remaining of {self.total}; {self.elapsed_s:.1f} s on {self.workers} worker(s)")
+        text = (
+            f"sweep {state}: {self.ran} run now ({self.ok} ok, {self.failed} failed), {self.skipped} already "
+            f"done, {self.remaining} remaining of {self.total}; {self.elapsed_s:.1f} s on {self.workers} worker(s)"
+        )
         if self.interrupted and self.remaining:
             text += "; re-run the same command to finish"
         return text
@@ -115,12 +115,15 @@ def _check_out_dir(out: Path, sweep: SweepFile) -> dict | None:
     manifest = store.read_manifest(out)
     if manifest is None:
         if any(out.iterdir()):
-            raise SweepError(f"--out {out} is not empty and holds no sweep ({store.MANIFEST} is missing); "
-                             "choose a new or empty directory")
+            raise SweepError(
+                f"--out {out} is not empty and holds no sweep ({store.MANIFEST} is missing); "
+                "choose a new or empty directory"
+            )
         return None
     if manifest.get("sweep") != sweep.name:
-        raise SweepError(f"--out {out} holds sweep {manifest.get('sweep')!r}, not {sweep.name!r}; "
-                         "choose another directory")
+        raise SweepError(
+            f"--out {out} holds sweep {manifest.get('sweep')!r}, not {sweep.name!r}; choose another directory"
+        )
     return manifest
 
 
@@ -161,22 +164,27 @@ def _connect(scheduler, workers, retries, timeout):
         try:
             client = Client(scheduler, timeout=timeout)
         except Exception as e:  # noqa: BLE001 - OSError, TimeoutError, ValueError for a bad address, ...
-            raise SweepError(f"cannot connect to the Dask scheduler at {scheduler!r}: {type(e).__name__}: {e}") from None
+            raise SweepError(
+                f"cannot connect to the Dask scheduler at {scheduler!r}: {type(e).__name__}: {e}"
+            ) from None
         if workers:
             try:
                 client.wait_for_workers(workers, timeout=_WORKER_WAIT_S)
             except Exception as e:  # noqa: BLE001
                 n = len(client.scheduler_info(n_workers=-1).get("workers", {}))
                 client.close()
-                raise SweepError(f"the scheduler at {scheduler} has {n} worker(s), fewer than --workers {workers}, "
-                                 f"after {_WORKER_WAIT_S:.0f} s ({type(e).__name__})") from None
+                raise SweepError(
+                    f"the scheduler at {scheduler} has {n} worker(s), fewer than --workers {workers}, "
+                    f"after {_WORKER_WAIT_S:.0f} s ({type(e).__name__})"
+                ) from None
         return client, None
     n = workers or default_workers()
     if n < 1:
         raise SweepError(f"--workers must be >= 1; got {n}")
     with dask.config.set({"distributed.scheduler.allowed-failures": int(retries)}):
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                               silence_logs=logging.ERROR)
+        cluster = LocalCluster(
+            n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1", silence_logs=logging.ERROR
+        )
     client = Client(cluster)
     return client, cluster
 
@@ -240,8 +248,17 @@ def _manifest(sweep: SweepFile, tasks: list[Task], versions: dict, previous: dic
         "code_versions": versions,
         "git_describe": git_describe(),
         "n_tasks": len(tasks),
-        "tasks": [{"key": t.key, "scenario": t.scenario, "studies": t.studies, "params": t.params,
-                   "sample": t.sample, "seed": t.seed} for t in tasks],
+        "tasks": [
+            {
+                "key": t.key,
+                "scenario": t.scenario,
+                "studies": t.studies,
+                "params": t.params,
+                "sample": t.sample,
+                "seed": t.seed,
+            }
+            for t in tasks
+        ],
     }
 
 
@@ -262,18 +279,39 @@ def _write_sweep_files(out: Path, sweep: SweepFile, tasks: list[Task], versions:
 
 
 def _failure_row(task: Task, version: str, error_type: str, message: str) -> dict:
-    row = {"task_key": task.key, "scenario": task.scenario, "code_version": version, "status": FAILED,
-           "error_type": error_type, "error_message": message, "error_traceback": None, "sample": task.sample,
-           "seed": task.seed, "kwargs_json": _canonical(task.kwargs)}
+    row = {
+        "task_key": task.key,
+        "scenario": task.scenario,
+        "code_version": version,
+        "status": FAILED,
+        "error_type": error_type,
+        "error_message": message,
+        "error_traceback": None,
+        "sample": task.sample,
+        "seed": task.seed,
+        "kwargs_json": _canonical(task.kwargs),
+    }
     row.update({f"param.{k}": v for k, v in task.params.items()})
     row.update(wall_time_s=None, cpu_time_s=None, worker=None, started_at=None, ended_at=None)
     return row
 
 
-def run_sweep(sweep, out, *, scheduler: str | None = None, workers: int | None = None, client=None,
-              studies: list[str] | None = None, retry_failed: bool = False, progress: str = "auto", stream=None,
-              sweep_text: str | None = None, code_version: str | None = None,
-              connect_timeout: float = CONNECT_TIMEOUT_S, limit: int | None = None) -> SweepResult:
+def run_sweep(
+    sweep,
+    out,
+    *,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    client=None,
+    studies: list[str] | None = None,
+    retry_failed: bool = False,
+    progress: str = "auto",
+    stream=None,
+    sweep_text: str | None = None,
+    code_version: str | None = None,
+    connect_timeout: float = CONNECT_TIMEOUT_S,
+    limit: int | None = None,
+) -> SweepResult:
     """Run (or resume) ``sweep`` into directory ``out``.
 
     Parameters
@@ -348,8 +386,10 @@ def run_sweep(sweep, out, *, scheduler: str | None = None, workers: int | None =
                     result.total = len(tasks)
                     mismatched = {w: v for w, v in mismatched.items() if v != versions}
             if mismatched:
-                raise SweepError(f"worker(s) run other vsdrake code than this client ({versions}): {mismatched}; "
-                                 "install the same vsdrake (and models/) on every worker (docs/sweeps.md)")
+                raise SweepError(
+                    f"worker(s) run other vsdrake code than this client ({versions}): {mismatched}; "
+                    "install the same vsdrake (and models/) on every worker (docs/sweeps.md)"
+                )
         warm = client.run(_warm_up, scenarios)
         result.workers = len(warm)
         print(f"{len(warm)} worker(s) ready (scheduler {result.scheduler})", file=stream, flush=True)
@@ -357,8 +397,11 @@ def run_sweep(sweep, out, *, scheduler: str | None = None, workers: int | None =
         _write_sweep_files(out, sweep, tasks, versions, previous, text)
         result.skipped = len(tasks) - len(_pending(out, tasks, retry_failed))
         if result.skipped:
-            print(f"{result.skipped} of {len(tasks)} task(s) already done in {out}; running {len(pending)}",
-                  file=stream, flush=True)
+            print(
+                f"{result.skipped} of {len(tasks)} task(s) already done in {out}; running {len(pending)}",
+                file=stream,
+                flush=True,
+            )
         _run_pending(client, pending, versions, out, result, progress, stream)
     finally:
         result.elapsed_s = time.monotonic() - t_start
@@ -371,8 +414,9 @@ def run_sweep(sweep, out, *, scheduler: str | None = None, workers: int | None =
     return result
 
 
-def _run_pending(client, pending: list[Task], versions: dict, out: Path, result: SweepResult, progress_mode: str,
-                 stream) -> None:
+def _run_pending(
+    client, pending: list[Task], versions: dict, out: Path, result: SweepResult, progress_mode: str, stream
+) -> None:
     from distributed import as_completed
     from distributed.scheduler import KilledWorker
 
@@ -385,8 +429,12 @@ def _run_pending(client, pending: list[Task], versions: dict, out: Path, result:
     try:
         with stop:
             # one batch (client.map); the scheduler starts them roughly in sweep order
-            submitted = client.map(run_task, [t.payload(versions[t.scenario]) for t in pending],
-                                   key=[f"vsdrake-{t.key}-{run_id}" for t in pending], pure=False)
+            submitted = client.map(
+                run_task,
+                [t.payload(versions[t.scenario]) for t in pending],
+                key=[f"vsdrake-{t.key}-{run_id}" for t in pending],
+                pure=False,
+            )
             futures = {fut.key: (fut, task) for fut, task in zip(submitted, pending)}
             for fut in as_completed([f for f, _ in futures.values()]):
                 _, task = futures.pop(fut.key)
@@ -400,8 +448,14 @@ def _run_pending(client, pending: list[Task], versions: dict, out: Path, result:
                     result.ok += 1
                 else:
                     result.failed += 1
-                    result.failures.append({"task_key": task.key, "params": task.params,
-                                            "error_type": row["error_type"], "error_message": row["error_message"]})
+                    result.failures.append(
+                        {
+                            "task_key": task.key,
+                            "params": task.params,
+                            "error_type": row["error_type"],
+                            "error_message": row["error_message"],
+                        }
+                    )
                 bar.update(failed=row["status"] != OK)
     except KeyboardInterrupt:
         result.interrupted = True
@@ -421,13 +475,14 @@ def _collect(fut, task: Task, versions: dict, killed_worker) -> dict:
             raise SweepError(f"{task.scenario}: {row['error_message']}; fix the sweep's metrics list")
         return row
     if fut.status == "cancelled":
-        raise SweepError("the Dask scheduler cancelled the sweep's tasks (scheduler restarted or lost?); "
-                         "finished rows are kept: re-run the same command")
+        raise SweepError(
+            "the Dask scheduler cancelled the sweep's tasks (scheduler restarted or lost?); "
+            "finished rows are kept: re-run the same command"
+        )
     exc = fut.exception()
     if isinstance(exc, CodeVersionMismatch):
         raise SweepError(str(exc))
     if isinstance(exc, killed_worker):
-        message = (f"the task's worker died each time it ran ({exc}); the scheduler's allowed-failures bound "
-                   "was reached")
+        message = f"the task's worker died each time it ran ({exc}); the scheduler's allowed-failures bound was reached"
         return _failure_row(task, versions[task.scenario], "KilledWorker", message)
     return _failure_row(task, versions[task.scenario], type(exc).__name__, str(exc) or repr(exc))

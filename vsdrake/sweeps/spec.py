@@ -44,8 +44,22 @@ from vsdrake.sweeps.schema import typed as _typed
 from vsdrake.sweeps.targets import Target, get_target, to_plain
 
 __all__ = [
-    "GridSpec", "NormalSpec", "ParameterSpec", "StudySpec", "Criterion", "CurveSpec", "TableSpec", "RangeSpec",
-    "ReportSpec", "SweepFile", "SweepError", "Task", "load_sweep", "sweep_from_dict", "expand", "task_hash",
+    "GridSpec",
+    "NormalSpec",
+    "ParameterSpec",
+    "StudySpec",
+    "Criterion",
+    "CurveSpec",
+    "TableSpec",
+    "RangeSpec",
+    "ReportSpec",
+    "SweepFile",
+    "SweepError",
+    "Task",
+    "load_sweep",
+    "sweep_from_dict",
+    "expand",
+    "task_hash",
     "SHIPPED_SWEEPS_DIR",
 ]
 
@@ -304,8 +318,16 @@ class Task:
     studies: list[str]
 
     def payload(self, code_version: str) -> dict:
-        return {"key": self.key, "scenario": self.scenario, "kwargs": self.kwargs, "params": self.params,
-                "metrics": self.metrics, "sample": self.sample, "seed": self.seed, "code_version": code_version}
+        return {
+            "key": self.key,
+            "scenario": self.scenario,
+            "kwargs": self.kwargs,
+            "params": self.params,
+            "metrics": self.metrics,
+            "sample": self.sample,
+            "seed": self.seed,
+            "code_version": code_version,
+        }
 
 
 def _canonical(value) -> str:
@@ -329,10 +351,11 @@ _TOKEN_RE = re.compile(r"\.([A-Za-z_]\w*)|\[(\d+)\]")
 def parse_path(path: str) -> tuple[str, list]:
     """``"scene.camera.position[2]"`` -> ("scene", ["camera", "position", 2])."""
     if not _PATH_RE.match(path):
-        raise ConfigError(f"parameter name {path!r} is not option(.key | [index])*, e.g. "
-                          "zeta, plant_tool_robot_scale.L2, d_q_deg[1]")
+        raise ConfigError(
+            f"parameter name {path!r} is not option(.key | [index])*, e.g. zeta, plant_tool_robot_scale.L2, d_q_deg[1]"
+        )
     root = re.match(r"[A-Za-z_]\w*", path).group(0)
-    rest = [m.group(1) if m.group(1) is not None else int(m.group(2)) for m in _TOKEN_RE.finditer(path[len(root):])]
+    rest = [m.group(1) if m.group(1) is not None else int(m.group(2)) for m in _TOKEN_RE.finditer(path[len(root) :])]
     return root, rest
 
 
@@ -425,11 +448,14 @@ def expand(sweep: SweepFile, code_version: str | None = None, studies: list[str]
         axes = [(p, s.axis_values()) for p, s in specs.items() if not s.is_random]
         randoms = [(p, s) for p, s in specs.items() if s.is_random]
         user_seeded = target.seed_option is not None and (
-            target.seed_option in base or any(parse_path(p)[0] == target.seed_option for p in specs))
+            target.seed_option in base or any(parse_path(p)[0] == target.seed_option for p in specs)
+        )
         inject_seed = target.seed_option is not None and not user_seeded
         if samples > 1 and not randoms and not inject_seed:
-            raise SweepError(f"{where}: samples = {samples} would repeat one deterministic run per point: "
-                             f"{scenario} has no seed option of its own here and the study has no random parameter")
+            raise SweepError(
+                f"{where}: samples = {samples} would repeat one deterministic run per point: "
+                f"{scenario} has no seed option of its own here and the study has no random parameter"
+            )
         if combine == "zip" and axes:
             lengths = {p: len(v) for p, v in axes}
             if len(set(lengths.values())) > 1:
@@ -472,8 +498,16 @@ def expand(sweep: SweepFile, code_version: str | None = None, studies: list[str]
                     if study.name not in tasks[key].studies:
                         tasks[key].studies.append(study.name)
                     continue
-                tasks[key] = Task(key=key, scenario=scenario, kwargs=kwargs, params=params, metrics=metrics,
-                                  sample=k, seed=seed, studies=[study.name])
+                tasks[key] = Task(
+                    key=key,
+                    scenario=scenario,
+                    kwargs=kwargs,
+                    params=params,
+                    metrics=metrics,
+                    sample=k,
+                    seed=seed,
+                    studies=[study.name],
+                )
     return list(tasks.values())
 
 

@@ -20,8 +20,19 @@ import json
 import os
 from pathlib import Path
 
-__all__ = ["ROWS", "MANIFEST", "SWEEP_COPY", "row_path", "write_row", "finished_keys", "read_rows",
-           "write_manifest", "read_manifest", "write_json_atomic", "clean_temporaries"]
+__all__ = [
+    "ROWS",
+    "MANIFEST",
+    "SWEEP_COPY",
+    "row_path",
+    "write_row",
+    "finished_keys",
+    "read_rows",
+    "write_manifest",
+    "read_manifest",
+    "write_json_atomic",
+    "clean_temporaries",
+]
 
 ROWS = "rows"
 MANIFEST = "manifest.json"

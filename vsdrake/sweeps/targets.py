@@ -29,15 +29,15 @@ from pathlib import Path
 import numpy as np
 
 from vsdrake.config import ConfigError
-from vsdrake.sweeps.schema import typed_value
-from vsdrake.sweeps.version import code_version
-from vsdrake.models.scene import load_scene
-from vsdrake.scenarios.inner_loop import InnerLoopStepScenario, load_inner_loop_scenario, run_inner_loop_step
-from vsdrake.scenarios import mimo, search
 from vsdrake.diagrams.tool_system import ToolScenario
 from vsdrake.diagrams.visual_system import VisualScenario
-from vsdrake.scenarios.registry import apply_overrides
 from vsdrake.errors import InvalidTypeError
+from vsdrake.models.scene import load_scene
+from vsdrake.scenarios import mimo, search
+from vsdrake.scenarios.inner_loop import InnerLoopStepScenario, load_inner_loop_scenario, run_inner_loop_step
+from vsdrake.scenarios.registry import apply_overrides
+from vsdrake.sweeps.schema import typed_value
+from vsdrake.sweeps.version import code_version
 
 __all__ = ["Target", "get_target", "sweepable_scenarios", "to_plain"]
 
@@ -165,8 +165,9 @@ class Target:
     def check_names(self, names, where: str) -> None:
         unknown = sorted(set(names) - set(self._hints))
         if unknown:
-            raise ConfigError(f"{where}: unknown parameter(s) {unknown} for {self.scenario}; "
-                              f"valid names are {self.options}")
+            raise ConfigError(
+                f"{where}: unknown parameter(s) {unknown} for {self.scenario}; valid names are {self.options}"
+            )
 
     def convert(self, kwargs: dict, where: str = "") -> dict:
         """``kwargs`` converted to the option types (``scene`` mappings become a Scene, ...)."""
@@ -194,8 +195,11 @@ class Target:
             config = apply_overrides(load_inner_loop_scenario(), to_plain(kw))
         elif self.kind == "python":
             sig = inspect.signature(self._run_function())
-            missing = [n for n, p in sig.parameters.items() if p.default is p.empty and n not in kw
-                       and p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
+            missing = [
+                n
+                for n, p in sig.parameters.items()
+                if p.default is p.empty and n not in kw and p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)
+            ]
             if missing:
                 raise ConfigError(f"{self.scenario} needs value(s) for {missing}")
             return {**{n: p.default for n, p in sig.parameters.items() if n in self._hints}, **kw}
@@ -264,8 +268,10 @@ def _python_function(scenario: str):
         _, module_name, function_name = scenario.split(":")
         function = getattr(importlib.import_module(module_name), function_name)
     except (ValueError, ImportError, AttributeError) as e:
-        raise ConfigError(f"scenario {scenario!r}: expected python:package.module:function naming an importable "
-                          f"function ({type(e).__name__}: {e})") from None
+        raise ConfigError(
+            f"scenario {scenario!r}: expected python:package.module:function naming an importable "
+            f"function ({type(e).__name__}: {e})"
+        ) from None
     if not callable(function):
         raise ConfigError(f"scenario {scenario!r} is not callable")
     return function

@@ -13,12 +13,21 @@ import os
 import socket
 import time
 import traceback
+
+from vsdrake.errors import VsdrakeError
 from vsdrake.sweeps.spec import _canonical, parse_path
 from vsdrake.sweeps.targets import get_target
-from vsdrake.errors import VsdrakeError
 
-__all__ = ["run_task", "CodeVersionMismatch", "MissingMetricError", "select_metrics", "flatten_scalars",
-           "RUN_INFO_COLUMNS", "OK", "FAILED"]
+__all__ = [
+    "run_task",
+    "CodeVersionMismatch",
+    "MissingMetricError",
+    "select_metrics",
+    "flatten_scalars",
+    "RUN_INFO_COLUMNS",
+    "OK",
+    "FAILED",
+]
 
 OK = "ok"
 FAILED = "failed"
@@ -99,8 +108,10 @@ def select_metrics(metrics: dict, names: list[str] | None) -> dict:
             available = sorted(flatten_scalars(metrics))
             raise MissingMetricError(f"metric {name!r} is not in the results; scalar metrics are {available}") from None
         if not _is_scalar(value):
-            raise MissingMetricError(f"metric {name!r} is a {type(value).__name__}, not a scalar; "
-                                     f"pick an element with {name}[i] or a key with {name}.key")
+            raise MissingMetricError(
+                f"metric {name!r} is a {type(value).__name__}, not a scalar; "
+                f"pick an element with {name}[i] or a key with {name}.key"
+            )
         out[name] = value
     return out
 
@@ -125,8 +136,10 @@ def run_task(payload: dict) -> dict:
     target = get_target(payload["scenario"])
     mine = target.code_version()
     if payload["code_version"] != mine:
-        raise CodeVersionMismatch(f"worker {worker_label()} runs vsdrake code version {mine}, the client "
-                                  f"{payload['code_version']}: install the same vsdrake on every worker")
+        raise CodeVersionMismatch(
+            f"worker {worker_label()} runs vsdrake code version {mine}, the client "
+            f"{payload['code_version']}: install the same vsdrake on every worker"
+        )
     row = {
         "task_key": payload["key"],
         "scenario": payload["scenario"],
@@ -149,8 +162,12 @@ def run_task(payload: dict) -> dict:
         row.update(status=FAILED, error_type="MissingMetricError", error_message=str(e))
         kept = {}
     except Exception as e:  # noqa: BLE001 - a modelling failure becomes a row, not a crashed sweep
-        row.update(status=FAILED, error_type=type(e).__name__, error_message=str(e) or repr(e),
-                   error_traceback=traceback.format_exc()[-_MAX_TRACEBACK:])
+        row.update(
+            status=FAILED,
+            error_type=type(e).__name__,
+            error_message=str(e) or repr(e),
+            error_traceback=traceback.format_exc()[-_MAX_TRACEBACK:],
+        )
         kept = {}
     row.update({f"metric.{k}": v for k, v in kept.items()})
     row["wall_time_s"] = time.perf_counter() - wall0

@@ -33,13 +33,15 @@ PACKAGE_DIR = Path(__file__).resolve().parents[1]
 MODELS_DIR = data_dir("models")
 
 #: Package-relative modules that do not change what a task computes.
-PRESENTATION_ONLY = frozenset({
-    "cli.py",
-    "__main__.py",
-    "sweeps/commands.py",
-    "sweeps/progress.py",
-    "sweeps/report.py",
-})
+PRESENTATION_ONLY = frozenset(
+    {
+        "cli.py",
+        "__main__.py",
+        "sweeps/commands.py",
+        "sweeps/progress.py",
+        "sweeps/report.py",
+    }
+)
 
 #: Distributions whose version changes the numbers a run produces.
 NUMERIC_PACKAGES = ("drake", "numpy", "scipy", "control", "opencv-python-headless")
@@ -57,8 +59,12 @@ def source_files() -> list[tuple[str, Path]]:
     files = []
     for path in sorted(PACKAGE_DIR.rglob("*")):
         rel = path.relative_to(PACKAGE_DIR).as_posix()
-        if (path.suffix in (".py", ".yaml") and "__pycache__" not in rel and rel not in PRESENTATION_ONLY
-                and not rel.startswith("_data/")):  # a wheel's data: hashed below as models/
+        if (
+            path.suffix in (".py", ".yaml")
+            and "__pycache__" not in rel
+            and rel not in PRESENTATION_ONLY
+            and not rel.startswith("_data/")
+        ):  # a wheel's data: hashed below as models/
             files.append((f"vsdrake/{rel}", path))
     if MODELS_DIR.is_dir():
         for path in sorted(MODELS_DIR.rglob("*")):
@@ -90,8 +96,9 @@ def _hashed_version() -> str:
 def git_describe() -> str | None:
     """``git describe --always --dirty`` of the source tree, or None outside a repository."""
     try:
-        r = subprocess.run(["git", "describe", "--always", "--dirty"], cwd=PACKAGE_DIR, capture_output=True,
-                           text=True, timeout=10)
+        r = subprocess.run(
+            ["git", "describe", "--always", "--dirty"], cwd=PACKAGE_DIR, capture_output=True, text=True, timeout=10
+        )
     except (OSError, subprocess.SubprocessError):
         return None
     return r.stdout.strip() or None if r.returncode == 0 else None

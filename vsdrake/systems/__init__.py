@@ -1,4 +1,4 @@
 """Thin Drake LeafSystems wrapping vsdrake's pure functions."""
 
-from vsdrake.systems.maps import CameraAndToolMap, CameraOnRobotMap  # noqa: F401
 from vsdrake.systems.feedforward import IkFeedforward  # noqa: F401,E402
+from vsdrake.systems.maps import CameraAndToolMap, CameraOnRobotMap  # noqa: F401

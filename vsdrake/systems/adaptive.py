@@ -6,9 +6,9 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from vsdrake.control.adaptive import AdaptiveYoulaLaw
+from vsdrake.errors import InvalidArgumentError, InvalidTypeError
 from vsdrake.kinematics import singularity_measure
 from vsdrake.maps.mimo import ToolModel, VisualModel, h_jacobian, hbar, phi, psi_jacobian
-from vsdrake.errors import InvalidArgumentError, InvalidTypeError
 
 __all__ = ["AdaptiveYoulaController"]
 
@@ -53,13 +53,27 @@ class AdaptiveYoulaController(LeafSystem):
     section 7.2.1 (R3 not fed back; docs/errata.md X12).
     """
 
-    def __init__(self, model, q_initial, *, period: float = 0.002, zeta: float = 1.5, omega_n: float = 10.0,
-                 tau_in: float = 0.01, estimate: str = "features", refine: bool = False, feedback_points=None,
-                 dls_measure: str = "kinematic", **dls):
+    def __init__(
+        self,
+        model,
+        q_initial,
+        *,
+        period: float = 0.002,
+        zeta: float = 1.5,
+        omega_n: float = 10.0,
+        tau_in: float = 0.01,
+        estimate: str = "features",
+        refine: bool = False,
+        feedback_points=None,
+        dls_measure: str = "kinematic",
+        **dls,
+    ):
         super().__init__()
         if dls_measure not in ("kinematic", "features"):
-            raise InvalidArgumentError(f"dls_measure must be 'kinematic' (the arm's singularity measure) or 'features' "
-                             f"(J's sigma_min / sigma_1); got {dls_measure!r}")
+            raise InvalidArgumentError(
+                f"dls_measure must be 'kinematic' (the arm's singularity measure) or 'features' "
+                f"(J's sigma_min / sigma_1); got {dls_measure!r}"
+            )
         if isinstance(model, ToolModel):
             self._rank = model.observable_rank
             self._estimate_fn = lambda f, q_prev: hbar(f, model, q_prev, refine=refine)
@@ -71,26 +85,35 @@ class AdaptiveYoulaController(LeafSystem):
         else:
             raise InvalidTypeError(f"model must be a ToolModel or a VisualModel; got {type(model).__name__}")
         params = model.params
-        self._measure_fn = ((lambda q: float(singularity_measure(q, params))) if dls_measure == "kinematic"
-                            else (lambda q: None))
+        self._measure_fn = (
+            (lambda q: float(singularity_measure(q, params))) if dls_measure == "kinematic" else (lambda q: None)
+        )
         self._jacobian_fn = jacobian
         #: indices of the markers whose errors are fed back (default: all)
         points = tuple(range(model.n_points)) if feedback_points is None else tuple(feedback_points)
-        if (not points or len(set(points)) != len(points)
-                or not all(isinstance(i, (int, np.integer)) and not isinstance(i, bool) and 0 <= i < model.n_points
-                           for i in points)):
-            raise InvalidArgumentError(f"feedback_points must be distinct integer marker indices in 0..{model.n_points - 1}; "
-                             f"got {feedback_points!r}")
+        if (
+            not points
+            or len(set(points)) != len(points)
+            or not all(
+                isinstance(i, (int, np.integer)) and not isinstance(i, bool) and 0 <= i < model.n_points for i in points
+            )
+        ):
+            raise InvalidArgumentError(
+                f"feedback_points must be distinct integer marker indices in 0..{model.n_points - 1}; "
+                f"got {feedback_points!r}"
+            )
         self.feedback_points = tuple(int(i) for i in points)
         if len(self.feedback_points) < model.n_points:
             # Only these markers' rows of J (the others weighted 0): their errors get no gain. Two of the
             # three reference points leave the rotation about their line unseen, so the rank drops to 5.
             w = np.zeros(3 * model.n_points)
             for i in self.feedback_points:
-                w[3 * i:3 * i + 3] = 1.0
+                w[3 * i : 3 * i + 3] = 1.0
             self._jacobian_fn = lambda q: w[:, None] * jacobian(q)
-            self._rank = min(self._rank, 3 * len(self.feedback_points) - 1 if len(self.feedback_points) == 2
-                             else 3 * len(self.feedback_points))
+            self._rank = min(
+                self._rank,
+                3 * len(self.feedback_points) - 1 if len(self.feedback_points) == 2 else 3 * len(self.feedback_points),
+            )
         if estimate not in ("features", "encoders"):
             raise InvalidArgumentError(f"estimate must be 'features' or 'encoders'; got {estimate!r}")
         self._estimate = estimate
@@ -108,9 +131,15 @@ class AdaptiveYoulaController(LeafSystem):
         # One discrete state group per output, so every output is a (C++) state output port:
         # loggers and the downstream Adder read them without calling into Python.
         self._groups = {}
-        for name, init in (("filter", np.zeros(nx)), ("q_feedback", np.zeros(6)), ("q_estimate", q_initial),
-                           ("sigma_min", np.zeros(1)), ("damping", np.zeros(1)), ("features_lost", np.zeros(1)),
-                           ("singularity_measure", np.zeros(1))):
+        for name, init in (
+            ("filter", np.zeros(nx)),
+            ("q_feedback", np.zeros(6)),
+            ("q_estimate", q_initial),
+            ("sigma_min", np.zeros(1)),
+            ("damping", np.zeros(1)),
+            ("features_lost", np.zeros(1)),
+            ("singularity_measure", np.zeros(1)),
+        ):
             self._groups[name] = self.DeclareDiscreteState(np.array(init, float))
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update_controller)
         self.DeclareForcedDiscreteUpdateEvent(self._update_controller)  # for tests and single steps
@@ -140,8 +169,9 @@ class AdaptiveYoulaController(LeafSystem):
             x_next, y = self.law.A @ x, self.law.C @ x
         else:
             error = self._desired_port.Eval(context) - f
-            x_next, y, inv = self.law.step(x, self._jacobian_fn(q_est), error, rank=self._rank,
-                                           damping_sigma=self._measure_fn(q_est))
+            x_next, y, inv = self.law.step(
+                x, self._jacobian_fn(q_est), error, rank=self._rank, damping_sigma=self._measure_fn(q_est)
+            )
             discrete_state.set_value(g["sigma_min"], [inv.sigma_min])
             discrete_state.set_value(g["damping"], [inv.lam])
             discrete_state.set_value(g["singularity_measure"], [inv.damping_sigma])

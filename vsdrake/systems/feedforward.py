@@ -7,8 +7,8 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
-from vsdrake.kinematics import IRB4600, RobotParameters, inverse_kinematics, validate_q
 from vsdrake.errors import InvalidArgumentError
+from vsdrake.kinematics import IRB4600, RobotParameters, inverse_kinematics, validate_q
 
 __all__ = ["IkFeedforward"]
 

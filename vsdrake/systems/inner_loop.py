@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from vsdrake.models.irb4600 import IRB4600_ACTUATOR, ActuatorParameters
 from vsdrake.errors import InvalidArgumentError
+from vsdrake.models.irb4600 import IRB4600_ACTUATOR, ActuatorParameters
 
 __all__ = ["FeedbackLinearization", "ActuatorModel", "joint_damping_vector", "motor_electrics"]
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from vsdrake.errors import InvalidArgumentError, InvalidTypeError
 from vsdrake.maps.mimo import (
     ToolModel,
     VisualModel,
@@ -18,7 +19,6 @@ from vsdrake.maps.mimo import (
     tool_points_in_camera,
 )
 from vsdrake.maps.references import reference_tied_features
-from vsdrake.errors import InvalidArgumentError, InvalidTypeError
 
 __all__ = ["CameraOnRobotMap", "CameraAndToolMap", "FramePrediction", "ReferenceTiedTarget"]
 
@@ -28,9 +28,7 @@ class _FeatureMap(LeafSystem):
         super().__init__()
         self._n = n_points
         self._q_port = self.DeclareVectorInputPort(name="q", size=6)
-        self.DeclareVectorOutputPort(
-            "image_features", BasicVector(3 * n_points), self._calc_image_features
-        )
+        self.DeclareVectorOutputPort("image_features", BasicVector(3 * n_points), self._calc_image_features)
         self.DeclareVectorOutputPort("features_valid", BasicVector(n_points), self._calc_features_valid)
         self.DeclareVectorOutputPort("view_margin", BasicVector(1), self._calc_view_margin)
 
@@ -216,8 +214,9 @@ class ReferenceTiedTarget(LeafSystem):
     cut_time : s, optional: the camera feed is cut there (no frame is taken after it).
     """
 
-    def __init__(self, p_BR, p_BI_target, camera, fallback, period: float, num_frames: int = 15,
-                 cut_time: float | None = None):
+    def __init__(
+        self, p_BR, p_BI_target, camera, fallback, period: float, num_frames: int = 15, cut_time: float | None = None
+    ):
         super().__init__()
         self._cut = np.inf if cut_time is None else float(cut_time)
         if not (np.isfinite(period) and period > 0):
@@ -237,11 +236,17 @@ class ReferenceTiedTarget(LeafSystem):
         #: state slices: per-marker sums of the averaged readings, readings per marker, tracks, rms, desired
         ends = np.cumsum([m, n_ref, m, 1, 3 * k])
         self._sum, self._count, self._track, self._rms, self._desired = (
-            slice(0, ends[0]), slice(ends[0], ends[1]), slice(ends[1], ends[2]), ends[2], slice(ends[3], ends[4]))
+            slice(0, ends[0]),
+            slice(ends[0], ends[1]),
+            slice(ends[1], ends[2]),
+            ends[2],
+            slice(ends[3], ends[4]),
+        )
         self._features = self.DeclareVectorInputPort("reference_features", m)
         self._valid = self.DeclareVectorInputPort("reference_valid", n_ref)
-        self._state = self.DeclareDiscreteState(np.r_[np.zeros(m), np.zeros(n_ref), np.full(m, np.nan), np.nan,
-                                                      fallback])
+        self._state = self.DeclareDiscreteState(
+            np.r_[np.zeros(m), np.zeros(n_ref), np.full(m, np.nan), np.nan, fallback]
+        )
         self.DeclareInitializationDiscreteUpdateEvent(self._take)
         self.DeclarePeriodicDiscreteUpdateEvent(float(period), 0.0, self._take)
         ticket = {self.discrete_state_ticket(self._state)}
@@ -274,8 +279,9 @@ class ReferenceTiedTarget(LeafSystem):
                 track[i] = sums[i] / counts[i]
         x[self._sum], x[self._count], x[self._track] = sums.ravel(), counts, track.ravel()
         if np.all(np.isfinite(track)):
-            x[self._desired], _, x[self._rms] = reference_tied_features(track.ravel(), self._p_BR, self._p_BI,
-                                                                         self._camera)
+            x[self._desired], _, x[self._rms] = reference_tied_features(
+                track.ravel(), self._p_BR, self._p_BI, self._camera
+            )
         discrete_state.set_value(self._state, x)
 
     def _calc_desired(self, context, output):

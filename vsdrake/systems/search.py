@@ -22,14 +22,20 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import EventStatus, LeafSystem, ValueProducer
 from pydrake.systems.sensors import ImageRgba8U
 
+from vsdrake.errors import InvalidArgumentError, InvalidTypeError
 from vsdrake.search.algorithm import CameraSearch, SearchResult, SearchState, field_sigma, sigma_function
 from vsdrake.vision.averaging import pictures_needed
 from vsdrake.vision.detection import as_rgb
 from vsdrake.vision.noise_estimation import estimate_noise_sigma
-from vsdrake.errors import InvalidArgumentError, InvalidTypeError
 
-__all__ = ["CameraPosition", "FieldNoiseLevel", "NoiseLevelEstimator", "PicturesNeeded", "CameraSearchDriver",
-           "DriverLog"]
+__all__ = [
+    "CameraPosition",
+    "FieldNoiseLevel",
+    "NoiseLevelEstimator",
+    "PicturesNeeded",
+    "CameraSearchDriver",
+    "DriverLog",
+]
 
 
 class CameraPosition(LeafSystem):
@@ -110,12 +116,15 @@ class NoiseLevelEstimator(LeafSystem):
             value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(0.0), calc=self._calc_estimate),
             prerequisites_of_calc={self.all_input_ports_ticket()},
         )
-        self.DeclareVectorOutputPort("noise_sigma", 1, self._calc_noise_sigma,
-                                     prerequisites_of_calc={self._estimate.ticket()})
+        self.DeclareVectorOutputPort(
+            "noise_sigma", 1, self._calc_noise_sigma, prerequisites_of_calc={self._estimate.ticket()}
+        )
 
     def _calc_estimate(self, context, value):
-        sig = [estimate_noise_sigma(as_rgb(port.Eval(context), self._camera), **self._options)
-               for port in (self._left_port, self._right_port)]
+        sig = [
+            estimate_noise_sigma(as_rgb(port.Eval(context), self._camera), **self._options)
+            for port in (self._left_port, self._right_port)
+        ]
         value.set_value(float(np.mean(sig)))
 
     def _calc_noise_sigma(self, context, output):
@@ -205,16 +214,28 @@ class CameraSearchDriver(LeafSystem):
         Time allowed for one move (s).
     """
 
-    def __init__(self, search: CameraSearch, q_nodes, *, period: float = 0.005, q_tolerance: float = 1e-6,
-                 v_tolerance: float = 1e-4, max_move_time: float = 2.0):
+    def __init__(
+        self,
+        search: CameraSearch,
+        q_nodes,
+        *,
+        period: float = 0.005,
+        q_tolerance: float = 1e-6,
+        v_tolerance: float = 1e-4,
+        max_move_time: float = 2.0,
+    ):
         super().__init__()
         if not isinstance(search, CameraSearch):
             raise InvalidTypeError(f"search must be a CameraSearch; got {type(search).__name__}")
         q_nodes = np.asarray(q_nodes, float)
         if q_nodes.shape != (len(search.nodes), 6) or not np.all(np.isfinite(q_nodes)):
             raise InvalidArgumentError(f"q_nodes must be a finite ({len(search.nodes)}, 6) array; got {q_nodes.shape}")
-        for name, v in (("period", period), ("q_tolerance", q_tolerance), ("v_tolerance", v_tolerance),
-                        ("max_move_time", max_move_time)):
+        for name, v in (
+            ("period", period),
+            ("q_tolerance", q_tolerance),
+            ("v_tolerance", v_tolerance),
+            ("max_move_time", max_move_time),
+        ):
             if not (np.isfinite(v) and v > 0):
                 raise InvalidArgumentError(f"{name} must be a finite number > 0; got {v!r}")
         self._search = search

@@ -18,9 +18,9 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from vsdrake.control.feedback_linearization import ToolFLModel, VisualFLModel
 from vsdrake.control.youla import ParameterRangeError
+from vsdrake.errors import InvalidArgumentError
 from vsdrake.maps.siso import siso_camera_and_tool_inverse, siso_camera_on_robot_inverse
 from vsdrake.systems.switch import BumplessSwitch  # noqa: F401  (re-export)
-from vsdrake.errors import InvalidArgumentError
 
 __all__ = [
     "SisoCameraOnRobot",
@@ -53,13 +53,14 @@ class _SisoCamera(LeafSystem):
         self._alpha = _check_alpha(alpha)
         self._q_port = self.DeclareVectorInputPort(name="q", size=1)
         deps = {self.input_port_ticket(self._q_port.get_index())}
-        self.DeclareVectorOutputPort("image_features", BasicVector(1), self._calc_image_features,
-                                     prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort(
+            "image_features", BasicVector(1), self._calc_image_features, prerequisites_of_calc=deps
+        )
         self.DeclareVectorOutputPort("bearing", BasicVector(1), self._calc_bearing, prerequisites_of_calc=deps)
-        self.DeclareVectorOutputPort("view_margin", BasicVector(1), self._calc_view_margin,
-                                     prerequisites_of_calc=deps)
-        self.DeclareVectorOutputPort("features_valid", BasicVector(1), self._calc_features_valid,
-                                     prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("view_margin", BasicVector(1), self._calc_view_margin, prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort(
+            "features_valid", BasicVector(1), self._calc_features_valid, prerequisites_of_calc=deps
+        )
         for name, size, calc in extra_outputs:
             self.DeclareVectorOutputPort(name, BasicVector(size), calc, prerequisites_of_calc=deps)
 
@@ -144,8 +145,9 @@ class SisoCameraAndTool(_SisoCamera):
     X is the output of Figs. 5.20-5.21.
     """
 
-    def __init__(self, q_V_bar: float, L_VT: float = 4.2, L_t: float = 0.135, F: float = 2.8,
-                 alpha: float = math.radians(120)):
+    def __init__(
+        self, q_V_bar: float, L_VT: float = 4.2, L_t: float = 0.135, F: float = 2.8, alpha: float = math.radians(120)
+    ):
         self.q_V_bar = float(q_V_bar)
         self.L_VT = _check_pos("L_VT", L_VT)
         self.L_t = _check_pos("L_t", L_t)
@@ -184,8 +186,9 @@ class SisoCameraOnRobotInverse(LeafSystem):
         self.phi, self.F = float(phi), _check_pos("F", F)
         self._memo = None
         self._v_port = self.DeclareVectorInputPort(name="desired_features", size=1)
-        self.DeclareVectorOutputPort("q", BasicVector(1), self._calc_q,
-                                     prerequisites_of_calc={self.input_port_ticket(self._v_port.get_index())})
+        self.DeclareVectorOutputPort(
+            "q", BasicVector(1), self._calc_q, prerequisites_of_calc={self.input_port_ticket(self._v_port.get_index())}
+        )
 
     def _calc_q(self, context, output):
         v = float(self._v_port.Eval(context)[0])
@@ -213,8 +216,9 @@ class SisoCameraAndToolInverse(LeafSystem):
         self.q_V_bar, self.L_VT, self.L_t, self.F = float(q_V_bar), float(L_VT), float(L_t), float(F)
         self._memo = None
         self._v_port = self.DeclareVectorInputPort(name="desired_features", size=1)
-        self.DeclareVectorOutputPort("q", BasicVector(1), self._calc_q,
-                                     prerequisites_of_calc={self.input_port_ticket(self._v_port.get_index())})
+        self.DeclareVectorOutputPort(
+            "q", BasicVector(1), self._calc_q, prerequisites_of_calc={self.input_port_ticket(self._v_port.get_index())}
+        )
 
     def _calc_q(self, context, output):
         v = float(self._v_port.Eval(context)[0])
@@ -243,8 +247,12 @@ class FeatureEstimator(LeafSystem):
         super().__init__()
         self.q_V_bar, self.L_VT, self.L_t, self.F = float(q_V_bar), float(L_VT), float(L_t), float(F)
         self._q_port = self.DeclareVectorInputPort(name="q", size=1)
-        self.DeclareVectorOutputPort("estimated_features", BasicVector(1), self._calc_estimated_features,
-                                     prerequisites_of_calc={self.input_port_ticket(self._q_port.get_index())})
+        self.DeclareVectorOutputPort(
+            "estimated_features",
+            BasicVector(1),
+            self._calc_estimated_features,
+            prerequisites_of_calc={self.input_port_ticket(self._q_port.get_index())},
+        )
 
     def _calc_estimated_features(self, context, output):
         q = float(self._q_port.Eval(context)[0])
@@ -279,7 +287,9 @@ class FeedbackLinearizationInterface(LeafSystem):
     def __init__(self, model: VisualFLModel | ToolFLModel, disturbance_estimate: str = "measured"):
         super().__init__()
         if disturbance_estimate not in ("measured", "zero"):
-            raise InvalidArgumentError(f"disturbance_estimate must be 'measured' or 'zero'; got {disturbance_estimate!r}")
+            raise InvalidArgumentError(
+                f"disturbance_estimate must be 'measured' or 'zero'; got {disturbance_estimate!r}"
+            )
         self._model = model
         self._measured = disturbance_estimate == "measured"
         self._U_port = self.DeclareVectorInputPort(name="virtual_input", size=1)
@@ -287,8 +297,9 @@ class FeedbackLinearizationInterface(LeafSystem):
         self._y_port = self.DeclareVectorInputPort(name="image_features", size=1)
         deps = {self.input_port_ticket(p.get_index()) for p in (self._U_port, self._w_port, self._y_port)}
         self.DeclareVectorOutputPort("q_feedback", BasicVector(1), self._calc_q_feedback, prerequisites_of_calc=deps)
-        self.DeclareVectorOutputPort("disturbance_estimate", BasicVector(1), self._calc_disturbance_estimate,
-                                     prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort(
+            "disturbance_estimate", BasicVector(1), self._calc_disturbance_estimate, prerequisites_of_calc=deps
+        )
 
     def _d_hat(self, context, W, Wd):
         if not self._measured:

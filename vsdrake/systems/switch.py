@@ -40,6 +40,7 @@ from pydrake.systems.framework import (
     UnrestrictedUpdateEvent,
     WitnessFunctionDirection,
 )
+
 from vsdrake.errors import InvalidArgumentError
 
 __all__ = ["BumplessSwitch", "MEASURED", "ESTIMATED"]
@@ -98,7 +99,9 @@ class BumplessSwitch(LeafSystem):
         if not (np.isfinite(time_constant) and time_constant > 0):
             raise InvalidArgumentError(f"time_constant must be a finite number of seconds > 0; got {time_constant!r}")
         if period is not None and not (np.isfinite(period) and period > 0):
-            raise InvalidArgumentError(f"period must be None (continuous) or a finite number of seconds > 0; got {period!r}")
+            raise InvalidArgumentError(
+                f"period must be None (continuous) or a finite number of seconds > 0; got {period!r}"
+            )
         self._n = int(size)
         self.time_constant = float(time_constant)
         self.period = None if period is None else float(period)
@@ -113,13 +116,17 @@ class BumplessSwitch(LeafSystem):
         self._active_index = self.DeclareDiscreteState(1)
         state = {self.all_state_ticket()}
         self.DeclareVectorOutputPort(
-            "image_features", BasicVector(self._n), self._calc_image_features,
-            prerequisites_of_calc=state | {self.input_port_ticket(self._meas_port.get_index()),
-                                           self.input_port_ticket(self._est_port.get_index())})
+            "image_features",
+            BasicVector(self._n),
+            self._calc_image_features,
+            prerequisites_of_calc=state
+            | {self.input_port_ticket(self._meas_port.get_index()), self.input_port_ticket(self._est_port.get_index())},
+        )
         self.DeclareStateOutputPort("active_source", self._active_index)
         if self.period is None:
-            self.DeclareVectorOutputPort("transfer_offset", BasicVector(self._n), self._calc_transfer_offset,
-                                         prerequisites_of_calc=state)
+            self.DeclareVectorOutputPort(
+                "transfer_offset", BasicVector(self._n), self._calc_transfer_offset, prerequisites_of_calc=state
+            )
         else:
             self.DeclareStateOutputPort("transfer_offset", self._offset_index)
         self.DeclareInitializationUnrestrictedUpdateEvent(self._initialize)
@@ -132,8 +139,11 @@ class BumplessSwitch(LeafSystem):
         # crosses from negative to non-negative when a switch is due (also when a step lands
         # exactly on margin = 0, where a plain sign test would miss the crossing).
         self._witness = self.MakeWitnessFunction(
-            "switch due (view_margin crossed zero)", WitnessFunctionDirection.kNegativeThenNonNegative,
-            self._switch_witness, UnrestrictedUpdateEvent(self._on_crossing))
+            "switch due (view_margin crossed zero)",
+            WitnessFunctionDirection.kNegativeThenNonNegative,
+            self._switch_witness,
+            UnrestrictedUpdateEvent(self._on_crossing),
+        )
 
     # --- helpers -----------------------------------------------------------------
     def _active(self, context) -> float:

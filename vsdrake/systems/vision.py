@@ -21,6 +21,8 @@ from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 from pydrake.systems.sensors import CameraInfo, ImageRgba8U
 
 from vsdrake.camera.stereo import ZED2, StereoCamera
+from vsdrake.errors import InvalidArgumentError
+from vsdrake.maps import ToolModel, VisualModel, h_map, psi
 from vsdrake.vision.averaging import average_images
 from vsdrake.vision.detection import (
     REFERENCE_MARKERS,
@@ -32,11 +34,15 @@ from vsdrake.vision.detection import (
 )
 from vsdrake.vision.noise import NoiseField, add_image_noise
 from vsdrake.vision.supersampling import bin_window, marker_window_half_size, window_geometry
-from vsdrake.maps import ToolModel, VisualModel, h_map, psi
-from vsdrake.errors import InvalidArgumentError
 
-__all__ = ["ImageNoise", "ImageAverager", "FeaturesFromImages", "SupersampledStereoWindows", "CameraFeedCut",
-           "TrackedPrediction"]
+__all__ = [
+    "ImageNoise",
+    "ImageAverager",
+    "FeaturesFromImages",
+    "SupersampledStereoWindows",
+    "CameraFeedCut",
+    "TrackedPrediction",
+]
 
 
 def _image_value(camera: StereoCamera):
@@ -105,7 +111,9 @@ class ImageNoise(LeafSystem):
         self._image_port = self.DeclareAbstractInputPort("rgb_image", _image_value(camera))
         self._position_port = self.DeclareVectorInputPort(name="camera_position", size=3)
         self.DeclareAbstractOutputPort(
-            "rgb_image", lambda: _image_value(camera), self._calc_noisy_image,
+            "rgb_image",
+            lambda: _image_value(camera),
+            self._calc_noisy_image,
             prerequisites_of_calc={self.all_input_ports_ticket(), self.time_ticket()},
         )
         self.DeclareVectorOutputPort("noise_sigma", BasicVector(1), self._calc_noise_sigma)
@@ -154,8 +162,16 @@ class ImageAverager(LeafSystem):
     Rounding to 8 bits adds 1/sqrt(12) = 0.29 grey levels of noise: sigma_out^2 = sigma^2 / N + 1/12.
     """
 
-    def __init__(self, num_frames: int, period: float, camera: StereoCamera = ZED2, *, mode: str = "block",
-                 motion_size: int = 0, motion_tolerance_px: float = 0.05):
+    def __init__(
+        self,
+        num_frames: int,
+        period: float,
+        camera: StereoCamera = ZED2,
+        *,
+        mode: str = "block",
+        motion_size: int = 0,
+        motion_tolerance_px: float = 0.05,
+    ):
         super().__init__()
         if int(num_frames) != num_frames or num_frames < 1:
             raise InvalidArgumentError(f"num_frames must be an integer >= 1; got {num_frames!r}")
@@ -177,11 +193,15 @@ class ImageAverager(LeafSystem):
         )
         self.DeclarePeriodicUnrestrictedUpdateEvent(float(period), 0.0, self._take_frame)
         self.DeclareAbstractOutputPort(
-            "rgb_image", lambda: _image_value(camera), self._calc_average,
+            "rgb_image",
+            lambda: _image_value(camera),
+            self._calc_average,
             prerequisites_of_calc={self.abstract_state_ticket(self._state)},
         )
         self.DeclareVectorOutputPort(
-            "frames_averaged", BasicVector(1), self._calc_frames_averaged,
+            "frames_averaged",
+            BasicVector(1),
+            self._calc_frames_averaged,
             prerequisites_of_calc={self.abstract_state_ticket(self._state)},
         )
 
@@ -219,8 +239,13 @@ class ImageAverager(LeafSystem):
         count = old["count"] + 1
         new = {"sum": total, "count": count, "mean": old["mean"], "held": old["held"], "ref": None}
         if count >= self._n:  # eq. (1.5): N frames taken, latch their mean and start again
-            new = {"sum": np.zeros_like(total), "count": 0, "mean": average_images([total / count]), "held": count,
-                   "ref": None}
+            new = {
+                "sum": np.zeros_like(total),
+                "count": 0,
+                "mean": average_images([total / count]),
+                "held": count,
+                "ref": None,
+            }
         elif old["held"] < self._n:  # still filling the first batch: show the running mean
             new["mean"], new["held"] = total / count, count
         state.get_mutable_abstract_state(self._state).set_value(new)
@@ -298,11 +323,15 @@ class FeaturesFromImages(LeafSystem):
             prerequisites_of_calc={self.all_input_ports_ticket()},
         )
         self.DeclareVectorOutputPort(
-            "image_features", BasicVector(3 * n), self._calc_image_features,
+            "image_features",
+            BasicVector(3 * n),
+            self._calc_image_features,
             prerequisites_of_calc={self._detection.ticket()},
         )
         self.DeclareVectorOutputPort(
-            "features_valid", BasicVector(n), self._calc_features_valid,
+            "features_valid",
+            BasicVector(n),
+            self._calc_features_valid,
             prerequisites_of_calc={self._detection.ticket()},
         )
 
@@ -333,12 +362,15 @@ class FeaturesFromImages(LeafSystem):
         return self._params
 
     def _calc_detection(self, context, value):
-        predicted = (
-            self._predicted_port.Eval(context) if self._predicted_port.HasValue(context) else self._nominal
-        )
+        predicted = self._predicted_port.Eval(context) if self._predicted_port.HasValue(context) else self._nominal
         detection = detect_stereo_features(
-            self._left_port.Eval(context), self._right_port.Eval(context), self._markers, predicted,
-            self._camera, self._params, roi=self._roi,
+            self._left_port.Eval(context),
+            self._right_port.Eval(context),
+            self._markers,
+            predicted,
+            self._camera,
+            self._params,
+            roi=self._roi,
         )
         value.set_value(detection)
 
@@ -387,8 +419,17 @@ class SupersampledStereoWindows(LeafSystem):
     renderer_name : str
     """
 
-    def __init__(self, camera: StereoCamera, lenses, n_markers: int, *, samples_per_pixel: int = 3,
-                 marker_diameter: float = 0.012, margin_px: float = 12.0, renderer_name: str = "vtk"):
+    def __init__(
+        self,
+        camera: StereoCamera,
+        lenses,
+        n_markers: int,
+        *,
+        samples_per_pixel: int = 3,
+        marker_diameter: float = 0.012,
+        margin_px: float = 12.0,
+        renderer_name: str = "vtk",
+    ):
         super().__init__()
         k = int(samples_per_pixel)
         if k != samples_per_pixel or k < 2:
@@ -403,11 +444,14 @@ class SupersampledStereoWindows(LeafSystem):
         self._lenses = tuple(lenses)
         self._diameter, self._margin, self._renderer = float(marker_diameter), float(margin_px), renderer_name
         self._query_port = self.DeclareAbstractInputPort("geometry_query", AbstractValue.Make(QueryObject()))
-        self._image_ports = [self.DeclareAbstractInputPort(f"{s}_rgb_image", _image_value(camera)) for s in ("left", "right")]
+        self._image_ports = [
+            self.DeclareAbstractInputPort(f"{s}_rgb_image", _image_value(camera)) for s in ("left", "right")
+        ]
         self._predicted_port = self.DeclareVectorInputPort("predicted_features", 3 * self._n)
         for lens, name in enumerate(("left", "right")):
             self.DeclareAbstractOutputPort(
-                f"{name}_rgb_image", lambda: _image_value(camera),
+                f"{name}_rgb_image",
+                lambda: _image_value(camera),
                 lambda context, output, lens=lens: self._calc_image(context, output, lens),
                 prerequisites_of_calc={self.all_input_ports_ticket()},
             )
@@ -434,7 +478,9 @@ class SupersampledStereoWindows(LeafSystem):
 
     def _calc_image(self, context, output, lens: int):
         frame = np.array(as_rgb(self._image_ports[lens].Eval(context), self._camera), dtype=np.uint8)
-        windows = self.windows(self._predicted_port.Eval(context), lens) if self._predicted_port.HasValue(context) else []
+        windows = (
+            self.windows(self._predicted_port.Eval(context), lens) if self._predicted_port.HasValue(context) else []
+        )
         if windows:
             query = self._query_port.Eval(context)
             frame_id, X_BL = self._lenses[lens]

@@ -20,10 +20,10 @@ from vsdrake.vision.detection import (  # noqa: F401
     refine_center,
     silhouette_center,
     silhouette_coverage,
-    sphere_silhouette_fit,
     sphere_image_centre_offset,
+    sphere_silhouette_fit,
     stereo_pairs,
 )
-from vsdrake.vision.supersampling import WindowGeometry, bin_window, marker_window_half_size, window_geometry  # noqa: F401
 from vsdrake.vision.noise import NoiseField, NoiseWell, add_image_noise  # noqa: F401
 from vsdrake.vision.noise_estimation import algorithm1_sigma, estimate_noise_sigma, noise_eigenvalues  # noqa: F401
+from vsdrake.vision.supersampling import WindowGeometry, bin_window, marker_window_half_size, window_geometry  # noqa: F401

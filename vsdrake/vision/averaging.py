@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
 from vsdrake.errors import InvalidArgumentError, InvalidTypeError
 
 __all__ = ["average_images", "pictures_needed", "averaged_sigma"]
@@ -32,7 +33,9 @@ def average_images(frames) -> np.ndarray:
     if isinstance(frames, np.ndarray):
         stack = frames
         if stack.ndim < 3:
-            raise InvalidArgumentError(f"frames must be a sequence of images or an (N, H, W[, C]) array; got shape {stack.shape}")
+            raise InvalidArgumentError(
+                f"frames must be a sequence of images or an (N, H, W[, C]) array; got shape {stack.shape}"
+            )
     else:
         frames = list(frames)
         if not frames:

@@ -173,7 +173,9 @@ class DetectorParams:
         if not 0 < self.gate_fraction < 0.5:
             raise InvalidArgumentError(f"DetectorParams.gate_fraction must be in (0, 0.5); got {self.gate_fraction!r}")
         if self.refine not in _REFINE_METHODS:
-            raise InvalidArgumentError(f"DetectorParams.refine must be one of {sorted(_REFINE_METHODS)}; got {self.refine!r}")
+            raise InvalidArgumentError(
+                f"DetectorParams.refine must be one of {sorted(_REFINE_METHODS)}; got {self.refine!r}"
+            )
         if self.max_shift_px is not None and not self.max_shift_px > 0:
             raise InvalidArgumentError(f"DetectorParams.max_shift_px must be > 0 or None; got {self.max_shift_px!r}")
         if int(self.max_candidates) < 1:
@@ -273,7 +275,9 @@ def _fit_circle(x, y):
 _INSIDE_TOL = 0.4
 
 
-def refine_center(score, u0: float, v0: float, r0: float, *, method: str = "circle", n_rays: int = 32, level: float = 0.3):
+def refine_center(
+    score, u0: float, v0: float, r0: float, *, method: str = "circle", n_rays: int = 32, level: float = 0.3
+):
     """Sub-pixel centre of a marker blob in ``score`` near (u0, v0) with radius ~ ``r0``.
 
     Parameters
@@ -320,8 +324,12 @@ def refine_center(score, u0: float, v0: float, r0: float, *, method: str = "circ
     X = cx + np.cos(theta)[:, None] * radii
     Y = cy + np.sin(theta)[:, None] * radii
     prof = cv2.remap(
-        win.astype(np.float32), X.astype(np.float32), Y.astype(np.float32), cv2.INTER_LINEAR,
-        borderMode=cv2.BORDER_CONSTANT, borderValue=0.0,
+        win.astype(np.float32),
+        X.astype(np.float32),
+        Y.astype(np.float32),
+        cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_CONSTANT,
+        borderValue=0.0,
     )
     above = prof >= t
     # Outermost crossing from above to below t along each ray that starts on the blob.
@@ -392,7 +400,9 @@ def silhouette_coverage(rgb, colour: str, uc: float, vc: float, r_out: float):
     return cover, xx, yy
 
 
-def silhouette_center(rgb, colour: str, u0: float, v0: float, radius: float, *, margin: float = 2.0, iterations: int = 3):
+def silhouette_center(
+    rgb, colour: str, u0: float, v0: float, radius: float, *, margin: float = 2.0, iterations: int = 3
+):
     """Sub-pixel centre of a marker from its silhouette in the non-marker channels.
 
     A pure red (green) marker has zero green and blue (red and blue) whatever its shading,
@@ -468,8 +478,18 @@ def _sphere_coverage_model(u, v, xs, ys, camera: StereoCamera, depth: float, rad
     return np.clip(signed_px * _MODEL_SUBSAMPLES + 0.5, 0.0, 1.0).mean(axis=(-1, -2))
 
 
-def sphere_silhouette_fit(rgb, colour: str, u0: float, v0: float, depth: float, camera: StereoCamera,
-                          diameter: float, *, margin: float = 2.5, f_scale: float = 0.2):
+def sphere_silhouette_fit(
+    rgb,
+    colour: str,
+    u0: float,
+    v0: float,
+    depth: float,
+    camera: StereoCamera,
+    diameter: float,
+    *,
+    margin: float = 2.5,
+    f_scale: float = 0.2,
+):
     """Projection (u, v) of a sphere's centre fitted to its silhouette coverage at a known depth.
 
     The model is the exact image of a sphere of ``diameter`` whose centre lies on the ray
@@ -497,7 +517,10 @@ def sphere_silhouette_fit(rgb, colour: str, u0: float, v0: float, depth: float, 
         start = x.copy()
         res = least_squares(
             lambda p: _sphere_coverage_model(p[0], p[1], xs, ys, camera, depth, 0.5 * diameter) - cs,
-            start, loss="soft_l1", f_scale=f_scale, x_scale=[0.1, 0.1],
+            start,
+            loss="soft_l1",
+            f_scale=f_scale,
+            x_scale=[0.1, 0.1],
         )
         if not res.success or not np.all(np.isfinite(res.x)):
             return None
@@ -576,8 +599,14 @@ def _candidates_in_region(rgb, offset, colour, camera, params, full_shape):
         x1, y1 = min(x + w + pad, w_crop), min(y + h + pad, h_crop)
         blob = (labels[y0:y1, x0:x1] == lab).astype(np.uint8) * 255
         circles = cv2.HoughCircles(
-            cv2.GaussianBlur(blob, (0, 0), 1.0), cv2.HOUGH_GRADIENT, dp=1, minDist=max(2.0, r_min),
-            param1=params.hough_param1, param2=params.hough_param2, minRadius=r_min, maxRadius=r_max,
+            cv2.GaussianBlur(blob, (0, 0), 1.0),
+            cv2.HOUGH_GRADIENT,
+            dp=1,
+            minDist=max(2.0, r_min),
+            param1=params.hough_param1,
+            param2=params.hough_param2,
+            minRadius=r_min,
+            maxRadius=r_max,
         )
         if circles is None:
             continue
@@ -602,13 +631,19 @@ def _candidates_in_region(rgb, offset, colour, camera, params, full_shape):
         u_full, v_full = u + offset[0], v + offset[1]
         margin = max(r, r_est) + params.edge_margin_px * scale
         # A disc that reaches the image border is cut: its centre cannot be trusted.
-        at_edge = (u_full - margin < -0.5) or (v_full - margin < -0.5) or (u_full + margin > W - 0.5) or (
-            v_full + margin > H - 0.5
+        at_edge = (
+            (u_full - margin < -0.5)
+            or (v_full - margin < -0.5)
+            or (u_full + margin > W - 0.5)
+            or (v_full + margin > H - 0.5)
         )
         # A blob cut by a tracking window's border is re-detected on the full frame.
-        cut = (x == 0 and offset[0] > 0) or (y == 0 and offset[1] > 0) or (
-            x + w >= w_crop and offset[0] + w_crop < W
-        ) or (y + h >= h_crop and offset[1] + h_crop < H)
+        cut = (
+            (x == 0 and offset[0] > 0)
+            or (y == 0 and offset[1] > 0)
+            or (x + w >= w_crop and offset[0] + w_crop < W)
+            or (y + h >= h_crop and offset[1] + h_crop < H)
+        )
         out.append([u_full, v_full, r, float(area), _EDGE if at_edge else (_CUT if cut else 0.0)])
     if not out:
         return np.zeros((0, 5))
@@ -616,7 +651,9 @@ def _candidates_in_region(rgb, offset, colour, camera, params, full_shape):
     return out[np.argsort(-out[:, 3])][: params.max_candidates]
 
 
-def find_marker_candidates(image, colour: str, camera: StereoCamera = ZED2, params: DetectorParams = DetectorParams(), *, windows=None):
+def find_marker_candidates(
+    image, colour: str, camera: StereoCamera = ZED2, params: DetectorParams = DetectorParams(), *, windows=None
+):
     """Marker candidates of one colour in one image.
 
     Parameters
@@ -657,7 +694,12 @@ def find_marker_candidates(image, colour: str, camera: StereoCamera = ZED2, para
     allc = allc[np.lexsort((-allc[:, 3], allc[:, 4]))]
     keep = []
     for row in allc:
-        near = [k for k in keep if np.hypot(row[0] - k[0], row[1] - k[1]) < (2.0 * max(row[2], k[2]) if row[4] == _CUT else max(1.0, 0.5 * row[2]))]
+        near = [
+            k
+            for k in keep
+            if np.hypot(row[0] - k[0], row[1] - k[1])
+            < (2.0 * max(row[2], k[2]) if row[4] == _CUT else max(1.0, 0.5 * row[2]))
+        ]
         if not near:
             keep.append(row)
     keep = np.asarray(keep)
@@ -866,7 +908,9 @@ def detect_stereo_features(
         raise InvalidArgumentError("markers must be a non-empty sequence of MarkerSpec")
     pred = np.asarray(predicted, float)
     if pred.size != 3 * len(markers):
-        raise InvalidArgumentError(f"predicted must hold [u_l, u_r, v] for {len(markers)} markers; got shape {pred.shape}")
+        raise InvalidArgumentError(
+            f"predicted must hold [u_l, u_r, v] for {len(markers)} markers; got shape {pred.shape}"
+        )
     pred = pred.reshape(len(markers), 3)
     left = as_rgb(left_image, camera)
     right = as_rgb(right_image, camera)
@@ -894,7 +938,9 @@ def detect_stereo_features(
                 half = params.roi_half_size_px * scale
                 shift_gate = half if shift_gate is None else min(shift_gate, half)
             which, st = assign_markers(
-                feats, index, p,
+                feats,
+                index,
+                p,
                 single_gate_px=params.single_gate_px * scale,
                 max_shift_px=shift_gate,
                 gate_fraction=params.gate_fraction,
@@ -923,10 +969,12 @@ def detect_stereo_features(
                 du_r, dv_r = sphere_image_centre_offset(camera, feats[q][1], cr[j, 1], depth, params.marker_diameter)
                 features[k] -= [float(du_l), float(du_r), 0.5 * float(dv_l + dv_r)]
             elif params.refine == "sphere":  # the exact silhouette at the stereo depth, in each lens (no offset needed)
-                fit_l = sphere_silhouette_fit(left, markers[k].colour, cl[i, 0], cl[i, 1], depth, camera,
-                                              params.marker_diameter)
-                fit_r = sphere_silhouette_fit(right, markers[k].colour, cr[j, 0], cr[j, 1], depth, camera,
-                                              params.marker_diameter)
+                fit_l = sphere_silhouette_fit(
+                    left, markers[k].colour, cl[i, 0], cl[i, 1], depth, camera, params.marker_diameter
+                )
+                fit_r = sphere_silhouette_fit(
+                    right, markers[k].colour, cr[j, 0], cr[j, 1], depth, camera, params.marker_diameter
+                )
                 if fit_l is None or fit_r is None or abs(fit_l[1] - fit_r[1]) > _SPHERE_EPIPOLAR_PX * scale:
                     # never a silently biased centroid: a marker the fit cannot explain is invalid
                     features[k] = np.nan

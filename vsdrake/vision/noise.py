@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
+
 from vsdrake.errors import InvalidArgumentError, InvalidTypeError
 
 __all__ = ["NoiseWell", "NoiseField", "add_image_noise", "as_generator"]

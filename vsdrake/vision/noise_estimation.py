@@ -36,6 +36,7 @@ import cv2
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 from scipy.stats import gamma
+
 from vsdrake.errors import InvalidArgumentError, InvalidTypeError
 
 __all__ = ["estimate_noise_sigma", "noise_eigenvalues", "algorithm1_sigma", "auto_stride"]

@@ -120,16 +120,19 @@ def window_geometry(camera: StereoCamera, u: float, v: float, half: int, samples
     cy = np.array([y0 - 0.5, y0 - 0.5, y1 + 0.5, y1 + 0.5])
     rv = ray(cx, cy) @ R_LV
     extent = float(np.max(np.abs(rv[:, :2] / rv[:, 2:3])))
+
     # Virtual pixel pitch: the smallest span of one sensor pixel in V's normalised plane (at the
     # window's corners, along both axes) over k, so that every sensor pixel holds >= k x k rays.
     def plane(px, py):
         r = ray(px, py) @ R_LV
         return r[..., :2] / r[..., 2:3]
 
-    spans = np.concatenate([
-        np.linalg.norm(plane(cx + 1.0, cy) - plane(cx, cy), axis=1),
-        np.linalg.norm(plane(cx, cy + 1.0) - plane(cx, cy), axis=1),
-    ])
+    spans = np.concatenate(
+        [
+            np.linalg.norm(plane(cx + 1.0, cy) - plane(cx, cy), axis=1),
+            np.linalg.norm(plane(cx, cy + 1.0) - plane(cx, cy), axis=1),
+        ]
+    )
     pitch = float(spans.min()) / k
     size = int(np.ceil(2 * extent / pitch)) + 2
     focal = 1.0 / pitch
