@@ -17,7 +17,7 @@ import yaml
 
 from vsdrake.errors import VsdrakeError
 
-__all__ = ["ConfigError", "from_dict", "load_yaml"]
+__all__ = ["ConfigError", "convert_value", "from_dict", "load_yaml"]
 
 
 class ConfigError(VsdrakeError, ValueError):
@@ -28,7 +28,7 @@ def _type_name(t) -> str:
     return getattr(t, "__name__", str(t))
 
 
-def _convert(value, hint, path: str):
+def convert_value(value, hint, path: str):
     origin = typing.get_origin(hint)
     args = typing.get_args(hint)
     if hint is typing.Any:
@@ -38,11 +38,11 @@ def _convert(value, hint, path: str):
             return None
         alternatives = [a for a in args if a is not type(None)]
         if len(alternatives) == 1:  # X | None: X's own error says what is wrong, with its key path
-            return _convert(value, alternatives[0], path)
+            return convert_value(value, alternatives[0], path)
         errors = []
         for a in alternatives:
             try:
-                return _convert(value, a, path)
+                return convert_value(value, a, path)
             except ConfigError as e:
                 errors.append(str(e))
         raise ConfigError(
@@ -56,15 +56,15 @@ def _convert(value, hint, path: str):
         if origin is tuple and args and args[-1] is not Ellipsis:
             if len(value) != len(args):
                 raise ConfigError(f"{path}: expected {len(args)} values, got {len(value)}")
-            return tuple(_convert(v, a, f"{path}[{i}]") for i, (v, a) in enumerate(zip(value, args)))
+            return tuple(convert_value(v, a, f"{path}[{i}]") for i, (v, a) in enumerate(zip(value, args)))
         item = args[0] if args else typing.Any
-        seq = [_convert(v, item, f"{path}[{i}]") for i, v in enumerate(value)]
+        seq = [convert_value(v, item, f"{path}[{i}]") for i, v in enumerate(value)]
         return tuple(seq) if origin is tuple else seq
     if origin is dict:
         if not isinstance(value, dict):
             raise ConfigError(f"{path}: expected a mapping, got {type(value).__name__}")
         kt, vt = args if args else (typing.Any, typing.Any)
-        return {_convert(k, kt, path): _convert(v, vt, f"{path}.{k}") for k, v in value.items()}
+        return {convert_value(k, kt, path): convert_value(v, vt, f"{path}.{k}") for k, v in value.items()}
     if hint is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(f"{path}: expected a number, got {type(value).__name__} {value!r}")
@@ -100,7 +100,7 @@ def from_dict(cls, data: dict, path: str = ""):
     for name, f in fields.items():
         sub = f"{path}.{name}" if path else name
         if name in data:
-            kwargs[name] = _convert(data[name], hints[name], sub)
+            kwargs[name] = convert_value(data[name], hints[name], sub)
         elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
             raise ConfigError(f"{sub}: required key is missing")
     try:

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from vsdrake.diagrams.tool_system import TargetError, ToolScenario, build_tool_system, view_margin_px
+from vsdrake.diagrams.tool_system import TargetError, ToolScenario, build_tool_system
 from vsdrake.kinematics import forward_kinematics, singularity_measure
 from vsdrake.maps.mimo import ToolModel, h_jacobian, h_map, tool_points_in_camera
 from vsdrake.models.scene import load_scene
@@ -201,9 +201,9 @@ def test_rendered_features_options(scene):
 def test_view_margin_sign_and_continuity(scene, model):
     q = scene.q_T_target()
     p = tool_points_in_camera(q, model)
-    m = view_margin_px(p, model.camera)
+    m = model.camera.view_margin(p)
     assert m > 0
-    assert view_margin_px(p * [1, 1, -1], model.camera) < 0  # behind the camera
+    assert model.camera.view_margin(p * [1, 1, -1]) < 0  # behind the camera
 
 
 def test_scenario_bad_names_and_options():

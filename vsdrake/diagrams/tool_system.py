@@ -64,7 +64,6 @@ __all__ = [
     "build_tool_system",
     "set_initial_conditions",
     "simulate_tool",
-    "view_margin_px",
     "TOOL_LOGGED_OUTPUTS",
 ]
 
@@ -189,11 +188,6 @@ class ToolScenario:
         return scene
 
 
-def view_margin_px(p_C, camera) -> float:
-    """:meth:`StereoCamera.view_margin` (kept for callers of the earlier function)."""
-    return camera.view_margin(p_C)
-
-
 class _FedBackValid(LeafSystem):
     """features_valid of the fed-back features: the detector's while measuring, all ones while estimating.
 
@@ -231,7 +225,6 @@ def build_tool_system(
     meshcat=None,
     *,
     features: str = "model",
-    inner_loop: str = "plant",
     camera: StereoCamera | None = None,
     detector_options: dict | None = None,
     supersample: int | None = None,
@@ -267,8 +260,6 @@ def build_tool_system(
         FeaturesFromImages measures the features (subsystems ``camera_left``,
         ``camera_right``, ``tool_feature_detector``); the cell and inner loops are then
         in the tool system's own builder (no nested ``inner_loop`` diagram).
-    inner_loop : {"plant"}
-        The MultibodyPlant inner loops of :func:`build_inner_loop` (the only option so far).
     camera : StereoCamera, optional
         ``"rendered"`` only: the rig's intrinsics, the model camera at another resolution
         (default ``ZED2``, 1920 x 1080). Detected features are rescaled to the model
@@ -295,8 +286,6 @@ def build_tool_system(
     """
     check_feature_options(features, camera, detector_options, supersample)
     supersample = resolve_supersample(features, supersample)
-    if inner_loop != "plant":
-        raise InvalidArgumentError(f"inner_loop must be 'plant'; got {inner_loop!r}")
     scene = scenario.resolved_scene()
     q_V = scene.q_V_nominal() if scenario.q_V_deg is None else np.deg2rad(np.asarray(scenario.q_V_deg, float))
     model = ToolModel.from_scene(scene, q_V=q_V)

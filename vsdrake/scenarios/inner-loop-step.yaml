@@ -11,4 +11,3 @@ max_step: 0.001
 accuracy: 0.001                 # used by the error-controlled integrators
 feedback_linearization: drake   # C++ InverseDynamics; "python" = the reference LeafSystem
 log_period: 0.001
-random_seed: 0

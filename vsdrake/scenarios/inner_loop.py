@@ -46,7 +46,6 @@ class InnerLoopStepScenario:
     accuracy: float = 1e-3
     feedback_linearization: str = "drake"
     log_period: float = 1e-3
-    random_seed: int = 0
 
     def __post_init__(self):
         for key in ("q_start_deg", "q_target_deg", "d_q_deg"):

@@ -47,7 +47,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -444,10 +443,6 @@ def plot_switch(config, r: SisoResponse, *, t_max: float | None = None):
 # ----------------------------------------------------------------------------- run
 
 
-def _smoke() -> bool:
-    return os.environ.get("VSDRAKE_SMOKE", "") not in ("", "0")
-
-
 def run(
     name: str, *, out: Path, zetas: list[float] | None = None, method: str | None = None, duration: float | None = None
 ) -> dict:
@@ -464,7 +459,7 @@ def run(
     method : str, optional
         One of :data:`METHODS`; default: the config's methods (ml, ml_ff, fl).
     duration : float, optional
-        Simulated seconds per response (default: the config's; 1 s with VSDRAKE_SMOKE=1).
+        Simulated seconds per response (default: the config's).
 
     Returns
     -------
@@ -479,8 +474,6 @@ def run(
     zetas = list(cfg.zetas if zetas is None else zetas)
     if not zetas or any(not (np.isfinite(z) and z > 0) for z in zetas):
         raise ParameterRangeError(f"every zeta must be > 0; got {zetas}")
-    if duration is None and _smoke():
-        duration = 1.0
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
 

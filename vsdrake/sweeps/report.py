@@ -23,8 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
+from vsdrake.config import from_dict as typed
 from vsdrake.sweeps import store
-from vsdrake.sweeps.schema import typed
 from vsdrake.sweeps.spec import ReportSpec, SweepError, SweepFile, _normalise
 
 __all__ = ["Report", "load_results", "success_mask", "robust_range", "curve_stats", "write_report"]

@@ -17,7 +17,7 @@ direction. A parameter name is an option (``zeta``), an entry of a mapping optio
 (``plant_tool_robot_scale.L2``, ``scene.camera.position``) or an element of a list option
 (``d_q_deg[1]``, ``scene.camera.position[2]``).
 
-Seeds: random draws and the scenario's own seed (``seed`` / ``random_seed``, when it has one
+Seeds: random draws and the scenario's own seed (``seed``, when it has one
 and the sweep does not set it) come from ``numpy.random.SeedSequence`` over the sweep's
 ``seed``, the parameter name and the sample index; with ``common_random_numbers: false``
 also over the task's axis values. They never depend on the order tasks run or finish in.
@@ -39,8 +39,8 @@ import numpy as np
 import yaml
 
 from vsdrake.config import ConfigError
+from vsdrake.config import from_dict as _typed
 from vsdrake.resources import data_dir
-from vsdrake.sweeps.schema import typed as _typed
 from vsdrake.sweeps.targets import Target, get_target, to_plain
 
 __all__ = [

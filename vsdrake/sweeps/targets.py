@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vsdrake.config import ConfigError
+from vsdrake.config import ConfigError, convert_value
 from vsdrake.diagrams.tool_system import ToolScenario
 from vsdrake.diagrams.visual_system import VisualScenario
 from vsdrake.errors import InvalidTypeError
@@ -36,7 +36,6 @@ from vsdrake.models.scene import load_scene
 from vsdrake.scenarios import mimo, search
 from vsdrake.scenarios.inner_loop import InnerLoopStepScenario, load_inner_loop_scenario, run_inner_loop_step
 from vsdrake.scenarios.registry import apply_overrides
-from vsdrake.sweeps.schema import typed_value
 from vsdrake.sweeps.version import code_version
 
 __all__ = ["Target", "get_target", "sweepable_scenarios", "to_plain"]
@@ -134,7 +133,7 @@ class Target:
     @property
     def seed_option(self) -> str | None:
         """The option that seeds the scenario's random numbers, if it has one."""
-        for name in ("seed", "random_seed"):
+        for name in ("seed",):
             if name in self._hints:
                 return name
         return None
@@ -176,7 +175,7 @@ class Target:
         out = {}
         for name, value in kwargs.items():
             try:
-                out[name] = typed_value(value, self._hints[name], name)
+                out[name] = convert_value(value, self._hints[name], name)
             except ConfigError as e:
                 raise ConfigError(f"{prefix}{e}") from None
         return out
