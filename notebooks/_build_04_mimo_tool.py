@@ -101,6 +101,23 @@ CELLS = [
         """
     ),
     md("## 3. tool-scenario-1 (Table 7.1 scenario 1, Fig. 7.1)"),
+    md(
+        """
+        The short way: `vsdrake.run` is `vsdrake run` as a function (the same registry, options and
+        outputs); the result carries the metrics, the logged series and the run's plots.
+        """
+    ),
+    code(
+        r"""
+        import vsdrake
+
+        r = vsdrake.run("tool-scenario-1", duration=0.6 if SMOKE else 2.0)
+        print({k: r.metrics[k] for k in ("settling_time_s", "final_position_error_mm", "stable")},
+              "series:", r.series["tool_robot.state"].shape, "claims passed:", r.claims_passed)
+        r.plot();
+        """
+    ),
+    md("The building blocks underneath: the scenario, the simulated diagram and its metrics."),
     code(
         r"""
         duration = 0.6 if SMOKE else 2.0

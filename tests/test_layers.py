@@ -8,7 +8,7 @@ Layers, lowest first (docs/architecture.md):
 2. ``systems``: the LeafSystems;
 3. ``diagrams``: the builders (each with its parameter dataclass), the simulation;
 4. ``scenarios``: definitions, metrics, plots;
-5. ``sweeps``, ``cli``, the top-level API.
+5. ``sweeps``, ``cli``, ``api`` and the lazy top-level API (``vsdrake.run``).
 
 A module may import its own layer or a lower one; subpackages of one layer must not import each other in
 a circle; layers 0-1 never import pydrake; and imports of vsdrake modules sit at the top of a module (a
@@ -31,7 +31,7 @@ LAYERS = (
     ("systems",),
     ("diagrams",),
     ("scenarios",),
-    ("sweeps", "cli", "__main__", "__init__"),
+    ("sweeps", "cli", "api", "__main__", "__init__"),
 )
 RANK = {name: rank for rank, names in enumerate(LAYERS) for name in names}
 NO_PYDRAKE = set(LAYERS[0] + LAYERS[1])

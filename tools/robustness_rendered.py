@@ -17,8 +17,9 @@ process per case:
   mount error of 2 mm / 0.2 deg in random directions, per scenario; and three tool-scenario-1 runs
   with, besides, the bolt anywhere in the workpiece's reach (x 2.65-3.1 m, y +-0.25 m) and the start
   offset uniform in +-20 deg per joint from the target joints.
-- link-length cases are also run over 3 s: even with exact (model) features a 5 % link error is
-  still being corrected at 2 s (the table's model-feature columns).
+- link-length cases are also run over 3 s (with eq. 6.34 read on the feature Jacobian, errata X4's earlier
+  reading, ``--set dls_measure=features``, a 5 % link error was still being corrected at 2 s even with
+  exact model features).
 
 The checks are the headline rows' (``vsdrake.scenarios.headline.HEADLINE_RUNS``). Writes
 ``OUT/robustness.json`` and prints a Markdown table (docs/sequence.md quotes it). Each run's outputs

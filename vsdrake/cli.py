@@ -300,6 +300,7 @@ def run_scenario(
     print(format_claims(claims), file=stream)
     metrics = dict(metrics)
     metrics["_claims_passed"] = all(c["passed"] for c in claims)
+    metrics["_claims"] = claims
     return metrics
 
 

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vsdrake.config import ConfigError
 from vsdrake.control.metrics import is_stable, overshoot_pct, settling_time
 from vsdrake.diagrams.tool_system import ToolScenario, simulate_tool
 from vsdrake.diagrams.visual_system import VisualScenario, simulate_visual
@@ -152,7 +153,7 @@ def tool_scenario(name: str, *, duration: float | None = None, **overrides) -> T
     valid = (set(ToolScenario.__dataclass_fields__) - {"q_start_deg"}) | {"bolt", "start_offset_deg"}
     bad = sorted(set(overrides) - valid)
     if bad:
-        raise InvalidArgumentError(f"unknown option(s) {bad} for {name}; valid options: {sorted(valid)}")
+        raise ConfigError(f"unknown option(s) {bad} for {name}; valid options: {sorted(valid)}")
     kw = dict(overrides)
     bolt = kw.pop("bolt", None)
     start_offset = kw.pop("start_offset_deg", None)
@@ -437,7 +438,7 @@ def visual_scenario(name: str, *, duration: float | None = None, **overrides):
     valid = set(VisualScenario.__dataclass_fields__)
     bad = sorted(set(overrides) - valid)
     if bad:
-        raise InvalidArgumentError(f"unknown option(s) {bad} for {name}; valid options: {sorted(valid)}")
+        raise ConfigError(f"unknown option(s) {bad} for {name}; valid options: {sorted(valid)}")
     kw = dict(overrides)
     kw.setdefault("d_q_deg", [1.0] * 6 if name.startswith("visual-scenario-2") else [0.0] * 6)
     if name in TABLE_7_2:
