@@ -136,20 +136,20 @@ def scenario_ratio(features: str, duration: float, repeat: int, profile: bool = 
         "final_position_error_mm": best["final_position_error_mm"],
     }
     if profile:
-        import vsdrake.scenarios.mimo as mimo
+        import vsdrake.diagrams.simulation as simulation
 
-        advance = mimo.advance_recorded
+        advance = simulation.advance_recorded
 
         def timed_advance(*a, **k):  # count only what runs during the timed advance (wall_time_s)
             prof.seconds.clear()
             return advance(*a, **k)
 
-        mimo.advance_recorded = timed_advance
+        simulation.advance_recorded = timed_advance
         try:
             with _Profiler() as prof:
                 m = run("tool-scenario-1", duration=duration, features=features, plots=False, **overrides)
         finally:
-            mimo.advance_recorded = advance
+            simulation.advance_recorded = advance
         wall = m["wall_time_s"]
         out["profile_wall_s"] = wall
         out["profile_python_s"] = {k: round(v, 4) for k, v in sorted(prof.seconds.items(), key=lambda kv: -kv[1])}
