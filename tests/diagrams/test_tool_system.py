@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from vsdrake.diagrams.tool_system import TargetError, ToolScenario, build_tool_system
+from vsdrake.diagrams.tool_system import TargetError, ToolScenario, build_tool_system, simulate_tool
 from vsdrake.kinematics import forward_kinematics, singularity_measure
 from vsdrake.maps.mimo import ToolModel, h_jacobian, h_map, tool_points_in_camera
 from vsdrake.models.scene import load_scene
@@ -496,3 +496,40 @@ def test_rendered_hand_over_from_out_of_view(scene):
     assert sw["to"] == "measured" and frame <= sw["t_s"] <= frame + 0.004 and sw["output_jump_px"] < 1e-9
     assert np.all(np.isfinite(s["image_features"])) and m["longest_markers_lost_s"] == 0.0
     assert m["stable"] and m["final_position_error_mm"] < 20.0  # measured 8.3 mm at 0.3 s (model: 4.4)
+
+
+def _tip_heights_mm(dut, series, scene):
+    """Height of the true tool tip above the bolt (the workpiece surface), mm, over the run."""
+    X = scene.X_VT @ forward_kinematics(series["tool_robot.state"][:, :6], dut.plant_tool_params)
+    tip = X[:, :3, 3] + scene.tool.length * X[:, :3, 2]
+    X_target = scene.X_VT @ dut.X_TTe_target
+    tip_target = X_target[:3, 3] + scene.tool.length * X_target[:3, 2]
+    return (tip[:, 2] - tip_target[2]) * 1e3
+
+
+@pytest.mark.slow
+def test_an_approach_pose_keeps_the_tool_above_the_workpiece_with_a_long_link(scene):
+    """With the true L4 5 % long, the feedforward (IK of the nominal model) drives the tip ~25 mm below the
+    bolt's surface (the plant has no contact: in a cell, a crash, and through the camera I2 is hidden under
+    the surface, errata V11 part 8). With ``approach_m = 0.05`` the feedforward aims 50 mm back along the
+    tool axis and the visual feedback closes the rest: the tip stays within a few millimetres of the surface
+    (measured 2.3 mm below it at worst: the feedback overshoots the 50 mm it closes by a few per cent, as
+    tool-scenario-2's 6.6 % overshoot; a shaped final approach would remove that, not built) and still
+    ends on the bolt."""
+    from vsdrake.scenarios.mimo import tool_metrics, tool_scenario
+
+    rows = {}
+    for approach in (0.0, 0.05):
+        sc = tool_scenario("tool-scenario-2", plant_tool_robot_scale={"L4": 1.05}, approach_m=approach)
+        dut, s, wall = simulate_tool(sc)
+        m = tool_metrics(dut, s, sc, wall)
+        rows[approach] = (_tip_heights_mm(dut, s, sc.resolved_scene()).min(), m["max_position_error_last_0_5_s_mm"])
+    print(f"\nlowest tip height above the surface (mm), held error (mm): {rows}")
+    assert rows[0.0][0] < -20.0  # the dissertation's feedforward: below the surface
+    assert rows[0.05][0] > -5.0
+    assert rows[0.05][1] < 1.0
+
+
+def test_approach_is_validated():
+    with pytest.raises(ValueError, match=r"approach_m must be a distance in \[0, 0.5\] m"):
+        ToolScenario(q_start_deg=[0.0] * 6, approach_m=-0.01)

@@ -27,6 +27,7 @@ from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Adder, ConstantVectorSource, MatrixGain
 
 from vsdrake.camera.stereo import StereoCamera
+from vsdrake.config import ConfigError
 from vsdrake.control.adaptive import DEFAULT_DELTA, DEFAULT_LAMBDA_MAX, DEFAULT_SIGMA_TH
 from vsdrake.control.youla import feedforward_filter
 from vsdrake.diagrams.rendered_features import (
@@ -137,6 +138,10 @@ class ToolScenario:
     tool_target: str | None = None
     #: Frames of R1..R3 averaged by the reference-tied target (the camera is still during the run).
     reference_frames: int = 15
+    #: Approach (m): the feedforward (IK of the model, section 6.1.2) aims this far back along the tool axis
+    #: from the target, above the bolt, and the visual feedback closes the rest. 0: the dissertation's
+    #: feedforward to the target itself (with a long true link the tool then ends below the workpiece surface).
+    approach_m: float = 0.0
 
     @property
     def plant_tool_params(self):
@@ -156,6 +161,12 @@ class ToolScenario:
             raise InvalidArgumentError(f"q_V_deg must be None or 6 finite angles; got {self.q_V_deg!r}")
         if self.switch not in ("sampled", "continuous"):
             raise InvalidArgumentError(f"switch must be 'sampled' or 'continuous'; got {self.switch!r}")
+        if not (
+            isinstance(self.approach_m, (int, float)) and np.isfinite(self.approach_m) and 0 <= self.approach_m <= 0.5
+        ):
+            raise ConfigError(
+                f"approach_m must be a distance in [0, 0.5] m along the tool axis; got {self.approach_m!r}"
+            )
         if self.camera_cut_s is not None and not (np.isfinite(self.camera_cut_s) and self.camera_cut_s >= 0):
             raise InvalidArgumentError(f"camera_cut_s must be None or a time >= 0 s; got {self.camera_cut_s!r}")
         if self.camera_mount_error is not None:
@@ -207,6 +218,13 @@ class _FedBackValid(LeafSystem):
             output.SetFromVector(self._detected.Eval(context))
         else:
             output.SetFromVector(np.ones(self._n))
+
+
+def _along_tool(d: float) -> np.ndarray:
+    """A translation by ``d`` m along the ee z axis (the tool axis, toward the tip)."""
+    T = np.eye(4)
+    T[2, 3] = d
+    return T
 
 
 def _target_joints(X_TTe, q_start, params):
@@ -494,7 +512,12 @@ def build_tool_system(
     t_fwd = builder.AddNamedSystem(
         "t_forward", to_linear_system(feedforward_filter(scenario.tau_in, scenario.tau_forward), n_channels=6)
     )
-    builder.Connect(src("q_ff_step", q_target - q0).get_output_port(), t_fwd.get_input_port())
+    q_ff = (
+        q_target
+        if scenario.approach_m == 0
+        else _target_joints(X_target @ _along_tool(-scenario.approach_m), q0, IRB4600)
+    )
+    builder.Connect(src("q_ff_step", q_ff - q0).get_output_port(), t_fwd.get_input_port())
     q_ref = builder.AddNamedSystem("tool_q_ref", Adder(3, 6))
     builder.Connect(src("q_T_start", q0).get_output_port(), q_ref.get_input_port(0))
     builder.Connect(t_fwd.get_output_port(), q_ref.get_input_port(1))
