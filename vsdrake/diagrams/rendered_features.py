@@ -418,9 +418,15 @@ def validate_run_options(scenario) -> None:
         )
 
 
-def dls_options(scenario) -> dict:
-    """The AdaptiveYoulaController's eq. (6.34) keywords from a scenario's dls_* fields."""
+def controller_options(scenario) -> dict:
+    """The AdaptiveYoulaController's keywords from a ToolScenario / VisualScenario: its period, eq. (6.14)'s
+    zeta and omega_n, tau_in, the estimate source and eq. (6.34)'s dls_* fields."""
     return dict(
+        period=scenario.controller_period,
+        zeta=scenario.zeta,
+        omega_n=scenario.omega_n,
+        tau_in=scenario.tau_in,
+        estimate=scenario.estimate,
         lambda_max=scenario.dls_lambda_max,
         delta=scenario.dls_delta,
         sigma_th=scenario.dls_sigma_th,

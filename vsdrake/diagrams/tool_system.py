@@ -39,7 +39,7 @@ from vsdrake.diagrams.rendered_features import (
     add_tracked_prediction,
     attach_run_handles,
     check_feature_options,
-    dls_options,
+    controller_options,
     initialize_frame_holds,
     mount_error_lens_poses,
     rendered_detector_kwargs,
@@ -460,16 +460,7 @@ def build_tool_system(
 
     controller = builder.AddNamedSystem(
         "adaptive_youla_controller",
-        AdaptiveYoulaController(
-            model,
-            q0,
-            period=scenario.controller_period,
-            zeta=scenario.zeta,
-            omega_n=scenario.omega_n,
-            tau_in=scenario.tau_in,
-            estimate=scenario.estimate,
-            **dls_options(scenario),
-        ),
+        AdaptiveYoulaController(model, q0, **controller_options(scenario)),
     )
     if tool_target == "references":
         desired = builder.AddNamedSystem(

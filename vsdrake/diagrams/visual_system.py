@@ -32,7 +32,7 @@ from vsdrake.diagrams.rendered_features import (
     add_tracked_prediction,
     attach_run_handles,
     check_feature_options,
-    dls_options,
+    controller_options,
     initialize_frame_holds,
     mount_error_lens_poses,
     rendered_detector_kwargs,
@@ -316,17 +316,7 @@ def build_visual_system(
         builder.Connect(held_valid, tracked.GetInputPort("tracked_valid"))
     controller = builder.AddNamedSystem(
         "adaptive_youla_controller",
-        AdaptiveYoulaController(
-            model,
-            q0,
-            period=scenario.controller_period,
-            zeta=scenario.zeta,
-            omega_n=scenario.omega_n,
-            tau_in=scenario.tau_in,
-            feedback_points=scenario.feedback_points,
-            estimate=scenario.estimate,
-            **dls_options(scenario),
-        ),
+        AdaptiveYoulaController(model, q0, feedback_points=scenario.feedback_points, **controller_options(scenario)),
     )
     desired = src("desired_features", psi(q_bar, model))
     builder.Connect(features_port, controller.GetInputPort("image_features"))
