@@ -146,3 +146,16 @@ def test_vsdrake_imports_are_at_the_top_of_each_module():
 )
 def test_unit_of_a_module(case, expected):
     assert _unit(case) == expected
+
+
+def test_no_module_imports_another_modules_private_names():
+    private = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        if "_data" in path.parts:
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("vsdrake"):
+                for a in node.names:
+                    if a.name.startswith("_"):
+                        private.append(f"{path.relative_to(PACKAGE.parent)}:{node.lineno}: {node.module}.{a.name}")
+    assert not private, "imports of private names:\n" + "\n".join(private)

@@ -13,10 +13,10 @@ ROOT = Path(__file__).resolve().parents[2]
 
 @pytest.mark.slow
 def test_bench_sweep_runs(tmp_path):
-    from vsdrake.sweeps.version import ENV_OVERRIDE, _hashed_version
+    from vsdrake.sweeps.version import ENV_OVERRIDE, hashed_version
 
     out = tmp_path / "bench.json"
-    env = dict(os.environ, **{ENV_OVERRIDE: f"{_hashed_version()}-pinned"})  # the tree may be edited meanwhile
+    env = dict(os.environ, **{ENV_OVERRIDE: f"{hashed_version()}-pinned"})  # the tree may be edited meanwhile
     subprocess.run(
         [
             sys.executable,

@@ -20,10 +20,10 @@ REPO = HERE.parents[1]
 
 
 def env():
-    from vsdrake.sweeps.version import ENV_OVERRIDE, _hashed_version
+    from vsdrake.sweeps.version import ENV_OVERRIDE, hashed_version
 
     e = dict(os.environ)
-    e.setdefault(ENV_OVERRIDE, f"{_hashed_version()}-pinned")  # the tree may be edited while the tests run
+    e.setdefault(ENV_OVERRIDE, f"{hashed_version()}-pinned")  # the tree may be edited while the tests run
     e["PYTHONPATH"] = os.pathsep.join([str(HERE), e.get("PYTHONPATH", "")]).rstrip(os.pathsep)
     return e
 

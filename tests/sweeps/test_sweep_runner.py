@@ -23,12 +23,12 @@ def client():
 
     from distributed import Client, LocalCluster
 
-    from vsdrake.sweeps.version import ENV_OVERRIDE, _hashed_version
+    from vsdrake.sweeps.version import ENV_OVERRIDE, hashed_version
 
     # Pin the code version for client and workers alike: the tree may be edited while the
     # tests run, and a worker the nanny restarts would otherwise (rightly) refuse the tasks.
     previous = os.environ.get(ENV_OVERRIDE)
-    os.environ[ENV_OVERRIDE] = f"{_hashed_version()}-pinned"
+    os.environ[ENV_OVERRIDE] = f"{hashed_version()}-pinned"
     cluster = LocalCluster(
         n_workers=2,
         threads_per_worker=1,

@@ -16,7 +16,7 @@ def test_code_version_follows_the_sources(tmp_path, monkeypatch):
     monkeypatch.delenv(version.ENV_OVERRIDE, raising=False)
 
     def current():
-        version._hashed_version.cache_clear()
+        version.hashed_version.cache_clear()
         return version.code_version()
 
     try:
@@ -33,4 +33,4 @@ def test_code_version_follows_the_sources(tmp_path, monkeypatch):
         monkeypatch.setenv(version.ENV_OVERRIDE, "release-1.0")
         assert version.code_version() == "release-1.0"
     finally:
-        version._hashed_version.cache_clear()
+        version.hashed_version.cache_clear()

@@ -388,7 +388,8 @@ def tool_metrics(dut, series, scenario: ToolScenario, wall: float) -> dict:
     }
 
 
-def _plot(out, series, dut, scenario):
+def plot_tool_run(out, series, dut, scenario, name: str):
+    """The tool run's pose response and joint / feature errors (cf. Fig. 7.1), titled ``name``."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -418,7 +419,7 @@ def _plot(out, series, dut, scenario):
     at = X_target[:3, 2] * 0.1
     ax.quiver(*X_target[:3, 3], *at, color="r")
     ax.set_title("tool pose (Fig. 7.1 d)")
-    fig.suptitle("tool-scenario-1: end-effector pose response (cf. Fig. 7.1)")
+    fig.suptitle(f"{name}: end-effector pose response (cf. Fig. 7.1)")
     save_figure(out, fig, "tool_pose.png")
 
     fig, axs = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
@@ -456,7 +457,7 @@ def visual_scenario(name: str, *, duration: float | None = None, **overrides):
     return VisualScenario(**kw)
 
 
-def _plot_visual(out, series, name, scenario):
+def plot_visual_run(out, series, name, scenario):
     """Feature trajectories of R1..R3 against their targets (cf. Figs. 7.5-7.8)."""
     import matplotlib
 
@@ -605,12 +606,12 @@ def run(
         scenario = visual_scenario(name, duration=duration, **kw)
         dut, series, wall = simulate_visual(scenario, meshcat=meshcat, features=features)
         metrics = visual_metrics(dut, series, scenario, wall)
-        plot = lambda d: _plot_visual(d, series, name, scenario)  # noqa: E731
+        plot = lambda d: plot_visual_run(d, series, name, scenario)  # noqa: E731
     else:
         scenario = tool_scenario(name, duration=duration, **kw)
         dut, series, wall = simulate_tool(scenario, meshcat=meshcat, features=features)
         metrics = tool_metrics(dut, series, scenario, wall)
-        plot = lambda d: _plot(d, series, dut, scenario)  # noqa: E731
+        plot = lambda d: plot_tool_run(d, series, dut, scenario, name)  # noqa: E731
     metrics.update(scenario=name, features=features, dissertation_claims=DISSERTATION_CLAIMS.get(name, {}))
     if name.endswith("-printed"):
         _printed_flags(name, metrics, dut)

@@ -68,7 +68,7 @@ from vsdrake.kinematics import UnreachablePoseError, forward_kinematics, inverse
 from vsdrake.maps.mimo import ToolModel, VisualModel, points_in_camera_visual, tool_points_in_camera
 from vsdrake.models.scene import load_scene
 from vsdrake.models.scene import look_at as look_at_pose
-from vsdrake.scenarios.mimo import _plot, _plot_visual, tool_metrics, tool_scenario, visual_metrics
+from vsdrake.scenarios.mimo import plot_tool_run, plot_visual_run, tool_metrics, tool_scenario, visual_metrics
 from vsdrake.scenarios.output import json_safe, save_figure, write_metrics, write_timeseries
 from vsdrake.scenarios.search import CameraLocation, locate_camera
 from vsdrake.search.algorithm import FieldEnvironment
@@ -363,7 +363,7 @@ def _plot_stage2(out, series, scenario, q_target):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    _plot_visual(out, series, "full-sequence stage 2", scenario)
+    plot_visual_run(out, series, "full-sequence stage 2", scenario)
     t = series["t"]
     fig, axs = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
     axs[0].plot(t, np.rad2deg(series["camera_robot.state"][:, :6] - q_target))
@@ -707,7 +707,7 @@ def run(
         m = _stage3_metrics(dut, series, scenario, wall, q_V=q_V, features=features)
         write_timeseries(sub, series["t"], {k: v for k, v in series.items() if k != "t"})
         if plots:
-            _plot(sub, series, dut, scenario)
+            plot_tool_run(sub, series, dut, scenario, "full-sequence stage 3")
         state["stage3_series"] = series
         summary["handover"]["stage3"] = m["handover"]
         return m

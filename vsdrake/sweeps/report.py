@@ -25,7 +25,7 @@ import numpy as np
 
 from vsdrake.config import from_dict as typed
 from vsdrake.sweeps import store
-from vsdrake.sweeps.spec import ReportSpec, SweepError, SweepFile, _normalise
+from vsdrake.sweeps.spec import ReportSpec, SweepError, SweepFile, normalise_name
 
 __all__ = ["Report", "load_results", "success_mask", "robust_range", "curve_stats", "write_report"]
 
@@ -49,7 +49,7 @@ def _report_spec(directory: Path) -> tuple[ReportSpec, str | None]:
     path = directory / store.SWEEP_COPY
     try:
         data = yaml.safe_load(path.read_text()) if path.is_file() else {}
-        return typed(SweepFile, _normalise(data or {"scenario": "?"})).report, None
+        return typed(SweepFile, normalise_name(data or {"scenario": "?"})).report, None
     except Exception as e:  # noqa: BLE001 - an old or hand-edited sweep.yaml: report without its report block
         return ReportSpec(), f"the report block of {path} was not used: {e}"
 

@@ -37,10 +37,10 @@ import yaml
 
 from vsdrake.sweeps import store
 from vsdrake.sweeps.progress import Progress
-from vsdrake.sweeps.spec import SweepError, SweepFile, Task, _canonical, expand, load_sweep
+from vsdrake.sweeps.spec import SweepError, SweepFile, Task, canonical_json, expand, load_sweep
 from vsdrake.sweeps.targets import get_target, to_plain
 from vsdrake.sweeps.task import FAILED, OK, CodeVersionMismatch, run_task
-from vsdrake.sweeps.version import _hashed_version, git_describe
+from vsdrake.sweeps.version import git_describe, hashed_version
 
 __all__ = ["SweepResult", "plan", "run_sweep", "default_workers", "CONNECT_TIMEOUT_S"]
 
@@ -289,7 +289,7 @@ def _failure_row(task: Task, version: str, error_type: str, message: str) -> dic
         "error_traceback": None,
         "sample": task.sample,
         "seed": task.seed,
-        "kwargs_json": _canonical(task.kwargs),
+        "kwargs_json": canonical_json(task.kwargs),
     }
     row.update({f"param.{k}": v for k, v in task.params.items()})
     row.update(wall_time_s=None, cpu_time_s=None, worker=None, started_at=None, ended_at=None)
@@ -377,7 +377,7 @@ def run_sweep(
             if mismatched:
                 # The sources may have changed while the cluster started: hash them again, and
                 # re-plan if this client now agrees with the workers (nothing has run yet).
-                _hashed_version.cache_clear()
+                hashed_version.cache_clear()
                 fresh = {s: get_target(s).code_version() for s in scenarios}
                 if fresh != versions:
                     versions = fresh

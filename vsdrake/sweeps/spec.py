@@ -330,7 +330,7 @@ class Task:
         }
 
 
-def _canonical(value) -> str:
+def canonical_json(value) -> str:
     return json.dumps(value, sort_keys=True, separators=(",", ":"), allow_nan=True)
 
 
@@ -340,7 +340,7 @@ def _stable_int(text: str) -> int:
 
 def task_hash(scenario: str, kwargs: dict, metrics, code_version: str) -> str:
     """24 hex digits of SHA-256 over the task's scenario, plain kwargs, kept metrics and code version."""
-    text = _canonical({"scenario": scenario, "kwargs": kwargs, "metrics": metrics, "code": code_version})
+    text = canonical_json({"scenario": scenario, "kwargs": kwargs, "metrics": metrics, "code": code_version})
     return hashlib.sha256(text.encode()).hexdigest()[:24]
 
 
@@ -468,18 +468,18 @@ def expand(sweep: SweepFile, code_version: str | None = None, studies: list[str]
             raise SweepError(f"{where}: {count} tasks exceed the limit of {_MAX_TASKS}")
         for point in points:
             axis_params = {p: to_plain(v) for (p, _), v in zip(axes, point)}
-            point_entropy = [] if sweep.common_random_numbers else [_stable_int(_canonical(axis_params))]
+            point_entropy = [] if sweep.common_random_numbers else [_stable_int(canonical_json(axis_params))]
             for k in range(samples):
                 params = dict(axis_params)
                 for p, spec in randoms:
                     rng = np.random.default_rng(np.random.SeedSequence([sweep.seed, _stable_int(p), *point_entropy, k]))
                     params[p] = to_plain(spec.draw(rng))
                 if not sweep.common_random_numbers and randoms:
-                    entropy = [sweep.seed, _stable_int(_canonical(params)), k]
+                    entropy = [sweep.seed, _stable_int(canonical_json(params)), k]
                 else:
                     entropy = [sweep.seed, *point_entropy, k]
                 seed = _draw_seed(entropy) if inject_seed else None
-                label = f"{where}, point {_canonical(params)}"
+                label = f"{where}, point {canonical_json(params)}"
                 try:
                     kwargs = _apply(target, to_plain(base), params, specs, label)
                     if seed is not None:
@@ -512,7 +512,7 @@ def expand(sweep: SweepFile, code_version: str | None = None, studies: list[str]
 
 
 # -- loading ---------------------------------------------------------------------------------
-def _normalise(data: dict) -> dict:
+def normalise_name(data: dict) -> dict:
     """Shorthand: a parameter given as a bare list is ``{values: [...]}``."""
     data = copy.deepcopy(data)
 
@@ -535,7 +535,7 @@ def sweep_from_dict(data: dict, name: str = "sweep") -> SweepFile:
     if not isinstance(data, dict):
         raise SweepError(f"a sweep file is a mapping; got {type(data).__name__}")
     try:
-        sweep = _typed(SweepFile, _normalise(data))
+        sweep = _typed(SweepFile, normalise_name(data))
     except ConfigError as e:
         raise SweepError(str(e)) from None
     if not sweep.name:

@@ -15,7 +15,7 @@ import time
 import traceback
 
 from vsdrake.errors import VsdrakeError
-from vsdrake.sweeps.spec import _canonical, parse_path
+from vsdrake.sweeps.spec import canonical_json, parse_path
 from vsdrake.sweeps.targets import get_target
 
 __all__ = [
@@ -150,7 +150,7 @@ def run_task(payload: dict) -> dict:
         "error_traceback": None,
         "sample": int(payload["sample"]),
         "seed": payload["seed"],
-        "kwargs_json": _canonical(payload["kwargs"]),
+        "kwargs_json": canonical_json(payload["kwargs"]),
     }
     row.update({f"param.{k}": v for k, v in payload["params"].items()})
     started = _utc_now()

@@ -78,11 +78,11 @@ ENV_OVERRIDE = "VSDRAKE_CODE_VERSION"
 
 def code_version() -> str:
     """``"<vsdrake version>+<hash>"`` of this process's vsdrake sources, models and numeric packages."""
-    return os.environ.get(ENV_OVERRIDE) or _hashed_version()
+    return os.environ.get(ENV_OVERRIDE) or hashed_version()
 
 
 @functools.lru_cache(maxsize=1)
-def _hashed_version() -> str:
+def hashed_version() -> str:
     h = hashlib.sha256()
     for label, path in source_files():
         h.update(label.encode())
