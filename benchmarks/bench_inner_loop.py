@@ -47,7 +47,7 @@ def main(argv=None):
             if best is None or m["wall_time_s"] < best["wall_time_s"]:
                 best = m
         results[name] = {
-            "realtime_factor": best["realtime_factor"],
+            "real_time_factor": best["real_time_factor"],
             "wall_time_s": best["wall_time_s"],
             "sim_time_s": best["sim_time_s"],
             "derivative_evaluations": best["derivative_evaluations"],
@@ -56,13 +56,13 @@ def main(argv=None):
         }
         r = results[name]
         print(
-            f"{name:<24} {r['realtime_factor']:>10.2f} {r['wall_time_s']:>8.3f} {r['derivative_evaluations']:>7d} "
+            f"{name:<24} {r['real_time_factor']:>10.2f} {r['wall_time_s']:>8.3f} {r['derivative_evaluations']:>7d} "
             f"{r['max_deviation_from_T_inner_pct_of_step']:>18.4f}"
         )
-    ratio = results["drake_fl_rk2_1ms"]["realtime_factor"] / results["python_fl_rk2_1ms"]["realtime_factor"]
+    ratio = results["drake_fl_rk2_1ms"]["real_time_factor"] / results["python_fl_rk2_1ms"]["real_time_factor"]
     print(
         f"\nC++ InverseDynamics vs Python FeedbackLinearization: {ratio:.2f}x faster; goal >= 10x real time: "
-        f"{'PASS' if results['drake_fl_rk2_1ms']['realtime_factor'] >= 10 else 'FAIL'}"
+        f"{'PASS' if results['drake_fl_rk2_1ms']['real_time_factor'] >= 10 else 'FAIL'}"
     )
     results["ratio_drake_over_python_fl"] = ratio
     if args.profile:

@@ -213,7 +213,7 @@ def run_inner_loop_step(config: InnerLoopStepScenario | None = None, *, out=None
         "feedback_linearization": config.feedback_linearization,
         "wall_time_s": wall,
         "sim_time_s": config.duration,
-        "realtime_factor": config.duration / wall if wall > 0 else float("inf"),
+        "real_time_factor": config.duration / wall if wall > 0 else float("inf"),
         **stats,
     }
     if out is not None:

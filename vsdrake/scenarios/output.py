@@ -3,37 +3,20 @@
 from __future__ import annotations
 
 import json
-import math
 import os
 from pathlib import Path
 
 import numpy as np
 
 from vsdrake.errors import InvalidArgumentError
+from vsdrake.plain import to_plain
 
 __all__ = ["write_metrics", "write_timeseries", "save_figure", "json_safe"]
 
 
 def json_safe(value):
-    """Convert numpy scalars/arrays and non-finite floats to JSON (inf -> "inf", nan -> null)."""
-    if isinstance(value, dict):
-        return {str(k): json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [json_safe(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return json_safe(value.tolist())
-    if isinstance(value, (np.bool_, bool)):
-        return bool(value)
-    if isinstance(value, (np.integer,)):
-        return int(value)
-    if isinstance(value, (float, np.floating)):
-        v = float(value)
-        if math.isnan(v):
-            return None
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return v
-    return value
+    """``value`` for ``json.dumps``: :func:`vsdrake.plain.to_plain` with NaN -> null and +-inf -> "inf" / "-inf"."""
+    return to_plain(value, json=True)
 
 
 def _atomic_write(path: Path, text: str) -> None:

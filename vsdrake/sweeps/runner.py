@@ -35,10 +35,11 @@ from pathlib import Path
 
 import yaml
 
+from vsdrake.plain import to_plain
 from vsdrake.sweeps import store
 from vsdrake.sweeps.progress import Progress
 from vsdrake.sweeps.spec import SweepError, SweepFile, Task, canonical_json, expand, load_sweep
-from vsdrake.sweeps.targets import get_target, to_plain
+from vsdrake.sweeps.targets import get_target
 from vsdrake.sweeps.task import FAILED, OK, CodeVersionMismatch, run_task
 from vsdrake.sweeps.version import git_describe, hashed_version
 

@@ -40,8 +40,9 @@ import yaml
 
 from vsdrake.config import ConfigError
 from vsdrake.config import from_dict as _typed
+from vsdrake.plain import to_plain
 from vsdrake.resources import data_dir
-from vsdrake.sweeps.targets import Target, get_target, to_plain
+from vsdrake.sweeps.targets import Target, get_target
 
 __all__ = [
     "GridSpec",

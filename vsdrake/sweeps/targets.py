@@ -26,41 +26,21 @@ import typing
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
 from vsdrake.config import ConfigError, convert_value
 from vsdrake.diagrams.tool_system import ToolScenario
 from vsdrake.diagrams.visual_system import VisualScenario
 from vsdrake.errors import InvalidTypeError
 from vsdrake.models.scene import load_scene
+from vsdrake.plain import to_plain
 from vsdrake.scenarios import mimo, search
 from vsdrake.scenarios.inner_loop import InnerLoopStepScenario, load_inner_loop_scenario, run_inner_loop_step
 from vsdrake.scenarios.registry import apply_overrides
 from vsdrake.sweeps.version import code_version
 
-__all__ = ["Target", "get_target", "sweepable_scenarios", "to_plain"]
+__all__ = ["Target", "get_target", "sweepable_scenarios"]
 
 #: run() keywords that are not scenario options.
 _NOT_OPTIONS = {"name", "out", "meshcat", "plots"}
-
-
-def to_plain(value):
-    """Dataclasses, numpy arrays and scalars as plain JSON-able Python values (tuples as lists)."""
-    if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return {f.name: to_plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
-    if isinstance(value, dict):
-        return {str(k): to_plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [to_plain(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return to_plain(value.tolist())
-    if isinstance(value, np.bool_):
-        return bool(value)
-    if isinstance(value, np.integer):
-        return int(value)
-    if isinstance(value, np.floating):
-        return float(value)
-    return value
 
 
 @functools.lru_cache(maxsize=1)
