@@ -28,10 +28,16 @@ def test_the_claims_of_a_headline_run_come_back():
 
 
 def test_bad_names_and_options_are_vsdrake_errors():
-    with pytest.raises(VsdrakeError, match="unknown scenario 'tool-scenario-9'; valid names: .*tool-scenario-1"):
+    with pytest.raises(ConfigError, match="unknown scenario 'tool-scenario-9'; available: .*tool-scenario-1"):
         vsdrake.run("tool-scenario-9")
     with pytest.raises(ConfigError, match="zetta"):
         vsdrake.run("tool-scenario-1", zetta=2.0, duration=0.1)
+
+
+def test_a_used_output_directory_is_refused(tmp_path):
+    (tmp_path / "timeseries.csv").write_text("t\n0\n")
+    with pytest.raises(VsdrakeError, match="is not empty: its files would mix with this run's"):
+        vsdrake.run("tool-scenario-1", duration=0.1, out=tmp_path)
 
 
 def test_list_scenarios_is_the_registry():
@@ -46,6 +52,8 @@ def test_read_timeseries_inverts_write_timeseries(tmp_path):
     write_timeseries(tmp_path, t, {"x": x, "s": t**2})
     got = vsdrake.read_timeseries(tmp_path / "timeseries.csv")
     assert set(got) == {"t", "x", "s"}
+    (tmp_path / "empty.csv").write_text("t,x[0],x[1]\n")
+    assert vsdrake.read_timeseries(tmp_path / "empty.csv")["x"].shape == (0, 2)
     np.testing.assert_allclose(got["t"], t)
     np.testing.assert_allclose(got["x"], x)
     np.testing.assert_allclose(got["s"], t**2)

@@ -24,14 +24,15 @@ import numpy as np
 
 from vsdrake.cli import run_scenario
 from vsdrake.errors import InvalidArgumentError
-from vsdrake.scenarios.registry import scenarios as _registered
+from vsdrake.scenarios.registry import get_scenario
+from vsdrake.scenarios.registry import scenarios as registered_scenarios
 
 __all__ = ["Result", "run", "list_scenarios", "read_timeseries"]
 
 
 def list_scenarios() -> dict[str, str]:
     """Registered scenario name -> one-line description (what ``vsdrake list`` shows)."""
-    return {name: entry.description for name, entry in _registered().items()}
+    return {name: entry.description for name, entry in registered_scenarios().items()}
 
 
 def read_timeseries(path) -> dict[str, np.ndarray]:
@@ -39,7 +40,7 @@ def read_timeseries(path) -> dict[str, np.ndarray]:
     ``name[1]``, ... joined into one (samples x n) array under ``name``."""
     path = Path(path)
     header = path.read_text().split("\n", 1)[0].strip().split(",")
-    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2).reshape(-1, len(header))  # (0, n) if no rows
     series: dict[str, np.ndarray] = {}
     vectors: dict[str, list[int]] = {}
     for k, name in enumerate(header):
@@ -116,12 +117,19 @@ def run(
     """Run scenario ``name`` (see :func:`list_scenarios`) and return its :class:`Result`.
 
     ``options`` are the scenario's fields (``vsdrake run NAME --set KEY=VALUE``); a bad name or value raises
-    a :class:`~vsdrake.config.ConfigError` that lists the valid ones. ``quiet`` keeps the printed summary
+    a :class:`~vsdrake.errors.VsdrakeError` (``ConfigError`` for names and options) that lists the valid ones.
+    ``out`` must be new or empty, so ``Result.series`` and ``Result.plots`` are this run's alone. ``quiet`` keeps the printed summary
     in ``Result.log`` instead of printing it.
     """
-    if name not in _registered():
-        raise InvalidArgumentError(f"unknown scenario {name!r}; valid names: {sorted(_registered())}")
+    get_scenario(name)  # an unknown name: ConfigError with the valid names
+    if zetas is not None and np.ndim(zetas) == 0:
+        zetas = [zetas]
     out = Path(tempfile.mkdtemp(prefix=f"vsdrake-{name}-")) if out is None else Path(out)
+    if out.is_dir() and any(out.iterdir()):
+        raise InvalidArgumentError(
+            f"out={str(out)!r} is not empty: its files would mix with this run's; give a new or empty directory "
+            "(or out=None for a temporary one)"
+        )
     buffer = io.StringIO()
     stream = buffer if quiet else None
     with redirect_stdout(buffer) if quiet else nullcontext():

@@ -234,3 +234,29 @@ def test_models_used_above_are_consistent(scene):
     vm = VisualModel.from_scene(scene)
     qv = scene.q_V_nominal()
     assert_allclose(psi(qv + dq, vm) - psi(qv, vm), psi_jacobian(qv, vm) @ dq, atol=2e-2)
+
+
+def test_a_degenerate_view_is_damped_even_when_the_arm_is_far_from_a_singularity():
+    """With lambda from the arm's measure (``damping_sigma``, errata X4), J's own sigma_min / sigma_1 still
+    damps below FEATURE_GUARD (a view that is degenerate for a camera reason); at the reference scene's
+    working conditioning (0.0052 and up) it does not."""
+    from vsdrake.control.adaptive import FEATURE_GUARD
+
+    rng = np.random.default_rng(0)
+    U, _ = np.linalg.qr(rng.normal(size=(9, 9)))
+    V, _ = np.linalg.qr(rng.normal(size=(6, 6)))
+
+    def J(ratio):
+        s = np.array([1000.0, 300.0, 40.0, 12.0, 10.0, 1000.0 * ratio])
+        return U[:, :6] @ np.diag(s) @ V.T
+
+    arm = 0.12  # undamped by eq. 6.34
+    assert dls_inverse(J(0.0052), damping_sigma=arm).lam == 0.0
+    assert dls_inverse(J(2e-3), damping_sigma=arm).lam == 0.0
+    guard_th, guard_delta = FEATURE_GUARD
+    assert dls_inverse(J(guard_th / 2), damping_sigma=arm).lam == pytest.approx(0.01)  # lambda_max
+    mid = dls_inverse(J(guard_th + guard_delta / 2), damping_sigma=arm)
+    assert mid.lam == pytest.approx(0.005, rel=1e-9)
+    assert mid.damping_sigma == arm and mid.sigma_min == pytest.approx(guard_th + guard_delta / 2)
+    # without damping_sigma: eq. 6.34 on J itself, as before
+    assert dls_inverse(J(0.0052)).lam == pytest.approx(0.01 * (1 - (0.0052 - 0.001) / 0.01))

@@ -58,6 +58,7 @@ __all__ = [
     "DEFAULT_LAMBDA_MAX",
     "DEFAULT_DELTA",
     "DEFAULT_SIGMA_TH",
+    "FEATURE_GUARD",
     "smooth_damping",
     "DlsInverse",
     "dls_inverse",
@@ -74,6 +75,11 @@ DEFAULT_LAMBDA_MAX = 0.01
 DEFAULT_DELTA = 0.01
 #: sigma_th on the normalised scale sigma/sigma_1 (not given in the dissertation; stated here)
 DEFAULT_SIGMA_TH = 1e-3
+#: Guard for a feature Jacobian that is near-singular for a camera reason (e.g. markers along one viewing ray)
+#: while the arm is not: with ``damping_sigma`` given, eq. (6.34) is also applied to J's own sigma_min / sigma_1
+#: with this (sigma_th, delta), and the larger lambda is used. 1e-3 is five times below J's smallest value at any
+#: working pose of the reference scene (J_H 0.0052-0.0057, J_Psi 0.0074), so it acts only on degenerate views.
+FEATURE_GUARD = (1e-4, 9e-4)
 
 
 def _check_positive(name, value, allow_zero=False):
@@ -160,7 +166,8 @@ def dls_inverse(
         Scale for eq. (6.34)'s thresholds; default sigma_1 of this J.
     damping_sigma : float, optional
         The (normalised) sigma_min that eq. (6.34) is evaluated at, e.g. the arm's
-        :func:`~vsdrake.kinematics.singularity_measure`; default this J's sigma_min / scale.
+        :func:`~vsdrake.kinematics.singularity_measure`; default this J's sigma_min / scale. When given,
+        J's own sigma_min / scale still damps below :data:`FEATURE_GUARD` (a degenerate view).
     """
     J = np.asarray(J, float)
     if J.ndim != 2 or J.shape[0] < J.shape[1]:
@@ -181,6 +188,9 @@ def dls_inverse(
     if not (np.isfinite(measure) and measure >= 0):
         raise InvalidArgumentError(f"damping_sigma must be None or a finite number >= 0; got {damping_sigma!r}")
     lam = smooth_damping(measure, lambda_max=lambda_max, delta=delta, sigma_th=sigma_th)
+    if damping_sigma is not None:  # the camera-side guard (FEATURE_GUARD)
+        guard_th, guard_delta = FEATURE_GUARD
+        lam = max(lam, smooth_damping(sigma_min, lambda_max=lambda_max, delta=guard_delta, sigma_th=guard_th))
     lam_abs = lam * scale
     with np.errstate(divide="ignore", invalid="ignore"):
         gains = np.where(s_r > 0, s_r / (s_r**2 + lam_abs**2), 0.0)  # eq. (6.32); 0/0 -> 0

@@ -225,9 +225,7 @@ def run_inner_loop_step(config: InnerLoopStepScenario | None = None, *, out=None
 
 
 def _plot(out, t, q, ref, ee, config):
-    import matplotlib
 
-    matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)

@@ -390,9 +390,6 @@ def tool_metrics(dut, series, scenario: ToolScenario, wall: float) -> dict:
 
 def plot_tool_run(out, series, dut, scenario, name: str):
     """The tool run's pose response and joint / feature errors (cf. Fig. 7.1), titled ``name``."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     scene = dut.scene
@@ -459,9 +456,6 @@ def visual_scenario(name: str, *, duration: float | None = None, **overrides):
 
 def plot_visual_run(out, series, name, scenario):
     """Feature trajectories of R1..R3 against their targets (cf. Figs. 7.5-7.8)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     t = series["t"]

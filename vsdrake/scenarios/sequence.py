@@ -358,9 +358,6 @@ def _stage2_metrics(dut, series, scenario, wall, *, loc, q_target, X_VC, look_at
 
 
 def _plot_stage2(out, series, scenario, q_target):
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     plot_visual_run(out, series, "full-sequence stage 2", scenario)

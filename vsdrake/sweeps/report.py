@@ -196,9 +196,6 @@ def _hashable(df, col):
 
 def write_report(directory, out=None) -> Report:
     """Write ``report/index.html`` (+ PNG, CSV) for sweep directory ``directory``; return a :class:`Report`."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import pandas as pd
 
