@@ -31,8 +31,8 @@ The designs of chapter 5 are provided as functions:
 :func:`model_linearization_tool_design`   eq. 5.76 with K1 of eq. 5.74
 ========================================  =====================================
 
-:func:`to_linear_system` realises a transfer function as a Drake
-``LinearSystem`` (block-diagonal over n channels).
+:func:`tf_realization` gives a transfer function's minimal realisation (block-diagonal over n
+channels); :func:`vsdrake.systems.linear.to_linear_system` makes it a Drake ``LinearSystem``.
 """
 
 from __future__ import annotations
