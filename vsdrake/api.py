@@ -39,8 +39,10 @@ def read_timeseries(path) -> dict[str, np.ndarray]:
     """A ``timeseries.csv`` as {column: array}: ``t`` and scalar columns 1-D, vector columns ``name[0]``,
     ``name[1]``, ... joined into one (samples x n) array under ``name``."""
     path = Path(path)
-    header = path.read_text().split("\n", 1)[0].strip().split(",")
-    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2).reshape(-1, len(header))  # (0, n) if no rows
+    text = path.read_text()
+    header = text.split("\n", 1)[0].strip().split(",")
+    has_rows = any(line.strip() for line in text.splitlines()[1:])
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2) if has_rows else np.empty((0, len(header)))
     series: dict[str, np.ndarray] = {}
     vectors: dict[str, list[int]] = {}
     for k, name in enumerate(header):

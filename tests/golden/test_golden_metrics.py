@@ -149,15 +149,18 @@ def test_dissertation_layout_reproduces_the_metrics_frozen_before_the_layout_cha
     assert not changed, "\n".join(changed[:60])
 
 
-MIMO = [n for n in FAST if n.startswith(("tool-scenario", "visual-scenario"))]
+#: The reference scene's MIMO scenarios (the printed ones take the same code path; their exact equality with the
+#: current golden file is checked above).
+MIMO = [n for n in FAST if n.startswith(("tool-scenario", "visual-scenario")) and not n.endswith("-printed")]
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", MIMO)
 def test_feature_dls_reading_reproduces_the_metrics_frozen_before_the_kinematic_one(name, this_repository, tmp_path):
     """docs/errata.md X4: eq. (6.34)'s lambda now follows the arm's singularity measure; with
-    ``dls_measure=features`` (lambda from the feature Jacobian's sigma_min / sigma_1, as before) every MIMO
-    scenario reproduces the file frozen before that change to the last digit (only new keys may appear)."""
+    ``dls_measure=features`` (lambda from the feature Jacobian's sigma_min / sigma_1, as before) the reference
+    scene's MIMO scenarios reproduce the file frozen before that change to the last digit (only new keys may
+    appear)."""
     before = freeze_golden.load_golden(freeze_golden.BEFORE_KINEMATIC_DLS)["scenarios"][name]["metrics"]
     now = freeze_golden.run_scenario_metrics(name, workdir=tmp_path, extra_args=["--set", "dls_measure=features"])
     changed = [d for d in freeze_golden.diff(before, now, name) if ": new (" not in d]
