@@ -29,7 +29,7 @@ run (an interrupted table loses nothing), and a failed run is reported in its ro
 Usage::
 
     python tools/robustness_rendered.py [--out results/robustness] [--jobs 2] [--only tool-scenario-1] [--case mount]
-        [--set KEY=JSON ...]   (an option added to every case, e.g. dls_lambda_max=0: eq. 6.34's damping off)
+        [--set KEY=VALUE ...]   (an option added to every case, e.g. dls_lambda_max=0: eq. 6.34's damping off)
 """
 
 from __future__ import annotations
@@ -49,6 +49,7 @@ sys.path.insert(0, str(ROOT / "tools"))
 from freeze_golden import run_raw  # noqa: E402  (the golden file's runner: one fresh process per run)
 
 from vsdrake.scenarios.headline import HEADLINE_RUNS, derived_metrics  # noqa: E402
+from vsdrake.scenarios.registry import parse_set  # noqa: E402
 
 TOOL = ("tool-scenario-1", "tool-scenario-2", "tool-scenario-3")
 VISUAL = ("visual-scenario-1", "visual-scenario-2")
@@ -182,16 +183,11 @@ def main(argv=None) -> int:
         dest="overrides",
         action="append",
         default=[],
-        metavar="KEY=JSON",
+        metavar="KEY=VALUE",
         help="a scenario option added to every case, e.g. --set dls_lambda_max=0 (use its own --out)",
     )
     args = p.parse_args(argv)
-    extra = {}
-    for item in args.overrides:
-        key, sep, value = item.partition("=")
-        if not sep:
-            p.error(f"--set takes KEY=VALUE (a JSON value); got {item!r}")
-        extra[key] = json.loads(value)
+    extra = parse_set(args.overrides)  # vsdrake run's --set: KEY=VALUE, the value parsed as YAML
     todo = [
         (n, label, {**opts, **extra}) for n, label, opts in cases(args.only) if args.case is None or args.case in label
     ]

@@ -133,7 +133,6 @@ def run(
             "(or out=None for a temporary one)"
         )
     buffer = io.StringIO()
-    stream = buffer if quiet else None
     with redirect_stdout(buffer) if quiet else nullcontext():
         metrics = run_scenario(
             name,
@@ -144,7 +143,6 @@ def run(
             duration=duration,
             overrides=options or None,
             features=features,
-            stream=stream,
         )
     metrics = dict(metrics)
     metrics.pop("_claims_passed", None)

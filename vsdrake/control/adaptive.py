@@ -59,6 +59,8 @@ __all__ = [
     "DEFAULT_DELTA",
     "DEFAULT_SIGMA_TH",
     "FEATURE_GUARD",
+    "DLS_MEASURES",
+    "check_dls_measure",
     "smooth_damping",
     "DlsInverse",
     "dls_inverse",
@@ -80,6 +82,18 @@ DEFAULT_SIGMA_TH = 1e-3
 #: with this (sigma_th, delta), and the larger lambda is used. 1e-3 is five times below J's smallest value at any
 #: working pose of the reference scene (J_H 0.0052-0.0057, J_Psi 0.0074), so it acts only on degenerate views.
 FEATURE_GUARD = (1e-4, 9e-4)
+#: What eq. (6.34)'s sigma_min is taken from (errata X4): the arm's singularity measure, or J's own.
+DLS_MEASURES = ("kinematic", "features")
+
+
+def check_dls_measure(value: str) -> str:
+    """``value`` if it names one of :data:`DLS_MEASURES`, else an InvalidArgumentError saying which are valid."""
+    if value not in DLS_MEASURES:
+        raise InvalidArgumentError(
+            f"dls_measure must be 'kinematic' (the arm's singularity measure) or 'features' (the "
+            f"feature Jacobian's sigma_min / sigma_1, errata X4); got {value!r}"
+        )
+    return value
 
 
 def _check_positive(name, value, allow_zero=False):

@@ -17,6 +17,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.primitives import Adder, ConstantVectorSource, Gain, ZeroOrderHold
 
 from vsdrake.camera.stereo import ZED2, StereoCamera
+from vsdrake.control.adaptive import check_dls_measure
 from vsdrake.diagrams.inner_loop import add_inner_loop, build_inner_loop
 from vsdrake.diagrams.stereo_rig import add_stereo_rig, add_supersampled_windows
 from vsdrake.errors import InvalidArgumentError, InvalidTypeError
@@ -411,11 +412,7 @@ def validate_run_options(scenario) -> None:
             and (v > 0 or name != "dls_delta")
         ):
             raise InvalidArgumentError(f"{name} must be a finite number >= 0 (dls_delta > 0; eq. 6.34); got {v!r}")
-    if scenario.dls_measure not in ("kinematic", "features"):
-        raise InvalidArgumentError(
-            f"dls_measure must be 'kinematic' (the arm's singularity measure) or 'features' (the "
-            f"feature Jacobian's sigma_min / sigma_1, errata X4); got {scenario.dls_measure!r}"
-        )
+    check_dls_measure(scenario.dls_measure)
 
 
 def controller_options(scenario) -> dict:

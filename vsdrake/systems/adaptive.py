@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from vsdrake.control.adaptive import AdaptiveYoulaLaw
+from vsdrake.control.adaptive import AdaptiveYoulaLaw, check_dls_measure
 from vsdrake.errors import InvalidArgumentError, InvalidTypeError
 from vsdrake.kinematics import singularity_measure
 from vsdrake.maps.mimo import ToolModel, VisualModel, h_jacobian, hbar, phi, psi_jacobian
@@ -69,11 +69,7 @@ class AdaptiveYoulaController(LeafSystem):
         **dls,
     ):
         super().__init__()
-        if dls_measure not in ("kinematic", "features"):
-            raise InvalidArgumentError(
-                f"dls_measure must be 'kinematic' (the arm's singularity measure) or 'features' "
-                f"(J's sigma_min / sigma_1); got {dls_measure!r}"
-            )
+        check_dls_measure(dls_measure)
         if isinstance(model, ToolModel):
             self._rank = model.observable_rank
             self._estimate_fn = lambda f, q_prev: hbar(f, model, q_prev, refine=refine)
