@@ -20,7 +20,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from vsdrake.scenarios.inner_loop import load_inner_loop_scenario, run_inner_loop_step  # noqa: E402
+from vsdrake.scenarios.registry import get_scenario  # noqa: E402
 
 VARIANTS = {
     "drake_fl_rk2_1ms": {},
@@ -36,14 +36,14 @@ def main(argv=None):
     p.add_argument("--json", type=Path, default=None)
     p.add_argument("--profile", action="store_true", help="print a cProfile breakdown of the default variant")
     args = p.parse_args(argv)
-    base = load_inner_loop_scenario()
+    base = get_scenario("inner-loop-step").configure()
     results = {}
     print(f"{'variant':<24} {'realtime x':>10} {'wall s':>8} {'derivs':>7} {'max dev % of step':>18}")
     for name, kw in VARIANTS.items():
         cfg = dataclasses.replace(base, **kw)
         best = None
         for _ in range(args.repeat):
-            m = run_inner_loop_step(cfg)
+            m = get_scenario("inner-loop-step").run(cfg).metrics
             if best is None or m["wall_time_s"] < best["wall_time_s"]:
                 best = m
         results[name] = {
@@ -68,7 +68,7 @@ def main(argv=None):
     if args.profile:
         prof = cProfile.Profile()
         prof.enable()
-        run_inner_loop_step(dataclasses.replace(base, feedback_linearization="python"))
+        get_scenario("inner-loop-step").run(dataclasses.replace(base, feedback_linearization="python")).metrics
         prof.disable()
         s = io.StringIO()
         pstats.Stats(prof, stream=s).sort_stats("cumulative").print_stats(15)

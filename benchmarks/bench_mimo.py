@@ -125,7 +125,7 @@ def scenario_ratio(features: str, duration: float, repeat: int, profile: bool = 
 
     best = None
     for _ in range(repeat):
-        m = run("tool-scenario-1", duration=duration, features=features, plots=False, **overrides)
+        m = run("tool-scenario-1", duration=duration, features=features, **overrides)
         if best is None or m["wall_time_s"] < best["wall_time_s"]:
             best = m
     out = {
@@ -147,7 +147,7 @@ def scenario_ratio(features: str, duration: float, repeat: int, profile: bool = 
         simulation.advance_recorded = timed_advance
         try:
             with _Profiler() as prof:
-                m = run("tool-scenario-1", duration=duration, features=features, plots=False, **overrides)
+                m = run("tool-scenario-1", duration=duration, features=features, **overrides)
         finally:
             simulation.advance_recorded = advance
         wall = m["wall_time_s"]

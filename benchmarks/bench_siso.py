@@ -33,12 +33,12 @@ if str(_REPO) not in sys.path:
     sys.path.insert(0, str(_REPO))
 
 from vsdrake.diagrams.siso import DEFAULT_METHODS, DEFAULT_ZETAS  # noqa: E402
-from vsdrake.scenarios.siso import SISO_CONFIGS, simulate_response  # noqa: E402
+from vsdrake.scenarios.siso import simulate_response, siso_configs  # noqa: E402
 
 
 def bench(zetas, methods, duration):
     rows = []
-    for name, cfg in SISO_CONFIGS.items():
+    for name, cfg in siso_configs().items():
         for method in methods:
             sim = wall = 0.0
             t0 = time.perf_counter()
@@ -66,7 +66,7 @@ def profile(methods, duration):
         for method in methods:
             pr = cProfile.Profile()
             pr.enable()
-            r = simulate_response(SISO_CONFIGS[name], method, 1.0, duration=duration)
+            r = simulate_response(siso_configs()[name], method, 1.0, duration=duration)
             pr.disable()
             s = io.StringIO()
             st = pstats.Stats(pr, stream=s)

@@ -51,7 +51,7 @@ CELLS = [
             model_linearization_visual_design,
         )
         from vsdrake.scenarios.siso import (
-            SISO_CONFIGS,
+            siso_configs,
             plot_family,
             plot_switch,
             response_metrics,
@@ -158,7 +158,7 @@ CELLS = [
     code(
         r"""
         def family(name, methods=("ml", "fl", "ml_ff")):
-            cfg = SISO_CONFIGS[name]
+            cfg = siso_configs()[name]
             responses = [simulate_response(cfg, m, z, duration=DURATION) for m in methods for z in ZETAS]
             fig = plot_family(cfg, responses, t_max=DURATION)
             show(fig)
@@ -193,7 +193,7 @@ CELLS = [
     code(
         r"""
         def show_switch():
-            cfg = SISO_CONFIGS["siso-tool-case2"]
+            cfg = siso_configs()["siso-tool-case2"]
             for method in ("ml", "fl"):
                 r = simulate_response(cfg, method, 1.0, duration=min(DURATION, 1.0))
                 m = response_metrics(r)
@@ -223,7 +223,7 @@ CELLS = [
         def show_fl_ff():
             rows = ["| case | terminated |", "|---|---|"]
             for name in ("siso-visual-case1", "siso-visual-case2"):
-                r = simulate_response(SISO_CONFIGS[name], "fl_ff", 1.0, duration=0.2)
+                r = simulate_response(siso_configs()[name], "fl_ff", 1.0, duration=0.2)
                 rows.append(f"| {name} | {r.terminated.replace('|', '')} |")
             r = simulate_response(scenario_config("siso-visual-case1", phi_deg=0.05), "fl_ff", 1.0, duration=DURATION)
             rows.append(f"| phi = 0.05 deg | converged to O_z = {r.y[-1]:.2f} deg (target 0) |")

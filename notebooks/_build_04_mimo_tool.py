@@ -49,7 +49,8 @@ CELLS = [
         from vsdrake.diagrams.tool_system import build_tool_system, simulate_tool
         from vsdrake.maps.mimo import ToolModel, h_jacobian
         from vsdrake.models.scene import load_scene
-        from vsdrake.scenarios.mimo import DISSERTATION_CLAIMS, run, tool_metrics, tool_scenario
+        from vsdrake.scenarios.mimo import run, tool_metrics, tool_scenario
+        from vsdrake.scenarios.registry import get_scenario
 
         SMOKE = os.environ.get("VSDRAKE_SMOKE") == "1"
         meshcat = None
@@ -127,7 +128,7 @@ CELLS = [
         keys = ["settling_time_s", "overshoot_pct", "final_position_error_mm", "final_orientation_error_deg",
                 "final_feature_error_px", "features_out_of_view_s", "max_joint_speed_ratio", "stable",
                 "real_time_factor"]
-        claims = DISSERTATION_CLAIMS["tool-scenario-1"]
+        claims = get_scenario("tool-scenario-1").dissertation
         rows = "\n".join(f"| {k} | {m1[k]:.4g} | {claims.get(k, '')} |" if isinstance(m1[k], float)
                          else f"| {k} | {m1[k]} | {claims.get(k, '')} |" for k in keys)
         display(Markdown("| metric | vsdrake | dissertation |\n|---|---|---|\n" + rows))
@@ -197,7 +198,7 @@ CELLS = [
         rows = []
         for length in ("L2", "L4"):
             for s in scales:
-                m = run("tool-scenario-1", duration=0.5 if SMOKE else 4.0, plots=False,
+                m = run("tool-scenario-1", duration=0.5 if SMOKE else 4.0,
                         plant_tool_robot_scale={length: s})
                 rows.append((length, s, m["steady_state_error_x_pct"], m["stable"]))
         fig, ax = plt.subplots(figsize=(6, 3.5))

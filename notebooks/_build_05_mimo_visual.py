@@ -38,7 +38,8 @@ CELLS = [
         from IPython.display import Markdown, display
 
         from vsdrake.diagrams.visual_system import VisualScenario, simulate_visual
-        from vsdrake.scenarios.mimo import DISSERTATION_CLAIMS, visual_metrics, visual_scenario
+        from vsdrake.scenarios.mimo import run, visual_metrics, visual_scenario
+        from vsdrake.scenarios.registry import get_scenario
 
         SMOKE = os.environ.get("VSDRAKE_SMOKE") == "1"
         duration = 1.0 if SMOKE else 3.0
@@ -59,7 +60,7 @@ CELLS = [
                         f"{pp['R1']:.3f} | {pp['R2']:.3f} | {pp['R3']:.3f} | {m['final_position_error_mm']:.2f} |")
         display(Markdown("| variant | settling (s) | R1 (px) | R2 (px) | R3 (px) | camera error (mm) |\n"
                          "|---|---|---|---|---|---|\n" + "\n".join(rows)))
-        print("dissertation:", DISSERTATION_CLAIMS["visual-scenario-2"])
+        print("dissertation:", get_scenario("visual-scenario-2").dissertation)
         """
     ),
     code(
@@ -113,10 +114,13 @@ CELLS = [
     md("## 5. Robustness to the camera robot's true L2 / L4 (section 7.2.2)"),
     code(
         r"""
-        from vsdrake.scenarios.mimo import _visual_sweep_point
-
         scales = [0.9, 1.1] if SMOKE else [0.6, 0.8, 0.9, 1.0, 1.1, 1.3]
-        pts = [_visual_sweep_point((length, s, 0.5 if SMOKE else 3.0)) for length in ("L2", "L4") for s in scales]
+        pts = [
+            dict(run("visual-scenario-1", duration=0.5 if SMOKE else 3.0, plant_camera_robot_scale={length: s}),
+                 length=length, scale=s)
+            for length in ("L2", "L4")
+            for s in scales
+        ]
         fig, ax = plt.subplots(figsize=(6, 3.5))
         for length in ("L2", "L4"):
             p = [q for q in pts if q["length"] == length]

@@ -158,10 +158,13 @@ def test_set_duration_is_duration_for_mimo_scenarios(tmp_path):
             r"conflicting options: --duration 0.1 and --set duration=0.2",
         ),
         (["run", "no-such-scenario"], "unknown scenario 'no-such-scenario'; available"),
-        (["run", "inner-loop-step", "--set", "bogus=1"], r"unknown scenario key\(s\) \['bogus'\]; valid keys"),
-        (["run", "inner-loop-step", "--zeta", "1"], "--zeta and --method do not apply"),
+        (
+            ["run", "inner-loop-step", "--set", "bogus=1"],
+            r"unknown option\(s\) \['bogus'\]; valid options are \['accuracy'",
+        ),
+        (["run", "inner-loop-step", "--zeta", "1"], r"inner-loop-step: unknown option\(s\) \['zetas'\]"),
         (["run", "inner-loop-step", "--set", "tau=-1"], "tau must be a positive number"),
-        (["run", "siso-visual-case1", "--zeta", "-1"], "--zeta values must be > 0"),
+        (["run", "siso-visual-case1", "--zeta", "-1"], r"every zeta must be > 0; got \[-1.0\]"),
     ],
 )
 def test_run_bad_input_exits_2_with_message(argv, match, tmp_path, capsys):

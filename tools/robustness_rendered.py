@@ -21,7 +21,7 @@ process per case:
   reading, ``--set dls_measure=features``, a 5 % link error was still being corrected at 2 s even with
   exact model features).
 
-The checks are the headline rows' (``vsdrake.scenarios.headline.HEADLINE_RUNS``). Writes
+The checks are the scenario's rendered-features claims (``catalog.yaml``, ``when: {features: rendered}``). Writes
 ``OUT/robustness.json`` and prints a Markdown table (docs/sequence.md quotes it). Each run's outputs
 stay in its case folder with a ``case.json``; re-running with the same ``--out`` reuses every finished
 run (an interrupted table loses nothing), and a failed run is reported in its row, not fatal.
@@ -48,8 +48,8 @@ sys.path.insert(0, str(ROOT / "tools"))
 
 from freeze_golden import run_raw  # noqa: E402  (the golden file's runner: one fresh process per run)
 
-from vsdrake.scenarios.headline import HEADLINE_RUNS, derived_metrics  # noqa: E402
-from vsdrake.scenarios.registry import parse_set  # noqa: E402
+from vsdrake.scenarios.mimo_metrics import derived_metrics  # noqa: E402
+from vsdrake.scenarios.registry import get_scenario, parse_set  # noqa: E402
 
 TOOL = ("tool-scenario-1", "tool-scenario-2", "tool-scenario-3")
 VISUAL = ("visual-scenario-1", "visual-scenario-2")
@@ -98,10 +98,8 @@ def cases(only=None) -> list[tuple[str, str, dict]]:
 
 
 def _checks(name: str) -> dict:
-    for _label, scenario, options, checks in HEADLINE_RUNS:
-        if scenario == name and options == {"features": "rendered"}:
-            return checks
-    raise KeyError(name)
+    """{metric: claim} of ``name``'s rendered-features claims."""
+    return {c.metric: c for c in get_scenario(name).claims_for({"features": "rendered"})}
 
 
 def _run(name: str, options: dict, d: Path, features: str):
@@ -136,7 +134,7 @@ def run_case(name: str, label: str, options: dict, out: Path) -> dict:
         row["error"] = err
         return row
     row["values"] = {k: m.get(k) for k in _checks(name)}
-    row["passed"] = all(m.get(k) is not None and ok(m[k]) for k, (_t, ok) in _checks(name).items())
+    row["passed"] = all(c.holds(m.get(k)) for k, c in _checks(name).items())
     if "tool_target" in m:
         row["tool_target"] = m["tool_target"]
     model, err = _run(name, options, d / "model", "model")

@@ -9,7 +9,8 @@
 :func:`run` is ``vsdrake run`` as a function: the same registry, option checks and outputs
 (``metrics.json``, ``timeseries.csv``, PNG plots in ``out``; a temporary directory by default).
 Keyword options are the scenario's ``--set`` fields (``d_q_deg=[...]``, ``camera_mount_error=[...]``, ...)
-plus the command's own options (``features``, ``duration``, ``zetas``, ``method``).
+plus ``features`` and ``duration``; the SISO cases take ``zetas`` and ``method``. ``Result.series`` is the
+run's logged series in memory.
 """
 
 from __future__ import annotations
@@ -17,22 +18,21 @@ from __future__ import annotations
 import io
 import tempfile
 from contextlib import nullcontext, redirect_stdout
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from vsdrake.cli import run_scenario
 from vsdrake.errors import InvalidArgumentError
-from vsdrake.scenarios.registry import get_scenario
-from vsdrake.scenarios.registry import scenarios as registered_scenarios
+from vsdrake.scenarios.base import Result
+from vsdrake.scenarios.registry import descriptions, get_scenario
 
 __all__ = ["Result", "run", "list_scenarios", "read_timeseries"]
 
 
 def list_scenarios() -> dict[str, str]:
     """Registered scenario name -> one-line description (what ``vsdrake list`` shows)."""
-    return {name: entry.description for name, entry in registered_scenarios().items()}
+    return descriptions()
 
 
 def read_timeseries(path) -> dict[str, np.ndarray]:
@@ -55,62 +55,11 @@ def read_timeseries(path) -> dict[str, np.ndarray]:
     return series
 
 
-@dataclass
-class Result:
-    """One run: its ``metrics`` (``metrics.json``), ``series`` and the directory ``out`` holding both.
-
-    ``series``: {column: array} of the run's ``timeseries.csv``; a run with sub-runs (``full-sequence``'s
-    stages, ...) has one entry per sub-directory instead, e.g. ``series["stage3_tool"]["t"]``.
-    ``claims``: the dissertation / issue claims recorded for this run ({claim, text, value, passed}; none for
-    options no claim is stated for); ``claims_passed``: all of them held (None: no claim).
-    """
-
-    name: str
-    metrics: dict = field(repr=False)
-    out: Path
-    series: dict = field(repr=False)
-    claims: list = field(default_factory=list, repr=False)
-    claims_passed: bool | None = None
-    log: str = field(default="", repr=False)
-
-    @property
-    def plots(self) -> list[Path]:
-        """The PNG plots the run wrote (sorted)."""
-        return sorted(self.out.rglob("*.png"))
-
-    def plot(self, *, width: float = 12.0):
-        """A matplotlib figure of the run's plots (one panel per PNG, as written to ``out``)."""
-        import matplotlib.image as mpimg
-        import matplotlib.pyplot as plt
-
-        paths = self.plots
-        if not paths:
-            raise InvalidArgumentError(f"{self.name} wrote no plots in {self.out}")
-        images = [mpimg.imread(p) for p in paths]
-        heights = [width * im.shape[0] / im.shape[1] for im in images]
-        fig, axs = plt.subplots(len(images), 1, figsize=(width, sum(heights)), squeeze=False)
-        for ax, im, p in zip(axs[:, 0], images, paths):
-            ax.imshow(im)
-            ax.set_title(p.relative_to(self.out).as_posix(), fontsize=8)
-            ax.axis("off")
-        fig.tight_layout()
-        return fig
-
-
-def _series(out: Path) -> dict:
-    files = sorted(out.rglob("timeseries.csv"))
-    if len(files) == 1 and files[0].parent == out:
-        return read_timeseries(files[0])
-    return {f.parent.relative_to(out).as_posix() or ".": read_timeseries(f) for f in files}
-
-
 def run(
     name: str,
     *,
     out=None,
     meshcat=None,
-    features: str | None = None,
-    duration: float | None = None,
     zetas=None,
     method: str | None = None,
     quiet: bool = True,
@@ -118,14 +67,18 @@ def run(
 ) -> Result:
     """Run scenario ``name`` (see :func:`list_scenarios`) and return its :class:`Result`.
 
-    ``options`` are the scenario's fields (``vsdrake run NAME --set KEY=VALUE``); a bad name or value raises
-    a :class:`~vsdrake.errors.VsdrakeError` (``ConfigError`` for names and options) that lists the valid ones.
-    ``out`` must be new or empty, so ``Result.series`` and ``Result.plots`` are this run's alone. ``quiet`` keeps the printed summary
-    in ``Result.log`` instead of printing it.
+    ``options`` are the scenario's options (``vsdrake run NAME --set KEY=VALUE``: ``features``, ``duration``,
+    the fields of its config); ``zetas`` (a number or a list) and ``method`` are the SISO cases' ``--zeta`` and
+    ``--method``. A bad name or value raises a :class:`~vsdrake.errors.VsdrakeError` (``ConfigError`` for names
+    and options) that lists the valid ones. ``out`` must be new or empty, so ``Result.plots`` are this run's
+    alone. ``quiet`` keeps the printed summary in ``Result.log`` instead of printing it.
     """
-    get_scenario(name)  # an unknown name: ConfigError with the valid names
-    if zetas is not None and np.ndim(zetas) == 0:
-        zetas = [zetas]
+    scenario = get_scenario(name)  # an unknown name: ConfigError with the valid names
+    if zetas is not None:
+        options["zetas"] = [zetas] if np.ndim(zetas) == 0 else list(zetas)
+    if method is not None:
+        options["methods"] = [method]
+    scenario.configure(options)  # a bad option fails before a directory is made
     out = Path(tempfile.mkdtemp(prefix=f"vsdrake-{name}-")) if out is None else Path(out)
     if out.is_dir() and any(out.iterdir()):
         raise InvalidArgumentError(
@@ -134,18 +87,6 @@ def run(
         )
     buffer = io.StringIO()
     with redirect_stdout(buffer) if quiet else nullcontext():
-        metrics = run_scenario(
-            name,
-            out=out,
-            meshcat=meshcat,
-            zetas=zetas,
-            method=method,
-            duration=duration,
-            overrides=options or None,
-            features=features,
-        )
-    metrics = dict(metrics)
-    metrics.pop("_claims_passed", None)
-    claims = metrics.pop("_claims", [])
-    passed = all(c["passed"] for c in claims) if claims else None
-    return Result(name, metrics, out, _series(out), claims, passed, buffer.getvalue())
+        result = run_scenario(name, out=out, meshcat=meshcat, options=options)
+    result.log = buffer.getvalue()
+    return result

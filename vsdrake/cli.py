@@ -19,12 +19,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+import yaml
+
 from vsdrake.config import ConfigError
 from vsdrake.diagrams.scene import build_scene, demo_trajectory, record_scene_animation
 from vsdrake.errors import InvalidArgumentError
 from vsdrake.models.scene import load_scene
 from vsdrake.scenarios.claims import collect_claims, format_claims
-from vsdrake.scenarios.registry import get_scenario, parse_set, scenarios
+from vsdrake.scenarios.registry import descriptions, get_scenario, parse_set
 from vsdrake.sweeps import commands as sweep_commands
 
 __all__ = ["Subcommand", "Scenario", "SUBCOMMANDS", "SCENARIOS", "subcommand", "build_parser", "main", "run_view"]
@@ -53,7 +55,7 @@ class Scenario:
 #: Registered subcommands, in the order ``vsdrake --help`` lists them.
 SUBCOMMANDS: dict[str, Subcommand] = {}
 
-#: Available scenarios (later issues add the chapter-5/6/7 scenarios here).
+#: What ``vsdrake list`` shows besides the registry's scenarios (vsdrake.scenarios.registry).
 SCENARIOS: dict[str, Scenario] = {
     "scene": Scenario(
         name="scene",
@@ -117,14 +119,14 @@ def _cmd_list(args) -> int:
     for cmd in SUBCOMMANDS.values():
         print(f"  {cmd.name:<{width}}  {cmd.help}")
 
-    runnable = scenarios()
+    runnable = descriptions()
     print("scenarios:")
     width = max(len(n) for n in [*SCENARIOS, *runnable])
     for sc in SCENARIOS.values():
         where = f" [{sc.path}]" if sc.path else ""
         print(f"  {sc.name:<{width}}  {sc.description}{where}  (run: {sc.command})")
-    for entry in runnable.values():
-        print(f"  {entry.name:<{width}}  {entry.description}  (run: vsdrake run {entry.name})")
+    for name, description in runnable.items():
+        print(f"  {name:<{width}}  {description}  (run: vsdrake run {name})")
     return 0
 
 
@@ -211,8 +213,10 @@ def _configure_run(p: argparse.ArgumentParser) -> None:
     p.add_argument("name", help="scenario name (see `vsdrake list`)")
     p.add_argument("--out", type=Path, default=None, help="output directory (default: results/<name>)")
     p.add_argument("--meshcat", action="store_true", help="visualise in Meshcat and publish a recording")
-    p.add_argument("--zeta", type=float, nargs="+", default=None, help="outer-loop damping ratio(s)")
-    p.add_argument("--method", default=None, help="controller variant (SISO scenarios)")
+    p.add_argument(
+        "--zeta", type=float, nargs="+", default=None, help="outer-loop damping ratio(s) (--set zetas=[...])"
+    )
+    p.add_argument("--method", default=None, help="controller variant, SISO scenarios (--set methods=[...])")
     p.add_argument("--duration", type=float, default=None, help="simulated time (s)")
     p.add_argument(
         "--features",
@@ -220,7 +224,9 @@ def _configure_run(p: argparse.ArgumentParser) -> None:
         default=None,
         help="image features from the analytic model or from rendered images (camera scenarios)",
     )
-    p.add_argument("--scenario-file", type=Path, default=None, help="scenario YAML instead of the shipped one")
+    p.add_argument(
+        "--scenario-file", type=Path, default=None, help="YAML mapping of option: value (applied before --set)"
+    )
     p.add_argument(
         "--set",
         dest="overrides",
@@ -246,36 +252,54 @@ def _configure_run(p: argparse.ArgumentParser) -> None:
     search.add_argument("--seed", type=int, default=None, help="random seed")
 
 
-def run_scenario(
-    name,
-    *,
-    out=None,
-    meshcat=None,
-    zetas=None,
-    method=None,
-    duration=None,
-    overrides=None,
-    scenario_file=None,
-    features=None,
-    stream=None,
-) -> dict:
-    """Run one registered scenario; write its outputs to ``out``; print a summary; return its metrics."""
+#: The shorthand flags that are not --KEY VALUE.
+_FLAGS = {"zetas": "--zeta", "methods": "--method", "feedforward": "--feedback-only"}
 
+
+def scenario_options(args) -> dict:
+    """The scenario options of ``vsdrake run``'s flags: ``--scenario-file``, then ``--set``, then the shorthands."""
+    options = {}
+    if args.scenario_file is not None:
+        path = Path(args.scenario_file)
+        if not path.is_file():
+            raise ConfigError(f"--scenario-file {path}: no such file")
+        data = yaml.safe_load(path.read_text()) or {}
+        if not isinstance(data, dict):
+            raise ConfigError(f"--scenario-file {path}: expected a mapping of option: value, got {type(data).__name__}")
+        options.update(data)
+    options.update(parse_set(args.overrides))
+    shorthands = {
+        "duration": args.duration,
+        "features": args.features,
+        "zetas": args.zeta,
+        "methods": None if args.method is None else [args.method],
+        "feedforward": False if args.feedback_only else None,
+        "energy_threshold": args.energy_threshold,
+        "k_est": args.k_est,
+        "k_sd": args.k_sd,
+        "seed": args.seed,
+    }
+    for key, value in shorthands.items():
+        if value is None:
+            continue
+        if key in options and options[key] != value:
+            flag = _FLAGS.get(key, f"--{key.replace('_', '-')} {value}")
+            raise ConfigError(f"conflicting options: {flag} and --set {key}={options[key]}; give one")
+        options[key] = value
+    return options
+
+
+def run_scenario(name, *, out=None, meshcat=None, options=None, stream=None):
+    """Run registered scenario ``name`` with ``options``; write its outputs to ``out``; print a summary and its claims.
+
+    Returns the :class:`~vsdrake.scenarios.base.Result` (``claims`` judged).
+    """
     stream = sys.stdout if stream is None else stream
-    entry = get_scenario(name)
+    scenario = get_scenario(name)
+    config = scenario.configure(options)  # every option checked before anything runs
     out = Path(out) if out is not None else Path("results") / name
-    if zetas is not None and any(not (z > 0) for z in zetas):
-        raise InvalidArgumentError(f"--zeta values must be > 0; got {zetas}")
-    metrics = entry.run(
-        out,
-        meshcat=meshcat,
-        zetas=zetas,
-        method=method,
-        duration=duration,
-        overrides=overrides,
-        scenario_file=scenario_file,
-        features=features,
-    )
+    result = scenario.run(config, out=out, meshcat=meshcat)
+    metrics = result.metrics
     keys = ("settling_time_s", "overshoot_pct", "steady_state_error", "stable", "wall_time_s", "sim_time_s")
     print(
         f"{name}: "
@@ -287,62 +311,25 @@ def run_scenario(
         file=stream,
     )
     print(f"wrote {out}/metrics.json", file=stream)
-
-    options = dict(overrides or {})
-    options.update(
-        {
-            k: v
-            for k, v in (("duration", duration), ("zeta", zetas), ("method", method), ("scenario_file", scenario_file))
-            if v is not None
-        }
-    )
-    claims = collect_claims(name, metrics, features, options)
-    print(format_claims(claims), file=stream)
-    metrics = dict(metrics)
-    metrics["_claims_passed"] = all(c["passed"] for c in claims)
-    metrics["_claims"] = claims
-    return metrics
+    result.claims = collect_claims(name, metrics, options)
+    print(format_claims(result.claims), file=stream)
+    return result
 
 
 @subcommand("run", "run a scenario and write metrics.json, time series and plots to --out", _configure_run)
 def _cmd_run(args) -> int:
+    options = scenario_options(args)
+    get_scenario(args.name).configure(options)  # a bad option fails before Meshcat starts
     meshcat = args._meshcat
     if args.meshcat and meshcat is None:
         from pydrake.geometry import StartMeshcat
 
         meshcat = StartMeshcat()
         print(f"Meshcat: {meshcat.web_url()}", flush=True)
-    overrides = parse_set(args.overrides)
-    for key in ("energy_threshold", "k_est", "k_sd", "seed"):
-        if getattr(args, key) is not None:
-            if key in overrides and overrides[key] != getattr(args, key):
-                raise ConfigError(
-                    f"conflicting options: --{key.replace('_', '-')} {getattr(args, key)} and "
-                    f"--set {key}={overrides[key]}; give one"
-                )
-            overrides[key] = getattr(args, key)
-    if args.feedback_only:
-        if not args.name.startswith("visual-"):
-            raise ConfigError(f"--feedback-only applies to the visual scenarios (visual-scenario-1/2), not {args.name}")
-        if overrides.get("feedforward", False) is not False:
-            raise ConfigError("conflicting options: --feedback-only and --set feedforward=true; give one")
-        overrides["feedforward"] = False
-    if args.duration is not None and "duration" in overrides and overrides["duration"] != args.duration:
-        raise ConfigError(
-            f"conflicting options: --duration {args.duration} and --set duration={overrides['duration']}; give one"
-        )
-    metrics = run_scenario(
-        args.name,
-        out=args.out,
-        meshcat=meshcat if args.meshcat or args._meshcat else None,
-        zetas=args.zeta,
-        method=args.method,
-        duration=args.duration,
-        overrides=overrides,
-        scenario_file=args.scenario_file,
-        features=args.features,
+    result = run_scenario(
+        args.name, out=args.out, meshcat=meshcat if args.meshcat or args._meshcat else None, options=options
     )
-    if args.check and not metrics["_claims_passed"]:
+    if args.check and result.claims and not result.claims_passed:
         print(f"{args.name}: a claim failed (--check)", file=sys.stderr)
         return 1
     return 0

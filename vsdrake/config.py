@@ -49,6 +49,8 @@ def convert_value(value, hint, path: str):
             f"{path}: value {value!r} matches none of {[_type_name(a) for a in args]}: " + "; ".join(errors)
         )
     if dataclasses.is_dataclass(hint):
+        if isinstance(value, hint):  # already built (a Scene passed from Python)
+            return value
         return from_dict(hint, value, path)
     if origin in (list, tuple):
         if not isinstance(value, (list, tuple)):
@@ -106,7 +108,15 @@ def from_dict(cls, data: dict, path: str = ""):
     try:
         return cls(**kwargs)
     except (ValueError, TypeError) as e:  # this class's own checks (nested ones already passed): add the path
-        raise ConfigError(f"{path or cls.__name__}: {e}") from None
+        where = path or cls.__name__
+        message = str(e) if str(e).startswith(f"{where}: ") else f"{where}: {e}"
+        if isinstance(e, VsdrakeError):  # a specific error (ParameterRangeError, ...) keeps its type
+            try:
+                error = type(e)(message)
+            except TypeError:  # pragma: no cover - a constructor with more arguments
+                raise e from None
+            raise error from None
+        raise ConfigError(message) from None
 
 
 def load_yaml(cls, path):

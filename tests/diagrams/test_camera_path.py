@@ -112,11 +112,13 @@ def test_reference_target_options_are_checked():
         ToolScenario(q_start_deg=[0] * 6, camera_mount_error=[0.2])
     from vsdrake.config import ConfigError
 
-    for bad in ("abc", [2.7, 0.1]):
-        with pytest.raises(ConfigError, match="bolt must be three finite numbers"):
-            mimo.tool_scenario("tool-scenario-1", bolt=bad)
-    with pytest.raises(ValueError, match="start_offset_deg applies to tool-scenario-1 only"):
-        mimo.tool_scenario("tool-scenario-2", start_offset_deg=[0] * 6)
+    with pytest.raises(ConfigError, match="bolt: expected a list, got str 'abc'"):
+        mimo.tool_scenario("tool-scenario-1", bolt="abc")
+    with pytest.raises(ConfigError, match="bolt must be three finite numbers"):
+        mimo.tool_scenario("tool-scenario-1", bolt=[2.7, 0.1])
+    # a start offset replaces tool-scenario-2's start pose (one start option at a time)
+    sc2 = mimo.tool_scenario("tool-scenario-2", start_offset_deg=[1.0] * 6)
+    assert np.allclose(sc2.q_start_deg, np.rad2deg(sc2.scene.q_T_target()) + 1.0, atol=1e-12)
     scene = mimo.tool_scenario("tool-scenario-1", bolt=[2.7, 0.1, 0.0]).scene  # the target moves with the bolt
     X = scene.X_VT @ scene.X_TTe_target
     assert np.allclose(X[:3, 3] + X[:3, 2] * scene.tool.length, [2.7, 0.1, scene.bolt_head_height], atol=1e-12)

@@ -12,7 +12,8 @@ from vsdrake.config import ConfigError
 from vsdrake.diagrams.inner_loop import build_inner_loop, controller_model, scaled_inertia
 from vsdrake.models.irb4600 import IRB4600_ACTUATOR
 from vsdrake.models.scene import load_scene
-from vsdrake.scenarios.inner_loop import load_inner_loop_scenario, run_inner_loop_step, t_inner_step
+from vsdrake.scenarios.inner_loop import t_inner_step
+from vsdrake.scenarios.registry import get_scenario
 from vsdrake.systems.inner_loop import ActuatorModel, FeedbackLinearization, joint_damping_vector, motor_electrics
 
 SCENE = load_scene()
@@ -98,7 +99,7 @@ def test_t_inner_closed_form_matches_python_control():
 
 
 def test_inner_loop_step_tracks_T_inner_on_the_full_plant():
-    dut = run_inner_loop_step(load_inner_loop_scenario())
+    dut = get_scenario("inner-loop-step").run(get_scenario("inner-loop-step").configure()).metrics
     assert dut["stable"]
     # <= 1% of the step at every joint of both robots (fixed-step RK2 at 1 ms: ~0.3%).
     assert dut["max_deviation_from_T_inner_pct_of_step"] < 1.0
@@ -115,15 +116,15 @@ def test_inner_loop_step_tracks_T_inner_on_the_full_plant():
 
 @pytest.mark.slow
 def test_accurate_integration_matches_T_inner_exactly():
-    cfg = dataclasses.replace(load_inner_loop_scenario(), integrator="runge_kutta3", accuracy=1e-6)
-    dut = run_inner_loop_step(cfg)
+    cfg = dataclasses.replace(get_scenario("inner-loop-step").configure(), integrator="runge_kutta3", accuracy=1e-6)
+    dut = get_scenario("inner-loop-step").run(cfg).metrics
     assert dut["max_deviation_from_T_inner_pct_of_step"] < 0.01
 
 
 @pytest.mark.parametrize("mass_scale", [0.8, 1.2])
 def test_inner_loop_is_robust_to_20pct_mass_error(mass_scale):
-    cfg = dataclasses.replace(load_inner_loop_scenario(), controller_mass_scale=mass_scale)
-    dut = run_inner_loop_step(cfg)
+    cfg = dataclasses.replace(get_scenario("inner-loop-step").configure(), controller_mass_scale=mass_scale)
+    dut = get_scenario("inner-loop-step").run(cfg).metrics
     assert dut["stable"]
     assert dut["settling_time_s"] < 0.1
     assert dut["max_deviation_from_T_inner_pct_of_step"] < 2.0
@@ -131,8 +132,10 @@ def test_inner_loop_is_robust_to_20pct_mass_error(mass_scale):
 
 def test_joint_disturbance_shifts_the_final_joint_angles():
     # The loop drives the *measured* q + d_q to q_R, so the true joints end at q_R - d_q.
-    cfg = dataclasses.replace(load_inner_loop_scenario(), d_q_deg=[0.1, 0.5, 0.2, 0.3, -0.1, 0.3], duration=0.25)
-    dut = run_inner_loop_step(cfg)
+    cfg = dataclasses.replace(
+        get_scenario("inner-loop-step").configure(), d_q_deg=[0.1, 0.5, 0.2, 0.3, -0.1, 0.3], duration=0.25
+    )
+    dut = get_scenario("inner-loop-step").run(cfg).metrics
     assert dut["steady_state_error"] < 1e-6
     assert dut["stable"]
 
@@ -143,14 +146,14 @@ def test_bad_inputs():
     with pytest.raises(ValueError, match="feedback_linearization must be"):
         build_inner_loop(SCENE, feedback_linearization="matlab")
     with pytest.raises(ConfigError, match="integrator 'euler' is not one of"):
-        dataclasses.replace(load_inner_loop_scenario(), integrator="euler")
+        dataclasses.replace(get_scenario("inner-loop-step").configure(), integrator="euler")
     with pytest.raises(ConfigError, match="controller_mass_scale must be a positive"):
-        dataclasses.replace(load_inner_loop_scenario(), controller_mass_scale=-1.0)
+        dataclasses.replace(get_scenario("inner-loop-step").configure(), controller_mass_scale=-1.0)
 
 
 def test_outputs_are_written(tmp_path):
-    cfg = dataclasses.replace(load_inner_loop_scenario(), duration=0.05)
-    run_inner_loop_step(cfg, out=tmp_path)
+    cfg = dataclasses.replace(get_scenario("inner-loop-step").configure(), duration=0.05)
+    get_scenario("inner-loop-step").run(cfg, out=tmp_path).metrics
     for name in ("metrics.json", "timeseries.csv", "joints.png"):
         assert (tmp_path / name).is_file()
     import json

@@ -16,23 +16,22 @@ from vsdrake.control.lyapunov import reduced_loop_rhs
 from vsdrake.control.youla import ParameterRangeError, feedback_linearization_T
 from vsdrake.diagrams.siso import build_siso_tool, build_siso_visual
 from vsdrake.scenarios.siso import (
-    SISO_CONFIGS,
-    SISO_SCENARIOS,
     response_metrics,
     scenario_config,
     simulate_response,
+    siso_configs,
 )
 
-VISUAL = [n for n in SISO_CONFIGS if "visual" in n]
-TOOL = [n for n in SISO_CONFIGS if "tool" in n]
+VISUAL = [n for n in siso_configs() if "visual" in n]
+TOOL = [n for n in siso_configs() if "tool" in n]
 ZETAS = (0.5, 0.7, 1.0)
 
 
 def test_scenario_registry():
-    assert set(SISO_SCENARIOS) == {f"siso-visual-case{i}" for i in range(1, 5)} | {"siso-tool-case1", "siso-tool-case2"}
-    c = [SISO_CONFIGS[n] for n in VISUAL]
+    assert set(siso_configs()) == {f"siso-visual-case{i}" for i in range(1, 5)} | {"siso-tool-case1", "siso-tool-case2"}
+    c = [siso_configs()[n] for n in VISUAL]
     assert [(x.phi_deg, x.d_deg) for x in c] == [(20, 0), (60, 0), (20, 5), (20, -30)]  # Figs. 5.16-5.19
-    t1, t2 = SISO_CONFIGS["siso-tool-case1"], SISO_CONFIGS["siso-tool-case2"]
+    t1, t2 = siso_configs()["siso-tool-case1"], siso_configs()["siso-tool-case2"]
     assert (t1.q_V_bar_deg, t1.d_deg, t1.L_VT) == (-5, -10, 4.2)
     assert (t2.q_V_bar_deg, t2.d_deg, t2.L_VT) == (-65, 15, 1.0)
     assert t1.view_interval_deg() == [(-180.0, 180.0)]  # always in view
@@ -42,8 +41,8 @@ def test_scenario_registry():
 
 @pytest.mark.parametrize("method", ["ml", "ml_ff", "fl", "fl_ff"])
 def test_builders_export_the_documented_ports(method):
-    v = build_siso_visual(SISO_CONFIGS["siso-visual-case1"], method=method, zeta=0.7)
-    t = build_siso_tool(SISO_CONFIGS["siso-tool-case2"], method=method, zeta=0.7)
+    v = build_siso_visual(siso_configs()["siso-visual-case1"], method=method, zeta=0.7)
+    t = build_siso_tool(siso_configs()["siso-tool-case2"], method=method, zeta=0.7)
     for d, plant in ((v, "camera"), (t, "camera_and_tool")):
         names = {d.get_output_port(i).get_name() for i in range(d.num_output_ports())}
         assert {
@@ -63,7 +62,7 @@ def test_builders_export_the_documented_ports(method):
 
 def test_bad_method_and_config_rejected():
     with pytest.raises(ValueError, match="unknown SISO method 'pid'; valid methods: ml, ml_ff, fl, fl_ff"):
-        build_siso_visual(SISO_CONFIGS["siso-visual-case1"], method="pid")
+        build_siso_visual(siso_configs()["siso-visual-case1"], method="pid")
     with pytest.raises(ParameterRangeError, match=r"\|phi\| <= alpha/2 = 60 deg .* phi_deg in \[-60, 60\]"):
         scenario_config("siso-visual-case1", phi_deg=61.0)
     with pytest.raises(ParameterRangeError, match="every zeta must be > 0"):
@@ -72,15 +71,15 @@ def test_bad_method_and_config_rejected():
         scenario_config("siso-tool-case2", q_T_target_deg=20.0)
     with pytest.raises(ParameterRangeError, match="off the monotonic branch"):
         scenario_config("siso-tool-case1", q_T_target_deg=89.0)
-    with pytest.raises(ValueError, match="unknown SISO scenario 'siso-visual-case9'; valid names: siso-visual-case1"):
+    with pytest.raises(ValueError, match="unknown scenario 'siso-visual-case9'; available: .*'siso-visual-case1'"):
         scenario_config("siso-visual-case9")
-    with pytest.raises(ValueError, match="unknown field"):
+    with pytest.raises(ValueError, match=r"unknown option\(s\) \[.zeta.\]; valid options are .*.zetas.\]"):
         scenario_config("siso-visual-case1", zeta=1.0)
 
 
 def test_feedback_linearisation_is_exact_in_image_space():
     # with R and G evaluated at the measured feature, v'' = U exactly: v follows T_FL's step (eq. 5.40)
-    r = simulate_response(SISO_CONFIGS["siso-visual-case4"], "fl", 0.7, duration=1.5)
+    r = simulate_response(siso_configs()["siso-visual-case4"], "fl", 0.7, duration=1.5)
     v = r.signals["camera.image_features"]
     _, s = control.step_response(feedback_linearization_T(0.7), r.t)
     assert_allclose(v, v[0] * (1 - s), atol=1e-6)  # mm; v(0) = F tan(-10 deg), target 0
@@ -89,7 +88,7 @@ def test_feedback_linearisation_is_exact_in_image_space():
 
 def test_model_linearisation_loop_reduces_to_the_lyapunov_ode():
     # Gc (eq. 5.55) cancels T_inner exactly, leaving eqs. 5.69-5.70 (d = 0)
-    cfg = SISO_CONFIGS["siso-visual-case2"]
+    cfg = siso_configs()["siso-visual-case2"]
     r = simulate_response(cfg, "ml", 0.5, duration=2.0)
     phi, dt = math.radians(cfg.phi_deg), 1e-4
     x1, x2, ref = phi, 0.0, [phi]
@@ -119,12 +118,12 @@ def test_fl_with_feedforward_has_no_equilibrium():
     assert r.terminated is None and theta_eq == pytest.approx(-19.46, abs=0.01)
     assert r.y[-1] == pytest.approx(theta_eq, abs=0.05)  # converges, but to the wrong bearing
     for name in VISUAL:  # phi = 20 or 60 deg >> 0.08 deg: diverges within 30 ms
-        r = simulate_response(SISO_CONFIGS[name], "fl_ff", zeta, duration=0.2)
+        r = simulate_response(siso_configs()[name], "fl_ff", zeta, duration=0.2)
         assert r.terminated is not None and r.sim_time_s < 0.03, name
 
 
 def test_tool_case_2_switch_hands_over_without_a_step():
-    r = simulate_response(SISO_CONFIGS["siso-tool-case2"], "ml", 1.0, duration=0.6)
+    r = simulate_response(siso_configs()["siso-tool-case2"], "ml", 1.0, duration=0.6)
     m = response_metrics(r)
     assert not m["started_in_view"]
     (ev,) = m["switch_events"]
@@ -150,8 +149,8 @@ def test_tool_case_2_switch_hands_over_without_a_step():
 @pytest.fixture(scope="module")
 def family():
     out = {}
-    for name in SISO_CONFIGS:
-        cfg = SISO_CONFIGS[name]
+    for name in siso_configs():
+        cfg = siso_configs()[name]
         for method in ("ml", "ml_ff", "fl"):
             for z in ZETAS:
                 out[name, method, z] = response_metrics(simulate_response(cfg, method, z, duration=4.0))
@@ -175,9 +174,9 @@ def _table(family, name):
 
 @pytest.mark.slow
 def test_all_variants_stable_under_the_stated_disturbances(family):
-    for name in SISO_CONFIGS:
+    for name in siso_configs():
         print("\n" + _table(family, name))
-    for name in SISO_CONFIGS:
+    for name in siso_configs():
         for method in ("ml", "ml_ff"):
             for z in ZETAS:
                 m = family[name, method, z]
@@ -214,7 +213,7 @@ def test_model_linearisation_with_feedforward_is_fastest(family):
 
 @pytest.mark.slow
 def test_feedback_linearisation_overshoots_more(family):
-    for name in SISO_CONFIGS:
+    for name in siso_configs():
         for z in ZETAS:
             fl = family[name, "fl", z]
             if not fl["stable"]:
@@ -238,7 +237,7 @@ def test_zeta_opt_of_the_model_linearisation_loop(family):
 
 @pytest.mark.slow
 def test_fl_with_feedforward_unstable_in_every_case(family):
-    for name in SISO_CONFIGS:
+    for name in siso_configs():
         m = family[name, "fl_ff", 1.0]
         assert not m["stable"] and m["terminated"], name
 
@@ -260,7 +259,7 @@ def test_run_writes_metrics_timeseries_and_plots(tmp_path):
     assert header[:2] == ["t", "ml/zeta=1/y_deg"]
     for png in ("responses.png", "responses_X.png", "switch_ml.png"):
         assert (tmp_path / png).stat().st_size > 1000
-    with pytest.raises(ValueError, match="unknown SISO method 'mpc'"):
+    with pytest.raises(ValueError, match=r"unknown methods \['mpc'\]; valid methods: ml, ml_ff, fl, fl_ff"):
         run("siso-visual-case1", out=tmp_path, method="mpc")
     with pytest.raises(ParameterRangeError, match="every zeta must be > 0"):
         run("siso-visual-case1", out=tmp_path, zetas=[-1.0])

@@ -207,15 +207,16 @@ def test_view_margin_sign_and_continuity(scene, model):
 
 
 def test_scenario_bad_names_and_options():
-    from vsdrake.scenarios.mimo import MIMO_SCENARIOS, run, tool_scenario
+    from vsdrake.scenarios.mimo import run, tool_scenario
 
-    assert "tool-scenario-1" in MIMO_SCENARIOS
-    with pytest.raises(
-        ValueError, match="valid names: \\['tool-scenario-1', 'tool-scenario-1-printed', 'tool-scenario-2'"
-    ):
+    with pytest.raises(ValueError, match="unknown scenario 'tool-scenario-9'; available: .*'tool-scenario-1'"):
         tool_scenario("tool-scenario-9")
     with pytest.raises(ValueError, match="unknown option\\(s\\) \\['zetta'\\]"):
         run("tool-scenario-1", zetta=2.0)
+    with pytest.raises(ValueError, match="give one of \\['start_offset_deg', 'start_pose', 'start_deg'\\]"):
+        tool_scenario("tool-scenario-1", start_deg=[0.0] * 6, start_pose=np.eye(4).tolist())
+    with pytest.raises(ValueError, match="bolt moves the scene's bolt .* fixed X_TTe_target"):
+        tool_scenario("tool-scenario-1-printed", bolt=[1.0, 0.0, 0.3])
 
 
 # ----------------------------------------------------------------------------- closed-loop run (slow)
@@ -272,7 +273,7 @@ def test_tool_scenario_1_with_the_constellation_corrects_joint_6(scene):
     """The reference scene's three off-axis markers: q6 is measured, so its 0.3 deg disturbance is rejected."""
     from vsdrake.scenarios.mimo import run
 
-    m = run("tool-scenario-1", duration=2.0, plots=False, scene=scene)
+    m = run("tool-scenario-1", duration=2.0, scene=scene)
     print(
         f"\ntool-scenario-1, constellation: settling {m['settling_time_s']:.3f} s, overshoot {m['overshoot_pct']:.2f} %, "
         f"final position error {m['final_position_error_mm']:.4f} mm, full orientation error "
@@ -346,7 +347,7 @@ def test_model_mismatch_l2_90_percent():
     """Section 7.1.2: true L2 = 90 % of nominal, controller nominal: X steady-state error < 1 %."""
     from vsdrake.scenarios.mimo import run
 
-    m = run("tool-scenario-1", duration=2.0, plots=False, plant_tool_robot_scale={"L2": 0.9})
+    m = run("tool-scenario-1", duration=2.0, plant_tool_robot_scale={"L2": 0.9})
     print(
         f"\nL2 = 90 %: X error {m['steady_state_error_x_pct']:.4f} % (dissertation: < 1 % over 50-110 %), "
         f"position error {m['final_position_error_mm']:.3f} mm at 2 s"
@@ -367,9 +368,9 @@ def test_a_link_length_error_is_slow_to_remove_only_when_eq_6_34_damps_the_worki
     from vsdrake.scenarios.mimo import run
 
     error = {"plant_tool_robot_scale": {"L2": 0.95}}
-    features = run("tool-scenario-1", plots=False, dls_measure="features", **error)
-    kinematic = run("tool-scenario-1", plots=False, **error)
-    off = run("tool-scenario-1", plots=False, dls_lambda_max=0.0, **error)
+    features = run("tool-scenario-1", dls_measure="features", **error)
+    kinematic = run("tool-scenario-1", **error)
+    off = run("tool-scenario-1", dls_lambda_max=0.0, **error)
     held = {
         k: m["max_position_error_last_0_5_s_mm"]
         for k, m in (("features", features), ("kinematic", kinematic), ("off", off))
@@ -397,11 +398,11 @@ def test_dls_options_are_validated():
             ToolScenario(q_start_deg=[0.0] * 6, **bad)
 
 
-def test_unknown_length_in_sweep_is_rejected():
-    from vsdrake.scenarios.mimo import robustness_sweep
+def test_unknown_length_is_rejected():
+    from vsdrake.scenarios.mimo import tool_scenario
 
-    with pytest.raises(ValueError, match="unknown length 'L9'"):
-        robustness_sweep(lengths=("L9",))
+    with pytest.raises(ValueError, match="L9"):
+        tool_scenario("tool-scenario-1", plant_tool_robot_scale={"L9": 0.9}).plant_tool_params
 
 
 @pytest.mark.slow

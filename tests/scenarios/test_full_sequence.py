@@ -30,7 +30,7 @@ def quick_run(tmp_path_factory):
     from pydrake.geometry import Meshcat
 
     out = tmp_path_factory.mktemp("full_sequence")
-    summary = sequence.run("full-sequence", out=out, meshcat=Meshcat(), stream=open("/dev/null", "w"), **QUICK)
+    summary = sequence.run("full-sequence", out=out, meshcat=Meshcat(), **QUICK)
     return out, summary
 
 
@@ -121,7 +121,6 @@ def test_a_failed_stage_is_written_and_stops_the_sequence(tmp_path):
             out=tmp_path,
             look_at=[0.0, -3.0, 0.0],
             record=False,
-            stream=open("/dev/null", "w"),
             **QUICK,
         )
     summary = _read(tmp_path / "metrics.json")
@@ -151,7 +150,7 @@ def test_bad_options_are_rejected_before_anything_runs(tmp_path):
         sequence.run("full-sequence", out=tmp_path, duration=1.0, stage3_duration=2.0)
     with pytest.raises(ConfigError, match="stage2_duration must be a number of seconds > 0"):
         sequence.run("full-sequence", out=tmp_path, stage2_duration=0.0)
-    with pytest.raises(ConfigError, match=r"valid names: \['full-sequence'\]"):
+    with pytest.raises(ConfigError, match=r"unknown scenario 'full-sequences'; available: .*'full-sequence'"):
         sequence.run("full-sequences", out=tmp_path)
     assert not any(tmp_path.iterdir())
 
@@ -160,9 +159,9 @@ def test_the_cli_registry_lists_the_sequence():
     from vsdrake.scenarios.registry import get_scenario
 
     entry = get_scenario("full-sequence")
-    assert entry.options == ("duration", "features")
+    assert {"duration", "features", "stage2_duration", "seed"} <= set(entry.options())
     with pytest.raises(ConfigError, match=r"unknown option\(s\) \['stage4_duration'\]"):
-        entry.run("/tmp/unused", overrides={"stage4_duration": 1.0})
+        entry.configure({"stage4_duration": 1.0})
 
 
 @pytest.mark.slow
@@ -183,7 +182,6 @@ def test_rendered_stage_2_through_noisy_averaged_images(tmp_path):
         stage2_duration=0.6,
         stage3_duration=0.1,
         record=False,
-        stream=open("/dev/null", "w"),
     )
     s2 = _read(tmp_path / "stage2_camera_adjustment" / "metrics.json")
     avg = s2["averaging"]
@@ -203,7 +201,7 @@ def diagram_run(tmp_path_factory):
 
     out = tmp_path_factory.mktemp("full_sequence_diagram")
     quick = {**QUICK, "search_driver": "diagram"}
-    summary = sequence.run("full-sequence", out=out, meshcat=Meshcat(), stream=open("/dev/null", "w"), **quick)
+    summary = sequence.run("full-sequence", out=out, meshcat=Meshcat(), **quick)
     return out, summary
 
 

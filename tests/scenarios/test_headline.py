@@ -4,25 +4,27 @@ import json
 
 import pytest
 
-from vsdrake.scenarios import headline
+from vsdrake.scenarios import headline  # noqa: F401 - the module under test
 
 
 @pytest.mark.slow
 def test_headline_writes_a_table_and_keeps_going_after_a_failure(tmp_path, monkeypatch):
-    from vsdrake.scenarios import mimo
+    from vsdrake.scenarios.mimo import ToolRun
+    from vsdrake.scenarios.registry import get_scenario
 
-    real_run = mimo.run
+    real_run = ToolRun.run
 
-    def run(name, **kw):
-        if name == "tool-scenario-3":
+    def run(self, config=None, **kw):
+        if self.name == "tool-scenario-3":
             raise RuntimeError("simulated failure")
-        return real_run(name, **kw)
+        return real_run(self, config, **kw)
 
-    monkeypatch.setattr(mimo, "run", run)
-    result = headline.run("headline", out=tmp_path, duration=0.2, stream=open("/dev/null", "w"))
+    monkeypatch.setattr(ToolRun, "run", run)
+    scenario = get_scenario("headline")
+    result = scenario.run(scenario.configure({"duration": 0.2}), out=tmp_path).metrics
     rows = {r["label"]: r for r in result["rows"]}
-    assert len(rows) == len(headline.HEADLINE_RUNS)
-    failing = {lab for lab, scenario, _, _ in headline.HEADLINE_RUNS if scenario == "tool-scenario-3"}
+    assert len(rows) == len(scenario.rows)
+    failing = {r["label"] for r in scenario.rows if r["scenario"] == "tool-scenario-3"}
     assert failing == {"tool-scenario-3", "tool-scenario-3 (rendered)"}  # the model row and its rendered twin
     for label in failing:
         assert rows[label]["error"] == "RuntimeError: simulated failure"
@@ -31,7 +33,9 @@ def test_headline_writes_a_table_and_keeps_going_after_a_failure(tmp_path, monke
     for label, r in rows.items():
         if label not in failing:
             assert (tmp_path / headline._dirname(label) / "metrics.json").exists(), r
-            assert set(r["checks"]) == set(dict((lab, c) for lab, _, _, c in headline.HEADLINE_RUNS)[label])
+            row = next(e for e in scenario.rows if e["label"] == label)
+            claims = get_scenario(row["scenario"]).claims_for(row.get("options", {}))
+            assert claims and set(r["checks"]) == {c.metric for c in claims}
     # the tool-scenario-1 row checks the value it reports
     m1 = json.loads((tmp_path / "tool-scenario-1" / "metrics.json").read_text())
     c1 = rows["tool-scenario-1"]["checks"]["settling_time_s"]
@@ -41,6 +45,14 @@ def test_headline_writes_a_table_and_keeps_going_after_a_failure(tmp_path, monke
     assert (tmp_path / "metrics.json").exists() and (tmp_path / "results.json").exists()
 
 
-def test_headline_rejects_unknown_names():
-    with pytest.raises(ValueError, match="valid: \\['headline'\\]"):
-        headline.run("headlines")
+def test_headline_rows_are_registered_scenarios_with_claims():
+    from vsdrake.scenarios.registry import get_scenario
+
+    scenario = get_scenario("headline")
+    assert len(scenario.rows) == 12
+    for row in scenario.rows:  # every row's options are valid, and some claim applies to them
+        target = get_scenario(row["scenario"])
+        target.configure(row.get("options", {}))
+        assert target.claims_for(row.get("options", {})), row["label"]
+    with pytest.raises(ValueError, match="unknown option\\(s\\) \\['zeta'\\]"):
+        scenario.configure({"zeta": 1.0})

@@ -7,7 +7,8 @@ import pytest
 from numpy.testing import assert_allclose
 
 from vsdrake.config import ConfigError
-from vsdrake.scenarios.search import SEARCH_SCENARIOS, run
+from vsdrake.scenarios.registry import descriptions
+from vsdrake.scenarios.search import run
 
 KEYS = (
     "reached_global_minimum",
@@ -21,7 +22,7 @@ KEYS = (
 
 
 def test_camera_search_metrics(tmp_path):
-    assert "camera-search" in SEARCH_SCENARIOS
+    assert "camera-search" in descriptions()
     m = run("camera-search", out=tmp_path, energy_threshold=1.0)
     on_disk = json.loads((tmp_path / "metrics.json").read_text())
     for k in KEYS:
@@ -40,7 +41,7 @@ def test_camera_search_metrics(tmp_path):
 
 
 def test_camera_search_bad_options():
-    with pytest.raises(ConfigError, match="valid names"):
+    with pytest.raises(ConfigError, match="available"):
         run("camera-serch")
     with pytest.raises(ConfigError, match="duration"):
         run("camera-search", duration=3.0)

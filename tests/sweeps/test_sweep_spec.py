@@ -212,7 +212,7 @@ def test_invalid_sweep_files_name_the_key_and_the_valid_names(data, match):
             r"scene\.camera: unknown key\(s\) \['positio'\]; valid keys are "
             r"\['look_at', 'position'\]",
         ),
-        ({"features": ["drawn"]}, r"features must be 'model' or 'rendered'; got 'drawn'"),
+        ({"features": ["drawn"]}, r"features must be one of \['model', 'rendered'\]; got 'drawn'"),
         ({"zeta..x": [1]}, r"parameter name 'zeta\.\.x' is not option\(\.key \| \[index\]\)\*"),
     ],
 )
@@ -221,13 +221,14 @@ def test_unknown_or_invalid_parameters_are_rejected_at_load_time(parameters, mat
         expand(tool_sweep(parameters=parameters), VERSION)
 
 
-def test_an_unknown_parameter_lists_the_scenario_s_fields_and_run_keywords():
+def test_an_unknown_parameter_lists_the_scenario_s_options():
     import dataclasses
     import re
 
     from vsdrake.diagrams.tool_system import ToolScenario
 
-    valid = sorted({f.name for f in dataclasses.fields(ToolScenario)} - {"q_start_deg"} | {"features", "duration"})
+    extra = {"features", "scene_file", "start_offset_deg", "start_pose", "start_deg", "bolt"}
+    valid = sorted({f.name for f in dataclasses.fields(ToolScenario)} - {"q_start_deg"} | extra)
     with pytest.raises(
         SweepError,
         match=re.escape(f"parameters: unknown parameter(s) ['zetaa'] for tool-scenario-1; valid names are {valid}"),

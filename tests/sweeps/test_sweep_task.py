@@ -26,7 +26,7 @@ def test_tool_run_row_matches_a_direct_scenario_run():
     dut = run_task(payload)
     assert dut["status"] == "ok" and dut["error_type"] is None
     assert dut["param.plant_tool_robot_scale.L2"] == 0.8
-    direct = mimo.run("tool-scenario-1", duration=0.1, plots=False, plant_tool_robot_scale={"L2": 0.8})
+    direct = mimo.run("tool-scenario-1", duration=0.1, plant_tool_robot_scale={"L2": 0.8})
     # the same numbers, bit for bit: the task maps its parameters onto run()'s keywords
     assert dut["metric.steady_state_error_x_pct"] == direct["steady_state_error_x_pct"]
     assert dut["metric.per_axis.x.step_m"] == direct["per_axis"]["x"]["step_m"]

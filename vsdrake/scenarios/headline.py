@@ -14,170 +14,19 @@ from __future__ import annotations
 
 import json
 import sys
+import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from vsdrake.errors import InvalidArgumentError
-from vsdrake.scenarios import mimo
-from vsdrake.scenarios.mimo import R1R2_DEMO_START_OFFSET_DEG
+from vsdrake.config import ConfigError
+from vsdrake.scenarios.base import Scenario
 from vsdrake.scenarios.output import json_safe, write_metrics
+from vsdrake.scenarios.registry import get_scenario
 
-__all__ = ["HEADLINE_SCENARIOS", "HEADLINE_RUNS", "run", "results_table"]
-
-HEADLINE_SCENARIOS = {
-    "headline": "the README's main job: tool-scenario-1..3 and visual-scenario-1..2 (+ feedback only) in model "
-    "mode, Meshcat recordings, and a results table next to the dissertation's claims",
-}
-
-#: (row label, scenario, run() options, {metric: (claim text, check)})
-HEADLINE_RUNS = [
-    (
-        "tool-scenario-1",
-        "tool-scenario-1",
-        {},
-        {
-            "settling_time_s": ("< 0.3 s", lambda v: v < 0.3),
-            "final_position_error_mm": ("<= 1 mm", lambda v: v <= 1.0),
-            "final_orientation_error_deg": ("<= 0.1 deg (tool axis)", lambda v: v <= 0.1),
-        },
-    ),
-    (
-        "tool-scenario-2",
-        "tool-scenario-2",
-        {},
-        {
-            "settling_time_s": ("< 1 s", lambda v: v < 1.0),
-            "final_position_error_mm": ("<= 1 mm", lambda v: v <= 1.0),
-            "max_switch_jump_px": ("no step at the switch", lambda v: v < 1e-9),
-        },
-    ),
-    (
-        "tool-scenario-3",
-        "tool-scenario-3",
-        {},
-        {
-            "settling_time_s": ("< 1 s", lambda v: v < 1.0),
-            "final_position_error_mm": ("<= 1 mm", lambda v: v <= 1.0),
-            "max_switch_jump_px": ("no step at the switch", lambda v: v < 1e-9),
-        },
-    ),
-    (
-        "visual-scenario-1",
-        "visual-scenario-1",
-        {},
-        {
-            "settling_time_s": ("< 2 s (feedforward)", lambda v: v < 2.0),
-            "final_feature_error_px": ("all nine <= 0.5 px", lambda v: v <= 0.5),
-        },
-    ),
-    (
-        "visual-scenario-2",
-        "visual-scenario-2",
-        {},
-        {
-            "settling_time_s": ("< 2 s (feedforward)", lambda v: v < 2.0),
-            "final_feature_error_px": ("all nine <= 0.5 px", lambda v: v <= 0.5),
-        },
-    ),
-    (
-        "visual-scenario-2 feedback only",
-        "visual-scenario-2",
-        {"feedforward": False},
-        {
-            "settling_time_s": ("< 3 s, slower than with feedforward", lambda v: v < 3.0),
-            "final_feature_error_px_R3": ("R3 unmatched (local minimum, section 7.2.1)", lambda v: v > 0.5),
-        },
-    ),
-    # The same scenarios through the camera (docs/errata.md V11): rendered HD1080 images at 30 fps,
-    # pixel-area integrated marker windows, the sphere fit. The checks use the *true* errors
-    # (the robots' real poses), held over the last 0.5 s; they are vsdrake's goals for the camera path.
-    (
-        "tool-scenario-1 (rendered)",
-        "tool-scenario-1",
-        {"features": "rendered"},
-        {
-            "max_position_error_last_0_5_s_mm": ("goal: <= 1 mm, held over the last 0.5 s", lambda v: v <= 1.0),
-            "max_orientation_error_last_0_5_s_deg": ("goal: <= 0.1 deg tool axis, held", lambda v: v <= 0.1),
-        },
-    ),
-    (
-        "tool-scenario-2 (rendered)",
-        "tool-scenario-2",
-        {"features": "rendered"},
-        {
-            "max_position_error_last_0_5_s_mm": ("goal: <= 1 mm, held over the last 0.5 s", lambda v: v <= 1.0),
-            "max_orientation_error_last_0_5_s_deg": ("goal: <= 0.1 deg tool axis, held", lambda v: v <= 0.1),
-        },
-    ),
-    (
-        "tool-scenario-3 (rendered)",
-        "tool-scenario-3",
-        {"features": "rendered"},
-        {
-            "max_position_error_last_0_5_s_mm": ("goal: <= 1 mm, held over the last 0.5 s", lambda v: v <= 1.0),
-            "max_orientation_error_last_0_5_s_deg": ("goal: <= 0.1 deg tool axis, held", lambda v: v <= 0.1),
-        },
-    ),
-    (
-        "visual-scenario-1 (rendered)",
-        "visual-scenario-1",
-        {"features": "rendered"},
-        {
-            "max_true_feature_error_last_0_5_s_px": (
-                "goal: all nine <= 0.5 px, held over the last 0.5 s",
-                lambda v: v <= 0.5,
-            ),
-        },
-    ),
-    (
-        "visual-scenario-2 (rendered)",
-        "visual-scenario-2",
-        {"features": "rendered"},
-        {
-            "max_true_feature_error_last_0_5_s_px": (
-                "goal: all nine <= 0.5 px, held over the last 0.5 s",
-                lambda v: v <= 0.5,
-            ),
-        },
-    ),
-    # docs/errata.md X12: the printed result comes back when only R1 and R2 are fed back
-    (
-        "visual R1/R2-only feedback",
-        "visual-scenario-1",
-        {
-            "feedforward": False,
-            "feedback_points": [0, 1],
-            "q_start_offset_deg": list(R1R2_DEMO_START_OFFSET_DEG),
-            "duration": 4.0,
-        },
-        {
-            "final_feature_error_px_R1R2": ("R1, R2 matched (<= 0.5 px)", lambda v: v <= 0.5),
-            "final_feature_error_px_R3": ("R3 unmatched (section 7.2.1)", lambda v: v > 0.5),
-        },
-    ),
-]
-
-
-def _dirname(label: str) -> str:
-    return label.replace(" ", "-").replace("/", "-")
-
-
-def derived_metrics(metrics: dict) -> dict:
-    """``metrics`` plus the values the headline's checks read (switch jump, R3 and R1/R2 feature errors)."""
-    m = dict(metrics)
-    log = m.get("switch_log")
-    if log is not None:  # None (fails the check) when nothing switched or a jump is not a number
-        jumps = [s["output_jump_px"] for s in log]
-        m["max_switch_jump_px"] = (
-            float(max(jumps)) if jumps and all(j is not None and np.isfinite(j) for j in jumps) else None
-        )
-    per_point = m.get("final_feature_error_px_per_point")
-    if per_point:
-        m["final_feature_error_px_R3"] = per_point["R3"]
-        m["final_feature_error_px_R1R2"] = max(per_point["R1"], per_point["R2"])
-    return m
+__all__ = ["HeadlineConfig", "HeadlineRun", "results_table"]
 
 
 def results_table(rows: list[dict]) -> str:
@@ -195,66 +44,116 @@ def results_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def run(name: str = "headline", *, out=None, duration=None, meshcat=None, features: str = "model", stream=None) -> dict:
-    """Run the headline scenarios into ``out``; return {"rows": [...], "all_agree": bool, ...}."""
+@dataclass
+class HeadlineConfig:
+    """Options of the headline: every row's feature source (a row's own ``features`` wins) and a duration
+    that replaces every row's."""
 
-    if name != "headline":
-        raise InvalidArgumentError(f"unknown scenario {name!r}; valid: ['headline']")
-    stream = sys.stdout if stream is None else stream
-    out = Path("results") if out is None else Path(out)
-    rows = []
-    t0 = time.perf_counter()
-    for label, scenario, options, checks in HEADLINE_RUNS:
-        sub = out / _dirname(label)
-        if meshcat is not None:
-            meshcat.Delete()
-            meshcat.DeleteRecording()
-        try:
-            opts = dict(options)
-            own = opts.pop("duration", None)
-            d = own if duration is None else duration
-            row_features = opts.pop("features", features)
-            m = derived_metrics(mimo.run(scenario, out=sub, duration=d, meshcat=meshcat, features=row_features, **opts))
-        except Exception as exc:  # noqa: BLE001 - a failed scenario is a row, the others still run
-            rows.append({"label": label, "error": f"{type(exc).__name__}: {exc}"})
-            print(f"{label}: FAILED ({type(exc).__name__}: {exc})", file=stream, flush=True)
-            continue
-        row = {"label": label, "out": str(sub), "flags": m.get("flags", []), "checks": {}}
-        for key, (claim, ok) in checks.items():
-            v = m.get(key)
-            row["checks"][key] = {"value": v, "claim": claim, "agrees": bool(v is not None and ok(v))}
-        rows.append(row)
-        print(
-            f"{label}: "
-            + ", ".join(
-                f"{k}={c['value']:.4g}" if isinstance(c["value"], float) else f"{k}={c['value']}"
-                for k, c in row["checks"].items()
-            ),
-            file=stream,
-            flush=True,
+    features: str = "model"
+    duration: float | None = None
+
+    def __post_init__(self):
+        if self.features not in ("model", "rendered"):
+            raise ConfigError(f"features must be 'model' or 'rendered'; got {self.features!r}")
+        if self.duration is not None and not (np.isfinite(self.duration) and self.duration > 0):
+            raise ConfigError(f"duration must be None or > 0 s; got {self.duration!r}")
+
+
+def _dirname(label: str) -> str:
+    return label.replace(" ", "-").replace("/", "-")
+
+
+class HeadlineRun(Scenario):
+    """The ``headline`` kind: its entry's ``rows``, each a registered scenario with options, judged on its claims."""
+
+    Config = HeadlineConfig
+    data_keys = ("rows",)
+
+    @property
+    def rows(self) -> list[dict]:
+        return self.data.get("rows", [])
+
+    def judge(self, metrics: dict, overrides: dict | None = None) -> list[dict]:
+        """Every row's checks (from a run's result, ``rows``, or its metrics.json, ``scenarios``)."""
+        if isinstance(metrics.get("rows"), list):
+            metrics = {"scenarios": {r["label"]: r.get("checks", r.get("error")) for r in metrics["rows"]}}
+        judged = []
+        for label, checks in metrics.get("scenarios", {}).items():
+            if not isinstance(checks, dict):  # a failed row: its error
+                judged.append({"claim": label, "text": "runs", "value": checks, "passed": False})
+                continue
+            judged.extend(
+                {"claim": f"{label}: {k}", "text": c["claim"], "value": c["value"], "passed": bool(c["agrees"])}
+                for k, c in checks.items()
+            )
+        return judged
+
+    def run(self, config=None, *, out=None, meshcat=None):
+        config = self.configure() if config is None else config
+        if out is not None:
+            result, series = self._rows(config, Path(out), meshcat)
+        else:  # the rows write their outputs: into a directory that is dropped
+            with tempfile.TemporaryDirectory(prefix="vsdrake-headline-") as tmp:
+                result, series = self._rows(config, Path(tmp), meshcat)
+        return self.result(config, result, series, out)
+
+    def _rows(self, config, out: Path, meshcat):
+        """Run the rows into ``out``; return ({"rows": [...], "all_agree": bool, ...}, {label: series})."""
+        series, stream = {}, sys.stdout
+        rows = []
+        t0 = time.perf_counter()
+        for entry in self.rows:
+            label, sub = entry["label"], out / _dirname(entry["label"])
+            if meshcat is not None:
+                meshcat.Delete()
+                meshcat.DeleteRecording()
+            try:
+                scenario = get_scenario(entry["scenario"])
+                options = {"features": config.features, **entry.get("options", {})}
+                if config.duration is not None:
+                    options["duration"] = config.duration
+                result = scenario.run(scenario.configure(options), out=sub, meshcat=meshcat)
+            except Exception as exc:  # noqa: BLE001 - a failed scenario is a row, the others still run
+                rows.append({"label": label, "error": f"{type(exc).__name__}: {exc}"})
+                print(f"{label}: FAILED ({type(exc).__name__}: {exc})", file=stream, flush=True)
+                continue
+            series[label] = result.series
+            m = result.metrics
+            row = {"label": label, "out": str(sub), "flags": m.get("flags", []), "checks": {}}
+            for c in scenario.judge(m, entry.get("options", {})):
+                row["checks"][c["claim"]] = {"value": c["value"], "claim": c["text"], "agrees": c["passed"]}
+            rows.append(row)
+            print(
+                f"{label}: "
+                + ", ".join(
+                    f"{k}={c['value']:.4g}" if isinstance(c["value"], float) else f"{k}={c['value']}"
+                    for k, c in row["checks"].items()
+                ),
+                file=stream,
+                flush=True,
+            )
+        table = results_table(rows)
+        result = {
+            "rows": rows,
+            "features": config.features,
+            "wall_time_s": time.perf_counter() - t0,
+            "all_agree": all(not r.get("error") and all(c["agrees"] for c in r["checks"].values()) for r in rows),
+        }
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "results.md").write_text(
+            "# vsdrake headline results (model features; rows marked rendered: through the camera)\n\n"
+            + table
+            + "\n\nDisagreements are explained in "
+            "docs/errata.md; flags: `exceeds_joint_speed_limits` = faster than ABB's IRB 4600 axis speeds.\n"
         )
-    table = results_table(rows)
-    result = {
-        "rows": rows,
-        "features": features,
-        "wall_time_s": time.perf_counter() - t0,
-        "all_agree": all(not r.get("error") and all(c["agrees"] for c in r["checks"].values()) for r in rows),
-    }
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "results.md").write_text(
-        "# vsdrake headline results (model features; rows marked rendered: through the camera)\n\n"
-        + table
-        + "\n\nDisagreements are explained in "
-        "docs/errata.md; flags: `exceeds_joint_speed_limits` = faster than ABB's IRB 4600 axis speeds.\n"
-    )
-    (out / "results.json").write_text(json.dumps(json_safe(result), indent=2))
-    write_metrics(
-        out,
-        {
-            "all_agree": result["all_agree"],
-            "wall_time_s": result["wall_time_s"],
-            "scenarios": {r["label"]: r.get("checks", r.get("error")) for r in rows},
-        },
-    )
-    print("\n" + table + f"\n\nwrote {out / 'results.md'}", file=stream, flush=True)
-    return result
+        (out / "results.json").write_text(json.dumps(json_safe(result), indent=2))
+        write_metrics(
+            out,
+            {
+                "all_agree": result["all_agree"],
+                "wall_time_s": result["wall_time_s"],
+                "scenarios": {r["label"]: r.get("checks", r.get("error")) for r in rows},
+            },
+        )
+        print("\n" + table + f"\n\nwrote {out / 'results.md'}", file=stream, flush=True)
+        return result, series

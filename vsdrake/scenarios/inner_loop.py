@@ -12,24 +12,24 @@ from pathlib import Path
 
 import numpy as np
 
-from vsdrake.config import ConfigError, load_yaml
+from vsdrake.config import ConfigError
 from vsdrake.control.metrics import settling_time, step_metrics
 from vsdrake.diagrams.inner_loop import build_inner_loop
 from vsdrake.diagrams.simulation import advance_recorded
 from vsdrake.kinematics import forward_kinematics
 from vsdrake.models.scene import load_scene
+from vsdrake.scenarios.base import Scenario
 from vsdrake.scenarios.output import save_figure, write_metrics, write_timeseries
 from vsdrake.systems.inner_loop import motor_electrics
 
-__all__ = ["InnerLoopStepScenario", "load_inner_loop_scenario", "run_inner_loop_step", "t_inner_step"]
+__all__ = ["InnerLoopStepScenario", "InnerLoopRun", "t_inner_step"]
 
-SCENARIO_DIR = Path(__file__).resolve().parent
 INTEGRATORS = ("runge_kutta2", "runge_kutta3", "runge_kutta5", "radau3", "implicit_euler")
 
 
 @dataclass
 class InnerLoopStepScenario:
-    """Typed contents of ``vsdrake/scenarios/inner-loop-step.yaml``.
+    """The ``inner-loop-step`` run's options (defaults: its ``catalog.yaml`` entry).
 
     Angles in degrees, times in seconds.
     """
@@ -62,10 +62,6 @@ class InnerLoopStepScenario:
             raise ConfigError(
                 f"feedback_linearization must be 'drake' or 'python'; got {self.feedback_linearization!r}"
             )
-
-
-def load_inner_loop_scenario(path=None) -> InnerLoopStepScenario:
-    return load_yaml(InnerLoopStepScenario, path or SCENARIO_DIR / "inner-loop-step.yaml")
 
 
 def t_inner_step(t, tau: float) -> np.ndarray:
@@ -133,13 +129,25 @@ def _simulate(config: InnerLoopStepScenario, scene, meshcat=None):
     return series, wall, stats
 
 
-def run_inner_loop_step(config: InnerLoopStepScenario | None = None, *, out=None, meshcat=None, scene=None) -> dict:
-    """Simulate the section 5.1 step on both robots and write metrics, time series and plots.
+class InnerLoopRun(Scenario):
+    """The ``inner-loop`` kind: section 5.1's step on both robots, against T_inner (eq. 5.8)."""
 
-    Returns the metrics dict (also written to ``out/metrics.json`` when ``out`` is given).
-    """
+    Config = InnerLoopStepScenario
+    fixed = ("name",)
 
-    config = config or load_inner_loop_scenario()
+    def run(self, config=None, *, out=None, meshcat=None):
+        config = self.configure() if config is None else config
+        metrics, series = step_response(config, meshcat=meshcat)
+        if out is not None:
+            out = Path(out)
+            write_metrics(out, metrics)
+            write_timeseries(out, series["t"], {k: v for k, v in series.items() if k != "t"})
+            _plot(out, series, metrics["end_effector"], config)
+        return self.result(config, metrics, series, out)
+
+
+def step_response(config: InnerLoopStepScenario, *, meshcat=None, scene=None) -> tuple[dict, dict]:
+    """Simulate the section 5.1 step on both robots: (metrics, series {t, q, q_T_inner, actuation, electrical_power})."""
     scene = scene or load_scene()
     series, wall, stats = _simulate(config, scene, meshcat)
     t, x_cam = series["camera_robot.state"]
@@ -216,17 +224,13 @@ def run_inner_loop_step(config: InnerLoopStepScenario | None = None, *, out=None
         "real_time_factor": config.duration / wall if wall > 0 else float("inf"),
         **stats,
     }
-    if out is not None:
-        out = Path(out)
-        write_metrics(out, metrics)
-        write_timeseries(out, t, {"q": q, "q_T_inner": ref, "actuation": u, "electrical_power": power})
-        _plot(out, t, q, ref, ee, config)
-    return metrics
+    return metrics, {"t": t, "q": q, "q_T_inner": ref, "actuation": u, "electrical_power": power}
 
 
-def _plot(out, t, q, ref, ee, config):
-
+def _plot(out, series, ee, config):
     import matplotlib.pyplot as plt
+
+    t, q, ref = series["t"], series["q"], series["q_T_inner"]
 
     fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
     for k, (ax, robot) in enumerate(zip(axes, ("camera robot", "tool robot"))):

@@ -32,19 +32,25 @@ from vsdrake.camera import ZED2
 from vsdrake.config import ConfigError
 from vsdrake.diagrams.rendered_environment import RenderedEnvironment
 from vsdrake.diagrams.search import build_camera_search, make_problem, simulate_camera_search, space_and_energy
+from vsdrake.scenarios.base import Scenario
 from vsdrake.scenarios.output import write_metrics
+from vsdrake.scenarios.registry import get_scenario, scenarios_of
 from vsdrake.search.algorithm import FieldEnvironment, avg_dis_new, run_search
 from vsdrake.search.analysis import regime
 from vsdrake.search.baselines import brute_force, cheapest_first, gp_lcb, greedy_nearest_best
 from vsdrake.search.space import camera_poses
 
-__all__ = ["SEARCH_SCENARIOS", "MODES", "DRIVERS", "CameraLocation", "locate_camera", "run", "setup"]
-
-SEARCH_SCENARIOS: dict[str, str] = {
-    "camera-search": "chapter 4: energy-bounded camera-location search over the realistic operational space "
-    "(N from the NoiseField with two minima, or from rendered images with --features rendered / "
-    "--set mode=rendered), with brute-force, cheapest-first, greedy and GP-BO baselines",
-}
+__all__ = [
+    "SearchConfig",
+    "SearchRun",
+    "search_metrics",
+    "MODES",
+    "DRIVERS",
+    "CameraLocation",
+    "locate_camera",
+    "run",
+    "setup",
+]
 
 #: Where N comes from.
 MODES = ("fast", "rendered")
@@ -218,52 +224,96 @@ def locate_camera(
     )
 
 
-def run(
-    name: str,
-    *,
-    out=None,
-    duration=None,
-    energy_threshold: float = 1.0,
-    k_est: float = 5.0,
-    k_sd: float = 50.0,
-    seed: int = 0,
-    energy_bound: float = 12.0,
-    field: str = "dissertation",
-    sigma_target: float = 1.0,
-    resolution: float = 0.025,
-    tau_delay: float = 0.0,
-    mode: str | None = None,
-    features: str | None = None,
-    driver: str = "library",
-    tie_break: str = "random",
-    camera_width: int = 480,
-    baselines: bool = True,
-) -> dict:
-    """Run ``camera-search``; write ``out/metrics.json``; return the metrics.
+@dataclass
+class SearchConfig:
+    """Options of ``camera-search`` (chapter 4).
 
     ``field``: "dissertation" (two minima, one global), "two_minima" or "random" (seeded by ``seed``).
-    ``mode``: "fast" (default) or "rendered"; the CLI's ``--features model|rendered`` means the same
-    (``model`` = fast). ``driver``: "library" or "diagram" (the LeafSystem on the simulated robot).
-    ``camera_width``: rendered-mode image width in pixels (16:9). ``baselines``: also run brute
-    force, cheapest-first, greedy and GP-LCB on the fast-mode environment.
+    ``mode``: "fast" (default) or "rendered"; ``features`` model|rendered means the same (``model`` = fast).
+    ``driver``: "library" or "diagram" (the LeafSystem on the simulated robot). ``camera_width``: rendered-mode
+    image width in pixels (16:9). ``baselines``: also run brute force, cheapest-first, greedy and GP-LCB on the
+    fast-mode environment. The search's own parameters (E_T, K_est, K_sd, E_bound) are checked where the
+    search is built (:func:`~vsdrake.diagrams.search.make_problem`).
     """
 
-    if name not in SEARCH_SCENARIOS:
-        raise ConfigError(f"unknown search scenario {name!r}; valid names: {sorted(SEARCH_SCENARIOS)}")
-    if duration is not None:
-        raise ConfigError("camera-search has no duration (it runs until the search terminates)")
-    _check_choice("field", field, ("dissertation", "random", "two_minima"))
-    if features is not None:
-        _check_choice("features", features, ("model", "rendered"))
-        implied = "fast" if features == "model" else "rendered"
-        if mode is not None and mode != implied:
-            raise ConfigError(f"features={features!r} means mode={implied!r}, but mode={mode!r} was given")
-        mode = implied
-    mode = "fast" if mode is None else mode
-    _check_choice("mode", mode, MODES)
-    _check_choice("driver", driver, DRIVERS)
-    if int(camera_width) != camera_width or not 64 <= camera_width <= 1920 or (camera_width * 9) % 16:
-        raise ConfigError(f"camera_width must be a multiple of 16 in [64, 1920] (16:9 images); got {camera_width!r}")
+    energy_threshold: float = 1.0
+    k_est: float = 5.0
+    k_sd: float = 50.0
+    seed: int = 0
+    energy_bound: float = 12.0
+    field: str = "dissertation"
+    sigma_target: float = 1.0
+    resolution: float = 0.025
+    tau_delay: float = 0.0
+    mode: str | None = None
+    features: str | None = None
+    driver: str = "library"
+    tie_break: str = "random"
+    camera_width: int = 480
+    baselines: bool = True
+
+    def __post_init__(self):
+        _check_choice("field", self.field, ("dissertation", "random", "two_minima"))
+        if self.features is not None:
+            _check_choice("features", self.features, ("model", "rendered"))
+            implied = "fast" if self.features == "model" else "rendered"
+            if self.mode is not None and self.mode != implied:
+                raise ConfigError(
+                    f"features={self.features!r} means mode={implied!r}, but mode={self.mode!r} was given"
+                )
+        _check_choice("mode", self.resolved_mode, MODES)
+        _check_choice("driver", self.driver, DRIVERS)
+        w = self.camera_width
+        if int(w) != w or not 64 <= w <= 1920 or (w * 9) % 16:
+            raise ConfigError(f"camera_width must be a multiple of 16 in [64, 1920] (16:9 images); got {w!r}")
+
+    @property
+    def resolved_mode(self) -> str:
+        if self.features is not None:
+            return "fast" if self.features == "model" else "rendered"
+        return "fast" if self.mode is None else self.mode
+
+
+class SearchRun(Scenario):
+    """The ``search`` kind: the energy-bounded camera-location search (Algorithm 1) and its baselines."""
+
+    Config = SearchConfig
+
+    def warm_up(self) -> None:
+        setup()  # the default grid's energy matrix, cached
+
+    def run(self, config=None, *, out=None, meshcat=None):
+        config = self.configure() if config is None else config
+        if meshcat is not None:
+            raise ConfigError(f"{self.name} records no Meshcat animation (full-sequence does); drop --meshcat")
+        metrics = search_metrics(self.name, config)
+        if out is not None:
+            out = Path(out)
+            out.mkdir(parents=True, exist_ok=True)
+            write_metrics(out, metrics)
+        return self.result(config, metrics, {}, out)
+
+
+def run(name: str = "camera-search", *, out=None, **options) -> dict:
+    """Run search scenario ``name`` with ``options`` (:class:`SearchConfig` fields); return its metrics."""
+    scenario = get_scenario(name)
+    if not isinstance(scenario, SearchRun):
+        raise ConfigError(f"{name} is not a search scenario; valid names: {sorted(scenarios_of(SearchRun))}")
+    return scenario.run(scenario.configure(options), out=out).metrics
+
+
+def search_metrics(name: str, config: SearchConfig) -> dict:
+    """Locate the camera with ``config`` and return the run's metrics (and the baselines')."""
+    c = config
+    energy_threshold, k_est, k_sd, seed, energy_bound = c.energy_threshold, c.k_est, c.k_sd, c.seed, c.energy_bound
+    field, sigma_target, resolution, tau_delay = c.field, c.sigma_target, c.resolution, c.tau_delay
+    mode, driver, tie_break, camera_width, baselines = (
+        c.resolved_mode,
+        c.driver,
+        c.tie_break,
+        c.camera_width,
+        c.baselines,
+    )
     camera = None
     if mode == "rendered":
         camera = ZED2.scaled(int(camera_width), int(camera_width) * 9 // 16)
@@ -379,8 +429,4 @@ def run(
             metrics["baselines"]["brute_force"]["energy_used_ws"] <= energy_bound
         )
     metrics["wall_time_s"] = time.perf_counter() - wall0
-    if out is not None:
-        out = Path(out)
-        out.mkdir(parents=True, exist_ok=True)
-        write_metrics(out, metrics)
     return metrics

@@ -53,86 +53,70 @@ from pathlib import Path
 
 import numpy as np
 
+from vsdrake.config import ConfigError
 from vsdrake.control.metrics import is_stable, step_metrics
 from vsdrake.control.youla import ParameterRangeError
 from vsdrake.diagrams.siso import METHODS, SisoToolConfig, SisoVisualConfig, build_siso_tool, build_siso_visual
 from vsdrake.errors import InvalidArgumentError
+from vsdrake.scenarios.base import Scenario
 from vsdrake.scenarios.output import save_figure, write_metrics, write_timeseries
+from vsdrake.scenarios.registry import get_scenario, scenarios_of
 
 __all__ = [
-    "SISO_CONFIGS",
-    "SISO_SCENARIOS",
+    "SisoVisualRun",
+    "SisoToolRun",
     "SisoResponse",
+    "family_metrics",
     "scenario_config",
+    "siso_configs",
     "simulate_response",
     "run",
 ]
 
-SISO_CONFIGS: dict[str, SisoVisualConfig | SisoToolConfig] = {
-    "siso-visual-case1": SisoVisualConfig(
-        "siso-visual-case1",
-        phi_deg=20.0,
-        d_deg=0.0,
-        figure="Fig. 5.16",
-        description="SISO visual loop, phi = 20 deg < alpha/2, no disturbance (Fig. 5.16)",
-    ),
-    "siso-visual-case2": SisoVisualConfig(
-        "siso-visual-case2",
-        phi_deg=60.0,
-        d_deg=0.0,
-        figure="Fig. 5.17",
-        description="SISO visual loop, phi = alpha/2 = 60 deg, no disturbance (Fig. 5.17)",
-    ),
-    "siso-visual-case3": SisoVisualConfig(
-        "siso-visual-case3",
-        phi_deg=20.0,
-        d_deg=5.0,
-        figure="Fig. 5.18",
-        description="SISO visual loop, phi = 20 deg, joint disturbance d = 5 deg (Fig. 5.18)",
-    ),
-    "siso-visual-case4": SisoVisualConfig(
-        "siso-visual-case4",
-        phi_deg=20.0,
-        d_deg=-30.0,
-        figure="Fig. 5.19",
-        description="SISO visual loop, phi = 20 deg, large joint disturbance d = -30 deg (Fig. 5.19)",
-    ),
-    "siso-tool-case1": SisoToolConfig(
-        "siso-tool-case1",
-        q_V_bar_deg=-5.0,
-        d_deg=-10.0,
-        figure="Fig. 5.20",
-        description="SISO tool loop, q_V = -5 deg, d = -10 deg, tool always in view (Fig. 5.20)",
-    ),
-    "siso-tool-case2": SisoToolConfig(
-        "siso-tool-case2",
-        q_V_bar_deg=-65.0,
-        d_deg=15.0,
-        L_VT=1.0,
-        figure="Fig. 5.21",
-        description=(
-            "SISO tool loop, q_V = -65 deg, d = 15 deg, L_VT = 1.0 m (reproduces the text's view "
-            "interval 35.21-134.79 deg): tool starts out of view, estimator + bumpless switch (Fig. 5.21)"
-        ),
-    ),
-}
 
-#: Scenario name -> one-line description (for ``vsdrake list``).
-SISO_SCENARIOS: dict[str, str] = {k: v.description for k, v in SISO_CONFIGS.items()}
+class _SisoRun(Scenario):
+    """A chapter-5 SISO case: a family of step responses (one per zeta and method) of its loop."""
+
+    fixed = ("name", "description", "figure")
+    data_keys = ("figure",)
+
+    def fixed_values(self) -> dict:
+        return {"name": self.name, "description": self.description, "figure": self.data.get("figure", "")}
+
+    def run(self, config=None, *, out=None, meshcat=None):
+        if meshcat is not None:
+            raise ConfigError(f"{self.name} has no Meshcat visualisation (a SISO model); drop --meshcat")
+        config = self.configure() if config is None else config
+        metrics, responses = family_metrics(config)
+        series = {f"{r.method}/zeta={r.zeta:g}": {"t": r.t, **_columns(r)} for r in responses}
+        if out is not None:
+            _write(Path(out), config, metrics, responses)
+        return self.result(config, metrics, series, out)
+
+
+class SisoVisualRun(_SisoRun):
+    """The ``siso-visual`` kind: section 5.4's camera-on-robot loop (:class:`SisoVisualConfig`)."""
+
+    Config = SisoVisualConfig
+
+
+class SisoToolRun(_SisoRun):
+    """The ``siso-tool`` kind: section 5.5's camera-and-tool loop with feature estimation (:class:`SisoToolConfig`)."""
+
+    Config = SisoToolConfig
+
+
+def siso_configs() -> dict[str, SisoVisualConfig | SisoToolConfig]:
+    """Every registered SISO case's config (its catalog defaults), by name."""
+    return {name: s.configure() for name, s in scenarios_of(_SisoRun).items()}
 
 
 def scenario_config(name: str, **overrides) -> SisoVisualConfig | SisoToolConfig:
-    """The config of scenario ``name`` with optional field overrides (validated)."""
-    if name not in SISO_CONFIGS:
-        raise InvalidArgumentError(f"unknown SISO scenario {name!r}; valid names: {', '.join(SISO_CONFIGS)}")
-    cfg = SISO_CONFIGS[name]
-    if overrides:
-        valid = {f.name for f in dataclasses.fields(cfg)}
-        bad = sorted(set(overrides) - valid)
-        if bad:
-            raise InvalidArgumentError(f"unknown field(s) {bad} for {name}; valid fields: {', '.join(sorted(valid))}")
-        cfg = dataclasses.replace(cfg, **overrides)
-    return cfg
+    """The config of SISO case ``name`` with field ``overrides`` (validated)."""
+    scenario = get_scenario(name)
+    if not isinstance(scenario, _SisoRun):
+        raise InvalidArgumentError(f"{name} is not a SISO scenario; valid names: {', '.join(siso_configs())}")
+    return scenario.configure(overrides)
 
 
 # ----------------------------------------------------------------------------- simulation
@@ -443,47 +427,21 @@ def plot_switch(config, r: SisoResponse, *, t_max: float | None = None):
 # ----------------------------------------------------------------------------- run
 
 
-def run(
-    name: str, *, out: Path, zetas: list[float] | None = None, method: str | None = None, duration: float | None = None
-) -> dict:
-    """Simulate the family of responses of scenario ``name`` and write metrics, time series and plots.
-
-    Parameters
-    ----------
-    name : str
-        One of :data:`SISO_SCENARIOS`.
-    out : Path
-        Output directory (created).
-    zetas : list of float, optional
-        Damping ratios (default: the config's six).
-    method : str, optional
-        One of :data:`METHODS`; default: the config's methods (ml, ml_ff, fl).
-    duration : float, optional
-        Simulated seconds per response (default: the config's).
-
-    Returns
-    -------
-    dict
-        The metrics written to ``out/metrics.json``.
-    """
-
-    cfg = scenario_config(name)
-    if method is not None and method not in METHODS:
-        raise InvalidArgumentError(f"unknown SISO method {method!r}; valid methods: {', '.join(METHODS)}")
-    methods = [method] if method else list(cfg.methods)
-    zetas = list(cfg.zetas if zetas is None else zetas)
+def family_metrics(cfg) -> tuple[dict, list[SisoResponse]]:
+    """Simulate ``cfg``'s family (every method x zeta) and return (metrics, responses)."""
+    for m in cfg.methods:
+        if m not in METHODS:
+            raise InvalidArgumentError(f"unknown SISO method {m!r}; valid methods: {', '.join(METHODS)}")
+    methods, zetas = list(cfg.methods), list(cfg.zetas)
     if not zetas or any(not (np.isfinite(z) and z > 0) for z in zetas):
         raise ParameterRangeError(f"every zeta must be > 0; got {zetas}")
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-
-    responses = [simulate_response(cfg, m, z, duration=duration) for m in methods for z in zetas]
+    responses = [simulate_response(cfg, m, z) for m in methods for z in zetas]
     runs: dict = {}
     for r in responses:
         runs.setdefault(r.method, {})[f"{r.zeta:g}"] = response_metrics(r)
     flat = [m for per in runs.values() for m in per.values()]
     metrics = {
-        "scenario": name,
+        "scenario": cfg.name,
         "description": cfg.description,
         "figure": cfg.figure,
         "output": cfg.output_name,
@@ -507,19 +465,27 @@ def run(
     }
     if isinstance(cfg, SisoToolConfig):
         metrics["view_interval_deg"] = cfg.view_interval_deg()
+    return metrics, responses
+
+
+def _columns(r: SisoResponse) -> dict:
+    cols = {
+        "y_deg": r.y,
+        "image_feature": r.signals["feedback.image_features"],
+        "q_feedback": r.signals["outer_controller.q_feedback"],
+    }
+    if "switch.active_source" in r.signals:
+        cols["X_VI_m"] = r.signals["camera_and_tool.p_VI"][:, 0]
+        cols["active_source"] = r.signals["switch.active_source"]
+    return cols
+
+
+def _write(out: Path, cfg, metrics: dict, responses: list[SisoResponse]) -> None:
+    out.mkdir(parents=True, exist_ok=True)
     write_metrics(out, metrics)
-
-    cols = {}
-    for r in responses:
-        key = f"{r.method}/zeta={r.zeta:g}"
-        cols[f"{key}/y_deg"] = r.y
-        cols[f"{key}/image_feature"] = r.signals["feedback.image_features"]
-        cols[f"{key}/q_feedback"] = r.signals["outer_controller.q_feedback"]
-        if "switch.active_source" in r.signals:
-            cols[f"{key}/X_VI_m"] = r.signals["camera_and_tool.p_VI"][:, 0]
-            cols[f"{key}/active_source"] = r.signals["switch.active_source"]
+    cols = {f"{r.method}/zeta={r.zeta:g}/{k}": v for r in responses for k, v in _columns(r).items()}
     write_timeseries(out, responses[0].t, cols)
-
+    zetas = list(cfg.zetas)
     t_max = min(float(responses[0].t[-1]), 4.0)
     save_figure(out, plot_family(cfg, responses, t_max=t_max), "responses.png")
     if isinstance(cfg, SisoToolConfig):
@@ -527,4 +493,11 @@ def run(
         for r in responses:
             if r.switch_events and r.zeta == (1.0 if 1.0 in zetas else zetas[0]):
                 save_figure(out, plot_switch(cfg, r, t_max=min(t_max, 1.0)), f"switch_{r.method}.png")
-    return metrics
+
+
+def run(name: str, *, out=None, zetas=None, method: str | None = None, duration: float | None = None) -> dict:
+    """Run SISO case ``name`` (optionally other ``zetas``, one ``method``, a ``duration``); return its metrics."""
+    options = {"zetas": zetas, "methods": None if method is None else [method], "duration": duration}
+    scenario = get_scenario(name)
+    config = scenario_config(name, **{k: v for k, v in options.items() if v is not None})
+    return scenario.run(config, out=out).metrics
