@@ -6,7 +6,7 @@ Run from the repository root::
                                               [--duration 8] [--profile] [--json out.json]
 
 For every scenario and method it simulates the zeta family exactly as
-``vsdrake.scenarios.siso.run`` does (diagram build + ``Simulator.AdvanceTo``
+a SISO scenario's run does (diagram build + ``Simulator.AdvanceTo``
 with 1 ms logging, RK3 at accuracy 1e-7), and reports simulated seconds,
 wall seconds (build + simulation) and their ratio (>1: faster than real time).
 Runs that terminate early (divergence monitor) count only the simulated part.
@@ -33,7 +33,8 @@ if str(_REPO) not in sys.path:
     sys.path.insert(0, str(_REPO))
 
 from vsdrake.diagrams.siso import DEFAULT_METHODS, DEFAULT_ZETAS  # noqa: E402
-from vsdrake.scenarios.siso import simulate_response, siso_configs  # noqa: E402
+from vsdrake.scenarios.siso import siso_configs  # noqa: E402
+from vsdrake.scenarios.siso_response import simulate_response  # noqa: E402
 
 
 def bench(zetas, methods, duration):

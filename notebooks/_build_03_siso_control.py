@@ -50,14 +50,9 @@ CELLS = [
             inner_loop_T,
             model_linearization_visual_design,
         )
-        from vsdrake.scenarios.siso import (
-            siso_configs,
-            plot_family,
-            plot_switch,
-            response_metrics,
-            scenario_config,
-            simulate_response,
-        )
+        from vsdrake.scenarios.siso import scenario_config, siso_configs
+        from vsdrake.scenarios.siso_plots import plot_family, plot_switch
+        from vsdrake.scenarios.siso_response import response_metrics, simulate_response
 
         SMOKE = os.environ.get("VSDRAKE_SMOKE", "") not in ("", "0")
         ZETAS = (0.5, 1.0) if SMOKE else (0.3, 0.5, 0.7, 1.0, 1.5, 2.0)

@@ -17,11 +17,17 @@ import yaml
 
 from vsdrake.errors import VsdrakeError
 
-__all__ = ["ConfigError", "convert_value", "from_dict", "load_yaml"]
+__all__ = ["ConfigError", "check_choice", "convert_value", "from_dict", "load_yaml"]
 
 
 class ConfigError(VsdrakeError, ValueError):
     """A configuration file or dictionary does not match its schema."""
+
+
+def check_choice(name: str, value, valid) -> None:
+    """Raise ConfigError unless ``value`` is one of ``valid`` (the message lists them)."""
+    if value not in valid:
+        raise ConfigError(f"{name} must be one of {list(valid)}; got {value!r}")
 
 
 def _type_name(t) -> str:

@@ -15,12 +15,8 @@ from numpy.testing import assert_allclose
 from vsdrake.control.lyapunov import reduced_loop_rhs
 from vsdrake.control.youla import ParameterRangeError, feedback_linearization_T
 from vsdrake.diagrams.siso import build_siso_tool, build_siso_visual
-from vsdrake.scenarios.siso import (
-    response_metrics,
-    scenario_config,
-    simulate_response,
-    siso_configs,
-)
+from vsdrake.scenarios.siso import scenario_config, siso_configs
+from vsdrake.scenarios.siso_response import response_metrics, simulate_response
 
 VISUAL = [n for n in siso_configs() if "visual" in n]
 TOOL = [n for n in siso_configs() if "tool" in n]

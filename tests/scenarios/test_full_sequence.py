@@ -10,7 +10,7 @@ from vsdrake.config import ConfigError
 from vsdrake.kinematics import forward_kinematics
 from vsdrake.maps.mimo import VisualModel, points_in_camera_visual
 from vsdrake.models.scene import load_scene
-from vsdrake.scenarios import sequence
+from vsdrake.scenarios import sequence, sequence_stages
 
 #: A coarse search grid (51 nodes) and short stages keep the end-to-end run to a few seconds.
 QUICK = dict(features="model", search_driver="library", resolution=0.05, stage2_duration=1.0, stage3_duration=0.5)
@@ -101,13 +101,13 @@ def test_a_found_position_without_the_markers_in_view_is_a_clear_error():
     scene = load_scene()
     # 2.2 m back from the workpiece R2 is beyond the ZED 2's 2.47 m depth range
     with pytest.raises(
-        sequence.HandOverError,
+        sequence_stages.HandOverError,
         match=r"R1\.\.R3 are not all in view from the found camera position "
         r"\[0\.7, 0\.0, 1\.0\] m .*visible: \[True, False, True\]",
     ):
-        sequence.camera_adjustment_target([0.7, 0.0, 1.0], scene.q_V_nominal(), scene)
-    with pytest.raises(sequence.HandOverError, match="cannot put the camera at .* outside the workspace"):
-        sequence.camera_adjustment_target([2.4, 0.0, 0.35], scene.q_V_nominal(), scene)
+        sequence_stages.camera_adjustment_target([0.7, 0.0, 1.0], scene.q_V_nominal(), scene)
+    with pytest.raises(sequence_stages.HandOverError, match="cannot put the camera at .* outside the workspace"):
+        sequence_stages.camera_adjustment_target([2.4, 0.0, 0.35], scene.q_V_nominal(), scene)
 
 
 def test_a_failed_stage_is_written_and_stops_the_sequence(tmp_path):
@@ -134,11 +134,11 @@ def test_a_failed_stage_is_written_and_stops_the_sequence(tmp_path):
 
 
 def test_averaging_frames_caps_the_found_n():
-    assert sequence.averaging_frames(10, 16) == 10
-    assert sequence.averaging_frames(40, 16) == 16
+    assert sequence_stages.averaging_frames(10, 16) == 10
+    assert sequence_stages.averaging_frames(40, 16) == 16
     for bad in (0, 2.5, True):
         with pytest.raises(ConfigError, match="max_average_frames must be an integer >= 1"):
-            sequence.averaging_frames(10, bad)
+            sequence_stages.averaging_frames(10, bad)
 
 
 def test_bad_options_are_rejected_before_anything_runs(tmp_path):
@@ -239,5 +239,5 @@ def test_the_recording_spans_all_three_stages(diagram_run):
     tracks = {a["path"]: a["clip"]["tracks"][0]["keys"] for a in animations[0]}
     frames = [k["time"] for k in tracks["/drake/visualizer/camera_robot/link6"]]
     end = summary["recording"]["stage_time_offsets_s"]["stage3_tool"][1]
-    assert frames[0] == 0 and frames[-1] == round(end * sequence.RECORDING_FPS)
+    assert frames[0] == 0 and frames[-1] == round(end * sequence_stages.RECORDING_FPS)
     assert np.all(np.diff(frames) == 1)  # no stage missing from the time line

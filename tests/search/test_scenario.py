@@ -104,7 +104,7 @@ def test_mode_and_features_options():
 
 def test_locate_camera_returns_a_consistent_pose():
     from vsdrake.kinematics import forward_kinematics
-    from vsdrake.scenarios.search import locate_camera
+    from vsdrake.scenarios.camera_location import locate_camera
     from vsdrake.search.space import R_VC_DOWN
 
     loc = locate_camera(energy_threshold=1.0)

@@ -84,9 +84,9 @@ tool-scenario-1:
   defaults:
     start_offset_deg: [20.0, -10.0, 10.0, 20.0, 10.0, 20.0]
   claims:
-    - {metric: settling_time_s, op: "<", bound: 0.3, text: "< 0.3 s"}
-    - {metric: final_position_error_mm, op: "<=", bound: 1.0, text: "<= 1 mm"}
-    - {metric: final_orientation_error_deg, op: "<=", bound: 0.1, text: "<= 0.1 deg (tool axis)"}
+    - {metric: settling_time_s, op: "<", bound: 0.3, text: "< 0.3 s (section 7.1.1)"}
+    - {metric: final_position_error_mm, op: "<=", bound: 1.0, text: "<= 1 mm (issue 5)"}
+    - {metric: final_orientation_error_deg, op: "<=", bound: 0.1, text: "<= 0.1 deg, tool axis (issue 5)"}
     - {metric: max_position_error_last_0_5_s_mm, op: "<=", bound: 1.0, when: {features: rendered},
        text: "goal: <= 1 mm, held over the last 0.5 s"}
     - {metric: max_orientation_error_last_0_5_s_deg, op: "<=", bound: 0.1, when: {features: rendered},
