@@ -9,11 +9,11 @@
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LinearSystem, LogVectorOutput
 
 from vsdrake.diagrams.inner_loop import build_inner_loop, controller_model
+from vsdrake.diagrams.simulation import make_simulator, simulator_config
 from vsdrake.errors import InvalidArgumentError
 from vsdrake.models.scene import load_scene
 from vsdrake.search.energy import (
@@ -98,9 +98,7 @@ def simulate_move_energy(
     plant.SetPositions(pctx, np.r_[q_a, q_tool])
     if filt is not None:
         filt.GetMyMutableContextFromRoot(ctx).SetContinuousState(q_a)
-    sim = Simulator(diagram, ctx)
-    ResetIntegratorFromFlags(sim, "runge_kutta3", max_step)
-    sim.get_mutable_integrator().set_target_accuracy(accuracy)
+    sim = make_simulator(diagram, ctx, simulator_config(accuracy, max_step_size=max_step))
     sim.AdvanceTo(duration)
     t = log_x.FindLog(ctx).sample_times()
     x = log_x.FindLog(ctx).data().T

@@ -23,13 +23,13 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import ConstantVectorSource, LinearSystem
 
 from vsdrake.diagrams.energy import calibrated_scale, mass_matrix_diagonals
 from vsdrake.diagrams.inner_loop import add_inner_loop
 from vsdrake.diagrams.scene import CAMERA_ROBOT, TOOL_ROBOT
+from vsdrake.diagrams.simulation import make_simulator, simulator_config
 from vsdrake.diagrams.stereo_rig import add_stereo_rig
 from vsdrake.errors import InvalidArgumentError, InvalidTypeError
 from vsdrake.models.scene import load_scene
@@ -296,9 +296,7 @@ def simulate_camera_search(
     h.plant.SetPositions(h.plant.GetMyMutableContextFromRoot(ctx), np.r_[q0, h.q_tool])
     if h.delayed_reference is not None:
         h.delayed_reference.GetMyMutableContextFromRoot(ctx).SetContinuousState(q0)
-    sim = Simulator(diagram, ctx)
-    ResetIntegratorFromFlags(sim, "runge_kutta3", max_step)
-    sim.get_mutable_integrator().set_target_accuracy(accuracy)
+    sim = make_simulator(diagram, ctx, simulator_config(accuracy, max_step_size=max_step))
     done_port = diagram.GetOutputPort("search_done")
 
     def monitor(root):

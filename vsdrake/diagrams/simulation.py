@@ -18,7 +18,14 @@ from pydrake.systems.primitives import LogVectorOutput
 
 from vsdrake.errors import InvalidArgumentError
 
-__all__ = ["DEFAULT_LOG_PERIOD", "INITIAL_STEP_SIZE_TARGET", "simulator_config", "advance_recorded", "simulate_logged"]
+__all__ = [
+    "DEFAULT_LOG_PERIOD",
+    "INITIAL_STEP_SIZE_TARGET",
+    "simulator_config",
+    "make_simulator",
+    "advance_recorded",
+    "simulate_logged",
+]
 
 #: Log period of the MIMO runs' series (s): the controller's period.
 DEFAULT_LOG_PERIOD = 0.002
@@ -37,6 +44,19 @@ def simulator_config(
     return SimulatorConfig(
         integration_scheme=integration_scheme, max_step_size=max_step_size, accuracy=accuracy, use_error_control=True
     )
+
+
+def make_simulator(root, context, config: SimulatorConfig, *, initial_step: float | None = INITIAL_STEP_SIZE_TARGET):
+    """A ``Simulator`` of ``root`` from ``context`` with ``config`` applied (``ApplySimulatorConfig``).
+
+    An error-controlled integrator first tries ``initial_step`` (None: Drake's choice); see
+    :data:`INITIAL_STEP_SIZE_TARGET`.
+    """
+    simulator = Simulator(root, context)
+    ApplySimulatorConfig(config, simulator)
+    if config.use_error_control and initial_step is not None:
+        simulator.get_mutable_integrator().request_initial_step_size_target(initial_step)
+    return simulator
 
 
 def advance_recorded(simulator, duration: float, meshcat=None) -> float:
@@ -81,10 +101,7 @@ def simulate_logged(
     if initialize is not None:
         initialize(system, context)
     context.SetAccuracy(config.accuracy)
-    simulator = Simulator(root, context)
-    ApplySimulatorConfig(config, simulator)
-    if config.use_error_control:
-        simulator.get_mutable_integrator().request_initial_step_size_target(INITIAL_STEP_SIZE_TARGET)
+    simulator = make_simulator(root, context, config)
     wall = advance_recorded(simulator, duration, meshcat)
     data = {n: log.FindLog(context) for n, log in logs.items()}
     series = {"t": data[outputs[0]].sample_times().copy()}

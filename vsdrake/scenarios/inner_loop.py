@@ -15,7 +15,7 @@ import numpy as np
 from vsdrake.config import ConfigError
 from vsdrake.control.metrics import settling_time, step_metrics
 from vsdrake.diagrams.inner_loop import build_inner_loop
-from vsdrake.diagrams.simulation import advance_recorded
+from vsdrake.diagrams.simulation import advance_recorded, make_simulator, simulator_config
 from vsdrake.kinematics import forward_kinematics
 from vsdrake.models.scene import load_scene
 from vsdrake.scenarios.base import Scenario
@@ -76,7 +76,6 @@ def t_inner_step(t, tau: float) -> np.ndarray:
 
 
 def _simulate(config: InnerLoopStepScenario, scene, meshcat=None):
-    from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
     from pydrake.systems.primitives import LogVectorOutput
 
     diagram = build_inner_loop(
@@ -114,11 +113,11 @@ def _simulate(config: InnerLoopStepScenario, scene, meshcat=None):
     for robot in ("camera_robot", "tool_robot"):
         outer.GetInputPort(f"{robot}.q_ref").FixValue(context, qR)
         outer.GetInputPort(f"{robot}.d_q").FixValue(context, d_q)
-    simulator = Simulator(outer, context)
-    ResetIntegratorFromFlags(simulator, config.integrator, config.max_step)
+    fixed_step = config.integrator == "runge_kutta2"  # the fixed-step integrator has no error control
+    sim_config = simulator_config(config.accuracy, integration_scheme=config.integrator, max_step_size=config.max_step)
+    sim_config.use_error_control = not fixed_step
+    simulator = make_simulator(outer, context, sim_config)
     integrator = simulator.get_mutable_integrator()
-    if config.integrator != "runge_kutta2":  # the fixed-step integrator has no error control
-        integrator.set_target_accuracy(config.accuracy)
     wall = advance_recorded(simulator, config.duration, meshcat)
     data = {k: log.FindLog(context) for k, log in logs.items()}
     series = {k: (d.sample_times().copy(), d.data().T.copy()) for k, d in data.items()}

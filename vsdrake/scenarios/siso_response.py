@@ -14,6 +14,7 @@ import numpy as np
 
 from vsdrake.control.metrics import is_stable, step_metrics
 from vsdrake.control.youla import ParameterRangeError
+from vsdrake.diagrams.simulation import make_simulator, simulator_config
 from vsdrake.diagrams.siso import SisoToolConfig, build_siso_tool, build_siso_visual
 
 __all__ = ["SisoResponse", "simulate_response", "response_metrics"]
@@ -92,7 +93,6 @@ def simulate_response(
     exceeds 1000 rad, if the tool angle reaches the fold of eq. 3.187
     (|q~_T| = acos(L_t/L_VT), where dv/dq_T = 0), or if the integrator fails.
     """
-    from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder, EventStatus
     from pydrake.systems.primitives import LogVectorOutput
 
@@ -109,12 +109,9 @@ def simulate_response(
     names += [n for n in ("feedforward.q_ff", "nonlinear_interface.disturbance_estimate") if siso.HasOutputPort(n)]
     loggers = {n: LogVectorOutput(siso.GetOutputPort(n), builder, log_period) for n in names}
     diagram = builder.Build()
-    sim = Simulator(diagram)
-    ctx = sim.get_mutable_context()
+    ctx = diagram.CreateDefaultContext()
     ctx.SetAccuracy(accuracy)  # witness isolation (bumpless switch)
-    integ = sim.get_mutable_integrator()
-    integ.set_target_accuracy(accuracy)
-    integ.set_maximum_step_size(log_period)
+    sim = make_simulator(diagram, ctx, simulator_config(accuracy, max_step_size=log_period))
     siso_ctx = siso.GetMyContextFromRoot(ctx)
     bearing_port = siso.GetOutputPort("camera_and_tool.bearing" if tool else "camera.bearing")
     joint_port = siso.GetOutputPort("disturbed_joint.q")
