@@ -65,8 +65,8 @@ CELLS = [
     code(
         r"""
         dut = build_tool_system(tool_scenario("tool-scenario-1"))
-        print("subsystems:", [s.get_name() for s in dut.GetSystems()])
-        print("outputs:", [dut.get_output_port(i).get_name() for i in range(dut.num_output_ports())])
+        print("subsystems:", [s.get_name() for s in dut.diagram.GetSystems()])
+        print("outputs:", [dut.diagram.get_output_port(i).get_name() for i in range(dut.diagram.num_output_ports())])
         print("unobservable joints (feedforward only):", [f"q{j + 1}" for j in dut.unobservable_joints])
         """
     ),

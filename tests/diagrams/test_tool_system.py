@@ -138,14 +138,14 @@ def test_build_reports_unobservable_joint(dissertation_scene):
     assert dut.unobservable_joints == [5]
     assert dut.tool_model.observable_rank == 5
     for name in ("tool_robot.state", "q_feedback", "image_features", "active_source", "sigma_min"):
-        dut.GetOutputPort(name)
+        dut.diagram.GetOutputPort(name)
 
 
 def test_build_with_the_constellation_reports_no_unobservable_joint(scene):
     dut = build_tool_system(_scenario(scene))
     assert dut.unobservable_joints == []
     assert dut.tool_model.observable_rank == 6
-    assert dut.GetOutputPort("image_features").size() == 9
+    assert dut.diagram.GetOutputPort("image_features").size() == 9
 
 
 def test_target_outside_workspace_is_a_clear_error(scene):
@@ -189,13 +189,15 @@ def test_rendered_features_options(scene):
         "supersampled_windows",
         "frame_prediction",
     ):
-        dut.GetSubsystemByName(name)
+        dut.diagram.GetSubsystemByName(name)
     point_sampled = build_tool_system(_scenario(scene), features="rendered", supersample=1)
     assert point_sampled.detector.params.refine == "circle"
     with pytest.raises(ValueError, match="supersample must be None or an integer >= 1"):
         build_tool_system(_scenario(scene), features="rendered", supersample=0)
-    outputs = [dut.get_output_port(i).get_name() for i in range(dut.num_output_ports())]
-    assert outputs == [build_tool_system(_scenario(scene)).get_output_port(i).get_name() for i in range(len(outputs))]
+    outputs = [dut.diagram.get_output_port(i).get_name() for i in range(dut.diagram.num_output_ports())]
+    assert outputs == [
+        build_tool_system(_scenario(scene)).diagram.get_output_port(i).get_name() for i in range(len(outputs))
+    ]
 
 
 def test_view_margin_sign_and_continuity(scene, model):

@@ -208,9 +208,9 @@ def test_rendered_diagram_measures_n_like_the_field(coarse_problem):
 
 
 def test_camera_position_is_forward_kinematics(coarse_problem):
-    diagram = build_camera_search(coarse_problem)
+    h = build_camera_search(coarse_problem)
+    diagram = h.diagram
     ctx = diagram.CreateDefaultContext()
-    h = diagram.camera_search
     for k in (0, 20, 50):
         h.plant.SetPositions(h.plant.GetMyMutableContextFromRoot(ctx), np.r_[coarse_problem.q[k], h.q_tool])
         X_VE = forward_kinematics(coarse_problem.q[k])

@@ -16,7 +16,7 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.controllers import InverseDynamics
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import Adder, Demultiplexer, Gain, MatrixGain, Multiplexer
+from pydrake.systems.primitives import Adder, Demultiplexer, Gain, MatrixGain, Multiplexer, SharedPointerSystem
 
 from vsdrake.control.youla import inner_loop_design
 from vsdrake.diagrams.scene import CAMERA_ROBOT, TOOL_ROBOT, add_cell, add_robots_and_payloads
@@ -84,8 +84,8 @@ class InnerLoop:
     ``inputs`` and ``outputs`` map the port names of :func:`build_inner_loop`'s
     diagram (``camera_robot.q_ref``, ..., ``q_measured``) to the ports in the
     caller's builder. ``controller_model`` is the controller's own plant: the
-    feedback linearisation holds a pointer to it, so the caller must keep it alive
-    as long as the built diagram (e.g. as an attribute of the diagram).
+    feedback linearisation holds a pointer to it, so :func:`add_inner_loop` adds a
+    ``SharedPointerSystem`` holding it to the builder (the built diagram keeps it alive).
     """
 
     plant: MultibodyPlant
@@ -141,6 +141,7 @@ def add_inner_loop(
     )
     n = plant.num_positions()
     model = controller_model(scene, mass_scale=controller_mass_scale)
+    SharedPointerSystem.AddToBuilder(builder, model)  # the inverse dynamics points to it: the diagram owns it
     if model.num_positions() != n:
         raise InvalidArgumentError("controller model and plant disagree on the number of joints")
 
@@ -294,7 +295,4 @@ def build_inner_loop(
         builder.ExportOutput(port, name)
     diagram = builder.Build()
     diagram.set_name("inner_loop")
-    # InverseDynamics / FeedbackLinearization hold a pointer to the controller model,
-    # which the diagram does not own: keep it alive as long as the diagram.
-    diagram._controller_model = loop.controller_model
     return diagram

@@ -41,7 +41,8 @@ __all__ = [
     "sphere_detector_params",
     "validate_run_options",
     "add_plant_loops",
-    "attach_run_handles",
+    "MimoSystem",
+    "run_handles",
     "check_feature_options",
     "rig_camera_for",
     "add_tracked_prediction",
@@ -451,14 +452,36 @@ def add_plant_loops(builder, scene, meshcat, scenario, features: str, **robot_pa
     return loop.inputs.__getitem__, loop.outputs.__getitem__, loop, None
 
 
-def attach_run_handles(diagram, *, features, fps, holds, loop, inner, rig_camera=None, detector=None) -> None:
-    """The attributes both MIMO diagrams carry: ``features``, ``camera_fps``, ``frame_holds``, ``plant``,
-    and with rendered features ``rig_camera`` and ``detector``."""
-    diagram.features, diagram.camera_fps, diagram.frame_holds = features, fps, holds
-    if loop is None:
-        diagram.plant = inner.GetSubsystemByName("plant")
-    else:
-        diagram.plant = loop.plant
-        diagram.rig_camera, diagram.detector = rig_camera, detector
-        # InverseDynamics holds a pointer to the controller model: keep it alive with the diagram.
-        diagram._controller_model = loop.controller_model
+@dataclass(kw_only=True)
+class MimoSystem:
+    """A built MIMO system (the handle style of manipulation's ``station.py``): its ``diagram`` and what a run
+    and its metrics read. :class:`~vsdrake.diagrams.tool_system.ToolSystem` and
+    :class:`~vsdrake.diagrams.visual_system.VisualSystem` add their own.
+
+    ``plant``: the true cell's MultibodyPlant (inside ``diagram``); ``features``: "model" or "rendered";
+    ``camera_fps``: the frame rate (None: a measurement at every controller update); ``frame_holds``: the
+    camera frames' sample-and-holds; with rendered features ``rig_camera`` and ``detector``.
+    """
+
+    diagram: object
+    plant: object
+    features: str
+    camera_fps: float | None
+    frame_holds: list
+    controller: object
+    supersample: int | None
+    rig_camera: object = None
+    detector: object = None
+
+
+def run_handles(*, features, fps, holds, loop, inner, rig_camera=None, detector=None) -> dict:
+    """The :class:`MimoSystem` fields the feature source decides (``plant``: inside the nested inner loop, or the
+    builder's own with rendered features)."""
+    return dict(
+        features=features,
+        camera_fps=fps,
+        frame_holds=holds,
+        plant=inner.GetSubsystemByName("plant") if loop is None else loop.plant,
+        rig_camera=rig_camera if loop is not None else None,
+        detector=detector if loop is not None else None,
+    )

@@ -111,8 +111,9 @@ MODES = ("fast", "rendered")
 
 @dataclass
 class CameraSearchHandles:
-    """What :func:`simulate_camera_search` needs from a built diagram (``diagram.camera_search``)."""
+    """A built camera search (:func:`build_camera_search`): its Diagram and what :func:`simulate_camera_search` needs."""
 
+    diagram: object
     problem: SearchProblem
     driver: CameraSearchDriver
     plant: object
@@ -135,8 +136,8 @@ def build_camera_search(
     max_move_time: float | None = None,
     q_tool=None,
     estimator_options: dict | None = None,
-):
-    """The search driver on the two-robot inner loop, as a Diagram named ``"camera_search"``.
+) -> CameraSearchHandles:
+    """The search driver on the two-robot inner loop: a Diagram named ``"camera_search"`` in its handles.
 
     .. pydrake_system::
 
@@ -256,9 +257,7 @@ def build_camera_search(
     builder.ExportOutput(driver.GetOutputPort("search_done"), "search_done")
     diagram = builder.Build()
     diagram.set_name("camera_search")
-    diagram._controller_model = loop.controller_model  # the inverse dynamics points to it
-    diagram.camera_search = CameraSearchHandles(problem, driver, plant, q_tool, delayed, mode)
-    return diagram
+    return CameraSearchHandles(diagram, problem, driver, plant, q_tool, delayed, mode)
 
 
 @dataclass
@@ -277,9 +276,9 @@ class DiagramSearchRun:
 
 
 def simulate_camera_search(
-    diagram, *, max_time: float = 60.0, max_step: float = 1e-3, accuracy: float = 1e-7, context=None
+    system: CameraSearchHandles, *, max_time: float = 60.0, max_step: float = 1e-3, accuracy: float = 1e-7, context=None
 ) -> DiagramSearchRun:
-    """Simulate a :func:`build_camera_search` diagram until the search is over (or ``max_time``).
+    """Simulate a :func:`build_camera_search` system until the search is over (or ``max_time``).
 
     Places the camera robot at the start node's joints (and the delayed reference's state there),
     the tool robot at ``q_tool``, and integrates the continuous plant with error-controlled RK3.
@@ -289,7 +288,7 @@ def simulate_camera_search(
     RuntimeError
         If the search has not finished by ``max_time`` s of simulated time.
     """
-    h: CameraSearchHandles = diagram.camera_search
+    h, diagram = system, system.diagram
     p = h.problem
     ctx = diagram.CreateDefaultContext() if context is None else context
     q0 = p.q[p.start]

@@ -32,12 +32,12 @@ from vsdrake.control.adaptive import DEFAULT_DELTA, DEFAULT_LAMBDA_MAX, DEFAULT_
 from vsdrake.control.youla import feedforward_filter
 from vsdrake.diagrams.rendered_features import (
     RENDERED_DEFAULT_FPS,
+    MimoSystem,
     add_frame_prediction,
     add_frame_sampling,
     add_plant_loops,
     add_rendered_features,
     add_tracked_prediction,
-    attach_run_handles,
     check_feature_options,
     controller_options,
     initialize_frame_holds,
@@ -45,6 +45,7 @@ from vsdrake.diagrams.rendered_features import (
     rendered_detector_kwargs,
     resolve_supersample,
     rig_camera_for,
+    run_handles,
     validate_run_options,
 )
 from vsdrake.diagrams.simulation import DEFAULT_LOG_PERIOD, simulate_logged, simulator_config
@@ -60,6 +61,7 @@ from vsdrake.systems.switch import MEASURED, BumplessSwitch
 from vsdrake.systems.vision import FeaturesFromImages
 
 __all__ = [
+    "ToolSystem",
     "ToolScenario",
     "TargetError",
     "build_tool_system",
@@ -531,38 +533,65 @@ def build_tool_system(
     builder.ExportOutput(margin.GetOutputPort("view_margin"), "view_margin")
     diagram = builder.Build()
     diagram.set_name("tool_system")
-    diagram.q_T_start, diagram.q_T_target, diagram.q_V = q0, q_target, q_V
-    diagram.X_TTe_target = X_target
-    diagram.tool_model = model
-    diagram.scene = scene
-    diagram.supersample = supersample
-    diagram.plant_tool_params = true_params
-    diagram.controller = controller
-    diagram.switch = switch
-    diagram.tool_target = tool_target
-    diagram.camera_mount_error = E_mount
-    diagram.true_tool_model = true_model
-    diagram.unobservable_joints = [5] if model.observable_rank == 5 else []
-    attach_run_handles(
-        diagram,
-        features=features,
-        fps=fps,
-        holds=holds,
-        loop=loop,
-        inner=inner,
-        rig_camera=rig_camera if loop else None,
-        detector=detector if loop else None,
+    return ToolSystem(
+        diagram=diagram,
+        controller=controller,
+        supersample=supersample,
+        q_T_start=q0,
+        q_T_target=q_target,
+        q_V=q_V,
+        X_TTe_target=X_target,
+        tool_model=model,
+        true_tool_model=true_model,
+        scene=scene,
+        plant_tool_params=true_params,
+        switch=switch,
+        tool_target=tool_target,
+        camera_mount_error=E_mount,
+        unobservable_joints=[5] if model.observable_rank == 5 else [],
+        **run_handles(
+            features=features,
+            fps=fps,
+            holds=holds,
+            loop=loop,
+            inner=inner,
+            rig_camera=rig_camera if loop else None,
+            detector=detector if loop else None,
+        ),
     )
-    return diagram
 
 
-def set_initial_conditions(diagram, context) -> None:
+@dataclass(kw_only=True)
+class ToolSystem(MimoSystem):
+    """A built tool system (:func:`build_tool_system`): its ``diagram`` and what a run reads.
+
+    ``q_T_start``, ``q_T_target``, ``q_V`` (rad): the tool robot's start and target joints, the camera robot's
+    held joints; ``X_TTe_target``: the target ee pose in T-bar; ``tool_model`` / ``true_tool_model``: the
+    controller's maps and the true ones (link lengths, camera mount); ``plant_tool_params``: the true robot's
+    D-H lengths; ``unobservable_joints``: joints only the feedforward drives (rank-5 layouts).
+    """
+
+    q_T_start: np.ndarray
+    q_T_target: np.ndarray
+    q_V: np.ndarray
+    X_TTe_target: np.ndarray
+    tool_model: object
+    true_tool_model: object
+    scene: Scene
+    plant_tool_params: object
+    switch: object
+    tool_target: str
+    camera_mount_error: object
+    unobservable_joints: list
+
+
+def set_initial_conditions(system: ToolSystem, context) -> None:
     """Both robots at rest: camera robot at q-bar_V, tool robot at the scenario's start."""
-    plant = diagram.plant
+    plant = system.plant
     pc = plant.GetMyMutableContextFromRoot(context)
-    plant.SetPositions(pc, np.r_[diagram.q_V, diagram.q_T_start])
+    plant.SetPositions(pc, np.r_[system.q_V, system.q_T_start])
     plant.SetVelocities(pc, np.zeros(12))
-    initialize_frame_holds(diagram.frame_holds, context)
+    initialize_frame_holds(system.frame_holds, context)
 
 
 #: The tool loop's logged outputs (simulate_tool's series).
@@ -592,7 +621,7 @@ def simulate_tool(
     log_period: float = DEFAULT_LOG_PERIOD,
     accuracy: float | None = None,
 ):
-    """Simulate; return (diagram, series dict of arrays with key 't', wall time s).
+    """Simulate; return (the built :class:`ToolSystem`, series dict of arrays with key 't', wall time s).
 
     ``accuracy`` of the error-controlled RK3 integrator: default 1e-3 with the sampled
     switch (trajectories within 1e-4 deg of a 1e-7 reference; tests/diagrams/test_tool_system.py),
@@ -602,13 +631,13 @@ def simulate_tool(
         accuracy = 1e-4 if scenario.switch == "continuous" else 1e-3
     dut = build_tool_system(scenario, meshcat, features=features)
     series, wall = simulate_logged(
-        dut,
+        dut.diagram,
         "tool_system",
         TOOL_LOGGED_OUTPUTS,
         scenario.duration,
         simulator_config(accuracy),
         meshcat=meshcat,
         log_period=log_period,
-        initialize=set_initial_conditions,
+        initialize=lambda _diagram, context: set_initial_conditions(dut, context),
     )
     return dut, series, wall

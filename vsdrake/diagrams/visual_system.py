@@ -25,12 +25,12 @@ from vsdrake.control.adaptive import DEFAULT_DELTA, DEFAULT_LAMBDA_MAX, DEFAULT_
 from vsdrake.control.youla import feedforward_filter
 from vsdrake.diagrams.rendered_features import (
     RENDERED_DEFAULT_FPS,
+    MimoSystem,
     add_frame_prediction,
     add_frame_sampling,
     add_plant_loops,
     add_rendered_features,
     add_tracked_prediction,
-    attach_run_handles,
     check_feature_options,
     controller_options,
     initialize_frame_holds,
@@ -38,6 +38,7 @@ from vsdrake.diagrams.rendered_features import (
     rendered_detector_kwargs,
     resolve_supersample,
     rig_camera_for,
+    run_handles,
     validate_run_options,
 )
 from vsdrake.diagrams.simulation import DEFAULT_LOG_PERIOD, simulate_logged, simulator_config
@@ -52,6 +53,7 @@ from vsdrake.systems.maps import CameraOnRobotMap
 from vsdrake.systems.vision import FeaturesFromImages
 
 __all__ = [
+    "VisualSystem",
     "VisualScenario",
     "build_visual_system",
     "set_initial_conditions",
@@ -343,30 +345,52 @@ def build_visual_system(
     builder.ExportOutput(desired.get_output_port(), "desired_features")
     diagram = builder.Build()
     diagram.set_name("visual_system")
-    diagram.q_V_start, diagram.q_V_target, diagram.q_T = q0, q_bar, q_T
-    diagram.visual_model, diagram.controller = model, controller
-    diagram.true_visual_model = true_model  # the true robot and camera (mount error): what the metrics judge
-    diagram.plant_camera_params = true_params
-    diagram.supersample = supersample
-    diagram.average_mode = scenario.average_mode
-    attach_run_handles(
-        diagram,
-        features=features,
-        fps=fps,
-        holds=holds,
-        loop=loop,
-        inner=inner,
-        rig_camera=rig_camera if loop else None,
-        detector=rendered.detector if loop else None,
+    return VisualSystem(
+        diagram=diagram,
+        controller=controller,
+        supersample=supersample,
+        q_V_start=q0,
+        q_V_target=q_bar,
+        q_T=q_T,
+        visual_model=model,
+        true_visual_model=true_model,
+        plant_camera_params=true_params,
+        average_mode=scenario.average_mode,
+        **run_handles(
+            features=features,
+            fps=fps,
+            holds=holds,
+            loop=loop,
+            inner=inner,
+            rig_camera=rig_camera if loop else None,
+            detector=rendered.detector if loop else None,
+        ),
     )
-    return diagram
 
 
-def set_initial_conditions(diagram, context) -> None:
-    pc = diagram.plant.GetMyMutableContextFromRoot(context)
-    diagram.plant.SetPositions(pc, np.r_[diagram.q_V_start, diagram.q_T])
-    diagram.plant.SetVelocities(pc, np.zeros(12))
-    initialize_frame_holds(diagram.frame_holds, context)
+@dataclass(kw_only=True)
+class VisualSystem(MimoSystem):
+    """A built camera-adjustment system (:func:`build_visual_system`): its ``diagram`` and what a run reads.
+
+    ``q_V_start``, ``q_V_target``, ``q_T`` (rad): the camera robot's start and target, the tool robot's held
+    joints; ``visual_model`` / ``true_visual_model``: the controller's maps and the true robot and camera
+    (mount error: what the metrics judge); ``plant_camera_params``: the true robot's D-H lengths.
+    """
+
+    q_V_start: np.ndarray
+    q_V_target: np.ndarray
+    q_T: np.ndarray
+    visual_model: object
+    true_visual_model: object
+    plant_camera_params: object
+    average_mode: str
+
+
+def set_initial_conditions(system: VisualSystem, context) -> None:
+    pc = system.plant.GetMyMutableContextFromRoot(context)
+    system.plant.SetPositions(pc, np.r_[system.q_V_start, system.q_T])
+    system.plant.SetVelocities(pc, np.zeros(12))
+    initialize_frame_holds(system.frame_holds, context)
 
 
 #: The visual loop's logged outputs (simulate_visual's series).
@@ -392,16 +416,16 @@ def simulate_visual(
     accuracy: float = 1e-3,
     **build_options,
 ):
-    """Simulate; return (diagram, series dict of arrays with key 't', wall time s)."""
+    """Simulate; return (the built :class:`VisualSystem`, series dict of arrays with key 't', wall time s)."""
     dut = build_visual_system(scenario, meshcat, features=features, **build_options)
     series, wall = simulate_logged(
-        dut,
+        dut.diagram,
         "visual_system",
         VISUAL_LOGGED_OUTPUTS,
         scenario.duration,
         simulator_config(accuracy),
         meshcat=meshcat,
         log_period=log_period,
-        initialize=set_initial_conditions,
+        initialize=lambda _diagram, context: set_initial_conditions(dut, context),
     )
     return dut, series, wall

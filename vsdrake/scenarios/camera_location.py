@@ -158,10 +158,10 @@ def locate_camera(
         result = run_search(P, problem.energy, env, problem.config, start=problem.start)
     else:
         env = None
-        diagram = build_camera_search(problem, meshcat, mode=mode, camera=camera, noise_seed=int(seed))
+        system = build_camera_search(problem, meshcat, mode=mode, camera=camera, noise_seed=int(seed))
         if meshcat is not None:
             meshcat.StartRecording()
-        diagram_run = simulate_camera_search(diagram, max_time=max_time)
+        diagram_run = simulate_camera_search(system, max_time=max_time)
         if meshcat is not None:
             meshcat.StopRecording()
             meshcat.PublishRecording()

@@ -128,8 +128,8 @@ def locate_stage1(scene, meshcat, *, mode, driver, seed, resolution, field, q_to
     if driver == "library":
         return locate_camera(scene, mode=mode, driver="library", seed=seed, problem=problem)
 
-    diagram = build_camera_search(problem, meshcat, mode=mode, noise_seed=int(seed), q_tool=q_tool)
-    diagram_run = simulate_camera_search(diagram, max_time=max_time)  # recorded if run() started a recording
+    system = build_camera_search(problem, meshcat, mode=mode, noise_seed=int(seed), q_tool=q_tool)
+    diagram_run = simulate_camera_search(system, max_time=max_time)  # recorded if run() started a recording
     result, P = diagram_run.result, problem.nodes
     node = int(result.final_node)
     field_env = FieldEnvironment(P, problem.field, problem.sigma_target)
