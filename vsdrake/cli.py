@@ -26,6 +26,7 @@ from vsdrake.diagrams.scene import build_scene, demo_trajectory, record_scene_an
 from vsdrake.errors import InvalidArgumentError
 from vsdrake.models.scene import load_scene
 from vsdrake.scenarios.claims import collect_claims, format_claims
+from vsdrake.scenarios.output import save_recording
 from vsdrake.scenarios.registry import descriptions, get_scenario, parse_set
 from vsdrake.sweeps import commands as sweep_commands
 
@@ -180,9 +181,7 @@ def run_view(
     n = record_scene_animation(diagram, meshcat, times, q_V, q_T)
     print(f"recorded {n} frames over {duration:g} s (replay: Animations > play)", file=out, flush=True)
     if html is not None:
-        html = Path(html)
-        html.parent.mkdir(parents=True, exist_ok=True)
-        html.write_text(meshcat.StaticHtml())
+        html = save_recording(Path(html), meshcat)
         print(f"wrote {html}", file=out, flush=True)
     if wait:
         print("serving Meshcat; press Ctrl-C to exit", file=out, flush=True)

@@ -92,6 +92,8 @@ def locate_camera(
     start: int | None = None,
     problem=None,
     max_time: float = 120.0,
+    q_tool=None,
+    record: bool = True,
 ) -> CameraLocation:
     """Stage 1 (Figs. 2.2-2.3): search the camera location; return where the camera ended.
 
@@ -121,6 +123,11 @@ def locate_camera(
         Use this problem instead of building one from the keywords above.
     max_time : float
         Simulated-time limit of the diagram driver (s).
+    q_tool : (6,), optional
+        The tool robot's joints during the diagram search (default its target).
+    record : bool
+        With ``meshcat``: record the search as its own Meshcat animation. False: the caller's recording
+        session (full-sequence's, for all three stages) records it.
     """
     from dataclasses import replace
 
@@ -158,11 +165,11 @@ def locate_camera(
         result = run_search(P, problem.energy, env, problem.config, start=problem.start)
     else:
         env = None
-        system = build_camera_search(problem, meshcat, mode=mode, camera=camera, noise_seed=int(seed))
-        if meshcat is not None:
+        system = build_camera_search(problem, meshcat, mode=mode, camera=camera, noise_seed=int(seed), q_tool=q_tool)
+        if meshcat is not None and record:
             meshcat.StartRecording()
         diagram_run = simulate_camera_search(system, max_time=max_time)
-        if meshcat is not None:
+        if meshcat is not None and record:
             meshcat.StopRecording()
             meshcat.PublishRecording()
         result = diagram_run.result

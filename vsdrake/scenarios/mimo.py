@@ -26,7 +26,7 @@ from vsdrake.models.scene import DEFAULT_SCENE_PATH, Scene, load_scene
 from vsdrake.scenarios.base import Scenario
 from vsdrake.scenarios.mimo_metrics import derived_metrics, tool_metrics, visual_metrics
 from vsdrake.scenarios.mimo_plots import plot_tool_run, plot_visual_run
-from vsdrake.scenarios.output import write_metrics, write_timeseries
+from vsdrake.scenarios.output import save_recording, write_metrics, write_timeseries
 from vsdrake.scenarios.registry import get_scenario
 
 __all__ = ["ToolRun", "VisualRun", "ToolOptions", "VisualOptions", "tool_scenario", "visual_scenario", "run"]
@@ -139,7 +139,7 @@ class _MimoRun(Scenario):
             write_timeseries(out, series["t"], {k: v for k, v in series.items() if k != "t"})
             plot(out)
             if meshcat is not None:
-                (out / "recording.html").write_text(meshcat.StaticHtml())
+                save_recording(out, meshcat)
         return self.result(options, metrics, series, out)
 
 

@@ -11,7 +11,7 @@ import numpy as np
 from vsdrake.errors import InvalidArgumentError
 from vsdrake.plain import to_plain
 
-__all__ = ["write_metrics", "write_timeseries", "save_figure", "json_safe"]
+__all__ = ["write_metrics", "write_timeseries", "save_figure", "save_recording", "json_safe"]
 
 
 def json_safe(value):
@@ -50,6 +50,16 @@ def write_timeseries(out, t, columns: dict, name: str = "timeseries.csv") -> Pat
     tmp = path.with_suffix(".csv.tmp")
     np.savetxt(tmp, np.hstack(data), delimiter=",", header=",".join(header), comments="", fmt="%.10g")
     os.replace(tmp, path)
+    return path
+
+
+def save_recording(path, meshcat) -> Path:
+    """Write ``meshcat``'s published recording as a static HTML page at ``path`` (a file, or a directory:
+    ``path/recording.html``)."""
+    path = Path(path)
+    if path.suffix != ".html":
+        path = path / "recording.html"
+    _atomic_write(path, meshcat.StaticHtml())
     return path
 
 

@@ -21,7 +21,7 @@ from vsdrake.maps.mimo import ToolModel, tool_points_in_camera
 from vsdrake.models.scene import load_scene
 from vsdrake.scenarios.mimo import tool_scenario
 from vsdrake.scenarios.mimo_plots import plot_tool_run
-from vsdrake.scenarios.output import json_safe, write_metrics, write_timeseries
+from vsdrake.scenarios.output import json_safe, save_recording, write_metrics, write_timeseries
 from vsdrake.scenarios.sequence_metrics import plot_stage2, stage1_metrics, stage2_metrics, stage3_metrics
 from vsdrake.scenarios.sequence_stages import (
     RECORDING_FPS,
@@ -277,8 +277,7 @@ class StageRunner:
                 replay(self.meshcat, scene_diagram, *args)
         self.meshcat.StopRecording()
         self.meshcat.PublishRecording()
-        self.out.mkdir(parents=True, exist_ok=True)
-        (self.out / "recording.html").write_text(self.meshcat.StaticHtml())
+        save_recording(self.out, self.meshcat)
         self.summary["recording"] = {
             "path": str(self.out / "recording.html"),
             "frames_per_second": RECORDING_FPS,

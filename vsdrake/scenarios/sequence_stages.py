@@ -8,15 +8,13 @@ import numpy as np
 
 from vsdrake.config import ConfigError
 from vsdrake.diagrams.scene import set_scene_positions
-from vsdrake.diagrams.search import build_camera_search, make_problem, simulate_camera_search
+from vsdrake.diagrams.search import make_problem
 from vsdrake.errors import VsdrakeError
 from vsdrake.kinematics import UnreachablePoseError, inverse_kinematics
 from vsdrake.maps.mimo import VisualModel, points_in_camera_visual
 from vsdrake.models.scene import load_scene
 from vsdrake.models.scene import look_at as look_at_pose
-from vsdrake.scenarios.camera_location import CameraLocation, locate_camera
-from vsdrake.search.algorithm import FieldEnvironment
-from vsdrake.search.space import camera_poses
+from vsdrake.scenarios.camera_location import locate_camera
 
 #: Output sub-directory of each stage, in order.
 STAGES = ("stage1_search", "stage2_camera_adjustment", "stage3_tool")
@@ -118,36 +116,19 @@ def averaging_frames(pictures_needed: int, max_average_frames: int) -> int:
 
 # -- stage 1 ---------------------------------------------------------------------------------------
 def locate_stage1(scene, meshcat, *, mode, driver, seed, resolution, field, q_tool, max_time):
-    """Stage 1 as :func:`~vsdrake.scenarios.search.locate_camera`, but with the tool robot at ``q_tool``.
-
-    ``locate_camera`` has no tool-robot keyword (its diagram holds the tool on its target); the
-    diagram branch below is its own, with ``q_tool`` passed to ``build_camera_search``.
-    """
-
+    """Stage 1: :func:`~vsdrake.scenarios.camera_location.locate_camera` with the tool robot at ``q_tool``
+    (stage 3's start), inside the sequence's own recording session."""
     problem = make_problem(resolution=resolution, field=field, seed=seed, scene=scene).with_config(tie_break="random")
-    if driver == "library":
-        return locate_camera(scene, mode=mode, driver="library", seed=seed, problem=problem)
-
-    system = build_camera_search(problem, meshcat, mode=mode, noise_seed=int(seed), q_tool=q_tool)
-    diagram_run = simulate_camera_search(system, max_time=max_time)  # recorded if run() started a recording
-    result, P = diagram_run.result, problem.nodes
-    node = int(result.final_node)
-    field_env = FieldEnvironment(P, problem.field, problem.sigma_target)
-    g_N = int(field_env.N.min())
-    return CameraLocation(
-        node=node,
-        p_VC=P[node].copy(),
-        X_VC=camera_poses(P[node], problem.space.R_VC)[0],
-        X_VE=problem.space.X_VE[node].copy(),
-        q_V=problem.q[node].copy(),
-        pictures_needed=int(result.final_pictures),
-        sigma=float(field_env.sigma[node]),
-        reached_global_minimum=bool(field_env.N[node] == g_N),
-        global_min_pictures_needed=g_N,
-        result=result,
+    return locate_camera(
+        scene,
+        meshcat if driver == "diagram" else None,
+        mode=mode,
+        driver=driver,
+        seed=seed,
         problem=problem,
-        diagram_run=diagram_run,
-        environment=None,
+        max_time=max_time,
+        q_tool=q_tool,
+        record=False,
     )
 
 
