@@ -95,3 +95,37 @@ def test_a_worker_with_other_code_refuses_the_task():
     payload["code_version"] = "0.0.0+000000000000"
     with pytest.raises(CodeVersionMismatch, match=r"runs vsdrake code version .* the client 0\.0\.0\+000000000000"):
         run_task(payload)
+
+
+def test_a_siso_case_is_sweepable_and_its_row_matches_a_direct_run():
+    """Every registered scenario is a sweep target; a SISO case's options are its config's fields."""
+    from vsdrake.scenarios import siso
+    from vsdrake.scenarios.registry import get_scenario
+
+    tasks = payloads(
+        {
+            "scenario": "siso-visual-case1",
+            "base": {"zetas": [1.0], "methods": ["fl"], "duration": 0.3},
+            "parameters": {"phi_deg": [10.0, 30.0]},
+            "metrics": ["settling_time_s", "stable", "runs.fl.1.overshoot_pct"],
+        }
+    )
+    assert [t["kwargs"]["phi_deg"] for t in tasks] == [10.0, 30.0]
+    dut = run_task(tasks[1])
+    assert dut["status"] == "ok", dut
+    direct = siso.run("siso-visual-case1", zetas=[1.0], method="fl", duration=0.3)
+    assert direct["config"]["phi_deg"] == 20.0  # the case's own phi; the sweep's row has 30 deg
+    config = siso.scenario_config("siso-visual-case1", phi_deg=30.0, zetas=[1.0], methods=["fl"], duration=0.3)
+    direct30 = get_scenario("siso-visual-case1").run(config).metrics
+    assert dut["metric.settling_time_s"] == direct30["settling_time_s"]
+    assert dut["metric.runs.fl.1.overshoot_pct"] == direct30["runs"]["fl"]["1"]["overshoot_pct"]
+    with pytest.raises(Exception, match=r"unknown parameter\(s\) \['phi'\] for siso-visual-case1"):
+        payloads({"scenario": "siso-visual-case1", "parameters": {"phi": [10.0]}})
+
+
+def test_metric_names_reach_keys_with_digits_and_dots():
+    """A SISO family's runs are keyed by zeta ("1", "0.5"): the names flatten_scalars lists all resolve."""
+    metrics = {"runs": {"fl": {"0.5": {"overshoot_pct": 3.0}, "1": {"overshoot_pct": 1.0}}}, "x": [1.0, 2.0]}
+    assert sorted(flatten_scalars(metrics)) == ["runs.fl.0.5.overshoot_pct", "runs.fl.1.overshoot_pct"]
+    picked = select_metrics(metrics, ["runs.fl.0.5.overshoot_pct", "runs.fl.1.overshoot_pct", "x[1]"])
+    assert picked == {"runs.fl.0.5.overshoot_pct": 3.0, "runs.fl.1.overshoot_pct": 1.0, "x[1]": 2.0}

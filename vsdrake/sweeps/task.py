@@ -10,12 +10,13 @@ from __future__ import annotations
 
 import datetime
 import os
+import re
 import socket
 import time
 import traceback
 
 from vsdrake.errors import VsdrakeError
-from vsdrake.sweeps.spec import canonical_json, parse_path
+from vsdrake.sweeps.spec import canonical_json
 from vsdrake.sweeps.targets import get_target
 
 __all__ = [
@@ -82,17 +83,23 @@ def flatten_scalars(metrics: dict, prefix: str = "") -> dict:
 
 
 def _lookup(metrics: dict, path: str):
-    root, steps = parse_path(path)
-    if root not in metrics:
-        raise KeyError(path)
-    node = metrics[root]
-    for step in steps:
-        if isinstance(step, int):
-            if not isinstance(node, (list, tuple)) or not 0 <= step < len(node):
+    """``metrics`` at ``path``: ``key(.key | [index])*`` as :func:`flatten_scalars` names it. A key may hold digits
+    and dots (a SISO family's ``runs.fl.0.5``): at each mapping the longest key that the rest starts with wins."""
+    node, rest = metrics, "." + path
+    while rest:
+        if rest.startswith("["):
+            m = re.match(r"\[(\d+)\]", rest)
+            if m is None or not isinstance(node, (list, tuple)) or not int(m.group(1)) < len(node):
                 raise KeyError(path)
-        elif not isinstance(node, dict) or step not in node:
+            node, rest = node[int(m.group(1))], rest[m.end() :]
+            continue
+        if not (rest.startswith(".") and isinstance(node, dict)):
             raise KeyError(path)
-        node = node[step]
+        keys = [k for k in node if isinstance(k, str) and re.match(re.escape(k) + r"(?=$|[.\[])", rest[1:])]
+        if not keys:
+            raise KeyError(path)
+        key = max(keys, key=len)
+        node, rest = node[key], rest[1 + len(key) :]
     return _scalar(node)
 
 
