@@ -1,7 +1,7 @@
 """The ``full-sequence`` scenario: the three stages of Figs. 2.2-2.3 in one run (issue 6, item 7).
 
 stage 1, search (chapter 4)
-    :func:`~vsdrake.scenarios.search.locate_camera`'s search, by default on the simulated robot
+    :func:`~vsdrake.scenarios.camera_location.locate_camera`'s search, by default on the simulated robot
     (``search_driver="diagram"``). It hands over the found node: camera centre ``p_VC``, joints
     ``q_V`` (the node's IK solution), pictures needed ``N`` and the field's noise ``sigma`` there.
 stage 2, camera adjustment (section 2.4, Fig. 2.4; chapter 6.2)

@@ -9,5 +9,5 @@
 - :mod:`~vsdrake.search.analysis`: section 4.4's Fig. 4.16 regimes, Tables 4.2-4.3, baseline tables.
 
 The LeafSystems are in :mod:`vsdrake.systems.search`, the diagram in :mod:`vsdrake.diagrams.search`,
-stage 1 as a function in :func:`vsdrake.scenarios.search.locate_camera`.
+stage 1 as a function in :func:`vsdrake.scenarios.camera_location.locate_camera`.
 """
