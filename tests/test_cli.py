@@ -162,7 +162,12 @@ def test_set_duration_is_duration_for_mimo_scenarios(tmp_path):
             ["run", "inner-loop-step", "--set", "bogus=1"],
             r"unknown option\(s\) \['bogus'\]; valid options are \['accuracy'",
         ),
-        (["run", "inner-loop-step", "--zeta", "1"], r"inner-loop-step: unknown option\(s\) \['zetas'\]"),
+        (
+            ["run", "inner-loop-step", "--zeta", "1"],
+            r"--zeta does not apply to inner-loop-step \(it has no 'zetas' option\)",
+        ),
+        (["run", "tool-scenario-1", "--feedback-only"], r"--feedback-only does not apply to tool-scenario-1"),
+        (["run", "camera-search", "--duration", "1"], r"--duration does not apply to camera-search"),
         (["run", "inner-loop-step", "--set", "tau=-1"], "tau must be a positive number"),
         (["run", "siso-visual-case1", "--zeta", "-1"], r"every zeta must be > 0; got \[-1.0\]"),
     ],
@@ -176,3 +181,28 @@ def test_run_bad_input_exits_2_with_message(argv, match, tmp_path, capsys):
         main([*argv, "--out", str(tmp_path / "x")])
     assert exc.value.code == 2
     assert re.search(match, capsys.readouterr().err)
+
+
+def test_a_scenario_file_is_overridden_by_the_flags_and_may_name_its_scenario(tmp_path):
+    """--scenario-file FILE: a mapping of options (an old inner-loop-step.yaml with its `name:` still works);
+    --set and the shorthand flags override it."""
+    from vsdrake.cli import build_parser, scenario_options
+
+    f = tmp_path / "step.yaml"
+    f.write_text("name: inner-loop-step\nduration: 2.0\ntau: 0.02\n")
+    args = build_parser().parse_args(["run", "inner-loop-step", "--scenario-file", str(f), "--duration", "0.05"])
+    options = scenario_options(args)
+    assert options == {"name": "inner-loop-step", "duration": 0.05, "tau": 0.02}
+    from vsdrake.scenarios.registry import get_scenario
+
+    config = get_scenario("inner-loop-step").configure(options)
+    assert (config.duration, config.tau, config.name) == (0.05, 0.02, "inner-loop-step")
+    with pytest.raises(ValueError, match="name is fixed by the catalog entry"):
+        get_scenario("inner-loop-step").configure({"name": "other"})
+
+
+def test_the_python_api_takes_none_for_the_default_duration_and_features(tmp_path):
+    import vsdrake
+
+    r = vsdrake.run("inner-loop-step", out=tmp_path / "r", duration=None, features=None, tau=0.01)
+    assert r.config.duration == 0.3 and r.metrics["sim_time_s"] == 0.3

@@ -74,6 +74,7 @@ def run(
     alone. ``quiet`` keeps the printed summary in ``Result.log`` instead of printing it.
     """
     scenario = get_scenario(name)  # an unknown name: ConfigError with the valid names
+    options = {k: v for k, v in options.items() if not (k in ("duration", "features") and v is None)}  # the defaults
     if zetas is not None:
         options["zetas"] = [zetas] if np.ndim(zetas) == 0 else list(zetas)
     if method is not None:

@@ -256,8 +256,10 @@ _FLAGS = {"zetas": "--zeta", "methods": "--method", "feedforward": "--feedback-o
 
 
 def scenario_options(args) -> dict:
-    """The scenario options of ``vsdrake run``'s flags: ``--scenario-file``, then ``--set``, then the shorthands."""
-    options = {}
+    """The scenario options of ``vsdrake run``'s flags: ``--scenario-file``, overridden by ``--set`` and the shorthand
+    flags (a shorthand and a ``--set`` of the same option must agree); a shorthand the scenario does not take is
+    refused by its flag's name."""
+    from_file = {}
     if args.scenario_file is not None:
         path = Path(args.scenario_file)
         if not path.is_file():
@@ -265,8 +267,8 @@ def scenario_options(args) -> dict:
         data = yaml.safe_load(path.read_text()) or {}
         if not isinstance(data, dict):
             raise ConfigError(f"--scenario-file {path}: expected a mapping of option: value, got {type(data).__name__}")
-        options.update(data)
-    options.update(parse_set(args.overrides))
+        from_file = data
+    options = parse_set(args.overrides)
     shorthands = {
         "duration": args.duration,
         "features": args.features,
@@ -278,14 +280,24 @@ def scenario_options(args) -> dict:
         "k_sd": args.k_sd,
         "seed": args.seed,
     }
+    valid = get_scenario(args.name).options()
     for key, value in shorthands.items():
         if value is None:
             continue
+        flag = _FLAGS.get(key, f"--{key.replace('_', '-')}")
+        if key not in valid:
+            raise ConfigError(
+                f"{flag} does not apply to {args.name} (it has no {key!r} option); its options are {sorted(valid)}"
+            )
         if key in options and options[key] != value:
-            flag = _FLAGS.get(key, f"--{key.replace('_', '-')} {value}")
-            raise ConfigError(f"conflicting options: {flag} and --set {key}={options[key]}; give one")
+            shown = (
+                flag
+                if key == "feedforward"
+                else f"{flag} {value if key not in ('zetas', 'methods') else ' '.join(map(str, value))}"
+            )
+            raise ConfigError(f"conflicting options: {shown} and --set {key}={options[key]}; give one")
         options[key] = value
-    return options
+    return {**from_file, **options}
 
 
 def run_scenario(name, *, out=None, meshcat=None, options=None, stream=None):

@@ -162,7 +162,7 @@ class Scenario:
     def merged(self, overrides: dict | None = None) -> dict:
         """The defaults with ``overrides`` applied (an exclusive group's override replaces its default)."""
         overrides = dict(overrides or {})
-        unknown = sorted(set(overrides) - set(self.options()))
+        unknown = sorted(set(overrides) - set(self.options()) - set(self.fixed))
         if unknown:
             raise ConfigError(f"{self.name}: unknown option(s) {unknown}; valid options are {self.option_names}")
         data = dict(self.defaults)
@@ -173,8 +173,12 @@ class Scenario:
             if given:
                 for k in group:
                     data.pop(k, None)
+        fixed = self.fixed_values()
+        for key in set(overrides) & set(fixed):  # e.g. a scenario file's own `name:`: fine when it agrees
+            if overrides.pop(key) != fixed[key]:
+                raise ConfigError(f"{self.name}: {key} is fixed by the catalog entry ({fixed[key]!r}), not an option")
         data.update(overrides)
-        data.update(self.fixed_values())
+        data.update(fixed)
         return data
 
     def configure(self, overrides: dict | None = None):

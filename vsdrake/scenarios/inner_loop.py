@@ -101,7 +101,6 @@ def _simulate(config: InnerLoopStepScenario, scene, meshcat=None):
     for name in ("camera_robot.q_ref", "tool_robot.q_ref", "camera_robot.d_q", "tool_robot.d_q"):
         builder.ExportInput(inner.GetInputPort(name), name)
     outer = builder.Build()
-    outer._inner = diagram
     context = outer.CreateDefaultContext()
     plant = diagram.GetSubsystemByName("plant")
     plant_context = plant.GetMyContextFromRoot(context)

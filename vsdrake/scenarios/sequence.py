@@ -53,7 +53,7 @@ search driver no robot moves in stage 1 and the recording starts at stage 2.
 from __future__ import annotations
 
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -173,7 +173,8 @@ class SequenceRun(Scenario):
         config = self.configure() if config is None else config
         if out is not None:
             summary, series = StageRunner(self.name, config, Path(out), meshcat).run()
-        else:  # the stages write as they go: into a directory that is dropped
+        else:  # the stages write as they go: into a directory that is dropped, and nothing is recorded
+            config = replace(config, record=False)
             with tempfile.TemporaryDirectory(prefix="vsdrake-sequence-") as tmp:
                 summary, series = StageRunner(self.name, config, Path(tmp), meshcat).run()
         return self.result(config, summary, series, out)
