@@ -251,10 +251,6 @@ def _configure_run(p: argparse.ArgumentParser) -> None:
     search.add_argument("--seed", type=int, default=None, help="random seed")
 
 
-#: The shorthand flags that are not --KEY VALUE.
-_FLAGS = {"zetas": "--zeta", "methods": "--method", "feedforward": "--feedback-only"}
-
-
 def scenario_options(args) -> dict:
     """The scenario options of ``vsdrake run``'s flags: ``--scenario-file``, overridden by ``--set`` and the shorthand
     flags (a shorthand and a ``--set`` of the same option must agree); a shorthand the scenario does not take is
@@ -269,33 +265,28 @@ def scenario_options(args) -> dict:
             raise ConfigError(f"--scenario-file {path}: expected a mapping of option: value, got {type(data).__name__}")
         from_file = data
     options = parse_set(args.overrides)
-    shorthands = {
-        "duration": args.duration,
-        "features": args.features,
-        "zetas": args.zeta,
-        "methods": None if args.method is None else [args.method],
-        "feedforward": False if args.feedback_only else None,
-        "energy_threshold": args.energy_threshold,
-        "k_est": args.k_est,
-        "k_sd": args.k_sd,
-        "seed": args.seed,
+    shorthands = {  # option: (value, the flag as typed)
+        "duration": (args.duration, f"--duration {args.duration}"),
+        "features": (args.features, f"--features {args.features}"),
+        "zetas": (args.zeta, "--zeta " + " ".join(map(str, args.zeta or []))),
+        "methods": (None if args.method is None else [args.method], f"--method {args.method}"),
+        "feedforward": (False if args.feedback_only else None, "--feedback-only"),
+        "energy_threshold": (args.energy_threshold, f"--energy-threshold {args.energy_threshold}"),
+        "k_est": (args.k_est, f"--k-est {args.k_est}"),
+        "k_sd": (args.k_sd, f"--k-sd {args.k_sd}"),
+        "seed": (args.seed, f"--seed {args.seed}"),
     }
     valid = get_scenario(args.name).options()
-    for key, value in shorthands.items():
+    for key, (value, typed) in shorthands.items():
         if value is None:
             continue
-        flag = _FLAGS.get(key, f"--{key.replace('_', '-')}")
         if key not in valid:
             raise ConfigError(
-                f"{flag} does not apply to {args.name} (it has no {key!r} option); its options are {sorted(valid)}"
+                f"{typed.split()[0]} does not apply to {args.name} (it has no {key!r} option); "
+                f"its options are {sorted(valid)}"
             )
         if key in options and options[key] != value:
-            shown = (
-                flag
-                if key == "feedforward"
-                else f"{flag} {value if key not in ('zetas', 'methods') else ' '.join(map(str, value))}"
-            )
-            raise ConfigError(f"conflicting options: {shown} and --set {key}={options[key]}; give one")
+            raise ConfigError(f"conflicting options: {typed} and --set {key}={options[key]}; give one")
         options[key] = value
     return {**from_file, **options}
 

@@ -476,12 +476,12 @@ class MimoSystem:
 
 def run_handles(*, features, fps, holds, loop, inner, rig_camera=None, detector=None) -> dict:
     """The :class:`MimoSystem` fields the feature source decides (``plant``: inside the nested inner loop, or the
-    builder's own with rendered features)."""
+    builder's own with rendered features; ``rig_camera`` and ``detector``: None with model features)."""
     return dict(
         features=features,
         camera_fps=fps,
         frame_holds=holds,
         plant=inner.GetSubsystemByName("plant") if loop is None else loop.plant,
-        rig_camera=rig_camera if loop is not None else None,
-        detector=detector if loop is not None else None,
+        rig_camera=rig_camera,
+        detector=detector,
     )

@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import operator
 import typing
+from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar
@@ -105,7 +106,7 @@ class Result:
         return fig
 
 
-class Scenario:
+class Scenario(ABC):
     """A runnable scenario. Subclasses set ``Config`` and implement :meth:`run` (and :meth:`validate`).
 
     Parameters
@@ -217,9 +218,9 @@ class Scenario:
         return judge(self.claims_for(overrides), self.judged(metrics))
 
     # -- running ----------------------------------------------------------------------------
-    def run(self, config=None, *, out=None, meshcat=None) -> Result:  # pragma: no cover - abstract
+    @abstractmethod
+    def run(self, config=None, *, out=None, meshcat=None) -> Result:
         """Simulate ``config`` (default: :meth:`configure`'s); write the outputs to ``out`` (None: keep none)."""
-        raise NotImplementedError(f"{type(self).__name__} does not implement run()")
 
     def warm_up(self) -> None:
         """Import and build what every run shares (a sweep's worker calls it once)."""

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vsdrake.config import ConfigError
+from vsdrake.config import ConfigError, check_choice
 from vsdrake.scenarios.base import Scenario
 from vsdrake.scenarios.output import json_safe, write_metrics
 from vsdrake.scenarios.registry import get_scenario
@@ -53,8 +53,7 @@ class HeadlineConfig:
     duration: float | None = None
 
     def __post_init__(self):
-        if self.features not in ("model", "rendered"):
-            raise ConfigError(f"features must be 'model' or 'rendered'; got {self.features!r}")
+        check_choice("features", self.features, ("model", "rendered"))
         if self.duration is not None and not (np.isfinite(self.duration) and self.duration > 0):
             raise ConfigError(f"duration must be None or > 0 s; got {self.duration!r}")
 

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vsdrake.config import ConfigError
+from vsdrake.config import ConfigError, check_choice
 from vsdrake.diagrams.tool_system import ToolScenario, simulate_tool
 from vsdrake.diagrams.visual_system import VisualScenario, simulate_visual
 from vsdrake.kinematics import JOINT_LIMITS, inverse_kinematics
@@ -99,11 +99,6 @@ def _scene(options) -> Scene:
     return load_scene(Path(DEFAULT_SCENE_PATH).with_name(options.scene_file)) if options.scene_file else load_scene()
 
 
-def _check_features(features: str) -> None:
-    if features not in FEATURES:
-        raise ConfigError(f"features must be one of {list(FEATURES)}; got {features!r}")
-
-
 class _MimoRun(Scenario):
     """What the tool and visual kinds share: options -> diagram parameters, run, outputs."""
 
@@ -116,7 +111,7 @@ class _MimoRun(Scenario):
         return options
 
     def validate(self, options) -> None:
-        _check_features(options.features)
+        check_choice("features", options.features, FEATURES)
         config = self.diagram_config(options)
         for name, member in inspect.getmembers(type(config)):  # e.g. plant_tool_params checks the length names
             if isinstance(member, property):

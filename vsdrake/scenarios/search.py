@@ -38,11 +38,11 @@ from vsdrake.search.algorithm import FieldEnvironment, avg_dis_new
 from vsdrake.search.analysis import regime
 from vsdrake.search.baselines import brute_force, cheapest_first, gp_lcb, greedy_nearest_best
 
-__all__ = ["SearchConfig", "SearchRun", "search_metrics", "run"]
+__all__ = ["CameraSearchOptions", "SearchRun", "search_metrics", "run"]
 
 
 @dataclass
-class SearchConfig:
+class CameraSearchOptions:
     """Options of ``camera-search`` (chapter 4).
 
     ``field``: "dissertation" (two minima, one global), "two_minima" or "random" (seeded by ``seed``).
@@ -94,7 +94,7 @@ class SearchConfig:
 class SearchRun(Scenario):
     """The ``search`` kind: the energy-bounded camera-location search (Algorithm 1) and its baselines."""
 
-    Config = SearchConfig
+    Config = CameraSearchOptions
 
     def warm_up(self) -> None:
         setup()  # the default grid's energy matrix, cached
@@ -112,14 +112,14 @@ class SearchRun(Scenario):
 
 
 def run(name: str = "camera-search", *, out=None, **options) -> dict:
-    """Run search scenario ``name`` with ``options`` (:class:`SearchConfig` fields); return its metrics."""
+    """Run search scenario ``name`` with ``options`` (:class:`CameraSearchOptions` fields); return its metrics."""
     scenario = get_scenario(name)
     if not isinstance(scenario, SearchRun):
         raise ConfigError(f"{name} is not a search scenario; valid names: {sorted(scenarios_of(SearchRun))}")
     return scenario.run(scenario.configure(options), out=out).metrics
 
 
-def search_metrics(name: str, config: SearchConfig) -> dict:
+def search_metrics(name: str, config: CameraSearchOptions) -> dict:
     """Locate the camera with ``config`` and return the run's metrics (and the baselines')."""
     c = config
     energy_threshold, k_est, k_sd, seed, energy_bound = c.energy_threshold, c.k_est, c.k_sd, c.seed, c.energy_bound

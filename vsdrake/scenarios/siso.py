@@ -52,8 +52,7 @@ from pathlib import Path
 import numpy as np
 
 from vsdrake.config import ConfigError
-from vsdrake.control.youla import ParameterRangeError
-from vsdrake.diagrams.siso import METHODS, SisoToolConfig, SisoVisualConfig
+from vsdrake.diagrams.siso import SisoToolConfig, SisoVisualConfig
 from vsdrake.errors import InvalidArgumentError
 from vsdrake.scenarios.base import Scenario
 from vsdrake.scenarios.output import save_figure, write_metrics, write_timeseries
@@ -120,13 +119,10 @@ def scenario_config(name: str, **overrides) -> SisoVisualConfig | SisoToolConfig
 
 
 def family_metrics(cfg) -> tuple[dict, list[SisoResponse]]:
-    """Simulate ``cfg``'s family (every method x zeta) and return (metrics, responses)."""
-    for m in cfg.methods:
-        if m not in METHODS:
-            raise InvalidArgumentError(f"unknown SISO method {m!r}; valid methods: {', '.join(METHODS)}")
+    """Simulate ``cfg``'s family (every method x zeta) and return (metrics, responses).
+
+    ``cfg``'s own checks (its ``__post_init__``) have refused unknown methods and zetas <= 0."""
     methods, zetas = list(cfg.methods), list(cfg.zetas)
-    if not zetas or any(not (np.isfinite(z) and z > 0) for z in zetas):
-        raise ParameterRangeError(f"every zeta must be > 0; got {zetas}")
     responses = [simulate_response(cfg, m, z) for m in methods for z in zetas]
     runs: dict = {}
     for r in responses:
