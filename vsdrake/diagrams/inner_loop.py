@@ -16,18 +16,37 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.controllers import InverseDynamics
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import Adder, Demultiplexer, Gain, MatrixGain, Multiplexer, SharedPointerSystem
+from pydrake.systems.primitives import (
+    Adder,
+    Demultiplexer,
+    Gain,
+    LinearSystem,
+    MatrixGain,
+    Multiplexer,
+    SharedPointerSystem,
+)
 
+from vsdrake.control.antiwindup import conditioned_matrices
 from vsdrake.control.youla import inner_loop_design
 from vsdrake.diagrams.scene import CAMERA_ROBOT, TOOL_ROBOT, add_cell, add_robots_and_payloads
 from vsdrake.errors import InvalidArgumentError
 from vsdrake.kinematics import IRB4600, RobotParameters
 from vsdrake.models.irb4600 import IRB4600_ACTUATOR, IRB4600_INERTIA, ActuatorParameters, InertialParameters
+from vsdrake.models.limits import JointLimits, resolve_limits
 from vsdrake.models.scene import Scene, load_scene
-from vsdrake.systems.inner_loop import ActuatorModel, FeedbackLinearization
+from vsdrake.systems.governor import ReferenceGovernor
+from vsdrake.systems.inner_loop import ActuatorModel, ActuatorSaturation, FeedbackLinearization
 from vsdrake.systems.linear import to_linear_system
 
-__all__ = ["scaled_inertia", "controller_model", "inner_controller", "InnerLoop", "add_inner_loop", "build_inner_loop"]
+__all__ = [
+    "scaled_inertia",
+    "controller_model",
+    "inner_controller",
+    "conditioned_inner_controller",
+    "InnerLoop",
+    "add_inner_loop",
+    "build_inner_loop",
+]
 
 
 def scaled_inertia(mass_scale: float, inertia: InertialParameters = IRB4600_INERTIA) -> InertialParameters:
@@ -77,6 +96,23 @@ def inner_controller(tau: float, n_channels: int):
     return to_linear_system(inner_loop_design(tau).Gc, n_channels=n_channels)
 
 
+def conditioned_inner_controller(tau: float, n_channels: int) -> tuple[LinearSystem, np.ndarray]:
+    """:func:`inner_controller` conditioned against windup (:mod:`vsdrake.control.antiwindup`).
+
+    Returns ``(dynamics, D)``: ``dynamics`` has input [e; v_applied - v] (2 n) and output C x (no
+    feedthrough, so the saturation's correction closes no algebraic loop); v = C x + D e. With the
+    second input at zero the pair is :func:`inner_controller`.
+    """
+    gc = inner_controller(tau, n_channels)
+    A, B, C, D = conditioned_matrices(gc.A(), gc.B(), gc.C(), gc.D())
+    return LinearSystem(A, B, C, np.zeros_like(D)), np.asarray(gc.D())
+
+
+def inner_feedthrough(tau: float) -> float:
+    """D of the inner Gc, 3 / tau^2: v_applied - v over it is the realisable reference's correction."""
+    return float(inner_controller(tau, 1).D()[0, 0])
+
+
 @dataclasses.dataclass
 class InnerLoop:
     """Handles of the inner loops added by :func:`add_inner_loop`.
@@ -110,6 +146,7 @@ def add_inner_loop(
     plant_rotor_inertia_scale: float = 1.0,
     actuator: ActuatorParameters = IRB4600_ACTUATOR,
     feedback_linearization: str = "drake",
+    limits: JointLimits | str | None = None,
 ) -> InnerLoop:
     """Add the cell and both inner loops of :func:`build_inner_loop` to ``builder`` (nothing exported).
 
@@ -156,7 +193,21 @@ def add_inner_loop(
     error = builder.AddNamedSystem("joint_error", Adder(3, n))
     measured = builder.AddNamedSystem("q_measured", Adder(2, n))
     pos_q = builder.AddNamedSystem("q", MatrixGain(select_q))
-    gc = builder.AddNamedSystem("youla_controller", inner_controller(tau, n))
+    arm_limits = resolve_limits(limits)
+    if arm_limits is not None and arm_limits.speed.size != 6:
+        raise InvalidArgumentError(f"limits must cover one arm's 6 joints; got {arm_limits.speed.size}")
+    limits = None if arm_limits is None else arm_limits.tiled(2)  # both robots, camera robot first
+    if limits is None:
+        gc = builder.AddNamedSystem("youla_controller", inner_controller(tau, n))
+    else:  # conditioned against windup: its second input is the acceleration the saturation took away
+        dynamics, D = conditioned_inner_controller(tau, n)
+        gc_x = builder.AddNamedSystem("youla_controller", dynamics)
+        gc_in = builder.AddNamedSystem("youla_controller_inputs", Multiplexer([n, n]))
+        gc_d = builder.AddNamedSystem("youla_controller_feedthrough", MatrixGain(D))
+        gc = builder.AddNamedSystem("youla_controller_output", Adder(2, n))
+        builder.Connect(gc_in.get_output_port(0), gc_x.get_input_port())
+        builder.Connect(gc_x.get_output_port(), gc.get_input_port(0))
+        builder.Connect(gc_d.get_output_port(), gc.get_input_port(1))
     if feedback_linearization == "drake":
         fl = builder.AddNamedSystem(
             "feedback_linearization", InverseDynamics(model, InverseDynamics.InverseDynamicsMode.kInverseDynamics)
@@ -171,7 +222,22 @@ def add_inner_loop(
     split = builder.AddNamedSystem("actuation_split", Demultiplexer([6, 6]))
     state = plant.get_state_output_port()
 
-    builder.Connect(q_ref.get_output_port(0), error.get_input_port(0))
+    if limits is None:
+        builder.Connect(q_ref.get_output_port(0), error.get_input_port(0))
+    else:  # each robot's joint references within its speed / acceleration / jerk limits (docs/limits.md)
+        reference = builder.AddNamedSystem("q_reference_mux", Multiplexer([6, 6]))
+        deviation = builder.AddNamedSystem("governor_deviation_mux", Multiplexer([6, 6]))
+        measured_split = builder.AddNamedSystem("q_measured_split", Demultiplexer([6, 6]))
+        command_split = builder.AddNamedSystem("q_ref_split", Demultiplexer([6, 6]))
+        builder.Connect(measured.get_output_port(), measured_split.get_input_port(0))
+        builder.Connect(q_ref.get_output_port(0), command_split.get_input_port(0))
+        builder.Connect(reference.get_output_port(0), error.get_input_port(0))
+        for k, name in enumerate((CAMERA_ROBOT, TOOL_ROBOT)):
+            governor = builder.AddNamedSystem(f"{name}_reference_governor", ReferenceGovernor(arm_limits, 6))
+            builder.Connect(command_split.get_output_port(k), governor.GetInputPort("q_command"))
+            builder.Connect(governor.GetOutputPort("q_reference"), reference.get_input_port(k))
+            builder.Connect(measured_split.get_output_port(k), governor.GetInputPort("q_measured"))
+            builder.Connect(governor.GetOutputPort("deviation"), deviation.get_input_port(k))
     builder.Connect(state, neg_q.get_input_port())
     builder.Connect(neg_q.get_output_port(), error.get_input_port(1))
     builder.Connect(d_q.get_output_port(0), neg_dq.get_input_port())
@@ -179,13 +245,24 @@ def add_inner_loop(
     builder.Connect(state, pos_q.get_input_port())
     builder.Connect(pos_q.get_output_port(), measured.get_input_port(0))
     builder.Connect(d_q.get_output_port(0), measured.get_input_port(1))
-    builder.Connect(error.get_output_port(), gc.get_input_port())
+    if limits is None:
+        builder.Connect(error.get_output_port(), gc.get_input_port())
+    else:
+        builder.Connect(error.get_output_port(), gc_in.get_input_port(0))
+        builder.Connect(error.get_output_port(), gc_d.get_input_port())
     builder.Connect(gc.get_output_port(), fl_v)
     builder.Connect(state, fl_state)
     # Generalized forces (velocity order) go straight to the actuation inputs: valid because
     # the actuation matrix is the identity (one actuator per joint, camera robot first).
     if not np.array_equal(plant.MakeActuationMatrix(), np.eye(n)):
         raise InvalidArgumentError("the inner loop needs the plant's actuation matrix to be the identity")
+    saturation = None
+    if limits is not None:  # the drives saturate the command on its way to the plant
+        saturation = builder.AddNamedSystem("actuator_saturation", ActuatorSaturation(limits, model))
+        builder.Connect(fl_u, saturation.GetInputPort("actuation"))
+        builder.Connect(state, saturation.GetInputPort("state"))
+        builder.Connect(saturation.GetOutputPort("virtual_input_correction"), gc_in.get_input_port(1))
+        fl_u = saturation.GetOutputPort("actuation")
     builder.Connect(fl_u, split.get_input_port(0))
     for k, instance in enumerate((handles.camera_robot, handles.tool_robot)):
         builder.Connect(split.get_output_port(k), plant.get_actuation_input_port(instance))
@@ -202,6 +279,17 @@ def add_inner_loop(
     for name in ("voltage", "current", "electrical_power"):
         outputs[name] = motors.GetOutputPort(name)
     outputs["q_measured"] = measured.get_output_port()
+    if saturation is not None:
+        # the realisable reference minus q_ref: the governor's deviation plus (v_applied - v) / D_in, the outer
+        # loops' conditioning input
+        scaled = builder.AddNamedSystem("saturation_correction", Gain(1.0 / inner_feedthrough(tau), n))
+        builder.Connect(saturation.GetOutputPort("virtual_input_correction"), scaled.get_input_port())
+        correction = builder.AddNamedSystem("reference_correction", Adder(2, n))
+        builder.Connect(deviation.get_output_port(0), correction.get_input_port(0))
+        builder.Connect(scaled.get_output_port(), correction.get_input_port(1))
+        outputs["reference_correction"] = correction.get_output_port()
+        outputs["q_reference"] = reference.get_output_port(0)
+        outputs["saturated"] = saturation.GetOutputPort("saturated")
     if meshcat is not None:
         MeshcatVisualizer.AddToBuilder(
             builder, scene_graph, meshcat, MeshcatVisualizerParams(role=Role.kIllustration)
@@ -222,6 +310,7 @@ def build_inner_loop(
     plant_rotor_inertia_scale: float = 1.0,
     actuator: ActuatorParameters = IRB4600_ACTUATOR,
     feedback_linearization: str = "drake",
+    limits: JointLimits | str | None = None,
 ):
     """Both IRB 4600s, each joint under the feedback-linearised Youla loop of Fig. 5.1.
 
@@ -267,6 +356,12 @@ def build_inner_loop(
         joint damping, equal to :class:`FeedbackLinearization` to 1e-12; tested),
         ``"python"`` the reference :class:`FeedbackLinearization` LeafSystem (about
         10x slower to simulate: a Python callback per derivative evaluation).
+    limits : {None, "ideal", "irb4600"} or JointLimits
+        None / ``"ideal"``: the dissertation's unlimited actuators (the diagram is unchanged).
+        Otherwise an :class:`~vsdrake.systems.inner_loop.ActuatorSaturation` between the feedback
+        linearisation and the plant, the Youla controller conditioned against windup, and two more
+        outputs: ``saturated`` (1 per saturating joint) and ``reference_correction`` (the realisable
+        reference minus q_ref, for the outer loops' conditioning; docs/limits.md).
 
     Returns
     -------
@@ -288,6 +383,7 @@ def build_inner_loop(
         plant_rotor_inertia_scale=plant_rotor_inertia_scale,
         actuator=actuator,
         feedback_linearization=feedback_linearization,
+        limits=limits,
     )
     for name, port in loop.inputs.items():
         builder.ExportInput(port, name)

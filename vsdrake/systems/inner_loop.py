@@ -13,8 +13,9 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from vsdrake.errors import InvalidArgumentError
 from vsdrake.models.irb4600 import IRB4600_ACTUATOR, ActuatorParameters
+from vsdrake.models.limits import JointLimits, saturate_motor
 
-__all__ = ["FeedbackLinearization", "ActuatorModel", "joint_damping_vector", "motor_electrics"]
+__all__ = ["FeedbackLinearization", "ActuatorModel", "ActuatorSaturation", "joint_damping_vector", "motor_electrics"]
 
 
 def joint_damping_vector(plant) -> np.ndarray:
@@ -132,3 +133,68 @@ class ActuatorModel(LeafSystem):
     def _calc(self, context, output, k):
         q_dot = self._state_port.Eval(context)[self._n :]
         output.SetFromVector(motor_electrics(self._u_port.Eval(context), q_dot, self._actuator)[k])
+
+
+class ActuatorSaturation(LeafSystem):
+    """The drives' limits between the feedback linearisation and the plant (``limits: irb4600``).
+
+    .. pydrake_system::
+
+        name: ActuatorSaturation
+        input_ports:
+        - actuation
+        - state
+        output_ports:
+        - actuation
+        - saturated
+        - virtual_input_correction
+
+    ``actuation`` in: the commanded u; out: the applied u of
+    :func:`vsdrake.models.limits.saturate_motor` (current, speed supervision, voltage).
+    ``saturated``: 1 per joint whose command a limit changed, else 0.
+    ``virtual_input_correction``: v_applied - v = M(q)^-1 (u_applied - u_cmd) through the controller's
+    model M (the acceleration the saturation took away), 0 where nothing saturates; the inner Youla
+    controllers' conditioning input (:mod:`vsdrake.control.antiwindup`).
+
+    Parameters
+    ----------
+    limits : JointLimits
+        Per-joint limits (6 per arm).
+    model : MultibodyPlant
+        The controller's model (for M(q)); same generalized coordinates as the plant.
+    """
+
+    def __init__(self, limits: JointLimits, model):
+        super().__init__()
+        n = model.num_positions()
+        if limits.speed.size != n:
+            raise InvalidArgumentError(f"limits cover {limits.speed.size} joints; the model has {n}")
+        self._limits = limits
+        self._model = model
+        self._model_context = model.CreateDefaultContext()
+        self._n = n
+        self._u_port = self.DeclareVectorInputPort("actuation", n)
+        self._state_port = self.DeclareVectorInputPort("state", 2 * n)
+        self.DeclareVectorOutputPort("actuation", BasicVector(n), self._calc_u)
+        self.DeclareVectorOutputPort("saturated", BasicVector(n), self._calc_saturated)
+        self.DeclareVectorOutputPort("virtual_input_correction", BasicVector(n), self._calc_dv)
+
+    def _saturate(self, context):
+        x = self._state_port.Eval(context)
+        u_cmd = self._u_port.Eval(context)
+        u, _, _, active = saturate_motor(u_cmd, x[self._n :], self._limits)
+        return x, u_cmd, u, active
+
+    def _calc_u(self, context, output):
+        output.SetFromVector(self._saturate(context)[2])
+
+    def _calc_saturated(self, context, output):
+        output.SetFromVector(self._saturate(context)[3].astype(float))
+
+    def _calc_dv(self, context, output):
+        x, u_cmd, u, active = self._saturate(context)
+        if not active.any():
+            output.SetFromVector(np.zeros(self._n))
+            return
+        self._model.SetPositionsAndVelocities(self._model_context, x)
+        output.SetFromVector(np.linalg.solve(self._model.CalcMassMatrix(self._model_context), u - u_cmd))
