@@ -275,12 +275,24 @@ class AdaptiveYoulaLaw:
             raise InvalidArgumentError(f"J must have {self.n_in} columns; got {J.shape}")
         return dls_inverse(J, rank=rank, damping_sigma=damping_sigma, **self.dls_options)
 
-    def step(self, x, J, error, rank: int | None = None, damping_sigma: float | None = None):
-        """One update: returns (x_next, q_feedback, DlsInverse); ``damping_sigma``: see :func:`dls_inverse`."""
+    def step(self, x, J, error, rank: int | None = None, damping_sigma: float | None = None, correction=None):
+        """One update: returns (x_next, q_feedback, DlsInverse); ``damping_sigma``: see :func:`dls_inverse`.
+
+        ``correction``: the realised minus the commanded q_feedback of the last update (limits: the
+        reference governor's and the actuators' share), which conditions the filter against windup
+        (:mod:`vsdrake.control.antiwindup`: the state advances with u + D^-1 correction).
+        """
         inv = self.gain(J, rank, damping_sigma)
         u = inv.J_pinv @ np.asarray(error, float)
         y = self.C @ x + self.D @ u
-        return self.A @ x + self.B @ u, y, inv
+        return self.A @ x + self.B @ self.conditioned_input(u, correction), y, inv
+
+    def conditioned_input(self, u, correction=None):
+        """u + D^-1 correction (the filter's input that would have given the realised output)."""
+        if correction is None:
+            return u
+        d = np.diag(self.D)
+        return np.asarray(u, float) + np.asarray(correction, float) / d
 
 
 # ----------------------------------------------------------------------------- frequency responses

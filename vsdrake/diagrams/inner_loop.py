@@ -18,6 +18,7 @@ from pydrake.systems.controllers import InverseDynamics
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import (
     Adder,
+    ConstantVectorSource,
     Demultiplexer,
     Gain,
     LinearSystem,
@@ -147,6 +148,7 @@ def add_inner_loop(
     actuator: ActuatorParameters = IRB4600_ACTUATOR,
     feedback_linearization: str = "drake",
     limits: JointLimits | str | None = None,
+    governed: tuple[str, ...] = (CAMERA_ROBOT, TOOL_ROBOT),
 ) -> InnerLoop:
     """Add the cell and both inner loops of :func:`build_inner_loop` to ``builder`` (nothing exported).
 
@@ -232,7 +234,15 @@ def add_inner_loop(
         builder.Connect(measured.get_output_port(), measured_split.get_input_port(0))
         builder.Connect(q_ref.get_output_port(0), command_split.get_input_port(0))
         builder.Connect(reference.get_output_port(0), error.get_input_port(0))
+        unknown = set(governed) - {CAMERA_ROBOT, TOOL_ROBOT}
+        if unknown:
+            raise InvalidArgumentError(f"governed names unknown robots {sorted(unknown)}; valid: {CAMERA_ROBOT}, {TOOL_ROBOT}")
         for k, name in enumerate((CAMERA_ROBOT, TOOL_ROBOT)):
+            if name not in governed:  # a reference the caller already keeps within the limits
+                builder.Connect(command_split.get_output_port(k), reference.get_input_port(k))
+                zero = builder.AddNamedSystem(f"{name}_no_deviation", ConstantVectorSource(np.zeros(6)))
+                builder.Connect(zero.get_output_port(), deviation.get_input_port(k))
+                continue
             governor = builder.AddNamedSystem(f"{name}_reference_governor", ReferenceGovernor(arm_limits, 6))
             builder.Connect(command_split.get_output_port(k), governor.GetInputPort("q_command"))
             builder.Connect(governor.GetOutputPort("q_reference"), reference.get_input_port(k))
@@ -311,6 +321,7 @@ def build_inner_loop(
     actuator: ActuatorParameters = IRB4600_ACTUATOR,
     feedback_linearization: str = "drake",
     limits: JointLimits | str | None = None,
+    governed: tuple[str, ...] = (CAMERA_ROBOT, TOOL_ROBOT),
 ):
     """Both IRB 4600s, each joint under the feedback-linearised Youla loop of Fig. 5.1.
 
@@ -361,7 +372,12 @@ def build_inner_loop(
         Otherwise an :class:`~vsdrake.systems.inner_loop.ActuatorSaturation` between the feedback
         linearisation and the plant, the Youla controller conditioned against windup, and two more
         outputs: ``saturated`` (1 per saturating joint) and ``reference_correction`` (the realisable
-        reference minus q_ref, for the outer loops' conditioning; docs/limits.md).
+        reference minus q_ref, for the outer loops' conditioning; docs/limits.md), and ``q_reference``
+        (what the inner loops track).
+    governed : tuple of robot names
+        With limits: the robots whose ``q_ref`` passes through a
+        :class:`~vsdrake.systems.governor.ReferenceGovernor` (the others' references must already be
+        within the limits, e.g. a planned feedforward plus a governed feedback).
 
     Returns
     -------
@@ -384,6 +400,7 @@ def build_inner_loop(
         actuator=actuator,
         feedback_linearization=feedback_linearization,
         limits=limits,
+        governed=governed,
     )
     for name, port in loop.inputs.items():
         builder.ExportInput(port, name)

@@ -14,14 +14,18 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.math import RigidTransform
-from pydrake.systems.primitives import Adder, ConstantVectorSource, Gain, ZeroOrderHold
+from pydrake.systems.primitives import Adder, ConstantVectorSource, Gain, MatrixGain, ZeroOrderHold
 
 from vsdrake.camera.stereo import ZED2, StereoCamera
+from vsdrake.config import check_choice
 from vsdrake.control.adaptive import check_dls_measure
-from vsdrake.diagrams.inner_loop import add_inner_loop, build_inner_loop
+from vsdrake.diagrams.inner_loop import add_inner_loop, build_inner_loop, controller_model
+from vsdrake.diagrams.scene import CAMERA_ROBOT, TOOL_ROBOT
 from vsdrake.diagrams.stereo_rig import add_stereo_rig, add_supersampled_windows
 from vsdrake.errors import InvalidArgumentError, InvalidTypeError
 from vsdrake.maps.references import mount_error_transform
+from vsdrake.models.limits import PLANNING_MARGIN, resolve_limits
+from vsdrake.systems.feedforward import FEEDFORWARD_PLANNERS, PlannedFeedforward, plan_feedforward
 from vsdrake.systems.maps import FramePrediction
 from vsdrake.systems.vision import CameraFeedCut, ImageAverager, ImageNoise, TrackedPrediction
 from vsdrake.vision.detection import DetectorParams
@@ -47,6 +51,10 @@ __all__ = [
     "rig_camera_for",
     "add_tracked_prediction",
     "mount_error_lens_poses",
+    "LimitedReference",
+    "add_limited_reference",
+    "add_path_target",
+    "feedback_limits",
 ]
 
 #: Frame rate of the rendered camera when a scenario does not set one: the ZED 2's rate in its
@@ -414,11 +422,22 @@ def validate_run_options(scenario) -> None:
         ):
             raise InvalidArgumentError(f"{name} must be a finite number >= 0 (dls_delta > 0; eq. 6.34); got {v!r}")
     check_dls_measure(scenario.dls_measure)
+    resolve_limits(scenario.limits)  # LimitsError names what is wrong
+    check_choice("feedforward_planner", scenario.feedforward_planner, FEEDFORWARD_PLANNERS)
 
 
-def controller_options(scenario) -> dict:
+def feedback_limits(limits, feedforward_moves: bool):
+    """(speed, acceleration) bounds of the MIMO feedback with ``limits``: what the planned move leaves
+    (1 - PLANNING_MARGIN of the limits), or PLANNING_MARGIN of them when the feedback makes the whole move."""
+    share = (1.0 - PLANNING_MARGIN) if feedforward_moves else PLANNING_MARGIN
+    return share * limits.speed, share * limits.acceleration
+
+
+def controller_options(scenario, *, feedforward_moves: bool = True) -> dict:
     """The AdaptiveYoulaController's keywords from a ToolScenario / VisualScenario: its period, eq. (6.14)'s
-    zeta and omega_n, tau_in, the estimate source and eq. (6.34)'s dls_* fields."""
+    zeta and omega_n, tau_in, the estimate source and eq. (6.34)'s dls_* fields; with limits, the feedback's
+    bounds (:func:`feedback_limits`)."""
+    limits = resolve_limits(scenario.limits)
     return dict(
         period=scenario.controller_period,
         zeta=scenario.zeta,
@@ -429,6 +448,7 @@ def controller_options(scenario) -> dict:
         delta=scenario.dls_delta,
         sigma_th=scenario.dls_sigma_th,
         dls_measure=scenario.dls_measure,
+        feedback_limits=None if limits is None else feedback_limits(limits, feedforward_moves),
     )
 
 
@@ -445,6 +465,8 @@ def add_plant_loops(builder, scene, meshcat, scenario, features: str, **robot_pa
         plant_rotor_inertia_scale=scenario.plant_rotor_inertia_scale,
         **robot_params,
     )
+    if resolve_limits(scenario.limits) is not None:  # the MIMO systems govern their moving robot's feedback
+        errors.update(limits=resolve_limits(scenario.limits), governed=())
     if features == "model":
         inner = builder.AddNamedSystem("inner_loop", build_inner_loop(scene, meshcat, **errors))
         return inner.GetInputPort, inner.GetOutputPort, None, inner
@@ -485,3 +507,71 @@ def run_handles(*, features, fps, holds, loop, inner, rig_camera=None, detector=
         rig_camera=rig_camera,
         detector=detector,
     )
+
+
+@dataclass
+class LimitedReference:
+    """What :func:`add_limited_reference` adds: the moving robot's ``q_ref`` port, the feedforward's ``q_path``
+    port (absolute joints along the planned move) and its :class:`~vsdrake.systems.feedforward.PlannedMove`
+    (None without feedforward)."""
+
+    q_ref: object
+    q_path: object
+    move: object
+
+
+def add_limited_reference(builder, scenario, scene, *, robot, q_start, q_ff, controller, inner_out) -> LimitedReference:
+    """The moving robot's joint reference with ``limits`` (docs/limits.md), in place of section 6.1.2's
+    q_start + T_forward(s)[q_ff - q_start] + q_feedback:
+
+        q_ref = PlannedFeedforward(q_start -> q_ff) + q_feedback
+
+    The move is planned (``scenario.feedforward_planner``) within PLANNING_MARGIN of the speed and acceleration
+    limits; the controller (built with :func:`controller_options`' ``feedback_limits``) keeps its feedback within
+    the rest, and is conditioned by the inner loop's saturation share for this robot (the realised minus the
+    commanded reference).
+    """
+    limits = resolve_limits(scenario.limits)
+    src = lambda name, v: builder.AddNamedSystem(name, ConstantVectorSource(np.asarray(v, float)))  # noqa: E731
+    k = (CAMERA_ROBOT, TOOL_ROBOT).index(robot)
+    moving = not np.allclose(q_ff, q_start, atol=1e-12, rtol=0)
+    move = None
+    if moving:
+        q_other = np.zeros(12)
+        model = controller_model(scene)
+        move = plan_feedforward(
+            q_start,
+            q_ff,
+            limits,
+            planner=scenario.feedforward_planner,
+            plant=model,
+            rows=np.arange(6 * k, 6 * k + 6),
+            q_other=q_other,
+        )
+        path = builder.AddNamedSystem("planned_feedforward", PlannedFeedforward(move)).GetOutputPort("q_ff")
+    else:
+        path = src("q_start", q_start).get_output_port()
+    q_ref = builder.AddNamedSystem(f"{robot.split('_')[0]}_q_ref", Adder(2, 6))
+    builder.Connect(path, q_ref.get_input_port(0))
+    builder.Connect(controller.GetOutputPort("q_feedback"), q_ref.get_input_port(1))
+    rows = builder.AddNamedSystem("saturation_share", MatrixGain(np.eye(12)[6 * k : 6 * k + 6]))
+    builder.Connect(inner_out("reference_correction"), rows.get_input_port())
+    builder.Connect(rows.get_output_port(), controller.GetInputPort("reference_correction"))
+    return LimitedReference(q_ref=q_ref.get_output_port(), q_path=path if moving else None, move=move)
+
+
+def add_path_target(builder, desired_port, feature_map, q_path, end_features):
+    """The desired features along the planned move: desired + map(q_path(t)) - map(q_ff).
+
+    The feedback then corrects only what the feedforward misses (the model's error), not the move itself,
+    which the governor could not follow. ``feature_map`` is a map system of the controller's model (not yet
+    added); returns the new desired port.
+    """
+    fmap = builder.AddNamedSystem("path_features", feature_map)
+    builder.Connect(q_path, fmap.GetInputPort("q"))
+    total = builder.AddNamedSystem("path_desired_features", Adder(3, len(end_features)))
+    builder.Connect(desired_port, total.get_input_port(0))
+    builder.Connect(fmap.GetOutputPort("image_features"), total.get_input_port(1))
+    end = builder.AddNamedSystem("path_end_features", ConstantVectorSource(-np.asarray(end_features, float)))
+    builder.Connect(end.get_output_port(), total.get_input_port(2))
+    return total.get_output_port()

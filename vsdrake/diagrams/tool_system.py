@@ -33,6 +33,8 @@ from vsdrake.control.youla import feedforward_filter
 from vsdrake.diagrams.rendered_features import (
     RENDERED_DEFAULT_FPS,
     MimoSystem,
+    add_limited_reference,
+    add_path_target,
     add_frame_prediction,
     add_frame_sampling,
     add_plant_loops,
@@ -52,6 +54,7 @@ from vsdrake.diagrams.simulation import DEFAULT_LOG_PERIOD, simulate_logged, sim
 from vsdrake.errors import InvalidArgumentError, VsdrakeError
 from vsdrake.kinematics import IRB4600, UnreachablePoseError, inverse_kinematics
 from vsdrake.maps.mimo import ToolModel, VisualModel, h_map, psi, tool_points_in_camera
+from vsdrake.models.limits import LimitsSpec, resolve_limits
 from vsdrake.maps.references import mount_error_transform, target_markers_in_base
 from vsdrake.models.scene import TOOL_LAYOUTS, Scene, load_scene
 from vsdrake.systems.adaptive import AdaptiveYoulaController
@@ -115,6 +118,13 @@ class ToolScenario:
     #: Camera robot joints (deg) held during the run (default q-bar_V), e.g. where stage 2 left it.
     q_V_deg: list[float] | None = None
     estimate: str = "features"
+    #: Actuator limits (docs/limits.md): "ideal" (the dissertation's: none; the default) or "irb4600" (the
+    #: labelled IRB 4600 estimates), or a mapping {preset, speed_deg_s, torque_nm, current_a, voltage_v,
+    #: acceleration_deg_s2}. With limits the feedforward is a planned move, the feedback is governed and the
+    #: controllers are conditioned against windup.
+    limits: str | LimitsSpec = "ideal"
+    #: With limits: the feedforward's planner, "ruckig" (jerk-limited) or "toppra" (torque-limited; Drake).
+    feedforward_planner: str = "ruckig"
     duration: float = 2.0
     scene: Scene | None = None
     #: Robustness (section 7.1.2): the *true* tool robot's D-H lengths relative to nominal, e.g.
@@ -488,7 +498,6 @@ def build_tool_system(
     desired_port = (
         desired.GetOutputPort("desired_features") if tool_target == "references" else desired.get_output_port()
     )
-    builder.Connect(desired_port, controller.GetInputPort("desired_features"))
     if features == "model":
         # The switch always delivers a measurement or an estimate, so every fed-back feature is valid.
         builder.Connect(
@@ -501,25 +510,38 @@ def build_tool_system(
         builder.Connect(valid.get_output_port(), controller.GetInputPort("features_valid"))
     builder.Connect(q_enc.get_output_port(), controller.GetInputPort("q"))
 
-    # Feedforward (section 6.1.2): the step q_ff - q_T0 through T_forward, from rest at q_T0.
-    t_fwd = builder.AddNamedSystem(
-        "t_forward", to_linear_system(feedforward_filter(scenario.tau_in, scenario.tau_forward), n_channels=6)
-    )
     q_ff = (
         q_target
         if scenario.approach_m == 0
         else _target_joints(X_target @ _along_tool(-scenario.approach_m), q0, IRB4600)
     )
-    builder.Connect(src("q_ff_step", q_ff - q0).get_output_port(), t_fwd.get_input_port())
-    q_ref = builder.AddNamedSystem("tool_q_ref", Adder(3, 6))
-    builder.Connect(src("q_T_start", q0).get_output_port(), q_ref.get_input_port(0))
-    builder.Connect(t_fwd.get_output_port(), q_ref.get_input_port(1))
-    builder.Connect(controller.GetOutputPort("q_feedback"), q_ref.get_input_port(2))
-    builder.Connect(q_ref.get_output_port(), inner_in("tool_robot.q_ref"))
+    move = None
+    if resolve_limits(scenario.limits) is None:
+        # Feedforward (section 6.1.2): the step q_ff - q_T0 through T_forward, from rest at q_T0.
+        t_fwd = builder.AddNamedSystem(
+            "t_forward", to_linear_system(feedforward_filter(scenario.tau_in, scenario.tau_forward), n_channels=6)
+        )
+        builder.Connect(src("q_ff_step", q_ff - q0).get_output_port(), t_fwd.get_input_port())
+        q_ref = builder.AddNamedSystem("tool_q_ref", Adder(3, 6))
+        builder.Connect(src("q_T_start", q0).get_output_port(), q_ref.get_input_port(0))
+        builder.Connect(t_fwd.get_output_port(), q_ref.get_input_port(1))
+        builder.Connect(controller.GetOutputPort("q_feedback"), q_ref.get_input_port(2))
+        q_ref_port = q_ref.get_output_port()
+    else:  # a planned move and a governed feedback (docs/limits.md)
+        limited = add_limited_reference(
+            builder, scenario, scene, robot="tool_robot", q_start=q0, q_ff=q_ff, controller=controller, inner_out=inner_out
+        )
+        q_ref_port, move = limited.q_ref, limited.move
+        if limited.q_path is not None:  # the feedback corrects the move's model error, not the move
+            desired_port = add_path_target(
+                builder, desired_port, CameraAndToolMap(model), limited.q_path, h_map(q_ff, model, allow_behind=True)
+            )
+    builder.Connect(desired_port, controller.GetInputPort("desired_features"))
+    builder.Connect(q_ref_port, inner_in("tool_robot.q_ref"))
 
     for name in ("camera_robot.state", "tool_robot.state"):
         builder.ExportOutput(inner_out(name), name)
-    builder.ExportOutput(q_ref.get_output_port(), "tool_robot.q_ref")
+    builder.ExportOutput(q_ref_port, "tool_robot.q_ref")
     for name in ("q_feedback", "q_estimate", "sigma_min", "damping", "features_lost", "singularity_measure"):
         builder.ExportOutput(controller.GetOutputPort(name), name)
     builder.ExportOutput(switch.GetOutputPort("image_features"), "image_features")
@@ -549,6 +571,7 @@ def build_tool_system(
         tool_target=tool_target,
         camera_mount_error=E_mount,
         unobservable_joints=[5] if model.observable_rank == 5 else [],
+        feedforward_move=move,
         **run_handles(
             features=features,
             fps=fps,
@@ -583,6 +606,7 @@ class ToolSystem(MimoSystem):
     tool_target: str
     camera_mount_error: object
     unobservable_joints: list
+    feedforward_move: object = None
 
 
 def set_initial_conditions(system: ToolSystem, context) -> None:

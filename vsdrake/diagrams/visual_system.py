@@ -26,6 +26,8 @@ from vsdrake.control.youla import feedforward_filter
 from vsdrake.diagrams.rendered_features import (
     RENDERED_DEFAULT_FPS,
     MimoSystem,
+    add_limited_reference,
+    add_path_target,
     add_frame_prediction,
     add_frame_sampling,
     add_plant_loops,
@@ -45,6 +47,7 @@ from vsdrake.diagrams.simulation import DEFAULT_LOG_PERIOD, simulate_logged, sim
 from vsdrake.errors import InvalidArgumentError
 from vsdrake.kinematics import IRB4600
 from vsdrake.maps.mimo import VisualModel, points_in_camera_visual, psi
+from vsdrake.models.limits import LimitsSpec, resolve_limits
 from vsdrake.maps.references import mount_error_transform
 from vsdrake.models.scene import Scene, load_scene
 from vsdrake.systems.adaptive import AdaptiveYoulaController
@@ -75,6 +78,13 @@ class VisualScenario:
     tau_forward: float | None = None
     controller_period: float = 0.002
     q_T_deg: list[float] | None = None  # tool robot pose (default: the scene's tool target)
+    #: Actuator limits (docs/limits.md): "ideal" (the dissertation's: none; the default) or "irb4600" (the
+    #: labelled IRB 4600 estimates), or a mapping {preset, speed_deg_s, torque_nm, current_a, voltage_v,
+    #: acceleration_deg_s2}. With limits the feedforward is a planned move, the feedback is governed and the
+    #: controllers are conditioned against windup.
+    limits: str | LimitsSpec = "ideal"
+    #: With limits: the feedforward's planner, "ruckig" (jerk-limited) or "toppra" (torque-limited; Drake).
+    feedforward_planner: str = "ruckig"
     duration: float = 3.0
     scene: Scene | None = None
     #: Robustness (section 7.2.2): the *true* camera robot's D-H lengths relative to nominal, e.g.
@@ -318,31 +328,56 @@ def build_visual_system(
         builder.Connect(held_valid, tracked.GetInputPort("tracked_valid"))
     controller = builder.AddNamedSystem(
         "adaptive_youla_controller",
-        AdaptiveYoulaController(model, q0, feedback_points=scenario.feedback_points, **controller_options(scenario)),
+        AdaptiveYoulaController(
+            model,
+            q0,
+            feedback_points=scenario.feedback_points,
+            **controller_options(scenario, feedforward_moves=scenario.feedforward),
+        ),
     )
     desired = src("desired_features", psi(q_bar, model))
+    desired_port = desired.get_output_port()
     builder.Connect(features_port, controller.GetInputPort("image_features"))
     builder.Connect(valid_port, controller.GetInputPort("features_valid"))
-    builder.Connect(desired.get_output_port(), controller.GetInputPort("desired_features"))
     builder.Connect(q_encoders.get_output_port(), controller.GetInputPort("q"))
-    q_ref = builder.AddNamedSystem("camera_q_ref", Adder(3, 6))
-    builder.Connect(src("q_V_start", q0).get_output_port(), q_ref.get_input_port(0))
-    step = (q_bar - q0) if scenario.feedforward else np.zeros(6)
-    t_fwd = builder.AddNamedSystem(
-        "t_forward", to_linear_system(feedforward_filter(scenario.tau_in, scenario.tau_forward), n_channels=6)
-    )
-    builder.Connect(src("q_ff_step", step).get_output_port(), t_fwd.get_input_port())
-    builder.Connect(t_fwd.get_output_port(), q_ref.get_input_port(1))
-    builder.Connect(controller.GetOutputPort("q_feedback"), q_ref.get_input_port(2))
-    builder.Connect(q_ref.get_output_port(), inner_in("camera_robot.q_ref"))
+    move = None
+    if resolve_limits(scenario.limits) is None:
+        q_ref = builder.AddNamedSystem("camera_q_ref", Adder(3, 6))
+        builder.Connect(src("q_V_start", q0).get_output_port(), q_ref.get_input_port(0))
+        step = (q_bar - q0) if scenario.feedforward else np.zeros(6)
+        t_fwd = builder.AddNamedSystem(
+            "t_forward", to_linear_system(feedforward_filter(scenario.tau_in, scenario.tau_forward), n_channels=6)
+        )
+        builder.Connect(src("q_ff_step", step).get_output_port(), t_fwd.get_input_port())
+        builder.Connect(t_fwd.get_output_port(), q_ref.get_input_port(1))
+        builder.Connect(controller.GetOutputPort("q_feedback"), q_ref.get_input_port(2))
+        q_ref_port = q_ref.get_output_port()
+    else:  # a planned move and a governed feedback (docs/limits.md)
+        limited = add_limited_reference(
+            builder,
+            scenario,
+            scene,
+            robot="camera_robot",
+            q_start=q0,
+            q_ff=q_bar if scenario.feedforward else q0,
+            controller=controller,
+            inner_out=inner_out,
+        )
+        q_ref_port, move = limited.q_ref, limited.move
+        if limited.q_path is not None:  # the feedback corrects the move's model error, not the move
+            desired_port = add_path_target(
+                builder, desired_port, CameraOnRobotMap(model), limited.q_path, psi(q_bar, model, allow_behind=True)
+            )
+    builder.Connect(desired_port, controller.GetInputPort("desired_features"))
+    builder.Connect(q_ref_port, inner_in("camera_robot.q_ref"))
     for name in ("camera_robot.state", "tool_robot.state"):
         builder.ExportOutput(inner_out(name), name)
-    builder.ExportOutput(q_ref.get_output_port(), "camera_robot.q_ref")
+    builder.ExportOutput(q_ref_port, "camera_robot.q_ref")
     for name in ("q_feedback", "q_estimate", "sigma_min", "damping", "features_lost", "singularity_measure"):
         builder.ExportOutput(controller.GetOutputPort(name), name)
     builder.ExportOutput(features_port, "image_features")
     builder.ExportOutput(valid_port, "features_valid")
-    builder.ExportOutput(desired.get_output_port(), "desired_features")
+    builder.ExportOutput(desired_port, "desired_features")
     diagram = builder.Build()
     diagram.set_name("visual_system")
     return VisualSystem(
@@ -356,6 +391,7 @@ def build_visual_system(
         true_visual_model=true_model,
         plant_camera_params=true_params,
         average_mode=scenario.average_mode,
+        feedforward_move=move,
         **run_handles(
             features=features,
             fps=fps,
@@ -384,6 +420,7 @@ class VisualSystem(MimoSystem):
     true_visual_model: object
     plant_camera_params: object
     average_mode: str
+    feedforward_move: object = None
 
 
 def set_initial_conditions(system: VisualSystem, context) -> None:

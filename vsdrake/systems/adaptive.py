@@ -6,6 +6,7 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from vsdrake.control.adaptive import AdaptiveYoulaLaw, check_dls_measure
+from vsdrake.control.antiwindup import limit_increment
 from vsdrake.errors import InvalidArgumentError, InvalidTypeError
 from vsdrake.kinematics import singularity_measure
 from vsdrake.maps.mimo import ToolModel, VisualModel, h_jacobian, hbar, phi, psi_jacobian
@@ -38,6 +39,7 @@ class AdaptiveYoulaController(LeafSystem):
         - desired_features
         - features_valid
         - q
+        - reference_correction (with feedback_limits only)
         output_ports:
         - q_feedback
         - q_estimate
@@ -66,6 +68,7 @@ class AdaptiveYoulaController(LeafSystem):
         refine: bool = False,
         feedback_points=None,
         dls_measure: str = "kinematic",
+        feedback_limits=None,
         **dls,
     ):
         super().__init__()
@@ -123,6 +126,16 @@ class AdaptiveYoulaController(LeafSystem):
         self._desired_port = self.DeclareVectorInputPort(name="desired_features", size=n_f)
         self._valid_port = self.DeclareVectorInputPort(name="features_valid", size=model.n_points)
         self._q_port = self.DeclareVectorInputPort(name="q", size=6)
+        #: limits: (max speed, max acceleration) of q_feedback, and the inner loops' saturation share (the
+        #: realised minus the commanded reference) as an input; both condition the filter against windup
+        self._feedback_limits = None
+        self._correction_port = None
+        if feedback_limits is not None:
+            v_max, a_max = (np.asarray(v, float) for v in feedback_limits)
+            if v_max.shape != (6,) or a_max.shape != (6,) or not (np.all(v_max > 0) and np.all(a_max > 0)):
+                raise InvalidArgumentError(f"feedback_limits must be two arrays of 6 positive bounds; got {feedback_limits!r}")
+            self._feedback_limits = (v_max, a_max)
+            self._correction_port = self.DeclareVectorInputPort(name="reference_correction", size=6)
         nx = self.law.n_states
         # One discrete state group per output, so every output is a (C++) state output port:
         # loggers and the downstream Adder read them without calling into Python.
@@ -135,11 +148,22 @@ class AdaptiveYoulaController(LeafSystem):
             ("damping", np.zeros(1)),
             ("features_lost", np.zeros(1)),
             ("singularity_measure", np.zeros(1)),
+            ("feedback_segment", np.zeros(13)),  # limits: [start, rate, update time] of q_feedback's ramp
         ):
             self._groups[name] = self.DeclareDiscreteState(np.array(init, float))
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update_controller)
         self.DeclareForcedDiscreteUpdateEvent(self._update_controller)  # for tests and single steps
         for name in ("q_feedback", "q_estimate", "sigma_min", "damping", "features_lost", "singularity_measure"):
+            if name == "q_feedback" and self._feedback_limits is not None:
+                # limits: q_feedback ramps to each update's limited value over the period (no staircase for the
+                # inner loop's high-frequency gain)
+                self.DeclareVectorOutputPort(
+                    name,
+                    6,
+                    self._calc_ramped_feedback,
+                    prerequisites_of_calc={self.xd_ticket(), self.time_ticket()},
+                )
+                continue
             self.DeclareStateOutputPort(name, self._groups[name])
         #: number of failed estimates (estimate kept from the previous update)
         self.estimation_failures = 0
@@ -162,12 +186,22 @@ class AdaptiveYoulaController(LeafSystem):
                 q_est = q_prev
         x = context.get_discrete_state(g["filter"]).get_value()
         if lost:  # no measurement: zero input to the filter (it holds its integral); J is not needed
-            x_next, y = self.law.A @ x, self.law.C @ x
+            u = np.zeros(6)
         else:
             error = self._desired_port.Eval(context) - f
-            x_next, y, inv = self.law.step(
-                x, self._jacobian_fn(q_est), error, rank=self._rank, damping_sigma=self._measure_fn(q_est)
-            )
+            inv = self.law.gain(self._jacobian_fn(q_est), self._rank, self._measure_fn(q_est))
+            u = inv.J_pinv @ error
+        y = self.law.C @ x + self.law.D @ u
+        correction = None
+        if self._feedback_limits is not None:  # the static limiter, then the conditioning (control/antiwindup.py)
+            y_prev = context.get_discrete_state(g["q_feedback"]).get_value()
+            rate_prev = context.get_discrete_state(g["feedback_segment"]).get_value()[6:12]
+            y_applied, rate = limit_increment(y, y_prev, rate_prev, self.period, *self._feedback_limits)
+            correction = y_applied - y + self._correction_port.Eval(context)
+            discrete_state.set_value(g["feedback_segment"], np.r_[y_prev, rate, context.get_time()])
+            y = y_applied
+        x_next = self.law.A @ x + self.law.B @ self.law.conditioned_input(u, correction)
+        if not lost:
             discrete_state.set_value(g["sigma_min"], [inv.sigma_min])
             discrete_state.set_value(g["damping"], [inv.lam])
             discrete_state.set_value(g["singularity_measure"], [inv.damping_sigma])
@@ -175,3 +209,8 @@ class AdaptiveYoulaController(LeafSystem):
         discrete_state.set_value(g["q_feedback"], y)
         discrete_state.set_value(g["q_estimate"], q_est)
         discrete_state.set_value(g["features_lost"], [float(lost)])
+
+    def _calc_ramped_feedback(self, context, output):
+        seg = context.get_discrete_state(self._groups["feedback_segment"]).get_value()
+        elapsed = min(max(context.get_time() - seg[12], 0.0), self.period)
+        output.SetFromVector(seg[:6] + seg[6:12] * elapsed)
