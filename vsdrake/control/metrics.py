@@ -69,3 +69,17 @@ def step_metrics(t, y, y_final, y_initial, band: float = 0.02) -> dict:
         "steady_state_error": steady_state_error(y, y_final),
         "stable": is_stable(y),
     }
+
+
+def time_in_band(t, error, band: float) -> float:
+    """The first time after which ``error`` stays <= ``band`` to the end of the run (inf if it ends outside).
+
+    NaN counts as outside the band.
+    """
+    t = np.asarray(t, float)
+    outside = ~(np.asarray(error, float) <= band)
+    if outside[-1]:
+        return float("inf")
+    if not outside.any():
+        return float(t[0])
+    return float(t[np.flatnonzero(outside)[-1] + 1])

@@ -120,8 +120,8 @@ class ToolScenario:
     estimate: str = "features"
     #: Actuator limits (docs/limits.md): "ideal" (the dissertation's: none; the default) or "irb4600" (the
     #: labelled IRB 4600 estimates), or a mapping {preset, speed_deg_s, torque_nm, current_a, voltage_v,
-    #: acceleration_deg_s2}. With limits the feedforward is a planned move, the feedback is governed and the
-    #: controllers are conditioned against windup.
+    #: acceleration_deg_s2}. With limits the feedforward is a planned move, the feedback is speed and
+    #: acceleration limited, and the controllers are conditioned against windup.
     limits: str | LimitsSpec = "ideal"
     #: With limits: the feedforward's planner, "ruckig" (jerk-limited) or "toppra" (torque-limited; Drake).
     feedforward_planner: str = "ruckig"
@@ -539,7 +539,7 @@ def build_tool_system(
     builder.Connect(desired_port, controller.GetInputPort("desired_features"))
     builder.Connect(q_ref_port, inner_in("tool_robot.q_ref"))
 
-    for name in ("camera_robot.state", "tool_robot.state"):
+    for name in ("camera_robot.state", "tool_robot.state", "actuation", "electrical_power"):
         builder.ExportOutput(inner_out(name), name)
     builder.ExportOutput(q_ref_port, "tool_robot.q_ref")
     for name in ("q_feedback", "q_estimate", "sigma_min", "damping", "features_lost", "singularity_measure"):
@@ -634,6 +634,8 @@ TOOL_LOGGED_OUTPUTS = (
     "features_lost",
     "reference_frames",
     "reference_rms_px",
+    "actuation",
+    "electrical_power",
 )
 
 

@@ -13,10 +13,11 @@ from pathlib import Path
 import numpy as np
 
 from vsdrake.config import ConfigError
-from vsdrake.control.metrics import settling_time, step_metrics
+from vsdrake.control.metrics import settling_time, step_metrics, time_in_band
 from vsdrake.diagrams.inner_loop import build_inner_loop
 from vsdrake.diagrams.simulation import advance_recorded, make_simulator, simulator_config
 from vsdrake.kinematics import forward_kinematics
+from vsdrake.models.limits import IRB4600_LIMITS, LimitsSpec, limit_fractions, resolve_limits
 from vsdrake.models.scene import load_scene
 from vsdrake.scenarios.base import Scenario
 from vsdrake.scenarios.output import save_figure, write_metrics, write_timeseries
@@ -46,6 +47,9 @@ class InnerLoopStepScenario:
     accuracy: float = 1e-3
     feedback_linearization: str = "drake"
     log_period: float = 1e-3
+    #: Actuator limits (docs/limits.md): "ideal" (none, section 5.1's), "irb4600" or a limits mapping. With
+    #: limits each robot's step passes through the reference governor; give a longer ``duration`` (about 2 s).
+    limits: str | LimitsSpec = "ideal"
 
     def __post_init__(self):
         for key in ("q_start_deg", "q_target_deg", "d_q_deg"):
@@ -58,6 +62,7 @@ class InnerLoopStepScenario:
                 raise ConfigError(f"{key} must be a positive number; got {v!r}")
         if self.integrator not in INTEGRATORS:
             raise ConfigError(f"integrator {self.integrator!r} is not one of {list(INTEGRATORS)}")
+        resolve_limits(self.limits)  # LimitsError names what is wrong
         if self.feedback_linearization not in ("drake", "python"):
             raise ConfigError(
                 f"feedback_linearization must be 'drake' or 'python'; got {self.feedback_linearization!r}"
@@ -84,6 +89,7 @@ def _simulate(config: InnerLoopStepScenario, scene, meshcat=None):
         tau=config.tau,
         controller_mass_scale=config.controller_mass_scale,
         feedback_linearization=config.feedback_linearization,
+        limits=config.limits,
     )
     # Log inside a wrapping diagram would copy the model; LogVectorOutput on the built diagram's
     # ports needs a builder, so build a thin outer diagram.
@@ -212,6 +218,7 @@ def step_response(config: InnerLoopStepScenario, *, meshcat=None, scene=None) ->
         "peak_joint_torque_Nm": float(np.abs(u).max()),
         "peak_voltage_V": float(np.abs(volt).max()),
         "electrical_energy_Ws": energy,
+        **_limit_metrics(t, q, q_final, q_dot, u, config),
         "tau_in_s": config.tau,
         "controller_mass_scale": config.controller_mass_scale,
         "integrator": config.integrator,
@@ -223,6 +230,21 @@ def step_response(config: InnerLoopStepScenario, *, meshcat=None, scene=None) ->
         **stats,
     }
     return metrics, {"t": t, "q": q, "q_T_inner": ref, "actuation": u, "electrical_power": power}
+
+
+def _limit_metrics(t, q, q_final, q_dot, u, config) -> dict:
+    """Peak speed / joint torque / voltage of both robots as fractions of the irb4600 limits (whatever the run's
+    limits), and the time from which every joint stays within 0.1 deg of its final value."""
+    limits = resolve_limits(config.limits)
+    fractions = limit_fractions(q_dot, u, limits or IRB4600_LIMITS)
+    return {
+        "limits": "ideal" if limits is None else limits.name,
+        "time_to_0_1deg_s": time_in_band(t, np.rad2deg(np.abs(q - q_final)).max(axis=1), 0.1),
+        "peak_speed_fraction": float(max(fractions["speed"])),
+        "peak_torque_fraction": float(max(fractions["torque"])),
+        "peak_voltage_fraction": float(max(fractions["voltage"])),
+        "limit_fractions_per_joint": fractions,
+    }
 
 
 def _plot(out, series, ee, config):

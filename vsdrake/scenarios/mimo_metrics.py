@@ -10,14 +10,51 @@ from dataclasses import replace
 
 import numpy as np
 
-from vsdrake.control.metrics import is_stable, overshoot_pct, settling_time
+from vsdrake.control.metrics import is_stable, overshoot_pct, settling_time, time_in_band
 from vsdrake.diagrams.tool_system import ToolScenario
 from vsdrake.kinematics import forward_kinematics
 from vsdrake.maps.mimo import points_in_camera_visual, psi
 from vsdrake.maps.observability import tool_observability
 from vsdrake.models.irb4600 import IRB4600_MAX_SPEED_DEG_S
+from vsdrake.models.limits import IRB4600_LIMITS, limit_fractions, resolve_limits
 
-__all__ = ["tool_metrics", "visual_metrics", "tool_poses", "derived_metrics"]
+__all__ = ["tool_metrics", "visual_metrics", "tool_poses", "derived_metrics", "limit_metrics"]
+
+#: The bands of the limits study (issue: "time to reach the 1 mm / 0.5 px band").
+POSITION_BAND_MM = 1.0
+FEATURE_BAND_PX = 0.5
+
+
+def limit_metrics(t, state, actuation, power, rows, scenario, *, position_error_m, feature_error_px) -> dict:
+    """What the limits study reports for the moving robot (``rows`` of the 12 joints), with any ``limits``.
+
+    Peak speed, joint torque (N K_m i), current and voltage are fractions of the irb4600 limits whatever the run's
+    limits (so an ideal run shows how far beyond a real IRB 4600 it goes); energy is eq. (4.19)'s
+    sum int V i dt of the moving robot's six motors (J, regenerated energy counted negative).
+    """
+    limits = resolve_limits(scenario.limits)
+    q_dot = state[:, 6:12]
+    u = actuation[:, rows]
+    fractions = limit_fractions(q_dot, u, limits or IRB4600_LIMITS)
+    energy = float(np.trapezoid(power[:, rows].sum(axis=1), t)) if len(t) > 1 else 0.0
+    t_mm = time_in_band(t, np.asarray(position_error_m) * 1e3, POSITION_BAND_MM)
+    t_px = time_in_band(t, feature_error_px, FEATURE_BAND_PX)
+    out = {
+        "limits": "ideal" if limits is None else limits.name,
+        "time_to_1mm_s": t_mm,
+        "time_to_0_5px_s": t_px,
+        "peak_speed_fraction": float(max(fractions["speed"])),
+        "peak_torque_fraction": float(max(fractions["torque"])),
+        "peak_current_fraction": float(max(fractions["current"])),
+        "peak_voltage_fraction": float(max(fractions["voltage"])),
+        "energy_j": energy,
+        "limit_fractions_per_joint": fractions,
+        "limits_note": "peak |q_dot|, |N K_m i|, |i|, |V| of the moving robot as fractions of the irb4600 limits "
+        "(docs/limits.md) whatever the run's limits; time_to_1mm_s / time_to_0_5px_s: from when the position "
+        "error / the largest feature error stays within the band",
+    }
+    return out
+
 
 
 def _longest_run_s(t, mask) -> float:
@@ -195,6 +232,17 @@ def tool_metrics(dut, series, scenario: ToolScenario, wall: float) -> dict:
         "camera_fps": dut.camera_fps,
         # a frame the detector misses is NaN for one sample; stability is about the joints and the end
         "stable": bool(is_stable(q) and is_stable(series["q_feedback"]) and np.isfinite(feat_err[-1])),
+        **limit_metrics(
+            t,
+            series["tool_robot.state"],
+            series["actuation"],
+            series["electrical_power"],
+            slice(6, 12),
+            scenario,
+            position_error_m=err,
+            feature_error_px=feat_err,
+        ),
+        "feedforward_move": _move_metrics(dut),
         "wall_time_s": float(wall),
         "sim_time_s": float(scenario.duration),
         "real_time_factor": float(scenario.duration / wall) if wall > 0 else None,
@@ -286,10 +334,27 @@ def visual_metrics(dut, series, scenario, wall) -> dict:
         "dls_damping": {"max": float(series["damping"][:, 0].max()), "final": float(series["damping"][-1, 0])},
         "dls_measure": _dls_measure(scenario, series),
         "stable": bool(is_stable(q) and np.isfinite(e_norm[-1])),
+        **limit_metrics(
+            t,
+            series["camera_robot.state"],
+            series["actuation"],
+            series["electrical_power"],
+            slice(0, 6),
+            scenario,
+            position_error_m=pos_err,
+            feature_error_px=np.abs(e.reshape(len(t), 9)).max(axis=1),
+        ),
+        "feedforward_move": _move_metrics(dut),
         "wall_time_s": float(wall),
         "sim_time_s": float(scenario.duration),
         "real_time_factor": float(scenario.duration / wall) if wall > 0 else None,
     }
+
+
+def _move_metrics(dut):
+    """The planned feedforward move (limits only): planner and duration."""
+    move = getattr(dut, "feedforward_move", None)
+    return None if move is None else {"planner": move.planner, "duration_s": float(move.duration)}
 
 
 def _dls_measure(scenario, series) -> dict:
