@@ -21,13 +21,11 @@ from pydrake.systems.primitives import (
     ConstantVectorSource,
     Demultiplexer,
     Gain,
-    LinearSystem,
     MatrixGain,
     Multiplexer,
     SharedPointerSystem,
 )
 
-from vsdrake.control.antiwindup import conditioned_matrices
 from vsdrake.control.youla import inner_loop_design
 from vsdrake.diagrams.scene import CAMERA_ROBOT, TOOL_ROBOT, add_cell, add_robots_and_payloads
 from vsdrake.errors import InvalidArgumentError
@@ -37,13 +35,12 @@ from vsdrake.models.limits import JointLimits, resolve_limits
 from vsdrake.models.scene import Scene, load_scene
 from vsdrake.systems.governor import ReferenceGovernor
 from vsdrake.systems.inner_loop import ActuatorModel, ActuatorSaturation, FeedbackLinearization
-from vsdrake.systems.linear import to_linear_system
+from vsdrake.systems.linear import add_conditioned_controller, to_linear_system
 
 __all__ = [
     "scaled_inertia",
     "controller_model",
     "inner_controller",
-    "conditioned_inner_controller",
     "InnerLoop",
     "add_inner_loop",
     "build_inner_loop",
@@ -95,18 +92,6 @@ def inner_controller(tau: float, n_channels: int):
     """
 
     return to_linear_system(inner_loop_design(tau).Gc, n_channels=n_channels)
-
-
-def conditioned_inner_controller(tau: float, n_channels: int) -> tuple[LinearSystem, np.ndarray]:
-    """:func:`inner_controller` conditioned against windup (:mod:`vsdrake.control.antiwindup`).
-
-    Returns ``(dynamics, D)``: ``dynamics`` has input [e; v_applied - v] (2 n) and output C x (no
-    feedthrough, so the saturation's correction closes no algebraic loop); v = C x + D e. With the
-    second input at zero the pair is :func:`inner_controller`.
-    """
-    gc = inner_controller(tau, n_channels)
-    A, B, C, D = conditioned_matrices(gc.A(), gc.B(), gc.C(), gc.D())
-    return LinearSystem(A, B, C, np.zeros_like(D)), np.asarray(gc.D())
 
 
 def inner_feedthrough(tau: float) -> float:
@@ -201,15 +186,8 @@ def add_inner_loop(
     limits = None if arm_limits is None else arm_limits.tiled(2)  # both robots, camera robot first
     if limits is None:
         gc = builder.AddNamedSystem("youla_controller", inner_controller(tau, n))
-    else:  # conditioned against windup: its second input is the acceleration the saturation took away
-        dynamics, D = conditioned_inner_controller(tau, n)
-        gc_x = builder.AddNamedSystem("youla_controller", dynamics)
-        gc_in = builder.AddNamedSystem("youla_controller_inputs", Multiplexer([n, n]))
-        gc_d = builder.AddNamedSystem("youla_controller_feedthrough", MatrixGain(D))
-        gc = builder.AddNamedSystem("youla_controller_output", Adder(2, n))
-        builder.Connect(gc_in.get_output_port(0), gc_x.get_input_port())
-        builder.Connect(gc_x.get_output_port(), gc.get_input_port(0))
-        builder.Connect(gc_d.get_output_port(), gc.get_input_port(1))
+    else:  # conditioned against windup: its correction is the acceleration the saturation took away
+        gc = add_conditioned_controller(builder, "youla_controller", inner_controller(tau, n))
     if feedback_linearization == "drake":
         fl = builder.AddNamedSystem(
             "feedback_linearization", InverseDynamics(model, InverseDynamics.InverseDynamicsMode.kInverseDynamics)
@@ -236,7 +214,9 @@ def add_inner_loop(
         builder.Connect(reference.get_output_port(0), error.get_input_port(0))
         unknown = set(governed) - {CAMERA_ROBOT, TOOL_ROBOT}
         if unknown:
-            raise InvalidArgumentError(f"governed names unknown robots {sorted(unknown)}; valid: {CAMERA_ROBOT}, {TOOL_ROBOT}")
+            raise InvalidArgumentError(
+                f"governed names unknown robots {sorted(unknown)}; valid: {CAMERA_ROBOT}, {TOOL_ROBOT}"
+            )
         for k, name in enumerate((CAMERA_ROBOT, TOOL_ROBOT)):
             if name not in governed:  # a reference the caller already keeps within the limits
                 builder.Connect(command_split.get_output_port(k), reference.get_input_port(k))
@@ -255,12 +235,8 @@ def add_inner_loop(
     builder.Connect(state, pos_q.get_input_port())
     builder.Connect(pos_q.get_output_port(), measured.get_input_port(0))
     builder.Connect(d_q.get_output_port(0), measured.get_input_port(1))
-    if limits is None:
-        builder.Connect(error.get_output_port(), gc.get_input_port())
-    else:
-        builder.Connect(error.get_output_port(), gc_in.get_input_port(0))
-        builder.Connect(error.get_output_port(), gc_d.get_input_port())
-    builder.Connect(gc.get_output_port(), fl_v)
+    builder.Connect(error.get_output_port(), gc.get_input_port() if limits is None else gc.error)
+    builder.Connect(gc.get_output_port() if limits is None else gc.output, fl_v)
     builder.Connect(state, fl_state)
     # Generalized forces (velocity order) go straight to the actuation inputs: valid because
     # the actuation matrix is the identity (one actuator per joint, camera robot first).
@@ -271,7 +247,7 @@ def add_inner_loop(
         saturation = builder.AddNamedSystem("actuator_saturation", ActuatorSaturation(limits, model))
         builder.Connect(fl_u, saturation.GetInputPort("actuation"))
         builder.Connect(state, saturation.GetInputPort("state"))
-        builder.Connect(saturation.GetOutputPort("virtual_input_correction"), gc_in.get_input_port(1))
+        builder.Connect(saturation.GetOutputPort("virtual_input_correction"), gc.correction)
         fl_u = saturation.GetOutputPort("actuation")
     builder.Connect(fl_u, split.get_input_port(0))
     for k, instance in enumerate((handles.camera_robot, handles.tool_robot)):

@@ -39,7 +39,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import Adder, ConstantVectorSource, Demultiplexer, Gain
+from pydrake.systems.primitives import Adder, ConstantVectorSource, Demultiplexer, Gain, MatrixGain
 
 from vsdrake.control.feedback_linearization import ToolFLModel, VisualFLModel
 from vsdrake.control.youla import (
@@ -51,7 +51,15 @@ from vsdrake.control.youla import (
 )
 from vsdrake.errors import InvalidArgumentError
 from vsdrake.maps.siso import siso_bearing, siso_camera_and_tool, siso_camera_on_robot
-from vsdrake.systems.linear import inner_loop_model_system, state_transformation_system, to_linear_system
+from vsdrake.models.limits import IRB4600_MAX_INERTIA_KGM2, LimitsSpec, resolve_limits
+from vsdrake.systems.feedforward import PlannedFeedforward, plan_feedforward
+from vsdrake.systems.inner_loop import SaturatedJoint
+from vsdrake.systems.linear import (
+    add_conditioned_controller,
+    inner_loop_model_system,
+    state_transformation_system,
+    to_linear_system,
+)
 from vsdrake.systems.siso import (
     BumplessSwitch,
     FeatureEstimator,
@@ -103,6 +111,7 @@ def _check_common(cfg):
     bad = [m for m in cfg.methods if m not in METHODS]
     if bad or not cfg.methods:
         raise ParameterRangeError(f"{cfg.name}: unknown methods {bad}; valid methods: {', '.join(METHODS)}")
+    resolve_limits(cfg.limits)  # LimitsError names what is wrong
     if cfg.fl_disturbance not in ("measured", "zero"):
         raise ParameterRangeError(
             f"{cfg.name}: fl_disturbance must be 'measured' or 'zero'; got {cfg.fl_disturbance!r}"
@@ -125,6 +134,10 @@ class _SisoLoopOptions:
     zetas: tuple[float, ...] = DEFAULT_ZETAS
     methods: tuple[str, ...] = DEFAULT_METHODS
     fl_disturbance: str = "measured"
+    #: Actuator limits (docs/limits.md): "ideal" (none: the inner loop is T_inner, section 5.4) or "irb4600" (the
+    #: joint is IRB 4600 axis 1 with its rotor and the rated payload's worst inertia, under the saturating
+    #: drive; the feedforward is a planned move; the ml controllers are conditioned against windup).
+    limits: str | LimitsSpec = "ideal"
 
 
 @dataclass(frozen=True)
@@ -275,8 +288,45 @@ def outer_controller_design(config: SisoVisualConfig | SisoToolConfig, method: s
     )
 
 
-def _build(config, method, zeta, fl_disturbance, plant, plant_name, inverse, fl_model, v_bar, tool):
+#: With limits, the SISO joint is IRB 4600 axis 1 (a vertical axis, no gravity, like section 3.7's one-link arms).
+SISO_JOINT = 0
+
+
+class _InnerPorts:
+    """The inner loop's ports in ``_build``: q_ref in; [q, q_dot] out; the realisable reference's correction."""
+
+    def __init__(self, q_ref, state, correction=None, actuation=None):
+        self.q_ref, self.state, self.correction, self.actuation = q_ref, state, correction, actuation
+
+
+def _add_limited_inner_loop(b, tau: float, limits) -> _InnerPorts:
+    """Fig. 5.1's loop on one saturating joint (:class:`SaturatedJoint`), its Gc conditioned against windup."""
+    from vsdrake.diagrams.inner_loop import inner_controller, inner_feedthrough
+
+    joint = b.AddNamedSystem(
+        "inner_joint", SaturatedJoint(limits.joints(SISO_JOINT), IRB4600_MAX_INERTIA_KGM2[SISO_JOINT])
+    )
+    error = b.AddNamedSystem("inner_error", Adder(2, 1))
+    minus_q = b.AddNamedSystem("inner_minus_q", MatrixGain(np.array([[-1.0, 0.0]])))
+    gc = add_conditioned_controller(b, "inner_controller", inner_controller(tau, 1))
+    b.Connect(joint.GetOutputPort("state"), minus_q.get_input_port())
+    b.Connect(minus_q.get_output_port(), error.get_input_port(1))
+    b.Connect(error.get_output_port(), gc.error)
+    b.Connect(gc.output, joint.GetInputPort("virtual_input"))
+    b.Connect(joint.GetOutputPort("virtual_input_correction"), gc.correction)
+    correction = b.AddNamedSystem("inner_reference_correction", Gain(1.0 / inner_feedthrough(tau), 1))
+    b.Connect(joint.GetOutputPort("virtual_input_correction"), correction.get_input_port())
+    return _InnerPorts(
+        error.get_input_port(0),
+        joint.GetOutputPort("state"),
+        correction.get_output_port(),
+        joint.GetOutputPort("actuation"),
+    )
+
+
+def _build(config, method, zeta, fl_disturbance, plant_factory, plant_name, inverse, fl_model, v_bar, tool):
     method = _check_method(method)
+    plant = plant_factory()
     design = outer_controller_design(config, method, zeta)
     fl = method.startswith("fl")
     ff = method.endswith("_ff")
@@ -284,17 +334,31 @@ def _build(config, method, zeta, fl_disturbance, plant, plant_name, inverse, fl_
     target = b.AddNamedSystem("target", ConstantVectorSource([v_bar]))
     sign = b.AddNamedSystem("feedback_sign", Gain(-1.0, 1))
     error = b.AddNamedSystem("error", Adder(2, 1))
-    ctrl = b.AddNamedSystem("outer_controller", to_linear_system(design.Gc))
-    inner = b.AddNamedSystem("inner_loop", inner_loop_model_system(config.tau_in, with_rate=True))
+    target_port = target.get_output_port()
+    limits = resolve_limits(config.limits)
+    conditioned = limits is not None and not fl  # the fl controllers act through the nonlinear interface
+    if conditioned:
+        outer = add_conditioned_controller(b, "outer_controller", to_linear_system(design.Gc))
+        ctrl_in, ctrl_out = outer.error, outer.output
+    else:
+        ctrl = b.AddNamedSystem("outer_controller", to_linear_system(design.Gc))
+        ctrl_in, ctrl_out = ctrl.get_input_port(), ctrl.get_output_port()
+    if limits is None:
+        inner_system = b.AddNamedSystem("inner_loop", inner_loop_model_system(config.tau_in, with_rate=True))
+        inner = _InnerPorts(inner_system.get_input_port(), inner_system.get_output_port())
+    else:
+        inner = _add_limited_inner_loop(b, config.tau_in, limits)
+        b.ExportOutput(inner.actuation, "inner_loop.actuation")
+        if conditioned:
+            b.Connect(inner.correction, outer.correction)
     split = b.AddNamedSystem("inner_loop_outputs", Demultiplexer([1, 1]))
     dist = b.AddNamedSystem("disturbance", ConstantVectorSource([math.radians(config.d_deg)]))
     disturbed = b.AddNamedSystem("disturbed_joint", Adder(2, 1))
     plant = b.AddNamedSystem(plant_name, plant)
 
-    b.Connect(target.get_output_port(), error.get_input_port(0))
     b.Connect(sign.get_output_port(), error.get_input_port(1))
-    b.Connect(error.get_output_port(), ctrl.get_input_port())
-    b.Connect(inner.get_output_port(), split.get_input_port())
+    b.Connect(error.get_output_port(), ctrl_in)
+    b.Connect(inner.state, split.get_input_port())
     b.Connect(split.get_output_port(0), disturbed.get_input_port(0))
     b.Connect(dist.get_output_port(), disturbed.get_input_port(1))
     b.Connect(disturbed.get_output_port(), plant.GetInputPort("q"))
@@ -317,15 +381,15 @@ def _build(config, method, zeta, fl_disturbance, plant, plant_name, inverse, fl_
     if fl:
         st = b.AddNamedSystem("state_transformation", state_transformation_system(config.tau_in))
         nli = b.AddNamedSystem("nonlinear_interface", FeedbackLinearizationInterface(fl_model, fl_disturbance))
-        b.Connect(inner.get_output_port(), st.get_input_port())
+        b.Connect(inner.state, st.get_input_port())
         b.Connect(st.get_output_port(), nli.GetInputPort("w_states"))
-        b.Connect(ctrl.get_output_port(), nli.GetInputPort("virtual_input"))
+        b.Connect(ctrl_out, nli.GetInputPort("virtual_input"))
         b.Connect(feature, nli.GetInputPort("image_features"))
         q_feedback = nli.GetOutputPort("q_feedback")
         b.ExportOutput(nli.GetOutputPort("disturbance_estimate"), "nonlinear_interface.disturbance_estimate")
     else:
-        q_feedback = ctrl.get_output_port()
-    if ff:
+        q_feedback = ctrl_out
+    if ff and limits is None:
         inv = b.AddNamedSystem("feedforward_inverse", inverse)
         fwd = b.AddNamedSystem("feedforward", to_linear_system(feedforward_filter(config.tau_in, config.tau_forward)))
         ref = b.AddNamedSystem("reference_sum", Adder(2, 1))
@@ -333,12 +397,27 @@ def _build(config, method, zeta, fl_disturbance, plant, plant_name, inverse, fl_
         b.Connect(inv.GetOutputPort("q"), fwd.get_input_port())
         b.Connect(q_feedback, ref.get_input_port(0))
         b.Connect(fwd.get_output_port(), ref.get_input_port(1))
-        b.Connect(ref.get_output_port(), inner.get_input_port())
+        b.Connect(ref.get_output_port(), inner.q_ref)
         b.ExportOutput(fwd.get_output_port(), "feedforward.q_ff")
+    elif ff:  # with limits: a planned move (ruckig) from rest at 0 to the inverse of the target, in T_forward's place
+        q_ff = _feedforward_target(inverse, v_bar)
+        move = plan_feedforward([0.0], [q_ff], limits.joints(SISO_JOINT), planner="ruckig")
+        fwd = b.AddNamedSystem("feedforward", PlannedFeedforward(move))
+        ref = b.AddNamedSystem("reference_sum", Adder(2, 1))
+        b.Connect(q_feedback, ref.get_input_port(0))
+        b.Connect(fwd.GetOutputPort("q_ff"), ref.get_input_port(1))
+        b.Connect(ref.get_output_port(), inner.q_ref)
+        b.ExportOutput(fwd.GetOutputPort("q_ff"), "feedforward.q_ff")
+        # the target follows the move (v(q_ff(t)); v(q_ff) = v-bar at its end): the feedback corrects the model's
+        # error, not the move the drive cannot make at once
+        path = b.AddNamedSystem("path_target", plant_factory())
+        b.Connect(fwd.GetOutputPort("q_ff"), path.GetInputPort("q"))
+        target_port = path.GetOutputPort("image_features")
     else:
-        b.Connect(q_feedback, inner.get_input_port())
+        b.Connect(q_feedback, inner.q_ref)
+    b.Connect(target_port, error.get_input_port(0))
 
-    b.ExportOutput(target.get_output_port(), "target.desired_features")
+    b.ExportOutput(target_port, "target.desired_features")
     for port in ("image_features", "bearing", "view_margin", "features_valid") + (("p_VI",) if tool else ()):
         b.ExportOutput(plant.GetOutputPort(port), f"{plant_name}.{port}")
     b.ExportOutput(split.get_output_port(0), "inner_loop.q")
@@ -353,6 +432,13 @@ def _build(config, method, zeta, fl_disturbance, plant, plant_name, inverse, fl_
     diagram = b.Build()
     diagram.set_name(f"{config.name}[{method}, zeta={zeta:g}]")
     return diagram
+
+
+def _feedforward_target(inverse, v_bar: float) -> float:
+    """The inverse camera model of the target (eq. 5.20 inverted / corrected eq. 5.66), evaluated once."""
+    context = inverse.CreateDefaultContext()
+    inverse.GetInputPort("desired_features").FixValue(context, [v_bar])
+    return float(inverse.GetOutputPort("q").Eval(context)[0])
 
 
 def build_siso_visual(
@@ -374,7 +460,7 @@ def build_siso_visual(
         How the nonlinear interface gets d (default ``config.fl_disturbance``).
     """
     phi = math.radians(config.phi_deg)
-    plant = SisoCameraOnRobot(phi, config.F, math.radians(config.alpha_deg))
+    plant = lambda: SisoCameraOnRobot(phi, config.F, math.radians(config.alpha_deg))  # noqa: E731
     v_bar = float(siso_camera_on_robot(-phi, phi, config.F))  # target O_z = 0: q_V-bar = -phi, v-bar = 0
     return _build(
         config,
@@ -399,7 +485,7 @@ def build_siso_tool(
     v-bar = H(q_T-bar) (eq. 3.188 at the target tool angle).
     """
     qV = math.radians(config.q_V_bar_deg)
-    plant = SisoCameraAndTool(qV, config.L_VT, config.L_t, config.F, math.radians(config.alpha_deg))
+    plant = lambda: SisoCameraAndTool(qV, config.L_VT, config.L_t, config.F, math.radians(config.alpha_deg))  # noqa: E731
     v_bar = float(siso_camera_and_tool(math.radians(config.q_T_target_deg), qV, config.L_VT, config.L_t, config.F))
     return _build(
         config,

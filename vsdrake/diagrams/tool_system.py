@@ -33,10 +33,10 @@ from vsdrake.control.youla import feedforward_filter
 from vsdrake.diagrams.rendered_features import (
     RENDERED_DEFAULT_FPS,
     MimoSystem,
-    add_limited_reference,
-    add_path_target,
     add_frame_prediction,
     add_frame_sampling,
+    add_limited_reference,
+    add_path_target,
     add_plant_loops,
     add_rendered_features,
     add_tracked_prediction,
@@ -54,8 +54,8 @@ from vsdrake.diagrams.simulation import DEFAULT_LOG_PERIOD, simulate_logged, sim
 from vsdrake.errors import InvalidArgumentError, VsdrakeError
 from vsdrake.kinematics import IRB4600, UnreachablePoseError, inverse_kinematics
 from vsdrake.maps.mimo import ToolModel, VisualModel, h_map, psi, tool_points_in_camera
-from vsdrake.models.limits import LimitsSpec, resolve_limits
 from vsdrake.maps.references import mount_error_transform, target_markers_in_base
+from vsdrake.models.limits import LimitsSpec, resolve_limits
 from vsdrake.models.scene import TOOL_LAYOUTS, Scene, load_scene
 from vsdrake.systems.adaptive import AdaptiveYoulaController
 from vsdrake.systems.linear import to_linear_system
@@ -529,7 +529,14 @@ def build_tool_system(
         q_ref_port = q_ref.get_output_port()
     else:  # a planned move and a governed feedback (docs/limits.md)
         limited = add_limited_reference(
-            builder, scenario, scene, robot="tool_robot", q_start=q0, q_ff=q_ff, controller=controller, inner_out=inner_out
+            builder,
+            scenario,
+            scene,
+            robot="tool_robot",
+            q_start=q0,
+            q_ff=q_ff,
+            controller=controller,
+            inner_out=inner_out,
         )
         q_ref_port, move = limited.q_ref, limited.move
         if limited.q_path is not None:  # the feedback corrects the move's model error, not the move

@@ -26,10 +26,10 @@ from vsdrake.control.youla import feedforward_filter
 from vsdrake.diagrams.rendered_features import (
     RENDERED_DEFAULT_FPS,
     MimoSystem,
-    add_limited_reference,
-    add_path_target,
     add_frame_prediction,
     add_frame_sampling,
+    add_limited_reference,
+    add_path_target,
     add_plant_loops,
     add_rendered_features,
     add_tracked_prediction,
@@ -47,8 +47,8 @@ from vsdrake.diagrams.simulation import DEFAULT_LOG_PERIOD, simulate_logged, sim
 from vsdrake.errors import InvalidArgumentError
 from vsdrake.kinematics import IRB4600
 from vsdrake.maps.mimo import VisualModel, points_in_camera_visual, psi
-from vsdrake.models.limits import LimitsSpec, resolve_limits
 from vsdrake.maps.references import mount_error_transform
+from vsdrake.models.limits import LimitsSpec, resolve_limits
 from vsdrake.models.scene import Scene, load_scene
 from vsdrake.systems.adaptive import AdaptiveYoulaController
 from vsdrake.systems.linear import to_linear_system

@@ -106,9 +106,9 @@ class JointLimits:
         n = np.asarray(self.speed).size
         for name in ("speed", "torque", "current", "voltage"):
             v = np.asarray(getattr(self, name), float)
-            if v.ndim != 1 or v.size != n or v.size % 6 or not np.all(v > 0) or not np.all(np.isfinite(v)):
+            if v.ndim != 1 or v.size != n or n < 1 or not np.all(v > 0) or not np.all(np.isfinite(v)):
                 raise LimitsError(
-                    f"limits.{name} must be 6 (per arm) finite positive values; got {getattr(self, name)!r}"
+                    f"limits.{name} must be one finite positive value per joint; got {getattr(self, name)!r}"
                 )
             object.__setattr__(self, name, v)
         if self.acceleration is not None:
@@ -130,6 +130,21 @@ class JointLimits:
     def tiled(self, n_robots: int) -> "JointLimits":
         """The same limits for ``n_robots`` arms (arrays of 6 n_robots)."""
         t = lambda v: None if v is None else np.tile(v, n_robots)  # noqa: E731
+        return JointLimits(
+            name=self.name,
+            speed=t(self.speed),
+            torque=t(self.torque),
+            current=t(self.current),
+            voltage=t(self.voltage),
+            acceleration=t(self.acceleration),
+            speed_band=t(self.speed_band),
+            actuator=self.actuator,
+        )
+
+    def joints(self, index) -> "JointLimits":
+        """The limits of the joints ``index`` (an int or a sequence), e.g. ``joints(0)`` for axis 1 alone."""
+        i = np.atleast_1d(index)
+        t = lambda v: None if v is None else v[i]  # noqa: E731
         return JointLimits(
             name=self.name,
             speed=t(self.speed),
@@ -287,12 +302,15 @@ def saturate_motor(u_cmd, q_dot, limits: JointLimits):
 
 
 def limit_fractions(q_dot, u, limits: JointLimits) -> dict:
-    """Peak |q_dot|, |joint torque| and |V| over a run as fractions of the limits (arrays (T, n))."""
+    """Peak |q_dot|, |joint torque N K_m i|, |i| and |V| over a run as fractions of the limits (arrays (T, n); the
+    limits are repeated for n a multiple of their joints, e.g. both arms)."""
     a = limits.actuator
     q_dot = np.atleast_2d(np.asarray(q_dot, float))
     u = np.atleast_2d(np.asarray(u, float))
     n = q_dot.shape[1]
-    lim = limits.tiled(n // 6) if n != 6 else limits
+    if n % limits.speed.size:
+        raise LimitsError(f"{n} joints do not match limits of {limits.speed.size} joints (or a whole number of arms)")
+    lim = limits.tiled(n // limits.speed.size) if n != limits.speed.size else limits
     k = a.K_m * a.N
     V = a.R * u / k
     i = (V - k * q_dot) / a.R

@@ -56,7 +56,6 @@ def limit_metrics(t, state, actuation, power, rows, scenario, *, position_error_
     return out
 
 
-
 def _longest_run_s(t, mask) -> float:
     """Longest time (s) over which ``mask`` stays true in the sampled series."""
     best = run = 0.0

@@ -106,7 +106,10 @@ def simulate_response(
     builder = DiagramBuilder()
     builder.AddNamedSystem("siso", siso)
     names = [n for n in _LOGGED["tool" if tool else "visual"]]
-    names += [n for n in ("feedforward.q_ff", "nonlinear_interface.disturbance_estimate") if siso.HasOutputPort(n)]
+    optional = ("feedforward.q_ff", "nonlinear_interface.disturbance_estimate", "inner_loop.actuation")
+    names += [n for n in optional if siso.HasOutputPort(n)]
+    if siso.HasOutputPort("inner_loop.actuation"):  # with limits: the joint speed, for the limit fractions
+        names.append("inner_loop.q_dot")
     loggers = {n: LogVectorOutput(siso.GetOutputPort(n), builder, log_period) for n in names}
     diagram = builder.Build()
     ctx = diagram.CreateDefaultContext()
@@ -221,6 +224,17 @@ def response_metrics(r: SisoResponse) -> dict:
     )
     if not stable:
         m["settling_time_s"] = math.inf
+    if "inner_loop.actuation" in r.signals:  # limits: peak speed / torque / voltage of the joint (docs/limits.md)
+        from vsdrake.diagrams.siso import SISO_JOINT
+        from vsdrake.models.limits import IRB4600_LIMITS, limit_fractions
+
+        ok = np.isfinite(r.signals["inner_loop.actuation"])
+        fractions = limit_fractions(
+            r.signals["inner_loop.q_dot"][ok][:, None],
+            r.signals["inner_loop.actuation"][ok][:, None],
+            IRB4600_LIMITS.joints(SISO_JOINT),
+        )
+        m.update({f"peak_{k}_fraction": float(v[0]) for k, v in fractions.items()})
     if "camera.view_margin" in r.signals:
         m["left_view"] = bool(np.nanmin(r.signals["camera.view_margin"]) < 0)
     if "switch.active_source" in r.signals:

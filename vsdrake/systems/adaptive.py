@@ -133,7 +133,9 @@ class AdaptiveYoulaController(LeafSystem):
         if feedback_limits is not None:
             v_max, a_max = (np.asarray(v, float) for v in feedback_limits)
             if v_max.shape != (6,) or a_max.shape != (6,) or not (np.all(v_max > 0) and np.all(a_max > 0)):
-                raise InvalidArgumentError(f"feedback_limits must be two arrays of 6 positive bounds; got {feedback_limits!r}")
+                raise InvalidArgumentError(
+                    f"feedback_limits must be two arrays of 6 positive bounds; got {feedback_limits!r}"
+                )
             self._feedback_limits = (v_max, a_max)
             self._correction_port = self.DeclareVectorInputPort(name="reference_correction", size=6)
         nx = self.law.n_states

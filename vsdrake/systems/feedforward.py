@@ -80,7 +80,7 @@ PLAN_SAMPLE_PERIOD = 1e-3
 
 @dataclass(frozen=True)
 class PlannedMove:
-    """A planned feedforward move: ``trajectory`` (a 6-row Drake PiecewisePolynomial of q(t), at rest at both ends)
+    """A planned feedforward move: ``trajectory`` (a Drake PiecewisePolynomial of q(t), at rest at both ends)
     from ``q_start`` to ``q_end`` in ``duration`` s, by ``planner``."""
 
     trajectory: object
@@ -90,7 +90,7 @@ class PlannedMove:
     planner: str
 
     def sample(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(q, q_dot, q_ddot) at times ``t`` (arrays (len(t), 6)); held at q_end after the move."""
+        """(q, q_dot, q_ddot) at times ``t`` (arrays (len(t), n)); held at q_end after the move."""
         t = np.clip(np.atleast_1d(np.asarray(t, float)), 0.0, self.duration)
         traj = self.trajectory
         q = np.array([traj.value(ti).ravel() for ti in t])
@@ -120,14 +120,15 @@ def plan_ruckig(q_start, q_end, limits, *, margin: float):
     from vsdrake.models.limits import JERK_RISE_S
 
     v_max, a_max = _bounds(limits, margin)
-    otg = Ruckig(6)
-    inp = InputParameter(6)
+    n = len(q_start)
+    otg = Ruckig(n)
+    inp = InputParameter(n)
     inp.current_position, inp.target_position = list(q_start), list(q_end)
-    inp.current_velocity = inp.current_acceleration = inp.target_velocity = inp.target_acceleration = [0.0] * 6
+    inp.current_velocity = inp.current_acceleration = inp.target_velocity = inp.target_acceleration = [0.0] * n
     inp.max_velocity, inp.max_acceleration = v_max.tolist(), a_max.tolist()
     inp.max_jerk = (a_max / JERK_RISE_S).tolist()
     inp.synchronization = Synchronization.Phase  # every joint on one profile: the straight joint-space line
-    trajectory = Trajectory(6)
+    trajectory = Trajectory(n)
     result = otg.calculate(inp, trajectory)
     if result not in (Result.Working, Result.Finished):
         raise InvalidArgumentError(f"ruckig could not plan the feedforward move: {result}")
@@ -192,12 +193,19 @@ def plan_feedforward(q_start, q_end, limits, *, planner: str = "toppra", margin:
     from vsdrake.models.limits import PLANNING_MARGIN
 
     margin = PLANNING_MARGIN if margin is None else margin
-    q_start = validate_q(q_start, "q_start")
-    q_end = validate_q(q_end, "q_end")
+    q_start, q_end = np.asarray(q_start, float), np.asarray(q_end, float)
+    n = q_start.size
+    if q_start.shape != (n,) or q_end.shape != (n,) or n != limits.speed.size:
+        raise InvalidArgumentError(
+            f"q_start and q_end must be {limits.speed.size} joint angles (the limits' joints); "
+            f"got shapes {q_start.shape}, {q_end.shape}"
+        )
+    if not (np.all(np.isfinite(q_start)) and np.all(np.isfinite(q_end))):
+        raise InvalidArgumentError(f"q_start and q_end must be finite; got {q_start}, {q_end}")
     if planner not in FEEDFORWARD_PLANNERS:
         raise InvalidArgumentError(f"planner must be one of {list(FEEDFORWARD_PLANNERS)}; got {planner!r}")
     if np.allclose(q_start, q_end, atol=1e-12, rtol=0):
-        return PlannedMove(_hermite([0.0, 1e-3], [q_start, q_end], np.zeros((2, 6))), q_start, q_end, 0.0, planner)
+        return PlannedMove(_hermite([0.0, 1e-3], [q_start, q_end], np.zeros((2, n))), q_start, q_end, 0.0, planner)
     if planner == "ruckig":
         trajectory, duration = plan_ruckig(q_start, q_end, limits, margin=margin)
     else:
@@ -222,8 +230,9 @@ class PlannedFeedforward(LeafSystem):
         super().__init__()
         self.move = move
         self._end = np.asarray(move.q_end, float)
-        self.DeclareVectorOutputPort("q_ff", 6, self._calc_q, prerequisites_of_calc={self.time_ticket()})
-        self.DeclareVectorOutputPort("q_ff_dot", 6, self._calc_v, prerequisites_of_calc={self.time_ticket()})
+        n = self._end.size
+        self.DeclareVectorOutputPort("q_ff", n, self._calc_q, prerequisites_of_calc={self.time_ticket()})
+        self.DeclareVectorOutputPort("q_ff_dot", n, self._calc_v, prerequisites_of_calc={self.time_ticket()})
 
     def _calc_q(self, context, output):
         t = context.get_time()
@@ -232,5 +241,5 @@ class PlannedFeedforward(LeafSystem):
     def _calc_v(self, context, output):
         t = context.get_time()
         output.SetFromVector(
-            np.zeros(6) if t >= self.move.duration else self.move.trajectory.EvalDerivative(t, 1).ravel()
+            np.zeros(self._end.size) if t >= self.move.duration else self.move.trajectory.EvalDerivative(t, 1).ravel()
         )

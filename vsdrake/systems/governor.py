@@ -91,7 +91,6 @@ class ReferenceGovernor(LeafSystem):
         discrete_state.set_value(self._state, np.r_[q, np.zeros(3 * n), deviation, context.get_time()])
 
     def _update(self, context, discrete_state):
-        n = self._n
         x = context.get_discrete_state(self._state).get_value()
         p0, v0, a0 = self._at(x, context.get_time())
         target = self._command.Eval(context)

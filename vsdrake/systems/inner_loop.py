@@ -15,7 +15,14 @@ from vsdrake.errors import InvalidArgumentError
 from vsdrake.models.irb4600 import IRB4600_ACTUATOR, ActuatorParameters
 from vsdrake.models.limits import JointLimits, saturate_motor
 
-__all__ = ["FeedbackLinearization", "ActuatorModel", "ActuatorSaturation", "joint_damping_vector", "motor_electrics"]
+__all__ = [
+    "FeedbackLinearization",
+    "ActuatorModel",
+    "ActuatorSaturation",
+    "SaturatedJoint",
+    "joint_damping_vector",
+    "motor_electrics",
+]
 
 
 def joint_damping_vector(plant) -> np.ndarray:
@@ -198,3 +205,56 @@ class ActuatorSaturation(LeafSystem):
             return
         self._model.SetPositionsAndVelocities(self._model_context, x)
         output.SetFromVector(np.linalg.solve(self._model.CalcMassMatrix(self._model_context), u - u_cmd))
+
+
+class SaturatedJoint(LeafSystem):
+    """One feedback-linearised joint with saturating actuators: the SISO loops' inner plant with limits.
+
+    .. pydrake_system::
+
+        name: SaturatedJoint
+        input_ports:
+        - virtual_input
+        output_ports:
+        - state
+        - virtual_input_correction
+        - actuation
+
+    The joint has inertia ``inertia`` (kg m^2, rotor included) and Table A.4's damping B N^2 (eq. 3.112), no
+    gravity (a vertical axis, as the SISO models of section 3.7). The feedback linearisation is exact,
+    u_cmd = J v + B N^2 q_dot (eq. 5.5), so without saturation q_ddot = v and the loop is T_inner (eq. 5.8);
+    the drive applies :func:`~vsdrake.models.limits.saturate_motor` to u_cmd. ``state`` is [q, q_dot];
+    ``virtual_input_correction`` = (u - u_cmd) / J, the inner controller's conditioning input.
+    """
+
+    def __init__(self, limits: JointLimits, inertia: float, q_initial: float = 0.0):
+        super().__init__()
+        if limits.speed.size != 1:
+            raise InvalidArgumentError(f"SaturatedJoint takes one joint's limits; got {limits.speed.size}")
+        if not (np.isfinite(inertia) and inertia > 0):
+            raise InvalidArgumentError(f"inertia must be > 0 kg m^2; got {inertia!r}")
+        a = limits.actuator
+        self._limits, self._J = limits, float(inertia)
+        self._damping = a.B * a.N**2
+        self._v_port = self.DeclareVectorInputPort("virtual_input", 1)
+        state = self.DeclareContinuousState(BasicVector(np.array([float(q_initial), 0.0])))
+        self.DeclareStateOutputPort("state", state)
+        self.DeclareVectorOutputPort("virtual_input_correction", BasicVector(1), self._calc_dv)
+        self.DeclareVectorOutputPort("actuation", BasicVector(1), self._calc_u)
+
+    def _u(self, context):
+        x = context.get_continuous_state_vector().CopyToVector()
+        u_cmd = self._J * self._v_port.Eval(context)[0] + self._damping * x[1]
+        u = saturate_motor(np.array([u_cmd]), x[1:2], self._limits)[0][0]
+        return x, u_cmd, u
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        x, _, u = self._u(context)
+        derivatives.get_mutable_vector().SetFromVector([x[1], (u - self._damping * x[1]) / self._J])
+
+    def _calc_dv(self, context, output):
+        _, u_cmd, u = self._u(context)
+        output.SetFromVector([(u - u_cmd) / self._J])
+
+    def _calc_u(self, context, output):
+        output.SetFromVector([self._u(context)[2]])
