@@ -54,6 +54,7 @@ def simulate_move_energy(
     scene=None,
     max_step: float = 1e-3,
     accuracy: float = 1e-6,
+    limits=None,
 ) -> dict:
     """Integrate the electrical power of the full Drake inner loop (MultibodyPlant) for q_a -> q_b.
 
@@ -63,13 +64,25 @@ def simulate_move_energy(
     -tau_g(q(t)) removed from u before computing V and i, i.e. the part eq. (4.19) attributes
     to the move, comparable with :func:`energy_cost`), and ``hold`` = energy of holding q_a for
     the same time (reference).
+
+    ``limits`` (docs/limits.md): the inner loop's drives saturate and the reference passes through the
+    reference governor, so the move takes the time the motors need; the default ``duration`` is then the
+    governor's planned move (ruckig, same bounds) plus the ideal default. The result adds ``time_to_0_1deg_s``.
     """
+    from vsdrake.control.metrics import time_in_band
+    from vsdrake.models.limits import resolve_limits
+    from vsdrake.systems.feedforward import plan_feedforward
+
+    limits = resolve_limits(limits)
     check_taus(tau_in, tau_delay)
     q_a = np.asarray(q_a, float)
     q_b = np.asarray(q_b, float)
     scene = scene or load_scene()
-    duration = duration or (12 * tau_in + 8 * tau_delay)
-    inner = build_inner_loop(scene, tau=tau_in)
+    if duration is None:
+        duration = 12 * tau_in + 8 * tau_delay
+        if limits is not None:
+            duration += plan_feedforward(q_a, q_b, limits, planner="ruckig").duration
+    inner = build_inner_loop(scene, tau=tau_in, limits=limits)
     builder = DiagramBuilder()
     loop = builder.AddNamedSystem("inner_loop", inner)
     q_tool = scene.q_T_target()
@@ -89,8 +102,10 @@ def simulate_move_energy(
     for name in ("camera_robot.d_q", "tool_robot.d_q"):
         z = builder.AddSystem(ConstantVectorSource(np.zeros(6)))
         builder.Connect(z.get_output_port(), loop.GetInputPort(name))
-    log_x = LogVectorOutput(loop.GetOutputPort("camera_robot.state"), builder, 1e-4)
-    log_u = LogVectorOutput(loop.GetOutputPort("actuation"), builder, 1e-4)
+    # the ideal move lasts ~0.1 s: log at 0.1 ms; a limited one lasts ~1 s at motor-limited rates: 1 ms
+    log_period = 1e-4 if limits is None else 1e-3
+    log_x = LogVectorOutput(loop.GetOutputPort("camera_robot.state"), builder, log_period)
+    log_u = LogVectorOutput(loop.GetOutputPort("actuation"), builder, log_period)
     diagram = builder.Build()
     ctx = diagram.CreateDefaultContext()
     plant = inner.GetSubsystemByName("plant")
@@ -119,6 +134,7 @@ def simulate_move_energy(
         "hold": float(trap(Ph.sum(1), t)),
         "duration": float(duration),
         "final_error_rad": float(np.abs(x[-1, :6] - q_b).max()),
+        "time_to_0_1deg_s": time_in_band(t, np.rad2deg(np.abs(x[:, :6] - q_b)).max(axis=1), 0.1),
     }
 
 

@@ -136,6 +136,7 @@ def build_camera_search(
     max_move_time: float | None = None,
     q_tool=None,
     estimator_options: dict | None = None,
+    limits=None,
 ) -> CameraSearchHandles:
     """The search driver on the two-robot inner loop: a Diagram named ``"camera_search"`` in its handles.
 
@@ -171,6 +172,8 @@ def build_camera_search(
         Tool-robot joints (default ``scene.q_T_target()``).
     estimator_options : dict, optional
         Keyword arguments of :func:`vsdrake.vision.estimate_noise_sigma` (rendered mode).
+    limits : {None, "ideal", "irb4600"} or JointLimits
+        The inner loop's actuator limits (docs/limits.md): the moves are governed and the drives saturate.
     """
 
     if mode not in MODES:
@@ -180,7 +183,7 @@ def build_camera_search(
     scene = load_scene() if problem.scene is None else problem.scene
     q_tool = scene.q_T_target() if q_tool is None else np.asarray(q_tool, float)
     builder = DiagramBuilder()
-    loop = add_inner_loop(builder, scene, meshcat, tau=tau)
+    loop = add_inner_loop(builder, scene, meshcat, tau=tau, limits=limits)
     plant = loop.plant
     search = CameraSearch(problem.nodes, problem.energy, problem.config, start=problem.start)
     if max_move_time is None:

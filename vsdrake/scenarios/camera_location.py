@@ -94,6 +94,7 @@ def locate_camera(
     max_time: float = 120.0,
     q_tool=None,
     record: bool = True,
+    limits=None,
 ) -> CameraLocation:
     """Stage 1 (Figs. 2.2-2.3): search the camera location; return where the camera ended.
 
@@ -165,7 +166,9 @@ def locate_camera(
         result = run_search(P, problem.energy, env, problem.config, start=problem.start)
     else:
         env = None
-        system = build_camera_search(problem, meshcat, mode=mode, camera=camera, noise_seed=int(seed), q_tool=q_tool)
+        system = build_camera_search(
+            problem, meshcat, mode=mode, camera=camera, noise_seed=int(seed), q_tool=q_tool, limits=limits
+        )
         if meshcat is not None and record:
             meshcat.StartRecording()
         diagram_run = simulate_camera_search(system, max_time=max_time)

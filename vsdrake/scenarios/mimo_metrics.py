@@ -18,7 +18,20 @@ from vsdrake.maps.observability import tool_observability
 from vsdrake.models.irb4600 import IRB4600_MAX_SPEED_DEG_S
 from vsdrake.models.limits import IRB4600_LIMITS, limit_fractions, resolve_limits
 
-__all__ = ["tool_metrics", "visual_metrics", "tool_poses", "derived_metrics", "limit_metrics"]
+__all__ = ["tool_metrics", "visual_metrics", "tool_poses", "derived_metrics", "limit_metrics", "LIMIT_KEYS"]
+
+#: The metrics of the limits study (the headline's ideal | irb4600 columns, full-sequence's stage summaries).
+LIMIT_KEYS = (
+    "limits",
+    "time_to_1mm_s",
+    "time_to_0_5px_s",
+    "final_position_error_mm",
+    "final_feature_error_px",
+    "peak_speed_fraction",
+    "peak_torque_fraction",
+    "peak_voltage_fraction",
+    "energy_j",
+)
 
 #: The bands of the limits study (issue: "time to reach the 1 mm / 0.5 px band").
 POSITION_BAND_MM = 1.0

@@ -30,6 +30,7 @@ import numpy as np
 
 from vsdrake.camera import ZED2
 from vsdrake.config import ConfigError, check_choice
+from vsdrake.models.limits import LimitsSpec, resolve_limits
 from vsdrake.scenarios.base import Scenario
 from vsdrake.scenarios.camera_location import DRIVERS, MODES, locate_camera, setup
 from vsdrake.scenarios.output import write_metrics
@@ -38,7 +39,7 @@ from vsdrake.search.algorithm import FieldEnvironment, avg_dis_new
 from vsdrake.search.analysis import regime
 from vsdrake.search.baselines import brute_force, cheapest_first, gp_lcb, greedy_nearest_best
 
-__all__ = ["CameraSearchOptions", "SearchRun", "search_metrics", "run"]
+__all__ = ["CameraSearchOptions", "SearchRun", "search_metrics", "saturated_path_energy", "run"]
 
 
 @dataclass
@@ -68,6 +69,10 @@ class CameraSearchOptions:
     tie_break: str = "random"
     camera_width: int = 480
     baselines: bool = True
+    #: Actuator limits (docs/limits.md). "irb4600": after the search (which plans with the closed-form energy
+    #: of eq. 4.19), every move of its path is simulated on the saturating inner loop, and the energies and
+    #: times are reported beside the closed form's (metrics ``limits``).
+    limits: str | LimitsSpec = "ideal"
 
     def __post_init__(self):
         check_choice("field", self.field, ("dissertation", "random", "two_minima"))
@@ -80,6 +85,7 @@ class CameraSearchOptions:
                 )
         check_choice("mode", self.resolved_mode, MODES)
         check_choice("driver", self.driver, DRIVERS)
+        resolve_limits(self.limits)  # LimitsError names what is wrong
         w = self.camera_width
         if int(w) != w or not 64 <= w <= 1920 or (w * 9) % 16:
             raise ConfigError(f"camera_width must be a multiple of 16 in [64, 1920] (16:9 images); got {w!r}")
@@ -117,6 +123,46 @@ def run(name: str = "camera-search", *, out=None, **options) -> dict:
     if not isinstance(scenario, SearchRun):
         raise ConfigError(f"{name} is not a search scenario; valid names: {sorted(scenarios_of(SearchRun))}")
     return scenario.run(scenario.configure(options), out=out).metrics
+
+
+def saturated_path_energy(problem, path, limits, *, tau_delay: float = 0.0) -> dict:
+    """Every move of ``path`` simulated on the inner loop with saturating drives (docs/limits.md).
+
+    The search plans with eq. (4.19)'s closed form (a linear response, no limit); with limits the response is
+    no longer linear, so each move is simulated (:func:`~vsdrake.diagrams.energy.simulate_move_energy`, its
+    ``motion`` energy: gravity removed, as the closed form). Energies in W s, physical and on the search's
+    (Table 4.1-calibrated) scale.
+    """
+    from vsdrake.diagrams.energy import simulate_move_energy
+
+    scale = float(problem.energy_scale)
+    moves = []
+    for a, b in zip(path[:-1], path[1:]):
+        sim = simulate_move_energy(problem.space.q[a], problem.space.q[b], tau_delay, limits=limits)
+        closed = float(problem.energy[a, b])
+        moves.append(
+            {
+                "from": int(a),
+                "to": int(b),
+                "closed_form_ws": closed,
+                "simulated_ws": sim["motion"] * scale,
+                "closed_form_physical_ws": closed / scale,
+                "simulated_physical_ws": sim["motion"],
+                "time_to_0_1deg_s": sim["time_to_0_1deg_s"],
+            }
+        )
+    total = lambda key: float(sum(m[key] for m in moves))  # noqa: E731
+    return {
+        "limits": resolve_limits(limits).name,
+        "moves": moves,
+        "energy_closed_form_ws": total("closed_form_ws"),
+        "energy_simulated_ws": total("simulated_ws"),
+        "energy_simulated_physical_ws": total("simulated_physical_ws"),
+        "move_time_s": total("time_to_0_1deg_s"),
+        "note": "the search's own choices use the closed form (a linear response); these are the same moves "
+        "simulated with the irb4600 drives: simulated_ws on the search's calibrated scale "
+        "(x energy_scale_to_table_4_1), *_physical_ws in the motor model's own W s",
+    }
 
 
 def search_metrics(name: str, config: CameraSearchOptions) -> dict:
@@ -211,6 +257,8 @@ def search_metrics(name: str, config: CameraSearchOptions) -> dict:
         "energy_scale_to_table_4_1": problem.energy_scale,
         "camera_orientation": "optical axis down, baseline along +X_V (R_VC = diag(1, -1, -1)), section 4.3.3",
     }
+    if resolve_limits(c.limits) is not None:
+        metrics["limits"] = saturated_path_energy(problem, r.path, c.limits, tau_delay=tau_delay)
     if mode == "rendered":
         explored = sorted(r.explored)
         diff = [int(r.explored[k]) - int(fast.N[k]) for k in explored]

@@ -59,6 +59,7 @@ from pathlib import Path
 import numpy as np
 
 from vsdrake.config import ConfigError, check_choice
+from vsdrake.models.limits import LimitsSpec, resolve_limits
 from vsdrake.scenarios.base import Scenario
 from vsdrake.scenarios.registry import get_scenario, scenarios_of
 from vsdrake.scenarios.sequence_runner import StageRunner
@@ -110,6 +111,9 @@ class SequenceConfig:
         Write the stage 2-3 plots.
     max_search_time : float
         Simulated-time limit of stage 1's diagram driver (s).
+    limits : {"ideal", "irb4600"} or a limits mapping
+        Actuator limits of every stage (docs/limits.md): stage 1's simulated moves (diagram driver), stage 2's
+        and stage 3's planned moves, limited feedback and saturating drives. Give longer stage durations.
 
     """
 
@@ -127,6 +131,7 @@ class SequenceConfig:
     record: bool = True
     plots: bool = True
     max_search_time: float = 120.0
+    limits: str | LimitsSpec = "ideal"
 
     def __post_init__(self):
         check_choice("features", self.features, FEATURES)
@@ -134,6 +139,7 @@ class SequenceConfig:
         check_choice("search_driver", self.search_driver, SEARCH_DRIVERS)
         check_choice("field", self.field, ("dissertation", "two_minima", "random"))
         averaging_frames(1, self.max_average_frames)  # validates the cap
+        resolve_limits(self.limits)  # LimitsError names what is wrong
         self.durations  # validates them
 
     @property

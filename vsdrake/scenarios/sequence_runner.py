@@ -18,8 +18,10 @@ from vsdrake.diagrams.scene import build_scene
 from vsdrake.diagrams.tool_system import simulate_tool
 from vsdrake.diagrams.visual_system import VisualScenario, simulate_visual
 from vsdrake.maps.mimo import ToolModel, tool_points_in_camera
+from vsdrake.models.limits import resolve_limits
 from vsdrake.models.scene import load_scene
 from vsdrake.scenarios.mimo import tool_scenario
+from vsdrake.scenarios.mimo_metrics import LIMIT_KEYS
 from vsdrake.scenarios.mimo_plots import plot_tool_run
 from vsdrake.scenarios.output import json_safe, save_recording, write_metrics, write_timeseries
 from vsdrake.scenarios.sequence_metrics import plot_stage2, stage1_metrics, stage2_metrics, stage3_metrics
@@ -63,6 +65,7 @@ class StageRunner:
             "search_mode": c.search_mode,
             "search_driver": c.search_driver,
             "seed": c.seed,
+            "limits": resolve_limits(c.limits).name if resolve_limits(c.limits) is not None else "ideal",
             "grid_resolution_m": c.resolution,
             "field": c.field,
             "durations_s": self.durations,
@@ -137,6 +140,8 @@ class StageRunner:
             "wall_time_s": wall,
             "out": str(sub),
         }
+        if "time_to_1mm_s" in m:  # stages 2-3: the limits study's numbers (docs/limits.md)
+            summary["stages"][key]["limits_study"] = {k: m[k] for k in LIMIT_KEYS if k in m}
         shown = ", ".join(
             f"{k}={c['value']:.4g}{'' if c['passed'] else ' (NOT ' + c['claim'] + ')'}"
             if isinstance(c["value"], float)
@@ -159,6 +164,7 @@ class StageRunner:
             field=c.field,
             q_tool=self.q_T_start,
             max_time=c.max_search_time,
+            limits=c.limits,
         )
         self.state["loc"] = loc
         m = stage1_metrics(
@@ -203,6 +209,7 @@ class StageRunner:
             q_T_deg=np.rad2deg(self.q_T_start).tolist(),
             duration=self.durations["stage2_duration"],
             scene=scene,
+            limits=c.limits,
             **noise,
         )
         dut, series, wall = simulate_visual(scenario, features=c.features)
@@ -244,6 +251,7 @@ class StageRunner:
             scene=self.scene,
             duration=self.durations["stage3_duration"],
             q_V_deg=np.rad2deg(q_V).tolist(),
+            limits=c.limits,
         )
         dut, series, wall = simulate_tool(scenario, features=c.features)
         m = stage3_metrics(dut, series, scenario, wall, q_V=q_V, features=c.features)

@@ -115,7 +115,7 @@ def averaging_frames(pictures_needed: int, max_average_frames: int) -> int:
 
 
 # -- stage 1 ---------------------------------------------------------------------------------------
-def locate_stage1(scene, meshcat, *, mode, driver, seed, resolution, field, q_tool, max_time):
+def locate_stage1(scene, meshcat, *, mode, driver, seed, resolution, field, q_tool, max_time, limits=None):
     """Stage 1: :func:`~vsdrake.scenarios.camera_location.locate_camera` with the tool robot at ``q_tool``
     (stage 3's start), inside the sequence's own recording session."""
     problem = make_problem(resolution=resolution, field=field, seed=seed, scene=scene).with_config(tie_break="random")
@@ -129,6 +129,7 @@ def locate_stage1(scene, meshcat, *, mode, driver, seed, resolution, field, q_to
         max_time=max_time,
         q_tool=q_tool,
         record=False,
+        limits=limits,
     )
 
 
