@@ -20,7 +20,7 @@ import numpy as np
 
 from vsdrake.errors import InvalidArgumentError
 
-__all__ = ["conditioned_matrices", "conditioned_zeros", "limit_increment"]
+__all__ = ["conditioned_matrices", "conditioned_zeros"]
 
 
 def conditioned_matrices(A, B, C, D):
@@ -38,19 +38,3 @@ def conditioned_zeros(A, B, C, D) -> np.ndarray:
     """Eigenvalues of A - B D^-1 C: the conditioned controller's state dynamics while saturated."""
     A, B, C, D = (np.atleast_2d(np.asarray(M, float)) for M in (A, B, C, D))
     return np.linalg.eigvals(A - B @ np.linalg.solve(D, C))
-
-
-def limit_increment(y_command, y_previous, rate_previous, period: float, max_rate, max_rate_change):
-    """A static speed and acceleration limiter on a sampled output, for conditioning (no lag when not limiting).
-
-    The rate (y_command - y_previous) / period is clipped to within ``max_rate_change`` x period of the previous
-    rate and to +-``max_rate``, joint by joint. Returns ``(y_applied, rate)``: within the limits, y_applied is
-    y_command exactly, so the loop is unchanged; limited, y_applied - y_command is what conditions the controller.
-    """
-    rate = (np.asarray(y_command, float) - np.asarray(y_previous, float)) / period
-    step = np.asarray(max_rate_change, float) * period
-    rate = np.clip(rate, np.asarray(rate_previous, float) - step, np.asarray(rate_previous, float) + step)
-    rate = np.clip(rate, -np.asarray(max_rate, float), np.asarray(max_rate, float))
-    applied = np.asarray(y_previous, float) + rate * period
-    within = np.all(np.abs(applied - y_command) <= 1e-15 * np.maximum(1.0, np.abs(y_command)))
-    return (np.asarray(y_command, float) if within else applied), rate

@@ -24,7 +24,7 @@ from vsdrake.diagrams.scene import CAMERA_ROBOT, TOOL_ROBOT
 from vsdrake.diagrams.stereo_rig import add_stereo_rig, add_supersampled_windows
 from vsdrake.errors import InvalidArgumentError, InvalidTypeError
 from vsdrake.maps.references import mount_error_transform
-from vsdrake.models.limits import PLANNING_MARGIN, resolve_limits
+from vsdrake.models.limits import resolve_limits
 from vsdrake.systems.feedforward import FEEDFORWARD_PLANNERS, PlannedFeedforward, plan_feedforward
 from vsdrake.systems.maps import FramePrediction
 from vsdrake.systems.vision import CameraFeedCut, ImageAverager, ImageNoise, TrackedPrediction
@@ -54,7 +54,6 @@ __all__ = [
     "LimitedReference",
     "add_limited_reference",
     "add_path_target",
-    "feedback_limits",
 ]
 
 #: Frame rate of the rendered camera when a scenario does not set one: the ZED 2's rate in its
@@ -426,18 +425,10 @@ def validate_run_options(scenario) -> None:
     check_choice("feedforward_planner", scenario.feedforward_planner, FEEDFORWARD_PLANNERS)
 
 
-def feedback_limits(limits, feedforward_moves: bool):
-    """(speed, acceleration) bounds of the MIMO feedback with ``limits``: what the planned move leaves
-    (1 - PLANNING_MARGIN of the limits), or PLANNING_MARGIN of them when the feedback makes the whole move."""
-    share = (1.0 - PLANNING_MARGIN) if feedforward_moves else PLANNING_MARGIN
-    return share * limits.speed, share * limits.acceleration
-
-
-def controller_options(scenario, *, feedforward_moves: bool = True) -> dict:
+def controller_options(scenario) -> dict:
     """The AdaptiveYoulaController's keywords from a ToolScenario / VisualScenario: its period, eq. (6.14)'s
-    zeta and omega_n, tau_in, the estimate source and eq. (6.34)'s dls_* fields; with limits, the feedback's
-    bounds (:func:`feedback_limits`)."""
-    limits = resolve_limits(scenario.limits)
+    zeta and omega_n, tau_in, the estimate source and eq. (6.34)'s dls_* fields; with limits, ``limited``
+    (a ramped output and the conditioning input)."""
     return dict(
         period=scenario.controller_period,
         zeta=scenario.zeta,
@@ -448,7 +439,7 @@ def controller_options(scenario, *, feedforward_moves: bool = True) -> dict:
         delta=scenario.dls_delta,
         sigma_th=scenario.dls_sigma_th,
         dls_measure=scenario.dls_measure,
-        feedback_limits=None if limits is None else feedback_limits(limits, feedforward_moves),
+        limited=resolve_limits(scenario.limits) is not None,
     )
 
 
@@ -527,9 +518,10 @@ def add_limited_reference(builder, scenario, scene, *, robot, q_start, q_ff, con
         q_ref = PlannedFeedforward(q_start -> q_ff) + q_feedback
 
     The move is planned (``scenario.feedforward_planner``) within PLANNING_MARGIN of the speed and acceleration
-    limits; the controller (built with :func:`controller_options`' ``feedback_limits``) keeps its feedback within
-    the rest, and is conditioned by the inner loop's saturation share for this robot (the realised minus the
-    commanded reference).
+    limits (the rest is the feedback's and the coupling's). The controller (``limited``, see
+    :func:`controller_options`) ramps its output over each period, and with ``scenario.anti_windup`` it is
+    conditioned by the inner loop's saturation share for this robot: the realisable minus the commanded
+    reference, (v_applied - v) / D_in.
     """
     limits = resolve_limits(scenario.limits)
     src = lambda name, v: builder.AddNamedSystem(name, ConstantVectorSource(np.asarray(v, float)))  # noqa: E731
@@ -554,9 +546,13 @@ def add_limited_reference(builder, scenario, scene, *, robot, q_start, q_ff, con
     q_ref = builder.AddNamedSystem(f"{robot.split('_')[0]}_q_ref", Adder(2, 6))
     builder.Connect(path, q_ref.get_input_port(0))
     builder.Connect(controller.GetOutputPort("q_feedback"), q_ref.get_input_port(1))
-    rows = builder.AddNamedSystem("saturation_share", MatrixGain(np.eye(12)[6 * k : 6 * k + 6]))
-    builder.Connect(inner_out("reference_correction"), rows.get_input_port())
-    builder.Connect(rows.get_output_port(), controller.GetInputPort("reference_correction"))
+    if scenario.anti_windup:  # the inner loop's saturation share conditions the controller (docs/limits.md)
+        rows = builder.AddNamedSystem("saturation_share", MatrixGain(np.eye(12)[6 * k : 6 * k + 6]))
+        builder.Connect(inner_out("reference_correction"), rows.get_input_port())
+        correction = rows.get_output_port()
+    else:  # for comparison: the controller is not told (its filter winds up)
+        correction = src("no_conditioning", np.zeros(6)).get_output_port()
+    builder.Connect(correction, controller.GetInputPort("reference_correction"))
     return LimitedReference(q_ref=q_ref.get_output_port(), q_path=path if moving else None, move=move)
 
 

@@ -120,11 +120,13 @@ class ToolScenario:
     estimate: str = "features"
     #: Actuator limits (docs/limits.md): "ideal" (the dissertation's: none; the default) or "irb4600" (the
     #: labelled IRB 4600 estimates), or a mapping {preset, speed_deg_s, torque_nm, current_a, voltage_v,
-    #: acceleration_deg_s2}. With limits the feedforward is a planned move, the feedback is speed and
-    #: acceleration limited, and the controllers are conditioned against windup.
+    #: acceleration_deg_s2}. With limits the feedforward is a planned move, the feedback ramps between its
+    #: updates, and the controllers are conditioned against windup.
     limits: str | LimitsSpec = "ideal"
     #: With limits: the feedforward's planner, "ruckig" (jerk-limited) or "toppra" (torque-limited; Drake).
     feedforward_planner: str = "ruckig"
+    #: With limits: condition the controller on the inner loops' saturation (false: for comparison, it winds up).
+    anti_windup: bool = True
     duration: float = 2.0
     scene: Scene | None = None
     #: Robustness (section 7.1.2): the *true* tool robot's D-H lengths relative to nominal, e.g.

@@ -6,7 +6,6 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from vsdrake.control.adaptive import AdaptiveYoulaLaw, check_dls_measure
-from vsdrake.control.antiwindup import limit_increment
 from vsdrake.errors import InvalidArgumentError, InvalidTypeError
 from vsdrake.kinematics import singularity_measure
 from vsdrake.maps.mimo import ToolModel, VisualModel, h_jacobian, hbar, phi, psi_jacobian
@@ -39,7 +38,7 @@ class AdaptiveYoulaController(LeafSystem):
         - desired_features
         - features_valid
         - q
-        - reference_correction (with feedback_limits only)
+        - reference_correction (limited only)
         output_ports:
         - q_feedback
         - q_estimate
@@ -68,7 +67,7 @@ class AdaptiveYoulaController(LeafSystem):
         refine: bool = False,
         feedback_points=None,
         dls_measure: str = "kinematic",
-        feedback_limits=None,
+        limited: bool = False,
         **dls,
     ):
         super().__init__()
@@ -126,18 +125,12 @@ class AdaptiveYoulaController(LeafSystem):
         self._desired_port = self.DeclareVectorInputPort(name="desired_features", size=n_f)
         self._valid_port = self.DeclareVectorInputPort(name="features_valid", size=model.n_points)
         self._q_port = self.DeclareVectorInputPort(name="q", size=6)
-        #: limits: (max speed, max acceleration) of q_feedback, and the inner loops' saturation share (the
-        #: realised minus the commanded reference) as an input; both condition the filter against windup
-        self._feedback_limits = None
-        self._correction_port = None
-        if feedback_limits is not None:
-            v_max, a_max = (np.asarray(v, float) for v in feedback_limits)
-            if v_max.shape != (6,) or a_max.shape != (6,) or not (np.all(v_max > 0) and np.all(a_max > 0)):
-                raise InvalidArgumentError(
-                    f"feedback_limits must be two arrays of 6 positive bounds; got {feedback_limits!r}"
-                )
-            self._feedback_limits = (v_max, a_max)
-            self._correction_port = self.DeclareVectorInputPort(name="reference_correction", size=6)
+        #: limits: q_feedback ramps over each period, and the inner loops' saturation share (the realisable minus the
+        #: commanded reference) conditions the filter against windup
+        self._limited = bool(limited)
+        self._correction_port = (
+            self.DeclareVectorInputPort(name="reference_correction", size=6) if self._limited else None
+        )
         nx = self.law.n_states
         # One discrete state group per output, so every output is a (C++) state output port:
         # loggers and the downstream Adder read them without calling into Python.
@@ -156,7 +149,7 @@ class AdaptiveYoulaController(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update_controller)
         self.DeclareForcedDiscreteUpdateEvent(self._update_controller)  # for tests and single steps
         for name in ("q_feedback", "q_estimate", "sigma_min", "damping", "features_lost", "singularity_measure"):
-            if name == "q_feedback" and self._feedback_limits is not None:
+            if name == "q_feedback" and self._limited:
                 # limits: q_feedback ramps to each update's limited value over the period (no staircase for the
                 # inner loop's high-frequency gain)
                 self.DeclareVectorOutputPort(
@@ -195,13 +188,12 @@ class AdaptiveYoulaController(LeafSystem):
             u = inv.J_pinv @ error
         y = self.law.C @ x + self.law.D @ u
         correction = None
-        if self._feedback_limits is not None:  # the static limiter, then the conditioning (control/antiwindup.py)
+        if self._limited:  # the ramp to y over this period, and the conditioning (control/antiwindup.py)
             y_prev = context.get_discrete_state(g["q_feedback"]).get_value()
-            rate_prev = context.get_discrete_state(g["feedback_segment"]).get_value()[6:12]
-            y_applied, rate = limit_increment(y, y_prev, rate_prev, self.period, *self._feedback_limits)
-            correction = y_applied - y + self._correction_port.Eval(context)
-            discrete_state.set_value(g["feedback_segment"], np.r_[y_prev, rate, context.get_time()])
-            y = y_applied
+            correction = self._correction_port.Eval(context)
+            discrete_state.set_value(
+                g["feedback_segment"], np.r_[y_prev, (y - y_prev) / self.period, context.get_time()]
+            )
         x_next = self.law.A @ x + self.law.B @ self.law.conditioned_input(u, correction)
         if not lost:
             discrete_state.set_value(g["sigma_min"], [inv.sigma_min])
