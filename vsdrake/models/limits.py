@@ -280,7 +280,7 @@ def saturate_motor(u_cmd, q_dot, limits: JointLimits):
     """The drive's saturation of the commanded plant input (eq. 3.112's u = N K_m V / R), per joint.
 
     Returns ``(u, V, i, active)``: the applied input, the armature voltage and current, and a boolean
-    array that is True where a limit changed the command. Order: the current window
+    array that is True where a limit changed the command (elsewhere u is u_cmd exactly). Order: the current window
     (|i| <= current_effective, cut linearly to 0 over ``speed_band`` below the speed limit, braking above
     it), then |V| <= voltage (which wins where the two disagree: the supply bounds everything).
     """
@@ -294,10 +294,12 @@ def saturate_motor(u_cmd, q_dot, limits: JointLimits):
     up = np.clip((limits.speed - q_dot) / limits.speed_band, -1.0, 1.0)
     down = np.clip((limits.speed + q_dot) / limits.speed_band, -1.0, 1.0)
     i = np.clip(i_cmd, -i_max * down, i_max * up)
-    V = np.clip(emf + a.R * i, -limits.voltage, limits.voltage)
-    i = (V - emf) / a.R
-    u = k * V / a.R
-    active = np.abs(u - u_cmd) > 1e-9 * np.maximum(1.0, np.abs(u_cmd))
+    V_free = emf + a.R * i
+    V = np.clip(V_free, -limits.voltage, limits.voltage)
+    active = (i != i_cmd) | (V != V_free)
+    i = np.where(active, (V - emf) / a.R, i_cmd)
+    u = np.where(active, k * V / a.R, u_cmd)  # the command itself where nothing limits it (bit for bit)
+    V = np.where(active, V, a.R * u_cmd / k)
     return u, V, i, active
 
 

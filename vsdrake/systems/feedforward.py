@@ -80,7 +80,7 @@ PLAN_SAMPLE_PERIOD = 1e-3
 
 @dataclass(frozen=True)
 class PlannedMove:
-    """A planned feedforward move: ``trajectory`` (a Drake PiecewisePolynomial of q(t), at rest at both ends)
+    """A planned feedforward move: ``trajectory`` (a Drake ``Trajectory`` of q(t), at rest at both ends)
     from ``q_start`` to ``q_end`` in ``duration`` s, by ``planner``."""
 
     trajectory: object
@@ -149,7 +149,7 @@ def plan_toppra(q_start, q_end, limits, *, margin: float, plant, rows, q_other):
     planned speed (Toppra's torque is M q_ddot + C q_dot - tau_g, without the joints' damping).
     """
     from pydrake.multibody.optimization import CalcGridPointsOptions, Toppra
-    from pydrake.trajectories import PiecewisePolynomial
+    from pydrake.trajectories import PathParameterizedTrajectory, PiecewisePolynomial
 
     v_max, a_max = _bounds(limits, margin)
     n = plant.num_positions()
@@ -174,15 +174,10 @@ def plan_toppra(q_start, q_end, limits, *, margin: float, plant, rows, q_other):
     s_of_t = toppra.SolvePathParameterization()
     if s_of_t is None:
         raise InvalidArgumentError("Toppra found no time parameterisation of the feedforward move within the limits")
-    duration = float(s_of_t.end_time())
-    times = np.unique(np.r_[np.arange(0.0, duration, PLAN_SAMPLE_PERIOD), duration])
-    s = np.array([s_of_t.value(t)[0, 0] for t in times])
-    s_dot = np.array([s_of_t.EvalDerivative(t, 1)[0, 0] for t in times])
-    dq = np.asarray(q_end, float) - np.asarray(q_start, float)
-    q = np.asarray(q_start, float) + np.outer(np.clip(s, 0.0, 1.0), dq)
-    v = np.outer(s_dot, dq)
-    v[0] = v[-1] = 0.0
-    return _hermite(times, q, v), duration
+    # the moving robot's own straight line, timed by Toppra's s(t): exact (no resampling of its bang-bang
+    # acceleration into a spline)
+    line = PiecewisePolynomial.FirstOrderHold([0.0, 1.0], np.c_[np.asarray(q_start, float), np.asarray(q_end, float)])
+    return PathParameterizedTrajectory(line, s_of_t), float(s_of_t.end_time())
 
 
 def plan_feedforward(q_start, q_end, limits, *, planner: str = "toppra", margin: float | None = None, **toppra):
