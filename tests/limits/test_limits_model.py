@@ -160,5 +160,11 @@ def test_bad_limit_numbers_are_refused():
     with pytest.raises(LimitsError, match="ideal' has no limit"):
         LimitsSpec(preset="ideal", torque_nm=1.0)
     with pytest.raises(LimitsError, match="speed_band"):
-        JointLimits(name="x", speed=np.ones(6), torque=np.ones(6), current=np.ones(6), voltage=np.ones(6),
-                    speed_band=np.full(6, 2.0))
+        JointLimits(
+            name="x",
+            speed=np.ones(6),
+            torque=np.ones(6),
+            current=np.ones(6),
+            voltage=np.ones(6),
+            speed_band=np.full(6, 2.0),
+        )

@@ -21,7 +21,7 @@ def test_headline_writes_a_table_and_keeps_going_after_a_failure(tmp_path, monke
 
     monkeypatch.setattr(ToolRun, "run", run)
     scenario = get_scenario("headline")
-    result = scenario.run(scenario.configure({"duration": 0.2}), out=tmp_path).metrics
+    result = scenario.run(scenario.configure({"duration": 0.2, "limits_study": False}), out=tmp_path).metrics
     rows = {r["label"]: r for r in result["rows"]}
     assert len(rows) == len(scenario.rows)
     failing = {r["label"] for r in scenario.rows if r["scenario"] == "tool-scenario-3"}
@@ -56,3 +56,28 @@ def test_headline_rows_are_registered_scenarios_with_claims():
         assert target.claims_for(row.get("options", {})), row["label"]
     with pytest.raises(ValueError, match="unknown option\\(s\\) \\['zeta'\\]"):
         scenario.configure({"zeta": 1.0})
+
+
+def test_limits_study_runs_each_row_ideal_and_irb4600_side_by_side(tmp_path, monkeypatch):
+    import io
+
+    from vsdrake.scenarios.registry import get_scenario
+
+    scenario = get_scenario("headline")
+    labels = [r["label"] for r in scenario.limits_rows]
+    assert labels[:5] == [f"tool-scenario-{k}" for k in (1, 2, 3)] + [f"visual-scenario-{k}" for k in (1, 2)]
+    assert "full-sequence" in labels
+    monkeypatch.setattr(
+        type(scenario), "limits_rows", property(lambda self: [{"label": "t1", "scenario": "tool-scenario-1"}])
+    )
+    config = scenario.configure({"duration": 0.3})
+    study = scenario._limits_study(config, tmp_path, io.StringIO())
+    assert [(r["label"], r["limits"]) for r in study] == [("t1", "ideal"), ("t1", "irb4600")]
+    ideal, real = study
+    assert ideal["peak_torque_fraction"] > 100
+    assert real["peak_torque_fraction"] <= 1 + 1e-9 and ideal["energy_j"] > 1e3 * real["energy_j"]
+    table = headline.limits_table(study)
+    assert table.count("| t1 |") == 2 and "| irb4600 |" in table
+    # a sequence gives one row per stage that reports the study
+    parts = dict(headline._limit_parts("seq", {"stages": {"s2": {"limits_study": {"energy_j": 1.0}}, "s1": {}}}))
+    assert parts == {"seq s2": {"energy_j": 1.0}}

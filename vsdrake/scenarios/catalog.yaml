@@ -249,3 +249,14 @@ headline:
     - {label: visual-scenario-2 (rendered), scenario: visual-scenario-2, options: {features: rendered}}
     # docs/errata.md X12: the printed result comes back when only R1 and R2 are fed back
     - {label: visual R1/R2-only feedback, scenario: visual-scenario-1, options: *r1r2_when}
+  # the limits study (docs/limits.md): each run with `limits: ideal` and `limits: irb4600`, side by side
+  limits_rows:
+    - {label: tool-scenario-1, scenario: tool-scenario-1}
+    - {label: tool-scenario-2, scenario: tool-scenario-2}
+    - {label: tool-scenario-3, scenario: tool-scenario-3}
+    - {label: visual-scenario-1, scenario: visual-scenario-1}
+    - {label: visual-scenario-2, scenario: visual-scenario-2}
+    # stages 2-3 (stage 1's library search driver moves no robot: its saturated energies are camera-search's
+    # `limits` metrics)
+    - {label: full-sequence, scenario: full-sequence,
+       options: {features: model, search_driver: library, duration: 3.0, record: false, plots: false}}

@@ -26,7 +26,7 @@ from vsdrake.scenarios.base import Scenario
 from vsdrake.scenarios.output import json_safe, write_metrics
 from vsdrake.scenarios.registry import get_scenario
 
-__all__ = ["HeadlineConfig", "HeadlineRun", "results_table"]
+__all__ = ["HeadlineConfig", "HeadlineRun", "results_table", "limits_table"]
 
 
 def results_table(rows: list[dict]) -> str:
@@ -44,6 +44,41 @@ def results_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def _limit_parts(label: str, metrics: dict):
+    """(row label, the limits study's values) of a run: one row, or one per stage of a sequence."""
+    from vsdrake.scenarios.mimo_metrics import LIMIT_KEYS
+
+    if "stages" in metrics:
+        for stage, sm in metrics["stages"].items():
+            if "limits_study" in sm:
+                yield f"{label} {stage}", dict(sm["limits_study"])
+        return
+    yield label, {k: metrics[k] for k in LIMIT_KEYS if k in metrics}
+
+
+def limits_table(study: list[dict]) -> str:
+    """Markdown: the limits study, ideal and irb4600 rows side by side."""
+    head = (
+        "| scenario | limits | time to 1 mm (s) | time to 0.5 px (s) | final error (mm) | final feature error (px) "
+        "| peak speed / torque / voltage (x limit) | energy (J) |"
+    )
+    lines = [head, "|---|---|---|---|---|---|---|---|"]
+    fmt = lambda v: "-" if v is None else (f"{v:.4g}" if isinstance(v, (int, float)) else str(v))  # noqa: E731
+    for r in study:
+        if r.get("error"):
+            lines.append(f"| {r['label']} | {r['limits']} | (failed: {r['error']}) | | | | | |")
+            continue
+        peaks = " / ".join(
+            fmt(r.get(k)) for k in ("peak_speed_fraction", "peak_torque_fraction", "peak_voltage_fraction")
+        )
+        lines.append(
+            f"| {r['label']} | {r['limits']} | {fmt(r.get('time_to_1mm_s'))} | {fmt(r.get('time_to_0_5px_s'))} "
+            f"| {fmt(r.get('final_position_error_mm'))} | {fmt(r.get('final_feature_error_px'))} | {peaks} "
+            f"| {fmt(r.get('energy_j'))} |"
+        )
+    return "\n".join(lines)
+
+
 @dataclass
 class HeadlineConfig:
     """Options of the headline: every row's feature source (a row's own ``features`` wins) and a duration
@@ -51,6 +86,8 @@ class HeadlineConfig:
 
     features: str = "model"
     duration: float | None = None
+    #: Also run the limits study (``limits_rows``, ideal and irb4600 side by side; docs/limits.md).
+    limits_study: bool = True
 
     def __post_init__(self):
         check_choice("features", self.features, ("model", "rendered"))
@@ -66,11 +103,15 @@ class HeadlineRun(Scenario):
     """The ``headline`` kind: its entry's ``rows``, each a registered scenario with options, judged on its claims."""
 
     Config = HeadlineConfig
-    data_keys = ("rows",)
+    data_keys = ("rows", "limits_rows")
 
     @property
     def rows(self) -> list[dict]:
         return self.data.get("rows", [])
+
+    @property
+    def limits_rows(self) -> list[dict]:
+        return self.data.get("limits_rows", [])
 
     def judge(self, metrics: dict, overrides: dict | None = None) -> list[dict]:
         """Every row's checks (from a run's result, ``rows``, or its metrics.json, ``scenarios``)."""
@@ -132,8 +173,10 @@ class HeadlineRun(Scenario):
                 flush=True,
             )
         table = results_table(rows)
+        study = self._limits_study(config, out / "limits", stream) if config.limits_study else []
         result = {
             "rows": rows,
+            "limits_study": study,
             "features": config.features,
             "wall_time_s": time.perf_counter() - t0,
             "all_agree": all(not r.get("error") and all(c["agrees"] for c in r["checks"].values()) for r in rows),
@@ -144,6 +187,14 @@ class HeadlineRun(Scenario):
             + table
             + "\n\nDisagreements are explained in "
             "docs/errata.md; flags: `exceeds_joint_speed_limits` = faster than ABB's IRB 4600 axis speeds.\n"
+            + (
+                "\n## With real limits (docs/limits.md)\n\n"
+                + limits_table(study)
+                + "\n\nPeaks are fractions of the irb4600 limits (docs/limits.md) for both rows; energy is eq. (4.19)'s "
+                "sum int V i dt of the moving robot's motors.\n"
+                if study
+                else ""
+            )
         )
         (out / "results.json").write_text(json.dumps(json_safe(result), indent=2))
         write_metrics(
@@ -154,5 +205,29 @@ class HeadlineRun(Scenario):
                 "scenarios": {r["label"]: r.get("checks", r.get("error")) for r in rows},
             },
         )
-        print("\n" + table + f"\n\nwrote {out / 'results.md'}", file=stream, flush=True)
+        shown = table + ("\n\n" + limits_table(study) if study else "")
+        print("\n" + shown + f"\n\nwrote {out / 'results.md'}", file=stream, flush=True)
         return result, series
+
+    def _limits_study(self, config, out: Path, stream) -> list[dict]:
+        """Every ``limits_rows`` entry run with ``limits: ideal`` and ``limits: irb4600`` (model features)."""
+        study = []
+        for entry in self.limits_rows:
+            for limits in ("ideal", "irb4600"):
+                label = f"{entry['label']} [{limits}]"
+                options = {**entry.get("options", {}), "limits": limits}
+                if config.duration is not None:
+                    options["duration"] = config.duration
+                try:
+                    scenario = get_scenario(entry["scenario"])
+                    m = scenario.run(
+                        scenario.configure(options), out=out / _dirname(f"{entry['label']}-{limits}")
+                    ).metrics
+                except Exception as exc:  # noqa: BLE001 - a failed run is a row, the others still run
+                    study.append({"label": entry["label"], "limits": limits, "error": f"{type(exc).__name__}: {exc}"})
+                    print(f"{label}: FAILED ({type(exc).__name__}: {exc})", file=stream, flush=True)
+                    continue
+                for part, values in _limit_parts(entry["label"], m):
+                    study.append({"label": part, "limits": limits, **values})
+                print(f"{label}: done", file=stream, flush=True)
+        return study

@@ -33,7 +33,7 @@ KINDS = {
     "headline": "vsdrake.scenarios.headline:HeadlineRun",
 }
 
-_ENTRY_KEYS = {"kind", "description", "defaults", "claims", "dissertation", "figure", "rows"}
+_ENTRY_KEYS = {"kind", "description", "defaults", "claims", "dissertation", "figure", "rows", "limits_rows"}
 
 
 @functools.lru_cache(maxsize=1)
