@@ -137,8 +137,10 @@ def _print(result) -> None:
             if k in row[FEEDFORWARD_PLANNERS[0]]:
                 print(f"  {k:34s}" + "".join(f"{row[p][k]:12.4g}" for p in FEEDFORWARD_PLANNERS))
         ratio = row["toppra"]["plan_ms"] / row["ruckig"]["plan_ms"]
-        print(f"  planning: ruckig is {ratio:.1f}x faster than Toppra; Toppra's move is "
-              f"{(1 - row['toppra']['duration_s'] / row['ruckig']['duration_s']) * 100:.1f}% shorter")
+        print(
+            f"  planning: ruckig is {ratio:.1f}x faster than Toppra; Toppra's move is "
+            f"{(1 - row['toppra']['duration_s'] / row['ruckig']['duration_s']) * 100:.1f}% shorter"
+        )
 
 
 def main(argv=None) -> int:

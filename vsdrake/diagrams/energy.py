@@ -12,9 +12,11 @@ import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LinearSystem, LogVectorOutput
 
+from vsdrake.control.metrics import time_in_band
 from vsdrake.diagrams.inner_loop import build_inner_loop, controller_model
 from vsdrake.diagrams.simulation import make_simulator, simulator_config
 from vsdrake.errors import InvalidArgumentError
+from vsdrake.models.limits import resolve_limits
 from vsdrake.models.scene import load_scene
 from vsdrake.search.energy import (
     TABLE_4_1,
@@ -24,6 +26,7 @@ from vsdrake.search.energy import (
     settling_time,
     table_4_1_move,
 )
+from vsdrake.systems.feedforward import plan_feedforward
 from vsdrake.systems.inner_loop import motor_electrics
 
 __all__ = ["mass_matrix_diagonals", "simulate_move_energy", "table_4_1", "calibrated_scale"]
@@ -69,10 +72,6 @@ def simulate_move_energy(
     reference governor, so the move takes the time the motors need; the default ``duration`` is then the
     governor's planned move (ruckig, same bounds) plus the ideal default. The result adds ``time_to_0_1deg_s``.
     """
-    from vsdrake.control.metrics import time_in_band
-    from vsdrake.models.limits import resolve_limits
-    from vsdrake.systems.feedforward import plan_feedforward
-
     limits = resolve_limits(limits)
     check_taus(tau_in, tau_delay)
     q_a = np.asarray(q_a, float)

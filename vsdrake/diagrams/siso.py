@@ -49,6 +49,7 @@ from vsdrake.control.youla import (
     model_linearization_tool_design,
     model_linearization_visual_design,
 )
+from vsdrake.diagrams.inner_loop import inner_controller, inner_feedthrough
 from vsdrake.errors import InvalidArgumentError
 from vsdrake.maps.siso import siso_bearing, siso_camera_and_tool, siso_camera_on_robot
 from vsdrake.models.limits import IRB4600_MAX_INERTIA_KGM2, LimitsSpec, resolve_limits
@@ -301,8 +302,6 @@ class _InnerPorts:
 
 def _add_limited_inner_loop(b, tau: float, limits) -> _InnerPorts:
     """Fig. 5.1's loop on one saturating joint (:class:`SaturatedJoint`), its Gc conditioned against windup."""
-    from vsdrake.diagrams.inner_loop import inner_controller, inner_feedthrough
-
     joint = b.AddNamedSystem(
         "inner_joint", SaturatedJoint(limits.joints(SISO_JOINT), IRB4600_MAX_INERTIA_KGM2[SISO_JOINT])
     )

@@ -23,6 +23,7 @@ import numpy as np
 
 from vsdrake.config import ConfigError, check_choice
 from vsdrake.scenarios.base import Scenario
+from vsdrake.scenarios.mimo_metrics import LIMIT_KEYS
 from vsdrake.scenarios.output import json_safe, write_metrics
 from vsdrake.scenarios.registry import get_scenario
 
@@ -46,8 +47,6 @@ def results_table(rows: list[dict]) -> str:
 
 def _limit_parts(label: str, metrics: dict):
     """(row label, the limits study's values) of a run: one row, or one per stage of a sequence."""
-    from vsdrake.scenarios.mimo_metrics import LIMIT_KEYS
-
     if "stages" in metrics:
         for stage, sm in metrics["stages"].items():
             if "limits_study" in sm:

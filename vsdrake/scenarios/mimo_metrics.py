@@ -252,7 +252,8 @@ def tool_metrics(dut, series, scenario: ToolScenario, wall: float) -> dict:
             slice(6, 12),
             scenario,
             position_error_m=err,
-            feature_error_px=feat_err,
+            # against the final target (with limits the desired features follow the planned move)
+            feature_error_px=np.abs(series["image_features"] - series["desired_features"][-1]).max(axis=1),
         ),
         "feedforward_move": _move_metrics(dut),
         "wall_time_s": float(wall),
@@ -282,7 +283,9 @@ def _projected_overshoot_pct(p, p_target) -> float:
 def visual_metrics(dut, series, scenario, wall) -> dict:
     t = series["t"]
     e = (series["image_features"] - series["desired_features"]).reshape(len(t), 3, 3)
-    e_norm = np.linalg.norm(e.reshape(len(t), 9), axis=1)
+    # settling against the final target (with limits the desired features follow the planned move, so the loop's
+    # own error starts near 0; without, the target is constant and this is the same error)
+    e_norm = np.linalg.norm(series["image_features"] - series["desired_features"][-1], axis=1)
     per_point = np.abs(e[-1]).max(axis=1)
     q = series["camera_robot.state"][:, :6]
     q_err = np.rad2deg(q[-1] - dut.q_V_target)
@@ -354,7 +357,7 @@ def visual_metrics(dut, series, scenario, wall) -> dict:
             slice(0, 6),
             scenario,
             position_error_m=pos_err,
-            feature_error_px=np.abs(e.reshape(len(t), 9)).max(axis=1),
+            feature_error_px=np.abs(series["image_features"] - series["desired_features"][-1]).max(axis=1),
         ),
         "feedforward_move": _move_metrics(dut),
         "wall_time_s": float(wall),

@@ -30,6 +30,7 @@ import numpy as np
 
 from vsdrake.camera import ZED2
 from vsdrake.config import ConfigError, check_choice
+from vsdrake.diagrams.energy import simulate_move_energy
 from vsdrake.models.limits import LimitsSpec, resolve_limits
 from vsdrake.scenarios.base import Scenario
 from vsdrake.scenarios.camera_location import DRIVERS, MODES, locate_camera, setup
@@ -133,8 +134,6 @@ def saturated_path_energy(problem, path, limits, *, tau_delay: float = 0.0) -> d
     ``motion`` energy: gravity removed, as the closed form). Energies in W s, physical and on the search's
     (Table 4.1-calibrated) scale.
     """
-    from vsdrake.diagrams.energy import simulate_move_energy
-
     scale = float(problem.energy_scale)
     moves = []
     for a, b in zip(path[:-1], path[1:]):

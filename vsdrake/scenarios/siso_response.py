@@ -15,7 +15,8 @@ import numpy as np
 from vsdrake.control.metrics import is_stable, step_metrics
 from vsdrake.control.youla import ParameterRangeError
 from vsdrake.diagrams.simulation import make_simulator, simulator_config
-from vsdrake.diagrams.siso import SisoToolConfig, build_siso_tool, build_siso_visual
+from vsdrake.diagrams.siso import SISO_JOINT, SisoToolConfig, build_siso_tool, build_siso_visual
+from vsdrake.models.limits import IRB4600_LIMITS, limit_fractions
 
 __all__ = ["SisoResponse", "simulate_response", "response_metrics"]
 
@@ -225,9 +226,6 @@ def response_metrics(r: SisoResponse) -> dict:
     if not stable:
         m["settling_time_s"] = math.inf
     if "inner_loop.actuation" in r.signals:  # limits: peak speed / torque / voltage of the joint (docs/limits.md)
-        from vsdrake.diagrams.siso import SISO_JOINT
-        from vsdrake.models.limits import IRB4600_LIMITS, limit_fractions
-
         ok = np.isfinite(r.signals["inner_loop.actuation"])
         fractions = limit_fractions(
             r.signals["inner_loop.q_dot"][ok][:, None],

@@ -11,6 +11,7 @@ from pydrake.systems.framework import LeafSystem
 
 from vsdrake.errors import InvalidArgumentError
 from vsdrake.kinematics import IRB4600, RobotParameters, inverse_kinematics, validate_q
+from vsdrake.models.limits import JERK_RISE_S, PLANNING_MARGIN
 
 __all__ = [
     "IkFeedforward",
@@ -117,8 +118,6 @@ def plan_ruckig(q_start, q_end, limits, *, margin: float):
     """The straight joint-space move, time-optimal under per-joint speed, acceleration and jerk bounds (ruckig)."""
     from ruckig import InputParameter, Result, Ruckig, Synchronization, Trajectory
 
-    from vsdrake.models.limits import JERK_RISE_S
-
     v_max, a_max = _bounds(limits, margin)
     n = len(q_start)
     otg = Ruckig(n)
@@ -185,8 +184,6 @@ def plan_feedforward(q_start, q_end, limits, *, planner: str = "toppra", margin:
 
     ``toppra``: ``plant``, ``rows``, ``q_other`` of :func:`plan_toppra`.
     """
-    from vsdrake.models.limits import PLANNING_MARGIN
-
     margin = PLANNING_MARGIN if margin is None else margin
     q_start, q_end = np.asarray(q_start, float), np.asarray(q_end, float)
     n = q_start.size
