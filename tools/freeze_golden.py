@@ -49,7 +49,10 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-GOLDEN = REPO / "tests" / "golden" / "metrics_2026-12-17-kinematic-dls.json"
+GOLDEN = REPO / "tests" / "golden" / "metrics_2026-12-17-limits.json"
+#: The file frozen before the actuator limits (issue 13: ``limits: ideal | irb4600``): with ``--set limits=ideal``
+#: every scenario must still reproduce it (only the limits study's new keys may appear).
+BEFORE_LIMITS = REPO / "tests" / "golden" / "metrics_2026-12-17-kinematic-dls.json"
 #: The file frozen before eq. (6.34)'s damping followed the arm's singularity measure instead of the feature
 #: Jacobian's sigma_min (docs/errata.md X4): ``--set dls_measure=features`` must still reproduce it.
 BEFORE_KINEMATIC_DLS = REPO / "tests" / "golden" / "metrics_2026-12-17-constellation.json"

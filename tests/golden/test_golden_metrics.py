@@ -1,10 +1,14 @@
-"""The fast scenarios still produce exactly the metrics frozen in ``metrics_2026-12-17-kinematic-dls.json``.
+"""The fast scenarios still produce exactly the metrics frozen in ``metrics_2026-12-17-limits.json``.
+
+``metrics_2026-12-17-kinematic-dls.json`` was frozen before the actuator limits (issue 13): with ``--set
+limits=ideal`` the scenarios that move a robot reproduce it to the last digit, only the limits study's keys
+are new (``test_ideal_limits_reproduce_the_metrics_frozen_before_the_limits``).
 
 Three golden files: ``metrics_2026-12-17.json`` was frozen before the reference scene's tool marker
 layout changed from the dissertation's two on-axis markers to the "constellation" (docs/errata.md
 V11); ``metrics_2026-12-17-constellation.json`` after it, and before eq. (6.34)'s damping followed the
 arm's singularity measure instead of the feature Jacobian's (errata X4);
-``metrics_2026-12-17-kinematic-dls.json`` (the current one) after that. With ``--set
+``metrics_2026-12-17-kinematic-dls.json`` after that. With ``--set
 dls_measure=features`` the MIMO scenarios must still reproduce the second file, and with ``--set
 tool_layout=dissertation`` besides the tool scenarios the first, to the last digit (only keys added
 since may be new): each change moved exactly what it should, and nothing else.
@@ -165,3 +169,37 @@ def test_feature_dls_reading_reproduces_the_metrics_frozen_before_the_kinematic_
     now = freeze_golden.run_scenario_metrics(name, workdir=tmp_path, extra_args=["--set", "dls_measure=features"])
     changed = [d for d in freeze_golden.diff(before, now, name) if ": new (" not in d]
     assert not changed, "\n".join(changed[:60])
+
+
+#: The limits study's keys (issue 13): the only ones an ideal run may add to the file frozen before the limits.
+LIMITS_STUDY_KEYS = {
+    "limits",
+    "time_to_1mm_s",
+    "time_to_0_5px_s",
+    "time_to_0_1deg_s",
+    "peak_speed_fraction",
+    "peak_torque_fraction",
+    "peak_current_fraction",
+    "peak_voltage_fraction",
+    "energy_j",
+    "limit_fractions_per_joint",
+    "limits_note",
+    "feedforward_move",
+    "limits_study",
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["inner-loop-step", "tool-scenario-1", "visual-scenario-2", "camera-search"])
+def test_ideal_limits_reproduce_the_metrics_frozen_before_the_limits(name, this_repository, tmp_path):
+    """docs/limits.md: ``limits: ideal`` is the dissertation's unlimited model, every old value to the last digit;
+    what is new is only the limits study's keys (and the ``limits`` option in a config)."""
+    before = freeze_golden.load_golden(freeze_golden.BEFORE_LIMITS)["scenarios"][name]["metrics"]
+    now = freeze_golden.run_scenario_metrics(name, workdir=tmp_path, extra_args=["--set", "limits=ideal"])
+    differences = freeze_golden.diff(before, now, name)
+    changed = [d for d in differences if ": new (" not in d]
+    assert not changed, "\n".join(changed[:60])
+    new = {d.split(": new (")[0].rsplit("/", 1)[-1] for d in differences}
+    assert new <= LIMITS_STUDY_KEYS, sorted(new - LIMITS_STUDY_KEYS)
+    if name != "camera-search":  # camera-search reports its limits only with limits set
+        assert new, "the limits study's keys are reported for an ideal run too"
