@@ -136,6 +136,11 @@ def test_limits_yaml_block():
     np.testing.assert_allclose(np.rad2deg(lim.speed), [90, 90, 90, 120, 120, 180])
     np.testing.assert_allclose(lim.voltage, L.voltage)  # not overridden
     assert lim.name == "irb4600 (overridden)"
+    # the acceleration follows the changed ratings by the preset's rule
+    needed = np.asarray(IRB4600_GRAVITY_TORQUE_NM) + 0.06 * 200**2 * lim.speed
+    np.testing.assert_allclose(lim.acceleration, (20000.0 - needed) / np.asarray(IRB4600_MAX_INERTIA_KGM2))
+    with pytest.raises(LimitsError, match=r"cannot hold the rated payload at the axis speed"):
+        resolve_limits(LimitsSpec(torque_nm=5000.0))
     # through the typed loader, as a scenario's `limits:` field is read
     from vsdrake.diagrams.tool_system import ToolScenario
 

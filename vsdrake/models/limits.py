@@ -217,7 +217,9 @@ class LimitsSpec:
     """The ``limits:`` YAML block: a preset, any of whose numbers may be overridden.
 
     ``limits: irb4600`` is short for ``limits: {preset: irb4600}``. Units: deg/s, N m, A, V, deg/s^2; a
-    scalar applies to all six joints.
+    scalar applies to all six joints. Without ``acceleration_deg_s2``, changed speed / torque / current ratings
+    re-derive the acceleration limits by the preset's rule (what the torque left after the payload's gravity and
+    the damping at the axis speed gives the worst-case inertia; docs/limits.md).
     """
 
     preset: str = "irb4600"
@@ -273,6 +275,20 @@ def resolve_limits(spec) -> JointLimits | None:
         kw[attr] = getattr(base, attr) if value is None else _six(key, value, scale)
     overridden = any(getattr(spec, key) is not None for key in ("speed_deg_s", "torque_nm", "current_a", "voltage_v"))
     overridden = overridden or spec.acceleration_deg_s2 is not None
+    if spec.acceleration_deg_s2 is None and any(
+        getattr(spec, key) is not None for key in ("speed_deg_s", "torque_nm", "current_a")
+    ):  # the acceleration the changed ratings guarantee, by the preset's own rule (docs/limits.md)
+        a = base.actuator
+        torque = np.minimum(kw["torque"], a.N * a.K_m * kw["current"])
+        needed = np.asarray(IRB4600_GRAVITY_TORQUE_NM) + a.B_m * a.N**2 * kw["speed"]
+        kw["acceleration"] = (torque - needed) / np.asarray(IRB4600_MAX_INERTIA_KGM2)
+        if np.any(kw["acceleration"] <= 0):
+            bad = np.flatnonzero(kw["acceleration"] <= 0) + 1
+            raise LimitsError(
+                f"limits: the torque left at joints {bad.tolist()} cannot hold the rated payload at the axis speed "
+                f"(it needs {np.round(needed[bad - 1], 1).tolist()} N m: gravity plus the motor damping B_m N^2 "
+                "times the speed); give more torque_nm / current_a, a lower speed_deg_s, or acceleration_deg_s2"
+            )
     return JointLimits(name=f"{spec.preset} (overridden)" if overridden else spec.preset, **kw)
 
 
