@@ -52,6 +52,11 @@ class AdaptiveYoulaController(LeafSystem):
     indices) restricts the feedback to those markers' errors: ``(0, 1)`` for the visual
     system is the reading of eq. (6.33)'s zero block in output coordinates that reproduces
     section 7.2.1 (R3 not fed back; docs/errata.md X12).
+
+    ``limited=True`` (``limits: irb4600``, docs/limits.md): ``q_feedback`` ramps from the last update's value to
+    this one's over the period instead of stepping, and the input ``reference_correction`` (the realisable minus
+    the commanded reference, (v_applied - v) / D_in from the saturating inner loops) conditions the filter
+    against windup: x+ = A x + B (u + D^-1 correction) (:mod:`vsdrake.control.antiwindup`).
     """
 
     def __init__(
@@ -150,8 +155,8 @@ class AdaptiveYoulaController(LeafSystem):
         self.DeclareForcedDiscreteUpdateEvent(self._update_controller)  # for tests and single steps
         for name in ("q_feedback", "q_estimate", "sigma_min", "damping", "features_lost", "singularity_measure"):
             if name == "q_feedback" and self._limited:
-                # limits: q_feedback ramps to each update's limited value over the period (no staircase for the
-                # inner loop's high-frequency gain)
+                # limits: q_feedback ramps to each update's value over the period (no staircase for the inner
+                # loop's high-frequency gain D = 3 / tau_in^2)
                 self.DeclareVectorOutputPort(
                     name,
                     6,
