@@ -266,15 +266,12 @@ def add_inner_loop(
         outputs[name] = motors.GetOutputPort(name)
     outputs["q_measured"] = measured.get_output_port()
     if saturation is not None:
-        # the realisable reference minus q_ref: the governor's deviation plus (v_applied - v) / D_in, the outer
-        # loops' conditioning input
-        scaled = builder.AddNamedSystem("saturation_correction", Gain(1.0 / inner_feedthrough(tau), n))
-        builder.Connect(saturation.GetOutputPort("virtual_input_correction"), scaled.get_input_port())
-        correction = builder.AddNamedSystem("reference_correction", Adder(2, n))
-        builder.Connect(deviation.get_output_port(0), correction.get_input_port(0))
-        builder.Connect(scaled.get_output_port(), correction.get_input_port(1))
+        # the realisable reference minus the tracked one, (v_applied - v) / D_in: the outer loops' conditioning input
+        correction = builder.AddNamedSystem("reference_correction", Gain(1.0 / inner_feedthrough(tau), n))
+        builder.Connect(saturation.GetOutputPort("virtual_input_correction"), correction.get_input_port())
         outputs["reference_correction"] = correction.get_output_port()
         outputs["q_reference"] = reference.get_output_port(0)
+        outputs["governor_deviation"] = deviation.get_output_port(0)
         outputs["saturated"] = saturation.GetOutputPort("saturated")
     if meshcat is not None:
         MeshcatVisualizer.AddToBuilder(
@@ -346,14 +343,15 @@ def build_inner_loop(
     limits : {None, "ideal", "irb4600"} or JointLimits
         None / ``"ideal"``: the dissertation's unlimited actuators (the diagram is unchanged).
         Otherwise an :class:`~vsdrake.systems.inner_loop.ActuatorSaturation` between the feedback
-        linearisation and the plant, the Youla controller conditioned against windup, and two more
-        outputs: ``saturated`` (1 per saturating joint) and ``reference_correction`` (the realisable
-        reference minus q_ref, for the outer loops' conditioning; docs/limits.md), and ``q_reference``
-        (what the inner loops track).
+        linearisation and the plant, the Youla controller conditioned against windup, and four more
+        outputs: ``saturated`` (1 per saturating joint), ``reference_correction`` ((v_applied - v) / D_in:
+        the realisable minus the tracked reference, the outer loops' conditioning input; docs/limits.md),
+        ``q_reference`` (what the inner loops track) and ``governor_deviation`` (q_reference - q_ref of the
+        governed robots, 0 for the others).
     governed : tuple of robot names
         With limits: the robots whose ``q_ref`` passes through a
         :class:`~vsdrake.systems.governor.ReferenceGovernor` (the others' references must already be
-        within the limits, e.g. a planned feedforward plus a governed feedback).
+        within the limits, e.g. a planned feedforward plus a ramped feedback, as the MIMO systems give).
 
     Returns
     -------

@@ -32,8 +32,10 @@ class ReferenceGovernor(LeafSystem):
     acceleration at the update, and the step's mean jerk), so the inner loop's high-frequency gain
     (D = 3 / tau_in^2) never sees a staircase.
 
-    ``deviation`` = q_reference - q_command (at the last update): the realisable reference's
-    correction that conditions the outer controllers (:mod:`vsdrake.control.antiwindup`). At
+    ``deviation`` = q_reference - q_command (at the last update): how far the reference still is from
+    the command. It is a diagnostic, not a conditioning input: the governor is a dynamic element, and
+    conditioning a controller on a dynamic element's lag is outside the Hanus rule (a conditioned rate
+    limiter limit-cycled; docs/limits.md). At
     initialisation (``Simulator.Initialize``) the reference is put at rest at ``q_measured``, the joints
     as the encoders read them, so a run starts with no reference jump.
     The bounds are ``margin`` times the limits' speed and acceleration, and the acceleration over
