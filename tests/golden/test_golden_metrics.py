@@ -189,17 +189,17 @@ LIMITS_STUDY_KEYS = {
 }
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("name", ["inner-loop-step", "tool-scenario-1", "visual-scenario-2", "camera-search"])
-def test_ideal_limits_reproduce_the_metrics_frozen_before_the_limits(name, this_repository, tmp_path):
-    """docs/limits.md: ``limits: ideal`` is the dissertation's unlimited model, every old value to the last digit;
-    what is new is only the limits study's keys (and the ``limits`` option in a config)."""
-    before = freeze_golden.load_golden(freeze_golden.BEFORE_LIMITS)["scenarios"][name]["metrics"]
-    now = freeze_golden.run_scenario_metrics(name, workdir=tmp_path, extra_args=["--set", "limits=ideal"])
-    differences = freeze_golden.diff(before, now, name)
-    changed = [d for d in differences if ": new (" not in d]
-    assert not changed, "\n".join(changed[:60])
-    new = {d.split(": new (")[0].rsplit("/", 1)[-1] for d in differences}
-    assert new <= LIMITS_STUDY_KEYS, sorted(new - LIMITS_STUDY_KEYS)
-    if name != "camera-search":  # camera-search reports its limits only with limits set
-        assert new, "the limits study's keys are reported for an ideal run too"
+def test_ideal_limits_reproduce_the_metrics_frozen_before_the_limits(golden):
+    """docs/limits.md: ``limits: ideal`` (the default) is the dissertation's unlimited model. The current golden
+    file, which the tests above reproduce exactly with the default, holds every value of the file frozen before
+    the limits to the last digit, in every one of the 19 scenarios; only the limits study's keys are new."""
+    before = freeze_golden.load_golden(freeze_golden.BEFORE_LIMITS)["scenarios"]
+    assert set(before) == set(golden["scenarios"])
+    added = set()
+    for name, entry in before.items():
+        differences = freeze_golden.diff(entry["metrics"], golden["scenarios"][name]["metrics"], name)
+        changed = [d for d in differences if ": new (" not in d]
+        assert not changed, "\n".join(changed[:60])
+        added |= {d.split(": new (")[0].rsplit("/", 1)[-1] for d in differences}
+    assert added <= LIMITS_STUDY_KEYS, sorted(added - LIMITS_STUDY_KEYS)
+    assert {"time_to_1mm_s", "peak_torque_fraction", "energy_j"} <= added  # reported for the ideal runs too

@@ -89,11 +89,11 @@ def test_conditioning_keeps_the_mimo_controller_from_winding_up():
     """visual-scenario-2's 1 deg step disturbance saturates the drives at t = 0: conditioned on the inner loops'
     saturation share the adaptive controller recovers; without it its filter winds up and the camera runs away."""
     scenario = get_scenario("visual-scenario-2")
-    with_aw = scenario.run(scenario.configure({"limits": "irb4600"})).metrics
-    without = scenario.run(scenario.configure({"limits": "irb4600", "anti_windup": False})).metrics
+    with_aw = scenario.run(scenario.configure({"limits": "irb4600", "duration": 1.6})).metrics
+    without = scenario.run(scenario.configure({"limits": "irb4600", "anti_windup": False, "duration": 1.6})).metrics
     assert with_aw["peak_current_fraction"] == pytest.approx(1.0)  # the drives did saturate
     assert with_aw["stable"] and with_aw["final_feature_error_px"] <= 0.5
-    assert with_aw["time_to_0_5px_s"] < 2.0
+    assert with_aw["time_to_0_5px_s"] < 1.6
     assert without["final_position_error_mm"] > 100.0
 
 
@@ -127,7 +127,8 @@ def test_saturated_search_moves_cost_far_less_than_the_unlimited_closed_form():
     from vsdrake.scenarios.search import saturated_path_energy
 
     problem = make_problem(resolution=0.05)
-    path = [problem.start, int(np.argmax(problem.energy[problem.start]))]  # its most expensive single move
+    row = problem.energy[problem.start]
+    path = [problem.start, int(np.argsort(row)[len(row) // 2])]  # a median move from the start
     out = saturated_path_energy(problem, path, "irb4600")
     (move,) = out["moves"]
     assert 0 < move["simulated_physical_ws"] < 1e-2 * move["closed_form_physical_ws"]

@@ -21,9 +21,16 @@ def test_headline_writes_a_table_and_keeps_going_after_a_failure(tmp_path, monke
 
     monkeypatch.setattr(ToolRun, "run", run)
     scenario = get_scenario("headline")
+    # a model row, the failing row and its rendered twin, one rendered row that runs, and the R1/R2 row
+    # (every row's options are checked by test_headline_rows_are_registered_scenarios_with_claims)
+    keep = {"tool-scenario-1", "tool-scenario-3", "tool-scenario-3 (rendered)", "visual-scenario-1 (rendered)"}
+    keep.add("visual R1/R2-only feedback")
+    subset = [r for r in scenario.rows if r["label"] in keep]
+    assert len(subset) == len(keep)
+    monkeypatch.setattr(type(scenario), "rows", property(lambda self: subset))
     result = scenario.run(scenario.configure({"duration": 0.2, "limits_study": False}), out=tmp_path).metrics
     rows = {r["label"]: r for r in result["rows"]}
-    assert len(rows) == len(scenario.rows)
+    assert len(rows) == len(subset)
     failing = {r["label"] for r in scenario.rows if r["scenario"] == "tool-scenario-3"}
     assert failing == {"tool-scenario-3", "tool-scenario-3 (rendered)"}  # the model row and its rendered twin
     for label in failing:
