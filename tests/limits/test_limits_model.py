@@ -160,6 +160,8 @@ def test_an_unknown_preset_says_what_is_valid():
 def test_bad_limit_numbers_are_refused():
     with pytest.raises(LimitsError, match="one number or 6"):
         LimitsSpec(torque_nm=[1.0, 2.0])
+    with pytest.raises(LimitsError, match="one number or 6"):
+        LimitsSpec(voltage_v="lots")
     with pytest.raises(LimitsError, match="finite positive"):
         LimitsSpec(voltage_v=-5.0)
     with pytest.raises(LimitsError, match="ideal' has no limit"):

@@ -293,11 +293,14 @@ def outer_controller_design(config: SisoVisualConfig | SisoToolConfig, method: s
 SISO_JOINT = 0
 
 
+@dataclass
 class _InnerPorts:
     """The inner loop's ports in ``_build``: q_ref in; [q, q_dot] out; the realisable reference's correction."""
 
-    def __init__(self, q_ref, state, correction=None, actuation=None):
-        self.q_ref, self.state, self.correction, self.actuation = q_ref, state, correction, actuation
+    q_ref: object
+    state: object
+    correction: object = None
+    actuation: object = None
 
 
 def _add_limited_inner_loop(b, tau: float, limits) -> _InnerPorts:

@@ -118,7 +118,7 @@ class JointLimits:
             object.__setattr__(self, "acceleration", a)
         band = SPEED_BAND_FRACTION * self.speed if self.speed_band is None else np.asarray(self.speed_band, float)
         if band.shape != (n,) or not np.all(band > 0) or not np.all(band < self.speed):
-            raise LimitsError(f"limits.speed_band must be 6 values in (0, speed); got {band!r}")
+            raise LimitsError(f"limits.speed_band must be one value per joint in (0, speed); got {band!r}")
         object.__setattr__(self, "speed_band", band)
 
     @property
@@ -239,7 +239,10 @@ class LimitsSpec:
 
 
 def _six(name, value, scale=1.0):
-    v = np.asarray(value, float) * scale
+    try:
+        v = np.asarray(value, float) * scale
+    except (TypeError, ValueError):
+        raise LimitsError(f"limits.{name} must be one number or 6 numbers; got {value!r}") from None
     if v.ndim == 0:
         v = np.full(6, float(v))
     if v.shape != (6,):
