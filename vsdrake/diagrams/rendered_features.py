@@ -456,7 +456,7 @@ def add_plant_loops(builder, scene, meshcat, scenario, features: str, **robot_pa
         plant_rotor_inertia_scale=scenario.plant_rotor_inertia_scale,
         **robot_params,
     )
-    if resolve_limits(scenario.limits) is not None:  # the MIMO systems govern their moving robot's feedback
+    if resolve_limits(scenario.limits) is not None:  # the MIMO systems plan their references themselves: no governor
         errors.update(limits=resolve_limits(scenario.limits), governed=())
     if features == "model":
         inner = builder.AddNamedSystem("inner_loop", build_inner_loop(scene, meshcat, **errors))
@@ -529,16 +529,14 @@ def add_limited_reference(builder, scenario, scene, *, robot, q_start, q_ff, con
     moving = not np.allclose(q_ff, q_start, atol=1e-12, rtol=0)
     move = None
     if moving:
-        q_other = np.zeros(12)
-        model = controller_model(scene)
         move = plan_feedforward(
             q_start,
             q_ff,
             limits,
             planner=scenario.feedforward_planner,
-            plant=model,
+            plant=controller_model(scene),
             rows=np.arange(6 * k, 6 * k + 6),
-            q_other=q_other,
+            q_other=np.zeros(12),  # the held robot's joints do not enter the moving one's dynamics
         )
         path = builder.AddNamedSystem("planned_feedforward", PlannedFeedforward(move)).GetOutputPort("q_ff")
     else:
@@ -560,7 +558,7 @@ def add_path_target(builder, desired_port, feature_map, q_path, end_features):
     """The desired features along the planned move: desired + map(q_path(t)) - map(q_ff).
 
     The feedback then corrects only what the feedforward misses (the model's error), not the move itself,
-    which the governor could not follow. ``feature_map`` is a map system of the controller's model (not yet
+    which the drives cannot make at once. ``feature_map`` is a map system of the controller's model (not yet
     added); returns the new desired port.
     """
     fmap = builder.AddNamedSystem("path_features", feature_map)
