@@ -19,6 +19,7 @@ from pydrake.systems.primitives import Adder, ConstantVectorSource, Gain, Matrix
 from vsdrake.camera.stereo import ZED2, StereoCamera
 from vsdrake.config import check_choice
 from vsdrake.control.adaptive import check_dls_measure
+from vsdrake.control.youla import feedforward_filter
 from vsdrake.diagrams.inner_loop import add_inner_loop, build_inner_loop, controller_model
 from vsdrake.diagrams.scene import CAMERA_ROBOT, TOOL_ROBOT
 from vsdrake.diagrams.stereo_rig import add_stereo_rig, add_supersampled_windows
@@ -26,6 +27,7 @@ from vsdrake.errors import InvalidArgumentError, InvalidTypeError
 from vsdrake.maps.references import mount_error_transform
 from vsdrake.models.limits import resolve_limits
 from vsdrake.systems.feedforward import FEEDFORWARD_PLANNERS, PlannedFeedforward, plan_feedforward
+from vsdrake.systems.linear import to_linear_system
 from vsdrake.systems.maps import FramePrediction
 from vsdrake.systems.vision import CameraFeedCut, ImageAverager, ImageNoise, TrackedPrediction
 from vsdrake.vision.detection import DetectorParams
@@ -51,8 +53,8 @@ __all__ = [
     "rig_camera_for",
     "add_tracked_prediction",
     "mount_error_lens_poses",
-    "LimitedReference",
-    "add_limited_reference",
+    "JointReference",
+    "add_joint_reference",
     "add_path_target",
 ]
 
@@ -501,34 +503,53 @@ def run_handles(*, features, fps, holds, loop, inner, rig_camera=None, detector=
 
 
 @dataclass
-class LimitedReference:
-    """What :func:`add_limited_reference` adds: the moving robot's ``q_ref`` port, the feedforward's ``q_path``
-    port (absolute joints along the planned move) and its :class:`~vsdrake.systems.feedforward.PlannedMove`
-    (None without feedforward)."""
+class JointReference:
+    """What :func:`add_joint_reference` adds: the moving robot's ``q_ref`` port, the ``desired`` features port the
+    controller is to read, and the planned :class:`~vsdrake.systems.feedforward.PlannedMove` (None without limits
+    or without a move)."""
 
     q_ref: object
-    q_path: object
+    desired: object
     move: object
 
 
-def add_limited_reference(builder, scenario, scene, *, robot, q_start, q_ff, controller, inner_out) -> LimitedReference:
-    """The moving robot's joint reference with ``limits`` (docs/limits.md), in place of section 6.1.2's
-    q_start + T_forward(s)[q_ff - q_start] + q_feedback:
+#: The ideal reference's start-joint source, by moving robot.
+_START_NAMES = {CAMERA_ROBOT: "q_V_start", TOOL_ROBOT: "q_T_start"}
+
+
+def add_joint_reference(
+    builder, scenario, scene, *, robot, q_start, q_ff, controller, inner_out, desired_port, feature_map, end_features
+) -> JointReference:
+    """The moving robot's joint reference, and the desired features the controller reads.
+
+    ``limits: ideal`` (sections 6.1.2 / 6.2.3): q_ref = q_start + T_forward(s)[q_ff - q_start] + q_feedback, and
+    ``desired_port`` as given. With limits (docs/limits.md):
 
         q_ref = PlannedFeedforward(q_start -> q_ff) + q_feedback
 
     The move is planned (``scenario.feedforward_planner``) within PLANNING_MARGIN of the speed and acceleration
-    limits (the rest is the feedback's and the coupling's). The controller (``limited``, see
-    :func:`controller_options`) ramps its output over each period, and with ``scenario.anti_windup`` it is
-    conditioned by the inner loop's saturation share for this robot: the realisable minus the commanded
-    reference, (v_applied - v) / D_in.
+    limits (the rest is the feedback's and the coupling's), and the desired features follow it
+    (:func:`add_path_target` with ``feature_map()``, a map system of the controller's model, and
+    ``end_features``, the map at q_ff). The controller (``limited``, see :func:`controller_options`) ramps its
+    output over each period, and with ``scenario.anti_windup`` it is conditioned by the inner loop's saturation
+    share for this robot: the realisable minus the commanded reference, (v_applied - v) / D_in.
     """
     limits = resolve_limits(scenario.limits)
     src = lambda name, v: builder.AddNamedSystem(name, ConstantVectorSource(np.asarray(v, float)))  # noqa: E731
     k = (CAMERA_ROBOT, TOOL_ROBOT).index(robot)
-    moving = not np.allclose(q_ff, q_start, atol=1e-12, rtol=0)
+    prefix = robot.split("_")[0]
+    if limits is None:
+        t_fwd = builder.AddNamedSystem(
+            "t_forward", to_linear_system(feedforward_filter(scenario.tau_in, scenario.tau_forward), n_channels=6)
+        )
+        builder.Connect(src("q_ff_step", q_ff - q_start).get_output_port(), t_fwd.get_input_port())
+        q_ref = builder.AddNamedSystem(f"{prefix}_q_ref", Adder(3, 6))
+        builder.Connect(src(_START_NAMES[robot], q_start).get_output_port(), q_ref.get_input_port(0))
+        builder.Connect(t_fwd.get_output_port(), q_ref.get_input_port(1))
+        builder.Connect(controller.GetOutputPort("q_feedback"), q_ref.get_input_port(2))
+        return JointReference(q_ref=q_ref.get_output_port(), desired=desired_port, move=None)
     move = None
-    if moving:
+    if not np.allclose(q_ff, q_start, atol=1e-12, rtol=0):
         move = plan_feedforward(
             q_start,
             q_ff,
@@ -539,9 +560,11 @@ def add_limited_reference(builder, scenario, scene, *, robot, q_start, q_ff, con
             q_other=np.zeros(12),  # the held robot's joints do not enter the moving one's dynamics
         )
         path = builder.AddNamedSystem("planned_feedforward", PlannedFeedforward(move)).GetOutputPort("q_ff")
+        # the feedback corrects the move's model error, not the move
+        desired_port = add_path_target(builder, desired_port, feature_map(), path, end_features)
     else:
         path = src("q_start", q_start).get_output_port()
-    q_ref = builder.AddNamedSystem(f"{robot.split('_')[0]}_q_ref", Adder(2, 6))
+    q_ref = builder.AddNamedSystem(f"{prefix}_q_ref", Adder(2, 6))
     builder.Connect(path, q_ref.get_input_port(0))
     builder.Connect(controller.GetOutputPort("q_feedback"), q_ref.get_input_port(1))
     if scenario.anti_windup:  # the inner loop's saturation share conditions the controller (docs/limits.md)
@@ -551,7 +574,7 @@ def add_limited_reference(builder, scenario, scene, *, robot, q_start, q_ff, con
     else:  # for comparison: the controller is not told (its filter winds up)
         correction = src("no_conditioning", np.zeros(6)).get_output_port()
     builder.Connect(correction, controller.GetInputPort("reference_correction"))
-    return LimitedReference(q_ref=q_ref.get_output_port(), q_path=path if moving else None, move=move)
+    return JointReference(q_ref=q_ref.get_output_port(), desired=desired_port, move=move)
 
 
 def add_path_target(builder, desired_port, feature_map, q_path, end_features):

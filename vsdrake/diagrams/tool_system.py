@@ -24,19 +24,17 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import Adder, ConstantVectorSource, MatrixGain
+from pydrake.systems.primitives import ConstantVectorSource, MatrixGain
 
 from vsdrake.camera.stereo import StereoCamera
 from vsdrake.config import ConfigError
 from vsdrake.control.adaptive import DEFAULT_DELTA, DEFAULT_LAMBDA_MAX, DEFAULT_SIGMA_TH
-from vsdrake.control.youla import feedforward_filter
 from vsdrake.diagrams.rendered_features import (
     RENDERED_DEFAULT_FPS,
     MimoSystem,
     add_frame_prediction,
     add_frame_sampling,
-    add_limited_reference,
-    add_path_target,
+    add_joint_reference,
     add_plant_loops,
     add_rendered_features,
     add_tracked_prediction,
@@ -55,10 +53,9 @@ from vsdrake.errors import InvalidArgumentError, VsdrakeError
 from vsdrake.kinematics import IRB4600, UnreachablePoseError, inverse_kinematics
 from vsdrake.maps.mimo import ToolModel, VisualModel, h_map, psi, tool_points_in_camera
 from vsdrake.maps.references import mount_error_transform, target_markers_in_base
-from vsdrake.models.limits import LimitsSpec, resolve_limits
+from vsdrake.models.limits import LimitsSpec
 from vsdrake.models.scene import TOOL_LAYOUTS, Scene, load_scene
 from vsdrake.systems.adaptive import AdaptiveYoulaController
-from vsdrake.systems.linear import to_linear_system
 from vsdrake.systems.maps import CameraAndToolMap, CameraOnRobotMap, ReferenceTiedTarget
 from vsdrake.systems.switch import MEASURED, BumplessSwitch
 from vsdrake.systems.vision import FeaturesFromImages
@@ -517,34 +514,21 @@ def build_tool_system(
         if scenario.approach_m == 0
         else _target_joints(X_target @ _along_tool(-scenario.approach_m), q0, IRB4600)
     )
-    move = None
-    if resolve_limits(scenario.limits) is None:
-        # Feedforward (section 6.1.2): the step q_ff - q_T0 through T_forward, from rest at q_T0.
-        t_fwd = builder.AddNamedSystem(
-            "t_forward", to_linear_system(feedforward_filter(scenario.tau_in, scenario.tau_forward), n_channels=6)
-        )
-        builder.Connect(src("q_ff_step", q_ff - q0).get_output_port(), t_fwd.get_input_port())
-        q_ref = builder.AddNamedSystem("tool_q_ref", Adder(3, 6))
-        builder.Connect(src("q_T_start", q0).get_output_port(), q_ref.get_input_port(0))
-        builder.Connect(t_fwd.get_output_port(), q_ref.get_input_port(1))
-        builder.Connect(controller.GetOutputPort("q_feedback"), q_ref.get_input_port(2))
-        q_ref_port = q_ref.get_output_port()
-    else:  # a planned move and a governed feedback (docs/limits.md)
-        limited = add_limited_reference(
-            builder,
-            scenario,
-            scene,
-            robot="tool_robot",
-            q_start=q0,
-            q_ff=q_ff,
-            controller=controller,
-            inner_out=inner_out,
-        )
-        q_ref_port, move = limited.q_ref, limited.move
-        if limited.q_path is not None:  # the feedback corrects the move's model error, not the move
-            desired_port = add_path_target(
-                builder, desired_port, CameraAndToolMap(model), limited.q_path, h_map(q_ff, model, allow_behind=True)
-            )
+    # section 6.1.2's q_T0 + T_forward(s)[q_ff - q_T0] + q_feedback, or with limits a planned move (docs/limits.md)
+    reference = add_joint_reference(
+        builder,
+        scenario,
+        scene,
+        robot="tool_robot",
+        q_start=q0,
+        q_ff=q_ff,
+        controller=controller,
+        inner_out=inner_out,
+        desired_port=desired_port,
+        feature_map=lambda: CameraAndToolMap(model),
+        end_features=h_map(q_ff, model, allow_behind=True),
+    )
+    q_ref_port, desired_port, move = reference.q_ref, reference.desired, reference.move
     builder.Connect(desired_port, controller.GetInputPort("desired_features"))
     builder.Connect(q_ref_port, inner_in("tool_robot.q_ref"))
 

@@ -18,18 +18,16 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import Adder, ConstantVectorSource, MatrixGain
+from pydrake.systems.primitives import ConstantVectorSource, MatrixGain
 
 from vsdrake.camera.stereo import StereoCamera
 from vsdrake.control.adaptive import DEFAULT_DELTA, DEFAULT_LAMBDA_MAX, DEFAULT_SIGMA_TH
-from vsdrake.control.youla import feedforward_filter
 from vsdrake.diagrams.rendered_features import (
     RENDERED_DEFAULT_FPS,
     MimoSystem,
     add_frame_prediction,
     add_frame_sampling,
-    add_limited_reference,
-    add_path_target,
+    add_joint_reference,
     add_plant_loops,
     add_rendered_features,
     add_tracked_prediction,
@@ -48,10 +46,9 @@ from vsdrake.errors import InvalidArgumentError
 from vsdrake.kinematics import IRB4600
 from vsdrake.maps.mimo import VisualModel, points_in_camera_visual, psi
 from vsdrake.maps.references import mount_error_transform
-from vsdrake.models.limits import LimitsSpec, resolve_limits
+from vsdrake.models.limits import LimitsSpec
 from vsdrake.models.scene import Scene, load_scene
 from vsdrake.systems.adaptive import AdaptiveYoulaController
-from vsdrake.systems.linear import to_linear_system
 from vsdrake.systems.maps import CameraOnRobotMap
 from vsdrake.systems.vision import FeaturesFromImages
 
@@ -342,34 +339,21 @@ def build_visual_system(
     builder.Connect(features_port, controller.GetInputPort("image_features"))
     builder.Connect(valid_port, controller.GetInputPort("features_valid"))
     builder.Connect(q_encoders.get_output_port(), controller.GetInputPort("q"))
-    move = None
-    if resolve_limits(scenario.limits) is None:
-        q_ref = builder.AddNamedSystem("camera_q_ref", Adder(3, 6))
-        builder.Connect(src("q_V_start", q0).get_output_port(), q_ref.get_input_port(0))
-        step = (q_bar - q0) if scenario.feedforward else np.zeros(6)
-        t_fwd = builder.AddNamedSystem(
-            "t_forward", to_linear_system(feedforward_filter(scenario.tau_in, scenario.tau_forward), n_channels=6)
-        )
-        builder.Connect(src("q_ff_step", step).get_output_port(), t_fwd.get_input_port())
-        builder.Connect(t_fwd.get_output_port(), q_ref.get_input_port(1))
-        builder.Connect(controller.GetOutputPort("q_feedback"), q_ref.get_input_port(2))
-        q_ref_port = q_ref.get_output_port()
-    else:  # a planned move and a governed feedback (docs/limits.md)
-        limited = add_limited_reference(
-            builder,
-            scenario,
-            scene,
-            robot="camera_robot",
-            q_start=q0,
-            q_ff=q_bar if scenario.feedforward else q0,
-            controller=controller,
-            inner_out=inner_out,
-        )
-        q_ref_port, move = limited.q_ref, limited.move
-        if limited.q_path is not None:  # the feedback corrects the move's model error, not the move
-            desired_port = add_path_target(
-                builder, desired_port, CameraOnRobotMap(model), limited.q_path, psi(q_bar, model, allow_behind=True)
-            )
+    # section 6.2.3's q_V0 + T_forward(s)[q-bar_V - q_V0] + q_feedback, or with limits a planned move
+    reference = add_joint_reference(
+        builder,
+        scenario,
+        scene,
+        robot="camera_robot",
+        q_start=q0,
+        q_ff=q_bar if scenario.feedforward else q0,
+        controller=controller,
+        inner_out=inner_out,
+        desired_port=desired_port,
+        feature_map=lambda: CameraOnRobotMap(model),
+        end_features=psi(q_bar, model, allow_behind=True),
+    )
+    q_ref_port, desired_port, move = reference.q_ref, reference.desired, reference.move
     builder.Connect(desired_port, controller.GetInputPort("desired_features"))
     builder.Connect(q_ref_port, inner_in("camera_robot.q_ref"))
     for name in ("camera_robot.state", "tool_robot.state", "actuation", "electrical_power"):

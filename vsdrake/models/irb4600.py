@@ -47,6 +47,7 @@ __all__ = [
     "ModelError",
     "ActuatorParameters",
     "IRB4600_ACTUATOR",
+    "motor_electrics",
     "InertialParameters",
     "IRB4600_INERTIA",
     "nearest_valid_principal_moments",
@@ -155,6 +156,22 @@ class ActuatorParameters:
 
 
 IRB4600_ACTUATOR = ActuatorParameters()
+
+
+def motor_electrics(u, q_dot, actuator: ActuatorParameters = IRB4600_ACTUATOR):
+    """Armature voltage, current and electrical power per joint (eqs. 3.100-3.112, 4.24-4.27).
+
+    The plant input is u = (N K_m / R) V (eq. 3.112 with the dissertation's
+    r = 1/N), so V = R u / (N K_m) (eq. 4.24). With L/R = 3.3 us neglected (as
+    eq. 3.108 does), the armature current is i = (V - K_m N q_dot) / R and the
+    power drawn is P = V i.
+    """
+    a = actuator
+    u = np.asarray(u, float)
+    q_dot = np.asarray(q_dot, float)
+    V = a.R * u / (a.N * a.K_m)
+    i = (V - a.K_m * a.N * q_dot) / a.R
+    return V, i, V * i
 
 
 # -- inertial data (Table A.1) ---------------------------------------------------

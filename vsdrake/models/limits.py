@@ -18,12 +18,12 @@ eq. 3.108; docs/limits.md says what that leaves out).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from vsdrake.errors import VsdrakeError
-from vsdrake.models.irb4600 import IRB4600_ACTUATOR, IRB4600_MAX_SPEED_DEG_S, ActuatorParameters
+from vsdrake.models.irb4600 import IRB4600_ACTUATOR, IRB4600_MAX_SPEED_DEG_S, ActuatorParameters, motor_electrics
 
 __all__ = [
     "LimitsError",
@@ -127,34 +127,19 @@ class JointLimits:
         a = self.actuator
         return np.minimum(self.current, self.torque / (a.N * a.K_m))
 
+    def _mapped(self, f) -> "JointLimits":
+        """These limits with ``f`` applied to every per-joint array (checked again)."""
+        arrays = ("speed", "torque", "current", "voltage", "acceleration", "speed_band")
+        return replace(self, **{k: None if getattr(self, k) is None else f(getattr(self, k)) for k in arrays})
+
     def tiled(self, n_robots: int) -> "JointLimits":
         """The same limits for ``n_robots`` arms (arrays of 6 n_robots)."""
-        t = lambda v: None if v is None else np.tile(v, n_robots)  # noqa: E731
-        return JointLimits(
-            name=self.name,
-            speed=t(self.speed),
-            torque=t(self.torque),
-            current=t(self.current),
-            voltage=t(self.voltage),
-            acceleration=t(self.acceleration),
-            speed_band=t(self.speed_band),
-            actuator=self.actuator,
-        )
+        return self._mapped(lambda v: np.tile(v, n_robots))
 
     def joints(self, index) -> "JointLimits":
         """The limits of the joints ``index`` (an int or a sequence), e.g. ``joints(0)`` for axis 1 alone."""
         i = np.atleast_1d(index)
-        t = lambda v: None if v is None else v[i]  # noqa: E731
-        return JointLimits(
-            name=self.name,
-            speed=t(self.speed),
-            torque=t(self.torque),
-            current=t(self.current),
-            voltage=t(self.voltage),
-            acceleration=t(self.acceleration),
-            speed_band=t(self.speed_band),
-            actuator=self.actuator,
-        )
+        return self._mapped(lambda v: v[i])
 
     def as_dict(self) -> dict:
         """The limits in the units of the YAML block (deg/s, N m, A, V, deg/s^2)."""
@@ -308,7 +293,7 @@ def saturate_motor(u_cmd, q_dot, limits: JointLimits):
     q_dot = np.asarray(q_dot, float)
     k = a.K_m * a.N
     emf = k * q_dot
-    i_cmd = (a.R * u_cmd / k - emf) / a.R
+    V_cmd, i_cmd, _ = motor_electrics(u_cmd, q_dot, a)
     i_max = limits.current_effective
     up = np.clip((limits.speed - q_dot) / limits.speed_band, -1.0, 1.0)
     down = np.clip((limits.speed + q_dot) / limits.speed_band, -1.0, 1.0)
@@ -318,7 +303,7 @@ def saturate_motor(u_cmd, q_dot, limits: JointLimits):
     active = (i != i_cmd) | (V != V_free)
     i = np.where(active, (V - emf) / a.R, i_cmd)
     u = np.where(active, k * V / a.R, u_cmd)  # the command itself where nothing limits it (bit for bit)
-    V = np.where(active, V, a.R * u_cmd / k)
+    V = np.where(active, V, V_cmd)
     return u, V, i, active
 
 
@@ -332,10 +317,8 @@ def limit_fractions(q_dot, u, limits: JointLimits) -> dict:
     if n % limits.speed.size:
         raise LimitsError(f"{n} joints do not match limits of {limits.speed.size} joints (or a whole number of arms)")
     lim = limits.tiled(n // limits.speed.size) if n != limits.speed.size else limits
-    k = a.K_m * a.N
-    V = a.R * u / k
-    i = (V - k * q_dot) / a.R
-    torque = k * i
+    V, i, _ = motor_electrics(u, q_dot, a)
+    torque = a.K_m * a.N * i
     return {
         "speed": (np.abs(q_dot).max(axis=0) / lim.speed).tolist(),
         "torque": (np.abs(torque).max(axis=0) / lim.torque).tolist(),

@@ -38,18 +38,22 @@ POSITION_BAND_MM = 1.0
 FEATURE_BAND_PX = 0.5
 
 
-def limit_metrics(t, state, actuation, power, rows, scenario, *, position_error_m, feature_error_px) -> dict:
-    """What the limits study reports for the moving robot (``rows`` of the 12 joints), with any ``limits``.
+def limit_metrics(dut, series, robot: str, scenario, *, position_error_m) -> dict:
+    """What the limits study reports for the moving ``robot`` ("tool_robot" or "camera_robot"), with any ``limits``.
 
     Peak speed, joint torque (N K_m i), current and voltage are fractions of the irb4600 limits whatever the run's
     limits (so an ideal run shows how far beyond a real IRB 4600 it goes); energy is eq. (4.19)'s
-    sum int V i dt of the moving robot's six motors (J, regenerated energy counted negative).
+    sum int V i dt of the moving robot's six motors (J, regenerated energy counted negative). The feature band
+    is measured against the final target (with limits the desired features follow the planned move).
     """
+    t = series["t"]
     limits = resolve_limits(scenario.limits)
-    q_dot = state[:, 6:12]
-    u = actuation[:, rows]
+    rows = slice(6, 12) if robot == "tool_robot" else slice(0, 6)
+    q_dot = series[f"{robot}.state"][:, 6:12]
+    u = series["actuation"][:, rows]
     fractions = limit_fractions(q_dot, u, limits or IRB4600_LIMITS)
-    energy = float(np.trapezoid(power[:, rows].sum(axis=1), t)) if len(t) > 1 else 0.0
+    energy = float(np.trapezoid(series["electrical_power"][:, rows].sum(axis=1), t)) if len(t) > 1 else 0.0
+    feature_error_px = np.abs(series["image_features"] - series["desired_features"][-1]).max(axis=1)
     t_mm = time_in_band(t, np.asarray(position_error_m) * 1e3, POSITION_BAND_MM)
     t_px = time_in_band(t, feature_error_px, FEATURE_BAND_PX)
     out = {
@@ -65,6 +69,7 @@ def limit_metrics(t, state, actuation, power, rows, scenario, *, position_error_
         "limits_note": "peak |q_dot|, |N K_m i|, |i|, |V| of the moving robot as fractions of the irb4600 limits "
         "(docs/limits.md) whatever the run's limits; time_to_1mm_s / time_to_0_5px_s: from when the position "
         "error / the largest feature error stays within the band",
+        "feedforward_move": _move_metrics(dut),
     }
     return out
 
@@ -244,18 +249,7 @@ def tool_metrics(dut, series, scenario: ToolScenario, wall: float) -> dict:
         "camera_fps": dut.camera_fps,
         # a frame the detector misses is NaN for one sample; stability is about the joints and the end
         "stable": bool(is_stable(q) and is_stable(series["q_feedback"]) and np.isfinite(feat_err[-1])),
-        **limit_metrics(
-            t,
-            series["tool_robot.state"],
-            series["actuation"],
-            series["electrical_power"],
-            slice(6, 12),
-            scenario,
-            position_error_m=err,
-            # against the final target (with limits the desired features follow the planned move)
-            feature_error_px=np.abs(series["image_features"] - series["desired_features"][-1]).max(axis=1),
-        ),
-        "feedforward_move": _move_metrics(dut),
+        **limit_metrics(dut, series, "tool_robot", scenario, position_error_m=err),
         "wall_time_s": float(wall),
         "sim_time_s": float(scenario.duration),
         "real_time_factor": float(scenario.duration / wall) if wall > 0 else None,
@@ -349,17 +343,7 @@ def visual_metrics(dut, series, scenario, wall) -> dict:
         "dls_damping": {"max": float(series["damping"][:, 0].max()), "final": float(series["damping"][-1, 0])},
         "dls_measure": _dls_measure(scenario, series),
         "stable": bool(is_stable(q) and np.isfinite(e_norm[-1])),
-        **limit_metrics(
-            t,
-            series["camera_robot.state"],
-            series["actuation"],
-            series["electrical_power"],
-            slice(0, 6),
-            scenario,
-            position_error_m=pos_err,
-            feature_error_px=np.abs(series["image_features"] - series["desired_features"][-1]).max(axis=1),
-        ),
-        "feedforward_move": _move_metrics(dut),
+        **limit_metrics(dut, series, "camera_robot", scenario, position_error_m=pos_err),
         "wall_time_s": float(wall),
         "sim_time_s": float(scenario.duration),
         "real_time_factor": float(scenario.duration / wall) if wall > 0 else None,

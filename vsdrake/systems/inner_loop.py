@@ -12,7 +12,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from vsdrake.errors import InvalidArgumentError
-from vsdrake.models.irb4600 import IRB4600_ACTUATOR, ActuatorParameters
+from vsdrake.models.irb4600 import IRB4600_ACTUATOR, ActuatorParameters, motor_electrics
 from vsdrake.models.limits import JointLimits, saturate_motor
 
 __all__ = [
@@ -93,22 +93,6 @@ class FeedbackLinearization(LeafSystem):
         # h = C(q, q_dot) q_dot + g(q) + D q_dot (eq. 5.4); Drake's tau_g is the *applied* gravity force.
         tau = M @ v_cmd + Cv - tau_g + self._damping * x[self._nq :]
         output.SetFromVector(self._B_pinv @ tau)
-
-
-def motor_electrics(u, q_dot, actuator: ActuatorParameters = IRB4600_ACTUATOR):
-    """Armature voltage, current and electrical power per joint (eqs. 3.100-3.112, 4.24-4.27).
-
-    The plant input is u = (N K_m / R) V (eq. 3.112 with the dissertation's
-    r = 1/N), so V = R u / (N K_m) (eq. 4.24). With L/R = 3.3 us neglected (as
-    eq. 3.108 does), the armature current is i = (V - K_m N q_dot) / R and the
-    power drawn is P = V i.
-    """
-    a = actuator
-    u = np.asarray(u, float)
-    q_dot = np.asarray(q_dot, float)
-    V = a.R * u / (a.N * a.K_m)
-    i = (V - a.K_m * a.N * q_dot) / a.R
-    return V, i, V * i
 
 
 class ActuatorModel(LeafSystem):
