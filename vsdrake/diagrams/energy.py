@@ -16,6 +16,7 @@ from vsdrake.control.metrics import time_in_band
 from vsdrake.diagrams.inner_loop import build_inner_loop, controller_model
 from vsdrake.diagrams.simulation import make_simulator, simulator_config
 from vsdrake.errors import InvalidArgumentError
+from vsdrake.models.irb4600 import motor_electrics
 from vsdrake.models.limits import resolve_limits
 from vsdrake.models.scene import load_scene
 from vsdrake.search.energy import (
@@ -27,7 +28,6 @@ from vsdrake.search.energy import (
     table_4_1_move,
 )
 from vsdrake.systems.feedforward import plan_feedforward
-from vsdrake.systems.inner_loop import motor_electrics
 
 __all__ = ["mass_matrix_diagonals", "simulate_move_energy", "table_4_1", "calibrated_scale"]
 

@@ -17,11 +17,11 @@ from vsdrake.control.metrics import settling_time, step_metrics, time_in_band
 from vsdrake.diagrams.inner_loop import build_inner_loop
 from vsdrake.diagrams.simulation import advance_recorded, make_simulator, simulator_config
 from vsdrake.kinematics import forward_kinematics
+from vsdrake.models.irb4600 import motor_electrics
 from vsdrake.models.limits import IRB4600_LIMITS, LimitsSpec, limit_fractions, resolve_limits
 from vsdrake.models.scene import load_scene
 from vsdrake.scenarios.base import Scenario
 from vsdrake.scenarios.output import save_figure, write_metrics, write_timeseries
-from vsdrake.systems.inner_loop import motor_electrics
 
 __all__ = ["InnerLoopStepScenario", "InnerLoopRun", "t_inner_step"]
 
@@ -100,7 +100,7 @@ def _simulate(config: InnerLoopStepScenario, scene, meshcat=None):
     logs = {
         name: LogVectorOutput(inner.GetOutputPort(name), builder, config.log_period)
         # The motor electrics are computed afterwards from the logged actuation and state
-        # (vsdrake.systems.inner_loop.motor_electrics, the ActuatorModel's own function),
+        # (vsdrake.models.irb4600.motor_electrics, the ActuatorModel's own function),
         # so that no Python callback runs during the simulation.
         for name in ("camera_robot.state", "tool_robot.state", "actuation")
     }
