@@ -57,8 +57,8 @@ def test_view_wait_serves_until_ctrl_c(monkeypatch, capsys, meshcat):
 @pytest.mark.parametrize(
     "argv, match",
     [
-        (["view", "--duration", "0"], "--duration must be > 0 s; got 0.0"),
-        (["view", "--fps", "-3"], "--fps must be > 0"),
+        (["view", "--duration", "0"], "--duration must be in (0, 600] s; got 0.0"),
+        (["view", "--fps", "-3"], "--fps must be in (0, 240]"),
         (["view", "--scene", "no/such/scene.yaml"], "no such file"),
         (["view", "--duration", "abc"], "invalid float value: 'abc'"),
         (["frobnicate"], "invalid choice: 'frobnicate'"),

@@ -19,18 +19,26 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-import yaml
-
-from vsdrake.config import ConfigError
+from vsdrake.config import ConfigError, read_yaml_file, short_repr
 from vsdrake.diagrams.scene import build_scene, demo_trajectory, record_scene_animation
-from vsdrake.errors import InvalidArgumentError
+from vsdrake.errors import InvalidArgumentError, VsdrakeError
 from vsdrake.models.scene import load_scene
 from vsdrake.scenarios.claims import collect_claims, format_claims
 from vsdrake.scenarios.output import save_recording
 from vsdrake.scenarios.registry import descriptions, get_scenario, parse_set
 from vsdrake.sweeps import commands as sweep_commands
 
-__all__ = ["Subcommand", "Scenario", "SUBCOMMANDS", "SCENARIOS", "subcommand", "build_parser", "main", "run_view"]
+__all__ = [
+    "Subcommand",
+    "Scenario",
+    "SUBCOMMANDS",
+    "SCENARIOS",
+    "subcommand",
+    "build_parser",
+    "main",
+    "run_view",
+    "check_view_options",
+]
 
 
 @dataclass(frozen=True)
@@ -107,7 +115,7 @@ def main(argv=None, *, meshcat=None) -> int:
     args._meshcat = meshcat
     try:
         return int(args._run(args))
-    except (ValueError, OSError) as e:  # bad scene, unwritable --html, ...
+    except (VsdrakeError, ValueError, OSError) as e:  # bad scene, unwritable --html, ...
         parser.exit(2, f"vsdrake {args.command}: error: {e}\n")
     return 2  # pragma: no cover
 
@@ -144,6 +152,47 @@ def _configure_view(p: argparse.ArgumentParser) -> None:
     marker.add_argument("--no-third-marker", dest="third_marker", action="store_false", help="hide I3")
 
 
+#: ``view``'s bounds: a recording holds every body's transform per frame (memory grows with the frames).
+VIEW_MAX_DURATION_S = 600.0
+VIEW_MAX_FPS = 240.0
+VIEW_MAX_FRAMES = 20_000
+#: Unprivileged TCP ports (below 1024 needs root; Meshcat's own default range starts at 7000).
+PORT_RANGE = (1024, 65535)
+
+
+def check_view_options(duration, fps, port) -> None:
+    """Raise InvalidArgumentError unless ``view``'s duration, fps and port are within their bounds."""
+    for name, value, high, unit in (
+        ("--duration", duration, VIEW_MAX_DURATION_S, " s"),
+        ("--fps", fps, VIEW_MAX_FPS, ""),
+    ):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not (0 < value <= high):
+            raise InvalidArgumentError(f"{name} must be in (0, {high:g}]{unit}; got {value!r}")
+    if duration * fps > VIEW_MAX_FRAMES:
+        raise InvalidArgumentError(
+            f"--duration {duration:g} s at --fps {fps:g} is {duration * fps:.0f} frames, more than the "
+            f"{VIEW_MAX_FRAMES} a Meshcat recording holds comfortably; lower one of them"
+        )
+    if port is not None and (
+        isinstance(port, bool) or not isinstance(port, int) or not PORT_RANGE[0] <= port <= PORT_RANGE[1]
+    ):
+        raise InvalidArgumentError(
+            f"--port must be an unprivileged TCP port in [{PORT_RANGE[0]}, {PORT_RANGE[1]}]; got {port!r}"
+        )
+
+
+def _start_meshcat(port: int | None):
+    """Meshcat on ``port`` (default: the first free one from 7000); InvalidArgumentError if it cannot serve there."""
+    from pydrake.geometry import Meshcat, MeshcatParams, StartMeshcat
+
+    if port is None:
+        return StartMeshcat()
+    try:
+        return Meshcat(MeshcatParams(port=port))
+    except RuntimeError as e:  # the port is taken
+        raise InvalidArgumentError(f"--port {port}: Meshcat cannot serve there ({str(e).splitlines()[0]})") from None
+
+
 def run_view(
     scene=None,
     meshcat=None,
@@ -163,16 +212,11 @@ def run_view(
     tool robot from out of view to q_T_target), publishes the recording,
     optionally writes it as static HTML, and returns unless ``wait``.
     """
-    from pydrake.geometry import Meshcat, StartMeshcat
-
     out = sys.stdout if out is None else out
-    if not (duration > 0):
-        raise InvalidArgumentError(f"--duration must be > 0 s; got {duration}")
-    if not (fps > 0):
-        raise InvalidArgumentError(f"--fps must be > 0; got {fps}")
+    check_view_options(duration, fps, port)
     scene = load_scene(scene) if (scene is None or isinstance(scene, (str, Path))) else scene
     if meshcat is None:
-        meshcat = Meshcat(port) if port is not None else StartMeshcat()
+        meshcat = _start_meshcat(port)
     print(f"Meshcat: {meshcat.web_url()}", file=out, flush=True)
     meshcat.Delete()
     meshcat.DeleteRecording()
@@ -258,9 +302,7 @@ def scenario_options(args) -> dict:
     from_file = {}
     if args.scenario_file is not None:
         path = Path(args.scenario_file)
-        if not path.is_file():
-            raise ConfigError(f"--scenario-file {path}: no such file")
-        data = yaml.safe_load(path.read_text()) or {}
+        data = read_yaml_file(path, "--scenario-file") or {}
         if not isinstance(data, dict):
             raise ConfigError(f"--scenario-file {path}: expected a mapping of option: value, got {type(data).__name__}")
         from_file = data
@@ -288,6 +330,13 @@ def scenario_options(args) -> dict:
         if key in options and options[key] != value:
             raise ConfigError(f"conflicting options: {typed} and --set {key}={options[key]}; give one")
         options[key] = value
+    for key in sorted(set(from_file) & set(options)):
+        if from_file[key] != options[key]:  # the documented layering, said out loud
+            print(
+                f"note: {key}={short_repr(options[key])} from the command line replaces --scenario-file's "
+                f"{key}: {short_repr(from_file[key])}",
+                file=sys.stderr,
+            )
     return {**from_file, **options}
 
 

@@ -242,7 +242,7 @@ def test_samples_of_a_deterministic_run_are_rejected():
 
 
 def test_load_sweep_file_errors(tmp_path):
-    with pytest.raises(SweepError, match=r"no such sweep file"):
+    with pytest.raises(SweepError, match=r"no such file"):
         load_sweep(tmp_path / "missing.yaml")
     bad = tmp_path / "bad.yaml"
     bad.write_text("scenario: [unclosed\n")

@@ -77,12 +77,22 @@ def wrap_to_pi(x):
     return np.where(y == -np.pi, np.pi, y)
 
 
+#: How far a homogeneous transform's bottom row may be from [0, 0, 0, 1] (rounding only).
+_BOTTOM_TOL = 1e-9
+
+
 def _validate_pose(X) -> np.ndarray:
     X = np.asarray(X, dtype=float)
     if X.ndim < 2 or X.shape[-2:] != (4, 4):
         raise InvalidPoseError(f"pose must have shape (..., 4, 4); got shape {X.shape}")
     if not np.all(np.isfinite(X)):
         raise InvalidPoseError("pose contains non-finite values (NaN or inf)")
+    bottom = X[..., 3, :]
+    if np.any(np.abs(bottom - [0.0, 0.0, 0.0, 1.0]) > _BOTTOM_TOL):
+        raise InvalidPoseError(
+            "pose is not a homogeneous transform: its bottom row must be [0, 0, 0, 1]; got "
+            f"{np.array2string(bottom.reshape(-1, 4)[np.argmax(np.abs(bottom.reshape(-1, 4) - [0, 0, 0, 1]).max(-1))])}"
+        )
     R = X[..., :3, :3]
     err = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max(axis=(-1, -2))
     det = np.linalg.det(R)
@@ -461,7 +471,10 @@ def _check_pose_scalar(X):
     if len(rows) != 4 or any(len(r) != 4 for r in rows):
         _validate_pose(X)
     flat = rows[0] + rows[1] + rows[2]
-    if not all(math.isfinite(v) for v in flat):
+    b0, b1, b2, b3 = rows[3]
+    if not all(math.isfinite(v) for v in flat) or not (
+        abs(b0) <= _BOTTOM_TOL and abs(b1) <= _BOTTOM_TOL and abs(b2) <= _BOTTOM_TOL and abs(b3 - 1.0) <= _BOTTOM_TOL
+    ):  # NaN compares False: also caught here
         _validate_pose(X)
     (r00, r01, r02, _), (r10, r11, r12, _), (r20, r21, r22, _) = rows[0], rows[1], rows[2]
     # a = n x s to 1e-6 and unit columns imply a proper rotation.

@@ -14,12 +14,19 @@ import functools
 import importlib
 from importlib import resources
 
-import yaml
-
-from vsdrake.config import ConfigError
+from vsdrake.config import ConfigError, parse_yaml, short_repr
 from vsdrake.scenarios.base import Claim, Scenario
 
-__all__ = ["KINDS", "catalog", "descriptions", "get_scenario", "parse_set", "scenarios", "scenarios_of"]
+__all__ = [
+    "KINDS",
+    "catalog",
+    "descriptions",
+    "get_scenario",
+    "MAX_SET_CHARS",
+    "parse_set",
+    "scenarios",
+    "scenarios_of",
+]
 
 #: kind -> "module:Class" of its Scenario.
 KINDS = {
@@ -40,7 +47,7 @@ _ENTRY_KEYS = {"kind", "description", "defaults", "claims", "dissertation", "fig
 def catalog() -> dict:
     """The parsed ``catalog.yaml``: name -> entry (checked: known kinds and keys)."""
     text = resources.files("vsdrake.scenarios").joinpath("catalog.yaml").read_text()
-    entries = yaml.safe_load(text)
+    entries = parse_yaml(text, "vsdrake/scenarios/catalog.yaml")
     for name, entry in entries.items():
         if entry.get("kind") not in KINDS:
             raise ConfigError(f"catalog entry {name}: kind must be one of {sorted(KINDS)}; got {entry.get('kind')!r}")
@@ -86,12 +93,27 @@ def scenarios_of(cls: type[Scenario]) -> dict[str, Scenario]:
     return {n: s for n in names if isinstance(s := get_scenario(n), cls)}
 
 
+#: The longest ``--set`` value (characters): the longest real one, a 4x4 pose, has about 150.
+MAX_SET_CHARS = 10_000
+
+
 def parse_set(items) -> dict:
-    """``["key=value", ...]`` -> {key: yaml.safe_load(value)}."""
+    """``["key=value", ...]`` -> {key: value as YAML} (:func:`vsdrake.config.parse_yaml`: bounded, YAML 1.2
+    floats). A key given twice must have the same value both times."""
     out = {}
     for item in items or []:
         if "=" not in item:
-            raise ConfigError(f"--set takes key=value; got {item!r}")
-        key, value = item.split("=", 1)
-        out[key.strip()] = yaml.safe_load(value)
+            raise ConfigError(f"--set takes key=value; got {short_repr(item)}")
+        key, text = item.split("=", 1)
+        key = key.strip()
+        if not key.isidentifier():
+            raise ConfigError(f"--set {short_repr(key)}=...: the key must be an option name such as zeta or duration")
+        if len(text) > MAX_SET_CHARS:
+            raise ConfigError(f"--set {key}: a value of {len(text)} characters exceeds the limit of {MAX_SET_CHARS}")
+        value = parse_yaml(text, f"--set {key}")
+        if key in out and out[key] != value:
+            raise ConfigError(
+                f"conflicting options: --set {key}={short_repr(out[key])} and --set {key}={short_repr(value)}; give one"
+            )
+        out[key] = value
     return out

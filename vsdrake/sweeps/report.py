@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from vsdrake.config import from_dict as typed
+from vsdrake.config import read_yaml_file
 from vsdrake.sweeps import store
 from vsdrake.sweeps.spec import ReportSpec, SweepError, SweepFile, normalise_name
 
@@ -44,11 +45,9 @@ class Report:
 
 def _report_spec(directory: Path) -> tuple[ReportSpec, str | None]:
     """The sweep file's report block (and a warning instead when it cannot be read)."""
-    import yaml
-
     path = directory / store.SWEEP_COPY
     try:
-        data = yaml.safe_load(path.read_text()) if path.is_file() else {}
+        data = read_yaml_file(path, "sweep file") if path.is_file() else {}
         return typed(SweepFile, normalise_name(data or {"scenario": "?"})).report, None
     except Exception as e:  # noqa: BLE001 - an old or hand-edited sweep.yaml: report without its report block
         return ReportSpec(), f"the report block of {path} was not used: {e}"

@@ -345,8 +345,9 @@ def run_sweep(
         to ``out`` for the checks made before the first task runs.
     """
     stream = sys.stderr if stream is None else stream
-    text = _sweep_text(sweep, sweep_text)
-    sweep, tasks = plan(sweep, studies=studies, code_version=code_version)
+    sweep_path = sweep
+    sweep, tasks = plan(sweep, studies=studies, code_version=code_version)  # a bad file fails here, by name
+    text = _sweep_text(sweep_path, sweep_text)
     out = Path(out)
     previous = _check_out_dir(out, sweep)
     scenarios = sorted({t.scenario for t in tasks})

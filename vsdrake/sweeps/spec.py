@@ -36,9 +36,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
-from vsdrake.config import ConfigError
+from vsdrake.config import ConfigError, read_yaml_file
 from vsdrake.config import from_dict as _typed
 from vsdrake.plain import to_plain
 from vsdrake.resources import data_dir
@@ -556,12 +555,10 @@ def sweep_from_dict(data: dict, name: str = "sweep") -> SweepFile:
 def load_sweep(path) -> SweepFile:
     """Load and validate sweep file ``path`` (the sweep's name defaults to the file's stem)."""
     path = Path(path)
-    if not path.is_file():
-        raise SweepError(f"{path}: no such sweep file")
     try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as e:
-        raise SweepError(f"{path}: not valid YAML: {e}") from None
+        data = read_yaml_file(path, "sweep file")
+    except ConfigError as e:
+        raise SweepError(str(e)) from None
     try:
         return sweep_from_dict(data if data is not None else {}, name=path.stem)
     except ConfigError as e:
