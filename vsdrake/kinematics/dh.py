@@ -104,7 +104,13 @@ IRB4600 = RobotParameters()
 
 def validate_q(q, name: str = "q") -> np.ndarray:
     """Return ``q`` as a float array of shape (..., 6), or raise InvalidJointError."""
-    q = np.asarray(q, dtype=float)
+    try:
+        q = np.asarray(q, dtype=float)
+    except (TypeError, ValueError) as e:  # strings, ragged nesting, None inside
+        raise InvalidJointError(
+            f"{name} must be an array of numbers of shape (..., 6) (six joint angles in radians); got {type(q).__name__}"
+            f" that numpy cannot read as one ({str(e).split('.')[0]})"
+        ) from None
     if q.ndim == 0 or q.shape[-1] != 6:
         raise InvalidJointError(f"{name} must have shape (..., 6) (six joint angles in radians); got shape {q.shape}")
     if not np.all(np.isfinite(q)):
