@@ -35,13 +35,18 @@ class Bound:
 
     def text(self) -> str:
         unit = f" {self.unit}" if self.unit else ""
-        return f"{'[' if self.closed_low else '('}{self.low:g}, {self.high:g}]{unit}"
+        low, high = (f"{x}" if isinstance(x, int) else f"{x:g}" for x in (self.low, self.high))
+        return f"{'[' if self.closed_low else '('}{low}, {high}]{unit}"
 
 
 _HOUR = 3600.0
 _SIM_TIME = Bound(0.0, _HOUR, "s", "one simulated hour is already hours of wall time and 3.6 M logged samples")
 _TIME_CONSTANT = Bound(
-    1e-4, 10.0, "s", "a loop time constant between the 0.1 ms of the drive's current loop and 10 s", closed_low=True
+    1e-4,
+    10.0,
+    "s",
+    "a loop time constant; 0.1 ms is 1/20 of the 2 ms controller period and 1/33 of the motors' L/R = 3.3 ms",
+    closed_low=True,
 )
 _ANGLE = Bound(-360.0, 360.0, "deg", "one turn either way; Table A.2's joint ranges are within +-400 deg", True)
 _FRAMES = Bound(1, 1000, "frames", "1000 frames are 33 s of the ZED 2 at 30 fps, more than any run", True)

@@ -5,6 +5,7 @@ Each case is the probe's input; the test asserts the specific vsdrake error and 
 
 import math
 import socket
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -255,3 +256,11 @@ def test_oversized_yaml_and_set_values_are_refused(tmp_path):
 def test_every_error_here_is_a_vsdrake_error():
     for error in (ConfigError, OutOfBoundsError, SweepError, InvalidPoseError, InvalidArgumentError):
         assert issubclass(error, VsdrakeError)
+
+
+def test_docs_reliability_lists_every_bound():
+    text = (Path(__file__).resolve().parents[2] / "docs" / "reliability.md").read_text()
+    for name, bound in OPTION_BOUNDS.items():
+        row = next((line for line in text.splitlines() if f"`{name}`" in line and line.startswith("|")), None)
+        assert row is not None, name
+        assert f"| {bound.text()} | {bound.why} |" in row, name
