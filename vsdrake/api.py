@@ -16,6 +16,7 @@ run's logged series in memory.
 from __future__ import annotations
 
 import io
+import sys
 import tempfile
 from contextlib import nullcontext, redirect_stdout
 from pathlib import Path
@@ -88,6 +89,8 @@ def run(
         )
     buffer = io.StringIO()
     with redirect_stdout(buffer) if quiet else nullcontext():
-        result = run_scenario(name, out=out, meshcat=meshcat, options=options)
+        result = run_scenario(
+            name, out=out, meshcat=meshcat, options=options, progress_stream=None if quiet else sys.stderr
+        )
     result.log = buffer.getvalue()
     return result

@@ -23,8 +23,9 @@ from vsdrake.config import ConfigError, read_yaml_file, short_repr
 from vsdrake.diagrams.scene import build_scene, demo_trajectory, record_scene_animation
 from vsdrake.errors import InvalidArgumentError, VsdrakeError
 from vsdrake.models.scene import load_scene
+from vsdrake.progress import reporting as progress_reporting
 from vsdrake.scenarios.claims import collect_claims, format_claims
-from vsdrake.scenarios.output import save_recording
+from vsdrake.scenarios.output import prepare_out, record_outputs, save_recording, snapshot
 from vsdrake.scenarios.registry import descriptions, get_scenario, parse_set
 from vsdrake.sweeps import commands as sweep_commands
 
@@ -340,8 +341,11 @@ def scenario_options(args) -> dict:
     return {**from_file, **options}
 
 
-def run_scenario(name, *, out=None, meshcat=None, options=None, stream=None):
-    """Run registered scenario ``name`` with ``options``; write its outputs to ``out``; print a summary and its claims.
+def run_scenario(name, *, out=None, meshcat=None, options=None, stream=None, progress_stream=None):
+    """Run registered scenario ``name`` with ``options``; write its outputs to ``out``; print a summary: the
+    metrics, every file written and each claim's PASS / FAIL. ``progress_stream``: where the progress of a
+    long run goes (:mod:`vsdrake.progress`; None: nowhere). ``out`` is checked first
+    (:func:`~vsdrake.scenarios.output.prepare_out`).
 
     Returns the :class:`~vsdrake.scenarios.base.Result` (``claims`` judged).
     """
@@ -349,7 +353,10 @@ def run_scenario(name, *, out=None, meshcat=None, options=None, stream=None):
     scenario = get_scenario(name)
     config = scenario.configure(options)  # every option checked before anything runs
     out = Path(out) if out is not None else Path("results") / name
-    result = scenario.run(config, out=out, meshcat=meshcat)
+    prepare_out(out, name, stream)  # writable, not another scenario's; this scenario's stale files removed
+    before = snapshot(out)
+    with progress_reporting(progress_stream, name):
+        result = scenario.run(config, out=out, meshcat=meshcat)
     metrics = result.metrics
     keys = ("settling_time_s", "overshoot_pct", "steady_state_error", "stable", "wall_time_s", "sim_time_s")
     print(
@@ -361,8 +368,11 @@ def run_scenario(name, *, out=None, meshcat=None, options=None, stream=None):
         ),
         file=stream,
     )
-    print(f"wrote {out}/metrics.json", file=stream)
     result.claims = collect_claims(name, metrics, options)
+    written = record_outputs(out, name, before)
+    print(f"wrote {len(written)} file(s) to {out}:", file=stream)
+    for path in written:
+        print(f"  {path.relative_to(out).as_posix()}", file=stream)
     print(format_claims(result.claims), file=stream)
     return result
 
@@ -378,7 +388,11 @@ def _cmd_run(args) -> int:
         meshcat = StartMeshcat()
         print(f"Meshcat: {meshcat.web_url()}", flush=True)
     result = run_scenario(
-        args.name, out=args.out, meshcat=meshcat if args.meshcat or args._meshcat else None, options=options
+        args.name,
+        out=args.out,
+        meshcat=meshcat if args.meshcat or args._meshcat else None,
+        options=options,
+        progress_stream=sys.stderr,
     )
     if args.check and result.claims and not result.claims_passed:
         print(f"{args.name}: a claim failed (--check)", file=sys.stderr)

@@ -24,6 +24,7 @@ from vsdrake.diagrams.scene import set_scene_positions
 from vsdrake.diagrams.stereo_rig import build_stereo_rig, stereo_images
 from vsdrake.errors import InvalidArgumentError
 from vsdrake.models.scene import load_scene
+from vsdrake.progress import report as progress_report
 from vsdrake.search.algorithm import field_sigma
 from vsdrake.search.environment import default_search_camera, estimate_pictures_from_images
 from vsdrake.vision.noise import add_image_noise
@@ -117,4 +118,8 @@ class RenderedEnvironment:
             "render_s": t1 - t0,
             "estimate_s": time.perf_counter() - t1,
         }
+        progress_report(
+            f"rendered node {index}: sigma {sigma_a:.3g} (field {sigma:.3g}), N = {int(N)} "
+            f"[{len(self.records)} node(s) rendered]"
+        )
         return int(N)

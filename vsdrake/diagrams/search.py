@@ -33,6 +33,7 @@ from vsdrake.diagrams.simulation import make_simulator, simulator_config
 from vsdrake.diagrams.stereo_rig import add_stereo_rig
 from vsdrake.errors import InvalidArgumentError, InvalidTypeError
 from vsdrake.models.scene import load_scene
+from vsdrake.progress import periodic as progress_periodic
 from vsdrake.search.algorithm import CameraSearch, SearchConfig, SearchResult
 from vsdrake.search.energy import EnergyModel, energy_matrix
 from vsdrake.search.environment import default_search_camera
@@ -301,7 +302,11 @@ def simulate_camera_search(
     sim = make_simulator(diagram, ctx, simulator_config(accuracy, max_step_size=max_step))
     done_port = diagram.GetOutputPort("search_done")
 
+    tick = progress_periodic("search simulated t =", max_time)
+
     def monitor(root):
+        if tick is not None:
+            tick(root.get_time())
         return (
             EventStatus.ReachedTermination(diagram, "search done")
             if done_port.Eval(root)[0] > 0.5

@@ -13,10 +13,11 @@ import time
 from collections.abc import Callable, Sequence
 
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import LogVectorOutput
 
 from vsdrake.errors import InvalidArgumentError
+from vsdrake.progress import periodic as progress_periodic
 
 __all__ = [
     "DEFAULT_LOG_PERIOD",
@@ -67,8 +68,20 @@ def advance_recorded(simulator, duration: float, meshcat=None) -> float:
     if meshcat is not None:
         meshcat.StartRecording()
     simulator.Initialize()
+    tick = progress_periodic("simulated t =", duration)
+    if tick is not None:  # progress on (vsdrake run): a line every few seconds of wall time
+
+        def monitor(context):
+            tick(context.get_time())
+            return EventStatus.Succeeded()
+
+        simulator.set_monitor(monitor)
     wall0 = time.perf_counter()
-    simulator.AdvanceTo(duration)
+    try:
+        simulator.AdvanceTo(duration)
+    finally:
+        if tick is not None:
+            simulator.clear_monitor()
     wall = time.perf_counter() - wall0
     if meshcat is not None:
         meshcat.StopRecording()
