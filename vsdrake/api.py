@@ -64,6 +64,7 @@ def run(
     zetas=None,
     method: str | None = None,
     quiet: bool = True,
+    video=None,
     **options,
 ) -> Result:
     """Run scenario ``name`` (see :func:`list_scenarios`) and return its :class:`Result`.
@@ -72,7 +73,8 @@ def run(
     the fields of its config); ``zetas`` (a number or a list) and ``method`` are the SISO cases' ``--zeta`` and
     ``--method``. A bad name or value raises a :class:`~vsdrake.errors.VsdrakeError` (``ConfigError`` for names
     and options) that lists the valid ones. ``out`` must be new or empty, so ``Result.plots`` are this run's
-    alone. ``quiet`` keeps the printed summary in ``Result.log`` instead of printing it.
+    alone. ``quiet`` keeps the printed summary in ``Result.log`` instead of printing it (and the progress of a
+    long run silent). ``video``: a ``.mp4`` / ``.avi`` path to film the run from a fixed viewpoint.
     """
     scenario = get_scenario(name)  # an unknown name: ConfigError with the valid names
     options = {k: v for k, v in options.items() if not (k in ("duration", "features") and v is None)}  # the defaults
@@ -90,7 +92,7 @@ def run(
     buffer = io.StringIO()
     with redirect_stdout(buffer) if quiet else nullcontext():
         result = run_scenario(
-            name, out=out, meshcat=meshcat, options=options, progress_stream=None if quiet else sys.stderr
+            name, out=out, meshcat=meshcat, options=options, progress_stream=None if quiet else sys.stderr, video=video
         )
     result.log = buffer.getvalue()
     return result

@@ -21,6 +21,7 @@ from typing import Callable
 
 from vsdrake.config import ConfigError, read_yaml_file, short_repr
 from vsdrake.diagrams.scene import build_scene, demo_trajectory, record_scene_animation
+from vsdrake.diagrams.video import VIDEO_FORMATS, write_video
 from vsdrake.errors import InvalidArgumentError, VsdrakeError
 from vsdrake.models.scene import load_scene
 from vsdrake.progress import reporting as progress_reporting
@@ -258,6 +259,13 @@ def _configure_run(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, default=None, help="output directory (default: results/<name>)")
     p.add_argument("--meshcat", action="store_true", help="visualise in Meshcat and publish a recording")
     p.add_argument(
+        "--video",
+        type=Path,
+        default=None,
+        metavar="FILE.mp4",
+        help="also render the run offscreen from a fixed viewpoint (.mp4 or .avi; robot-moving scenarios)",
+    )
+    p.add_argument(
         "--zeta", type=float, nargs="+", default=None, help="outer-loop damping ratio(s) (--set zetas=[...])"
     )
     p.add_argument("--method", default=None, help="controller variant, SISO scenarios (--set methods=[...])")
@@ -341,7 +349,17 @@ def scenario_options(args) -> dict:
     return {**from_file, **options}
 
 
-def run_scenario(name, *, out=None, meshcat=None, options=None, stream=None, progress_stream=None):
+def check_video(video, scenario) -> None:
+    """Refuse ``--video`` for a scenario that moves no robot, or a file type OpenCV does not write."""
+    if not scenario.films:
+        raise InvalidArgumentError(
+            f"--video: {scenario.name} moves no robot to film; --video applies to the tool, visual and inner-loop runs"
+        )
+    if Path(video).suffix not in VIDEO_FORMATS:
+        raise InvalidArgumentError(f"--video {video}: the file must end in one of {sorted(VIDEO_FORMATS)}")
+
+
+def run_scenario(name, *, out=None, meshcat=None, options=None, stream=None, progress_stream=None, video=None):
     """Run registered scenario ``name`` with ``options``; write its outputs to ``out``; print a summary: the
     metrics, every file written and each claim's PASS / FAIL. ``progress_stream``: where the progress of a
     long run goes (:mod:`vsdrake.progress`; None: nowhere). ``out`` is checked first
@@ -353,10 +371,15 @@ def run_scenario(name, *, out=None, meshcat=None, options=None, stream=None, pro
     scenario = get_scenario(name)
     config = scenario.configure(options)  # every option checked before anything runs
     out = Path(out) if out is not None else Path("results") / name
+    if video is not None:
+        check_video(video, scenario)
     prepare_out(out, name, stream)  # writable, not another scenario's; this scenario's stale files removed
     before = snapshot(out)
     with progress_reporting(progress_stream, name):
         result = scenario.run(config, out=out, meshcat=meshcat)
+        if video is not None:
+            m = result.motion
+            write_video(video, m["t"], m["q_V"], m["q_T"], scene=getattr(config, "scene", None))
     metrics = result.metrics
     keys = ("settling_time_s", "overshoot_pct", "steady_state_error", "stable", "wall_time_s", "sim_time_s")
     print(
@@ -370,9 +393,11 @@ def run_scenario(name, *, out=None, meshcat=None, options=None, stream=None, pro
     )
     result.claims = collect_claims(name, metrics, options)
     written = record_outputs(out, name, before)
+    if video is not None and out.resolve() not in Path(video).resolve().parents:
+        written.append(Path(video))
     print(f"wrote {len(written)} file(s) to {out}:", file=stream)
     for path in written:
-        print(f"  {path.relative_to(out).as_posix()}", file=stream)
+        print(f"  {path.relative_to(out).as_posix() if out in path.parents else path}", file=stream)
     print(format_claims(result.claims), file=stream)
     return result
 
@@ -381,6 +406,8 @@ def run_scenario(name, *, out=None, meshcat=None, options=None, stream=None, pro
 def _cmd_run(args) -> int:
     options = scenario_options(args)
     get_scenario(args.name).configure(options)  # a bad option fails before Meshcat starts
+    if args.video is not None:
+        check_video(args.video, get_scenario(args.name))
     meshcat = args._meshcat
     if args.meshcat and meshcat is None:
         from pydrake.geometry import StartMeshcat
@@ -393,6 +420,7 @@ def _cmd_run(args) -> int:
         meshcat=meshcat if args.meshcat or args._meshcat else None,
         options=options,
         progress_stream=sys.stderr,
+        video=args.video,
     )
     if args.check and result.claims and not result.claims_passed:
         print(f"{args.name}: a claim failed (--check)", file=sys.stderr)

@@ -77,6 +77,9 @@ class Result:
     out: Path | None = None
     claims: list = field(default_factory=list, repr=False)
     log: str = field(default="", repr=False)
+    #: {"t", "q_V", "q_T"} (samples x 6, rad): both robots' joints over the run, for ``--video``; None when the
+    #: run moves no robot (camera-search's closed form, a SISO family).
+    motion: dict | None = field(default=None, repr=False)
 
     @property
     def claims_passed(self) -> bool | None:
@@ -128,6 +131,8 @@ class Scenario(ABC):
     fixed: ClassVar[tuple[str, ...]] = ()
     #: Kind-specific catalog keys this kind reads.
     data_keys: ClassVar[tuple[str, ...]] = ()
+    #: Its runs fill :attr:`Result.motion` (so ``--video`` can film them).
+    films: ClassVar[bool] = False
 
     def __init__(self, name: str, description: str, defaults=None, claims=(), dissertation=None, **data):
         self.name = name

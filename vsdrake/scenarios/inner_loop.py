@@ -138,6 +138,7 @@ class InnerLoopRun(Scenario):
 
     Config = InnerLoopStepScenario
     fixed = ("name",)
+    films = True
 
     def run(self, config=None, *, out=None, meshcat=None):
         config = self.configure() if config is None else config
@@ -147,7 +148,10 @@ class InnerLoopRun(Scenario):
             write_metrics(out, metrics)
             write_timeseries(out, series["t"], {k: v for k, v in series.items() if k != "t"})
             _plot(out, series, metrics["end_effector"], config)
-        return self.result(config, metrics, series, out)
+        result = self.result(config, metrics, series, out)
+        q = series["q"]  # the plant's positions: the camera robot's six joints, then the tool robot's
+        result.motion = {"t": series["t"], "q_V": q[:, :6], "q_T": q[:, 6:12]}
+        return result
 
 
 def step_response(config: InnerLoopStepScenario, *, meshcat=None, scene=None) -> tuple[dict, dict]:

@@ -20,11 +20,13 @@ import numpy as np
 
 from vsdrake.config import ConfigError, check_choice
 from vsdrake.diagrams.tool_system import ToolScenario, simulate_tool
+from vsdrake.diagrams.video import annotate_recording
 from vsdrake.diagrams.visual_system import VisualScenario, simulate_visual
 from vsdrake.kinematics import JOINT_LIMITS, inverse_kinematics
+from vsdrake.maps.mimo import camera_pose
 from vsdrake.models.scene import DEFAULT_SCENE_PATH, Scene, load_scene
 from vsdrake.scenarios.base import Scenario
-from vsdrake.scenarios.mimo_metrics import derived_metrics, tool_metrics, visual_metrics
+from vsdrake.scenarios.mimo_metrics import derived_metrics, tool_metrics, tool_poses, visual_metrics
 from vsdrake.scenarios.mimo_plots import plot_tool_run, plot_visual_run
 from vsdrake.scenarios.output import save_recording, write_metrics, write_timeseries
 from vsdrake.scenarios.registry import get_scenario
@@ -103,6 +105,7 @@ class _MimoRun(Scenario):
     """What the tool and visual kinds share: options -> diagram parameters, run, outputs."""
 
     exclusive = (("scene", "scene_file"),)
+    films = True
 
     def configure(self, overrides=None):
         options = super().configure(overrides)
@@ -127,6 +130,9 @@ class _MimoRun(Scenario):
         metrics.update(scenario=self.name, features=options.features, dissertation_claims=self.dissertation)
         if self.name.endswith("-printed"):
             _printed_flags(self.name, metrics, dut)
+        motion = self._motion(dut, series)
+        if meshcat is not None:  # frame the cell, draw the frustum and the path (docs/architecture.md)
+            annotate_recording(meshcat, scenario.scene, path_points=self._path(dut, series), plant=dut.plant)
         if out is not None:
             out = Path(out)
             out.mkdir(parents=True, exist_ok=True)
@@ -135,7 +141,9 @@ class _MimoRun(Scenario):
             plot(out)
             if meshcat is not None:
                 save_recording(out, meshcat)
-        return self.result(options, metrics, series, out)
+        result = self.result(options, metrics, series, out)
+        result.motion = motion
+        return result
 
 
 class ToolRun(_MimoRun):
@@ -172,6 +180,16 @@ class ToolRun(_MimoRun):
         kw["scene"] = scene
         return ToolScenario(q_start_deg=q_start, **kw)
 
+    @staticmethod
+    def _motion(dut, series) -> dict:
+        t, q_T = series["t"], series["tool_robot.state"][:, :6]
+        return {"t": t, "q_V": np.tile(dut.q_V, (len(t), 1)), "q_T": q_T}
+
+    @staticmethod
+    def _path(dut, series) -> np.ndarray:
+        """The tool's end-effector positions (world = V-bar), every 10th sample."""
+        return tool_poses(series["tool_robot.state"][::10, :6], dut.scene.X_VT, dut.plant_tool_params)[:, :3, 3]
+
     def _simulate(self, scenario, features, meshcat):
         dut, series, wall = simulate_tool(scenario, meshcat=meshcat, features=features)
         metrics = tool_metrics(dut, series, scenario, wall)
@@ -188,6 +206,16 @@ class VisualRun(_MimoRun):
         kw = {f.name: getattr(options, f.name) for f in dataclasses.fields(VisualScenario) if f.init}
         kw["scene"] = _scene(options)
         return VisualScenario(**kw)
+
+    @staticmethod
+    def _motion(dut, series) -> dict:
+        t, q_V = series["t"], series["camera_robot.state"][:, :6]
+        return {"t": t, "q_V": q_V, "q_T": np.tile(dut.q_T, (len(t), 1))}
+
+    @staticmethod
+    def _path(dut, series) -> np.ndarray:
+        """The camera centre's positions (world = V-bar), every 10th sample."""
+        return np.array([camera_pose(q, dut.visual_model)[:3, 3] for q in series["camera_robot.state"][::10, :6]])
 
     def _simulate(self, scenario, features, meshcat):
         dut, series, wall = simulate_visual(scenario, meshcat=meshcat, features=features)
