@@ -90,6 +90,14 @@ CELLS = [
         diagram, context = show_cell()
         '''
     ),
+    md("Meshcat inline (the live server: section 3's animation replays here too):"),
+    code(
+        r"""
+        import vsdrake
+
+        vsdrake.show(meshcat)
+        """
+    ),
     md(
         """
         ## 2. Forward kinematics

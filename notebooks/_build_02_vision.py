@@ -100,6 +100,14 @@ CELLS = [
         show_pair(LEFT, RIGHT, F_MODEL, "(yellow: analytic marker positions)")
         """
     ),
+    md("The same cell in Meshcat, inline:"),
+    code(
+        r"""
+        import vsdrake
+
+        vsdrake.show(meshcat)
+        """
+    ),
     md(
         """
         The markers are 12 mm spheres about 1.9 m away: 6–7 px across. Zoomed in (each crop

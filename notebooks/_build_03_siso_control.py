@@ -142,6 +142,28 @@ CELLS = [
     ),
     md(
         """
+        The same step on both robots' `MultibodyPlant` (feedback linearisation + the corrected Gc), recorded in
+        Meshcat and embedded so it replays offline:
+        """
+    ),
+    code(
+        r"""
+        from pydrake.geometry import StartMeshcat
+
+        meshcat = StartMeshcat()
+        """
+    ),
+    code(
+        r"""
+        import vsdrake
+
+        step = vsdrake.run("inner-loop-step", meshcat=meshcat)
+        display(vsdrake.metrics_table(step.metrics, ["settling_time_s", "overshoot_pct", "stable"]))
+        vsdrake.show(step)
+        """
+    ),
+    md(
+        """
         ## 3. Step-response families (Figs. 5.16-5.21)
 
         Each panel is one controller variant, each curve one damping ratio: (a) model linearisation with

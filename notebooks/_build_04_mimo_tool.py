@@ -30,7 +30,8 @@ CELLS = [
         5. the same loop through rendered images (VTK, 1920 x 1080 at 30 fps, pixel-area integrated marker windows);
         6. robustness to the true L2 / L4 (Fig. 7.4), a coarse grid here (`vsdrake sweep` for the full study).
 
-        Set `VSDRAKE_MESHCAT=1` to watch in Meshcat. With `VSDRAKE_SMOKE=1` the runs are short.
+        Meshcat shows the runs inline (the live server, and each run's recording embedded so it replays
+        offline). With `VSDRAKE_SMOKE=1` the runs are short.
         """
     ),
     code(
@@ -53,12 +54,14 @@ CELLS = [
         from vsdrake.scenarios.registry import get_scenario
 
         SMOKE = os.environ.get("VSDRAKE_SMOKE") == "1"
-        meshcat = None
-        if os.environ.get("VSDRAKE_MESHCAT") == "1":
-            from pydrake.geometry import StartMeshcat
-
-            meshcat = StartMeshcat()
         scene = load_scene()
+        """
+    ),
+    code(
+        r"""
+        from pydrake.geometry import StartMeshcat
+
+        meshcat = StartMeshcat()
         """
     ),
     md("## 1. The diagram"),
@@ -112,10 +115,16 @@ CELLS = [
         r"""
         import vsdrake
 
-        r = vsdrake.run("tool-scenario-1", duration=0.6 if SMOKE else 2.0)
-        print({k: r.metrics[k] for k in ("settling_time_s", "final_position_error_mm", "stable")},
-              "series:", r.series["tool_robot.state"].shape, "claims passed:", r.claims_passed)
+        r = vsdrake.run("tool-scenario-1", duration=0.6 if SMOKE else 2.0, meshcat=meshcat)
+        display(vsdrake.metrics_table(r.metrics, ["settling_time_s", "final_position_error_mm", "stable"]))
+        print(f"{len(r.series['t'])} samples of {len(r.series)} series; claims passed: {r.claims_passed}")
         r.plot();
+        """
+    ),
+    md("The run's recording (the view frames both robots and the bolt; orange: the camera's frustum, blue: the tool path):"),
+    code(
+        r"""
+        vsdrake.show(r)
         """
     ),
     md("The building blocks underneath: the scenario, the simulated diagram and its metrics."),
@@ -165,8 +174,9 @@ CELLS = [
         sc2 = tool_scenario("tool-scenario-2", duration=0.3 if SMOKE else 1.0)
         d2, s2, wall = simulate_tool(sc2)
         m2 = tool_metrics(d2, s2, sc2, wall)
-        print({k: m2[k] for k in ("settling_time_s", "features_out_of_view_s", "switch_log", "final_position_error_mm",
-                                  "final_orientation_error_deg", "sigma_min_normalised", "dls_measure", "dls_damping")})
+        display(vsdrake.metrics_table(m2, ["settling_time_s", "features_out_of_view_s", "switch_log",
+                                           "final_position_error_mm", "final_orientation_error_deg",
+                                           "sigma_min_normalised", "dls_measure", "dls_damping"]))
         t = s2["t"]
         fig, axs = plt.subplots(1, 3, figsize=(15, 3.2))
         axs[0].plot(t, s2["view_margin"][:, 0]); axs[0].axhline(0, color="k", lw=0.5)
@@ -189,6 +199,46 @@ CELLS = [
         print(f"rendered ({dr.rig_camera.width}x{dr.rig_camera.height}, {dr.camera_fps:g} fps): "
               f"sim/wall {mr['real_time_factor']:.3f}, position error {mr['final_position_error_mm']:.2f} mm "
               f"after {scr.duration} s, estimation failures {mr['estimation_failures']}")
+        """
+    ),
+    md(
+        """
+        What the loop saw: the stereo pair rendered at the run's last state, with the detector's tool-marker
+        centres (+) and the desired features (x), zoomed on the tool.
+        """
+    ),
+    code(
+        r"""
+        from vsdrake.diagrams.scene import set_scene_positions
+        from vsdrake.diagrams.stereo_rig import build_stereo_rig, stereo_images
+        from vsdrake.vision import TOOL_MARKERS, detect_stereo_features
+
+
+        def rendered_detections(system, series):
+            rig = build_stereo_rig(system.scene, camera=system.rig_camera)
+            context = rig.CreateDefaultContext()
+            set_scene_positions(rig, context, q_V=system.q_V, q_T=series["tool_robot.state"][-1, :6])
+            left, right = stereo_images(rig, context)
+            predicted = series["image_features"][-1].reshape(-1, 3)
+            det = detect_stereo_features(left, right, TOOL_MARKERS[: len(predicted)], predicted, system.rig_camera)
+            desired = series["desired_features"][-1].reshape(-1, 3)
+            fig, axes = plt.subplots(1, 2, figsize=(14, 4.8))
+            for ax, image, col, lens in ((axes[0], left, 0, "left"), (axes[1], right, 1, "right")):
+                ax.imshow(image)
+                ax.plot(det.features[det.valid, col], det.features[det.valid, 2], "+", color="yellow", ms=16, mew=2,
+                        label="detected")
+                ax.plot(desired[:, col], desired[:, 2], "x", color="cyan", ms=10, mew=2, label="desired")
+                u, v = det.features[:, col], det.features[:, 2]
+                ax.set_xlim(np.nanmin(u) - 120, np.nanmax(u) + 120)
+                ax.set_ylim(np.nanmax(v) + 80, np.nanmin(v) - 80)
+                ax.set_title(f"{lens} lens at t = {series['t'][-1]:.2f} s ({det.valid.sum()} of {len(det.valid)} found)")
+                ax.set_xlabel("u (px)"); ax.set_ylabel("v (px)")
+            axes[0].legend(loc="lower left")
+            plt.tight_layout(); plt.show()
+            return det
+
+
+        DETECTED = rendered_detections(dr, sr)
         """
     ),
     md("## 6. Robustness to the true link lengths (section 7.1.2, Fig. 7.4)"),

@@ -26,7 +26,8 @@ CELLS = [
         4. the same loop through rendered images;
         5. robustness to the camera robot's true L2 / L4 (Figs. 7.9-7.10), a coarse grid here.
 
-        With `VSDRAKE_SMOKE=1` the runs are short.
+        Meshcat shows the run inline (its recording embedded, so it replays offline). With `VSDRAKE_SMOKE=1`
+        the runs are short.
         """
     ),
     code(
@@ -45,6 +46,13 @@ CELLS = [
         duration = 1.0 if SMOKE else 3.0
         """
     ),
+    code(
+        r"""
+        from pydrake.geometry import StartMeshcat
+
+        meshcat = StartMeshcat()
+        """
+    ),
     md("## 1-2. Feedforward + feedback against feedback only (visual-scenario-2: 1 deg step on every joint)"),
     code(
         r"""
@@ -60,7 +68,17 @@ CELLS = [
                         f"{pp['R1']:.3f} | {pp['R2']:.3f} | {pp['R3']:.3f} | {m['final_position_error_mm']:.2f} |")
         display(Markdown("| variant | settling (s) | R1 (px) | R2 (px) | R3 (px) | camera error (mm) |\n"
                          "|---|---|---|---|---|---|\n" + "\n".join(rows)))
-        print("dissertation:", get_scenario("visual-scenario-2").dissertation)
+        claims = get_scenario("visual-scenario-2").dissertation
+        display(Markdown("The dissertation:\n\n" + "\n".join(f"- **{k}**: {v}" for k, v in claims.items())))
+        """
+    ),
+    md("The feedforward + feedback run in Meshcat (orange: the camera's frustum, blue: the camera centre's path):"),
+    code(
+        r"""
+        import vsdrake
+
+        recorded = vsdrake.run("visual-scenario-2", duration=duration, meshcat=meshcat)
+        vsdrake.show(recorded)
         """
     ),
     code(
@@ -94,8 +112,8 @@ CELLS = [
         sc = VisualScenario(q_start_offset_deg=[10, -5, 5, 10, -10, 10], feedforward=False, duration=duration)
         dut, s, wall = simulate_visual(sc)
         m = visual_metrics(dut, s, sc, wall)
-        print("feedback only, per-point final error (px):",
-              {k: round(v, 3) for k, v in m["final_feature_error_px_per_point"].items()})
+        per_point = m["final_feature_error_px_per_point"]
+        print("feedback only, final error per point: " + ", ".join(f"{k} {v:.3f} px" for k, v in per_point.items()))
         """
     ),
     md("## 4. Rendered images (VTK, 1920 x 1080, integrated marker windows) against the analytic map"),

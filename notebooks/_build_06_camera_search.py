@@ -223,13 +223,20 @@ CELLS = [
     ),
     code(
         r"""
+        from pydrake.geometry import StartMeshcat
+
+        meshcat = StartMeshcat()
+        """
+    ),
+    code(
+        r"""
         from vsdrake.diagrams.search import build_camera_search, simulate_camera_search
 
 
         def show_diagram_search():
             p = make_problem(resolution=0.05, max_iterations=2 if SMOKE else 30)
             lib = run_search(p.nodes, p.energy, FieldEnvironment(p.nodes, p.field, 1.0), p.config, start=p.start)
-            run = simulate_camera_search(build_camera_search(p), max_time=30.0)
+            run = simulate_camera_search(build_camera_search(p, meshcat), max_time=30.0)
             a = run.arrivals
             display(Markdown(
                 f"{len(a) - 1} moves in {run.sim_time:.2f} s simulated ({run.wall_time:.1f} s wall); same path as the "
@@ -242,6 +249,14 @@ CELLS = [
 
 
         show_diagram_search()
+        """
+    ),
+    md("The camera robot's moves in Meshcat, inline (the live server):"),
+    code(
+        r"""
+        import vsdrake
+
+        vsdrake.show(meshcat)
         """
     ),
 ]

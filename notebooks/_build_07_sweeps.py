@@ -123,6 +123,31 @@ CELLS = [
         show_report()
         """
     ),
+    md(
+        """
+        ## One row, watched
+
+        Any row is an ordinary run: here the tool run with the true L2 at 130 % (the sweep's worst row),
+        recorded in Meshcat and embedded so it replays offline.
+        """
+    ),
+    code(
+        r"""
+        from pydrake.geometry import StartMeshcat
+
+        meshcat = StartMeshcat()
+        """
+    ),
+    code(
+        r"""
+        import vsdrake
+
+        row = vsdrake.run("tool-scenario-1", duration=0.3 if SMOKE else 2.0, plant_tool_robot_scale={"L2": 1.3},
+                          meshcat=meshcat)
+        display(vsdrake.metrics_table(row.metrics, ["steady_state_error_x_pct", "final_position_error_mm", "stable"]))
+        vsdrake.show(row)
+        """
+    ),
 ]
 
 

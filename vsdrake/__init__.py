@@ -12,11 +12,11 @@ costs nothing until one is used; the building blocks live in the subpackages (do
 
 from __future__ import annotations
 
-__all__ = ["run", "list_scenarios", "Result", "read_timeseries", "VsdrakeError"]
+__all__ = ["run", "list_scenarios", "Result", "read_timeseries", "show", "metrics_table", "VsdrakeError"]
 
 
 def __getattr__(name: str):
-    if name in ("run", "list_scenarios", "Result", "read_timeseries"):
+    if name in ("run", "list_scenarios", "Result", "read_timeseries", "show", "metrics_table"):
         from vsdrake import api
 
         return getattr(api, name)

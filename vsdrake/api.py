@@ -28,7 +28,7 @@ from vsdrake.errors import InvalidArgumentError
 from vsdrake.scenarios.base import Result
 from vsdrake.scenarios.registry import descriptions, get_scenario
 
-__all__ = ["Result", "run", "list_scenarios", "read_timeseries"]
+__all__ = ["Result", "run", "list_scenarios", "read_timeseries", "show", "metrics_table"]
 
 
 def list_scenarios() -> dict[str, str]:
@@ -96,3 +96,41 @@ def run(
         )
     result.log = buffer.getvalue()
     return result
+
+
+def show(what, *, height: int = 480):
+    """Meshcat inline in a notebook: a live ``Meshcat`` as an iframe of its server, or a run's (a
+    :class:`Result` or a ``recording.html`` path) static recording, embedded so it replays offline."""
+    import html
+
+    from IPython.display import HTML, IFrame
+
+    if hasattr(what, "web_url"):  # a live Meshcat server
+        return IFrame(what.web_url(), width="100%", height=height)
+    path = Path(what.out) / "recording.html" if isinstance(what, Result) else Path(what)
+    if not path.is_file():
+        raise InvalidArgumentError(f"{path} does not exist: run with meshcat=... to record the run")
+    return HTML(
+        f'<iframe srcdoc="{html.escape(path.read_text(), quote=True)}" style="width:100%;height:{height}px;border:0">'
+        "</iframe>"
+    )
+
+
+def metrics_table(metrics: dict, keys, claims: dict | None = None):
+    """A Markdown table of ``metrics[key]`` for ``keys`` (with the dissertation's ``claims`` beside them), for
+    notebooks: numbers to 4 significant digits, nested values shown flat."""
+    from IPython.display import Markdown
+
+    def shown(v):
+        if isinstance(v, float):
+            return f"{v:.4g}"
+        if isinstance(v, dict):
+            return ", ".join(f"{k}: {shown(x)}" for k, x in v.items())
+        if isinstance(v, (list, tuple)):
+            return ", ".join(shown(x) for x in v)
+        return str(v)
+
+    claims = claims or {}
+    head = "| metric | vsdrake |" + (" dissertation |" if claims else "") + "\n|---|---|" + ("---|" if claims else "")
+    rows = [f"| {k} | {shown(metrics.get(k))} |" + (f" {claims.get(k, '')} |" if claims else "") for k in keys]
+    return Markdown(head + "\n" + "\n".join(rows))
