@@ -1,4 +1,5 @@
-"""Every notebook executes headless (short durations via VSDRAKE_SMOKE=1), shows Meshcat inline and prints no\nraw dicts."""
+"""Every notebook executes headless (short durations via VSDRAKE_SMOKE=1), shows Meshcat inline and prints no
+raw dicts."""
 
 import re
 from pathlib import Path
