@@ -53,9 +53,16 @@ class Claim:
 
 
 def judge(claims, metrics: dict) -> list[dict]:
-    """[{claim, text, value, passed}] of ``claims`` on ``metrics`` (what ``vsdrake run`` prints)."""
+    """[{claim, text, value, passed, op, bound}] of ``claims`` on ``metrics`` (what ``vsdrake run`` prints)."""
     return [
-        {"claim": c.metric, "text": c.text, "value": metrics.get(c.metric), "passed": c.holds(metrics.get(c.metric))}
+        {
+            "claim": c.metric,
+            "text": c.text,
+            "value": metrics.get(c.metric),
+            "passed": c.holds(metrics.get(c.metric)),
+            "op": c.op,
+            "bound": c.bound,
+        }
         for c in claims
     ]
 
@@ -66,7 +73,7 @@ class Result:
 
     ``series``: {column: array} (``t`` first); a run with sub-runs (``full-sequence``'s stages, the headline's
     rows, a SISO family of responses) has one entry per sub-run instead, e.g. ``series["stage3_tool"]["t"]``.
-    ``claims``: the recorded claims judged on this run ({claim, text, value, passed}); ``claims_passed``: all
+    ``claims``: the recorded claims judged on this run ({claim, text, value, passed, op, bound}); ``claims_passed``: all
     of them held (None: none is recorded for this run's options).
     """
 

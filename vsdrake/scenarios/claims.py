@@ -14,7 +14,7 @@ __all__ = ["collect_claims", "format_claims"]
 
 
 def collect_claims(name: str, metrics: dict, options: dict | None = None) -> list[dict]:
-    """[{claim, text, value, passed}] for a run of ``name`` with ``options`` and ``metrics`` (empty if none applies)."""
+    """[{claim, text, value, passed, op, bound}] for a run of ``name`` with ``options`` and ``metrics`` (empty if none applies)."""
     return get_scenario(name).judge(metrics, options)
 
 

@@ -122,7 +122,13 @@ class HeadlineRun(Scenario):
                 judged.append({"claim": label, "text": "runs", "value": checks, "passed": False})
                 continue
             judged.extend(
-                {"claim": f"{label}: {k}", "text": c["claim"], "value": c["value"], "passed": bool(c["agrees"])}
+                {
+                    "claim": f"{label}: {k}",
+                    "text": c["claim"],
+                    "value": c["value"],
+                    "passed": bool(c["agrees"]),
+                    **{key: c[key] for key in ("op", "bound") if key in c},
+                }
                 for k, c in checks.items()
             )
         return judged
@@ -160,7 +166,13 @@ class HeadlineRun(Scenario):
             m = result.metrics
             row = {"label": label, "out": str(sub), "flags": m.get("flags", []), "checks": {}}
             for c in scenario.judge(m, entry.get("options", {})):
-                row["checks"][c["claim"]] = {"value": c["value"], "claim": c["text"], "agrees": c["passed"]}
+                row["checks"][c["claim"]] = {
+                    "value": c["value"],
+                    "claim": c["text"],
+                    "agrees": c["passed"],
+                    "op": c["op"],
+                    "bound": c["bound"],
+                }
             rows.append(row)
             print(
                 f"{label}: "
