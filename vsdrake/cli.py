@@ -26,6 +26,7 @@ from vsdrake.models.scene import load_scene
 from vsdrake.scenarios.claims import collect_claims, format_claims
 from vsdrake.scenarios.output import save_recording
 from vsdrake.scenarios.registry import descriptions, get_scenario, parse_set
+from vsdrake.scenarios.results_page import write_results_page
 from vsdrake.sweeps import commands as sweep_commands
 
 __all__ = [
@@ -364,6 +365,8 @@ def run_scenario(name, *, out=None, meshcat=None, options=None, stream=None):
     print(f"wrote {out}/metrics.json", file=stream)
     result.claims = collect_claims(name, metrics, options)
     print(format_claims(result.claims), file=stream)
+    page = write_results_page(out, result, result.claims, options=options, description=scenario.description)
+    print(f"wrote {page}", file=stream)
     return result
 
 
