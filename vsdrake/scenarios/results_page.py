@@ -230,7 +230,7 @@ def _href(rel) -> str:
     rel = str(rel)
     if "://" in rel or rel.startswith(("/", "\\")):
         raise InvalidArgumentError(f"links on a results page are relative paths inside the folder; got {rel!r}")
-    return _esc(quote(rel, safe="/#"))
+    return _esc(quote(rel, safe="/"))
 
 
 def _shown(value) -> str:
