@@ -28,6 +28,7 @@ from vsdrake.progress import reporting as progress_reporting
 from vsdrake.scenarios.claims import collect_claims, format_claims
 from vsdrake.scenarios.output import prepare_out, record_outputs, save_recording, snapshot
 from vsdrake.scenarios.registry import descriptions, get_scenario, parse_set
+from vsdrake.scenarios.results_page import write_results_page
 from vsdrake.sweeps import commands as sweep_commands
 
 __all__ = [
@@ -399,6 +400,8 @@ def run_scenario(name, *, out=None, meshcat=None, options=None, stream=None, pro
     for path in written:
         print(f"  {path.relative_to(out).as_posix() if out in path.parents else path}", file=stream)
     print(format_claims(result.claims), file=stream)
+    page = write_results_page(out, result, result.claims, options=options, description=scenario.description)
+    print(f"wrote {page}", file=stream)
     return result
 
 
