@@ -393,15 +393,14 @@ def run_scenario(name, *, out=None, meshcat=None, options=None, stream=None, pro
         file=stream,
     )
     result.claims = collect_claims(name, metrics, options)
+    page = write_results_page(out, result, result.claims, options=options, description=scenario.description)
     written = record_outputs(out, name, before)
     if video is not None and out.resolve() not in Path(video).resolve().parents:
         written.append(Path(video))
-    print(f"wrote {len(written)} file(s) to {out}:", file=stream)
+    print(f"wrote {len(written)} file(s) to {out} (open {page.name} for the results page):", file=stream)
     for path in written:
         print(f"  {path.relative_to(out).as_posix() if out in path.parents else path}", file=stream)
     print(format_claims(result.claims), file=stream)
-    page = write_results_page(out, result, result.claims, options=options, description=scenario.description)
-    print(f"wrote {page}", file=stream)
     return result
 
 

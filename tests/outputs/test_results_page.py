@@ -194,7 +194,7 @@ def test_the_headline_page_links_each_rows_own_page(tmp_path):
 def test_vsdrake_run_writes_the_page_of_a_recorded_run(recorded_run):
     """``vsdrake.run`` (run_scenario) wrote index.html over the run's real outputs and said so."""
     out = recorded_run.out
-    assert f"wrote {out / 'index.html'}" in recorded_run.log
+    assert "(open index.html for the results page)" in recorded_run.log and "\n  index.html\n" in recorded_run.log
     page = Page((out / "index.html").read_text())
     plots = sorted(p.relative_to(out).as_posix() for p in [*out.rglob("*.png"), *out.rglob("*.svg")])
     assert plots and [unquote(i["src"]) for i in page.all("img")] == plots

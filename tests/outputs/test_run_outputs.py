@@ -37,7 +37,7 @@ def test_summary_lists_every_written_file_and_the_claims(tool_run):
     assert listed["scenario"] == "tool-scenario-1"
     on_disk = sorted(p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file() and p.name != OUTPUTS)
     assert listed["files"] == on_disk
-    assert f"wrote {len(on_disk)} file(s) to {out}:" in text
+    assert f"wrote {len(on_disk)} file(s) to {out} (open index.html for the results page):" in text
     for name in on_disk:
         assert f"\n  {name}\n" in text
     assert "claims:" in text
