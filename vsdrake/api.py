@@ -7,7 +7,8 @@
     r.metrics, r.series, r.plot()
 
 :func:`run` is ``vsdrake run`` as a function: the same registry, option checks and outputs
-(``metrics.json``, ``timeseries.csv``, PNG plots in ``out``; a temporary directory by default).
+(``metrics.json``, ``timeseries.csv``, PNG plots (and SVG with ``svg=True``) in ``out``; a temporary directory by
+default).
 Keyword options are the scenario's ``--set`` fields (``d_q_deg=[...]``, ``camera_mount_error=[...]``, ...)
 plus ``features`` and ``duration``; the SISO cases take ``zetas`` and ``method``. ``Result.series`` is the
 run's logged series in memory.
@@ -63,6 +64,7 @@ def run(
     zetas=None,
     method: str | None = None,
     quiet: bool = True,
+    svg: bool = False,
     **options,
 ) -> Result:
     """Run scenario ``name`` (see :func:`list_scenarios`) and return its :class:`Result`.
@@ -71,9 +73,12 @@ def run(
     the fields of its config); ``zetas`` (a number or a list) and ``method`` are the SISO cases' ``--zeta`` and
     ``--method``. A bad name or value raises a :class:`~vsdrake.errors.VsdrakeError` (``ConfigError`` for names
     and options) that lists the valid ones. ``out`` must be new or empty, so ``Result.plots`` are this run's
-    alone. ``quiet`` keeps the printed summary in ``Result.log`` instead of printing it.
+    alone. ``quiet`` keeps the printed summary in ``Result.log`` instead of printing it. ``svg``: write every plot
+    as SVG too, beside its PNG (``vsdrake run --svg``).
     """
     scenario = get_scenario(name)  # an unknown name: ConfigError with the valid names
+    if not isinstance(svg, bool):
+        raise InvalidArgumentError(f"svg must be True or False (also write SVG plots); got {svg!r}")
     options = {k: v for k, v in options.items() if not (k in ("duration", "features") and v is None)}  # the defaults
     if zetas is not None:
         options["zetas"] = [zetas] if np.ndim(zetas) == 0 else list(zetas)
@@ -88,6 +93,6 @@ def run(
         )
     buffer = io.StringIO()
     with redirect_stdout(buffer) if quiet else nullcontext():
-        result = run_scenario(name, out=out, meshcat=meshcat, options=options)
+        result = run_scenario(name, out=out, meshcat=meshcat, options=options, svg=svg)
     result.log = buffer.getvalue()
     return result

@@ -24,7 +24,7 @@ from vsdrake.diagrams.scene import build_scene, demo_trajectory, record_scene_an
 from vsdrake.errors import InvalidArgumentError, VsdrakeError
 from vsdrake.models.scene import load_scene
 from vsdrake.scenarios.claims import collect_claims, format_claims
-from vsdrake.scenarios.output import save_recording
+from vsdrake.scenarios.output import plot_formats, save_recording
 from vsdrake.scenarios.registry import descriptions, get_scenario, parse_set
 from vsdrake.sweeps import commands as sweep_commands
 
@@ -256,6 +256,7 @@ def _configure_run(p: argparse.ArgumentParser) -> None:
     p.add_argument("name", help="scenario name (see `vsdrake list`)")
     p.add_argument("--out", type=Path, default=None, help="output directory (default: results/<name>)")
     p.add_argument("--meshcat", action="store_true", help="visualise in Meshcat and publish a recording")
+    p.add_argument("--svg", action="store_true", help="also write every plot as SVG (beside its PNG)")
     p.add_argument(
         "--zeta", type=float, nargs="+", default=None, help="outer-loop damping ratio(s) (--set zetas=[...])"
     )
@@ -340,16 +341,17 @@ def scenario_options(args) -> dict:
     return {**from_file, **options}
 
 
-def run_scenario(name, *, out=None, meshcat=None, options=None, stream=None):
+def run_scenario(name, *, out=None, meshcat=None, options=None, stream=None, svg: bool = False):
     """Run registered scenario ``name`` with ``options``; write its outputs to ``out``; print a summary and its claims.
 
-    Returns the :class:`~vsdrake.scenarios.base.Result` (``claims`` judged).
+    ``svg``: write every plot as SVG too. Returns the :class:`~vsdrake.scenarios.base.Result` (``claims`` judged).
     """
     stream = sys.stdout if stream is None else stream
     scenario = get_scenario(name)
     config = scenario.configure(options)  # every option checked before anything runs
     out = Path(out) if out is not None else Path("results") / name
-    result = scenario.run(config, out=out, meshcat=meshcat)
+    with plot_formats(("png", "svg") if svg else ("png",)):
+        result = scenario.run(config, out=out, meshcat=meshcat)
     metrics = result.metrics
     keys = ("settling_time_s", "overshoot_pct", "steady_state_error", "stable", "wall_time_s", "sim_time_s")
     print(
@@ -378,7 +380,11 @@ def _cmd_run(args) -> int:
         meshcat = StartMeshcat()
         print(f"Meshcat: {meshcat.web_url()}", flush=True)
     result = run_scenario(
-        args.name, out=args.out, meshcat=meshcat if args.meshcat or args._meshcat else None, options=options
+        args.name,
+        out=args.out,
+        meshcat=meshcat if args.meshcat or args._meshcat else None,
+        options=options,
+        svg=args.svg,
     )
     if args.check and result.claims and not result.claims_passed:
         print(f"{args.name}: a claim failed (--check)", file=sys.stderr)

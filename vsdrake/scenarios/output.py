@@ -1,7 +1,13 @@
-"""What every ``vsdrake run`` writes to ``--out``: metrics.json, time series (CSV) and plots."""
+"""What every ``vsdrake run`` writes to ``--out``: metrics.json, time series (CSV) and plots.
+
+Plots are written as PNG, and also as SVG (or PDF) inside ``with plot_formats(("png", "svg")):``
+(``vsdrake run --svg``, ``vsdrake.run(..., svg=True)``).
+"""
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import json
 import os
 from pathlib import Path
@@ -11,7 +17,24 @@ import numpy as np
 from vsdrake.errors import InvalidArgumentError
 from vsdrake.plain import to_plain
 
-__all__ = ["write_metrics", "write_timeseries", "save_figure", "save_recording", "json_safe"]
+__all__ = [
+    "write_metrics",
+    "write_timeseries",
+    "save_figure",
+    "save_figures",
+    "save_recording",
+    "json_safe",
+    "plot_formats",
+    "current_plot_formats",
+    "PLOT_FORMATS",
+    "PLOT_DPI",
+]
+
+#: The formats a plot can be written in; PNG is always one of them (``Result.plots`` lists the PNGs).
+PLOT_FORMATS = ("png", "svg", "pdf")
+#: Resolution of the PNG plots (dots per inch).
+PLOT_DPI = 150
+_FORMATS: contextvars.ContextVar[tuple[str, ...]] = contextvars.ContextVar("vsdrake_plot_formats", default=("png",))
 
 
 def json_safe(value):
@@ -63,12 +86,54 @@ def save_recording(path, meshcat) -> Path:
     return path
 
 
-def save_figure(out, fig, name: str) -> Path:
-    """Save a matplotlib figure as PNG in ``out`` and close it."""
+def _checked_formats(formats) -> tuple[str, ...]:
+    if isinstance(formats, str):
+        formats = (formats,)
+    try:
+        fmts = tuple(dict.fromkeys(str(f).lower().lstrip(".") for f in formats))
+    except TypeError:
+        fmts = ()
+    if "png" not in fmts or not set(fmts) <= set(PLOT_FORMATS):
+        raise InvalidArgumentError(
+            f"plot formats must include 'png' and be among {list(PLOT_FORMATS)}, e.g. ('png', 'svg'); got {formats!r}"
+        )
+    return fmts
+
+
+def current_plot_formats() -> tuple[str, ...]:
+    """The formats :func:`save_figure` writes now (``("png",)`` unless inside :func:`plot_formats`)."""
+    return _FORMATS.get()
+
+
+@contextlib.contextmanager
+def plot_formats(formats=("png", "svg")):
+    """Within the block, :func:`save_figure` writes every plot in each of ``formats`` (e.g. ``("png", "svg")``;
+    PNG is required, the valid ones are :data:`PLOT_FORMATS`)."""
+    token = _FORMATS.set(_checked_formats(formats))
+    try:
+        yield _FORMATS.get()
+    finally:
+        _FORMATS.reset(token)
+
+
+def save_figure(out, fig, name: str, formats=None) -> Path:
+    """Save a matplotlib figure in ``out`` as ``name`` (PNG at :data:`PLOT_DPI`) and in the other ``formats``
+    (default: :func:`current_plot_formats`) beside it; close it; return the PNG's path."""
     import matplotlib.pyplot as plt
 
+    fmts = current_plot_formats() if formats is None else _checked_formats(formats)
     path = Path(out) / name
+    if path.suffix.lower() != ".png":
+        raise InvalidArgumentError(
+            f"a plot's name ends in .png (the other formats are written beside it); got {name!r}"
+        )
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110, bbox_inches="tight")
+    for fmt in fmts:
+        fig.savefig(path.with_suffix(f".{fmt}"), dpi=PLOT_DPI, bbox_inches="tight", format=fmt)
     plt.close(fig)
     return path
+
+
+def save_figures(out, figures: dict, formats=None) -> list[Path]:
+    """Save every ``{name: figure}`` with :func:`save_figure`; return the PNG paths in order."""
+    return [save_figure(out, fig, name, formats) for name, fig in figures.items()]
