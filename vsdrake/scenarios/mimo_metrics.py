@@ -18,7 +18,16 @@ from vsdrake.maps.observability import tool_observability
 from vsdrake.models.irb4600 import IRB4600_MAX_SPEED_DEG_S
 from vsdrake.models.limits import IRB4600_LIMITS, limit_fractions, resolve_limits
 
-__all__ = ["tool_metrics", "visual_metrics", "tool_poses", "derived_metrics", "limit_metrics", "LIMIT_KEYS"]
+__all__ = [
+    "tool_metrics",
+    "visual_metrics",
+    "tool_poses",
+    "tool_pose_errors",
+    "camera_pose_errors",
+    "derived_metrics",
+    "limit_metrics",
+    "LIMIT_KEYS",
+]
 
 #: The metrics of the limits study (the headline's ideal | irb4600 columns, full-sequence's stage summaries).
 LIMIT_KEYS = (
@@ -126,14 +135,40 @@ def _held(t, values, window: float = 0.5) -> float:
     return float(np.max(values[t >= t[-1] - window]))
 
 
+def tool_pose_errors(dut, series) -> dict:
+    """The true tool robot's ee pose over a tool run against its target (V-bar): ``X`` (N, 4, 4), ``X_target``,
+    ``position_m`` (distance), ``axis_deg`` (the tool axis' angle: the observable orientation) and ``full_deg``
+    (the whole rotation's angle, which adds the rotation about the tool axis)."""
+    scene = dut.scene
+    X = tool_poses(series["tool_robot.state"][:, :6], scene.X_VT, dut.plant_tool_params)
+    X_target = scene.X_VT @ dut.X_TTe_target
+    err = np.linalg.norm(X[:, :3, 3] - X_target[:3, 3], axis=1)
+    a, a_target = X[:, :3, 2], X_target[:3, 2]  # tool axis: the observable orientation (rotation about it is not)
+    R_err = np.einsum("ji,njk->nik", X_target[:3, :3], X[:, :3, :3])
+    full_angle = np.rad2deg(np.arccos(np.clip((np.trace(R_err, axis1=1, axis2=2) - 1) / 2, -1, 1)))
+    axis_err = np.array([_angle(a_k, a_target) for a_k in a])
+    return {"X": X, "X_target": X_target, "position_m": err, "axis_deg": axis_err, "full_deg": full_angle}
+
+
+def camera_pose_errors(dut, series) -> dict:
+    """The true camera's pose over a visual run (camera-mount error included) against where the nominal model
+    puts it at the target joints: ``X`` (N, 4, 4), ``X_target``, ``position_m`` and ``angle_deg``."""
+    q = series["camera_robot.state"][:, :6]
+    X = forward_kinematics(q, dut.plant_camera_params) @ dut.true_visual_model.X_EC  # the true camera
+    X_t = forward_kinematics(dut.q_V_target) @ dut.visual_model.X_EC  # where the nominal model puts it
+    pos_err = np.linalg.norm(X[:, :3, 3] - X_t[:3, 3], axis=1)
+    R_err = np.einsum("ji,njk->nik", X_t[:3, :3], X[:, :3, :3])
+    ang = np.rad2deg(np.arccos(np.clip((np.trace(R_err, axis1=1, axis2=2) - 1) / 2, -1, 1)))
+    return {"X": X, "X_target": X_t, "position_m": pos_err, "angle_deg": ang}
+
+
 def tool_metrics(dut, series, scenario: ToolScenario, wall: float) -> dict:
     t = series["t"]
     q = series["tool_robot.state"][:, :6]
     scene = dut.scene
-    X = tool_poses(q, scene.X_VT, dut.plant_tool_params)
-    X_target = scene.X_VT @ dut.X_TTe_target
+    pose = tool_pose_errors(dut, series)
+    X, X_target, err = pose["X"], pose["X_target"], pose["position_m"]
     p, p_target = X[:, :3, 3], X_target[:3, 3]
-    err = np.linalg.norm(p - p_target, axis=1)
     x_ss_pct = float(abs(p[-1, 0] - p_target[0]) / abs(p_target[0]) * 100.0)
     dist0 = float(np.linalg.norm(p[0] - p_target))
     # Position settling: the error norm stays within 2% of the initial distance.
@@ -156,9 +191,7 @@ def tool_metrics(dut, series, scenario: ToolScenario, wall: float) -> dict:
                 "overshoot_pct": None,
                 "max_excursion_mm": float(np.abs(p[:, k] - p_target[k]).max() * 1e3),
             }
-    a, a_target = X[:, :3, 2], X_target[:3, 2]  # tool axis: the observable orientation (rotation about it is not)
-    R_err = np.einsum("ji,njk->nik", X_target[:3, :3], X[:, :3, :3])
-    full_angle = np.rad2deg(np.arccos(np.clip((np.trace(R_err, axis1=1, axis2=2) - 1) / 2, -1, 1)))
+    full_angle, axis_err = pose["full_deg"], pose["axis_deg"]
     feat_err = np.abs(series["image_features"] - series["desired_features"]).max(axis=1)
     margin = series["view_margin"][:, 0]
     dt = np.diff(t, append=t[-1])
@@ -177,7 +210,6 @@ def tool_metrics(dut, series, scenario: ToolScenario, wall: float) -> dict:
         for s in dut.switch.switch_log
     ]
     observability = tool_observability(dut.q_T_target, dut.tool_model, tip=(0.0, 0.0, scene.tool.length))
-    axis_err = np.array([_angle(a_k, a_target) for a_k in a])
     return {
         "scenario": scenario.__class__.__name__,
         "settling_time_s": settle,
@@ -222,7 +254,7 @@ def tool_metrics(dut, series, scenario: ToolScenario, wall: float) -> dict:
         "steady_state_error_x_pct": x_ss_pct,
         "steady_state_error_x_note": "|X_final - X_target| / |X_target| in V-bar (section 7.1.2's measure)",
         "final_position_error_xyz_mm": ((p[-1] - p_target) * 1e3).tolist(),
-        "final_orientation_error_deg": float(_angle(a[-1], a_target)),
+        "final_orientation_error_deg": float(axis_err[-1]),
         "final_orientation_error_full_deg": float(full_angle[-1]),
         "orientation_note": "final_orientation_error_deg is the tool-axis (observable) error; the full error adds "
         "the rotation about the tool axis (joint 6, unobservable: feedforward only, so it "
@@ -284,11 +316,8 @@ def visual_metrics(dut, series, scenario, wall) -> dict:
     q = series["camera_robot.state"][:, :6]
     q_err = np.rad2deg(q[-1] - dut.q_V_target)
     true_vis = dut.true_visual_model  # the true robot and camera (camera-mount error included)
-    X = forward_kinematics(q, dut.plant_camera_params) @ true_vis.X_EC  # the true camera
-    X_t = forward_kinematics(dut.q_V_target) @ dut.visual_model.X_EC  # where the nominal model puts it
-    pos_err = np.linalg.norm(X[:, :3, 3] - X_t[:3, 3], axis=1)
-    R_err = np.einsum("ji,njk->nik", X_t[:3, :3], X[:, :3, :3])
-    ang = np.rad2deg(np.arccos(np.clip((np.trace(R_err, axis1=1, axis2=2) - 1) / 2, -1, 1)))
+    pose = camera_pose_errors(dut, series)
+    X, X_t, pos_err, ang = pose["X"], pose["X_target"], pose["position_m"], pose["angle_deg"]
     valid = series["features_valid"]
     dt = np.diff(t, append=t[-1])
     # what a real camera would see (the literal printed scenarios mark every point "valid")
