@@ -192,7 +192,7 @@ class VisualRun(_MimoRun):
     def _simulate(self, scenario, features, meshcat):
         dut, series, wall = simulate_visual(scenario, meshcat=meshcat, features=features)
         metrics = visual_metrics(dut, series, scenario, wall)
-        return dut, series, wall, metrics, lambda d: plot_visual_run(d, series, self.name, scenario)
+        return dut, series, wall, metrics, lambda d: plot_visual_run(d, series, dut, scenario, self.name)
 
 
 def tool_scenario(name: str, *, duration: float | None = None, **options) -> ToolScenario:

@@ -34,13 +34,14 @@ from vsdrake.diagrams.energy import simulate_move_energy
 from vsdrake.models.limits import LimitsSpec, resolve_limits
 from vsdrake.scenarios.base import Scenario
 from vsdrake.scenarios.camera_location import DRIVERS, MODES, locate_camera, setup
-from vsdrake.scenarios.output import write_metrics
+from vsdrake.scenarios.output import save_figures, write_metrics
+from vsdrake.scenarios.plots import search_iterations_figure, search_map_figure
 from vsdrake.scenarios.registry import get_scenario, scenarios_of
 from vsdrake.search.algorithm import FieldEnvironment, avg_dis_new
 from vsdrake.search.analysis import regime
 from vsdrake.search.baselines import brute_force, cheapest_first, gp_lcb, greedy_nearest_best
 
-__all__ = ["CameraSearchOptions", "SearchRun", "search_metrics", "saturated_path_energy", "run"]
+__all__ = ["CameraSearchOptions", "SearchRun", "search_metrics", "search_figures", "saturated_path_energy", "run"]
 
 
 @dataclass
@@ -110,11 +111,15 @@ class SearchRun(Scenario):
         config = self.configure() if config is None else config
         if meshcat is not None:
             raise ConfigError(f"{self.name} records no Meshcat animation (full-sequence does); drop --meshcat")
-        metrics = search_metrics(self.name, config)
+        metrics, loc, pictures_needed = _search(self.name, config)
         if out is not None:
             out = Path(out)
             out.mkdir(parents=True, exist_ok=True)
             write_metrics(out, metrics)
+            figures = search_figures(
+                loc.problem, loc.result, pictures_needed, title=self.name, outcome=metrics["outcome"]
+            )
+            save_figures(out, figures)
         return self.result(config, metrics, {}, out)
 
 
@@ -164,8 +169,44 @@ def saturated_path_energy(problem, path, limits, *, tau_delay: float = 0.0) -> d
     }
 
 
+def search_figures(problem, result, pictures_needed, *, title: str, outcome: str | None = None) -> dict:
+    """The search's plots as {file name: figure}: ``search_path.png`` (``result``'s path over the noise field's N
+    at every node of ``problem``, ``pictures_needed``) and ``search_iterations.png`` (N and the energy per step).
+
+    ``problem``: the :class:`~vsdrake.search.problem.SearchProblem` (nodes, grid, E_T); ``result``: its
+    :class:`~vsdrake.search.algorithm.SearchResult`; ``outcome``: the metrics' global / aggressive / conservative.
+    """
+    head = f"{title}: {outcome} outcome, " if outcome else f"{title}: "
+    return {
+        "search_path.png": search_map_figure(
+            problem.nodes,
+            pictures_needed,
+            result.path,
+            resolution=float(problem.space.resolution),
+            title=f"{head}{len(result.path) - 1} moves, {result.energy_used:.3g} of {result.energy_bound:g} W s "
+            "(chapter 4, Algorithm 1)",
+        ),
+        "search_iterations.png": search_iterations_figure(
+            result.pictures,
+            result.energy_step,
+            result.energy_remaining,
+            energy_bound=float(result.energy_bound),
+            energy_threshold=float(problem.config.E_T),
+            global_min_pictures=int(np.min(pictures_needed)),
+            guarded=result.guarded,
+            title=f"{title}: pictures needed and energy per step",
+        ),
+    }
+
+
 def search_metrics(name: str, config: CameraSearchOptions) -> dict:
     """Locate the camera with ``config`` and return the run's metrics (and the baselines')."""
+    return _search(name, config)[0]
+
+
+def _search(name: str, config: CameraSearchOptions):
+    """(metrics, the :class:`~vsdrake.scenarios.camera_location.CameraLocation`, N of the noise field at every
+    node) of a search with ``config``."""
     c = config
     energy_threshold, k_est, k_sd, seed, energy_bound = c.energy_threshold, c.k_est, c.k_sd, c.seed, c.energy_bound
     field, sigma_target, resolution, tau_delay = c.field, c.sigma_target, c.resolution, c.tau_delay
@@ -293,4 +334,4 @@ def search_metrics(name: str, config: CameraSearchOptions) -> dict:
             metrics["baselines"]["brute_force"]["energy_used_ws"] <= energy_bound
         )
     metrics["wall_time_s"] = time.perf_counter() - wall0
-    return metrics
+    return metrics, loc, np.asarray(fast.N)

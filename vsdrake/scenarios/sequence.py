@@ -22,7 +22,7 @@ stage 3, tool manipulation (section 2.5; chapter 6.1)
     stage 3's start pose, so the cell does not jump between stages.
 
 Outputs: ``OUT/stage1_search/``, ``OUT/stage2_camera_adjustment/`` and ``OUT/stage3_tool/``
-(``metrics.json``; stages 2-3 also ``timeseries.csv`` and plots), a summary ``OUT/metrics.json``
+(``metrics.json`` and plots; stages 2-3 also ``timeseries.csv``), a summary ``OUT/metrics.json``
 (found node and pose, the joints handed over at each stage, per-stage checks and wall times)
 and one Meshcat recording ``OUT/recording.html``.
 
@@ -108,7 +108,8 @@ class SequenceConfig:
     record : bool
         Write ``out/recording.html``.
     plots : bool
-        Write the stage 2-3 plots.
+        Write the stages' plots (stage 1: the search path and per-step N and energy; stages 2-3: the MIMO
+        runs' plot sets).
     max_search_time : float
         Simulated-time limit of stage 1's diagram driver (s).
     limits : {"ideal", "irb4600"} or a limits mapping

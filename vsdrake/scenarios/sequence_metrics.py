@@ -11,6 +11,7 @@ from vsdrake.kinematics import forward_kinematics
 from vsdrake.scenarios.mimo_metrics import tool_metrics, visual_metrics
 from vsdrake.scenarios.mimo_plots import plot_visual_run
 from vsdrake.scenarios.output import save_figure
+from vsdrake.scenarios.plots import joint_error_figure
 from vsdrake.scenarios.registry import get_scenario
 
 __all__ = ["plot_stage2", "stage1_metrics", "stage2_metrics", "stage3_metrics"]
@@ -147,22 +148,17 @@ def stage2_metrics(dut, series, scenario, wall, *, loc, q_target, X_VC, look_at,
     return m
 
 
-def plot_stage2(out, series, scenario, q_target):
-    import matplotlib.pyplot as plt
-
-    plot_visual_run(out, series, "full-sequence stage 2", scenario)
-    t = series["t"]
-    fig, axs = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
-    axs[0].plot(t, np.rad2deg(series["camera_robot.state"][:, :6] - q_target))
-    axs[0].set_ylabel("q_V - q_V_target (deg)")
-    axs[0].legend([f"q{j + 1}" for j in range(6)], ncol=6, fontsize="small")
-    axs[0].grid(True)
-    axs[1].plot(t, np.rad2deg(series["camera_robot.state"][:, :6] - q_target))
-    axs[1].set_ylim(-0.5, 0.5)
-    axs[1].set_ylabel("zoom (deg)")
-    axs[1].set_xlabel("t (s)")
-    axs[1].grid(True)
-    fig.suptitle("stage 2: camera-robot joints from the found pose to the re-aimed target")
+def plot_stage2(out, series, dut, scenario, q_target):
+    """Stage 2's plots: the camera-adjustment run's set (:func:`~vsdrake.scenarios.mimo_plots.plot_visual_run`)
+    and ``joints.png``, the joints from the found pose to the re-aimed target."""
+    plot_visual_run(out, series, dut, scenario, "full-sequence stage 2")
+    fig = joint_error_figure(
+        series["t"],
+        series["camera_robot.state"][:, :6],
+        q_target,
+        robot="camera robot",
+        title="stage 2: camera-robot joints from the found pose to the re-aimed target",
+    )
     save_figure(out, fig, "joints.png")
 
 

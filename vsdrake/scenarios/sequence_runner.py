@@ -23,7 +23,8 @@ from vsdrake.models.scene import load_scene
 from vsdrake.scenarios.mimo import tool_scenario
 from vsdrake.scenarios.mimo_metrics import LIMIT_KEYS
 from vsdrake.scenarios.mimo_plots import plot_tool_run
-from vsdrake.scenarios.output import json_safe, save_recording, write_metrics, write_timeseries
+from vsdrake.scenarios.output import json_safe, save_figures, save_recording, write_metrics, write_timeseries
+from vsdrake.scenarios.search import search_figures
 from vsdrake.scenarios.sequence_metrics import plot_stage2, stage1_metrics, stage2_metrics, stage3_metrics
 from vsdrake.scenarios.sequence_stages import (
     RECORDING_FPS,
@@ -35,6 +36,7 @@ from vsdrake.scenarios.sequence_stages import (
     locate_stage1,
     replay,
 )
+from vsdrake.search.algorithm import FieldEnvironment
 
 __all__ = ["StageRunner"]
 
@@ -171,6 +173,10 @@ class StageRunner:
             loc, mode=c.search_mode, driver=c.search_driver, seed=c.seed, resolution=c.resolution, field=c.field
         )
         m["q_T_held_deg"] = np.rad2deg(self.q_T_start).tolist()
+        if c.plots:
+            problem = loc.problem
+            N = FieldEnvironment(problem.nodes, problem.field, problem.sigma_target).N
+            save_figures(sub, search_figures(problem, loc.result, N, title="full-sequence stage 1"))
         return m
 
     def _after_stage1(self) -> None:
@@ -228,7 +234,7 @@ class StageRunner:
         )
         write_timeseries(sub, series["t"], {k: v for k, v in series.items() if k != "t"})
         if c.plots:
-            plot_stage2(sub, series, scenario, q_target)
+            plot_stage2(sub, series, dut, scenario, q_target)
         q_final = series["camera_robot.state"][-1, :6]
         self.state["stage2_camera_adjustment/partial"] = m
         if not (m["stable"] and np.all(np.isfinite(q_final)) and m["checks"]["markers_seen_at_end"]["passed"]):
