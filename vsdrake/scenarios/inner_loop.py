@@ -22,6 +22,7 @@ from vsdrake.models.limits import IRB4600_LIMITS, LimitsSpec, limit_fractions, r
 from vsdrake.models.scene import load_scene
 from vsdrake.scenarios.base import Scenario
 from vsdrake.scenarios.output import save_figure, write_metrics, write_timeseries
+from vsdrake.scenarios.plots import inner_loop_step_figure
 
 __all__ = ["InnerLoopStepScenario", "InnerLoopRun", "t_inner_step"]
 
@@ -248,18 +249,11 @@ def _limit_metrics(t, q, q_final, q_dot, u, config) -> dict:
 
 
 def _plot(out, series, ee, config):
-    import matplotlib.pyplot as plt
-
-    t, q, ref = series["t"], series["q"], series["q_T_inner"]
-
-    fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-    for k, (ax, robot) in enumerate(zip(axes, ("camera robot", "tool robot"))):
-        for j in range(6):
-            line = ax.plot(t, np.rad2deg(q[:, 6 * k + j]), label=f"q{j + 1}")[0]
-            ax.plot(t, np.rad2deg(ref[:, 6 * k + j]), "--", color=line.get_color(), lw=0.8)
-        ax.set_ylabel(f"{robot} joint angle (deg)")
-        ax.grid(True, alpha=0.3)
-    axes[0].legend(ncol=6, fontsize=7, loc="lower right")
-    axes[0].set_title(f"{config.name}: solid = MultibodyPlant, dashed = T_inner step (tau = {config.tau:g} s)")
-    axes[1].set_xlabel("t (s)")
+    fig = inner_loop_step_figure(
+        series["t"],
+        series["q"],
+        series["q_T_inner"],
+        tau=config.tau,
+        title=f"{config.name}: joint step responses against T_inner (section 5.1)",
+    )
     save_figure(out, fig, "joints.png")

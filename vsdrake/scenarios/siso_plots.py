@@ -1,4 +1,7 @@
-"""Plots of a chapter-5 SISO family (Figs. 5.16-5.21): the responses per method and zeta, and the switch."""
+"""Plots of a chapter-5 SISO family (Figs. 5.16-5.21): the responses per method and zeta, and the switch.
+
+Pure functions of the family's responses, in the shared style of :mod:`vsdrake.scenarios.plots`.
+"""
 
 from __future__ import annotations
 
@@ -6,6 +9,7 @@ import math
 
 import numpy as np
 
+from vsdrake.scenarios.plots import styled
 from vsdrake.scenarios.siso_response import SisoResponse
 
 __all__ = ["plot_family", "plot_switch"]
@@ -20,6 +24,7 @@ def _method_title(m: str) -> str:
     }[m]
 
 
+@styled
 def plot_family(config, responses: list[SisoResponse], *, what: str = "y", t_max: float | None = None):
     """One panel per method, one curve per zeta (like Figs. 5.16-5.21). Returns a matplotlib Figure."""
     from matplotlib.figure import Figure
@@ -36,18 +41,18 @@ def plot_family(config, responses: list[SisoResponse], *, what: str = "y", t_max
                 y, target = r.y, r.y_final
             label = f"ζ = {r.zeta:g}" + (" (diverged)" if r.terminated else "")
             ax.plot(r.t, y, label=label)
-        ax.axhline(target, color="k", ls="--", lw=0.8)
-        ax.set_title(_method_title(m), fontsize=9)
+        ax.axhline(target, color="k", ls="--", lw=0.8, label="target")
+        ax.set_title(_method_title(m))
         ax.set_ylabel("X~_I1^V (m)" if what == "X" else config.output_name)
         if t_max:
             ax.set_xlim(0, t_max)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, ncol=3)
-    axes[-1].set_xlabel("t (s)")
-    fig.suptitle(f"{config.name}: {config.description}", fontsize=9)
+        ax.set_xlabel("t (s)")
+        ax.legend(ncol=3)
+    fig.suptitle(f"{config.name}: {config.description}")
     return fig
 
 
+@styled
 def plot_switch(config, r: SisoResponse, *, t_max: float | None = None):
     """Measured and estimated features, the switch output and the active source (tool case 2)."""
     from matplotlib.figure import Figure
@@ -62,14 +67,16 @@ def plot_switch(config, r: SisoResponse, *, t_max: float | None = None):
     for e in r.switch_events:
         ax1.axvline(e[0], color="r", lw=0.6, ls=":")
     ax1.set_ylabel("v_I1 (mm)")
-    ax1.legend(fontsize=7)
-    ax1.grid(alpha=0.3)
+    ax1.set_title("features: measured, estimated and fed back (red: switch events)")
+    ax1.legend()
     ax2.plot(r.t, r.signals["switch.active_source"], label="active source (1 measured, 0 estimated)")
     ax2.plot(r.t, np.rad2deg(r.signals["camera_and_tool.view_margin"]) / 10, label="view margin / 10 (deg)")
+    ax2.axhline(0.0, color="k", lw=0.6)
     ax2.set_xlabel("t (s)")
-    ax2.legend(fontsize=7)
-    ax2.grid(alpha=0.3)
+    ax2.set_ylabel("source (-), margin / 10 (deg)")
+    ax2.set_title("the switch's source and how far I1 is inside the view")
+    ax2.legend()
     if t_max:
         ax2.set_xlim(0, t_max)
-    fig.suptitle(f"{config.name}, {r.method}, ζ = {r.zeta:g}: bumpless switch", fontsize=9)
+    fig.suptitle(f"{config.name}, {r.method}, ζ = {r.zeta:g}: bumpless switch (section 5.5)")
     return fig
