@@ -212,7 +212,8 @@ def feature_error_figure(t, features, desired, *, band_px: float = 0.5, title: s
     ax.set_xlabel("t (s)")
     ax.set_ylabel("feature error (px)")
     ax.legend(loc="best")
-    ax.set_title(title or "feature error")
+    ax.set_title("against the final target s* (log scale)")
+    fig.suptitle(title or "feature error")
     return fig
 
 

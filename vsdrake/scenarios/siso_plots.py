@@ -6,6 +6,7 @@ Pure functions of the family's responses, in the shared style of :mod:`vsdrake.s
 from __future__ import annotations
 
 import math
+import textwrap
 
 import numpy as np
 
@@ -48,7 +49,7 @@ def plot_family(config, responses: list[SisoResponse], *, what: str = "y", t_max
             ax.set_xlim(0, t_max)
         ax.set_xlabel("t (s)")
         ax.legend(ncol=3)
-    fig.suptitle(f"{config.name}: {config.description}")
+    fig.suptitle(textwrap.fill(f"{config.name}: {config.description}", 100))
     return fig
 
 
