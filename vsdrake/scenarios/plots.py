@@ -112,8 +112,9 @@ def _points(name, features, n_t: int) -> np.ndarray:
 
 def _moves(a, tol: float = 1e-9) -> bool:
     """``a`` (samples x ...) changes over the run by more than ``tol``."""
-    a = np.asarray(a, float)
-    return bool(a.shape[0] > 1 and np.nanmax(np.abs(a - a[-1])) > tol)
+    change = np.abs(np.asarray(a, float) - np.asarray(a, float)[-1])
+    change = change[np.isfinite(change)]  # undetected samples (NaN) do not count
+    return bool(change.size and change.max() > tol)
 
 
 def _positive(a):
