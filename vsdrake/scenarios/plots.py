@@ -141,7 +141,8 @@ def image_plane_figure(features, desired, *, image_size, names=None, title: str 
     desired features; a moving desired path dotted), the image border ``image_size`` = (width, height) px.
 
     ``features`` / ``desired``: (samples, 3 n) as logged, [u_l, u_r, v] per point (eqs. 3.21-3.25); NaN
-    (not detected, out of view) leaves a gap. ``names``: one label per point.
+    (not detected, out of view) leaves a gap. ``names``: one label per point. The view reaches at most half an
+    image beyond the border (a point far out of view leaves it).
     """
     from matplotlib.patches import Rectangle
 
@@ -178,7 +179,9 @@ def image_plane_figure(features, desired, *, image_size, names=None, title: str 
             ax.plot([], [], ":", color="0.3", label="desired s*(t) (planned move)")
         uu = np.r_[-0.5, w - 0.5, f[:, :, col].ravel(), d[:, :, col].ravel()]
         vv = np.r_[-0.5, h - 0.5, f[:, :, 2].ravel(), d[:, :, 2].ravel()]
-        u0, u1, v0, v1 = np.nanmin(uu), np.nanmax(uu), np.nanmin(vv), np.nanmax(vv)
+        # the image and the paths, but no more than half an image beyond its border (a point far out of view)
+        u0, u1 = max(np.nanmin(uu), -0.5 - w / 2), min(np.nanmax(uu), w - 0.5 + w / 2)
+        v0, v1 = max(np.nanmin(vv), -0.5 - h / 2), min(np.nanmax(vv), h - 0.5 + h / 2)
         pad = 0.03 * max(u1 - u0, v1 - v0)
         ax.set_xlim(u0 - pad, u1 + pad)
         ax.set_ylim(v1 + pad, v0 - pad)  # v grows downwards, as in the image
