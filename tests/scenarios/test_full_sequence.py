@@ -44,8 +44,12 @@ def test_the_sequence_runs_end_to_end_and_writes_every_stage(quick_run):
         assert set(m["checks"]) == set(summary["stages"][stage]["checks"])
     for stage in sequence.STAGES[1:]:
         assert (out / stage / "timeseries.csv").exists()
+    assert (out / "stage1_search" / "search_path.png").exists()
+    assert (out / "stage1_search" / "search_iterations.png").exists()
     assert (out / "stage2_camera_adjustment" / "features.png").exists()
+    assert (out / "stage2_camera_adjustment" / "image_plane.png").exists()
     assert (out / "stage3_tool" / "tool_pose.png").exists()
+    assert (out / "stage3_tool" / "image_plane.png").exists()
     assert _read(out / "metrics.json")["completed"] is True
     # one recording: stage 2 then stage 3 on one time line (the library search moves no robot)
     assert (out / "recording.html").stat().st_size > 0
