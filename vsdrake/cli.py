@@ -26,7 +26,7 @@ from vsdrake.errors import InvalidArgumentError, VsdrakeError
 from vsdrake.models.scene import load_scene
 from vsdrake.progress import reporting as progress_reporting
 from vsdrake.scenarios.claims import collect_claims, format_claims
-from vsdrake.scenarios.output import prepare_out, record_outputs, save_recording, snapshot
+from vsdrake.scenarios.output import plot_formats, prepare_out, record_outputs, save_recording, snapshot
 from vsdrake.scenarios.registry import descriptions, get_scenario, parse_set
 from vsdrake.scenarios.results_page import write_results_page
 from vsdrake.sweeps import commands as sweep_commands
@@ -259,6 +259,7 @@ def _configure_run(p: argparse.ArgumentParser) -> None:
     p.add_argument("name", help="scenario name (see `vsdrake list`)")
     p.add_argument("--out", type=Path, default=None, help="output directory (default: results/<name>)")
     p.add_argument("--meshcat", action="store_true", help="visualise in Meshcat and publish a recording")
+    p.add_argument("--svg", action="store_true", help="also write every plot as SVG (beside its PNG)")
     p.add_argument(
         "--video",
         type=Path,
@@ -360,13 +361,15 @@ def check_video(video, scenario) -> None:
         raise InvalidArgumentError(f"--video {video}: the file must end in one of {sorted(VIDEO_FORMATS)}")
 
 
-def run_scenario(name, *, out=None, meshcat=None, options=None, stream=None, progress_stream=None, video=None):
+def run_scenario(
+    name, *, out=None, meshcat=None, options=None, stream=None, progress_stream=None, video=None, svg: bool = False
+):
     """Run registered scenario ``name`` with ``options``; write its outputs to ``out``; print a summary: the
     metrics, every file written and each claim's PASS / FAIL. ``progress_stream``: where the progress of a
     long run goes (:mod:`vsdrake.progress`; None: nowhere). ``out`` is checked first
-    (:func:`~vsdrake.scenarios.output.prepare_out`).
+    (:func:`~vsdrake.scenarios.output.prepare_out`). ``svg``: every plot as SVG too, beside its PNG.
 
-    Returns the :class:`~vsdrake.scenarios.base.Result` (``claims`` judged).
+    ``svg``: write every plot as SVG too. Returns the :class:`~vsdrake.scenarios.base.Result` (``claims`` judged).
     """
     stream = sys.stdout if stream is None else stream
     scenario = get_scenario(name)
@@ -376,7 +379,7 @@ def run_scenario(name, *, out=None, meshcat=None, options=None, stream=None, pro
         check_video(video, scenario)
     prepare_out(out, name, stream)  # writable, not another scenario's; this scenario's stale files removed
     before = snapshot(out)
-    with progress_reporting(progress_stream, name):
+    with progress_reporting(progress_stream, name), plot_formats(("png", "svg") if svg else ("png",)):
         result = scenario.run(config, out=out, meshcat=meshcat)
         if video is not None:
             m = result.motion
@@ -423,6 +426,7 @@ def _cmd_run(args) -> int:
         options=options,
         progress_stream=sys.stderr,
         video=args.video,
+        svg=args.svg,
     )
     if args.check and result.claims and not result.claims_passed:
         print(f"{args.name}: a claim failed (--check)", file=sys.stderr)
