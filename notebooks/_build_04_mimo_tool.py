@@ -121,7 +121,9 @@ CELLS = [
         r.plot();
         """
     ),
-    md("The run's recording (the view frames both robots and the bolt; orange: the camera's frustum, blue: the tool path):"),
+    md(
+        "The run's recording (the view frames both robots and the bolt; orange: the camera's frustum, blue: the tool path):"
+    ),
     code(
         r"""
         vsdrake.show(r)
