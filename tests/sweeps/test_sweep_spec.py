@@ -144,7 +144,7 @@ def test_grid_points():
         (
             {"scenario": "tool-scenario-1", "bogus": 1},
             r"unknown key\(s\) \['bogus'\]; valid keys are \['base', 'combine', 'common_random_numbers', 'description', "
-            r"'metrics', 'name', 'parameters', 'report', 'retries', 'samples', 'scenario', 'seed', 'studies'\]",
+            r"'metrics', 'name', 'parameters', 'report', 'retries', 'samples', 'scenario', 'seed', 'studies', 'task_timeout_s'\]",
         ),
         ({"base": {}}, r"scenario: required key is missing"),
         ({"scenario": "nope"}, r"scenario 'nope' cannot be swept; sweepable scenarios are \['camera-search', "),

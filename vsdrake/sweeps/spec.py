@@ -30,6 +30,7 @@ import hashlib
 import itertools
 import json
 import math
+import os
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -61,6 +62,10 @@ __all__ = [
     "sweep_from_dict",
     "expand",
     "task_hash",
+    "check_python_target",
+    "check_timeout",
+    "MAX_TASK_TIMEOUT_S",
+    "ALLOW_PYTHON_ENV",
     "SHIPPED_SWEEPS_DIR",
 ]
 
@@ -68,11 +73,26 @@ SHIPPED_SWEEPS_DIR = data_dir("sweeps")
 
 _KINDS = ("values", "grid", "uniform", "loguniform", "normal", "choice")
 _RANDOM_KINDS = ("uniform", "loguniform", "normal", "choice")
+#: The most tasks one sweep may expand to (and so the most points of one axis and the largest ``samples``):
+#: counted from the axis lengths before any axis or task is built.
 _MAX_TASKS = 1_000_000
+#: The longest per-task timeout a sweep may set (``task_timeout_s``, ``--task-timeout``), in seconds: one day.
+MAX_TASK_TIMEOUT_S = 86_400.0
 
 
 class SweepError(ConfigError):
     """A sweep cannot be loaded, expanded or run as asked."""
+
+
+def check_timeout(name: str, seconds, maximum: float) -> float:
+    """``seconds`` as a float if it is a number in (0, maximum]; else SweepError naming ``name`` and the bounds."""
+    try:
+        value = float(seconds)
+    except (TypeError, ValueError):
+        value = math.nan
+    if isinstance(seconds, bool) or not (math.isfinite(value) and 0 < value <= maximum):
+        raise SweepError(f"{name} must be a number of seconds > 0 and <= {maximum:g}; got {seconds!r}")
+    return value
 
 
 # -- schema ----------------------------------------------------------------------------------
@@ -102,13 +122,26 @@ class GridSpec:
                 raise ConfigError(f"empty grid: no step of {self.step} leads from {self.start} to {self.stop}")
         if self.log and (self.start <= 0 or self.stop <= 0):
             raise ConfigError(f"a log grid needs start and stop > 0; got {self.start}, {self.stop}")
+        n = self.count()
+        if n > _MAX_TASKS:
+            what = f"num = {self.num}" if self.num is not None else f"step {self.step} from {self.start} to {self.stop}"
+            raise ConfigError(f"{what} makes a grid of {n} points, more than the limit of {_MAX_TASKS} tasks")
+
+    def count(self) -> int:
+        """The number of points, from num or step alone (nothing is allocated)."""
+        if self.num is not None:
+            return int(self.num)
+        span = (self.stop - self.start) / self.step
+        if not math.isfinite(span):  # pragma: no cover - finite start, stop and a nonzero step
+            return _MAX_TASKS + 1
+        return int(math.floor(span + 1e-9)) + 1
 
     def points(self) -> list[float]:
+        n = self.count()
         if self.num is not None:
             f = np.geomspace if self.log else np.linspace
-            pts = f(self.start, self.stop, self.num) if self.num > 1 else np.array([self.start])
+            pts = f(self.start, self.stop, n) if n > 1 else np.array([self.start])
         else:
-            n = int(math.floor((self.stop - self.start) / self.step + 1e-9)) + 1
             pts = self.start + self.step * np.arange(n)
         # 12 decimals: 0.6000000000000001 -> 0.6 (the values land in table columns and task hashes)
         return [float(np.round(p, 12)) for p in pts]
@@ -167,6 +200,12 @@ class ParameterSpec:
     @property
     def is_random(self) -> bool:
         return self.kind in _RANDOM_KINDS
+
+    def count(self) -> int:
+        """Length of this parameter's axis (1 for a random parameter: it is drawn per sample)."""
+        if self.values is not None:
+            return len(self.values)
+        return self.grid.count() if self.grid is not None else 1
 
     def axis_values(self) -> list:
         return list(self.values) if self.values is not None else self.grid.points()
@@ -276,6 +315,7 @@ class SweepFile:
     samples: int = 1
     metrics: list[str] | None = None
     retries: int = 2
+    task_timeout_s: float | None = None
     report: ReportSpec = field(default_factory=ReportSpec)
 
     def __post_init__(self):
@@ -290,6 +330,16 @@ class SweepFile:
                 raise ConfigError(f"duplicate study name(s) {dup}")
         if self.retries < 0:
             raise ConfigError(f"retries must be >= 0; got {self.retries}")
+        if self.task_timeout_s is not None:
+            check_timeout("task_timeout_s", self.task_timeout_s, MAX_TASK_TIMEOUT_S)
+        if not 1 <= self.samples <= _MAX_TASKS:
+            raise ConfigError(f"samples must be between 1 and {_MAX_TASKS} (the task limit); got {self.samples}")
+        for study in self.studies or []:
+            if study.samples is not None and not 1 <= study.samples <= _MAX_TASKS:
+                raise ConfigError(
+                    f"study {study.name!r}: samples must be between 1 and {_MAX_TASKS} (the task limit); "
+                    f"got {study.samples}"
+                )
         if self.metrics is not None and not self.metrics:
             raise ConfigError("metrics is an empty list (omit it to keep every scalar metric)")
 
@@ -407,6 +457,24 @@ def _draw_seed(entropy: list[int]) -> int:
     return int(np.random.SeedSequence(entropy).generate_state(1)[0] & 0x7FFFFFFF)
 
 
+def _study_count(sweep: SweepFile, study: StudySpec, where: str) -> int:
+    """How many tasks ``study`` expands to (before deduplication), from the axis lengths alone."""
+    combine = study.combine or sweep.combine
+    samples = sweep.samples if study.samples is None else study.samples
+    if combine not in ("product", "zip"):
+        raise SweepError(f"{where}: combine must be 'product' or 'zip'; got {combine!r}")
+    if not 1 <= samples <= _MAX_TASKS:
+        raise SweepError(f"{where}: samples must be between 1 and {_MAX_TASKS} (the task limit); got {samples}")
+    lengths = {p: s.count() for p, s in study.parameters.items() if not s.is_random}
+    if combine == "zip" and lengths:
+        if len(set(lengths.values())) > 1:
+            raise SweepError(f"{where}: combine: zip needs equally long axes; got {lengths}")
+        points = next(iter(lengths.values()))
+    else:
+        points = math.prod(lengths.values())  # Python ints: a 10^6 x 10^6 x 10^6 grid is a number, not an array
+    return points * samples
+
+
 def expand(sweep: SweepFile, code_version: str | None = None, studies: list[str] | None = None) -> list[Task]:
     """All tasks of ``sweep`` (deduplicated by key), validated without simulating.
 
@@ -417,7 +485,8 @@ def expand(sweep: SweepFile, code_version: str | None = None, studies: list[str]
     ------
     SweepError
         Unknown scenario, parameter or study name, an empty grid, mismatched zip lengths,
-        a configuration the scenario rejects, or samples > 1 of a deterministic run.
+        a configuration the scenario rejects, samples > 1 of a deterministic run, or more than
+        ``_MAX_TASKS`` tasks (counted from the axis lengths before anything is built).
     """
     chosen = sweep.all_studies()
     if studies:
@@ -426,6 +495,18 @@ def expand(sweep: SweepFile, code_version: str | None = None, studies: list[str]
         if unknown:
             raise SweepError(f"unknown study name(s) {unknown}; the sweep has {names}")
         chosen = [s for s in chosen if s.name in studies]
+    # count first: a grid too large to hold is refused before any axis or task is built
+    counts = {}
+    for study in chosen:
+        where = f"study {study.name!r}" if sweep.studies is not None else "parameters"
+        counts[where] = _study_count(sweep, study, where)
+    total = sum(counts.values())
+    if total > _MAX_TASKS:
+        detail = ", ".join(f"{w}: {n}" for w, n in counts.items())
+        raise SweepError(
+            f"the sweep expands to {total} tasks ({detail}), more than the limit of {_MAX_TASKS}; "
+            "use fewer grid points, samples or studies (or split the sweep)"
+        )
     tasks: dict[str, Task] = {}
     for study in chosen:
         where = f"study {study.name!r}" if sweep.studies is not None else "parameters"
@@ -435,10 +516,6 @@ def expand(sweep: SweepFile, code_version: str | None = None, studies: list[str]
         combine = study.combine or sweep.combine
         samples = sweep.samples if study.samples is None else study.samples
         metrics = study.metrics if study.metrics is not None else sweep.metrics
-        if combine not in ("product", "zip"):
-            raise SweepError(f"{where}: combine must be 'product' or 'zip'; got {combine!r}")
-        if samples < 1:
-            raise SweepError(f"{where}: samples must be >= 1; got {samples}")
         base = {**sweep.base, **study.base}
         try:
             target.check_names(base, f"{where}: base")
@@ -458,15 +535,9 @@ def expand(sweep: SweepFile, code_version: str | None = None, studies: list[str]
                 f"{scenario} has no seed option of its own here and the study has no random parameter"
             )
         if combine == "zip" and axes:
-            lengths = {p: len(v) for p, v in axes}
-            if len(set(lengths.values())) > 1:
-                raise SweepError(f"{where}: combine: zip needs equally long axes; got {lengths}")
-            points = list(zip(*[v for _, v in axes]))
+            points = zip(*[v for _, v in axes])  # equally long: _study_count checked
         else:
-            points = list(itertools.product(*[v for _, v in axes]))
-        count = len(points) * samples
-        if count > _MAX_TASKS:
-            raise SweepError(f"{where}: {count} tasks exceed the limit of {_MAX_TASKS}")
+            points = itertools.product(*[v for _, v in axes])
         for point in points:
             axis_params = {p: to_plain(v) for (p, _), v in zip(axes, point)}
             point_entropy = [] if sweep.common_random_numbers else [_stable_int(canonical_json(axis_params))]
@@ -513,6 +584,41 @@ def expand(sweep: SweepFile, code_version: str | None = None, studies: list[str]
 
 
 # -- loading ---------------------------------------------------------------------------------
+#: Comma-separated module names whose functions a sweep file may name as ``python:module:function``.
+ALLOW_PYTHON_ENV = "VSDRAKE_ALLOW_PYTHON"
+
+_MODULE_RE = re.compile(r"^[A-Za-z_]\w*(\.[A-Za-z_]\w*)*$")
+_FUNCTION_RE = re.compile(r"^[A-Za-z_]\w*$")
+
+
+def check_python_target(scenario, allow_python: bool = False) -> None:
+    """Refuse ``python:module:function`` unless allowed, before the module is imported.
+
+    A python target runs whatever that function does with the sweep file's parameters (and importing the module
+    already runs its code): a sweep file naming one is code. It is allowed by ``allow_python`` (``vsdrake sweep
+    --allow-python``) or by listing the module in :data:`ALLOW_PYTHON_ENV`. Registered scenarios need neither.
+    """
+    if not (isinstance(scenario, str) and scenario.startswith("python:")):
+        return
+    parts = scenario.split(":")
+    if len(parts) != 3 or not _MODULE_RE.match(parts[1]) or not _FUNCTION_RE.match(parts[2]):
+        raise SweepError(
+            f"scenario {scenario!r}: expected python:package.module:function (a dotted module name and a function name)"
+        )
+    module = parts[1]
+    if allow_python:
+        return
+    allowed = {m.strip() for m in os.environ.get(ALLOW_PYTHON_ENV, "").split(",") if m.strip()}
+    if module in allowed:
+        return
+    raise SweepError(
+        f"scenario {scenario!r} is code execution: a python: target imports module {module!r} and calls "
+        f"{parts[2]!r} with the sweep file's parameters, so it runs whatever that code does; it is refused unless "
+        f"allowed: pass --allow-python (allow_python=True from Python) or list the module in {ALLOW_PYTHON_ENV} "
+        f"(comma-separated module names, e.g. {ALLOW_PYTHON_ENV}={module}); registered scenarios need neither"
+    )
+
+
 def normalise_name(data: dict) -> dict:
     """Shorthand: a parameter given as a bare list is ``{values: [...]}``."""
     data = copy.deepcopy(data)
@@ -531,8 +637,12 @@ def normalise_name(data: dict) -> dict:
     return data
 
 
-def sweep_from_dict(data: dict, name: str = "sweep") -> SweepFile:
-    """Validate a sweep mapping (as read from YAML) into a :class:`SweepFile`."""
+def sweep_from_dict(data: dict, name: str = "sweep", *, allow_python: bool = False) -> SweepFile:
+    """Validate a sweep mapping (as read from YAML) into a :class:`SweepFile`.
+
+    A ``python:module:function`` scenario is refused (before its module is imported) unless ``allow_python``
+    or :data:`ALLOW_PYTHON_ENV` allows it (:func:`check_python_target`).
+    """
     if not isinstance(data, dict):
         raise SweepError(f"a sweep file is a mapping; got {type(data).__name__}")
     try:
@@ -543,6 +653,8 @@ def sweep_from_dict(data: dict, name: str = "sweep") -> SweepFile:
         sweep.name = name
     if not re.match(r"^[\w.-]+$", sweep.name):
         raise SweepError(f"name {sweep.name!r} may only use letters, digits, '_', '.' and '-'")
+    for scenario in [sweep.scenario, *(s.scenario for s in sweep.studies or [])]:
+        check_python_target(scenario, allow_python)
     try:
         get_target(sweep.scenario)
         for s in sweep.studies or []:
@@ -553,8 +665,11 @@ def sweep_from_dict(data: dict, name: str = "sweep") -> SweepFile:
     return sweep
 
 
-def load_sweep(path) -> SweepFile:
-    """Load and validate sweep file ``path`` (the sweep's name defaults to the file's stem)."""
+def load_sweep(path, *, allow_python: bool = False) -> SweepFile:
+    """Load and validate sweep file ``path`` (the sweep's name defaults to the file's stem).
+
+    ``allow_python``: accept ``python:module:function`` scenarios (code execution; :func:`check_python_target`).
+    """
     path = Path(path)
     if not path.is_file():
         raise SweepError(f"{path}: no such sweep file")
@@ -563,6 +678,6 @@ def load_sweep(path) -> SweepFile:
     except yaml.YAMLError as e:
         raise SweepError(f"{path}: not valid YAML: {e}") from None
     try:
-        return sweep_from_dict(data if data is not None else {}, name=path.stem)
+        return sweep_from_dict(data if data is not None else {}, name=path.stem, allow_python=allow_python)
     except ConfigError as e:
         raise SweepError(f"{path}: {e}") from None
