@@ -40,7 +40,16 @@ def configure_sweep(p: argparse.ArgumentParser) -> None:
         type=float,
         default=10.0,
         metavar="S",
-        help="seconds to keep trying to reach --scheduler (default 10)",
+        help="seconds (> 0, <= 3600) within which --scheduler must accept the connection and answer as a Dask "
+        "scheduler (default 10)",
+    )
+    p.add_argument(
+        "--task-timeout",
+        type=float,
+        default=None,
+        metavar="S",
+        help="seconds (> 0, <= 86400) one task may run; a longer one gets a TaskTimeout failure row and its worker "
+        "process is restarted (default: the sweep file's task_timeout_s, else none)",
     )
     p.add_argument(
         "--workers",
@@ -65,6 +74,12 @@ def configure_sweep(p: argparse.ArgumentParser) -> None:
         help="run at most N of the pending tasks (a first look at a large sweep); re-run for the rest",
     )
     p.add_argument("--retry-failed", action="store_true", help="also re-run tasks whose row records a failure")
+    p.add_argument(
+        "--allow-python",
+        action="store_true",
+        help="allow scenario: python:module:function (code execution: the sweep file then runs that module's code; "
+        "or list the module in VSDRAKE_ALLOW_PYTHON)",
+    )
     p.add_argument("--dry-run", action="store_true", help="validate and list the tasks; run nothing, write nothing")
     p.add_argument(
         "--progress",
@@ -78,7 +93,7 @@ def run_sweep_command(args) -> int:
     if args.workers is not None and args.workers < 1:
         raise InvalidArgumentError(f"--workers must be >= 1; got {args.workers}")
     if args.dry_run:
-        sweep, tasks = plan(args.file, studies=args.study)
+        sweep, tasks = plan(args.file, studies=args.study, allow_python=args.allow_python)
         print(f"{sweep.name}: {len(tasks)} task(s) of {sweep.scenario}")
         for t in tasks[:50]:
             print(f"  {t.key}  {','.join(t.studies)}  {t.params}" + (f"  seed={t.seed}" if t.seed is not None else ""))
@@ -96,6 +111,8 @@ def run_sweep_command(args) -> int:
             progress=args.progress,
             connect_timeout=args.connect_timeout,
             limit=args.limit,
+            allow_python=args.allow_python,
+            task_timeout=args.task_timeout,
         )
     except KeyboardInterrupt:  # before the first task was submitted (cluster start, warm-up)
         print("sweep interrupted before any task ran; re-run the same command to start it", flush=True)

@@ -28,6 +28,8 @@ __all__ = [
     "RUN_INFO_COLUMNS",
     "OK",
     "FAILED",
+    "TASK_TIMEOUT",
+    "running_tasks",
 ]
 
 OK = "ok"
@@ -36,7 +38,20 @@ FAILED = "failed"
 #: Row columns that describe how a run went, not what it computed (they differ between runs).
 RUN_INFO_COLUMNS = ("wall_time_s", "cpu_time_s", "worker", "started_at", "ended_at", "finished_at")
 
+#: The error_type of a failure row for a task that ran longer than the sweep's task timeout.
+TASK_TIMEOUT = "TaskTimeout"
+
 _MAX_TRACEBACK = 4000
+
+#: run key -> time.monotonic() at its start, for the tasks running in this process (read by the client's
+#: task-timeout watch through ``Client.run(running_tasks)``).
+_RUNNING: dict[str, float] = {}
+
+
+def running_tasks() -> dict[str, float]:
+    """Run key -> seconds it has been running, for the sweep tasks running in this worker process now."""
+    now = time.monotonic()
+    return {key: now - t0 for key, t0 in list(_RUNNING.items())}
 
 
 class CodeVersionMismatch(VsdrakeError, RuntimeError):
@@ -162,6 +177,8 @@ def run_task(payload: dict) -> dict:
     row.update({f"param.{k}": v for k, v in payload["params"].items()})
     started = _utc_now()
     wall0, cpu0 = time.perf_counter(), time.process_time()
+    run_key = payload.get("run_key", payload["key"])
+    _RUNNING[run_key] = time.monotonic()
     try:
         metrics = target.run(payload["kwargs"])
         kept = select_metrics(metrics, payload["metrics"])
@@ -176,6 +193,8 @@ def run_task(payload: dict) -> dict:
             error_traceback=traceback.format_exc()[-_MAX_TRACEBACK:],
         )
         kept = {}
+    finally:
+        _RUNNING.pop(run_key, None)
     row.update({f"metric.{k}": v for k, v in kept.items()})
     row["wall_time_s"] = time.perf_counter() - wall0
     row["cpu_time_s"] = time.process_time() - cpu0  # < wall time when the worker waits for a core
