@@ -323,7 +323,7 @@ def test_truncated_manifest_names_file(tmp_path, allow_fixtures):
     with pytest.raises(SweepError, match=message):
         write_report(out)
     manifest.write_text(json.dumps(["not", "a", "manifest"]))
-    with pytest.raises(SweepError, match=rf"{manifest} is damaged \(ValueError: a JSON list without a task list"):
+    with pytest.raises(SweepError, match=rf"{manifest} is damaged \(a JSON list without a task list"):
         write_report(out)
     # as the message says: delete it and re-run; every row is reused (no cluster: nothing is left to run)
     manifest.unlink()

@@ -45,6 +45,7 @@ from pathlib import Path
 
 import yaml
 
+from vsdrake.errors import InvalidArgumentError
 from vsdrake.plain import to_plain
 from vsdrake.sweeps import store
 from vsdrake.sweeps.progress import Progress
@@ -492,7 +493,7 @@ class _SweepFiles:
 
 def _failure_row(task: Task, version: str, error_type: str, message: str) -> dict:
     if not error_type:  # pragma: no cover - every caller names the error
-        raise ValueError("a failure row needs an error type")
+        raise InvalidArgumentError("a failure row needs an error type (an exception's class name)")
     row = {
         "task_key": task.key,
         "scenario": task.scenario,

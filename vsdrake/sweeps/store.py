@@ -183,12 +183,13 @@ def read_rows(out, keys=None):
     for p in paths:
         try:
             table = pq.read_table(p)
-            if table.num_rows != 1 or table.column("task_key")[0].as_py() != p.stem:
-                raise ValueError("not the row of its task")
+            mine = table.num_rows == 1 and table.column("task_key")[0].as_py() == p.stem
         except Exception:  # noqa: BLE001 - a damaged row file: report the others, resume redoes it
-            damaged.append(p.name)
-        else:
+            mine = False
+        if mine:
             tables.append(table)
+        else:
+            damaged.append(p.name)
     if damaged:
         warnings.warn(
             f"{len(damaged)} row file(s) in {rows} cannot be read (or hold another task's row) and are left out: "
@@ -222,14 +223,16 @@ def read_manifest(out) -> dict | None:
         return None
     try:
         manifest = json.loads(path.read_text())
-        if not isinstance(manifest, dict) or not isinstance(manifest.get("tasks"), list):
-            raise ValueError(f"a JSON {type(manifest).__name__} without a task list, not a sweep manifest")
-    except (ValueError, UnicodeDecodeError, OSError) as e:
-        raise SweepError(
-            f"{path} is damaged ({type(e).__name__}: {str(e)[:200]}): delete it and re-run the sweep command that "
-            "wrote this directory, which writes it again (the finished rows in rows/ are kept and reused)"
-        ) from None
-    return manifest
+    except (ValueError, OSError) as e:  # JSONDecodeError, UnicodeDecodeError, a read error
+        problem = f"{type(e).__name__}: {str(e)[:200]}"
+    else:
+        if isinstance(manifest, dict) and isinstance(manifest.get("tasks"), list):
+            return manifest
+        problem = f"a JSON {type(manifest).__name__} without a task list, not a sweep manifest"
+    raise SweepError(
+        f"{path} is damaged ({problem}): delete it and re-run the sweep command that wrote this directory, "
+        "which writes it again (the finished rows in rows/ are kept and reused)"
+    )
 
 
 class OutLock:
