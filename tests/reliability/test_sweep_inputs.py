@@ -172,7 +172,13 @@ def test_task_timeout_bounds(tmp_path, capsys, value, allow_fixtures):
         cli.main(["sweep", str(sweep), "--out", str(tmp_path / "out"), "--task-timeout", str(value)])
     assert exc.value.code == 2
     assert "--task-timeout must be a number of seconds > 0 and <= 86400" in capsys.readouterr().err
-    with pytest.raises(SweepError, match=r"task_timeout_s must be a number of seconds > 0 and <= 86400"):
+    # NaN is refused by the loader's finite-number check first (vsdrake.config), the rest by the bound
+    match = (
+        r"task_timeout_s: expected a finite number"
+        if value != value
+        else r"task_timeout_s must be a number of seconds > 0 and <= 86400"
+    )
+    with pytest.raises(SweepError, match=match):
         sweep_from_dict({"scenario": QUADRATIC, "task_timeout_s": value})
     assert not (tmp_path / "out").exists()
 
