@@ -14,17 +14,18 @@ from types import SimpleNamespace
 
 import pyarrow.parquet as pq
 import pytest
-import yaml
 
 from vsdrake.sweeps import runner, store
 from vsdrake.sweeps.report import write_report
 from vsdrake.sweeps.runner import _RESUBMIT, _collect, _pending, _probe_scheduler, run_sweep
-from vsdrake.sweeps.spec import ALLOW_PYTHON_ENV, SweepError, Task, load_sweep
+from vsdrake.sweeps.spec import SweepError, Task, load_sweep
 from vsdrake.sweeps.task import TASK_TIMEOUT
 
 SWEEP_TESTS = Path(__file__).resolve().parents[1] / "sweeps"
 if str(SWEEP_TESTS) not in sys.path:
     sys.path.insert(0, str(SWEEP_TESTS))  # vsdrake_sweep_fixtures, for this process and the cluster's workers
+
+from sweep_helpers import local_cluster, write  # noqa: E402
 
 pytestmark = pytest.mark.slow
 
@@ -33,38 +34,8 @@ QUADRATIC = "python:vsdrake_sweep_fixtures:quadratic"
 
 @pytest.fixture(scope="module")
 def client():
-    import dask
-    from distributed import Client, LocalCluster
-
-    from vsdrake.sweeps.version import ENV_OVERRIDE, hashed_version
-
-    saved = {k: os.environ.get(k) for k in (ENV_OVERRIDE, ALLOW_PYTHON_ENV)}
-    os.environ[ENV_OVERRIDE] = f"{hashed_version()}-pinned"  # the tree may be edited while the tests run
-    os.environ[ALLOW_PYTHON_ENV] = "vsdrake_sweep_fixtures"
-    with dask.config.set({"distributed.scheduler.allowed-failures": 1}):  # the issue's `retries: 1`
-        cluster = LocalCluster(
-            n_workers=2,
-            threads_per_worker=1,
-            processes=True,
-            host="127.0.0.1",
-            dashboard_address=None,
-            silence_logs=logging.CRITICAL,
-        )
-    c = Client(cluster)
-    yield c
-    c.close()
-    cluster.close()
-    for k, v in saved.items():
-        if v is None:
-            os.environ.pop(k, None)
-        else:
-            os.environ[k] = v
-
-
-def write(tmp_path, name, data):
-    path = tmp_path / f"{name}.yaml"
-    path.write_text(yaml.safe_dump(data, sort_keys=False))
-    return path
+    with local_cluster(allowed_failures=1, silence=logging.CRITICAL) as c:  # the issue's `retries: 1`
+        yield c
 
 
 def in_thread(fn, cap_s=240):

@@ -26,24 +26,14 @@ SWEEP_TESTS = Path(__file__).resolve().parents[1] / "sweeps"
 if str(SWEEP_TESTS) not in sys.path:
     sys.path.insert(0, str(SWEEP_TESTS))  # vsdrake_sweep_fixtures
 
+from sweep_helpers import free_port, write  # noqa: E402
+
 QUADRATIC = "python:vsdrake_sweep_fixtures:quadratic"
 
 
 @pytest.fixture
 def allow_fixtures(monkeypatch):
     monkeypatch.setenv(ALLOW_PYTHON_ENV, "vsdrake_sweep_fixtures")
-
-
-def write(tmp_path, name, data):
-    path = tmp_path / f"{name}.yaml"
-    path.write_text(yaml.safe_dump(data, sort_keys=False))
-    return path
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 # -- 3. a sweep file can run arbitrary code --------------------------------------------------------------------

@@ -2,7 +2,6 @@
 
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -11,6 +10,7 @@ from pathlib import Path
 import pyarrow.parquet as pq
 import pytest
 import yaml
+from sweep_helpers import free_port, write
 
 from vsdrake import cli
 from vsdrake.sweeps import store
@@ -30,18 +30,6 @@ def env():
 
 def vsdrake(*args):
     return [sys.executable, "-m", "vsdrake", *map(str, args)]
-
-
-def write(tmp_path, name, data):
-    path = tmp_path / f"{name}.yaml"
-    path.write_text(yaml.safe_dump(data, sort_keys=False))
-    return path
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 SEARCH_40 = {

@@ -7,7 +7,7 @@ import time
 
 import pyarrow.parquet as pq
 import pytest
-import yaml
+from sweep_helpers import local_cluster, write
 
 from vsdrake.sweeps import store
 from vsdrake.sweeps.runner import run_sweep
@@ -19,38 +19,8 @@ pytestmark = pytest.mark.slow
 
 @pytest.fixture(scope="module")
 def client():
-    import logging
-
-    from distributed import Client, LocalCluster
-
-    from vsdrake.sweeps.version import ENV_OVERRIDE, hashed_version
-
-    # Pin the code version for client and workers alike: the tree may be edited while the
-    # tests run, and a worker the nanny restarts would otherwise (rightly) refuse the tasks.
-    previous = os.environ.get(ENV_OVERRIDE)
-    os.environ[ENV_OVERRIDE] = f"{hashed_version()}-pinned"
-    cluster = LocalCluster(
-        n_workers=2,
-        threads_per_worker=1,
-        processes=True,
-        host="127.0.0.1",
-        dashboard_address=None,
-        silence_logs=logging.ERROR,
-    )
-    c = Client(cluster)
-    yield c
-    c.close()
-    cluster.close()
-    if previous is None:
-        os.environ.pop(ENV_OVERRIDE)
-    else:
-        os.environ[ENV_OVERRIDE] = previous
-
-
-def write(tmp_path, name, data):
-    path = tmp_path / f"{name}.yaml"
-    path.write_text(yaml.safe_dump(data, sort_keys=False))
-    return path
+    with local_cluster() as c:
+        yield c
 
 
 MIXED = {

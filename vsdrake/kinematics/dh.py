@@ -26,6 +26,7 @@ __all__ = [
     "JOINT_LIMITS",
     "InvalidJointError",
     "validate_q",
+    "float_array",
     "dh_table",
     "link_transforms",
     "forward_kinematics",
@@ -102,15 +103,21 @@ class RobotParameters:
 IRB4600 = RobotParameters()
 
 
+def float_array(value, error: type, what: str) -> np.ndarray:
+    """``value`` as a float array, or ``error`` saying that numpy cannot read it as numbers (strings, ragged
+    nesting, None inside)."""
+    try:
+        return np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as e:
+        raise error(
+            f"{what} must be an array of numbers; got a {type(value).__name__} that numpy cannot read as one "
+            f"({str(e).split('.')[0]})"
+        ) from None
+
+
 def validate_q(q, name: str = "q") -> np.ndarray:
     """Return ``q`` as a float array of shape (..., 6), or raise InvalidJointError."""
-    try:
-        q = np.asarray(q, dtype=float)
-    except (TypeError, ValueError) as e:  # strings, ragged nesting, None inside
-        raise InvalidJointError(
-            f"{name} must be an array of numbers of shape (..., 6) (six joint angles in radians); got {type(q).__name__}"
-            f" that numpy cannot read as one ({str(e).split('.')[0]})"
-        ) from None
+    q = float_array(q, InvalidJointError, f"{name} (six joint angles in radians, shape (..., 6))")
     if q.ndim == 0 or q.shape[-1] != 6:
         raise InvalidJointError(f"{name} must have shape (..., 6) (six joint angles in radians); got shape {q.shape}")
     if not np.all(np.isfinite(q)):

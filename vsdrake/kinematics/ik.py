@@ -33,7 +33,14 @@ import math
 import numpy as np
 
 from vsdrake.errors import VsdrakeError
-from vsdrake.kinematics.dh import IRB4600, InvalidJointError, RobotParameters, forward_kinematics, validate_q
+from vsdrake.kinematics.dh import (
+    IRB4600,
+    InvalidJointError,
+    RobotParameters,
+    float_array,
+    forward_kinematics,
+    validate_q,
+)
 
 __all__ = [
     "UnreachablePoseError",
@@ -82,13 +89,7 @@ _BOTTOM_TOL = 1e-9
 
 
 def _validate_pose(X) -> np.ndarray:
-    try:
-        X = np.asarray(X, dtype=float)
-    except (TypeError, ValueError) as e:  # strings, ragged nesting, None inside
-        raise InvalidPoseError(
-            f"pose must be an array of numbers of shape (..., 4, 4); got {type(X).__name__} that numpy cannot read "
-            f"as one ({str(e).split('.')[0]})"
-        ) from None
+    X = float_array(X, InvalidPoseError, "pose (shape (..., 4, 4))")
     if X.ndim < 2 or X.shape[-2:] != (4, 4):
         raise InvalidPoseError(f"pose must have shape (..., 4, 4); got shape {X.shape}")
     if not np.all(np.isfinite(X)):

@@ -23,6 +23,7 @@ from urllib.parse import quote
 
 from vsdrake.errors import InvalidArgumentError, InvalidTypeError
 from vsdrake.plain import to_plain
+from vsdrake.scenarios.mimo_metrics import LIMIT_KEYS
 
 __all__ = ["write_results_page", "render_results_page", "PAGE_NAME", "IMAGE_SUFFIXES"]
 
@@ -484,16 +485,7 @@ def _headline_sections(out: Path, metrics: dict, links: dict) -> list[str]:
     )
     study = metrics.get("limits_study") or []
     if study:
-        keys = [
-            "time_to_1mm_s",
-            "time_to_0_5px_s",
-            "final_position_error_mm",
-            "final_feature_error_px",
-            "peak_speed_fraction",
-            "peak_torque_fraction",
-            "peak_voltage_fraction",
-            "energy_j",
-        ]
+        keys = [k for k in LIMIT_KEYS if k != "limits"]
         body = []
         for r in study:
             if r.get("error"):
