@@ -355,7 +355,8 @@ def check_video(video, scenario) -> None:
     """Refuse ``--video`` for a scenario that moves no robot, or a file type OpenCV does not write."""
     if not scenario.films:
         raise InvalidArgumentError(
-            f"--video: {scenario.name} moves no robot to film; --video applies to the tool, visual and inner-loop runs"
+            f"--video: {scenario.name} moves no robot to film; --video applies to the tool, visual, inner-loop and "
+            "camera-search runs"
         )
     if Path(video).suffix not in VIDEO_FORMATS:
         raise InvalidArgumentError(f"--video {video}: the file must end in one of {sorted(VIDEO_FORMATS)}")
@@ -413,6 +414,8 @@ def _cmd_run(args) -> int:
     get_scenario(args.name).configure(options)  # a bad option fails before Meshcat starts
     if args.video is not None:
         check_video(args.video, get_scenario(args.name))
+    if args.meshcat and not get_scenario(args.name).visualises:  # before a server starts
+        raise ConfigError(f"{args.name} has no Meshcat visualisation (a SISO model); drop --meshcat")
     meshcat = args._meshcat
     if args.meshcat and meshcat is None:
         from pydrake.geometry import StartMeshcat

@@ -98,7 +98,7 @@ def test_video_of_a_moving_robot_changes_between_frames(tmp_path):
 @pytest.mark.parametrize(
     "name, video, match",
     [
-        ("camera-search", "x.mp4", "camera-search moves no robot to film"),
+        ("siso-tool-case1", "x.mp4", "siso-tool-case1 moves no robot to film"),
         ("tool-scenario-1", "x.gif", r"must end in one of \['.avi', '.mp4'\]"),
     ],
 )
@@ -106,3 +106,30 @@ def test_video_is_refused_before_the_run(tmp_path, name, video, match):
     with pytest.raises(InvalidArgumentError, match=match):
         vsdrake.run(name, out=tmp_path / "o", video=tmp_path / video)
     assert not (tmp_path / "o").exists() or not any((tmp_path / "o").iterdir())
+
+
+def test_camera_search_records_its_path_and_can_be_filmed(tmp_path):
+    """camera-search (library driver) replays its path kinematically: a recording with the nodes' path drawn, and
+    the motion --video films (write_video itself is tested above on a short motion)."""
+    from vsdrake.cli import check_video
+    from vsdrake.scenarios.registry import get_scenario
+
+    result = vsdrake.run("camera-search", out=tmp_path / "s", meshcat=Meshcat(), baselines=False, energy_bound=2.0)
+    cmds = commands((tmp_path / "s" / "recording.html").read_text())
+    assert "/annotations/path" in {c.get("path") for c in cmds if c.get("type") == "set_object"}
+    m, path = result.motion, result.metrics["path"]
+    assert m["q_V"].shape == (len(m["t"]), 6) and len(m["t"]) > len(path)
+    assert np.allclose(m["q_V"][0], m["q_V"][1])  # it holds at the start node, then moves to the next
+    assert not np.allclose(m["q_V"][0], m["q_V"][-1])
+    check_video(tmp_path / "s.mp4", get_scenario("camera-search"))  # accepted
+
+
+def test_siso_meshcat_is_refused_before_a_server_starts(monkeypatch, capsys):
+    from vsdrake import cli
+
+    started = []
+    monkeypatch.setattr("pydrake.geometry.StartMeshcat", lambda: started.append(1))
+    with pytest.raises(SystemExit) as e:
+        cli.main(["run", "siso-tool-case1", "--meshcat"])
+    assert e.value.code == 2 and not started
+    assert "has no Meshcat visualisation (a SISO model); drop --meshcat" in capsys.readouterr().err

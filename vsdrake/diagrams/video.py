@@ -36,7 +36,7 @@ from vsdrake.errors import InvalidArgumentError
 from vsdrake.models.scene import Scene, load_scene
 from vsdrake.progress import periodic as progress_periodic
 
-__all__ = ["VIDEO_FORMATS", "cell_view", "annotate_recording", "frustum_segments", "write_video"]
+__all__ = ["VIDEO_FORMATS", "cell_view", "annotate_recording", "frustum_segments", "path_motion", "write_video"]
 
 #: Video containers and their OpenCV codecs.
 VIDEO_FORMATS = {".mp4": "mp4v", ".avi": "MJPG"}
@@ -108,6 +108,21 @@ def annotate_recording(
     meshcat.SetTransform(frustum, X_BC)
     if path_points is not None and len(path_points) > 1:
         meshcat.SetLine("/annotations/path", np.asarray(path_points, float).T, 3.0, Rgba(0.1, 0.4, 1.0, 1.0))
+
+
+def path_motion(q_nodes, *, hold_s: float = 0.25, move_s: float = 0.6, fps: float = 30.0):
+    """(times, q) visiting the joint configurations ``q_nodes`` (k x 6) in turn: ``hold_s`` at each, a
+    minimum-jerk move of ``move_s`` between them (a kinematic replay: the moves' dynamics are not simulated)."""
+    q_nodes = np.atleast_2d(np.asarray(q_nodes, float))
+    n_hold, n_move = max(1, round(hold_s * fps)), max(2, round(move_s * fps))
+    s = np.linspace(0.0, 1.0, n_move, endpoint=False)[:, None]
+    blend = s**3 * (10.0 - 15.0 * s + 6.0 * s * s)  # zero velocity and acceleration at both ends
+    frames = []
+    for a, b in zip(q_nodes[:-1], q_nodes[1:]):
+        frames += [a] * n_hold + list(a + blend * (b - a))
+    frames += [q_nodes[-1]] * n_hold
+    q = np.array(frames)
+    return np.arange(len(q)) / fps, q
 
 
 def _interpolate(times, q, at):

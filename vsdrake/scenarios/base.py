@@ -140,6 +140,8 @@ class Scenario(ABC):
     data_keys: ClassVar[tuple[str, ...]] = ()
     #: Its runs fill :attr:`Result.motion` (so ``--video`` can film them).
     films: ClassVar[bool] = False
+    #: Its runs can show themselves in Meshcat (``--meshcat``); a SISO model cannot.
+    visualises: ClassVar[bool] = True
 
     def __init__(self, name: str, description: str, defaults=None, claims=(), dissertation=None, **data):
         self.name = name

@@ -31,10 +31,13 @@ import numpy as np
 from vsdrake.camera import ZED2
 from vsdrake.config import ConfigError, check_choice
 from vsdrake.diagrams.energy import simulate_move_energy
+from vsdrake.diagrams.scene import build_scene, record_scene_animation, scene_plant
+from vsdrake.diagrams.video import annotate_recording, path_motion
 from vsdrake.models.limits import LimitsSpec, resolve_limits
+from vsdrake.models.scene import load_scene
 from vsdrake.scenarios.base import Scenario
 from vsdrake.scenarios.camera_location import DRIVERS, MODES, locate_camera, setup
-from vsdrake.scenarios.output import save_figures, write_metrics
+from vsdrake.scenarios.output import save_figures, save_recording, write_metrics
 from vsdrake.scenarios.plots import search_iterations_figure, search_map_figure
 from vsdrake.scenarios.registry import get_scenario, scenarios_of
 from vsdrake.search.algorithm import FieldEnvironment, avg_dis_new
@@ -107,20 +110,30 @@ class SearchRun(Scenario):
     def warm_up(self) -> None:
         setup()  # the default grid's energy matrix, cached
 
+    films = True
+
     def run(self, config=None, *, out=None, meshcat=None):
         config = self.configure() if config is None else config
-        if meshcat is not None:
-            raise ConfigError(f"{self.name} records no Meshcat animation (full-sequence does); drop --meshcat")
         metrics, loc, pictures_needed = _search(self.name, config)
+        problem, path = loc.problem, list(loc.result.path)
+        scene = problem.scene if problem.scene is not None else load_scene()
+        t, q_V = path_motion(problem.q[path])  # the path replayed kinematically (--meshcat, --video)
+        motion = {"t": t, "q_V": q_V, "q_T": np.tile(scene.q_T_target(), (len(t), 1))}
+        if meshcat is not None:
+            diagram = build_scene(scene, meshcat)
+            record_scene_animation(diagram, meshcat, t, motion["q_V"], motion["q_T"])
+            annotate_recording(meshcat, scene, path_points=problem.nodes[path], plant=scene_plant(diagram))
         if out is not None:
             out = Path(out)
             out.mkdir(parents=True, exist_ok=True)
             write_metrics(out, metrics)
-            figures = search_figures(
-                loc.problem, loc.result, pictures_needed, title=self.name, outcome=metrics["outcome"]
-            )
+            figures = search_figures(problem, loc.result, pictures_needed, title=self.name, outcome=metrics["outcome"])
             save_figures(out, figures)
-        return self.result(config, metrics, {}, out)
+            if meshcat is not None:
+                save_recording(out, meshcat)
+        result = self.result(config, metrics, {}, out)
+        result.motion = motion
+        return result
 
 
 def run(name: str = "camera-search", *, out=None, **options) -> dict:

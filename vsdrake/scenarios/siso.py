@@ -79,6 +79,8 @@ class _SisoRun(Scenario):
     def fixed_values(self) -> dict:
         return {"name": self.name, "description": self.description, "figure": self.data.get("figure", "")}
 
+    visualises = False
+
     def run(self, config=None, *, out=None, meshcat=None):
         if meshcat is not None:
             raise ConfigError(f"{self.name} has no Meshcat visualisation (a SISO model); drop --meshcat")
