@@ -355,8 +355,8 @@ def check_video(video, scenario) -> None:
     """Refuse ``--video`` for a scenario that moves no robot, or a file type OpenCV does not write."""
     if not scenario.films:
         raise InvalidArgumentError(
-            f"--video: {scenario.name} moves no robot to film; --video applies to the tool, visual, inner-loop and "
-            "camera-search runs"
+            f"--video: {scenario.name} moves no robot to film; --video applies to the tool, visual, inner-loop, "
+            "camera-search and full-sequence runs"
         )
     if Path(video).suffix not in VIDEO_FORMATS:
         raise InvalidArgumentError(f"--video {video}: the file must end in one of {sorted(VIDEO_FORMATS)}")
@@ -382,9 +382,12 @@ def run_scenario(
     before = snapshot(out)
     with progress_reporting(progress_stream, name), plot_formats(("png", "svg") if svg else ("png",)):
         result = scenario.run(config, out=out, meshcat=meshcat)
-        if video is not None:
-            m = result.motion
+        m = result.motion if video is not None else None
+        if m is not None and len(m["t"]) > 1:
             write_video(video, m["t"], m["q_V"], m["q_T"], scene=getattr(config, "scene", None))
+        elif video is not None:  # e.g. a full-sequence that stopped before stage 2
+            print(f"--video {video}: this run produced no motion to film; no video written", file=sys.stderr)
+            video = None
     metrics = result.metrics
     keys = ("settling_time_s", "overshoot_pct", "steady_state_error", "stable", "wall_time_s", "sim_time_s")
     print(

@@ -162,6 +162,7 @@ class SequenceRun(Scenario):
     """The ``sequence`` kind: the three stages of Figs. 2.2-2.3 end to end (its claims: each stage's checks)."""
 
     Config = SequenceConfig
+    films = True  # stages 2-3 (Result.motion)
 
     def judge(self, metrics: dict, overrides: dict | None = None) -> list[dict]:
         """Each stage's own checks (they hold for any options)."""
@@ -179,12 +180,16 @@ class SequenceRun(Scenario):
     def run(self, config=None, *, out=None, meshcat=None):
         config = self.configure() if config is None else config
         if out is not None:
-            summary, series = StageRunner(self.name, config, Path(out), meshcat).run()
+            runner = StageRunner(self.name, config, Path(out), meshcat)
+            summary, series = runner.run()
         else:  # the stages write as they go: into a directory that is dropped, and nothing is recorded
             config = replace(config, record=False)
             with tempfile.TemporaryDirectory(prefix="vsdrake-sequence-") as tmp:
-                summary, series = StageRunner(self.name, config, Path(tmp), meshcat).run()
-        return self.result(config, summary, series, out)
+                runner = StageRunner(self.name, config, Path(tmp), meshcat)
+                summary, series = runner.run()
+        result = self.result(config, summary, series, out)
+        result.motion = runner.motion()
+        return result
 
 
 def run(name: str = "full-sequence", *, out=None, meshcat=None, **options) -> dict:

@@ -59,6 +59,7 @@ class StageRunner:
         self.state = {}  # what a stage hands over: loc, q_V_final, q_T_held, series, partial metrics
         self.segments = []  # (stage, t_start, t_end) of the recording
         self.replays = []  # (t_offset, t, q_V, q_T) of stages 2-3
+        self.motion_segments = []  # the same, with or without Meshcat (Result.motion, --video)
         self.t_offset = 0.0
         c = config
         self.summary = {
@@ -270,18 +271,34 @@ class StageRunner:
 
     # -- the recording --------------------------------------------------------------------------------
     def _segment(self, key: str, moving: str) -> None:
-        """Queue stage ``key``'s logged joints for the replay: ``moving`` robot from its series, the other held."""
+        """Queue stage ``key``'s logged joints for the replay and the run's motion (``--video``): ``moving`` robot
+        from its series, the other held."""
         s = self.state.get(f"{key}/series")
-        if s is None or self.meshcat is None:
+        if s is None:
             return
         t, n = s["t"], len(s["t"])
-        self.segments.append((key, self.t_offset, self.t_offset + t[-1]))
         q = s[moving][:, :6]
         if moving == "camera_robot.state":
-            self.replays.append((self.t_offset, t, q, np.tile(self.state["q_T_held"], (n, 1))))
+            segment = (self.t_offset, t, q, np.tile(self.state["q_T_held"], (n, 1)))
         else:
-            self.replays.append((self.t_offset, t, np.tile(self.state["q_V_final"], (n, 1)), q))
+            segment = (self.t_offset, t, np.tile(self.state["q_V_final"], (n, 1)), q)
+        self.motion_segments.append(segment)
+        if self.meshcat is not None:
+            self.segments.append((key, self.t_offset, self.t_offset + t[-1]))
+            self.replays.append(segment)
         self.t_offset += float(t[-1])
+
+    def motion(self) -> dict | None:
+        """{"t", "q_V", "q_T"} of stages 2-3 back to back (stage 1's library search moves no simulated robot)."""
+        if not self.motion_segments:
+            return None
+        t = np.concatenate([offset + t for offset, t, _, _ in self.motion_segments])
+        keep = np.r_[True, np.diff(t) > 0]  # a stage's first sample repeats the previous stage's last time
+        return {
+            "t": t[keep],
+            "q_V": np.vstack([q for _, _, q, _ in self.motion_segments])[keep],
+            "q_T": np.vstack([q for _, _, _, q in self.motion_segments])[keep],
+        }
 
     def _record(self) -> None:
         t0 = time.perf_counter()
