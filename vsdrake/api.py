@@ -67,6 +67,7 @@ def run(
     quiet: bool = True,
     video=None,
     svg: bool = False,
+    plots: bool = True,
     **options,
 ) -> Result:
     """Run scenario ``name`` (see :func:`list_scenarios`) and return its :class:`Result`.
@@ -77,7 +78,7 @@ def run(
     and options) that lists the valid ones. ``out`` must be new or empty, so ``Result.plots`` are this run's
     alone. ``quiet`` keeps the printed summary in ``Result.log`` instead of printing it (and the progress of a
     long run silent). ``video``: a ``.mp4`` / ``.avi`` path to film the run from a fixed viewpoint. ``svg``: write every plot
-    as SVG too, beside its PNG (``vsdrake run --svg``).
+    as SVG too, beside its PNG (``vsdrake run --svg``); ``plots=False`` writes none (``--no-plots``).
     """
     scenario = get_scenario(name)  # an unknown name: ConfigError with the valid names
     if not isinstance(svg, bool):
@@ -104,6 +105,7 @@ def run(
             progress_stream=None if quiet else sys.stderr,
             video=video,
             svg=svg,
+            plots=plots,
         )
     result.log = buffer.getvalue()
     return result

@@ -13,6 +13,7 @@ an optional ``configure(parser)`` that adds its arguments::
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 import time
 from dataclasses import dataclass
@@ -26,7 +27,7 @@ from vsdrake.errors import InvalidArgumentError, VsdrakeError
 from vsdrake.models.scene import load_scene
 from vsdrake.progress import reporting as progress_reporting
 from vsdrake.scenarios.claims import collect_claims, format_claims
-from vsdrake.scenarios.output import plot_formats, prepare_out, record_outputs, save_recording, snapshot
+from vsdrake.scenarios.output import no_plots, plot_formats, prepare_out, record_outputs, save_recording, snapshot
 from vsdrake.scenarios.registry import descriptions, get_scenario, parse_set
 from vsdrake.scenarios.results_page import write_results_page
 from vsdrake.sweeps import commands as sweep_commands
@@ -261,6 +262,12 @@ def _configure_run(p: argparse.ArgumentParser) -> None:
     p.add_argument("--meshcat", action="store_true", help="visualise in Meshcat and publish a recording")
     p.add_argument("--svg", action="store_true", help="also write every plot as SVG (beside its PNG)")
     p.add_argument(
+        "--no-plots",
+        dest="plots",
+        action="store_false",
+        help="write no plots (metrics, series and the results page only; each plot costs about 0.6 s)",
+    )
+    p.add_argument(
         "--video",
         type=Path,
         default=None,
@@ -363,12 +370,22 @@ def check_video(video, scenario) -> None:
 
 
 def run_scenario(
-    name, *, out=None, meshcat=None, options=None, stream=None, progress_stream=None, video=None, svg: bool = False
+    name,
+    *,
+    out=None,
+    meshcat=None,
+    options=None,
+    stream=None,
+    progress_stream=None,
+    video=None,
+    svg: bool = False,
+    plots: bool = True,
 ):
     """Run registered scenario ``name`` with ``options``; write its outputs to ``out``; print a summary: the
     metrics, every file written and each claim's PASS / FAIL. ``progress_stream``: where the progress of a
     long run goes (:mod:`vsdrake.progress`; None: nowhere). ``out`` is checked first
-    (:func:`~vsdrake.scenarios.output.prepare_out`). ``svg``: every plot as SVG too, beside its PNG.
+    (:func:`~vsdrake.scenarios.output.prepare_out`). ``svg``: every plot as SVG too, beside its PNG; ``plots``:
+    False writes none.
 
     ``svg``: write every plot as SVG too. Returns the :class:`~vsdrake.scenarios.base.Result` (``claims`` judged).
     """
@@ -380,7 +397,11 @@ def run_scenario(
         check_video(video, scenario)
     prepare_out(out, name, stream)  # writable, not another scenario's; this scenario's stale files removed
     before = snapshot(out)
-    with progress_reporting(progress_stream, name), plot_formats(("png", "svg") if svg else ("png",)):
+    with (
+        progress_reporting(progress_stream, name),
+        plot_formats(("png", "svg") if svg else ("png",)),
+        contextlib.nullcontext() if plots else no_plots(),
+    ):
         result = scenario.run(config, out=out, meshcat=meshcat)
         m = result.motion if video is not None else None
         if m is not None and len(m["t"]) > 1:
@@ -417,6 +438,8 @@ def _cmd_run(args) -> int:
     get_scenario(args.name).configure(options)  # a bad option fails before Meshcat starts
     if args.video is not None:
         check_video(args.video, get_scenario(args.name))
+    if args.svg and not args.plots:
+        raise ConfigError("conflicting options: --svg and --no-plots; give one")
     if args.meshcat and not get_scenario(args.name).visualises:  # before a server starts
         raise ConfigError(f"{args.name} has no Meshcat visualisation (a SISO model); drop --meshcat")
     meshcat = args._meshcat
@@ -433,6 +456,7 @@ def _cmd_run(args) -> int:
         progress_stream=sys.stderr,
         video=args.video,
         svg=args.svg,
+        plots=args.plots,
     )
     if args.check and result.claims and not result.claims_passed:
         print(f"{args.name}: a claim failed (--check)", file=sys.stderr)

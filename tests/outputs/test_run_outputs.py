@@ -131,3 +131,18 @@ def test_timeseries_still_reads_back(tool_run):
     out, result, *_ = tool_run
     series = read_timeseries(out / "timeseries.csv")
     assert np.allclose(series["tool_robot.state"], result.series["tool_robot.state"])
+
+
+def test_no_plots_writes_the_rest(tmp_path):
+    _, text, _ = run("tool-scenario-1", tmp_path)  # default: plots
+    assert sorted(p.name for p in tmp_path.glob("*.png"))
+    stream = io.StringIO()
+    cli.run_scenario("tool-scenario-1", out=tmp_path, options=SHORT, stream=stream, plots=False)
+    assert not list(tmp_path.glob("*.png"))  # the earlier run's plots removed, none written
+    assert {"metrics.json", "timeseries.csv", "index.html"} <= {p.name for p in tmp_path.iterdir()}
+
+
+def test_svg_and_no_plots_conflict(capsys):
+    with pytest.raises(SystemExit) as e:
+        cli.main(["run", "tool-scenario-1", "--svg", "--no-plots"])
+    assert e.value.code == 2 and "conflicting options: --svg and --no-plots" in capsys.readouterr().err

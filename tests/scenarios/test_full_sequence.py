@@ -125,6 +125,7 @@ def test_a_failed_stage_is_written_and_stops_the_sequence(tmp_path):
             out=tmp_path,
             look_at=[0.0, -3.0, 0.0],
             record=False,
+            plots=False,  # the stages' plots are checked by the end-to-end run
             **QUICK,
         )
     summary = _read(tmp_path / "metrics.json")
@@ -186,6 +187,7 @@ def test_rendered_stage_2_through_noisy_averaged_images(tmp_path):
         stage2_duration=0.6,
         stage3_duration=0.1,
         record=False,
+        plots=False,
     )
     s2 = _read(tmp_path / "stage2_camera_adjustment" / "metrics.json")
     avg = s2["averaging"]
@@ -204,7 +206,7 @@ def diagram_run(tmp_path_factory):
     from pydrake.geometry import Meshcat
 
     out = tmp_path_factory.mktemp("full_sequence_diagram")
-    quick = {**QUICK, "search_driver": "diagram"}
+    quick = {**QUICK, "search_driver": "diagram", "plots": False}  # its tests read the recording and the hand-over
     summary = sequence.run("full-sequence", out=out, meshcat=Meshcat(), **quick)
     return out, summary
 

@@ -5,6 +5,7 @@ import json
 import pytest
 
 from vsdrake.scenarios import headline  # noqa: F401 - the module under test
+from vsdrake.scenarios.output import no_plots
 
 
 @pytest.mark.slow
@@ -28,7 +29,8 @@ def test_headline_writes_a_table_and_keeps_going_after_a_failure(tmp_path, monke
     subset = [r for r in scenario.rows if r["label"] in keep]
     assert len(subset) == len(keep)
     monkeypatch.setattr(type(scenario), "rows", property(lambda self: subset))
-    result = scenario.run(scenario.configure({"duration": 0.2, "limits_study": False}), out=tmp_path).metrics
+    with no_plots():  # the table is under test here; the plots have tests/scenarios/test_plots.py
+        result = scenario.run(scenario.configure({"duration": 0.2, "limits_study": False}), out=tmp_path).metrics
     rows = {r["label"]: r for r in result["rows"]}
     assert len(rows) == len(subset)
     failing = {r["label"] for r in scenario.rows if r["scenario"] == "tool-scenario-3"}
@@ -78,7 +80,8 @@ def test_limits_study_runs_each_row_ideal_and_irb4600_side_by_side(tmp_path, mon
         type(scenario), "limits_rows", property(lambda self: [{"label": "t1", "scenario": "tool-scenario-1"}])
     )
     config = scenario.configure({"duration": 0.3})
-    study = scenario._limits_study(config, tmp_path, io.StringIO())
+    with no_plots():
+        study = scenario._limits_study(config, tmp_path, io.StringIO())
     assert [(r["label"], r["limits"]) for r in study] == [("t1", "ideal"), ("t1", "irb4600")]
     ideal, real = study
     assert ideal["peak_torque_fraction"] > 100

@@ -16,12 +16,13 @@ from vsdrake.config import ConfigError
 from vsdrake.control.metrics import settling_time, step_metrics, time_in_band
 from vsdrake.diagrams.inner_loop import build_inner_loop
 from vsdrake.diagrams.simulation import advance_recorded, make_simulator, simulator_config
+from vsdrake.diagrams.video import annotate_recording
 from vsdrake.kinematics import forward_kinematics
 from vsdrake.models.irb4600 import motor_electrics
 from vsdrake.models.limits import IRB4600_LIMITS, LimitsSpec, limit_fractions, resolve_limits
 from vsdrake.models.scene import load_scene
 from vsdrake.scenarios.base import Scenario
-from vsdrake.scenarios.output import save_figure, write_metrics, write_timeseries
+from vsdrake.scenarios.output import save_figure, save_recording, write_metrics, write_timeseries
 from vsdrake.scenarios.plots import inner_loop_step_figure
 
 __all__ = ["InnerLoopStepScenario", "InnerLoopRun", "t_inner_step"]
@@ -144,11 +145,15 @@ class InnerLoopRun(Scenario):
     def run(self, config=None, *, out=None, meshcat=None):
         config = self.configure() if config is None else config
         metrics, series = step_response(config, meshcat=meshcat)
+        if meshcat is not None:
+            annotate_recording(meshcat)  # the reference scene's view and the camera's frustum
         if out is not None:
             out = Path(out)
             write_metrics(out, metrics)
             write_timeseries(out, series["t"], {k: v for k, v in series.items() if k != "t"})
             _plot(out, series, metrics["end_effector"], config)
+            if meshcat is not None:
+                save_recording(out, meshcat)
         result = self.result(config, metrics, series, out)
         q = series["q"]  # the plant's positions: the camera robot's six joints, then the tool robot's
         result.motion = {"t": series["t"], "q_V": q[:, :6], "q_T": q[:, 6:12]}

@@ -32,6 +32,7 @@ __all__ = [
     "SERIES_UNITS",
     "current_plot_formats",
     "json_safe",
+    "no_plots",
     "plot_formats",
     "prepare_out",
     "record_outputs",
@@ -48,6 +49,7 @@ __all__ = [
 PLOT_FORMATS = ("png", "svg", "pdf")
 #: Resolution of the PNG plots (dots per inch).
 PLOT_DPI = 150
+_PLOTS_OFF: contextvars.ContextVar[bool] = contextvars.ContextVar("vsdrake_no_plots", default=False)
 _FORMATS: contextvars.ContextVar[tuple[str, ...]] = contextvars.ContextVar("vsdrake_plot_formats", default=("png",))
 
 
@@ -140,11 +142,26 @@ def plot_formats(formats=("png", "svg")):
         _FORMATS.reset(token)
 
 
-def save_figure(out, fig, name: str, formats=None) -> Path:
+@contextlib.contextmanager
+def no_plots():
+    """Within the block, :func:`save_figure` writes nothing (``vsdrake run --no-plots``: a batch of runs whose
+    metrics and series are wanted, not their figures; each figure costs about 0.6 s to lay out and write)."""
+    token = _PLOTS_OFF.set(True)
+    try:
+        yield
+    finally:
+        _PLOTS_OFF.reset(token)
+
+
+def save_figure(out, fig, name: str, formats=None) -> Path | None:
     """Save a matplotlib figure in ``out`` as ``name`` (PNG at :data:`PLOT_DPI`) and in the other ``formats``
-    (default: :func:`current_plot_formats`) beside it; close it; return the PNG's path."""
+    (default: :func:`current_plot_formats`) beside it; close it; return the PNG's path (None inside
+    :func:`no_plots`)."""
     import matplotlib.pyplot as plt
 
+    if _PLOTS_OFF.get():
+        plt.close(fig)
+        return None
     fmts = current_plot_formats() if formats is None else _checked_formats(formats)
     path = Path(out) / name
     if path.suffix.lower() != ".png":
@@ -155,7 +172,8 @@ def save_figure(out, fig, name: str, formats=None) -> Path:
     try:
         for fmt in fmts:
             with _replacing(path.with_suffix(f".{fmt}")) as tmp:
-                fig.savefig(tmp, dpi=PLOT_DPI, bbox_inches="tight", format=fmt)
+                # constrained layout (every plot function's Figure) already fits the labels: no second "tight" draw
+                fig.savefig(tmp, dpi=PLOT_DPI, format=fmt)
     finally:
         plt.close(fig)
     return path
