@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vsdrake.cli import run_scenario
+from vsdrake.cli import check_video, run_scenario
 from vsdrake.errors import InvalidArgumentError
 from vsdrake.scenarios.base import Result
 from vsdrake.scenarios.registry import descriptions, get_scenario
@@ -89,6 +89,8 @@ def run(
     if method is not None:
         options["methods"] = [method]
     scenario.configure(options)  # a bad option fails before a directory is made
+    if video is not None:
+        check_video(video, scenario)  # so does a video the scenario cannot give
     out = Path(tempfile.mkdtemp(prefix=f"vsdrake-{name}-")) if out is None else Path(out)
     if out.is_dir() and any(out.iterdir()):
         raise InvalidArgumentError(

@@ -21,9 +21,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from input_helpers import BOMB, run_options
 
 import vsdrake
-from vsdrake import cli
 from vsdrake.bounds import OPTION_BOUNDS
 from vsdrake.errors import VsdrakeError
 from vsdrake.kinematics.dh import forward_kinematics
@@ -40,9 +40,6 @@ TIME_CAP_S = 20
 MEMORY_CAP_MB = 1500
 MAX_MESSAGE = 2000
 
-BOMB = "\n".join(
-    [f"b0: &b0 [{', '.join(['x'] * 9)}]"] + [f"b{i}: &b{i} [{', '.join([f'*b{i - 1}'] * 9)}]" for i in range(1, 6)]
-)
 BROKEN_YAML = [
     "[1",
     "{a: 1",
@@ -96,12 +93,6 @@ def _bad_values(name: str, hint) -> list[str]:
 
 
 # -- the case families -----------------------------------------------------------------------------------
-def _run_options(argv):
-    args = cli.build_parser().parse_args(["run", *argv])
-    options = cli.scenario_options(args)
-    return get_scenario(args.name).configure(options)
-
-
 def set_cases(rng: random.Random, n: int):
     names = sorted(catalog())
     syntax = ["noequals", "=1", "9x=1", "a b=1", "zeta=" + "9" * 20_000, f"scene={{{BOMB.replace(chr(10), ', ')}}}"]
@@ -114,7 +105,7 @@ def set_cases(rng: random.Random, n: int):
         else:
             option = rng.choice(sorted(options))
             item = f"{option}={rng.choice(_bad_values(option, options[option]))}"
-        cases.append((f"set {name} {item[:60]}", lambda name=name, item=item: _run_options([name, "--set", item])))
+        cases.append((f"set {name} {item[:60]}", lambda name=name, item=item: run_options([name, "--set", item])))
     return cases
 
 
@@ -140,7 +131,7 @@ def scenario_file_cases(rng: random.Random, n: int, tmp: Path):
         cases.append(
             (
                 f"scenario-file {name} {text[:50]!r}",
-                lambda name=name, path=path: _run_options([name, "--scenario-file", str(path)]),
+                lambda name=name, path=path: run_options([name, "--scenario-file", str(path)]),
             )
         )
     return cases
@@ -200,7 +191,7 @@ def scene_cases(rng: random.Random, n: int, tmp: Path):
             if kind == 2:  # the same, as a --set value (JSON is YAML)
                 item = "scene=" + json.dumps(data).replace("NaN", ".nan").replace("Infinity", ".inf")
                 cases.append(
-                    (f"set scene mutated #{k}", lambda item=item: _run_options(["tool-scenario-1", "--set", item]))
+                    (f"set scene mutated #{k}", lambda item=item: run_options(["tool-scenario-1", "--set", item]))
                 )
                 continue
             path.write_text(yaml.safe_dump(data))

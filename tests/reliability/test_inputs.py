@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from input_helpers import BOMB, run_options
 
 from vsdrake import cli
 from vsdrake.bounds import OPTION_BOUNDS
@@ -21,18 +22,6 @@ from vsdrake.scenarios.registry import MAX_SET_CHARS, catalog, get_scenario, par
 from vsdrake.sweeps.spec import SweepError, load_sweep
 
 MIMO = [n for n, e in catalog().items() if e["kind"] in ("tool", "visual")]
-
-#: A "billion laughs": 9^6 = 531 441 leaves from 6 short lines.
-BOMB = "\n".join(
-    [f"a0: &a0 [{', '.join(['x'] * 9)}]"] + [f"a{i}: &a{i} [{', '.join([f'*a{i - 1}'] * 9)}]" for i in range(1, 6)]
-)
-
-
-def run_options(argv):
-    """``vsdrake run``'s options for ``argv`` (what it configures before anything runs)."""
-    args = cli.build_parser().parse_args(["run", *argv])
-    options = cli.scenario_options(args)
-    return get_scenario(args.name).configure(options)
 
 
 # -- 9: --set reaches the dataclasses converted -------------------------------------------------------
