@@ -429,6 +429,8 @@ def run_scenario(
     for path in written:
         print(f"  {path.relative_to(out).as_posix() if out in path.parents else path}", file=stream)
     print(format_claims(result.claims), file=stream)
+    if metrics.get("reconstruction"):
+        print(f"reconstruction: {metrics.get('reconstruction_reason')} (docs/errata.md)", file=stream)
     return result
 
 

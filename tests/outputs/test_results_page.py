@@ -55,8 +55,8 @@ def _png(path: Path) -> None:
     )
 
 
-def _claim(metric, value, op, bound, passed, text):
-    return {"claim": metric, "text": text, "value": value, "passed": passed, "op": op, "bound": bound}
+def _claim(metric, value, op, bound, passed, text, source="dissertation"):
+    return {"claim": metric, "text": text, "value": value, "passed": passed, "op": op, "bound": bound, "source": source}
 
 
 @pytest.fixture
@@ -79,7 +79,7 @@ def run_dir(tmp_path):
     (out / "recording.html").write_text("<html></html>")
     claims = [
         _claim("settling_time_s", 0.25, "<", 0.3, True, "< 0.3 s"),
-        _claim("final_position_error_mm", 1.5, "<=", 1.0, False, "<= 1 mm"),
+        _claim("final_position_error_mm", 1.5, "<=", 1.0, False, "<= 1 mm", "goal"),
     ]
     return out, metrics, claims
 
@@ -92,8 +92,9 @@ def test_the_page_shows_claims_beside_the_dissertation_plots_recording_and_data_
     body = page.body
     assert "tool-scenario-1" in body and "1 of 2 claims pass" in body
     # each claim: verdict, metric, op, bound, measured, its text and the dissertation's statement, in one row
-    assert "PASS settling_time_s < 0.3 0.25 < 0.3 s < 0.3 (section 7.1.1)" in body
-    assert "FAIL final_position_error_mm <= 1 1.5 <= 1 mm" in body
+    # (whose claim it is: the dissertation's, or vsdrake's own goal)
+    assert "PASS settling_time_s < 0.3 0.25 < 0.3 s (the dissertation) < 0.3 (section 7.1.1)" in body
+    assert "FAIL final_position_error_mm <= 1 1.5 <= 1 mm (vsdrake's goal, not the dissertation's)" in body
     # every plot, sorted by relative path, with a relative src that resolves, alt text and a caption
     imgs = page.all("img")
     assert [unquote(i["src"]) for i in imgs] == ["b_tool pose&x.png", "sub/a_joints.svg"]
@@ -177,7 +178,7 @@ def test_the_headline_page_links_each_rows_own_page(tmp_path):
     page = Page(write_results_page(tmp_path, metrics, claims, name="headline").read_text())
     body = page.body
     assert "1 of 2 claims pass" in body
-    assert "tool-scenario-1 settling_time_s 0.2 < 0.3 < 0.3 s < 0.3 s, 7.1.1 PASS" in body
+    assert "tool-scenario-1 settling_time_s 0.2 < 0.3 < 0.3 s (the dissertation) < 0.3 s, 7.1.1 PASS" in body
     assert "tool-scenario-3 (failed) RuntimeError: <boom> FAIL" in body
     links = {a["href"] for a in page.all("a")}
     assert {"tool-scenario-1/index.html", "limits/t1-irb4600/index.html", "results.md"} <= links
@@ -185,7 +186,7 @@ def test_the_headline_page_links_each_rows_own_page(tmp_path):
     row = Page((row_dir / "index.html").read_text())
     assert "../index.html" in {a["href"] for a in row.all("a")}
     assert [i["src"] for i in row.all("img")] == ["tool_pose.png"]
-    assert "PASS settling_time_s < 0.3 0.2 < 0.3 s < 0.3 s, 7.1.1" in row.body
+    assert "PASS settling_time_s < 0.3 0.2 < 0.3 s (the dissertation) < 0.3 s, 7.1.1" in row.body
     assert "../../index.html" in {
         a["href"] for a in Page((tmp_path / "limits/t1-irb4600/index.html").read_text()).all("a")
     }

@@ -50,7 +50,7 @@ def test_headline_writes_a_table_and_keeps_going_after_a_failure(tmp_path, monke
     c1 = rows["tool-scenario-1"]["checks"]["settling_time_s"]
     assert c1["value"] == m1["settling_time_s"] and c1["agrees"] == (m1["settling_time_s"] < 0.3)
     table = (tmp_path / "results.md").read_text()
-    assert "| tool-scenario-3 | (failed) | RuntimeError: simulated failure | | no |" in table
+    assert "| tool-scenario-3 | (failed) | RuntimeError: simulated failure | | | | no |" in table
     assert (tmp_path / "metrics.json").exists() and (tmp_path / "results.json").exists()
 
 

@@ -24,9 +24,12 @@ from vsdrake.config import ConfigError, from_dict
 from vsdrake.errors import InvalidArgumentError
 from vsdrake.plain import to_plain
 
-__all__ = ["Claim", "Result", "Scenario", "judge"]
+__all__ = ["Claim", "Reconstruction", "Result", "Scenario", "judge"]
 
 _OPS = {"<": operator.lt, "<=": operator.le, ">": operator.gt, ">=": operator.ge}
+
+#: Where a claim comes from: the dissertation states it, or it is vsdrake's own goal (e.g. <= 1 mm at the bolt).
+CLAIM_SOURCES = ("dissertation", "goal")
 
 
 @dataclass(frozen=True)
@@ -42,10 +45,16 @@ class Claim:
     bound: float
     text: str
     when: dict = field(default_factory=dict)
+    #: "dissertation": the text states it (``text`` cites where); "goal": vsdrake's own goal, not the text's.
+    source: str = "dissertation"
 
     def __post_init__(self):
         if self.op not in _OPS:
             raise ConfigError(f"claim on {self.metric}: op must be one of {sorted(_OPS)}; got {self.op!r}")
+        if self.source not in CLAIM_SOURCES:
+            raise ConfigError(
+                f"claim on {self.metric}: source must be one of {list(CLAIM_SOURCES)}; got {self.source!r}"
+            )
 
     def holds(self, value) -> bool:
         """The claim holds for ``value`` (None, a failed measurement, never holds)."""
@@ -53,7 +62,7 @@ class Claim:
 
 
 def judge(claims, metrics: dict) -> list[dict]:
-    """[{claim, text, value, passed, op, bound}] of ``claims`` on ``metrics`` (what ``vsdrake run`` prints)."""
+    """[{claim, text, value, passed, op, bound, source}] of ``claims`` on ``metrics`` (what ``vsdrake run`` prints)."""
     return [
         {
             "claim": c.metric,
@@ -62,9 +71,36 @@ def judge(claims, metrics: dict) -> list[dict]:
             "passed": c.holds(metrics.get(c.metric)),
             "op": c.op,
             "bound": c.bound,
+            "source": c.source,
         }
         for c in claims
     ]
+
+
+@dataclass(frozen=True)
+class Reconstruction:
+    """A choice vsdrake made *to match the text* where the text does not determine it (docs/errata.md ``id``).
+
+    It applies to a run whose configured option values include ``when`` (``{}``: every run of the entry), e.g.
+    ``siso-tool-case2``'s L_VT = 1.0 m (S4): a run with ``--set L_VT=4.2`` is not the reconstruction. The run's
+    ``metrics.json`` then says ``reconstruction: true`` with each applicable ``reason`` (one line).
+    """
+
+    id: str
+    reason: str
+    when: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        if not (isinstance(self.id, str) and self.id and isinstance(self.reason, str) and self.reason.strip()):
+            raise ConfigError(
+                f"a reconstruction needs an errata id and a one-line reason; got {self.id!r}, {self.reason!r}"
+            )
+        if "\n" in self.reason.strip():
+            raise ConfigError(f"reconstruction {self.id}: the reason must be one line")
+
+    def applies(self, options: dict) -> bool:
+        """True when every ``when`` key has that value in ``options`` (plain values, e.g. a config's)."""
+        return all(k in options and to_plain(options[k]) == to_plain(v) for k, v in self.when.items())
 
 
 @dataclass
@@ -143,12 +179,18 @@ class Scenario(ABC):
     #: Its runs can show themselves in Meshcat (``--meshcat``); a SISO model cannot.
     visualises: ClassVar[bool] = True
 
-    def __init__(self, name: str, description: str, defaults=None, claims=(), dissertation=None, **data):
+    def __init__(
+        self, name: str, description: str, defaults=None, claims=(), dissertation=None, reconstructions=(), **data
+    ):
         self.name = name
         self.description = description
         self.defaults = dict(defaults or {})
         self.claims = tuple(claims)
         self.dissertation = dict(dissertation or {})
+        self.reconstructions = tuple(reconstructions)
+        unknown = sorted({k for r in self.reconstructions for k in r.when} - set(self.options()))
+        if unknown:
+            raise ConfigError(f"catalog entry {name}: reconstruction option(s) {unknown} are not options of {name}")
         bad = sorted(set(data) - set(self.data_keys))
         if bad:
             raise ConfigError(f"catalog entry {name}: key(s) {bad} do not apply to {type(self).__name__}")
@@ -230,6 +272,18 @@ class Scenario(ABC):
     def judge(self, metrics: dict, overrides: dict | None = None) -> list[dict]:
         """The claims recorded for a run with ``overrides``, judged on its ``metrics``."""
         return judge(self.claims_for(overrides), self.judged(metrics))
+
+    # -- provenance -------------------------------------------------------------------------
+    def provenance(self, config) -> dict:
+        """``{reconstruction, reconstruction_reason, reconstructions}`` of a run with ``config``: whether a result of
+        it was reconstructed to match the text (:class:`Reconstruction`), and why, in one line each."""
+        options = to_plain(config) if dataclasses.is_dataclass(config) else dict(config or {})
+        found = [r for r in self.reconstructions if r.applies(options)]
+        return {
+            "reconstruction": bool(found),
+            "reconstruction_reason": "; ".join(f"{r.id}: {r.reason}" for r in found) or None,
+            "reconstructions": [{"id": r.id, "reason": r.reason} for r in found],
+        }
 
     # -- running ----------------------------------------------------------------------------
     @abstractmethod

@@ -6,7 +6,12 @@
 #                 overrides them; the Config's fields are the valid keys)
 #   claims:       checkable claims {metric, op, bound, text, when}: `vsdrake run` prints PASS / FAIL for those whose
 #                 `when` equals the options the run set (besides the defaults); no `when`: the default run
-#   dissertation: the dissertation's statements as text (copied into the run's metrics.json)
+#                 source: dissertation (default: the text states it, `text` cites where) or goal (vsdrake's own
+#                 goal, e.g. <= 1 mm at the bolt; shown in the headline's "goal" column, never as the text's)
+#   dissertation: the dissertation's statements as text, and only those (copied into the run's metrics.json)
+#   reconstructions: choices made *to match the text* where the text does not determine them {id, reason, when}
+#                 (docs/errata.md id): a run whose options include `when` writes reconstruction: true and the
+#                 one-line reason to metrics.json, and the headline marks its row
 #
 # Equation, table and section numbers are the dissertation's.
 
@@ -70,6 +75,21 @@ siso-tool-case2:
     q_V_bar_deg: -65.0
     d_deg: 15.0
     L_VT: 1.0
+  reconstructions:
+    - {id: S4, when: {L_VT: 1.0}, reason: "L_VT = 1.0 m, not the stated 4.2 m: the only length with which eq. 3.187 gives
+        the text's view interval 35.21-134.79 deg (L_t/L_VT = 0.135)"}
+siso-zeta-opt:
+  kind: zeta-opt
+  description: 'Fig. 5.23 (section 5.6): zeta_opt of eq. 5.98 against a brute-force search over phi in [1:1:60] deg,
+    zeta in [0.1:0.01:1] on the reduced model-linearisation loop (eqs. 5.69-5.70)'
+  dissertation:
+    zeta_opt: 'eq. (5.98) "seems to be an accurate method to find an estimation of zeta_opt" (Fig. 5.23)'
+  claims:
+    - {metric: max_abs_difference_no_overshoot, op: "<=", bound: 0.02, text: "eq. 5.98 is accurate (Fig. 5.23)"}  # checked as: within two steps of the 0.01 zeta grid
+  reconstructions:
+    - {id: L3, when: {overshoot_tol_pct: 0.1}, reason: "the brute force's criterion is not defined in the text: the
+        smallest zeta with overshoot <= 0.1 % of phi, the tolerance with which it agrees with eq. 5.98 (0.01 %: 0.90,
+        1 %: 0.78 at 20 deg)"}
 tool-scenario-1:
   kind: tool
   description: 'Table 7.1 scenario 1 in the reference scene: tool starts in view (q_T_target + [20.0, -10.0, 10.0,
@@ -79,18 +99,16 @@ tool-scenario-1:
   dissertation: &tool1_text
     settling_time_s: < 0.3 (section 7.1.1, 'response times under 0.3 seconds')
     overshoot_pct: minimal
-    final_position_error_mm: <= 1 (issue 5)
-    final_orientation_error_deg: <= 0.1 on the observable axes (issue 5)
   defaults:
     start_offset_deg: [20.0, -10.0, 10.0, 20.0, 10.0, 20.0]
   claims:
     - {metric: settling_time_s, op: "<", bound: 0.3, text: "< 0.3 s (section 7.1.1)"}
-    - {metric: final_position_error_mm, op: "<=", bound: 1.0, text: "<= 1 mm (issue 5)"}
-    - {metric: final_orientation_error_deg, op: "<=", bound: 0.1, text: "<= 0.1 deg, tool axis (issue 5)"}
+    - {metric: final_position_error_mm, op: "<=", bound: 1.0, text: "<= 1 mm at the bolt", source: goal}
+    - {metric: final_orientation_error_deg, op: "<=", bound: 0.1, text: "<= 0.1 deg, tool axis", source: goal}
     - {metric: max_position_error_last_0_5_s_mm, op: "<=", bound: 1.0, when: {features: rendered},
-       text: "goal: <= 1 mm, held over the last 0.5 s"}
+       text: "<= 1 mm, held over the last 0.5 s", source: goal}
     - {metric: max_orientation_error_last_0_5_s_deg, op: "<=", bound: 0.1, when: {features: rendered},
-       text: "goal: <= 0.1 deg tool axis, held"}
+       text: "<= 0.1 deg tool axis, held", source: goal}
 tool-scenario-2:
   kind: tool
   description: 'Table 7.1 scenario 2 in the reference scene: start at the IK of the printed start pose (q5 ~ 0.01
@@ -98,35 +116,35 @@ tool-scenario-2:
   dissertation: &tool2_text
     settling_time_s: < 1 (section 7.1.1)
     overshoot_pct: larger in some axes
-    switch: no step (issue 5)
+    switch: bump-less (section 2.1 / Fig. 2.6, 'smoothly toggles between the two feedback loops')
   defaults:
     start_pose: [[0.0, 0.0, 1.0, 1.285], [0.0, 1.0, 0.0, 0.0], [-1.0, 0.0, 0.0, 1.57], [0.0, 0.0, 0.0, 1.0]]
     d_q_deg: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
   claims:
-    - {metric: settling_time_s, op: "<", bound: 1.0, text: "< 1 s"}
-    - {metric: final_position_error_mm, op: "<=", bound: 1.0, text: "<= 1 mm"}
-    - {metric: max_switch_jump_px, op: "<", bound: 1.0e-9, text: "no step at the switch"}
+    - {metric: settling_time_s, op: "<", bound: 1.0, text: "< 1 s (section 7.1.1)"}
+    - {metric: final_position_error_mm, op: "<=", bound: 1.0, text: "<= 1 mm at the bolt", source: goal}
+    - {metric: max_switch_jump_px, op: "<", bound: 1.0e-9, text: "bump-less switch (Fig. 2.6): no step"}
     - {metric: max_position_error_last_0_5_s_mm, op: "<=", bound: 1.0, when: {features: rendered},
-       text: "goal: <= 1 mm, held over the last 0.5 s"}
+       text: "<= 1 mm, held over the last 0.5 s", source: goal}
     - {metric: max_orientation_error_last_0_5_s_deg, op: "<=", bound: 0.1, when: {features: rendered},
-       text: "goal: <= 0.1 deg tool axis, held"}
+       text: "<= 0.1 deg tool axis, held", source: goal}
 tool-scenario-3:
   kind: tool
   description: As tool-scenario-2 with the Table 7.1 disturbance d_q = [0.1, 0.5, 0.2, 0.3, -0.1, 0.3] deg.
   dissertation: &tool3_text
     settling_time_s: < 1 (section 7.1.1)
     overshoot_pct: larger in some axes
-    switch: no step (issue 5)
+    switch: bump-less (section 2.1 / Fig. 2.6, 'smoothly toggles between the two feedback loops')
   defaults:
     start_pose: [[0.0, 0.0, 1.0, 1.285], [0.0, 1.0, 0.0, 0.0], [-1.0, 0.0, 0.0, 1.57], [0.0, 0.0, 0.0, 1.0]]
   claims:
-    - {metric: settling_time_s, op: "<", bound: 1.0, text: "< 1 s"}
-    - {metric: final_position_error_mm, op: "<=", bound: 1.0, text: "<= 1 mm"}
-    - {metric: max_switch_jump_px, op: "<", bound: 1.0e-9, text: "no step at the switch"}
+    - {metric: settling_time_s, op: "<", bound: 1.0, text: "< 1 s (section 7.1.1)"}
+    - {metric: final_position_error_mm, op: "<=", bound: 1.0, text: "<= 1 mm at the bolt", source: goal}
+    - {metric: max_switch_jump_px, op: "<", bound: 1.0e-9, text: "bump-less switch (Fig. 2.6): no step"}
     - {metric: max_position_error_last_0_5_s_mm, op: "<=", bound: 1.0, when: {features: rendered},
-       text: "goal: <= 1 mm, held over the last 0.5 s"}
+       text: "<= 1 mm, held over the last 0.5 s", source: goal}
     - {metric: max_orientation_error_last_0_5_s_deg, op: "<=", bound: 0.1, when: {features: rendered},
-       text: "goal: <= 0.1 deg tool axis, held"}
+       text: "<= 0.1 deg tool axis, held", source: goal}
 visual-scenario-1:
   kind: visual
   description: 'Section 7.2 in the reference scene: camera robot starts at q-bar_V + [10, -5, 5, 10, -10, 10] deg
@@ -139,15 +157,18 @@ visual-scenario-1:
   defaults:
     q_start_offset_deg: [10.0, -5.0, 5.0, 10.0, -10.0, 10.0]
   claims:
-    - {metric: settling_time_s, op: "<", bound: 2.0, text: "< 2 s (feedforward)"}
-    - {metric: final_feature_error_px, op: "<=", bound: 0.5, text: "all nine <= 0.5 px"}
+    - {metric: settling_time_s, op: "<", bound: 2.0, text: "< 2 s with feedforward (section 7.2)"}
+    - {metric: final_feature_error_px, op: "<=", bound: 0.5, text: "all nine coordinates matched (Figs. 7.9-7.10 captions)"}
     - {metric: max_true_feature_error_last_0_5_s_px, op: "<=", bound: 0.5, when: {features: rendered},
-       text: "goal: all nine <= 0.5 px, held over the last 0.5 s"}
+       text: "all nine <= 0.5 px, held over the last 0.5 s", source: goal}
     # docs/errata.md X12: the printed result comes back when only R1 and R2 are fed back
-    - {metric: final_feature_error_px_R1R2, op: "<=", bound: 0.5, text: "R1, R2 matched (<= 0.5 px)",
+    - {metric: final_feature_error_px_R1R2, op: "<=", bound: 0.5, text: "R1, R2 matched (section 7.2.1: six of nine)",
        when: &r1r2_when {feedforward: false, feedback_points: [0, 1],
                          q_start_offset_deg: [-1.5, -5.2, 1.4, 29.7, -3.7, -2.0], duration: 4.0}}
     - {metric: final_feature_error_px_R3, op: ">", bound: 0.5, text: "R3 unmatched (section 7.2.1)", when: *r1r2_when}
+  reconstructions: &x12_reconstruction
+    - {id: X12, when: {feedback_points: [0, 1]}, reason: "R1/R2-only feedback (not the printed 9x6 law, which has no
+        local minimum here) from a hand-picked start, chosen to reproduce section 7.2.1's unmatched R3"}
 visual-scenario-2:
   kind: visual
   description: As visual-scenario-1 with a 1 deg step disturbance on every camera-robot joint (Table 7.2).
@@ -155,15 +176,16 @@ visual-scenario-2:
   defaults:
     q_start_offset_deg: [10.0, -5.0, 5.0, 10.0, -10.0, 10.0]
     d_q_deg: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
+  reconstructions: *x12_reconstruction
   claims:
-    - {metric: settling_time_s, op: "<", bound: 2.0, text: "< 2 s (feedforward)"}
-    - {metric: final_feature_error_px, op: "<=", bound: 0.5, text: "all nine <= 0.5 px"}
+    - {metric: settling_time_s, op: "<", bound: 2.0, text: "< 2 s with feedforward (section 7.2)"}
+    - {metric: final_feature_error_px, op: "<=", bound: 0.5, text: "all nine coordinates matched (Figs. 7.9-7.10 captions)"}
     - {metric: settling_time_s, op: "<", bound: 3.0, when: {feedforward: false},
-       text: "< 3 s, slower than with feedforward"}
+       text: "< 3 s feedback only (section 7.2)"}
     - {metric: final_feature_error_px_R3, op: ">", bound: 0.5, when: {feedforward: false},
-       text: "R3 unmatched (local minimum, section 7.2.1)"}
+       text: "R3 unmatched: 'falls into local minima' (section 7.2.1)"}
     - {metric: max_true_feature_error_last_0_5_s_px, op: "<=", bound: 0.5, when: {features: rendered},
-       text: "goal: all nine <= 0.5 px, held over the last 0.5 s"}
+       text: "all nine <= 0.5 px, held over the last 0.5 s", source: goal}
 tool-scenario-1-printed:
   kind: tool
   description: 'Table 7.1 scenario 1 literally: the dissertation''s geometry (models/scene_printed.yaml), start
@@ -223,12 +245,16 @@ camera-search:
   description: 'chapter 4: energy-bounded camera-location search over the realistic operational space (N from the
     NoiseField with two minima, or from rendered images with --features rendered / --set mode=rendered), with brute-force,
     cheapest-first, greedy and GP-BO baselines'
+  reconstructions: &e7_reconstruction
+    - {id: E7, reason: "energies x 1.009e-9, the factor that makes Table 4.1's tau_d = 0 move cost the printed 10.895 W s
+        (the physical scale allows no move within E_bound = 12 W s; the text never says which tau_d section 4.4 used)"}
 full-sequence:
   kind: sequence
   description: 'Figs. 2.2-2.3 end to end: stage 1 camera-location search (simulated robot), stage 2 camera-adjustment
     IBVS from the found pose (re-aimed at the workpiece; rendered images with the found node''s noise, averaged
     over its N pictures), stage 3 tool-scenario-1 from stage 2''s final camera pose; one Meshcat recording and one
     metrics.json per stage'
+  reconstructions: *e7_reconstruction
 headline:
   kind: headline
   description: 'the README''s main job: tool-scenario-1..3 and visual-scenario-1..2 (+ feedback only) in model mode,

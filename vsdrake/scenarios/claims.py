@@ -26,6 +26,7 @@ def format_claims(rows: list[dict]) -> str:
     for r in rows:
         v = r["value"]
         shown = f"{v:.4g}" if isinstance(v, float) else str(v)
-        lines.append(f"  {'PASS' if r['passed'] else 'FAIL'}  {r['claim']} = {shown}  ({r['text']})")
+        source = "vsdrake's goal" if r.get("source") == "goal" else "dissertation"
+        lines.append(f"  {'PASS' if r['passed'] else 'FAIL'}  {r['claim']} = {shown}  ({source}: {r['text']})")
     n_fail = sum(not r["passed"] for r in rows)
     return "claims:\n" + "\n".join(lines) + f"\n{len(rows) - n_fail} of {len(rows)} claims pass"

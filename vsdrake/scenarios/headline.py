@@ -25,23 +25,48 @@ from vsdrake.config import ConfigError, check_choice
 from vsdrake.scenarios.base import Scenario
 from vsdrake.scenarios.mimo_metrics import LIMIT_KEYS
 from vsdrake.scenarios.output import json_safe, write_metrics
-from vsdrake.scenarios.registry import get_scenario
+from vsdrake.scenarios.registry import get_scenario, scenarios
 
-__all__ = ["HeadlineConfig", "HeadlineRun", "results_table", "limits_table"]
+__all__ = ["HeadlineConfig", "HeadlineRun", "results_table", "limits_table", "reconstructions_table"]
+
+
+def _bound(c: dict) -> str:
+    op, bound = c.get("op"), c.get("bound")
+    return "" if op is None else f"{op} {bound:g}" if isinstance(bound, (int, float)) else f"{op} {bound}"
 
 
 def results_table(rows: list[dict]) -> str:
-    """Markdown: one line per (scenario, metric) with vsdrake's value, the claim and the verdict."""
-    lines = ["| scenario | metric | vsdrake | dissertation | agrees |", "|---|---|---|---|---|"]
+    """Markdown: one line per (scenario, metric) with vsdrake's value, what the dissertation says (only that),
+    vsdrake's own goal where the check is ours, the check applied and the verdict; a row reconstructed to
+    match the text (docs/errata.md) says so, with its reason."""
+    lines = [
+        "| scenario | metric | vsdrake | dissertation | goal (vsdrake's) | check | agrees |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
         if r.get("error"):
-            lines.append(f"| {r['label']} | (failed) | {r['error']} | | no |")
+            lines.append(f"| {r['label']} | (failed) | {r['error']} | | | | no |")
             continue
         for key, c in r["checks"].items():
             v = c["value"]
             shown = f"{v:.4g}" if isinstance(v, float) else str(v)
-            lines.append(f"| {r['label']} | {key} | {shown} | {c['claim']} | {'yes' if c['agrees'] else 'NO'} |")
-        lines.append(f"| {r['label']} | flags | {', '.join(r['flags']) or '-'} | | |")
+            said, goal = (c["claim"], "-") if c.get("source", "dissertation") == "dissertation" else ("-", c["claim"])
+            lines.append(
+                f"| {r['label']} | {key} | {shown} | {said} | {goal} | {_bound(c)} | {'yes' if c['agrees'] else 'NO'} |"
+            )
+        lines.append(f"| {r['label']} | flags | {', '.join(r['flags']) or '-'} | | | | |")
+        if r.get("reconstruction"):
+            lines.append(f"| {r['label']} | reconstruction: true | {r['reconstruction_reason']} | | | | |")
+    return "\n".join(lines)
+
+
+def reconstructions_table() -> str:
+    """Markdown: every result of the catalog that is reconstructed to match the text, with its reason."""
+    lines = ["| errata | scenario | applies to runs with | reason |", "|---|---|---|---|"]
+    for name, scenario in scenarios().items():
+        for rec in scenario.reconstructions:
+            when = ", ".join(f"{k} = {v}" for k, v in rec.when.items()) or "every run"
+            lines.append(f"| {rec.id} | {name} | {when} | {rec.reason} |")
     return "\n".join(lines)
 
 
@@ -127,7 +152,7 @@ class HeadlineRun(Scenario):
                     "text": c["claim"],
                     "value": c["value"],
                     "passed": bool(c["agrees"]),
-                    **{key: c[key] for key in ("op", "bound") if key in c},
+                    **{key: c[key] for key in ("op", "bound", "source") if key in c},
                 }
                 for k, c in checks.items()
             )
@@ -164,7 +189,14 @@ class HeadlineRun(Scenario):
                 continue
             series[label] = result.series
             m = result.metrics
-            row = {"label": label, "out": str(sub), "flags": m.get("flags", []), "checks": {}}
+            row = {
+                "label": label,
+                "out": str(sub),
+                "flags": m.get("flags", []),
+                "reconstruction": bool(m.get("reconstruction")),
+                "reconstruction_reason": m.get("reconstruction_reason"),
+                "checks": {},
+            }
             for c in scenario.judge(m, entry.get("options", {})):
                 row["checks"][c["claim"]] = {
                     "value": c["value"],
@@ -172,6 +204,7 @@ class HeadlineRun(Scenario):
                     "agrees": c["passed"],
                     "op": c["op"],
                     "bound": c["bound"],
+                    "source": c["source"],
                 }
             rows.append(row)
             print(
@@ -196,8 +229,12 @@ class HeadlineRun(Scenario):
         (out / "results.md").write_text(
             "# vsdrake headline results (model features; rows marked rendered: through the camera)\n\n"
             + table
-            + "\n\nDisagreements are explained in "
+            + "\n\nThe dissertation column holds only what the dissertation says; the goal column, vsdrake's own goals "
+            "(the text states no precision at the bolt). Disagreements are explained in "
             "docs/errata.md; flags: `exceeds_joint_speed_limits` = faster than ABB's IRB 4600 axis speeds.\n"
+            + "\n## Reconstructions (results made to match the text where it does not determine them)\n\n"
+            + reconstructions_table()
+            + "\n"
             + (
                 "\n## With real limits (docs/limits.md)\n\n"
                 + limits_table(study)
@@ -214,6 +251,7 @@ class HeadlineRun(Scenario):
                 "all_agree": result["all_agree"],
                 "wall_time_s": result["wall_time_s"],
                 "scenarios": {r["label"]: r.get("checks", r.get("error")) for r in rows},
+                "reconstructions": {r["label"]: r["reconstruction_reason"] for r in rows if r.get("reconstruction")},
             },
         )
         shown = table + ("\n\n" + limits_table(study) if study else "")

@@ -145,6 +145,7 @@ class InnerLoopRun(Scenario):
     def run(self, config=None, *, out=None, meshcat=None):
         config = self.configure() if config is None else config
         metrics, series = step_response(config, meshcat=meshcat)
+        metrics.update(self.provenance(config))
         if meshcat is not None:
             annotate_recording(meshcat)  # the reference scene's view and the camera's frustum
         if out is not None:

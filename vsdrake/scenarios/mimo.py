@@ -128,6 +128,7 @@ class _MimoRun(Scenario):
         scenario = self.diagram_config(options)
         dut, series, wall, metrics, plot = self._simulate(scenario, options.features, meshcat)
         metrics.update(scenario=self.name, features=options.features, dissertation_claims=self.dissertation)
+        metrics.update(self.provenance(options))
         if self.name.endswith("-printed"):
             _printed_flags(self.name, metrics, dut)
         motion = self._motion(dut, series)

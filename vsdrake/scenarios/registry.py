@@ -15,7 +15,7 @@ import importlib
 from importlib import resources
 
 from vsdrake.config import ConfigError, parse_yaml, short_repr
-from vsdrake.scenarios.base import Claim, Scenario
+from vsdrake.scenarios.base import Claim, Reconstruction, Scenario
 
 __all__ = [
     "KINDS",
@@ -33,6 +33,7 @@ KINDS = {
     "inner-loop": "vsdrake.scenarios.inner_loop:InnerLoopRun",
     "siso-visual": "vsdrake.scenarios.siso:SisoVisualRun",
     "siso-tool": "vsdrake.scenarios.siso:SisoToolRun",
+    "zeta-opt": "vsdrake.scenarios.lyapunov:ZetaOptRun",
     "tool": "vsdrake.scenarios.mimo:ToolRun",
     "visual": "vsdrake.scenarios.mimo:VisualRun",
     "search": "vsdrake.scenarios.search:SearchRun",
@@ -40,7 +41,17 @@ KINDS = {
     "headline": "vsdrake.scenarios.headline:HeadlineRun",
 }
 
-_ENTRY_KEYS = {"kind", "description", "defaults", "claims", "dissertation", "figure", "rows", "limits_rows"}
+_ENTRY_KEYS = {
+    "kind",
+    "description",
+    "defaults",
+    "claims",
+    "dissertation",
+    "reconstructions",
+    "figure",
+    "rows",
+    "limits_rows",
+}
 
 
 @functools.lru_cache(maxsize=1)
@@ -76,8 +87,15 @@ def get_scenario(name: str) -> Scenario:
     entry = dict(table[name])
     cls = _kind_class(entry.pop("kind"))
     claims = [Claim(**c) for c in entry.pop("claims", [])]
+    rebuilt = [Reconstruction(**r) for r in entry.pop("reconstructions", [])]
     return cls(
-        name, entry.pop("description"), entry.pop("defaults", None), claims, entry.pop("dissertation", None), **entry
+        name,
+        entry.pop("description"),
+        entry.pop("defaults", None),
+        claims,
+        entry.pop("dissertation", None),
+        rebuilt,
+        **entry,
     )
 
 

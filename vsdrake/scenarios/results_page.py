@@ -277,6 +277,22 @@ def _dissertation(metrics: dict) -> dict:
     return {str(k): v for k, v in d.items()} if isinstance(d, dict) else {}
 
 
+def _claim_text(c: dict) -> str:
+    """A claim's text, marked as vsdrake's own goal when the dissertation does not state it."""
+    if c.get("source", "dissertation") == "goal":
+        return f"{_esc(c['text'])} <em>(vsdrake's goal, not the dissertation's)</em>"
+    return f"{_esc(c['text'])} <em>(the dissertation)</em>"
+
+
+def _reconstruction_note(metrics: dict) -> list[str]:
+    if not metrics.get("reconstruction"):
+        return []
+    return [
+        f'<p class="verdict fail">Reconstruction: this result was made to match the text where the text does not '
+        f"determine it. {_esc(metrics.get('reconstruction_reason') or '')} (docs/errata.md)</p>"
+    ]
+
+
 def _table(head: list[str], rows: list[str]) -> str:
     th = "".join(f"<th>{_esc(h)}</th>" for h in head)
     body = "\n".join(rows)
@@ -285,7 +301,7 @@ def _table(head: list[str], rows: list[str]) -> str:
 
 # -- sections -------------------------------------------------------------------------------------------------
 def _claims_section(metrics: dict, claims: list) -> list[str]:
-    parts = ['<h2 id="claims">Claims</h2>']
+    parts = ['<h2 id="claims">Claims</h2>', *_reconstruction_note(metrics)]
     said = metrics.get("dissertation_claim")
     if isinstance(said, str) and said:
         parts.append(f"<p>The dissertation: {_esc(said)}</p>")
@@ -306,11 +322,11 @@ def _claims_section(metrics: dict, claims: list) -> list[str]:
             + f"<td>{_esc(c.get('op', '-'))}</td>"
             + _cell(c.get("bound"))
             + _cell(c["value"])
-            + f"<td>{_esc(c['text'])}</td>"
+            + f"<td>{_claim_text(c)}</td>"
             + f"<td>{_esc(text.get(metric, ''))}</td>"
             + "</tr>"
         )
-    parts.append(_table(["verdict", "metric", "op", "bound", "measured", "claim", "the dissertation"], rows))
+    parts.append(_table(["verdict", "metric", "op", "bound", "measured", "claim (source)", "the dissertation"], rows))
     return parts
 
 
@@ -419,7 +435,7 @@ def _row_claims(row: dict) -> list[dict]:
             "text": c.get("claim", ""),
             "value": c.get("value"),
             "passed": bool(c.get("agrees")),
-            **{k: c[k] for k in ("op", "bound") if k in c},
+            **{k: c[k] for k in ("op", "bound", "source") if k in c},
         }
         for metric, c in (row.get("checks") or {}).items()
         if isinstance(c, dict)
@@ -472,13 +488,20 @@ def _headline_sections(out: Path, metrics: dict, links: dict) -> list[str]:
                 + _cell(c["value"])
                 + f"<td>{_esc(c.get('op', '-'))}</td>"
                 + _cell(c.get("bound"))
-                + f"<td>{_esc(c['text'])}</td><td>{_esc(said.get(c['claim'], ''))}</td>"
+                + f"<td>{_claim_text(c)}</td><td>{_esc(said.get(c['claim'], ''))}</td>"
                 + _verdict_cell(c["passed"])
                 + "</tr>"
             )
         flags = ", ".join(str(f) for f in row.get("flags") or []) or "-"
         rows.append(f'<tr><td>{shown}</td><td>flags</td><td colspan="6">{_esc(flags)}</td></tr>')
-    parts.append(_table(["scenario", "metric", "vsdrake", "op", "bound", "claim", "the dissertation", "verdict"], rows))
+        if row.get("reconstruction"):
+            rows.append(
+                f'<tr><td>{shown}</td><td>reconstruction: true</td><td colspan="6">'
+                f"{_esc(row.get('reconstruction_reason') or '')}</td></tr>"
+            )
+    parts.append(
+        _table(["scenario", "metric", "vsdrake", "op", "bound", "claim (source)", "the dissertation", "verdict"], rows)
+    )
     parts.append(
         "<p>Disagreements are explained in docs/errata.md; <code>exceeds_joint_speed_limits</code>: faster than "
         "ABB's IRB 4600 axis speeds.</p>"

@@ -115,6 +115,7 @@ class SearchRun(Scenario):
     def run(self, config=None, *, out=None, meshcat=None):
         config = self.configure() if config is None else config
         metrics, loc, pictures_needed = _search(self.name, config)
+        metrics.update(self.provenance(config))
         problem, path = loc.problem, list(loc.result.path)
         scene = problem.scene if problem.scene is not None else load_scene()
         t, q_V = path_motion(problem.q[path])  # the path replayed kinematically (--meshcat, --video)

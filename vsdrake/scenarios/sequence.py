@@ -180,12 +180,12 @@ class SequenceRun(Scenario):
     def run(self, config=None, *, out=None, meshcat=None):
         config = self.configure() if config is None else config
         if out is not None:
-            runner = StageRunner(self.name, config, Path(out), meshcat)
+            runner = StageRunner(self.name, config, Path(out), meshcat, provenance=self.provenance(config))
             summary, series = runner.run()
         else:  # the stages write as they go: into a directory that is dropped, and nothing is recorded
             config = replace(config, record=False)
             with tempfile.TemporaryDirectory(prefix="vsdrake-sequence-") as tmp:
-                runner = StageRunner(self.name, config, Path(tmp), meshcat)
+                runner = StageRunner(self.name, config, Path(tmp), meshcat, provenance=self.provenance(config))
                 summary, series = runner.run()
         result = self.result(config, summary, series, out)
         result.motion = runner.motion()

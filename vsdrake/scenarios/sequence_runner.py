@@ -44,8 +44,9 @@ __all__ = ["StageRunner"]
 class StageRunner:
     """One ``full-sequence`` run of ``config`` (a :class:`~vsdrake.scenarios.sequence.SequenceConfig`) into ``out``."""
 
-    def __init__(self, name: str, config, out: Path, meshcat=None):
+    def __init__(self, name: str, config, out: Path, meshcat=None, *, provenance: dict | None = None):
         self.name, self.config, self.out = name, config, Path(out)
+        self.provenance = dict(provenance or {})  # reconstruction flags (Scenario.provenance)
         self.durations = config.durations
         self.scene = load_scene()
         self.look_at = np.asarray(self.scene.camera.look_at if config.look_at is None else config.look_at, float)
@@ -77,6 +78,7 @@ class StageRunner:
             "passed": False,
             "failed_stage": None,
             "error": None,
+            **self.provenance,
         }
 
     def run(self) -> tuple[dict, dict]:

@@ -86,6 +86,7 @@ class _SisoRun(Scenario):
             raise ConfigError(f"{self.name} has no Meshcat visualisation (a SISO model); drop --meshcat")
         config = self.configure() if config is None else config
         metrics, responses = family_metrics(config)
+        metrics.update(self.provenance(config))
         series = {f"{r.method}/zeta={r.zeta:g}": {"t": r.t, **_columns(r)} for r in responses}
         if out is not None:
             _write(Path(out), config, metrics, responses)
