@@ -162,7 +162,7 @@ def motor_electrics(u, q_dot, actuator: ActuatorParameters = IRB4600_ACTUATOR):
     """Armature voltage, current and electrical power per joint (eqs. 3.100-3.112, 4.24-4.27).
 
     The plant input is u = (N K_m / R) V (eq. 3.112 with the dissertation's
-    r = 1/N), so V = R u / (N K_m) (eq. 4.24). With L/R = 3.3 us neglected (as
+    r = 1/N), so V = R u / (N K_m) (eq. 4.24). With L/R = 3.3 ms neglected (as
     eq. 3.108 does), the armature current is i = (V - K_m N q_dot) / R and the
     power drawn is P = V i.
     """

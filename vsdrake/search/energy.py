@@ -24,8 +24,8 @@ B = tau (3 tau - tau_d)/(tau - tau_d)^2, C = -tau^2 tau_d (3 tau - tau_d)/(tau -
 D = tau_d^3 (3 tau - tau_d)/(tau - tau_d)^3 in the printed normalisation).
 
 Electrical model (docs/errata.md D3): the plant input is u = (N K_m / R) V; the armature
-current is i = (V - K_m N q_dot)/R (L/R = 3.3 us neglected); P = V i; E = sum_k int P_k dt
-(eq. 4.19). With the *decoupled* model u_k = J_k v_k + b q_dot_k (J_k = M_kk, dominated by
+current is i = (V - K_m N q_dot)/R (eq. 3.108 neglects L: L/R = 3.3 ms, a third of tau_in); P = V i;
+E = sum_k int P_k dt (eq. 4.19). With the *decoupled* model u_k = J_k v_k + b q_dot_k (J_k = M_kk, dominated by
 the reflected rotor inertia J_m N^2; b = B N^2; Coriolis and gravity left out, see below)
 and because int v q_dot dt = [q_dot^2/2] = 0 over a complete move,
 
@@ -36,6 +36,15 @@ computed exactly with a Lyapunov equation. Gravity is excluded: holding a pose c
 R i_g^2 per second wherever the camera is, which eq. (4.19) between fixed t_0, t_f cannot
 attribute to a move (and Table 4.1's tau_d = 1 s value, 0.009 Ws over 3.5 s, shows the
 dissertation did not include it either).
+
+The armature inductance (eqs. 3.100, 4.25-4.27; docs/errata.md E8). For the same motion the current
+is the same (the torque N K_m i moves the joint), and eq. (3.100) with L kept adds L di/dt to the voltage:
+V_L = R i + L di/dt + K_m N q_dot. Its share of the energy is int L (di/dt) i dt = L/2 (i_end^2 - i_start^2),
+zero from rest to rest, so E is unchanged (:func:`move_energy`); the voltage is not (:func:`move_voltage`,
+:func:`peak_voltage`): di/dt = (c J_k v_dot + (c b - K_m N) v)/R needs the jerk v_dot of the response
+(:func:`unit_jerk`). At tau_d = 0 the reference is a step, v jumps to 3 Delta/tau^2 and so does i: with L
+that takes a voltage impulse L i(0+) delta(t) (the peak voltage is unbounded) and stores L i(0+)^2/2 in the
+inductance, which the move returns.
 
 ``model="literal"`` uses eq. (4.20) as printed (J_m/r, B/r with r = 1/N, i.e. J_m N and B N
 on the joint side) for comparison with Table 4.1.
@@ -60,6 +69,7 @@ from vsdrake.search.space import camera_poses
 
 __all__ = [
     "unit_response",
+    "unit_jerk",
     "response_integrals",
     "settling_time",
     "check_taus",
@@ -67,6 +77,10 @@ __all__ = [
     "energy_weights",
     "energy_cost",
     "energy_matrix",
+    "move_current",
+    "move_voltage",
+    "move_energy",
+    "peak_voltage",
     "TABLE_4_1",
     "P_INITIAL",
     "P_FINAL",
@@ -113,6 +127,34 @@ def unit_response(t, tau: float = 0.01, tau_d: float = 0.0):
     qd = -(t**2) * e / (tau**2 * k) + w * t * e / (tau * k**2) - tau_d * w * e / k**3 + tau_d * w * ed / k**3
     v = t**2 * e / (tau**3 * k) - (5 * tau - 3 * tau_d) * t * e / (tau**2 * k**2) + w * e / k**3 - w * ed / k**3
     return q, qd, v
+
+
+def unit_jerk(t, tau: float = 0.01, tau_d: float = 0.0):
+    """v_hat_dot(t) for t > 0: the time derivative of :func:`unit_response`'s v_hat (the jerk of a unit move).
+
+    Differentiated term by term from eqs. (4.34), (4.44) (and the repeated-pole limit). At tau_d = 0 the
+    reference is a step and v_hat jumps from 0 to 3/tau^2 at t = 0: that jump (an impulse in the jerk) is
+    not included; the value at t = 0 is the limit from the right, -8/tau^3.
+    """
+    check_taus(tau, tau_d)
+    t = np.asarray(t, float)
+    e = np.exp(-t / tau)
+    if tau_d == 0:
+        return (-(t**2) / tau**5 + 7 * t / tau**4 - 8 / tau**3) * e
+    if abs(tau_d - tau) < 1e-4 * tau:
+        x = t / tau
+        return (-(x**3) / 3 + 3.5 * x**2 - 8 * x + 3) * e / tau**3
+    k = tau - tau_d
+    ed = np.exp(-t / tau_d)
+    w = 3 * tau - tau_d
+    p = 5 * tau - 3 * tau_d
+    return (
+        -(t**2) * e / (tau**4 * k)
+        + t * e * (2 / (tau**3 * k) + p / (tau**3 * k**2))
+        - p * e / (tau**2 * k**2)
+        - w * e / (tau * k**3)
+        + w * ed / (tau_d * k**3)
+    )
 
 
 def _transfer_functions(tau, tau_d):
@@ -235,6 +277,89 @@ def energy_matrix(q, model: EnergyModel = EnergyModel(), *, M_diag=None, rows=No
     M_diag = np.asarray(M_diag, float)
     Mi = M_diag if rows is None else M_diag[np.atleast_1d(rows)]
     return energy_cost(qi[:, None, :], q[None, :, :], model, M_diag_a=Mi[:, None, :], M_diag_b=M_diag[None, :, :])
+
+
+def move_current(t, q_a, q_b, model: EnergyModel = EnergyModel(), *, M_diag_a=None, M_diag_b=None):
+    """(i, di/dt) of the six motors along the closed-form move q_a -> q_b (arrays (len(t), 6); A, A/s).
+
+    The decoupled model of :func:`energy_cost`: the electrical torque N K_m i = J_k v + (b - N^2 K_m^2/R) q_dot
+    (eqs. 3.110-3.112, 4.24: i = (c J_k v + (c b - K_m N) q_dot)/R with c = R/(N K_m)), so
+    di/dt = (c J_k v_dot + (c b - K_m N) v)/R with v_dot from :func:`unit_jerk`. Valid for t > 0 (at tau_d = 0,
+    t = 0 is the limit from the right: the step's jump is not in di/dt).
+    """
+    a = model.actuator
+    c = a.R / (a.N * a.K_m)
+    t = np.asarray(t, float)
+    delta = np.asarray(q_b, float) - np.asarray(q_a, float)
+    J = _joint_inertia(model, M_diag_a, M_diag_b)
+    _, qd, v = unit_response(t, model.tau_in, model.tau_delay)
+    jerk = unit_jerk(t, model.tau_in, model.tau_delay)
+    damping = c * model.damping - a.K_m * a.N
+    i = (c * J * v[:, None] + damping * qd[:, None]) * delta / a.R
+    di = (c * J * jerk[:, None] + damping * v[:, None]) * delta / a.R
+    return i, di
+
+
+def move_voltage(
+    t, q_a, q_b, model: EnergyModel = EnergyModel(), *, M_diag_a=None, M_diag_b=None, inductance: bool = True
+):
+    """(V, i): armature voltages and currents of the closed-form move q_a -> q_b (arrays (len(t), 6); V, A).
+
+    V = R i + L di/dt + K_m N q_dot (eq. 3.100 with L kept; the Laplace form is eq. 4.25), or without the
+    L di/dt term (``inductance=False``: eq. 3.108's assumption, V = R u/(N K_m) of eq. 4.24). Same current
+    either way: the motion, and so the torque N K_m i, is the same. At tau_d = 0 and t = 0 the impulse
+    L i(0+) delta(t) that makes the current jump is not in V (see :func:`peak_voltage`).
+    """
+    a = model.actuator
+    i, di = move_current(t, q_a, q_b, model, M_diag_a=M_diag_a, M_diag_b=M_diag_b)
+    _, qd, _ = unit_response(np.asarray(t, float), model.tau_in, model.tau_delay)
+    qd = qd[:, None] * (np.asarray(q_b, float) - np.asarray(q_a, float))
+    V = a.R * i + a.K_m * a.N * qd
+    return (V + a.L * di if inductance else V), i
+
+
+def move_energy(
+    q_a, q_b, model: EnergyModel = EnergyModel(), *, M_diag_a=None, M_diag_b=None, inductance: bool = True
+) -> float:
+    """E of the complete move q_a -> q_b (W s), from rest (t_0 = 0-) to rest (t_f -> inf), eq. (4.19).
+
+    With L kept the power is V_L i = V i + L i di/dt, and int L i di/dt dt = L/2 (i(t_f)^2 - i(t_0)^2) for
+    any current, jumps included (the impulse that makes a jump stores L i^2/2, returned as the current
+    decays). From rest to rest both currents are 0 (gravity excluded, as in :func:`energy_cost`), so the
+    inductance adds exactly 0: ``inductance`` does not change the result, by this identity
+    (tests/search/test_inductance.py integrates the power numerically to check it).
+    """
+    E = float(energy_cost(q_a, q_b, model, M_diag_a=M_diag_a, M_diag_b=M_diag_b))
+    if not inductance:
+        return E
+    i_start = i_end = np.zeros(6)  # at rest before the reference moves and after it settles
+    return E + 0.5 * model.actuator.L * float(np.sum(i_end**2 - i_start**2))
+
+
+def peak_voltage(
+    q_a,
+    q_b,
+    model: EnergyModel = EnergyModel(),
+    *,
+    M_diag_a=None,
+    M_diag_b=None,
+    inductance: bool = True,
+    after_jump: bool = False,
+    samples: int = 200001,
+) -> np.ndarray:
+    """Peak |V| per joint (V) of the closed-form move, with or without the L di/dt term (:func:`move_voltage`).
+
+    Evaluated on ``samples`` points over [0, 12 tau_in + 10 tau_delay] (the response's extrema are resolved
+    to better than 1e-6 relative at the default). At tau_delay = 0 with ``inductance`` the step makes the
+    current jump, which with L takes an unbounded voltage: the result is ``inf`` unless ``after_jump`` (the
+    peak over t > 0, the impulse at t = 0 left out).
+    """
+    if inductance and model.tau_delay == 0 and not after_jump:
+        delta = np.asarray(q_b, float) - np.asarray(q_a, float)
+        return np.where(delta != 0, np.inf, 0.0)
+    t = np.linspace(0.0, 12 * model.tau_in + 10 * model.tau_delay, samples)
+    V, _ = move_voltage(t, q_a, q_b, model, M_diag_a=M_diag_a, M_diag_b=M_diag_b, inductance=inductance)
+    return np.abs(V).max(axis=0)
 
 
 #: Table 4.1 as printed: tau_delay (s) -> (E (W s), t_s (s)).
