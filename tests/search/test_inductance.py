@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 from scipy.integrate import simpson, solve_ivp
+from scipy.signal import fftconvolve
 
 from vsdrake.diagrams.energy import mass_matrix_diagonals
 from vsdrake.search.energy import (
@@ -100,3 +101,33 @@ def test_peak_voltage_with_and_without_l_for_table_4_1(move):
     assert np.all(np.isinf(peak_voltage(q_a, q_b, m, **M)[(q_b - q_a) != 0]))  # the step's current jump
     after = peak_voltage(q_a, q_b, m, **M, after_jump=True).max()
     assert after / peak_voltage(q_a, q_b, m, **M, inductance=False).max() == pytest.approx(PEAK_RATIO_AFTER_STEP, 1e-4)
+
+
+def test_eq_4_27_as_printed_and_with_eq_4_24s_voltage_does_not_give_the_current():
+    """Eq. (4.27) convolves q with 1/L - R/L^2 e^{-Rt/L}; the inverse Laplace transform of s/(Ls + R) in eq. (4.26)
+    is delta(t)/L - R/L^2 e^{-Rt/L}. With the corrected kernel and the voltage with L di/dt (move_voltage) the
+    convolution gives back the move's current to 1e-6; the printed kernel integrates q (off by 50 % of the peak
+    current at 0.3 s, growing linearly), and eq. (4.24)'s voltage (L neglected) in the corrected eq. (4.27) lags the
+    current by L/R (off by 47 %). Table 4.1's move at tau_d = 0.2 s, rotor inertia only."""
+    q_a, q_b = table_4_1_move()
+    m = EnergyModel(tau_delay=0.2)
+    a = m.actuator
+    dt = 4e-6
+    t = np.arange(0, 0.3, dt)
+    V_L, i = move_voltage(t, q_a, q_b, m)
+    V, _ = move_voltage(t, q_a, q_b, m, inductance=False)
+    dq = unit_response(t, m.tau_in, m.tau_delay)[0][:, None] * (q_b - q_a)  # q - q_a: eq. 4.25's zero initial state
+
+    def conv(kernel, x):  # trapezoidal convolution integral over [0, t]
+        full = np.stack([fftconvolve(kernel, x[:, j])[: len(t)] for j in range(x.shape[1])], axis=1) * dt
+        return full - 0.5 * dt * (kernel[0] * x + kernel[:, None] * x[0])
+
+    e = np.exp(-t * a.R / a.L)
+    emf = a.K_m * a.N
+    fixed = conv(e / a.L, V_L) - emf * (dq / a.L - conv(a.R / a.L**2 * e, dq))
+    printed = conv(e / a.L, V_L) - emf * conv(1 / a.L - a.R / a.L**2 * e, dq)
+    mixed = conv(e / a.L, V) - emf * (dq / a.L - conv(a.R / a.L**2 * e, dq))
+    peak = np.abs(i).max()
+    assert np.abs(fixed - i).max() < 1e-6 * peak
+    assert np.abs(printed - i).max() / peak == pytest.approx(0.497, abs=0.005)
+    assert np.abs(mixed - i).max() / peak == pytest.approx(0.468, abs=0.005)

@@ -273,6 +273,7 @@ def add_inner_loop(
         outputs["q_reference"] = reference.get_output_port(0)
         outputs["governor_deviation"] = deviation.get_output_port(0)
         outputs["saturated"] = saturation.GetOutputPort("saturated")
+        outputs["peak_voltage"] = saturation.GetOutputPort("peak_voltage")  # L di/dt included (eq. 3.100)
     if meshcat is not None:
         MeshcatVisualizer.AddToBuilder(
             builder, scene_graph, meshcat, MeshcatVisualizerParams(role=Role.kIllustration)
@@ -343,8 +344,9 @@ def build_inner_loop(
     limits : {None, "ideal", "irb4600"} or JointLimits
         None / ``"ideal"``: the dissertation's unlimited actuators (the diagram is unchanged).
         Otherwise an :class:`~vsdrake.systems.inner_loop.ActuatorSaturation` between the feedback
-        linearisation and the plant, the Youla controller conditioned against windup, and four more
-        outputs: ``saturated`` (1 per saturating joint), ``reference_correction`` ((v_applied - v) / D_in:
+        linearisation and the plant, the Youla controller conditioned against windup, and five more
+        outputs: ``peak_voltage`` (the drives' largest armature |V| per joint so far, L di/dt included),
+        ``saturated`` (1 per saturating joint), ``reference_correction`` ((v_applied - v) / D_in:
         the realisable minus the tracked reference, the outer loops' conditioning input; docs/limits.md),
         ``q_reference`` (what the inner loops track) and ``governor_deviation`` (q_reference - q_ref of the
         governed robots, 0 for the others).

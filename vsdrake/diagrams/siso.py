@@ -301,6 +301,7 @@ class _InnerPorts:
     state: object
     correction: object = None
     actuation: object = None
+    peak_voltage: object = None
 
 
 def _add_limited_inner_loop(b, tau: float, limits) -> _InnerPorts:
@@ -323,6 +324,7 @@ def _add_limited_inner_loop(b, tau: float, limits) -> _InnerPorts:
         joint.GetOutputPort("state"),
         correction.get_output_port(),
         joint.GetOutputPort("actuation"),
+        joint.GetOutputPort("peak_voltage"),
     )
 
 
@@ -351,6 +353,7 @@ def _build(config, method, zeta, fl_disturbance, plant_factory, plant_name, inve
     else:
         inner = _add_limited_inner_loop(b, config.tau_in, limits)
         b.ExportOutput(inner.actuation, "inner_loop.actuation")
+        b.ExportOutput(inner.peak_voltage, "inner_loop.peak_voltage")  # L di/dt included (docs/limits.md)
         if conditioned:
             b.Connect(inner.correction, outer.correction)
     split = b.AddNamedSystem("inner_loop_outputs", Demultiplexer([1, 1]))

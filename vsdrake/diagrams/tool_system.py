@@ -53,7 +53,7 @@ from vsdrake.errors import InvalidArgumentError, VsdrakeError
 from vsdrake.kinematics import IRB4600, UnreachablePoseError, inverse_kinematics
 from vsdrake.maps.mimo import ToolModel, VisualModel, h_map, psi, tool_points_in_camera
 from vsdrake.maps.references import mount_error_transform, target_markers_in_base
-from vsdrake.models.limits import LimitsSpec
+from vsdrake.models.limits import LimitsSpec, resolve_limits
 from vsdrake.models.scene import TOOL_LAYOUTS, Scene, load_scene
 from vsdrake.systems.adaptive import AdaptiveYoulaController
 from vsdrake.systems.maps import CameraAndToolMap, CameraOnRobotMap, ReferenceTiedTarget
@@ -534,6 +534,8 @@ def build_tool_system(
 
     for name in ("camera_robot.state", "tool_robot.state", "actuation", "electrical_power"):
         builder.ExportOutput(inner_out(name), name)
+    if resolve_limits(scenario.limits) is not None:  # the drives' peak |V|, L di/dt included (docs/limits.md)
+        builder.ExportOutput(inner_out("peak_voltage"), "peak_voltage")
     builder.ExportOutput(q_ref_port, "tool_robot.q_ref")
     for name in ("q_feedback", "q_estimate", "sigma_min", "damping", "features_lost", "singularity_measure"):
         builder.ExportOutput(controller.GetOutputPort(name), name)
@@ -652,7 +654,7 @@ def simulate_tool(
     series, wall = simulate_logged(
         dut.diagram,
         "tool_system",
-        TOOL_LOGGED_OUTPUTS,
+        TOOL_LOGGED_OUTPUTS + (("peak_voltage",) if dut.diagram.HasOutputPort("peak_voltage") else ()),
         scenario.duration,
         simulator_config(accuracy),
         meshcat=meshcat,

@@ -46,7 +46,7 @@ from vsdrake.errors import InvalidArgumentError
 from vsdrake.kinematics import IRB4600
 from vsdrake.maps.mimo import VisualModel, points_in_camera_visual, psi
 from vsdrake.maps.references import mount_error_transform
-from vsdrake.models.limits import LimitsSpec
+from vsdrake.models.limits import LimitsSpec, resolve_limits
 from vsdrake.models.scene import Scene, load_scene
 from vsdrake.systems.adaptive import AdaptiveYoulaController
 from vsdrake.systems.maps import CameraOnRobotMap
@@ -358,6 +358,8 @@ def build_visual_system(
     builder.Connect(q_ref_port, inner_in("camera_robot.q_ref"))
     for name in ("camera_robot.state", "tool_robot.state", "actuation", "electrical_power"):
         builder.ExportOutput(inner_out(name), name)
+    if resolve_limits(scenario.limits) is not None:  # the drives' peak |V|, L di/dt included (docs/limits.md)
+        builder.ExportOutput(inner_out("peak_voltage"), "peak_voltage")
     builder.ExportOutput(q_ref_port, "camera_robot.q_ref")
     for name in ("q_feedback", "q_estimate", "sigma_min", "damping", "features_lost", "singularity_measure"):
         builder.ExportOutput(controller.GetOutputPort(name), name)
@@ -446,7 +448,7 @@ def simulate_visual(
     series, wall = simulate_logged(
         dut.diagram,
         "visual_system",
-        VISUAL_LOGGED_OUTPUTS,
+        VISUAL_LOGGED_OUTPUTS + (("peak_voltage",) if dut.diagram.HasOutputPort("peak_voltage") else ()),
         scenario.duration,
         simulator_config(accuracy),
         meshcat=meshcat,

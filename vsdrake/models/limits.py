@@ -11,8 +11,13 @@ a current (= joint torque) limit, the speed supervision that cuts the current at
 axis speed, and the supply voltage limit, in that order. The plant input u of
 eq. (3.112) is proportional to the armature voltage, u = N K_m V / R, and the back-emf
 term N^2 K_m^2 / R q_dot is in the plant's joint damping, so the current is
-i = (V - K_m N q_dot) / R and the electrical joint torque N K_m i (L neglected as in
-eq. 3.108; docs/limits.md says what that leaves out).
+i = (V - K_m N q_dot) / R and the electrical joint torque N K_m i.
+
+The armature inductance (eq. 3.100, which eq. 3.108 drops: L/R = 3.3 ms, a third of tau_in) is kept by
+:func:`drive_current`: the drive is an ideal current controller whose voltage V = R i + L di/dt + K_m N q_dot
+is bounded by the supply, so the current follows its command exactly unless that takes more than +-V_max, and
+then slews along the RL circuit's response to the full supply voltage. The loops' drive blocks anchor it at
+the start of every integrator step (vsdrake.systems.inner_loop; docs/limits.md).
 """
 
 from __future__ import annotations
@@ -40,6 +45,8 @@ __all__ = [
     "continuous_torque",
     "resolve_limits",
     "saturate_motor",
+    "drive_current",
+    "holding_current",
     "limit_fractions",
 ]
 
@@ -280,13 +287,64 @@ def resolve_limits(spec) -> JointLimits | None:
     return JointLimits(name=f"{spec.preset} (overridden)" if overridden else spec.preset, **kw)
 
 
-def saturate_motor(u_cmd, q_dot, limits: JointLimits):
+def drive_current(i_target, i_prev, dt, q_dot, limits: JointLimits):
+    """The armature current ``dt`` after ``i_prev`` under a current controller whose voltage saturates, per joint.
+
+    Eq. (3.100) with L kept: L di/dt = V - R i - K_m N q_dot. With V held over [0, dt] (and q_dot, so the back
+    emf, which changes on the mechanical time scale, not in a step) the current is
+    i(dt) = i_inf + (i_prev - i_inf) exp(-dt R/L), i_inf = (V - K_m N q_dot)/R: monotone in V, so the currents
+    reachable with |V| <= V_max lie between those of -V_max and +V_max. The drive reaches ``i_target`` if it is
+    in that window (an ideal current loop), else the window's edge (it slews at the full supply voltage).
+
+    Returns ``(i, V)``: the current and the constant voltage that takes i_prev to it in dt,
+    V = K_m N q_dot + R (i - i_prev d)/(1 - d), d = exp(-dt R/L), i.e. R i + L di/dt + K_m N q_dot averaged over
+    the interval; at dt = 0 the current cannot move (i = i_prev) and V is R i + K_m N q_dot.
+    """
+    a = limits.actuator
+    i_target = np.asarray(i_target, float)
+    i_prev = np.asarray(i_prev, float)
+    emf = a.K_m * a.N * np.asarray(q_dot, float)
+    if dt <= 0:
+        return i_prev.copy(), a.R * i_prev + emf
+    d = math.exp(-dt * a.R / a.L)
+    i_hi = (limits.voltage - emf) / a.R * (1 - d) + i_prev * d
+    i_lo = (-limits.voltage - emf) / a.R * (1 - d) + i_prev * d
+    i = np.clip(i_target, i_lo, i_hi)
+    V = emf + a.R * (i - i_prev * d) / (1 - d)
+    V = np.where(i == i_hi, limits.voltage, np.where(i == i_lo, -limits.voltage, V))  # exactly the supply
+    return i, V
+
+
+def holding_current(u_hold, q_dot, limits: JointLimits):
+    """The armature current that applies the plant input ``u_hold`` at speed ``q_dot``, within the drive's current
+    window: i = (u - N^2 K_m^2 / R q_dot)/(N K_m) (eq. 3.112), clipped like :func:`saturate_motor` clips it. The
+    drive blocks start from it (the current that held the robot before the run)."""
+    a = limits.actuator
+    u_hold = np.asarray(u_hold, float)
+    _, i, _ = motor_electrics(u_hold, q_dot, a)
+    return _current_window(i, np.asarray(q_dot, float), limits)
+
+
+def _current_window(i_cmd, q_dot, limits: JointLimits):
+    """|i| <= current_effective, cut linearly to 0 over ``speed_band`` below the speed limit (braking above it)."""
+    i_max = limits.current_effective
+    up = np.clip((limits.speed - q_dot) / limits.speed_band, -1.0, 1.0)
+    down = np.clip((limits.speed + q_dot) / limits.speed_band, -1.0, 1.0)
+    return np.clip(i_cmd, -i_max * down, i_max * up)
+
+
+def saturate_motor(u_cmd, q_dot, limits: JointLimits, *, i_prev=None, dt: float = 0.0):
     """The drive's saturation of the commanded plant input (eq. 3.112's u = N K_m V / R), per joint.
 
     Returns ``(u, V, i, active)``: the applied input, the armature voltage and current, and a boolean
     array that is True where a limit changed the command (elsewhere u is u_cmd exactly). Order: the current window
     (|i| <= current_effective, cut linearly to 0 over ``speed_band`` below the speed limit, braking above
-    it), then |V| <= voltage (which wins where the two disagree: the supply bounds everything).
+    it), then the supply voltage:
+
+    - ``i_prev`` None (eq. 3.108, L neglected): |V| <= voltage with V = R i + K_m N q_dot (the supply wins where
+      the two disagree);
+    - ``i_prev`` given, the current ``dt`` s earlier: :func:`drive_current`, |R i + L di/dt + K_m N q_dot| <= voltage
+      (eq. 3.100). V then includes L di/dt.
     """
     a = limits.actuator
     u_cmd = np.asarray(u_cmd, float)
@@ -294,22 +352,28 @@ def saturate_motor(u_cmd, q_dot, limits: JointLimits):
     k = a.K_m * a.N
     emf = k * q_dot
     V_cmd, i_cmd, _ = motor_electrics(u_cmd, q_dot, a)
-    i_max = limits.current_effective
-    up = np.clip((limits.speed - q_dot) / limits.speed_band, -1.0, 1.0)
-    down = np.clip((limits.speed + q_dot) / limits.speed_band, -1.0, 1.0)
-    i = np.clip(i_cmd, -i_max * down, i_max * up)
-    V_free = emf + a.R * i
-    V = np.clip(V_free, -limits.voltage, limits.voltage)
-    active = (i != i_cmd) | (V != V_free)
-    i = np.where(active, (V - emf) / a.R, i_cmd)
-    u = np.where(active, k * V / a.R, u_cmd)  # the command itself where nothing limits it (bit for bit)
-    V = np.where(active, V, V_cmd)
-    return u, V, i, active
+    i = _current_window(i_cmd, q_dot, limits)
+    if i_prev is None:
+        V_free = emf + a.R * i
+        V = np.clip(V_free, -limits.voltage, limits.voltage)
+        active = (i != i_cmd) | (V != V_free)
+        i = np.where(active, (V - emf) / a.R, i_cmd)
+        u = np.where(active, k * V / a.R, u_cmd)  # the command itself where nothing limits it (bit for bit)
+        return u, np.where(active, V, V_cmd), i, active
+    i, V = drive_current(i, i_prev, dt, q_dot, limits)
+    active = i != i_cmd
+    u = np.where(active, k * (emf + a.R * i) / a.R, u_cmd)
+    return u, V, np.where(active, i, i_cmd), active
 
 
-def limit_fractions(q_dot, u, limits: JointLimits) -> dict:
+def limit_fractions(q_dot, u, limits: JointLimits, *, peak_voltage=None) -> dict:
     """Peak |q_dot|, |joint torque N K_m i|, |i| and |V| over a run as fractions of the limits (arrays (T, n); the
-    limits are repeated for n a multiple of their joints, e.g. both arms)."""
+    limits are repeated for n a multiple of their joints, e.g. both arms).
+
+    ``peak_voltage`` (n,): the drives' own largest |V| per joint (their ``peak_voltage`` output: L di/dt included,
+    exact at every integrator step). Without it |V| is R i + K_m N q_dot from the samples (eq. 3.108, L neglected):
+    the ideal runs' currents jump at every controller step, where L di/dt would be an impulse.
+    """
     a = limits.actuator
     q_dot = np.atleast_2d(np.asarray(q_dot, float))
     u = np.atleast_2d(np.asarray(u, float))
@@ -323,5 +387,7 @@ def limit_fractions(q_dot, u, limits: JointLimits) -> dict:
         "speed": (np.abs(q_dot).max(axis=0) / lim.speed).tolist(),
         "torque": (np.abs(torque).max(axis=0) / lim.torque).tolist(),
         "current": (np.abs(i).max(axis=0) / lim.current).tolist(),
-        "voltage": (np.abs(V).max(axis=0) / lim.voltage).tolist(),
+        "voltage": (
+            (np.abs(V).max(axis=0) if peak_voltage is None else np.asarray(peak_voltage)) / lim.voltage
+        ).tolist(),
     }

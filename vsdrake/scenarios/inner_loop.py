@@ -105,6 +105,7 @@ def _simulate(config: InnerLoopStepScenario, scene, meshcat=None):
         # (vsdrake.models.irb4600.motor_electrics, the ActuatorModel's own function),
         # so that no Python callback runs during the simulation.
         for name in ("camera_robot.state", "tool_robot.state", "actuation")
+        + (("peak_voltage",) if diagram.HasOutputPort("peak_voltage") else ())  # with limits (L di/dt)
     }
     for name in ("camera_robot.q_ref", "tool_robot.q_ref", "camera_robot.d_q", "tool_robot.d_q"):
         builder.ExportInput(inner.GetInputPort(name), name)
@@ -228,7 +229,7 @@ def step_response(config: InnerLoopStepScenario, *, meshcat=None, scene=None) ->
         "peak_joint_torque_Nm": float(np.abs(u).max()),
         "peak_voltage_V": float(np.abs(volt).max()),
         "electrical_energy_Ws": energy,
-        **_limit_metrics(t, q, q_final, q_dot, u, config),
+        **_limit_metrics(t, q, q_final, q_dot, u, config, series.get("peak_voltage")),
         "tau_in_s": config.tau,
         "controller_mass_scale": config.controller_mass_scale,
         "integrator": config.integrator,
@@ -242,11 +243,13 @@ def step_response(config: InnerLoopStepScenario, *, meshcat=None, scene=None) ->
     return metrics, {"t": t, "q": q, "q_T_inner": ref, "actuation": u, "electrical_power": power}
 
 
-def _limit_metrics(t, q, q_final, q_dot, u, config) -> dict:
+def _limit_metrics(t, q, q_final, q_dot, u, config, peak_voltage=None) -> dict:
     """Peak speed / joint torque / voltage of both robots as fractions of the irb4600 limits (whatever the run's
-    limits), and the time from which every joint stays within 0.1 deg of its final value."""
+    limits), and the time from which every joint stays within 0.1 deg of its final value. ``peak_voltage``: the
+    drives' logged running peak |V| (with limits; L di/dt included)."""
     limits = resolve_limits(config.limits)
-    fractions = limit_fractions(q_dot, u, limits or IRB4600_LIMITS)
+    peak = None if peak_voltage is None else peak_voltage[1][-1]
+    fractions = limit_fractions(q_dot, u, limits or IRB4600_LIMITS, peak_voltage=peak)
     return {
         "limits": "ideal" if limits is None else limits.name,
         "time_to_0_1deg_s": time_in_band(t, np.rad2deg(np.abs(q - q_final)).max(axis=1), 0.1),

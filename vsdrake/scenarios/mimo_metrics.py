@@ -60,7 +60,8 @@ def limit_metrics(dut, series, robot: str, scenario, *, position_error_m) -> dic
     rows = slice(6, 12) if robot == "tool_robot" else slice(0, 6)
     q_dot = series[f"{robot}.state"][:, 6:12]
     u = series["actuation"][:, rows]
-    fractions = limit_fractions(q_dot, u, limits or IRB4600_LIMITS)
+    peak_voltage = series["peak_voltage"][-1, rows] if "peak_voltage" in series else None  # with limits: L di/dt
+    fractions = limit_fractions(q_dot, u, limits or IRB4600_LIMITS, peak_voltage=peak_voltage)
     energy = float(np.trapezoid(series["electrical_power"][:, rows].sum(axis=1), t)) if len(t) > 1 else 0.0
     feature_error_px = np.abs(series["image_features"] - series["desired_features"][-1]).max(axis=1)
     t_mm = time_in_band(t, np.asarray(position_error_m) * 1e3, POSITION_BAND_MM)

@@ -196,6 +196,7 @@ SERIES_UNITS: dict[str, tuple[str, str]] = {
     "electrical_power": ("W", "motor electrical power per joint (eq. 3.108)"),
     "voltage": ("V", "motor terminal voltage per joint"),
     "current": ("A", "motor current per joint"),
+    "peak_voltage": ("V", "the drives' largest armature |V| so far per joint, L di/dt included (eq. 3.100)"),
     "tool_robot.q_ref": ("rad", "the tool robot's joint reference (feedforward plus feedback)"),
     "camera_robot.q_ref": ("rad", "the camera robot's joint reference (feedforward plus feedback)"),
     "q_feedback": ("rad", "the outer (Youla) controller's joint correction"),

@@ -110,7 +110,7 @@ def simulate_response(
     optional = ("feedforward.q_ff", "nonlinear_interface.disturbance_estimate", "inner_loop.actuation")
     names += [n for n in optional if siso.HasOutputPort(n)]
     if siso.HasOutputPort("inner_loop.actuation"):  # with limits: the joint speed, for the limit fractions
-        names.append("inner_loop.q_dot")
+        names += ["inner_loop.q_dot", "inner_loop.peak_voltage"]
     loggers = {n: LogVectorOutput(siso.GetOutputPort(n), builder, log_period) for n in names}
     diagram = builder.Build()
     ctx = diagram.CreateDefaultContext()
@@ -227,10 +227,12 @@ def response_metrics(r: SisoResponse) -> dict:
         m["settling_time_s"] = math.inf
     if "inner_loop.actuation" in r.signals:  # limits: peak speed / torque / voltage of the joint (docs/limits.md)
         ok = np.isfinite(r.signals["inner_loop.actuation"])
+        peak = r.signals["inner_loop.peak_voltage"][ok]  # the drive's running peak |V|, L di/dt included
         fractions = limit_fractions(
             r.signals["inner_loop.q_dot"][ok][:, None],
             r.signals["inner_loop.actuation"][ok][:, None],
             IRB4600_LIMITS.joints(SISO_JOINT),
+            peak_voltage=peak[-1:] if peak.size else None,
         )
         m.update({f"peak_{k}_fraction": float(v[0]) for k, v in fractions.items()})
     if "camera.view_margin" in r.signals:
