@@ -103,8 +103,9 @@ def test_the_tool_scenario_reaches_the_bolt_with_real_limits():
     m = scenario.run(scenario.configure({"limits": "irb4600"})).metrics
     assert m["feedforward_move"]["planner"] == "ruckig" and m["feedforward_move"]["duration_s"] > 0.5
     assert m["final_position_error_mm"] < 0.1 and m["time_to_1mm_s"] < 1.5
-    assert m["peak_speed_fraction"] <= 1.0 and m["peak_voltage_fraction"] <= 1.0
-    assert m["peak_current_fraction"] <= 1.0 + 1e-9
+    assert m["peak_speed_fraction"] <= 1.0 and m["peak_current_fraction"] <= 1.0 + 1e-9
+    # with L kept (eq. 3.100) the steps in the current command slew at the full supply (docs/errata.md LM7)
+    assert m["peak_voltage_fraction"] == 1.0
     assert not m["exceeds_joint_speed_limits"]
 
 

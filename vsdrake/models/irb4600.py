@@ -164,7 +164,9 @@ def motor_electrics(u, q_dot, actuator: ActuatorParameters = IRB4600_ACTUATOR):
     The plant input is u = (N K_m / R) V (eq. 3.112 with the dissertation's
     r = 1/N), so V = R u / (N K_m) (eq. 4.24). With L/R = 3.3 ms neglected (as
     eq. 3.108 does), the armature current is i = (V - K_m N q_dot) / R and the
-    power drawn is P = V i.
+    power drawn is P = V i. The L di/dt term of eq. (3.100) is added where the current
+    is a state: :func:`vsdrake.models.limits.drive_current` (the limited drives) and
+    :func:`vsdrake.search.energy.move_voltage` (the closed-form move).
     """
     a = actuator
     u = np.asarray(u, float)
