@@ -10,7 +10,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from vsdrake.diagrams.simulation import make_simulator, simulator_config
-from vsdrake.models.limits import IRB4600_LIMITS, drive_current, saturate_motor
+from vsdrake.models.limits import IRB4600_LIMITS, drive_current, limit_fractions, saturate_motor
 from vsdrake.systems.inner_loop import SaturatedJoint
 
 AXIS1 = IRB4600_LIMITS.joints(0)
@@ -107,3 +107,15 @@ def test_a_small_current_step_is_slewed_then_tracked_exactly():
     after = t > slew + 2e-5
     assert np.allclose(i[after], i_cmd[after], rtol=1e-9)
     assert logs["peak_voltage"][1][-1, 0] == pytest.approx(AXIS1.voltage[0], rel=1e-12)
+
+
+def test_limit_fractions_take_the_drives_own_peak_voltage():
+    q_dot = np.zeros((3, 6))
+    u = np.full((3, 6), 1e4)
+    static = limit_fractions(q_dot, u, IRB4600_LIMITS)
+    V = A.R * 1e4 / (A.N * A.K_m)  # eq. 4.24
+    assert static["voltage"] == pytest.approx(list(np.full(6, V) / IRB4600_LIMITS.voltage))
+    peak = np.arange(1.0, 7.0) * 10.0
+    given = limit_fractions(q_dot, u, IRB4600_LIMITS, peak_voltage=peak)
+    assert given["voltage"] == pytest.approx(list(peak / IRB4600_LIMITS.voltage))
+    assert given["current"] == static["current"] and given["torque"] == static["torque"]
