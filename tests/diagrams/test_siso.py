@@ -12,9 +12,10 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
+from vsdrake.camera.stereo import ZED2
 from vsdrake.control.lyapunov import reduced_loop_rhs
 from vsdrake.control.youla import ParameterRangeError, feedback_linearization_T
-from vsdrake.diagrams.siso import build_siso_tool, build_siso_visual
+from vsdrake.diagrams.siso import ALPHA_ZED2_DEG, build_siso_tool, build_siso_visual
 from vsdrake.scenarios.siso import scenario_config, siso_configs
 from vsdrake.scenarios.siso_response import response_metrics, simulate_response
 
@@ -71,6 +72,33 @@ def test_bad_method_and_config_rejected():
         scenario_config("siso-visual-case9")
     with pytest.raises(ValueError, match=r"unknown option\(s\) \[.zeta.\]; valid options are .*.zetas.\]"):
         scenario_config("siso-visual-case1", zeta=1.0)
+
+
+def test_section_3_7_view_bounds_are_for_the_zed2_but_chapter_5_uses_120_deg():
+    """docs/errata.md S13: eqs. 3.175-3.179 bound the view with the ZED 2's alpha = 86.09 deg; chapter 5 uses
+    alpha = 120 deg, and its case 2 (phi = alpha/2 = 60 deg) violates the printed eq. 3.178."""
+    # eq. 3.175: alpha = 2 atan(m / 2F), m = 5.23 mm, F = 2.8 mm (Table A.3); eqs. 3.176/3.178: alpha/2 = 43.045 deg
+    assert ALPHA_ZED2_DEG == pytest.approx(86.09, abs=0.01)
+    assert ALPHA_ZED2_DEG == pytest.approx(math.degrees(ZED2.fov_x), abs=1e-3)
+    assert ALPHA_ZED2_DEG / 2 == pytest.approx(43.045, abs=0.002)
+    # eq. 3.179: |v| <= m/2 = 2.615 mm is the same bound as eq. 3.176 (F tan(alpha/2)), i.e. the sensor's *width*;
+    # v is the image's vertical coordinate (eqs. 3.13-3.14: 1080 px over the 2.94 mm height), whose bound would be
+    # 1.47 mm, a half-angle of 27.7 deg (Table A.3's beta/2 = 27.68 deg)
+    assert 2.8 * math.tan(math.radians(ALPHA_ZED2_DEG / 2)) == pytest.approx(5.23 / 2, abs=1e-9)
+    assert math.degrees(math.atan(2.94 / 2 / 2.8)) == pytest.approx(55.35 / 2, abs=0.05)
+    # chapter 5: every case uses 120 deg; case 2 starts at phi = 60 deg > 43.045 deg (outside eq. 3.178 as printed)
+    assert {c.alpha_deg for c in siso_configs().values()} == {120.0}
+    case2 = siso_configs()["siso-visual-case2"]
+    assert case2.phi_deg == 60.0 > ALPHA_ZED2_DEG / 2
+    # with section 3.7's camera (--set alpha_deg=86.09) case 2 is refused, the others run
+    with pytest.raises(ParameterRangeError, match=r"phi_deg = 60.0 is out of range.*alpha/2 = 43.04"):
+        scenario_config("siso-visual-case2", alpha_deg=ALPHA_ZED2_DEG)
+    for name in ("siso-visual-case1", "siso-visual-case3", "siso-visual-case4", "siso-tool-case1"):
+        assert scenario_config(name, alpha_deg=ALPHA_ZED2_DEG).alpha_deg == ALPHA_ZED2_DEG
+    # tool case 2's view interval (section 5.5: 35.21-134.79 deg) needs alpha = 120 deg (errata S4); with 86.09 deg
+    # the target 50 deg (bearing -58.5 deg) is out of view
+    with pytest.raises(ParameterRangeError, match="out of view"):
+        scenario_config("siso-tool-case2", alpha_deg=ALPHA_ZED2_DEG)
 
 
 def test_feedback_linearisation_is_exact_in_image_space():
@@ -229,6 +257,25 @@ def test_zeta_opt_of_the_model_linearisation_loop(family):
         and family["siso-visual-case1", "ml", 1.0]["overshoot_pct"] == 0
     )
     assert family["siso-visual-case2", "ml", 0.5]["overshoot_pct"] == 0
+
+
+@pytest.mark.slow
+def test_tool_case_1_feedforward_overshoots_less_at_zeta_0_7(family):
+    """docs/errata.md S14, section 5.5 case 1: "When the damping ratio is small (zeta = 0.7), the
+    feedforward-feedback system results in a less overshoot when compared to the response of the feedback-only
+    system for model linearization" - reproduced (1.24 % vs 0.05 % of the q~_T step; X~: 2.9 % vs 0.11 %).
+    "zeta_opt = 1 results in the fastest response and no (or little) overshoots, both for the
+    feedforward-feedback and the feedback-only" - no overshoot reproduced, fastest not: zeta = 0.7 (ML) and
+    0.5 (ML+FF) settle faster."""
+    ml, ff = family["siso-tool-case1", "ml", 0.7], family["siso-tool-case1", "ml_ff", 0.7]
+    assert ml["overshoot_pct"] == pytest.approx(1.237, abs=0.01)
+    assert ff["overshoot_pct"] == pytest.approx(0.049, abs=0.005)
+    assert ff["overshoot_pct"] < ml["overshoot_pct"] / 10
+    for method in ("ml", "ml_ff"):
+        assert family["siso-tool-case1", method, 1.0]["overshoot_pct"] == 0.0
+    t = {(m, z): family["siso-tool-case1", m, z]["settling_time_s"] for m in ("ml", "ml_ff") for z in ZETAS}
+    assert t["ml", 0.7] < t["ml", 1.0]  # 0.414 vs 0.922 s
+    assert t["ml_ff", 0.5] < t["ml_ff", 0.7] < t["ml_ff", 1.0]  # 0.271, 0.368, 0.582 s
 
 
 @pytest.mark.slow

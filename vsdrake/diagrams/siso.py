@@ -72,6 +72,7 @@ from vsdrake.systems.siso import (
 )
 
 __all__ = [
+    "ALPHA_ZED2_DEG",
     "METHODS",
     "DEFAULT_METHODS",
     "DEFAULT_ZETAS",
@@ -94,6 +95,9 @@ METHODS: dict[str, str] = {
 DEFAULT_METHODS = ("ml", "ml_ff", "fl")
 #: Six damping ratios: three underdamped, critical, two overdamped (section 5.4).
 DEFAULT_ZETAS = (0.3, 0.5, 0.7, 1.0, 1.5, 2.0)
+#: The ZED 2's horizontal angle of view, 2 atan(m / 2F) with m = 5.23 mm, F = 2.8 mm (eq. 3.175, Table A.3): the
+#: alpha of section 3.7's bounds (eqs. 3.176-3.178: |phi| <= 43.045 deg). Chapter 5 uses 120 deg instead.
+ALPHA_ZED2_DEG = math.degrees(2 * math.atan(5.23 / 2 / 2.8))
 
 
 def _check_common(cfg):
@@ -126,6 +130,9 @@ class _SisoLoopOptions:
     description: str = ""
     figure: str = ""
     F: float = 2.8
+    #: Angle of view (deg). Chapter 5 (sections 5.4, 5.5) uses 120 deg; section 3.7 derives its view bounds
+    #: (eqs. 3.175-3.179) for the ZED 2 of Table A.3, alpha = 2 atan(m / 2F) = 86.09 deg (:data:`ALPHA_ZED2_DEG`),
+    #: and with it case 2's phi = alpha/2 = 60 deg is out of view (docs/errata.md S13).
     alpha_deg: float = 120.0
     tau_in: float = 0.01
     omega_n: float = 10.0
@@ -148,11 +155,14 @@ class SisoVisualConfig(_SisoLoopOptions):
     Attributes
     ----------
     phi_deg : float
-        Initial bearing phi of the reference point (eq. 3.169), |phi| <= alpha/2 (eq. 3.178).
+        Initial bearing phi of the reference point (eq. 3.169), |phi| <= alpha/2: eq. 3.178's form, checked with
+        this config's ``alpha_deg``. Eq. 3.178 itself prints the bound for the ZED 2's 86.09 deg (|phi| <= 43.045
+        deg), which chapter 5's case 2 (phi = 60 deg with alpha = 120 deg) violates (docs/errata.md S13).
     d_deg : float
         Joint disturbance d_qV added to the inner-loop output (eq. 5.28).
     F, alpha_deg : float
-        Focal length (mm) and angle of view (deg) (section 5.4: 2.8 mm, 120 deg).
+        Focal length (mm) and angle of view (deg) (section 5.4: 2.8 mm, 120 deg; section 3.7 and Table A.3:
+        86.09 deg, ``alpha_deg=ALPHA_ZED2_DEG``).
     tau_in, omega_n, tau_ext, tau_forward : float
         Inner-loop time constant (0.01 s), outer bandwidth (10 rad/s),
         extra pole of eq. 5.40 (default 1/(10 omega_n)) and eq. 5.23's
@@ -176,7 +186,8 @@ class SisoVisualConfig(_SisoLoopOptions):
         if not abs(self.phi_deg) <= half + 1e-12:
             raise ParameterRangeError(
                 f"{self.name}: phi_deg = {self.phi_deg} is out of range; the reference point must start in view, "
-                f"|phi| <= alpha/2 = {half:g} deg (eq. 3.178), i.e. phi_deg in [{-half:g}, {half:g}]"
+                f"|phi| <= alpha/2 = {half:g} deg (the form of eq. 3.178 with alpha_deg = {self.alpha_deg:g}), "
+                f"i.e. phi_deg in [{-half:g}, {half:g}]"
             )
         if not abs(self.phi_deg + self.d_deg) < 90:
             raise ParameterRangeError(

@@ -8,7 +8,10 @@ plots to ``out`` and returns the metrics::
     metrics = run("siso-visual-case1", out=Path("out/case1"), zetas=[0.5, 1.0])
 
 Visual cases (camera orientation O_z^C = phi + q~_V, from phi (+ d) to the
-target 0 deg; F = 2.8 mm, alpha = 120 deg; the captions of Figs. 5.16-5.19):
+target 0 deg; F = 2.8 mm, alpha = 120 deg; the captions of Figs. 5.16-5.19). Section 3.7's
+view bounds (eqs. 3.175-3.179) are derived for the ZED 2's alpha = 86.09 deg, |phi| <= 43.045 deg
+(eq. 3.178), which case 2 violates; the cases check |phi| <= alpha/2 with their own alpha
+(``--set alpha_deg=86.09`` gives section 3.7's camera; docs/errata.md S13):
 
 ========  =======  =========  ===========
 case      phi      d_qV       figure
