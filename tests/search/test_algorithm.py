@@ -163,3 +163,65 @@ def test_problem_bad_input():
         make_problem(resolution=0.05, field="flat")
     with pytest.raises(ValueError, match="start must index a node"):
         make_problem(resolution=0.05, start=51)
+
+
+def test_sampled_evaluation_converges_to_the_closed_form():
+    """Eq. (4.16) as a sum over draws: the law of large numbers takes it to the closed form.
+
+    Tolerance: 5 standard errors, sd(min(Z, m)) <= sigma, so |error| <= 5 sigma / sqrt(S).
+    """
+    from vsdrake.search.algorithm import sampled_clipped_normal_mean
+
+    mu = np.array([4.0, 10.0, 20.0, 6.0, 30.0])
+    sigma = np.array([3.0, 5.0, 8.0, 0.5, 2.0])
+    m = 9.0
+    exact = clipped_normal_mean(mu, sigma, m)
+    errors = []
+    for S in (100, 10_000, 1_000_000):
+        est = sampled_clipped_normal_mean(mu, sigma, m, S, np.random.default_rng(3))
+        assert np.all(np.abs(est - exact) <= 5 * sigma / math.sqrt(S))
+        errors.append(np.abs(est - exact).max())
+    assert errors[2] < errors[1] < errors[0]
+    # sigma = 0 is min(mu, m) exactly, as the closed form
+    assert_allclose(sampled_clipped_normal_mean([3.0, 12.0], 0.0, 9.0, 10, np.random.default_rng(0)), [3.0, 9.0])
+    # seeded: the same generator state gives the same estimate
+    a = sampled_clipped_normal_mean(mu, sigma, m, 50, np.random.default_rng(7))
+    assert_allclose(a, sampled_clipped_normal_mean(mu, sigma, m, 50, np.random.default_rng(7)), rtol=0, atol=0)
+
+
+def test_sampling_does_not_remove_the_ties_of_eq_4_17():
+    """Where P(Z < N_exp_min) is tiny every draw is clipped, so the sampled eq. (4.16) is N_exp_min exactly,
+    like the closed form; and the sampled form ties *more* often: at a = (m - mu)/sigma = -4 the closed form
+    still differs from m, by sigma (phi(a) + a Phi(a)) = 7e-6, while 1000 draws all exceed m with probability
+    0.97."""
+    from vsdrake.search.algorithm import sampled_clipped_normal_mean
+
+    m, sigma = 10.0, 1.0
+    mu = np.array([14.0, 15.0, 20.0, 30.0])  # a = -4, -5, -10, -20
+    closed = clipped_normal_mean(mu, sigma, m)
+    assert np.sum(closed == m) == 2 and np.all(closed[:2] < m)  # a = -10, -20: below one ulp of 10
+    sampled = sampled_clipped_normal_mean(mu, sigma, m, 1000, np.random.default_rng(0))
+    assert np.all(sampled == m)  # a four-way tie
+
+
+def test_sampled_search_is_seeded_and_deterministic(coarse_space, coarse_E):
+    env = FieldEnvironment(coarse_space.nodes, random_field(coarse_space.nodes, 2), 1.0)
+    cfg = SearchConfig(E_bound=5.0, E_T=1.0, evaluation="sampled", samples=200, seed=4)
+    a = run_search(coarse_space.nodes, coarse_E, env, cfg)
+    b = run_search(coarse_space.nodes, coarse_E, env, cfg)
+    assert a.path == b.path and a.ties == b.ties
+    c = run_search(coarse_space.nodes, coarse_E, env, SearchConfig(E_bound=5.0, E_T=1.0))
+    assert len(a.ties) == a.iterations and len(c.ties) == c.iterations
+    assert a.energy_used <= 5.0 + 1e-9
+
+
+def test_evaluation_option_bad_input():
+    from vsdrake.config import ConfigError
+
+    with pytest.raises(ConfigError, match=r"evaluation must be one of \['closed_form', 'sampled'\]; got 'monte_carlo'"):
+        SearchConfig(evaluation="monte_carlo")
+    for bad in (0, -3, 2.5, True):
+        with pytest.raises(ValueError, match="samples must be an integer >= 1"):
+            SearchConfig(evaluation="sampled", samples=bad)
+    with pytest.raises(ConfigError, match="evaluation must be one of"):
+        modified_evaluation(np.zeros((2, 3)) + [[0, 0, 0], [1, 0, 0]], [1], [0], [5.0], 5.0, 5.0, 1.0, evaluation="x")

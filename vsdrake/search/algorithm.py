@@ -7,9 +7,11 @@ Conventions (where the text is silent):
   same explorable-set rule as every later move (eqs. 4.5-4.10); an initial node that rule
   excludes is skipped (recorded in ``SearchResult.skipped_initial``).
 * Eq. (4.16)'s expectation of the clipped normal Z_new = min(Z, N_exp_min), Z ~ N(mu, sigma),
-  is evaluated in closed form, E[min(Z, m)] = mu Phi(a) - sigma phi(a) + m (1 - Phi(a)),
+  is evaluated in closed form by default, E[min(Z, m)] = mu Phi(a) - sigma phi(a) + m (1 - Phi(a)),
   a = (m - mu)/sigma (sigma = 0: min(mu, m)). The selection is therefore deterministic for a
   given environment; a seed only breaks exact ties (and draws random environments).
+  ``SearchConfig(evaluation="sampled")`` evaluates eq. (4.16)'s sum as a Monte Carlo mean over
+  ``samples`` seeded draws of Z per candidate (:func:`sampled_clipped_normal_mean`).
 * Termination: no unexplored node is explorable, or ``max_iterations`` moves. The camera then
   moves to the best explored node it can reach (N_exp_min of eq. 4.8) when that is not the
   current node.
@@ -24,6 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.special import ndtr
 
+from vsdrake.config import check_choice
 from vsdrake.errors import InvalidArgumentError, InvalidTypeError
 from vsdrake.vision.averaging import pictures_needed as _pictures_needed
 from vsdrake.vision.noise import NoiseField, NoiseWell
@@ -40,6 +43,8 @@ __all__ = [
     "estimate_pictures",
     "idw_estimate",
     "clipped_normal_mean",
+    "sampled_clipped_normal_mean",
+    "EVALUATIONS",
     "initial_nodes",
     "feasible_set",
     "explorable_set",
@@ -51,6 +56,10 @@ __all__ = [
     "random_field",
     "avg_dis_new",
 ]
+
+
+#: How eq. (4.16) is evaluated: the closed-form expectation or a seeded Monte Carlo mean.
+EVALUATIONS = ("closed_form", "sampled")
 
 
 @dataclass(frozen=True)
@@ -66,6 +75,11 @@ class SearchConfig:
     tie_break : "random" (a seeded uniform choice among the minimisers of eq. 4.17) or "first"
         (the lowest node index, what MATLAB's ``min`` returns). Ties are common: where
         K_sd ED_min << N_tilde - N_exp_min, eq. (4.16) evaluates to N_exp_min exactly.
+    evaluation : "closed_form" (E[min(Z, N_exp_min)] exactly) or "sampled" (the mean of
+        min(Z_k, N_exp_min) over ``samples`` draws Z_k ~ N(mu, sigma) per candidate, eq. 4.16's sum
+        with P(Z_k) = 1/samples). The draws of move i come from ``default_rng([seed mod 2^63, 416, i])``,
+        so a run is deterministic for a given seed and independent of the tie-break draws.
+    samples : draws per candidate for ``evaluation="sampled"`` (integer >= 1).
     """
 
     E_bound: float = 12.0
@@ -75,6 +89,8 @@ class SearchConfig:
     max_iterations: int = 500
     seed: int = 0
     tie_break: str = "random"
+    evaluation: str = "closed_form"
+    samples: int = 1000
 
     def __post_init__(self):
         if not (math.isfinite(self.E_bound) and self.E_bound >= 0):
@@ -89,6 +105,11 @@ class SearchConfig:
             raise InvalidArgumentError(f"max_iterations must be an integer >= 0; got {self.max_iterations!r}")
         if self.tie_break not in ("random", "first"):
             raise InvalidArgumentError(f"tie_break must be 'random' or 'first'; got {self.tie_break!r}")
+        check_choice("evaluation", self.evaluation, EVALUATIONS)
+        if not (
+            isinstance(self.samples, (int, np.integer)) and not isinstance(self.samples, bool) and self.samples >= 1
+        ):
+            raise InvalidArgumentError(f"samples must be an integer >= 1 (eq. 4.16 draws); got {self.samples!r}")
 
 
 @dataclass
@@ -111,6 +132,7 @@ class SearchResult:
     energy_bound: float
     skipped_initial: list = field(default_factory=list)
     initial: list = field(default_factory=list)
+    ties: list = field(default_factory=list)  # number of minimisers of eq. (4.17) at each search move
 
     @property
     def ended_at_best(self) -> bool:
@@ -215,12 +237,43 @@ def clipped_normal_mean(mu, sigma, m) -> np.ndarray:
     return out.reshape(shape) if shape else float(out[0])
 
 
+def sampled_clipped_normal_mean(mu, sigma, m, samples: int, rng) -> np.ndarray:
+    """Eq. (4.16) as a sum over draws: mean of min(Z_k, m), Z_k ~ N(mu, sigma^2), ``samples`` per entry.
+
+    Each entry of ``mu`` gets its own ``samples`` standard-normal draws from ``rng`` (a
+    ``numpy.random.Generator``), so the estimate's standard error is sd(min(Z, m)) / sqrt(samples).
+    """
+    mu, sigma, m = np.broadcast_arrays(np.asarray(mu, float), np.asarray(sigma, float), np.asarray(m, float))
+    if np.any(sigma < 0):
+        raise InvalidArgumentError("sigma must be >= 0")
+    if not (isinstance(samples, (int, np.integer)) and samples >= 1):
+        raise InvalidArgumentError(f"samples must be an integer >= 1; got {samples!r}")
+    shape = mu.shape
+    mu, sigma, m = (np.atleast_1d(x).reshape(-1) for x in (mu, sigma, m))
+    Z = mu[:, None] + sigma[:, None] * rng.standard_normal((len(mu), int(samples)))  # eq. (4.15)
+    out = np.minimum(Z, m[:, None]).mean(axis=1)  # eqs. (4.14), (4.16)
+    return out.reshape(shape) if shape else float(out[0])
+
+
 def modified_evaluation(
-    nodes, candidates, explored_idx, explored_N, N_exp_min, K_est, K_sd, *, distances=None
+    nodes,
+    candidates,
+    explored_idx,
+    explored_N,
+    N_exp_min,
+    K_est,
+    K_sd,
+    *,
+    distances=None,
+    evaluation: str = "closed_form",
+    samples: int = 1000,
+    rng=None,
 ) -> np.ndarray:
     """N_hat (eq. 4.16) at ``candidates``: clipped expectation with mu = eq. 4.1, sigma = K_sd ED_min (4.13).
 
     ``distances`` optionally gives ED(candidate, explored) (n_candidates, n_explored) precomputed.
+    ``evaluation="sampled"`` replaces the closed form by :func:`sampled_clipped_normal_mean` with
+    ``samples`` draws from ``rng`` (default ``default_rng(0)``).
     """
     P = np.asarray(nodes, float)
     cand = np.asarray(candidates, int)
@@ -228,6 +281,10 @@ def modified_evaluation(
         distances = np.linalg.norm(P[cand][:, None, :] - P[np.asarray(explored_idx, int)][None], axis=-1)
     D = np.asarray(distances, float)
     mu = idw_estimate(D, explored_N, K_est)
+    check_choice("evaluation", evaluation, EVALUATIONS)
+    if evaluation == "sampled":
+        rng = np.random.default_rng(0) if rng is None else rng
+        return sampled_clipped_normal_mean(mu, K_sd * D.min(axis=1), N_exp_min, samples, rng)
     return clipped_normal_mean(mu, K_sd * D.min(axis=1), N_exp_min)
 
 
@@ -445,8 +502,14 @@ class CameraSearch:
                         cfg.K_est,
                         cfg.K_sd,
                         distances=self._distances[np.ix_(cand, idx)],
+                        evaluation=cfg.evaluation,
+                        samples=cfg.samples,
+                        rng=np.random.default_rng([int(cfg.seed) % 2**63, 416, state.result.iterations])
+                        if cfg.evaluation == "sampled"
+                        else None,
                     )
                     ties = np.nonzero(Nhat <= Nhat.min() + 1e-12)[0]  # eq. 4.17; the seed breaks exact ties
+                    state.result.ties.append(len(ties))
                     if len(ties) > 1 and cfg.tie_break == "random":
                         pick = ties[state.rng.integers(len(ties))]
                     else:  # one minimiser, or "first": cand is sorted, so ties[0] is the lowest index
