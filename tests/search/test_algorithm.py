@@ -225,3 +225,22 @@ def test_evaluation_option_bad_input():
             SearchConfig(evaluation="sampled", samples=bad)
     with pytest.raises(ConfigError, match="evaluation must be one of"):
         modified_evaluation(np.zeros((2, 3)) + [[0, 0, 0], [1, 0, 0]], [1], [0], [5.0], 5.0, 5.0, 1.0, evaluation="x")
+
+
+def test_larger_k_est_gives_distance_a_larger_influence():
+    """S-A12: section 4.4 says "Larger K_est in Equation (4.1) implies that Euclidean distance has smaller
+    influence on the weight ... the estimation result of an unexplored node is more different than that of an
+    explored node nearby". Eq. (4.1) weights ED^-K_est, so the ratio of a near to a far node's weight is
+    (d_far / d_near)^K_est, which grows with K_est: the estimate moves *toward* the nearby explored node."""
+    P = np.array([[0.0, 0, 0], [1.0, 0, 0], [2.0, 0, 0], [0.5, 0, 0]])  # node 3 is 0.5 m from node 0, 1.5 m from 2
+    N = [10.0, 40.0, 100.0]
+    est = {k: estimate_pictures(P, [0, 1, 2], N, k)[3] for k in (1.0, 5.0, 90.0)}
+    for k, e in est.items():  # independent: the weights by hand
+        w = np.array([0.5, 0.5, 1.5]) ** -k
+        assert_allclose(e, w @ N / w.sum(), rtol=1e-12)
+    # the two nearest explored nodes (0 and 1, both 0.5 m away) dominate more and more as K_est grows
+    assert abs(est[90.0] - 25.0) < abs(est[5.0] - 25.0) < abs(est[1.0] - 25.0)
+    assert_allclose(est[90.0], 25.0, atol=1e-30 + 1e-9)
+    # the far node's share of the weight, 3^-K / (2 + 3^-K): distance decides more as K_est grows
+    share = [3.0**-k / (2 + 3.0**-k) for k in (1.0, 5.0, 90.0)]
+    assert share[0] > share[1] > share[2]

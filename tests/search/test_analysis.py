@@ -167,3 +167,16 @@ def test_tie_break_rules_hand_case():
         assert search.decide(state) == expected, tie_break
     with pytest.raises(ValueError, match="tie_break must be 'random' or 'first'"):
         SearchConfig(tie_break="last")
+
+
+def test_tables_4_2_and_4_3_disagree_on_their_shared_cell(space, calibrated_E):
+    """S-A11: both tables contain K_est = 5, K_sd = 50 (section 4.4: "K_est = 5, K_sd = 50"). Table 4.2 prints it
+    as 47 iterations / 0.102 m, Table 4.3 as 67 / 0.073 m, which is Table 4.2's K_est = 50 row."""
+    assert TABLE_4_2[5][:2] == (47, 0.102) and TABLE_4_3[50][:2] == (67, 0.073)
+    assert TABLE_4_2[5] != TABLE_4_3[50]
+    assert TABLE_4_3[50] == TABLE_4_2[50]
+    # the same setting is one computation: vsdrake's two tables agree on the cell (3 fields)
+    tr = Trials(space.nodes, calibrated_E, range(3), field="two_minima")
+    a = sensitivity_table(tr, "K_est", [5])[0]
+    b = sensitivity_table(tr, "K_sd", [50])[0]
+    assert {k: v for k, v in a.items() if k != "K_est"} == {k: v for k, v in b.items() if k != "K_sd"}

@@ -126,3 +126,18 @@ def test_bad_taus():
         unit_response([0.0], tau=0.0)
     with pytest.raises(ValueError, match="model"):
         EnergyModel(model="magic")
+
+
+def test_calibration_factor_range_is_what_the_docstring_says():
+    """E8: the physical model is 9.9e8 (tau_d = 0) ... 5.1e7 (tau_d = 1 s) times Table 4.1 (E6's 10^9 ... 5 10^7),
+    not the 10^4 ... 10^9 the calibrated_scale docstring used to say."""
+    from vsdrake.diagrams.energy import calibrated_scale
+
+    ratios = {td: E / printed for td, E, _, printed, _ in table_4_1()}
+    assert_allclose(ratios[0.0], 9.9e8, rtol=0.02)
+    assert_allclose(ratios[1.0], 5.1e7, rtol=0.02)
+    assert min(ratios.values()) == ratios[1.0] and max(ratios.values()) == ratios[0.0]
+    for td, r in ratios.items():  # calibrated_scale is the reciprocal
+        assert_allclose(calibrated_scale(EnergyModel(tau_delay=td)), 1 / r, rtol=1e-9)
+    doc = " ".join(calibrated_scale.__doc__.split())
+    assert "9.9e8" in doc and "5.1e7" in doc and "10^4" not in doc

@@ -90,3 +90,39 @@ def test_marker_too_far_gives_an_empty_space():
         build_operational_space(geometry(3.0))
     with pytest.raises(ValueError, match="resolution"):
         build_operational_space(resolution=0.0)
+
+
+def test_eqs_4_61_4_62_and_4_65_against_independent_computations():
+    """Eq. 4.61 n = 367 px/mm, eq. 4.62 d_H >= 0.0136 mm, eq. 4.65 Z_C{max} = L1 + r_V = 2.211 m <= Z_max."""
+    from vsdrake.camera import ZED2
+    from vsdrake.kinematics import UnreachablePoseError, inverse_kinematics
+    from vsdrake.search.space import camera_poses
+
+    # eq. 4.61: Table A.3's 1920 px over the 5.23 mm sensor width (the height gives 1080 / 2.94 = 367.3;
+    # the text's "1082" would give 368.0)
+    n = 1920 / 5.23
+    assert_allclose(n, 367, atol=0.5)
+    assert_allclose(1080 / 2.94, 367, atol=0.5)
+    assert_allclose(ZED2.f_u / 2.8, n, rtol=1e-12)  # the library's f_u = F n (eq. 3.13, F = 2.8 mm)
+    # eq. 4.62: the 5 px of eq. 4.60 on the sensor
+    d_H = 5 / n  # mm
+    assert_allclose(d_H, 0.0136, atol=5e-5)
+    # eq. 4.64 in consistent units from these two: Z_max = F D_H / d_H
+    assert_allclose(2.8 * 12.0 / d_H / 1000, ZED2.max_depth, rtol=1e-12)
+    assert_allclose(ZED2.max_depth, 2.467, atol=1e-3)
+    # eq. 4.65 as printed (r_V = 1.716) and with the formula r_V (O1): 2.211 / 2.2188 m, both below Z_max
+    g_printed, g = geometry(r_V=1.716, r_T=1.606), geometry()
+    assert_allclose(g_printed.L1 + g_printed.r_V, 2.211, atol=5e-4)
+    assert_allclose(g.L1 + g.r_V, 2.2188, atol=1e-4)
+    assert g.L1 + g.r_V < g.Z_max
+    # independent: with section 4.3.3's orientation (looking down) the highest camera centre is where the
+    # wrist centre is at full reach straight above the shoulder (eq. 4.48 in the IK): 1 mm above
+    # L1 + r_V the wrist is out of reach, 1 mm below it is within reach (Table A.2's q5 limit then refuses it)
+    for dz, message in ((1e-3, "outside the workspace"), (-1e-3, "within reach")):
+        X = camera_poses([(g.a1, 0.0, g.L1 + g.r_V + dz)])[0]
+        X[:3, 3] -= 0.017 * X[:3, 2]  # the flange is PC = 17 mm above C
+        with pytest.raises(UnreachablePoseError, match=message):
+            inverse_kinematics(X)
+    # so every realistic node sees the floor (where the marker is) within the depth limit
+    space = build_operational_space(resolution=0.05)
+    assert space.nodes[:, 2].max() < g.L1 + g.r_V < g.Z_max

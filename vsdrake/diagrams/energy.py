@@ -153,9 +153,11 @@ def table_4_1(tau_delays=(0.0, 0.2, 0.4, 0.6, 0.8, 1.0), model: str = "reflected
 def calibrated_scale(model: EnergyModel = EnergyModel()) -> float:
     """Factor that maps this model's E(P_initial, P_final) onto Table 4.1's printed value at model.tau_delay.
 
-    The physical model gives 10^4-10^9 times Table 4.1 (docs/errata.md section 12); section 4.4's
-    E_bound = 12 W s is only meaningful on the dissertation's energy scale, so its reproduction
-    multiplies the energy matrix by this factor (a unit calibration, not a change of the model's shape).
+    The physical model gives 9.9e8 (tau_delay = 0) down to 5.1e7 (tau_delay = 1 s) times Table 4.1, i.e.
+    10^9 ... 5 10^7 (docs/errata.md E6, E8); section 4.4's E_bound = 12 W s is only meaningful on the
+    dissertation's energy scale, so its reproduction multiplies the energy matrix by this factor (a unit
+    calibration, not a change of the model's shape). Which row section 4.4 used, the text does not say,
+    and the choice decides its conclusions (E8, docs/search_sensitivity.md).
     """
     if float(model.tau_delay) not in TABLE_4_1:
         raise InvalidArgumentError(f"Table 4.1 has no row for tau_delay = {model.tau_delay}; rows: {sorted(TABLE_4_1)}")
