@@ -171,7 +171,14 @@ def write_markdown(path: Path, data: dict) -> None:
         "interval (paired proportions) and McNemar's exact p. Energies: the closed-form cost calibrated to the",
         "cell's Table 4.1 row (`calibrated_scale`), plus the cell's costs (`vsdrake.search.sensitivity`):",
         "per move (W s), holding (W, mean over the nodes, shaped by Drake's gravity torques, charged over",
-        "the row's settling time t_s and the picture time), picture (W s per arrival).",
+        "the row's settling time t_s and the picture time), picture (W s per arrival; one picture per arrival",
+        "makes it enter exactly like the per-move cost, so those two cells agree to the field).",
+        "",
+        "Why τ_d = 0.2 fails (errata E8): its energies make the crossing into the flipped-wrist corner",
+        "(36 nodes with q5 < 0, among them initial node 0) cost ~3.4 W s, affordable, where τ_d = 0 charges",
+        "369 W s (node 0 skipped, A2) and τ_d ≥ 0.4 at most ~1 W s. The search goes in and out for node 0, later",
+        "goes back in, and ends there with ~1.6 W s left: eq. 4.8's N_exp_min is the best explored node",
+        "*feasible* from the current one, so eq. 4.9 then guarantees a return only within the corner.",
         "",
         f"## 1. Success rate, {n} fields per cell (%; [95 % CI])",
         "",
@@ -210,7 +217,16 @@ def write_markdown(path: Path, data: dict) -> None:
             f"| {r['tau_est']:g} | {r['nodes_planned']:.1f} | {r['nodes_reached']:.1f} | {_pct(r['completed'])} % | "
             f"{_pct(r['ended_at_best'])} % | {_pct(r['global'])} % |"
         )
-    L += ["", *rule["conclusions"], ""]
+    L += [
+        "",
+        *rule["conclusions"],
+        "",
+        "The rule holds at its two ends: an estimate far below the truth (τ_est = 0) explores few nodes and",
+        "ends at the best node it reached; every estimate above the truth plans hundreds of nodes and runs out",
+        "of energy before it can return. It is not monotone in between: τ_est = 0.2 s, also an overestimate of",
+        "the cost, completes every path but ends at its best node in 21 % only (the flipped-wrist corner, E8).",
+        "",
+    ]
     tf = data["table_fields"]
     L += [
         f"## 3. Tables 4.2–4.3 under both evaluations of eq. 4.16 ({tf} two-minima fields, E_bound = 20 W s)",
