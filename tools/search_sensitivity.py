@@ -182,8 +182,9 @@ def write_markdown(path: Path, data: dict) -> None:
         "",
         f"## 1. Success rate, {n} fields per cell (%; [95 % CI])",
         "",
-        "| cell | search | cheapest-first | greedy | GP-LCB | search − cheapest-first [CI], p | search − greedy [CI] |",
-        "|---|---|---|---|---|---|---|",
+        "| cell | search | cheapest-first | greedy | GP-LCB | search − cheapest-first [CI], p | search − greedy [CI] "
+        "| search − GP-LCB [CI] |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for r in data["cells"]:
         m = r["methods"]
@@ -195,10 +196,12 @@ def write_markdown(path: Path, data: dict) -> None:
 
         pc = r["paired"]["cheapest_first"]
         pg = r["paired"]["greedy_nearest_best"]
+        pl = r["paired"].get("gp_lcb")
+        gp = f"{pl['difference'] * 100:+.0f} {_ci(pl['ci'])}" if pl else "—"
         L.append(
             f"| {r['label']} | {cellv('search')} | {cellv('cheapest_first')} | {cellv('greedy_nearest_best')} | "
             f"{cellv('gp_lcb')} | {pc['difference'] * 100:+.0f} {_ci(pc['ci'])}, p = {pc['p_mcnemar']:.2g} | "
-            f"{pg['difference'] * 100:+.0f} {_ci(pg['ci'])} |"
+            f"{pg['difference'] * 100:+.0f} {_ci(pg['ci'])} | {gp} |"
         )
     L += ["", "### What the intervals support", "", *data["conclusions"], ""]
     rule = data["tau_delay_rule"]
