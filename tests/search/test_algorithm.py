@@ -163,3 +163,84 @@ def test_problem_bad_input():
         make_problem(resolution=0.05, field="flat")
     with pytest.raises(ValueError, match="start must index a node"):
         make_problem(resolution=0.05, start=51)
+
+
+def test_sampled_evaluation_converges_to_the_closed_form():
+    """Eq. (4.16) as a sum over draws: the law of large numbers takes it to the closed form.
+
+    Tolerance: 5 standard errors, sd(min(Z, m)) <= sigma, so |error| <= 5 sigma / sqrt(S).
+    """
+    from vsdrake.search.algorithm import sampled_clipped_normal_mean
+
+    mu = np.array([4.0, 10.0, 20.0, 6.0, 30.0])
+    sigma = np.array([3.0, 5.0, 8.0, 0.5, 2.0])
+    m = 9.0
+    exact = clipped_normal_mean(mu, sigma, m)
+    errors = []
+    for S in (100, 10_000, 1_000_000):
+        est = sampled_clipped_normal_mean(mu, sigma, m, S, np.random.default_rng(3))
+        assert np.all(np.abs(est - exact) <= 5 * sigma / math.sqrt(S))
+        errors.append(np.abs(est - exact).max())
+    assert errors[2] < errors[1] < errors[0]
+    # sigma = 0 is min(mu, m) exactly, as the closed form
+    assert_allclose(sampled_clipped_normal_mean([3.0, 12.0], 0.0, 9.0, 10, np.random.default_rng(0)), [3.0, 9.0])
+    # seeded: the same generator state gives the same estimate
+    a = sampled_clipped_normal_mean(mu, sigma, m, 50, np.random.default_rng(7))
+    assert_allclose(a, sampled_clipped_normal_mean(mu, sigma, m, 50, np.random.default_rng(7)), rtol=0, atol=0)
+
+
+def test_sampling_does_not_remove_the_ties_of_eq_4_17():
+    """Where P(Z < N_exp_min) is tiny every draw is clipped, so the sampled eq. (4.16) is N_exp_min exactly,
+    like the closed form; and the sampled form ties *more* often: at a = (m - mu)/sigma = -4 the closed form
+    still differs from m, by sigma (phi(a) + a Phi(a)) = 7e-6, while 1000 draws all exceed m with probability
+    0.97."""
+    from vsdrake.search.algorithm import sampled_clipped_normal_mean
+
+    m, sigma = 10.0, 1.0
+    mu = np.array([14.0, 15.0, 20.0, 30.0])  # a = -4, -5, -10, -20
+    closed = clipped_normal_mean(mu, sigma, m)
+    assert np.sum(closed == m) == 2 and np.all(closed[:2] < m)  # a = -10, -20: below one ulp of 10
+    sampled = sampled_clipped_normal_mean(mu, sigma, m, 1000, np.random.default_rng(0))
+    assert np.all(sampled == m)  # a four-way tie
+
+
+def test_sampled_search_is_seeded_and_deterministic(coarse_space, coarse_E):
+    env = FieldEnvironment(coarse_space.nodes, random_field(coarse_space.nodes, 2), 1.0)
+    cfg = SearchConfig(E_bound=5.0, E_T=1.0, evaluation="sampled", samples=200, seed=4)
+    a = run_search(coarse_space.nodes, coarse_E, env, cfg)
+    b = run_search(coarse_space.nodes, coarse_E, env, cfg)
+    assert a.path == b.path and a.ties == b.ties
+    c = run_search(coarse_space.nodes, coarse_E, env, SearchConfig(E_bound=5.0, E_T=1.0))
+    assert len(a.ties) == a.iterations and len(c.ties) == c.iterations
+    assert a.energy_used <= 5.0 + 1e-9
+
+
+def test_evaluation_option_bad_input():
+    from vsdrake.config import ConfigError
+
+    with pytest.raises(ConfigError, match=r"evaluation must be one of \['closed_form', 'sampled'\]; got 'monte_carlo'"):
+        SearchConfig(evaluation="monte_carlo")
+    for bad in (0, -3, 2.5, True):
+        with pytest.raises(ValueError, match="samples must be an integer >= 1"):
+            SearchConfig(evaluation="sampled", samples=bad)
+    with pytest.raises(ConfigError, match="evaluation must be one of"):
+        modified_evaluation(np.zeros((2, 3)) + [[0, 0, 0], [1, 0, 0]], [1], [0], [5.0], 5.0, 5.0, 1.0, evaluation="x")
+
+
+def test_larger_k_est_gives_distance_a_larger_influence():
+    """S-A12: section 4.4 says "Larger K_est in Equation (4.1) implies that Euclidean distance has smaller
+    influence on the weight ... the estimation result of an unexplored node is more different than that of an
+    explored node nearby". Eq. (4.1) weights ED^-K_est, so the ratio of a near to a far node's weight is
+    (d_far / d_near)^K_est, which grows with K_est: the estimate moves *toward* the nearby explored node."""
+    P = np.array([[0.0, 0, 0], [1.0, 0, 0], [2.0, 0, 0], [0.5, 0, 0]])  # node 3 is 0.5 m from node 0, 1.5 m from 2
+    N = [10.0, 40.0, 100.0]
+    est = {k: estimate_pictures(P, [0, 1, 2], N, k)[3] for k in (1.0, 5.0, 90.0)}
+    for k, e in est.items():  # independent: the weights by hand
+        w = np.array([0.5, 0.5, 1.5]) ** -k
+        assert_allclose(e, w @ N / w.sum(), rtol=1e-12)
+    # the two nearest explored nodes (0 and 1, both 0.5 m away) dominate more and more as K_est grows
+    assert abs(est[90.0] - 25.0) < abs(est[5.0] - 25.0) < abs(est[1.0] - 25.0)
+    assert_allclose(est[90.0], 25.0, atol=1e-30 + 1e-9)
+    # the far node's share of the weight, 3^-K / (2 + 3^-K): distance decides more as K_est grows
+    share = [3.0**-k / (2 + 3.0**-k) for k in (1.0, 5.0, 90.0)]
+    assert share[0] > share[1] > share[2]
