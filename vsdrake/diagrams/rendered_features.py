@@ -22,7 +22,7 @@ from vsdrake.control.adaptive import check_dls_measure
 from vsdrake.control.youla import feedforward_filter
 from vsdrake.diagrams.inner_loop import add_inner_loop, build_inner_loop, controller_model
 from vsdrake.diagrams.scene import CAMERA_ROBOT, TOOL_ROBOT
-from vsdrake.diagrams.stereo_rig import add_stereo_rig, add_supersampled_windows
+from vsdrake.diagrams.stereo_rig import add_stereo_rig, add_supersampled_windows, add_windowed_render
 from vsdrake.errors import InvalidArgumentError, InvalidTypeError
 from vsdrake.maps.references import mount_error_transform
 from vsdrake.models.limits import resolve_limits
@@ -157,6 +157,7 @@ def add_rendered_features(
     motion_features=None,
     rig=None,
     lens_poses=None,
+    render_windows: bool = False,
 ) -> RenderedFeatures:
     """Wire rig -> [windows] -> [ImageNoise -> ImageAverager] -> detector -> model pixels into ``builder``.
 
@@ -191,6 +192,13 @@ def add_rendered_features(
     lens_poses : (RigidTransform, RigidTransform), optional
         New rig only: each sensor's pose in its lens frame (a camera-mount error,
         :func:`mount_error_lens_poses`); default identity.
+    render_windows : bool
+        Render only the regions the tracking detector reads
+        (:class:`~vsdrake.systems.vision.WindowedStereoRender`, the speed issue): the chain
+        windowed render -> [windows] -> [noise] -> detector, and beside it the same chain on the rig's
+        full frames, which the detector evaluates (renders) only when a marker is lost in its window.
+        The detector's result is the full-frame chain's (tests/diagrams/test_windowed_render.py). Not
+        with ``average_frames`` > 1 (an average holds pixels of earlier frames' windows).
     """
     n = len(detector.markers)
     D, y0 = pixel_rescale(rig_camera, model_camera, n)
@@ -209,10 +217,21 @@ def add_rendered_features(
             export=False,
             lens_poses=lens_poses,
         )
-    sources = {"left": rig.left.color_image_output_port(), "right": rig.right.color_image_output_port()}
-    windows = None
-    if supersample > 1:
-        windows = add_supersampled_windows(
+    if not isinstance(render_windows, bool):
+        raise InvalidTypeError(f"render_windows must be true or false; got {render_windows!r}")
+    if render_windows and average_frames > 1:
+        raise InvalidArgumentError(
+            "render_windows cannot be used with average_frames > 1: an averaged image holds pixels of earlier "
+            "frames, whose windows were elsewhere (use render_windows: false)"
+        )
+    lens_frames = (loop.handles.camera_left, loop.handles.camera_right)
+    full = {"left": rig.left.color_image_output_port(), "right": rig.right.color_image_output_port()}
+    windows = []  # the SupersampledStereoWindows (their predicted_features are connected below)
+
+    def integrated(sources, chain_prefix):  # [pixel-area integrated windows]
+        if supersample == 1:
+            return sources
+        ss = add_supersampled_windows(
             builder,
             loop.plant,
             loop.scene_graph,
@@ -220,13 +239,27 @@ def add_rendered_features(
             n,
             samples_per_pixel=int(supersample),
             marker_diameter=detector.params.marker_diameter,
-            lens_frames=(loop.handles.camera_left, loop.handles.camera_right),
+            lens_frames=lens_frames,
             lens_poses=rig.lens_poses,
-            name=f"{prefix}supersampled_windows",
+            name=f"{chain_prefix}supersampled_windows",
+            sources=sources,
         )
-        sources = {side: windows.GetOutputPort(f"{side}_rgb_image") for side in sources}
+        windows.append(ss)
+        return {side: ss.GetOutputPort(f"{side}_rgb_image") for side in sources}
+
+    def noisy(sources, chain_prefix):  # [image noise], the same seeds in both chains
+        if image_noise is None:
+            return sources
+        out = {}
+        for k, lens in enumerate(("left", "right")):
+            noise = builder.AddNamedSystem(
+                f"{chain_prefix}{lens}_image_noise", ImageNoise(image_noise, rig_camera, seed=int(seed) + k)
+            )
+            builder.Connect(sources[lens], noise.GetInputPort("rgb_image"))
+            out[lens] = noise.GetOutputPort("rgb_image")
+        return out
+
     name = detector.get_name() or f"{prefix}feature_detector"
-    detector = builder.AddNamedSystem(name, detector)
     if image_noise is not None and not isinstance(image_noise, (int, float)):
         raise InvalidTypeError(
             "image_noise must be a sigma in grey levels (a number): a NoiseField would need the camera "
@@ -237,15 +270,30 @@ def add_rendered_features(
         raise InvalidArgumentError(f"average_frames must be an integer >= 1; got {average_frames!r}")
     if average_frames > 1 and frame_period is None:
         raise InvalidArgumentError("average_frames > 1 needs frame_period (s between the averaged frames)")
+    windowed = None
+    if render_windows:
+        windowed = add_windowed_render(
+            builder,
+            loop.plant,
+            loop.scene_graph,
+            rig,
+            detector,
+            lens_frames=lens_frames,
+            name=f"{prefix}windowed_render",
+        )
+        sources = integrated({side: windowed.GetOutputPort(f"{side}_rgb_image") for side in full}, prefix)
+        full_sources = integrated(full, f"{prefix}full_frame_")
+    else:
+        sources = integrated(full, prefix)
+    detector = builder.AddNamedSystem(name, detector)
+    sources = noisy(sources, prefix)
+    if windowed is not None:  # a marker lost in its window: the detector renders the full frames
+        full_sources = noisy(full_sources, f"{prefix}full_frame_")
+        for lens in ("left", "right"):
+            builder.Connect(full_sources[lens], detector.GetInputPort(f"{lens}_full_rgb_image"))
     averagers = []
-    for k, lens in enumerate(("left", "right")):
+    for lens in ("left", "right"):
         image = sources[lens]
-        if image_noise is not None:
-            noise = builder.AddNamedSystem(
-                f"{prefix}{lens}_image_noise", ImageNoise(image_noise, rig_camera, seed=int(seed) + k)
-            )
-            builder.Connect(image, noise.GetInputPort("rgb_image"))
-            image = noise.GetOutputPort("rgb_image")
         if average_frames > 1:
             avg = builder.AddNamedSystem(
                 f"{prefix}{lens}_image_averager",
@@ -273,8 +321,8 @@ def add_rendered_features(
     for avg in averagers:  # a running average restarts when the predicted markers move
         if average_mode == "running":
             builder.Connect(motion, avg.GetInputPort("motion"))
-    if windows is not None:
-        builder.Connect(rig_offset.get_output_port(), windows.GetInputPort("predicted_features"))
+    for system in windows + ([windowed] if windowed is not None else []):
+        builder.Connect(rig_offset.get_output_port(), system.GetInputPort("predicted_features"))
     to_model = builder.AddNamedSystem(f"{prefix}rendered_features_in_model_pixels", Gain(d))
     measured = builder.AddNamedSystem(f"{prefix}rendered_features", Adder(2, 3 * n))
     builder.Connect(detector.GetOutputPort("image_features"), to_model.get_input_port())
@@ -385,12 +433,17 @@ def initialize_frame_holds(holds, root_context) -> None:
         hold.SetVectorState(ctx, hold.get_input_port().Eval(ctx))
 
 
-def check_feature_options(features: str, camera, detector_options, supersample: int | None = None) -> None:
-    """The ``features`` / ``camera`` / ``detector_options`` / ``supersample`` arguments of the MIMO diagram builders."""
+def check_feature_options(
+    features: str, camera, detector_options, supersample: int | None = None, render_windows: bool = False
+) -> None:
+    """The ``features`` / ``camera`` / ``detector_options`` / ``supersample`` / ``render_windows`` arguments of the
+    MIMO diagram builders."""
     if features not in ("model", "rendered"):
         raise InvalidArgumentError(f"features must be 'model' or 'rendered'; got {features!r}")
     if features == "model" and (camera is not None or detector_options is not None or supersample not in (None, 1)):
         raise InvalidArgumentError("camera, detector_options and supersample apply to features='rendered' only")
+    if features == "model" and render_windows:
+        raise InvalidArgumentError("render_windows applies to features='rendered' only")
 
 
 def rig_camera_for(camera, model) -> StereoCamera:
@@ -423,6 +476,13 @@ def validate_run_options(scenario) -> None:
         ):
             raise InvalidArgumentError(f"{name} must be a finite number >= 0 (dls_delta > 0; eq. 6.34); got {v!r}")
     check_dls_measure(scenario.dls_measure)
+    if not isinstance(scenario.render_windows, bool):
+        raise InvalidArgumentError(f"render_windows must be true or false; got {scenario.render_windows!r}")
+    if scenario.render_windows and getattr(scenario, "average_frames", 1) > 1:
+        raise InvalidArgumentError(
+            "render_windows cannot be used with average_frames > 1 (an averaged image holds pixels of earlier "
+            "frames, whose windows were elsewhere)"
+        )
     resolve_limits(scenario.limits)  # LimitsError names what is wrong
     check_choice("feedforward_planner", scenario.feedforward_planner, FEEDFORWARD_PLANNERS)
 

@@ -45,7 +45,7 @@ from vsdrake.errors import InvalidArgumentError, InvalidTypeError
 from vsdrake.maps import ToolModel, VisualModel
 from vsdrake.models.scene import Scene, load_scene
 from vsdrake.systems.maps import CameraAndToolMap, CameraOnRobotMap
-from vsdrake.systems.vision import FeaturesFromImages, SupersampledStereoWindows
+from vsdrake.systems.vision import FeaturesFromImages, SupersampledStereoWindows, WindowedStereoRender
 
 __all__ = [
     "LENSES",
@@ -56,6 +56,8 @@ __all__ = [
     "build_stereo_rig",
     "add_feature_source",
     "add_supersampled_windows",
+    "add_windowed_render",
+    "lens_mounts",
     "stereo_images",
 ]
 
@@ -198,19 +200,16 @@ def add_supersampled_windows(
     lens_frames=None,
     lens_poses=None,
     name: str = "supersampled_windows",
+    sources=None,
 ):
     """Add :class:`~vsdrake.systems.vision.SupersampledStereoWindows` behind ``rig``'s sensors.
 
     Its ``left_rgb_image`` / ``right_rgb_image`` outputs are the rig's frames with pixel-area
     integrated windows around ``predicted_features`` (connect that input; rig pixels).
+    ``sources``: {"left": port, "right": port} frames to integrate into instead of the rig's sensors
+    (e.g. a :func:`add_windowed_render`'s).
     """
-    if lens_frames is None:
-        lens_frames = tuple(plant.GetFrameByName(name) for name in LENSES)
-    offsets = lens_poses if lens_poses is not None else (RigidTransform(), RigidTransform())
-    lenses = tuple(
-        (plant.GetBodyFrameIdOrThrow(f.body().index()), RigidTransform(f.GetFixedPoseInBodyFrame()) @ X_LS)
-        for f, X_LS in zip(lens_frames, offsets)
-    )
+    lenses = lens_mounts(plant, lens_frames, lens_poses)
     windows = builder.AddSystem(
         SupersampledStereoWindows(
             rig.camera,
@@ -223,9 +222,53 @@ def add_supersampled_windows(
     )
     windows.set_name(name)
     builder.Connect(scene_graph.get_query_output_port(), windows.GetInputPort("geometry_query"))
-    builder.Connect(rig.left.color_image_output_port(), windows.GetInputPort("left_rgb_image"))
-    builder.Connect(rig.right.color_image_output_port(), windows.GetInputPort("right_rgb_image"))
+    if sources is None:
+        sources = {"left": rig.left.color_image_output_port(), "right": rig.right.color_image_output_port()}
+    builder.Connect(sources["left"], windows.GetInputPort("left_rgb_image"))
+    builder.Connect(sources["right"], windows.GetInputPort("right_rgb_image"))
     return windows
+
+
+def lens_mounts(plant, lens_frames=None, lens_poses=None):
+    """((FrameId, X_BS), (FrameId, X_BS)): each sensor's parent body frame and pose, as :func:`add_stereo_rig`
+    mounts them (lens frame, then the optional camera-mount error ``lens_poses``)."""
+    if lens_frames is None:
+        lens_frames = tuple(plant.GetFrameByName(name) for name in LENSES)
+    offsets = lens_poses if lens_poses is not None else (RigidTransform(), RigidTransform())
+    return tuple(
+        (plant.GetBodyFrameIdOrThrow(f.body().index()), RigidTransform(f.GetFixedPoseInBodyFrame()) @ X_LS)
+        for f, X_LS in zip(lens_frames, offsets)
+    )
+
+
+def add_windowed_render(
+    builder, plant, scene_graph, rig: StereoRig, detector, *, lens_frames=None, name: str = "windowed_render"
+):
+    """Add :class:`~vsdrake.systems.vision.WindowedStereoRender` for ``detector`` beside ``rig``'s sensors.
+
+    Its ``left_rgb_image`` / ``right_rgb_image`` hold only the regions the tracking ``detector``
+    (a :class:`~vsdrake.systems.vision.FeaturesFromImages` with ``roi=True``) reads around
+    ``predicted_features`` (connect that input; rig pixels); the full frames it falls back on are the
+    rig's sensors, connected here.
+    """
+    if not detector.roi:
+        raise InvalidArgumentError("render_windows needs the tracking detector (FeaturesFromImages roi=True)")
+    windowed = builder.AddSystem(
+        WindowedStereoRender(
+            rig.camera,
+            camera_info(rig.camera),
+            lens_mounts(plant, lens_frames, rig.lens_poses),
+            [m.colour for m in detector.markers],
+            detector.params,
+            clipping=_CLIPPING,
+            renderer_name=rig.renderer_name,
+        )
+    )
+    windowed.set_name(name)
+    builder.Connect(scene_graph.get_query_output_port(), windowed.GetInputPort("geometry_query"))
+    builder.Connect(rig.left.color_image_output_port(), windowed.GetInputPort("left_full_rgb_image"))
+    builder.Connect(rig.right.color_image_output_port(), windowed.GetInputPort("right_full_rgb_image"))
+    return windowed
 
 
 def build_stereo_rig(

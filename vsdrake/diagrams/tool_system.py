@@ -153,6 +153,10 @@ class ToolScenario:
     #: from the target, above the bolt, and the visual feedback closes the rest. 0: the dissertation's
     #: feedforward to the target itself (with a long true link the tool then ends below the workpiece surface).
     approach_m: float = 0.0
+    #: Rendered only: render just the regions the tracking detectors read (WindowedStereoRender; the full frame
+    #: when a marker is lost), the same features as the full frames at a fraction of the render time (the speed
+    #: issue, benchmarks/bench_mimo.py). Not with average_frames > 1.
+    render_windows: bool = False
 
     @property
     def plant_tool_params(self):
@@ -313,7 +317,7 @@ def build_tool_system(
     TargetError
         The target is outside the workspace, or no target marker is in view.
     """
-    check_feature_options(features, camera, detector_options, supersample)
+    check_feature_options(features, camera, detector_options, supersample, scenario.render_windows)
     supersample = resolve_supersample(features, supersample)
     scene = scenario.resolved_scene()
     q_V = scene.q_V_nominal() if scenario.q_V_deg is None else np.deg2rad(np.asarray(scenario.q_V_deg, float))
@@ -384,6 +388,7 @@ def build_tool_system(
             tracked.GetOutputPort("predicted_features"),
             supersample=supersample,
             lens_poses=mount_error_lens_poses(rig_camera, scenario.camera_mount_error),
+            render_windows=scenario.render_windows,
         )
         detector, measured_port, measured_valid = rendered.detector, rendered.image_features, rendered.features_valid
     # -- the reference markers R1..R3 (the reference-tied target) --
@@ -422,6 +427,7 @@ def build_tool_system(
                 prefix="reference_",
                 supersample=supersample,
                 rig=rendered.rig,
+                render_windows=scenario.render_windows,
             )
             reference_port, reference_valid = ref.image_features, ref.features_valid
     holds = []

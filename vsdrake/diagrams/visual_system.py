@@ -120,6 +120,10 @@ class VisualScenario:
     #: "running": a recursive mean of up to average_frames frames, updated every frame and restarted when the
     #: camera moves (the measurement rate stays the camera's); "block": eq. (1.5)'s one image per N frames.
     average_mode: str = "running"
+    #: Rendered only: render just the regions the tracking detectors read (WindowedStereoRender; the full frame
+    #: when a marker is lost), the same features as the full frames at a fraction of the render time (the speed
+    #: issue, benchmarks/bench_mimo.py). Not with average_frames > 1.
+    render_windows: bool = False
     #: Carry each camera frame's features forward to the controller's updates by the encoders
     #: (FramePrediction); None: on with rendered features, off with model features.
     frame_prediction: bool | None = None
@@ -224,7 +228,7 @@ def build_visual_system(
         A reference marker is not in view at the start or at q-bar_V (no estimate possible),
         or an option is invalid.
     """
-    check_feature_options(features, camera, detector_options, supersample)
+    check_feature_options(features, camera, detector_options, supersample, scenario.render_windows)
     supersample = resolve_supersample(features, supersample)
     if scenario.literal_projection and features != "model":
         raise InvalidArgumentError(
@@ -299,6 +303,7 @@ def build_visual_system(
             frame_period=1.0 / fps,
             supersample=supersample,
             average_mode=scenario.average_mode,
+            render_windows=scenario.render_windows,
         )
         features_port, valid_port = rendered.image_features, rendered.features_valid
     # the controller's encoders: q + d_q, like the tool system's (never the true joints)

@@ -33,6 +33,7 @@ from vsdrake.vision.detection import (
     detect_stereo_features,
 )
 from vsdrake.vision.noise import NoiseField, add_image_noise
+from vsdrake.vision.render_windows import detector_read_regions, render_rectangles
 from vsdrake.vision.supersampling import bin_window, marker_window_half_size, window_geometry
 
 __all__ = [
@@ -40,6 +41,7 @@ __all__ = [
     "ImageAverager",
     "FeaturesFromImages",
     "SupersampledStereoWindows",
+    "WindowedStereoRender",
     "CameraFeedCut",
     "TrackedPrediction",
 ]
@@ -267,6 +269,8 @@ class FeaturesFromImages(LeafSystem):
         - left_rgb_image
         - right_rgb_image
         - predicted_features (optional)
+        - left_full_rgb_image (optional)
+        - right_full_rgb_image (optional)
         output_ports:
         - image_features
         - features_valid
@@ -281,6 +285,9 @@ class FeaturesFromImages(LeafSystem):
     entries are not searched) or, if that port is not connected, against
     ``nominal_features``. With ``roi=True`` only windows around the
     predictions are searched (tracking; the full frame if a marker is lost).
+    When ``left_rgb_image`` / ``right_rgb_image`` hold only the rendered tracking windows
+    (:class:`WindowedStereoRender`), connect the full frames to ``left_full_rgb_image`` /
+    ``right_full_rgb_image``: they are evaluated (rendered) only when a marker is lost.
 
     Parameters
     ----------
@@ -317,6 +324,9 @@ class FeaturesFromImages(LeafSystem):
         self._left_port = self.DeclareAbstractInputPort("left_rgb_image", _image_value(camera))
         self._right_port = self.DeclareAbstractInputPort("right_rgb_image", _image_value(camera))
         self._predicted_port = self.DeclareVectorInputPort(name="predicted_features", size=3 * n)
+        self._full_ports = [
+            self.DeclareAbstractInputPort(f"{s}_full_rgb_image", _image_value(camera)) for s in ("left", "right")
+        ]
         self._detection = self.DeclareCacheEntry(
             description="stereo detection",
             value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(None), calc=self._calc_detection),
@@ -361,16 +371,28 @@ class FeaturesFromImages(LeafSystem):
     def params(self) -> DetectorParams:
         return self._params
 
+    @property
+    def roi(self) -> bool:
+        return self._roi
+
     def _calc_detection(self, context, value):
         predicted = self._predicted_port.Eval(context) if self._predicted_port.HasValue(context) else self._nominal
+        left, right = self._left_port.Eval(context), self._right_port.Eval(context)
+
+        def full():  # only on a fallback: HasValue evaluates (renders) a connected port
+            if all(port.HasValue(context) for port in self._full_ports):
+                return tuple(port.Eval(context) for port in self._full_ports)
+            return left, right
+
         detection = detect_stereo_features(
-            self._left_port.Eval(context),
-            self._right_port.Eval(context),
+            left,
+            right,
             self._markers,
             predicted,
             self._camera,
             self._params,
             roi=self._roi,
+            full_frames=full,
         )
         value.set_value(detection)
 
@@ -492,6 +514,141 @@ class SupersampledStereoWindows(LeafSystem):
                 patch = bin_window(g, np.asarray(virtual.data)[:, :, :3])
                 frame[g.y0 : g.y0 + g.height, g.x0 : g.x0 + g.width] = np.clip(np.rint(patch), 0, 255).astype(np.uint8)
         _to_rgba8(frame, output.get_mutable_value())
+
+
+class WindowedStereoRender(LeafSystem):
+    """The stereo pair rendered only where the tracking detector reads it (the speed issue, item 3).
+
+    .. pydrake_system::
+
+        name: WindowedStereoRender
+        input_ports:
+        - geometry_query
+        - predicted_features
+        - left_full_rgb_image
+        - right_full_rgb_image
+        output_ports:
+        - left_rgb_image
+        - right_rgb_image
+
+    Beside the rig's ``RgbdSensor`` pair: each output is a frame of the rig's size in which only
+    the regions a :class:`FeaturesFromImages` with ``roi=True`` reads around ``predicted_features``
+    are rendered (:func:`vsdrake.vision.render_windows.detector_read_regions`), by cameras of the
+    window's size whose principal point is the rig's minus the window origin (the same rays), each
+    extended to contain the principal point (Drake's ``CameraInfo`` requires it) and padded by
+    ``pad_px`` against FXAA's screen-space filter
+    (:func:`~vsdrake.vision.render_windows.render_rectangles`). The other pixels are black.
+    When the detector searches the whole frame from the start (a colour with an incomplete
+    prediction), the output is the full frame, evaluated from ``left_full_rgb_image`` /
+    ``right_full_rgb_image`` (connect the rig's sensors: they render only when evaluated). A marker
+    lost in its window is the detector's case: connect the full frames to its own
+    ``*_full_rgb_image`` inputs too.
+
+    ``stats`` counts renders, rendered pixels and full frames (diagnostics and benchmarks only).
+
+    Parameters
+    ----------
+    camera : StereoCamera
+        The rig's intrinsics (image size, the detector's scale).
+    info : CameraInfo
+        The rig's ``CameraInfo`` (its principal point is VTK's, docs/errata.md V1).
+    lenses : ((FrameId, RigidTransform), (FrameId, RigidTransform))
+        Parent body frame and pose of the left and right sensor (the RgbdSensors' mounting).
+    colours : sequence of str
+        Each marker's colour, in ``predicted_features``' order.
+    params : DetectorParams
+        The detector's (``roi_half_size_px``, ``marker_diameter``).
+    clipping : (near, far)
+        The rig's colour-camera clipping range (m).
+    """
+
+    def __init__(
+        self,
+        camera: StereoCamera,
+        info: CameraInfo,
+        lenses,
+        colours,
+        params: DetectorParams,
+        *,
+        clipping=(0.05, 20.0),
+        pad_px: int = 8,
+        overhead_px: float = 8000.0,
+        renderer_name: str = "vtk",
+    ):
+        super().__init__()
+        if (info.width(), info.height()) != (int(camera.width), int(camera.height)):
+            raise InvalidArgumentError(
+                f"info is {info.width()} x {info.height()} but the camera is {camera.width} x {camera.height}"
+            )
+        if len(lenses) != 2:
+            raise InvalidArgumentError(f"lenses must be (left, right); got {len(lenses)}")
+        self._colours = tuple(colours)
+        if not self._colours:
+            raise InvalidArgumentError("colours must name at least one marker's colour")
+        if not isinstance(params, DetectorParams):
+            raise InvalidArgumentError(f"params must be a DetectorParams; got {type(params).__name__}")
+        self._camera, self._info, self._lenses, self._params = camera, info, tuple(lenses), params
+        self._clipping = ClippingRange(*clipping)
+        self._pad, self._overhead, self._renderer = int(pad_px), float(overhead_px), renderer_name
+        self.stats = {"renders": 0, "pixels": 0, "full_frames": 0, "frames": 0}
+        n = len(self._colours)
+        self._query_port = self.DeclareAbstractInputPort("geometry_query", AbstractValue.Make(QueryObject()))
+        self._predicted_port = self.DeclareVectorInputPort("predicted_features", 3 * n)
+        self._full_ports = [
+            self.DeclareAbstractInputPort(f"{s}_full_rgb_image", _image_value(camera)) for s in ("left", "right")
+        ]
+        self._regions = self.DeclareCacheEntry(
+            description="rendered regions",
+            value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(None), calc=self._calc_regions),
+            prerequisites_of_calc={self.input_port_ticket(self._predicted_port.get_index())},
+        )
+        for lens, name in enumerate(("left", "right")):
+            self.DeclareAbstractOutputPort(
+                f"{name}_rgb_image",
+                lambda: _image_value(camera),
+                lambda context, output, lens=lens: self._calc_image(context, output, lens),
+                prerequisites_of_calc={self.all_input_ports_ticket()},
+            )
+
+    def regions(self, predicted):
+        """Per lens, the (keep, render) rectangles for ``predicted``; None: the full frame."""
+        rects = detector_read_regions(
+            predicted, self._colours, self._camera, self._params.roi_half_size_px, self._params.marker_diameter
+        )
+        if rects is None:
+            return None
+        c = (self._info.center_x(), self._info.center_y())
+        W, H = self._info.width(), self._info.height()
+        return tuple(render_rectangles(r, W, H, c, pad_px=self._pad, overhead_px=self._overhead) for r in rects)
+
+    def _calc_regions(self, context, value):
+        value.set_value(self.regions(self._predicted_port.Eval(context)))
+
+    def _calc_image(self, context, output, lens: int):
+        regions = self._regions.Eval(context)
+        out = output.get_mutable_value()
+        self.stats["frames"] += 1
+        if regions is None:
+            self.stats["full_frames"] += 1
+            out.mutable_data[:] = self._full_ports[lens].Eval(context).data
+            return
+        data = out.mutable_data
+        data[:, :, :3] = 0
+        data[:, :, 3] = 255
+        if not regions[lens]:
+            return
+        query = self._query_port.Eval(context)
+        frame_id, X_BS = self._lenses[lens]
+        info = self._info
+        for (kx0, ky0, kx1, ky1), (x0, y0, x1, y1) in regions[lens]:
+            window = CameraInfo(
+                x1 - x0, y1 - y0, info.focal_x(), info.focal_y(), info.center_x() - x0, info.center_y() - y0
+            )
+            core = RenderCameraCore(self._renderer, window, self._clipping, RigidTransform())
+            image = query.RenderColorImage(ColorRenderCamera(core, False), frame_id, X_BS)
+            data[ky0:ky1, kx0:kx1] = image.data[ky0 - y0 : ky1 - y0, kx0 - x0 : kx1 - x0]
+            self.stats["renders"] += 1
+            self.stats["pixels"] += (x1 - x0) * (y1 - y0)
 
 
 class CameraFeedCut(LeafSystem):

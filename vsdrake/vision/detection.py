@@ -880,6 +880,7 @@ def detect_stereo_features(
     params: DetectorParams = DetectorParams(),
     *,
     roi: bool = False,
+    full_frames=None,
 ) -> StereoDetection:
     """[u_l, u_r, v] of every marker in a rectified stereo pair, with validity flags.
 
@@ -898,6 +899,10 @@ def detect_stereo_features(
         Search only windows of ``params.roi_half_size_px`` around the
         predictions (tracking). Falls back to the full frame for a colour whose
         predictions are incomplete.
+    full_frames : callable, optional
+        Returns the (left, right) full frames, for images in which only the tracking
+        windows were rendered (:mod:`vsdrake.vision.render_windows`): called when a
+        marker is lost in its window and the whole frame must be searched.
 
     Returns
     -------
@@ -920,9 +925,11 @@ def detect_stereo_features(
     status = ["missing"] * len(markers)
     candidates = {}
     used_roi = False
+    full = []  # the full frames, fetched once (full_frames)
     for colour in dict.fromkeys(m.colour for m in markers):
         ids = [k for k, m in enumerate(markers) if m.colour == colour]
         p = pred[ids]
+        img_l, img_r = left, right
         windows_l = windows_r = None
         if roi and np.all(np.isfinite(p)):
             half = params.roi_half_size_px * scale
@@ -930,8 +937,8 @@ def detect_stereo_features(
             windows_r = [(a[1], a[2], half) for a in p]
             used_roi = True
         for attempt in range(2):
-            cl = find_marker_candidates(left, colour, camera, params, windows=windows_l)
-            cr = find_marker_candidates(right, colour, camera, params, windows=windows_r)
+            cl = find_marker_candidates(img_l, colour, camera, params, windows=windows_l)
+            cr = find_marker_candidates(img_r, colour, camera, params, windows=windows_r)
             feats, index = stereo_pairs(cl, cr, camera, params)
             shift_gate = params.max_shift_px * scale if params.max_shift_px is not None else None
             if windows_l is not None:
@@ -952,6 +959,10 @@ def detect_stereo_features(
             if not (tracked and lost):
                 break
             windows_l = windows_r = None  # a marker left its window: search the whole frame
+            if full_frames is not None:  # only the windows were rendered: fetch the full frames
+                if not full:
+                    full.extend(as_rgb(f, camera) for f in full_frames())
+                img_l, img_r = full
         candidates[colour] = (cl, cr)
         for k, q, s in zip(ids, which, st):
             status[k] = s
@@ -970,10 +981,10 @@ def detect_stereo_features(
                 features[k] -= [float(du_l), float(du_r), 0.5 * float(dv_l + dv_r)]
             elif params.refine == "sphere":  # the exact silhouette at the stereo depth, in each lens (no offset needed)
                 fit_l = sphere_silhouette_fit(
-                    left, markers[k].colour, cl[i, 0], cl[i, 1], depth, camera, params.marker_diameter
+                    img_l, markers[k].colour, cl[i, 0], cl[i, 1], depth, camera, params.marker_diameter
                 )
                 fit_r = sphere_silhouette_fit(
-                    right, markers[k].colour, cr[j, 0], cr[j, 1], depth, camera, params.marker_diameter
+                    img_r, markers[k].colour, cr[j, 0], cr[j, 1], depth, camera, params.marker_diameter
                 )
                 if fit_l is None or fit_r is None or abs(fit_l[1] - fit_r[1]) > _SPHERE_EPIPOLAR_PX * scale:
                     # never a silently biased centroid: a marker the fit cannot explain is invalid
