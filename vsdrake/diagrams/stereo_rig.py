@@ -280,8 +280,16 @@ def build_stereo_rig(
     export_label_images: bool = False,
     supersample: int = 1,
     supersample_markers: int = 0,
+    render_windows=None,
 ):
     """The cell with the stereo rig, as a Diagram named ``"stereo_rig"``.
+
+    With ``render_windows`` = a tracking :class:`~vsdrake.systems.vision.FeaturesFromImages` (not
+    added; its markers, parameters), the exported ``camera_left.rgb_image`` /
+    ``camera_right.rgb_image`` hold only the regions it reads around the exported input
+    ``predicted_features`` (:func:`add_windowed_render`, then the integrated windows if
+    ``supersample`` >= 2, whose markers are then the detector's), and ``camera_left.full_rgb_image``
+    / ``camera_right.full_rgb_image`` are the same chain on the full frames.
 
     With ``supersample`` = k >= 2 the exported ``camera_left.rgb_image`` /
     ``camera_right.rgb_image`` are pixel-area integrated around ``supersample_markers``
@@ -312,7 +320,40 @@ def build_stereo_rig(
     for name, instance in ((CAMERA_ROBOT, handles.camera_robot), (TOOL_ROBOT, handles.tool_robot)):
         builder.ExportInput(plant.get_actuation_input_port(instance), f"{name}.actuation")
         builder.ExportOutput(plant.get_state_output_port(instance), f"{name}.state")
-    if supersample == 1:
+    if render_windows is not None:
+        rig = add_stereo_rig(
+            builder, plant, scene_graph, camera, lens_frames=(handles.camera_left, handles.camera_right), export=False
+        )
+        windowed = add_windowed_render(
+            builder, plant, scene_graph, rig, render_windows, lens_frames=(handles.camera_left, handles.camera_right)
+        )
+        predicted = builder.ExportInput(windowed.GetInputPort("predicted_features"), "predicted_features")
+        chains = {
+            "rgb_image": {side: windowed.GetOutputPort(f"{side}_rgb_image") for side in ("left", "right")},
+            "full_rgb_image": {
+                "left": rig.left.color_image_output_port(),
+                "right": rig.right.color_image_output_port(),
+            },
+        }
+        for port, sources in chains.items():
+            if supersample > 1:
+                ss = add_supersampled_windows(
+                    builder,
+                    plant,
+                    scene_graph,
+                    rig,
+                    len(render_windows.markers),
+                    samples_per_pixel=supersample,
+                    marker_diameter=render_windows.params.marker_diameter,
+                    lens_frames=(handles.camera_left, handles.camera_right),
+                    name=f"{port}_supersampled_windows",
+                    sources=sources,
+                )
+                builder.ConnectInput(predicted, ss.GetInputPort("predicted_features"))
+                sources = {side: ss.GetOutputPort(f"{side}_rgb_image") for side in sources}
+            for lens, side in zip(LENSES, ("left", "right")):
+                builder.ExportOutput(sources[side], f"{lens}.{port}")
+    elif supersample == 1:
         add_stereo_rig(
             builder,
             plant,

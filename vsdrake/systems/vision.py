@@ -499,7 +499,12 @@ class SupersampledStereoWindows(LeafSystem):
         return out
 
     def _calc_image(self, context, output, lens: int):
-        frame = np.array(as_rgb(self._image_ports[lens].Eval(context), self._camera), dtype=np.uint8)
+        source = self._image_ports[lens].Eval(context)
+        as_rgb(source, self._camera)  # validates the size
+        out = output.get_mutable_value()
+        out.mutable_data[:] = source.data  # one contiguous copy (RGBA), the windows are written into it
+        out.mutable_data[:, :, 3] = 255
+        frame = out.mutable_data
         windows = (
             self.windows(self._predicted_port.Eval(context), lens) if self._predicted_port.HasValue(context) else []
         )
@@ -512,8 +517,9 @@ class SupersampledStereoWindows(LeafSystem):
                 X_BV = X_BL.multiply(RigidTransform(RotationMatrix(g.R_LV), np.zeros(3)))
                 virtual = query.RenderColorImage(ColorRenderCamera(core, False), frame_id, X_BV)
                 patch = bin_window(g, np.asarray(virtual.data)[:, :, :3])
-                frame[g.y0 : g.y0 + g.height, g.x0 : g.x0 + g.width] = np.clip(np.rint(patch), 0, 255).astype(np.uint8)
-        _to_rgba8(frame, output.get_mutable_value())
+                frame[g.y0 : g.y0 + g.height, g.x0 : g.x0 + g.width, :3] = np.clip(np.rint(patch), 0, 255).astype(
+                    np.uint8
+                )
 
 
 class WindowedStereoRender(LeafSystem):
@@ -591,6 +597,8 @@ class WindowedStereoRender(LeafSystem):
         self._clipping = ClippingRange(*clipping)
         self._pad, self._overhead, self._renderer = int(pad_px), float(overhead_px), renderer_name
         self.stats = {"renders": 0, "pixels": 0, "full_frames": 0, "frames": 0}
+        self._blank = np.zeros((info.height(), info.width(), 4), np.uint8)
+        self._blank[:, :, 3] = 255
         n = len(self._colours)
         self._query_port = self.DeclareAbstractInputPort("geometry_query", AbstractValue.Make(QueryObject()))
         self._predicted_port = self.DeclareVectorInputPort("predicted_features", 3 * n)
@@ -633,8 +641,7 @@ class WindowedStereoRender(LeafSystem):
             out.mutable_data[:] = self._full_ports[lens].Eval(context).data
             return
         data = out.mutable_data
-        data[:, :, :3] = 0
-        data[:, :, 3] = 255
+        data[:] = self._blank  # black, alpha 255 (one contiguous copy)
         if not regions[lens]:
             return
         query = self._query_port.Eval(context)
