@@ -8,7 +8,12 @@ Measured side by side in one run:
   100 Hz controller + camera, the ZED 2's fastest frame rate), and in rendered mode at 960 x 540
   (60 fps frames, the ZED 2 at HD720);
 * where the time goes: Python time inside each LeafSystem callback, the rest is Drake (C++
-  integration of the two-arm plant and inverse dynamics, event dispatch).
+  integration of the two-arm plant and inverse dynamics, event dispatch);
+* the rendered camera path at the perception settings (1920 x 1080, 30 fps, k = 5 integrated windows, sphere
+  fit; the speed issue, item 3): render ms per stereo pair, full frame against ``render_windows`` (only the
+  regions the tracking detectors read), the integrated windows and the detection per frame, the
+  ``RenderEngineVtk`` settings drake exposes (backend, shadows), and ``tool-scenario-1``'s real-time factor
+  with full and windowed renders, interleaved in one run (``--render`` adds this part, ``--render-only`` runs just it).
 
     .venv/bin/python benchmarks/bench_mimo.py [--repeat 3] [--duration 2] [--rendered-duration 0.5] [--json out.json]
 """
@@ -80,6 +85,9 @@ class _Profiler:
         ("vsdrake.systems.maps", "_FeatureMap", "_calc_view_margin"),
         ("vsdrake.systems.maps", "_FeatureMap", "_calc_features_valid"),
         ("vsdrake.systems.vision", "FeaturesFromImages", "_calc_detection"),
+        ("vsdrake.systems.vision", "SupersampledStereoWindows", "_calc_image"),
+        ("vsdrake.systems.vision", "WindowedStereoRender", "_calc_image"),
+        ("vsdrake.vision.detection", None, "sphere_silhouette_fit"),
     ]
 
     def __init__(self):
@@ -91,10 +99,11 @@ class _Profiler:
         import importlib
 
         for module, cls_name, meth in self.TARGETS:
-            cls = getattr(importlib.import_module(module), cls_name)
+            mod = importlib.import_module(module)
+            cls = mod if cls_name is None else getattr(mod, cls_name)
             f = getattr(cls, meth)
             self._saved.append((cls, meth, f))
-            setattr(cls, meth, self._wrap(f"{cls_name}.{meth}", f))
+            setattr(cls, meth, self._wrap(f"{cls_name or module.split('.')[-1]}.{meth}", f))
         return self
 
     def _wrap(self, key, f):
@@ -157,6 +166,200 @@ def scenario_ratio(features: str, duration: float, repeat: int, profile: bool = 
     return out
 
 
+def _loop_frame_setup(supersample: int):
+    """The loop's two tracking detectors (R1..R3 and the tool markers) on one rig at the tool target, windowed."""
+    from vsdrake.camera.stereo import ZED2
+    from vsdrake.diagrams.rendered_features import rendered_detector_kwargs
+    from vsdrake.diagrams.scene import set_scene_positions
+    from vsdrake.diagrams.stereo_rig import build_stereo_rig
+    from vsdrake.maps import ToolModel, VisualModel, h_map, psi
+    from vsdrake.systems.vision import FeaturesFromImages
+
+    scene = load_scene()
+    q_V, q_T = scene.q_V_nominal(), scene.q_T_target()
+    kwargs = rendered_detector_kwargs(scene, supersample, None)
+    out = []
+    for factory, truth in (
+        (FeaturesFromImages.for_reference, psi(q_V, VisualModel.from_scene(scene))),
+        (FeaturesFromImages.for_tool, h_map(q_T, ToolModel.from_scene(scene))),
+    ):
+        detector = factory(scene, camera=ZED2, **kwargs)
+        diagram = build_stereo_rig(scene, supersample=supersample, render_windows=detector)
+        context = diagram.CreateDefaultContext()
+        set_scene_positions(diagram, context, q_V=q_V, q_T=q_T)
+        diagram.GetInputPort("predicted_features").FixValue(context, truth + 0.3)
+        out.append((diagram, context, detector, truth + 0.3))
+    return scene, q_V, q_T, out
+
+
+def render_costs(repeat: int = 3) -> dict:
+    """ms per stereo frame of the loop's camera path at 1080p, full frame vs windowed, interleaved, best of ``repeat``.
+
+    ``point_pair``: the two lenses' point-sampled frames (full: the RgbdSensor pair; windowed: the two
+    detectors' WindowedStereoRender, R1..R3 and the tool markers); ``integrated``: the k = 5 integrated
+    windows of both detectors on top (12 virtual renders); ``detection``: both detectors' sphere fits. A
+    new frame each repeat (the tool robot moved by 1e-6 rad, so nothing is cached).
+    """
+    from vsdrake.camera.stereo import ZED2
+    from vsdrake.diagrams.scene import set_scene_positions
+    from vsdrake.diagrams.stereo_rig import LENSES
+    from vsdrake.vision.detection import detect_stereo_features
+
+    scene, q_V, q_T, setups = _loop_frame_setup(5)
+    best = {}
+
+    def keep(key, dt):
+        best[key] = min(best.get(key, np.inf), 1000 * dt)
+
+    pixels = []
+    for r in range(repeat + 1):  # the first round warms the renderer up
+        for diagram, context, _, _ in setups:
+            set_scene_positions(diagram, context, q_V=q_V, q_T=q_T + 1e-6 * (r + 1))
+        frames = {}
+        for mode in ("full", "windowed"):
+            t_point = t_all = 0.0
+            for diagram, context, detector, predicted in setups:
+                wr = diagram.GetSubsystemByName("windowed_render")
+                t0 = time.perf_counter()
+                if mode == "full":
+                    for lens in LENSES:
+                        sensor = diagram.GetSubsystemByName(lens)
+                        sensor.color_image_output_port().Eval(sensor.GetMyContextFromRoot(context))
+                else:
+                    sub = wr.GetMyContextFromRoot(context)
+                    before = wr.stats["pixels"]
+                    for side in ("left", "right"):
+                        wr.GetOutputPort(f"{side}_rgb_image").Eval(sub)
+                    pixels.append(wr.stats["pixels"] - before)
+                t1 = time.perf_counter()
+                port = "full_rgb_image" if mode == "full" else "rgb_image"
+                images = [diagram.GetOutputPort(f"{lens}.{port}").Eval(context) for lens in LENSES]
+                t2 = time.perf_counter()
+                t_point += t1 - t0
+                t_all += t2 - t1
+                frames.setdefault(mode, []).append((images, detector, predicted))
+                if mode == "full" and diagram is setups[0][0]:  # the full pair is rendered once per frame in the loop
+                    full_pair_s = t1 - t0
+            if r:
+                keep(f"{mode}_point_pair_ms", full_pair_s if mode == "full" else t_point)
+                keep(f"{mode}_integrated_windows_ms", t_all)
+        t0 = time.perf_counter()
+        for images, detector, predicted in frames["windowed"]:
+            detect_stereo_features(*images, detector.markers, predicted, ZED2, detector.params, roi=True)
+        if r:
+            keep("detection_ms", time.perf_counter() - t0)
+    best["windowed_rendered_fraction"] = float(np.mean(pixels[2:]) / (2 * ZED2.width * ZED2.height))
+    best["full_frame_ms"] = best["full_point_pair_ms"] + best["full_integrated_windows_ms"] + best["detection_ms"]
+    best["windowed_frame_ms"] = (
+        best["windowed_point_pair_ms"] + best["windowed_integrated_windows_ms"] + best["detection_ms"]
+    )
+    return best
+
+
+def vtk_settings(repeat: int = 3) -> dict:
+    """ms per full 1080p stereo pair with each RenderEngineVtkParams setting drake 1.51 exposes (best of ``repeat``).
+
+    ``backend``: "" (drake's default), "EGL", "GLX" (a backend the machine lacks is reported, not timed);
+    ``cast_shadows``: True costs the shadow map pass. FXAA and MSAA are not parameters of
+    RenderEngineVtkParams in drake 1.51 (FXAA is always on), so they cannot be measured here.
+    """
+    from pydrake.geometry import MakeRenderEngineVtk, RenderEngineVtkParams
+    from pydrake.systems.framework import DiagramBuilder
+
+    from vsdrake.diagrams.scene import add_cell, set_scene_positions
+    from vsdrake.diagrams.stereo_rig import add_stereo_rig
+
+    scene = load_scene()
+    variants = {
+        "default": {},
+        "backend_EGL": {"backend": "EGL"},
+        "backend_GLX": {"backend": "GLX"},
+        "cast_shadows": {"cast_shadows": True},
+    }
+    built = {}
+    out = {}
+    for name, kw in variants.items():
+        try:
+            builder = DiagramBuilder()
+            plant, scene_graph, handles = add_cell(builder, scene, time_step=0.0)
+            scene_graph.AddRenderer("vtk", MakeRenderEngineVtk(RenderEngineVtkParams(**kw)))
+            add_stereo_rig(builder, plant, scene_graph, lens_frames=(handles.camera_left, handles.camera_right))
+            diagram = builder.Build()
+            context = diagram.CreateDefaultContext()
+            diagram.GetOutputPort("camera_left.rgb_image").Eval(context)  # warm-up (and the backend's check)
+            built[name] = (diagram, context)
+        except Exception as exc:  # noqa: BLE001 - a missing backend is a result, not a failure
+            out[f"{name}_error"] = str(exc).splitlines()[0][:200]
+    for r in range(repeat):
+        for name, (diagram, context) in built.items():
+            set_scene_positions(diagram, context, q_V=scene.q_V_nominal(), q_T=scene.q_T_target() + 1e-6 * (r + 1))
+            t0 = time.perf_counter()
+            for lens in ("camera_left", "camera_right"):
+                diagram.GetOutputPort(f"{lens}.rgb_image").Eval(context)
+            dt = 1000 * (time.perf_counter() - t0)
+            out[f"{name}_pair_ms"] = min(out.get(f"{name}_pair_ms", np.inf), dt)
+    return out
+
+
+def rendered_ratios(duration: float, repeat: int) -> dict:
+    """tool-scenario-1 rendered at the perception settings, full frames and ``render_windows``, interleaved.
+
+    sim/wall of the simulation (``wall_time_s``) and sim/CPU (process time of the same advance: less
+    sensitive to other jobs on a shared machine), best of ``repeat``; then a profile of the windowed run.
+    """
+    import vsdrake.diagrams.simulation as simulation
+    from vsdrake.scenarios.mimo import run
+
+    advance = simulation.advance_recorded
+    cpu = []
+
+    def timed(*a, **k):
+        c0 = time.process_time()
+        try:
+            return advance(*a, **k)
+        finally:
+            cpu.append(time.process_time() - c0)
+
+    simulation.advance_recorded = timed
+    out = {}
+    try:
+        for _ in range(repeat):
+            for windows in (False, True):
+                key = "windowed" if windows else "full"
+                m = run("tool-scenario-1", duration=duration, features="rendered", render_windows=windows)
+                best = out.setdefault(key, {"sim_s": duration, "wall_s": np.inf, "cpu_s": np.inf})
+                best["wall_s"] = min(best["wall_s"], m["wall_time_s"])
+                best["cpu_s"] = min(best["cpu_s"], cpu[-1])
+                best["final_position_error_mm"] = m["final_position_error_mm"]
+    finally:
+        simulation.advance_recorded = advance
+    for v in out.values():
+        v["sim_per_wall"] = duration / v["wall_s"]
+        v["sim_per_cpu"] = duration / v["cpu_s"]
+    out["windowed_profile"] = scenario_ratio("rendered", duration, 1, profile=True, render_windows=True)
+    return out
+
+
+def render_report(args) -> dict:
+    """The rendered camera path's measurements (``--render``), printed."""
+    res = {"render_ms": render_costs(args.repeat)}
+    res["vtk_settings_ms"] = vtk_settings(args.repeat)
+    res["tool_scenario_1_rendered_1080p_30fps"] = rendered_ratios(args.rendered_duration, args.repeat)
+    for k, v in res["render_ms"].items():
+        print(f"render {k:34s} {v:9.3f}")
+    for k, v in res["vtk_settings_ms"].items():
+        print(f"vtk    {k:34s} {v}")
+    for k in ("full", "windowed"):
+        r = res["tool_scenario_1_rendered_1080p_30fps"][k]
+        print(
+            f"tool-scenario-1 rendered 1080p 30 fps, {k:8s}: sim/wall {r['sim_per_wall']:6.3f}x, "
+            f"sim/CPU {r['sim_per_cpu']:6.3f}x (final error {r['final_position_error_mm']:.3f} mm)"
+        )
+    prof = res["tool_scenario_1_rendered_1080p_30fps"]["windowed_profile"]
+    print(f"    windowed profile: wall {prof['profile_wall_s']:.2f} s, Python {prof['profile_python_s']}")
+    return res
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--repeat", type=int, default=3)
@@ -164,9 +367,18 @@ def main(argv=None):
     p.add_argument("--rendered-duration", type=float, default=0.5, help="rendered-mode simulated time (s)")
     p.add_argument("--n", type=int, default=300, help="controller updates per timing")
     p.add_argument("--json", type=Path, default=None)
+    p.add_argument("--render", action="store_true", help="also the rendered camera path (the speed issue)")
+    p.add_argument("--render-only", action="store_true", help="only the rendered camera path")
     args = p.parse_args(argv)
 
-    res = {"controller": controller_update_times(args.n, args.repeat)}
+    res = {}
+    if args.render or args.render_only:
+        res.update(render_report(args))
+    if args.render_only:
+        if args.json:
+            args.json.write_text(json.dumps(res, indent=2))
+        return res
+    res["controller"] = controller_update_times(args.n, args.repeat)
     res["tool_scenario_1_model_2ms"] = scenario_ratio("model", args.duration, args.repeat, profile=True)
     res["tool_scenario_1_model_100Hz"] = scenario_ratio(
         "model", args.duration, args.repeat, controller_period=0.01, camera_fps=100.0

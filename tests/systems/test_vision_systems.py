@@ -128,6 +128,8 @@ def test_features_from_images_has_the_map_system_ports_and_values(layout, n):
         "left_rgb_image",
         "right_rgb_image",
         "predicted_features",
+        "left_full_rgb_image",  # optional: the full frames behind windowed renders (WindowedStereoRender)
+        "right_full_rgb_image",
     ]
     assert dut.markers == TOOL_MARKERS[:n]
     truth = h_map(scene.q_T_target(), ToolModel.from_scene(scene, camera=cam))

@@ -13,6 +13,8 @@ Each is a thin shell over a pure function of :mod:`vsdrake.vision`.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.geometry import ClippingRange, ColorRenderCamera, QueryObject, RenderCameraCore
@@ -45,6 +47,12 @@ __all__ = [
     "CameraFeedCut",
     "TrackedPrediction",
 ]
+
+
+@functools.lru_cache(maxsize=512)
+def _window_geometry(camera: StereoCamera, uc: int, vc: int, half: int, k: int):
+    """window_geometry, cached: it depends on the window centre only through its rounded pixel (read-only result)."""
+    return window_geometry(camera, uc, vc, half, k)
 
 
 def _image_value(camera: StereoCamera):
@@ -495,7 +503,7 @@ class SupersampledStereoWindows(LeafSystem):
             half = marker_window_half_size(cam, depth, self._diameter, self._margin)
             if not (-half <= u <= cam.width - 1 + half and -half <= v <= cam.height - 1 + half):
                 continue
-            out.append(window_geometry(cam, u, v, half, self._k))
+            out.append(_window_geometry(cam, int(round(u)), int(round(v)), int(half), self._k))
         return out
 
     def _calc_image(self, context, output, lens: int):
