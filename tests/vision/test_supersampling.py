@@ -173,3 +173,23 @@ def test_sphere_fit_resists_a_shaded_arm_that_biases_the_centroid():
     # harsher than the rendered arms (tests/vision/test_detection_bias.py: 0.01-0.02 px there).
     assert rms_centroid >= 0.2
     assert rms_fit <= 0.08 and rms_fit <= rms_centroid / 4
+
+
+@pytest.mark.parametrize("camera", [ZED2, ZED2.scaled(960, 540)])
+def test_fast_sphere_model_is_bit_equal_to_the_formula(camera):
+    """The sphere fit's model with its exact shortcuts (whole pixels and sub-samples decided by their cosine,
+    arccos on the edge ramp only; ~10x faster) returns the formula's numbers to the last bit: near and far
+    markers, anywhere in the image, starts up to 2 px off, and a sub-pixel marker (the formula's own path)."""
+    from vsdrake.vision.detection import _sphere_coverage_model, _SphereCoverageModel
+
+    rng = np.random.default_rng(7)
+    for trial in range(25):
+        depth = rng.uniform(0.5, 2.5) if trial else 400.0  # trial 0: a 0.02 px marker
+        r_px = camera.f_u * 0.006 / depth
+        u0, v0 = rng.uniform(0.05, 0.95) * camera.width, rng.uniform(0.05, 0.95) * camera.height
+        h = int(np.ceil(r_px + 5))
+        yy, xx = np.mgrid[int(v0) - h : int(v0) + h + 1, int(u0) - h : int(u0) + h + 1].astype(float)
+        model = _SphereCoverageModel(xx.ravel(), yy.ravel(), camera, depth, 0.006)
+        for u, v in zip(u0 + rng.uniform(-2, 2, 4), v0 + rng.uniform(-2, 2, 4)):
+            exact = _sphere_coverage_model(u, v, xx.ravel(), yy.ravel(), camera, depth, 0.006)
+            np.testing.assert_array_equal(model(u, v), exact)

@@ -478,6 +478,63 @@ def _sphere_coverage_model(u, v, xs, ys, camera: StereoCamera, depth: float, rad
     return np.clip(signed_px * _MODEL_SUBSAMPLES + 0.5, 0.0, 1.0).mean(axis=(-1, -2))
 
 
+class _SphereCoverageModel:
+    """:func:`_sphere_coverage_model` on fixed pixels: the same numbers at a fraction of the cost (the speed issue).
+
+    Exact shortcuts only. The sub-sample rays and their norms do not depend on (u, v): computed once. A
+    sub-sample whose angle to the centre ray lies more than ``half`` (the ramp's half width 1/24 px, plus a
+    1e-3 px margin, ~70x the arccos error near c = 1) inside or outside the cone's edge has coverage exactly 1
+    or 0 in the formula; it is decided by its cosine, and arccos is evaluated on the ramp only. A pixel whose
+    centre ray is a further 0.75 px inside or outside (no sub-sample ray is farther from its pixel's centre
+    ray: the gnomonic projection does not shrink angles) has all 144 sub-samples at 1 or 0, and its mean is
+    exactly 1 or 0. Every other pixel's sub-samples are the formula's, element for element, so the result is
+    bit-equal (``tests/vision/test_supersampling.py``).
+    """
+
+    _MARGIN_PX = 1e-3
+    _PIXEL_REACH_PX = 0.75
+
+    def __init__(self, xs, ys, camera: StereoCamera, depth: float, radius_m: float):
+        self.camera, self.depth, self.radius_m = camera, float(depth), float(radius_m)
+        self.sx = (xs[:, None, None] + _SUB[None, None, :] - camera.c_u) / camera.f_u
+        self.sy = (ys[:, None, None] + _SUB[None, :, None] - camera.c_v) / camera.f_v
+        self.norm = np.sqrt(self.sx * self.sx + self.sy * self.sy + 1.0)
+        self.cx = (np.asarray(xs, float) - camera.c_u) / camera.f_u
+        self.cy = (np.asarray(ys, float) - camera.c_v) / camera.f_v
+        self.cnorm = np.sqrt(self.cx * self.cx + self.cy * self.cy + 1.0)
+        self.half = (0.5 / _MODEL_SUBSAMPLES + self._MARGIN_PX) / camera.f_u
+        self.reach = self._PIXEL_REACH_PX / min(camera.f_u, camera.f_v)
+
+    def _subsamples(self, c, alpha):
+        """The formula's coverage of sub-samples with cosines ``c`` (k, 12, 12), arccos on the ramp only."""
+        half, f = self.half, self.camera.f_u
+        if not (alpha - half > 0 and alpha + half < np.pi):  # the cone too small (or too wide) to split
+            return np.clip((alpha - np.arccos(np.clip(c, -1.0, 1.0))) * f * _MODEL_SUBSAMPLES + 0.5, 0.0, 1.0)
+        out = (c > np.cos(alpha - half)).astype(np.float64)  # well inside: 1, well outside: 0
+        ramp = ~(out > 0) & (c >= np.cos(alpha + half))
+        signed_px = (alpha - np.arccos(np.clip(c[ramp], -1.0, 1.0))) * f
+        out[ramp] = np.clip(signed_px * _MODEL_SUBSAMPLES + 0.5, 0.0, 1.0)
+        return out
+
+    def __call__(self, u, v):
+        camera = self.camera
+        P = np.array([(u - camera.c_u) / camera.f_u, (v - camera.c_v) / camera.f_v, 1.0]) * self.depth
+        D = float(np.linalg.norm(P))
+        Pn = P / D
+        alpha = np.arcsin(min(self.radius_m / D, 1.0))
+        band = self.half + self.reach
+        if not (alpha - band > 0 and alpha + band < np.pi):
+            c = (self.sx * Pn[0] + self.sy * Pn[1] + Pn[2]) / self.norm
+            return self._subsamples(c, alpha).mean(axis=(-1, -2))
+        cc = (self.cx * Pn[0] + self.cy * Pn[1] + Pn[2]) / self.cnorm  # pixel centres
+        result = (cc > np.cos(alpha - band)).astype(np.float64)  # whole pixel inside: 1, outside: 0
+        edge = np.flatnonzero(~(result > 0) & (cc >= np.cos(alpha + band)))
+        if edge.size:
+            c = (self.sx[edge] * Pn[0] + self.sy[edge] * Pn[1] + Pn[2]) / self.norm[edge]
+            result[edge] = self._subsamples(c, alpha).mean(axis=(-1, -2))
+        return result
+
+
 def sphere_silhouette_fit(
     rgb,
     colour: str,
@@ -515,8 +572,9 @@ def sphere_silhouette_fit(
             return None
         xs, ys, cs = xx[ok], yy[ok], cover[ok]
         start = x.copy()
+        model = _SphereCoverageModel(xs, ys, camera, depth, 0.5 * diameter)  # = _sphere_coverage_model, faster
         res = least_squares(
-            lambda p: _sphere_coverage_model(p[0], p[1], xs, ys, camera, depth, 0.5 * diameter) - cs,
+            lambda p: model(p[0], p[1]) - cs,
             start,
             loss="soft_l1",
             f_scale=f_scale,
