@@ -26,7 +26,7 @@ import pytest
 PACKAGE = Path(__file__).resolve().parents[1] / "vsdrake"
 
 LAYERS = (
-    ("config", "bounds", "resources", "errors", "plain", "progress"),
+    ("config", "bounds", "resources", "errors", "plain", "progress", "jit"),
     ("camera", "kinematics", "vision", "maps", "control", "search", "analysis", "models"),
     ("systems",),
     ("diagrams",),

@@ -51,6 +51,8 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
+from vsdrake import jit
+from vsdrake.control.kernels import dls_gain_kernel, filter_step_kernel
 from vsdrake.control.youla import inner_loop_T, model_linearization_design, second_order_T
 from vsdrake.errors import InvalidArgumentError
 
@@ -260,6 +262,13 @@ class AdaptiveYoulaLaw:
         self.zeta, self.omega_n, self.tau_in = float(zeta), float(omega_n), float(tau_in)
         self.n_in = int(n_in)
         self.dls_options = dict(lambda_max=lambda_max, delta=delta, sigma_th=sigma_th, sigma_scale=sigma_scale)
+        #: the options as the compiled gain reads them, once validated (None: invalid, the reference path raises)
+        try:
+            smooth_damping(0.0, lambda_max=lambda_max, delta=delta, sigma_th=sigma_th)
+            scale = -1.0 if sigma_scale is None else _check_positive("sigma_scale", sigma_scale)
+            self._kernel_options = (float(lambda_max), float(delta), float(sigma_th), scale)
+        except InvalidArgumentError:
+            self._kernel_options = None
         num, den = outer_loop_filter_polynomials(zeta, omega_n, tau_in)
         ss = control.tf2ss(control.tf(num, den))
         ssd = control.c2d(ss, self.period, method="zoh")
@@ -274,6 +283,63 @@ class AdaptiveYoulaLaw:
         if J.shape[1] != self.n_in:
             raise InvalidArgumentError(f"J must have {self.n_in} columns; got {J.shape}")
         return dls_inverse(J, rank=rank, damping_sigma=damping_sigma, **self.dls_options)
+
+    def gain_terms(self, J, rank: int | None = None, damping_sigma: float | None = None):
+        """(J_pinv, sigma_min, damping_sigma, lambda) of :meth:`gain`, without building the DlsInverse: the
+        compiled kernel where available (same equations; tests/control/test_adaptive.py compares them)."""
+        if (
+            jit.ENABLED
+            and self._kernel_options is not None
+            and type(J) is np.ndarray
+            and J.ndim == 2
+            and J.dtype == np.float64
+            and J.shape[1] == self.n_in
+            and J.shape[0] >= self.n_in
+        ):
+            r = self.n_in if rank is None else rank
+            if isinstance(r, (int, np.integer)) and 1 <= r <= self.n_in:
+                lam_max, delta, sigma_th, scale = self._kernel_options
+                has = damping_sigma is not None
+                J_pinv, sigma_min, measure, lam, ok = dls_gain_kernel(
+                    J, int(r), lam_max, delta, sigma_th, scale, has, float(damping_sigma) if has else 0.0, FEATURE_GUARD
+                )
+                if ok:
+                    return J_pinv, sigma_min, measure, lam
+        inv = self.gain(J, rank, damping_sigma)
+        return inv.J_pinv, inv.sigma_min, inv.damping_sigma, inv.lam
+
+    def advance(self, x, J_pinv, error, correction=None):
+        """(q_feedback, x_next) of one update with the gain ``J_pinv`` (None: no measurement, zero input)."""
+        if jit.ENABLED and type(x) is np.ndarray and x.dtype == np.float64 and x.shape == (self.n_states,):
+            lost = J_pinv is None
+            has = correction is not None
+            return filter_step_kernel(
+                self.A,
+                self.B,
+                self.C,
+                self.D,
+                x,
+                self._no_gain if lost else J_pinv,
+                self._no_error if lost else np.asarray(error, float),
+                lost,
+                np.asarray(correction, float) if has else self._no_correction,
+                has,
+            )
+        u = np.zeros(self.n_in) if J_pinv is None else J_pinv @ np.asarray(error, float)
+        y = self.C @ x + self.D @ u
+        return y, self.A @ x + self.B @ self.conditioned_input(u, correction)
+
+    @property
+    def _no_gain(self):
+        return np.zeros((self.n_in, 1))
+
+    @property
+    def _no_error(self):
+        return np.zeros(1)
+
+    @property
+    def _no_correction(self):
+        return np.zeros(self.n_in)
 
     def step(self, x, J, error, rank: int | None = None, damping_sigma: float | None = None, correction=None):
         """One update: returns (x_next, q_feedback, DlsInverse); ``damping_sigma``: see :func:`dls_inverse`.

@@ -18,7 +18,9 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from vsdrake import jit
 from vsdrake.errors import InvalidArgumentError, VsdrakeError
+from vsdrake.kinematics.kernels import finite_pose, robot_arrays, singularity_measure_kernel
 
 __all__ = [
     "RobotParameters",
@@ -355,6 +357,9 @@ def singularity_measure(q, params: RobotParameters = IRB4600, *, length: float |
     L = float(params.L2 + params.L4) if length is None else float(length)
     if not (np.isfinite(L) and L > 0):
         raise InvalidArgumentError(f"length must be a finite length > 0 m; got {length!r}")
+    if jit.ENABLED and type(q) is np.ndarray and q.shape == (6,) and q.dtype == np.float64:
+        if finite_pose(q):  # compiled (same equations, tests/kinematics/test_forward.py)
+            return np.float64(singularity_measure_kernel(q, robot_arrays(params)[1], L))
     J = geometric_jacobian(q, params)
     J = np.concatenate([J[..., :3, :] / L, J[..., 3:, :]], axis=-2)
     s = np.linalg.svd(J, compute_uv=False)

@@ -32,6 +32,7 @@ import math
 
 import numpy as np
 
+from vsdrake import jit
 from vsdrake.errors import VsdrakeError
 from vsdrake.kinematics.dh import (
     IRB4600,
@@ -41,6 +42,7 @@ from vsdrake.kinematics.dh import (
     forward_kinematics,
     validate_q,
 )
+from vsdrake.kinematics.kernels import IK_OK, ik_kernel, robot_arrays
 
 __all__ = [
     "UnreachablePoseError",
@@ -334,6 +336,27 @@ def inverse_kinematics(X_0E, q_prev=None, params: RobotParameters = IRB4600) -> 
     UnreachablePoseError
         If no branch exists within reach and the joint limits; the message says which.
     """
+    if jit.ENABLED and type(X_0E) is np.ndarray and X_0E.shape == (4, 4) and X_0E.dtype == np.float64:
+        # compiled kernel (same equations); on any failure the path below raises the specific error
+        geo, _, limits = robot_arrays(params)
+        if q_prev is None:
+            q, status = ik_kernel(X_0E, _NO_PREV, False, geo, limits)
+            if status == IK_OK:
+                return q
+        elif type(q_prev) is np.ndarray and q_prev.shape == (6,) and q_prev.dtype == np.float64:
+            if math.isfinite(q_prev[0] + q_prev[1] + q_prev[2] + q_prev[3] + q_prev[4] + q_prev[5]):
+                q, status = ik_kernel(X_0E, q_prev, True, geo, limits)
+                if status == IK_OK:
+                    return q
+    return _inverse_kinematics_reference(X_0E, q_prev, params)
+
+
+_NO_PREV = np.zeros(6)
+_NO_PREV.flags.writeable = False
+
+
+def _inverse_kinematics_reference(X_0E, q_prev=None, params: RobotParameters = IRB4600) -> np.ndarray:
+    """:func:`inverse_kinematics` on Python floats (the path without numba, and the one that raises)."""
     X = np.asarray(X_0E, dtype=float) if not isinstance(X_0E, np.ndarray) else X_0E
     if X.shape != (4, 4):
         _validate_pose(X)

@@ -18,6 +18,7 @@ from functools import cached_property
 
 import numpy as np
 
+from vsdrake import jit
 from vsdrake.camera.stereo import ZED2, StereoCamera
 from vsdrake.errors import VsdrakeError
 from vsdrake.kinematics import (
@@ -29,6 +30,8 @@ from vsdrake.kinematics import (
     inverse_kinematics,
     validate_q,
 )
+from vsdrake.kinematics.kernels import robot_arrays
+from vsdrake.maps import kernels
 
 __all__ = [
     "VisualModel",
@@ -39,6 +42,7 @@ __all__ = [
     "phi",
     "camera_pose_from_features",
     "h_map",
+    "tool_view_margin",
     "h_jacobian",
     "hbar",
     "tool_pose_from_features",
@@ -383,17 +387,50 @@ class ToolModel:
         p.flags.writeable = False
         return p
 
+    @cached_property
+    def kernel_arrays(self):
+        """(geo, dh, limits, X_CT, X_TC, markers, cam): the constants the compiled maps read (maps.kernels)."""
+        geo, dh, limits = robot_arrays(self.params)
+        X_CT, X_TC = (np.ascontiguousarray(X[:, :]) for X in (self.X_CT, self.X_TC))
+        return geo, dh, limits, X_CT, X_TC, np.ascontiguousarray(self.markers), kernels.camera_array(self.camera)
+
+
+def _one_pose(q) -> bool:
+    """``q`` is one float64 pose (6,), the compiled kernels' input (they check it is finite; else the NumPy
+    path validates it)."""
+    return type(q) is np.ndarray and q.shape == (6,) and q.dtype == np.float64
+
 
 def tool_points_in_camera(q_T, model: ToolModel) -> np.ndarray:
     """P_I^{Vc} of eqs. (3.146)-(3.149), shape (..., k, 3)."""
+    if jit.ENABLED and _one_pose(q_T):
+        geo, _, _, X_CT, _, markers, _ = model.kernel_arrays
+        p_C, finite = kernels.tool_points_kernel(q_T, geo, X_CT, markers)
+        if finite:
+            return p_C
     X_CE = model.X_CT @ forward_kinematics(q_T, model.params)
     if X_CE.ndim == 2:
         return model.markers @ X_CE[:3, :3].T + X_CE[:3, 3]
     return np.einsum("...ij,nj->...ni", X_CE[..., :3, :3], model.markers) + X_CE[..., None, :3, 3]
 
 
+def tool_view_margin(q_T, model: ToolModel) -> float:
+    """:meth:`StereoCamera.view_margin` of the tool markers at q_T (px; < 0 when any is out of view)."""
+    if jit.ENABLED and _one_pose(q_T):
+        geo, _, _, X_CT, _, markers, cam = model.kernel_arrays
+        p_C, finite = kernels.tool_points_kernel(q_T, geo, X_CT, markers)
+        if finite:
+            return kernels.view_margin_kernel(p_C, cam)
+    return model.camera.view_margin(tool_points_in_camera(q_T, model))
+
+
 def h_map(q_T, model: ToolModel, *, allow_behind: bool = False) -> np.ndarray:
     """H: q_T -> p_I, the stacked stereo features of the tool markers, shape (..., 3k) (eqs. 3.151-3.154)."""
+    if jit.ENABLED and _one_pose(q_T):
+        geo, _, _, X_CT, _, markers, cam = model.kernel_arrays
+        p_C, finite = kernels.tool_points_kernel(q_T, geo, X_CT, markers)
+        if finite and (allow_behind or bool(np.all(p_C[:, 2] > 0))):
+            return kernels.project_kernel(p_C, cam)
     p_C = tool_points_in_camera(q_T, model)
     f = model.camera.project(p_C, allow_behind=allow_behind)
     return f.reshape(f.shape[:-2] + (-1,))
@@ -405,6 +442,11 @@ def h_jacobian(q_T, model: ToolModel) -> np.ndarray:
     With the two on-axis markers of section 6.1 the column of joint 6 is zero
     (rank 5; docs/errata.md).
     """
+    if jit.ENABLED and _one_pose(q_T):
+        geo, dh, _, X_CT, _, markers, cam = model.kernel_arrays
+        J, ok = kernels.h_jacobian_kernel(q_T, geo, dh, X_CT, markers, cam)
+        if ok:
+            return J
     q_T = validate_q(q_T)
     X_TE = forward_kinematics(q_T, model.params)
     J = geometric_jacobian(q_T, model.params)
@@ -491,6 +533,26 @@ def hbar(features, model: ToolModel, q_prior=None, *, refine: bool = True, itera
     ------
     FeatureError, InvalidDisparityError, UnreachablePoseError
     """
+    if jit.ENABLED and not refine and model.observable_rank == 6:
+        f = features
+        if type(f) is np.ndarray and f.shape == (3 * model.n_points,) and f.dtype == np.float64:
+            if q_prior is None or _one_pose(q_prior):
+                _, _, limits, _, X_TC, markers, cam = model.kernel_arrays
+                geo = robot_arrays(model.params)[0]
+                q, status = kernels.hbar_kernel(
+                    f, _NO_PRIOR if q_prior is None else q_prior, q_prior is not None, X_TC, markers, cam, geo, limits
+                )
+                if status == 0:
+                    return q
+    return _hbar_reference(features, model, q_prior, refine=refine, iterations=iterations)
+
+
+_NO_PRIOR = np.zeros(6)
+_NO_PRIOR.flags.writeable = False
+
+
+def _hbar_reference(features, model: ToolModel, q_prior=None, *, refine: bool = True, iterations: int = 10):
+    """:func:`hbar` on NumPy (the path without numba, with refinement, and the one that raises)."""
     f = _features(features, model.n_points).ravel()
     prior = None if q_prior is None else validate_q(q_prior, "q_prior")
     R_prior = None if prior is None else forward_kinematics(prior, model.params)[:3, :3]

@@ -186,24 +186,23 @@ class AdaptiveYoulaController(LeafSystem):
                 q_est = q_prev
         x = context.get_discrete_state(g["filter"]).get_value()
         if lost:  # no measurement: zero input to the filter (it holds its integral); J is not needed
-            u = np.zeros(6)
+            J_pinv = error = None
         else:
             error = self._desired_port.Eval(context) - f
-            inv = self.law.gain(self._jacobian_fn(q_est), self._rank, self._measure_fn(q_est))
-            u = inv.J_pinv @ error
-        y = self.law.C @ x + self.law.D @ u
-        correction = None
+            J_pinv, sigma_min, measure, lam = self.law.gain_terms(
+                self._jacobian_fn(q_est), self._rank, self._measure_fn(q_est)
+            )
+        correction = self._correction_port.Eval(context) if self._limited else None
+        y, x_next = self.law.advance(x, J_pinv, error, correction)
         if self._limited:  # the ramp to y over this period, and the conditioning (control/antiwindup.py)
             y_prev = context.get_discrete_state(g["q_feedback"]).get_value()
-            correction = self._correction_port.Eval(context)
             discrete_state.set_value(
                 g["feedback_segment"], np.r_[y_prev, (y - y_prev) / self.period, context.get_time()]
             )
-        x_next = self.law.A @ x + self.law.B @ self.law.conditioned_input(u, correction)
         if not lost:
-            discrete_state.set_value(g["sigma_min"], [inv.sigma_min])
-            discrete_state.set_value(g["damping"], [inv.lam])
-            discrete_state.set_value(g["singularity_measure"], [inv.damping_sigma])
+            discrete_state.set_value(g["sigma_min"], [sigma_min])
+            discrete_state.set_value(g["damping"], [lam])
+            discrete_state.set_value(g["singularity_measure"], [measure])
         discrete_state.set_value(g["filter"], x_next)
         discrete_state.set_value(g["q_feedback"], y)
         discrete_state.set_value(g["q_estimate"], q_est)

@@ -17,6 +17,7 @@ from vsdrake.maps.mimo import (
     points_in_camera_visual,
     psi,
     tool_points_in_camera,
+    tool_view_margin,
 )
 from vsdrake.maps.references import reference_tied_features
 
@@ -116,6 +117,9 @@ class CameraAndToolMap(_FeatureMap):
 
     def _features(self, q):
         return h_map(q, self._model, allow_behind=True)
+
+    def _calc_view_margin(self, context, output):
+        output.SetAtIndex(0, tool_view_margin(self._q_port.Eval(context), self._model))
 
     def _camera(self):
         return self._model.camera

@@ -1,0 +1,78 @@
+"""Compiled per-update algebra of the adaptive controller: SVD + smooth DLS, and the filter step (issue 17).
+
+The equations of :func:`vsdrake.control.adaptive.dls_inverse` (eqs. 6.30-6.35) and of
+:meth:`~vsdrake.control.adaptive.AdaptiveYoulaLaw.step`, written for numba (:func:`vsdrake.jit.njit`).
+The law validates its options once; a kernel reports a non-zero status where the reference path would
+raise, and the caller then runs the reference path.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from vsdrake.jit import njit
+from vsdrake.kinematics import kernels as kk
+
+__all__ = ["smooth_damping_kernel", "dls_gain_kernel", "filter_step_kernel"]
+
+
+@njit
+def smooth_damping_kernel(s, lambda_max, delta, sigma_th):
+    """Eq. (6.34): 0 above sigma_th + delta, lambda_max below sigma_th, linear in between."""
+    if s > sigma_th + delta:
+        return 0.0
+    if s <= sigma_th:
+        return lambda_max
+    return lambda_max * (1.0 - (s - sigma_th) / delta)
+
+
+@njit
+def dls_gain_kernel(J, rank, lambda_max, delta, sigma_th, sigma_scale, has_measure, damping_sigma, guard):
+    """(J_pinv, sigma_min, damping_sigma used, lambda, ok) of eqs. (6.30)-(6.34), as ``dls_inverse``.
+
+    ``sigma_scale`` <= 0: sigma_1 of J. ``has_measure``: eq. (6.34) at ``damping_sigma`` (the arm's
+    measure), with the camera-side guard ``guard = (sigma_th, delta)`` on J's own sigma_min / sigma_1.
+    """
+    n_out, n_in = J.shape
+    J_pinv = np.zeros((n_in, n_out))
+    for i in range(n_out):
+        for j in range(n_in):
+            if not math.isfinite(J[i, j]):
+                return J_pinv, 0.0, 0.0, 0.0, False
+    U, s, V = kk.svd_kernel(J)  # eq. (6.30), thin: only the first ``rank`` columns are used
+    scale = s[0] if sigma_scale <= 0 else sigma_scale
+    if scale == 0:
+        return J_pinv, 0.0, 0.0, 0.0, False
+    sigma_min = s[rank - 1] / scale
+    measure = damping_sigma if has_measure else sigma_min
+    if not (math.isfinite(measure) and measure >= 0):
+        return J_pinv, sigma_min, measure, 0.0, False
+    lam = smooth_damping_kernel(measure, lambda_max, delta, sigma_th)
+    if has_measure:
+        lam = max(lam, smooth_damping_kernel(sigma_min, lambda_max, guard[1], guard[0]))
+    lam_abs = lam * scale
+    for k in range(rank):  # eq. (6.32): g_k = sigma_k / (sigma_k^2 + lambda^2), 0/0 -> 0
+        g = s[k] / (s[k] ** 2 + lam_abs**2) if s[k] > 0 else 0.0
+        for i in range(n_in):
+            vg = V[i, k] * g
+            for j in range(n_out):
+                J_pinv[i, j] += vg * U[j, k]
+    return J_pinv, sigma_min, measure, lam, True
+
+
+@njit
+def filter_step_kernel(A, B, C, D, x, J_pinv, error, lost, correction, has_correction):
+    """One update of q_fb = C_d(z)[J_DLS^+ e]: u = J_pinv e (0 if ``lost``), y = C x + D u,
+    x+ = A x + B (u + D^-1 correction). Returns (y, x+)."""
+    n = D.shape[0]
+    u = np.zeros(n) if lost else J_pinv @ error
+    y = C @ x + D @ u
+    if has_correction:
+        v = u.copy()
+        for i in range(n):
+            v[i] += correction[i] / D[i, i]
+    else:
+        v = u
+    return y, A @ x + B @ v
