@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from vsdrake import jit
-from vsdrake.control.adaptive import AdaptiveYoulaLaw, dls_inverse
+from vsdrake.control.adaptive import AdaptiveYoulaLaw, dls_inverse, features_lost
 from vsdrake.kinematics import (
     IRB4600,
     JOINT_LIMITS,
@@ -202,3 +202,9 @@ def test_no_numba_environment_variable_selects_the_reference_paths():
         [sys.executable, "-c", "import vsdrake.jit as j; print(j.ENABLED)"], env=env, capture_output=True, text=True
     )
     assert out.stdout.strip() == "False", out.stderr
+
+
+def test_features_lost_matches_the_reference():
+    f, valid = np.arange(9.0), np.ones(3)
+    for ff, vv in ((f, valid), (np.r_[f[:8], np.nan], valid), (f, np.array([1.0, 0.2, 1.0])), (f, np.full(3, np.nan))):
+        assert features_lost(ff, vv) == _reference(features_lost, ff, vv)

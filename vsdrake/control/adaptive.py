@@ -51,8 +51,8 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-from vsdrake import jit
-from vsdrake.control.kernels import dls_gain_kernel, filter_step_kernel
+import vsdrake.jit as jit
+from vsdrake.control.kernels import dls_gain_kernel, features_lost_kernel, filter_step_kernel
 from vsdrake.control.youla import inner_loop_T, model_linearization_design, second_order_T
 from vsdrake.errors import InvalidArgumentError
 
@@ -63,6 +63,7 @@ __all__ = [
     "FEATURE_GUARD",
     "DLS_MEASURES",
     "check_dls_measure",
+    "features_lost",
     "smooth_damping",
     "DlsInverse",
     "dls_inverse",
@@ -96,6 +97,14 @@ def check_dls_measure(value: str) -> str:
             f"feature Jacobian's sigma_min / sigma_1, errata X4); got {value!r}"
         )
     return value
+
+
+def features_lost(features, valid) -> bool:
+    """True if any ``valid`` entry is < 0.5 or any feature is NaN / inf (the controller then holds)."""
+    if jit.ENABLED and type(features) is np.ndarray and type(valid) is np.ndarray:
+        if features.dtype == np.float64 and valid.dtype == np.float64 and features.ndim == valid.ndim == 1:
+            return features_lost_kernel(features, valid)
+    return bool(np.any(np.asarray(valid) < 0.5) or not np.all(np.isfinite(features)))
 
 
 def _check_positive(name, value, allow_zero=False):

@@ -15,7 +15,7 @@ import numpy as np
 from vsdrake.jit import njit
 from vsdrake.kinematics import kernels as kk
 
-__all__ = ["smooth_damping_kernel", "dls_gain_kernel", "filter_step_kernel"]
+__all__ = ["smooth_damping_kernel", "dls_gain_kernel", "filter_step_kernel", "features_lost_kernel"]
 
 
 @njit
@@ -76,3 +76,15 @@ def filter_step_kernel(A, B, C, D, x, J_pinv, error, lost, correction, has_corre
     else:
         v = u
     return y, A @ x + B @ v
+
+
+@njit
+def features_lost_kernel(features, valid):
+    """Any ``valid`` entry < 0.5 or any feature not finite: the update has no measurement."""
+    for v in valid:
+        if v < 0.5:
+            return True
+    for v in features:
+        if not math.isfinite(v):
+            return True
+    return False

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from vsdrake import jit
+import vsdrake.jit as jit
 from vsdrake.errors import InvalidArgumentError, VsdrakeError
 from vsdrake.kinematics.kernels import finite_pose, robot_arrays, singularity_measure_kernel
 

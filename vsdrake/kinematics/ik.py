@@ -32,7 +32,7 @@ import math
 
 import numpy as np
 
-from vsdrake import jit
+import vsdrake.jit as jit
 from vsdrake.errors import VsdrakeError
 from vsdrake.kinematics.dh import (
     IRB4600,

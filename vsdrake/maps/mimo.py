@@ -18,7 +18,7 @@ from functools import cached_property
 
 import numpy as np
 
-from vsdrake import jit
+import vsdrake.jit as jit
 from vsdrake.camera.stereo import ZED2, StereoCamera
 from vsdrake.errors import VsdrakeError
 from vsdrake.kinematics import (

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from vsdrake.control.adaptive import AdaptiveYoulaLaw, check_dls_measure
+from vsdrake.control.adaptive import AdaptiveYoulaLaw, check_dls_measure, features_lost
 from vsdrake.errors import InvalidArgumentError, InvalidTypeError
 from vsdrake.kinematics import singularity_measure
 from vsdrake.maps.mimo import ToolModel, VisualModel, h_jacobian, hbar, phi, psi_jacobian
@@ -173,7 +173,7 @@ class AdaptiveYoulaController(LeafSystem):
         f = self._features_port.Eval(context)
         valid = self._valid_port.Eval(context)
         q_prev = context.get_discrete_state(g["q_estimate"]).get_value()
-        lost = bool(np.any(valid < 0.5) or not np.all(np.isfinite(f)))
+        lost = features_lost(f, valid)
         if self._estimate == "encoders":
             q_est = np.array(self._q_port.Eval(context), float)
         elif lost:
