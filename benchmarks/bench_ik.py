@@ -22,7 +22,9 @@ Methods
   is compared with ours and every opw IK solution is pushed through our
   ``forward_kinematics``.
 - ``vsdrake inverse_kinematics``: one pose per call, without and with ``q_prev``
-  (``q_prev`` = true joints + N(0, 0.05 rad) noise, a tracking-like estimate).
+  (``q_prev`` = true joints + N(0, 0.05 rad) noise, a tracking-like estimate); the compiled
+  kernel (numba, vsdrake/jit.py) and the Python-float reference path, next to opw's single
+  ``Robot.inverse`` (goal of issue 17: no slower).
 - ``Drake InverseKinematics``: the D-H plant of ``benchmarks/_dh_plant.py``,
   full pose to ~1e-12 with SNOPT (IPOPT if SNOPT is unavailable), one new
   program per pose; seeds: a fixed nominal seed ("cold") and true joints +
@@ -46,6 +48,7 @@ for _p in (str(_REPO), str(_REPO / "benchmarks")):
     if _p not in sys.path:
         sys.path.insert(0, _p)
 
+import vsdrake.jit as jit  # noqa: E402
 from vsdrake.kinematics import (  # noqa: E402
     IRB4600,
     JOINT_LIMITS,
@@ -54,6 +57,7 @@ from vsdrake.kinematics import (  # noqa: E402
     inverse_kinematics,
     wrap_to_pi,
 )
+from vsdrake.kinematics.ik import _inverse_kinematics_reference  # noqa: E402
 
 OPW_PARAMS = dict(
     a1=IRB4600.a1,
@@ -242,6 +246,14 @@ def main(argv=None):
     results["vsdrake_ik_single_us"] = t / ns * 1e6
     t, _ = best_time(lambda: [inverse_kinematics(x, qp) for x, qp in zip(Xs, q_prev)], max(1, args.repeat // 2))
     results["vsdrake_ik_single_qprev_us"] = t / ns * 1e6
+    # the NumPy / Python-float reference path (used without numba), same poses, same run
+    t, _ = best_time(lambda: [_inverse_kinematics_reference(x) for x in Xs], max(1, args.repeat // 2))
+    results["vsdrake_ik_single_reference_us"] = t / ns * 1e6
+    t, _ = best_time(
+        lambda: [_inverse_kinematics_reference(x, qp) for x, qp in zip(Xs, q_prev)], max(1, args.repeat // 2)
+    )
+    results["vsdrake_ik_single_qprev_reference_us"] = t / ns * 1e6
+    results["vsdrake_compiled"] = jit.ENABLED
     sol = np.array([inverse_kinematics(x, qp) for x, qp in zip(Xs, q_prev)])
     results["vsdrake_ik_single_qprev_fk_residual_max"] = float(np.abs(forward_kinematics(sol) - X[:ns]).max())
     results["vsdrake_ik_single_qprev_max_dev_from_true_rad"] = float(np.abs(sol - q_true[:ns]).max())
@@ -286,6 +298,8 @@ def print_table(r):
     rows += [
         ("vsdrake inverse_kinematics (single, no q_prev)", "vsdrake_ik_single_us"),
         ("vsdrake inverse_kinematics (single, q_prev)", "vsdrake_ik_single_qprev_us"),
+        ("  reference path without numba (single, no q_prev)", "vsdrake_ik_single_reference_us"),
+        ("  reference path without numba (single, q_prev)", "vsdrake_ik_single_qprev_reference_us"),
     ]
     if "opw_inverse_single_us" in r:
         rows += [
@@ -316,6 +330,13 @@ def print_table(r):
         print(f"{'Drake IK cold / vsdrake single (goal >= 100x)':58s} {x:12.1f}x   {'PASS' if x >= 100 else 'FAIL'}")
         x = r["ratio_drake_warm_over_vsdrake_single_qprev"]
         print(f"{'Drake IK warm / vsdrake single with q_prev':58s} {x:12.1f}x   {'PASS' if x >= 100 else 'FAIL'}")
+    if "opw_inverse_single_us" in r:  # issue 17: the single-pose path no slower than opw's single inverse
+        for ours, theirs, label in (
+            ("vsdrake_ik_single_us", "opw_inverse_single_us", "no q_prev / no current"),
+            ("vsdrake_ik_single_qprev_us", "opw_inverse_single_current_us", "q_prev / current_joints"),
+        ):
+            x = r[ours] / r[theirs]
+            print(f"{'vsdrake single / opw inverse (' + label + ')':58s} {x:12.2f}x   {'PASS' if x <= 1 else 'FAIL'}")
     for key, label in (("vsdrake_ik_single_us", "no q_prev"), ("vsdrake_ik_single_qprev_us", "q_prev")):
         g = r[key]
         print(f"{'vsdrake single-pose goal <= 50 us (' + label + ')':58s} {g:12.3f}    {'PASS' if g <= 50 else 'FAIL'}")

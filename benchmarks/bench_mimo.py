@@ -112,7 +112,7 @@ def per_update_costs(n: int = 300, repeat: int = 3) -> dict:
     from vsdrake.maps.mimo import ToolModel, h_jacobian, h_map, hbar
     from vsdrake.systems.adaptive import AdaptiveYoulaController
     from vsdrake.systems.maps import CameraAndToolMap
-    from vsdrake.systems.switch import BumplessSwitch
+    from vsdrake.systems.switch import MEASURED, BumplessSwitch
 
     scene = load_scene()
     model = ToolModel.from_scene(scene)
@@ -162,6 +162,7 @@ def per_update_costs(n: int = 300, repeat: int = 3) -> dict:
             port = switch.GetOutputPort("image_features")
             sctx = switch.GetMyContextFromRoot(dctx)
             values = switch.AllocateDiscreteVariables()
+            sctx.get_mutable_discrete_state(switch._active_index).SetAtIndex(0, MEASURED)  # in view, measuring
             k = [0]
 
             def switch_update():
