@@ -13,7 +13,7 @@ import dataclasses
 import numpy as np
 from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Role
 from pydrake.multibody.parsing import Parser
-from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.plant import DiscreteContactApproximation, MultibodyPlant
 from pydrake.systems.controllers import InverseDynamics
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import (
@@ -34,8 +34,26 @@ from vsdrake.models.irb4600 import IRB4600_ACTUATOR, IRB4600_INERTIA, ActuatorPa
 from vsdrake.models.limits import JointLimits, resolve_limits
 from vsdrake.models.scene import Scene, load_scene
 from vsdrake.systems.governor import ReferenceGovernor
-from vsdrake.systems.inner_loop import ActuatorModel, ActuatorSaturation, FeedbackLinearization
+from vsdrake.systems.inner_loop import (
+    ActuatorModel,
+    ActuatorSaturation,
+    FeedbackLinearization,
+    joint_damping_vector,
+)
 from vsdrake.systems.linear import add_conditioned_controller, to_linear_system
+
+#: The discrete-plant solvers of ``contact_approximation`` (Drake's names).
+CONTACT_APPROXIMATIONS = ("tamsi", "sap", "similar", "lagged")
+_APPROXIMATIONS = {
+    "tamsi": DiscreteContactApproximation.kTamsi,
+    "sap": DiscreteContactApproximation.kSap,
+    "similar": DiscreteContactApproximation.kSimilar,
+    "lagged": DiscreteContactApproximation.kLagged,
+}
+#: The discrete solvers that step the joint damping implicitly (SAP's; TAMSI's is explicit).
+IMPLICIT_DAMPING = ("sap", "similar", "lagged")
+#: How ``youla_period`` discretises the inner controller (python-control's ``c2d`` method).
+YOULA_DISCRETIZATION = "tustin"
 
 __all__ = [
     "scaled_inertia",
@@ -85,13 +103,17 @@ def controller_model(
     return plant
 
 
-def inner_controller(tau: float, n_channels: int):
+def inner_controller(tau: float, n_channels: int, *, time_period: float | None = None):
     """The corrected inner Youla controller Gc = (3 tau s + 1)/(tau^3 s + 3 tau^2) (x) I_n.
 
-    See docs/errata.md: the printed eq. (5.17) is unstable.
+    See docs/errata.md: the printed eq. (5.17) is unstable. ``time_period``: discretised (Tustin) at
+    this period (docs/performance.md), else continuous.
     """
-
-    return to_linear_system(inner_loop_design(tau).Gc, n_channels=n_channels)
+    if time_period is None:
+        return to_linear_system(inner_loop_design(tau).Gc, n_channels=n_channels)
+    return to_linear_system(
+        inner_loop_design(tau).Gc, n_channels=n_channels, time_period=time_period, discretization=YOULA_DISCRETIZATION
+    )
 
 
 def inner_feedthrough(tau: float) -> float:
@@ -134,6 +156,8 @@ def add_inner_loop(
     feedback_linearization: str = "drake",
     limits: JointLimits | str | None = None,
     governed: tuple[str, ...] = (CAMERA_ROBOT, TOOL_ROBOT),
+    contact_approximation: str = "sap",
+    youla_period: float | None = None,
 ) -> InnerLoop:
     """Add the cell and both inner loops of :func:`build_inner_loop` to ``builder`` (nothing exported).
 
@@ -154,6 +178,12 @@ def add_inner_loop(
         J_a=IRB4600_ACTUATOR.J_a * plant_rotor_inertia_scale,
         J_g=IRB4600_ACTUATOR.J_g * plant_rotor_inertia_scale,
     )
+    if contact_approximation not in CONTACT_APPROXIMATIONS:
+        raise InvalidArgumentError(
+            f"contact_approximation must be one of {list(CONTACT_APPROXIMATIONS)}; got {contact_approximation!r}"
+        )
+    if youla_period is not None and not (np.isfinite(youla_period) and youla_period > 0):
+        raise InvalidArgumentError(f"youla_period must be None (continuous) or > 0 s; got {youla_period!r}")
     plant, scene_graph, handles = add_cell(
         builder,
         scene,
@@ -162,7 +192,15 @@ def add_inner_loop(
         tool_robot_params=plant_tool_robot_params,
         inertia=scaled_inertia(plant_mass_scale),  # the true plant; the controller keeps its own model
         actuator=plant_actuator,
+        finalize=False,
     )
+    if time_step > 0:  # the discrete solver (the cell has no contact: it steps the damping and rotor inertia)
+        plant.set_discrete_contact_approximation(_APPROXIMATIONS[contact_approximation])
+        # Live output ports: the step is then a discrete update (with sampled ports it is an unrestricted one,
+        # which Drake runs *before* the discrete updates of the same instant, so a discrete inner controller
+        # would read q_{n+1} where its design reads q_n; tests/diagrams/test_integration.py).
+        plant.SetUseSampledOutputPorts(False)
+    plant.Finalize()
     n = plant.num_positions()
     model = controller_model(scene, mass_scale=controller_mass_scale)
     SharedPointerSystem.AddToBuilder(builder, model)  # the inverse dynamics points to it: the diagram owns it
@@ -184,8 +222,10 @@ def add_inner_loop(
     if arm_limits is not None and arm_limits.speed.size != 6:
         raise InvalidArgumentError(f"limits must cover one arm's 6 joints; got {arm_limits.speed.size}")
     limits = None if arm_limits is None else arm_limits.tiled(2)  # both robots, camera robot first
+    if youla_period is not None and limits is not None:
+        raise InvalidArgumentError("youla_period (a discrete inner controller) needs limits=None (ideal actuators)")
     if limits is None:
-        gc = builder.AddNamedSystem("youla_controller", inner_controller(tau, n))
+        gc = builder.AddNamedSystem("youla_controller", inner_controller(tau, n, time_period=youla_period))
     else:  # conditioned against windup: its correction is the acceleration the saturation took away
         gc = add_conditioned_controller(builder, "youla_controller", inner_controller(tau, n))
     if feedback_linearization == "drake":
@@ -236,8 +276,23 @@ def add_inner_loop(
     builder.Connect(pos_q.get_output_port(), measured.get_input_port(0))
     builder.Connect(d_q.get_output_port(0), measured.get_input_port(1))
     builder.Connect(error.get_output_port(), gc.get_input_port() if limits is None else gc.error)
-    builder.Connect(gc.get_output_port() if limits is None else gc.output, fl_v)
+    v_port = gc.get_output_port() if limits is None else gc.output
+    builder.Connect(v_port, fl_v)
     builder.Connect(state, fl_state)
+    if time_step > 0 and contact_approximation in IMPLICIT_DAMPING:
+        # The SAP-based discrete plants step the joint damping D implicitly, M (v_next - v) / dt = u - C v + g -
+        # D v_next, so eq. (5.5)'s u = M v_cmd + C v - g + D v gives q_ddot = (M + dt D)^-1 M v_cmd over the step.
+        # Adding dt D v_cmd gives q_ddot = v_cmd (eq. 5.6) again: the feedback linearisation of the stepped
+        # plant. TAMSI steps the damping explicitly (measured: tests/diagrams/test_integration.py), so eq. (5.5)
+        # is already exact for it.
+        implicit = builder.AddNamedSystem(
+            "discrete_damping_correction", MatrixGain(np.diag(time_step * joint_damping_vector(model)))
+        )
+        corrected = builder.AddNamedSystem("discrete_feedback_linearization", Adder(2, n))
+        builder.Connect(v_port, implicit.get_input_port())
+        builder.Connect(fl_u, corrected.get_input_port(0))
+        builder.Connect(implicit.get_output_port(), corrected.get_input_port(1))
+        fl_u = corrected.get_output_port()
     # Generalized forces (velocity order) go straight to the actuation inputs: valid because
     # the actuation matrix is the identity (one actuator per joint, camera robot first).
     if not np.array_equal(plant.MakeActuationMatrix(), np.eye(n)):
@@ -295,6 +350,8 @@ def build_inner_loop(
     feedback_linearization: str = "drake",
     limits: JointLimits | str | None = None,
     governed: tuple[str, ...] = (CAMERA_ROBOT, TOOL_ROBOT),
+    contact_approximation: str = "sap",
+    youla_period: float | None = None,
 ):
     """Both IRB 4600s, each joint under the feedback-linearised Youla loop of Fig. 5.1.
 
@@ -352,6 +409,13 @@ def build_inner_loop(
         With limits: the robots whose ``q_ref`` passes through a
         :class:`~vsdrake.systems.governor.ReferenceGovernor` (the others' references must already be
         within the limits, e.g. a planned feedforward plus a ramped feedback, as the MIMO systems give).
+    contact_approximation : {"sap", "tamsi", "similar", "lagged"}
+        With ``time_step`` > 0: the discrete plant's solver. With the SAP-based ones the feedback
+        linearisation adds ``time_step`` D v (D the joint damping, which they step implicitly; TAMSI
+        explicitly), so the stepped plant's q_ddot is v (eq. 5.6) exactly.
+    youla_period : float, optional
+        The inner Youla controllers discretised (Tustin) at this period (s); None: continuous. Needs
+        ``limits`` None.
 
     Returns
     -------
@@ -375,6 +439,8 @@ def build_inner_loop(
         feedback_linearization=feedback_linearization,
         limits=limits,
         governed=governed,
+        contact_approximation=contact_approximation,
+        youla_period=youla_period,
     )
     for name, port in loop.inputs.items():
         builder.ExportInput(port, name)

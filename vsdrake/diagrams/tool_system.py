@@ -48,12 +48,12 @@ from vsdrake.diagrams.rendered_features import (
     run_handles,
     validate_run_options,
 )
-from vsdrake.diagrams.simulation import DEFAULT_LOG_PERIOD, simulate_logged, simulator_config
+from vsdrake.diagrams.simulation import DEFAULT_LOG_PERIOD, Integration, resolve_integration, simulate_logged
 from vsdrake.errors import InvalidArgumentError, VsdrakeError
 from vsdrake.kinematics import IRB4600, UnreachablePoseError, inverse_kinematics
 from vsdrake.maps.mimo import ToolModel, VisualModel, h_map, psi, tool_points_in_camera
 from vsdrake.maps.references import mount_error_transform, target_markers_in_base
-from vsdrake.models.limits import LimitsSpec
+from vsdrake.models.limits import LimitsSpec, resolve_limits
 from vsdrake.models.scene import TOOL_LAYOUTS, Scene, load_scene
 from vsdrake.systems.adaptive import AdaptiveYoulaController
 from vsdrake.systems.maps import CameraAndToolMap, CameraOnRobotMap, ReferenceTiedTarget
@@ -153,6 +153,11 @@ class ToolScenario:
     #: from the target, above the bolt, and the visual feedback closes the rest. 0: the dissertation's
     #: feedforward to the target itself (with a long true link the tool then ends below the workpiece surface).
     approach_m: float = 0.0
+    #: How the run is integrated (docs/performance.md): "continuous" (the continuous plant and inner loops,
+    #: error-controlled RK3), "reference" (RK5, accuracy 1e-9), "discrete" (the plant stepped by SAP at
+    #: 1 ms, the inner Youla controllers discretised at 1 ms), or an Integration mapping {integrator, accuracy,
+    #: max_step, error_control, plant_time_step, contact_approximation, youla_period}.
+    integration: str | Integration = "continuous"
 
     @property
     def plant_tool_params(self):
@@ -166,6 +171,12 @@ class ToolScenario:
         if d.shape != (6,) or not np.all(np.isfinite(d)):
             raise InvalidArgumentError(f"d_q_deg must be 6 finite angles; got {self.d_q_deg!r}")
         validate_run_options(self)
+        setting = resolve_integration(self.integration)  # ConfigError names what is wrong
+        if setting.youla_period is not None and resolve_limits(self.limits) is not None:
+            raise InvalidArgumentError(
+                "integration.youla_period (discrete inner controllers) needs limits: ideal (the conditioned "
+                "controllers are continuous)"
+            )
         if self.q_V_deg is not None and (
             np.asarray(self.q_V_deg, float).shape != (6,) or not np.all(np.isfinite(self.q_V_deg))
         ):
@@ -341,7 +352,13 @@ def build_tool_system(
 
     builder = DiagramBuilder()
     inner_in, inner_out, loop, inner = add_plant_loops(
-        builder, scene, meshcat, scenario, features, plant_tool_robot_params=true_params
+        builder,
+        scene,
+        meshcat,
+        scenario,
+        features,
+        plant_tool_robot_params=true_params,
+        **resolve_integration(scenario.integration).plant_options(),
     )
     src = lambda name, v: builder.AddNamedSystem(name, ConstantVectorSource(np.asarray(v, float)))  # noqa: E731
     builder.Connect(src("camera_q_ref", q_V).get_output_port(), inner_in("camera_robot.q_ref"))
@@ -642,10 +659,13 @@ def simulate_tool(
 ):
     """Simulate; return (the built :class:`ToolSystem`, series dict of arrays with key 't', wall time s).
 
-    ``accuracy`` of the error-controlled RK3 integrator: default 1e-3 with the sampled
-    switch (trajectories within 1e-4 deg of a 1e-7 reference; tests/diagrams/test_tool_system.py),
-    1e-4 with the continuous switch (its witness isolation needs it).
+    The integrator is ``scenario.integration``'s (docs/performance.md). ``accuracy`` overrides its accuracy;
+    where neither gives one: 1e-3 with the sampled switch (trajectories within 1e-4 deg of a 1e-7 reference;
+    tests/diagrams/test_tool_system.py), 1e-4 with the continuous switch (its witness isolation needs it).
     """
+    setting = resolve_integration(scenario.integration)
+    if accuracy is None:
+        accuracy = setting.accuracy
     if accuracy is None:
         accuracy = 1e-4 if scenario.switch == "continuous" else 1e-3
     dut = build_tool_system(scenario, meshcat, features=features)
@@ -654,7 +674,7 @@ def simulate_tool(
         "tool_system",
         TOOL_LOGGED_OUTPUTS,
         scenario.duration,
-        simulator_config(accuracy),
+        setting.simulator_config(accuracy),
         meshcat=meshcat,
         log_period=log_period,
         initialize=lambda _diagram, context: set_initial_conditions(dut, context),

@@ -41,12 +41,12 @@ from vsdrake.diagrams.rendered_features import (
     run_handles,
     validate_run_options,
 )
-from vsdrake.diagrams.simulation import DEFAULT_LOG_PERIOD, simulate_logged, simulator_config
+from vsdrake.diagrams.simulation import DEFAULT_LOG_PERIOD, Integration, resolve_integration, simulate_logged
 from vsdrake.errors import InvalidArgumentError
 from vsdrake.kinematics import IRB4600
 from vsdrake.maps.mimo import VisualModel, points_in_camera_visual, psi
 from vsdrake.maps.references import mount_error_transform
-from vsdrake.models.limits import LimitsSpec
+from vsdrake.models.limits import LimitsSpec, resolve_limits
 from vsdrake.models.scene import Scene, load_scene
 from vsdrake.systems.adaptive import AdaptiveYoulaController
 from vsdrake.systems.maps import CameraOnRobotMap
@@ -134,6 +134,11 @@ class VisualScenario:
     #: The printed chapter-7 scenarios only (docs/errata.md X17): pinhole formulas through Z < 0, every
     #: point "seen"; needs features="model" and estimate="encoders" (phi cannot triangulate such points).
     literal_projection: bool = False
+    #: How the run is integrated (docs/performance.md): "continuous" (the continuous plant and inner loops,
+    #: error-controlled RK3), "reference" (RK5, accuracy 1e-9), "discrete" (the plant stepped by SAP at
+    #: 1 ms, the inner Youla controllers discretised at 1 ms), or an Integration mapping {integrator, accuracy,
+    #: max_step, error_control, plant_time_step, contact_approximation, youla_period}.
+    integration: str | Integration = "continuous"
 
     @property
     def plant_camera_params(self):
@@ -145,6 +150,12 @@ class VisualScenario:
             if v.shape != (6,) or not np.all(np.isfinite(v)):
                 raise InvalidArgumentError(f"{name} must be 6 finite angles; got {getattr(self, name)!r}")
         validate_run_options(self)
+        setting = resolve_integration(self.integration)  # ConfigError names what is wrong
+        if setting.youla_period is not None and resolve_limits(self.limits) is not None:
+            raise InvalidArgumentError(
+                "integration.youla_period (discrete inner controllers) needs limits: ideal (the conditioned "
+                "controllers are continuous)"
+            )
         if self.camera_mount_error is not None:
             mount_error_transform(self.camera_mount_error)  # MountErrorError names what is wrong
         for name in ("q_start_deg", "q_target_deg"):
@@ -258,7 +269,13 @@ def build_visual_system(
 
     builder = DiagramBuilder()
     inner_in, inner_out, loop, inner = add_plant_loops(
-        builder, scene, meshcat, scenario, features, plant_camera_robot_params=true_params
+        builder,
+        scene,
+        meshcat,
+        scenario,
+        features,
+        plant_camera_robot_params=true_params,
+        **resolve_integration(scenario.integration).plant_options(),
     )
     src = lambda name, v: builder.AddNamedSystem(name, ConstantVectorSource(np.asarray(v, float)))  # noqa: E731
     builder.Connect(src("tool_q_ref", q_T).get_output_port(), inner_in("tool_robot.q_ref"))
@@ -438,17 +455,24 @@ def simulate_visual(
     meshcat=None,
     features: str = "model",
     log_period: float = DEFAULT_LOG_PERIOD,
-    accuracy: float = 1e-3,
+    accuracy: float | None = None,
     **build_options,
 ):
-    """Simulate; return (the built :class:`VisualSystem`, series dict of arrays with key 't', wall time s)."""
+    """Simulate; return (the built :class:`VisualSystem`, series dict of arrays with key 't', wall time s).
+
+    The integrator is ``scenario.integration``'s (docs/performance.md); ``accuracy`` overrides its accuracy
+    (where neither gives one: 1e-3).
+    """
+    setting = resolve_integration(scenario.integration)
+    if accuracy is None:
+        accuracy = 1e-3 if setting.accuracy is None else setting.accuracy
     dut = build_visual_system(scenario, meshcat, features=features, **build_options)
     series, wall = simulate_logged(
         dut.diagram,
         "visual_system",
         VISUAL_LOGGED_OUTPUTS,
         scenario.duration,
-        simulator_config(accuracy),
+        setting.simulator_config(accuracy),
         meshcat=meshcat,
         log_period=log_period,
         initialize=lambda _diagram, context: set_initial_conditions(dut, context),

@@ -59,6 +59,7 @@ from pathlib import Path
 import numpy as np
 
 from vsdrake.config import ConfigError, check_choice
+from vsdrake.diagrams.simulation import Integration, resolve_integration
 from vsdrake.models.limits import LimitsSpec, resolve_limits
 from vsdrake.scenarios.base import Scenario
 from vsdrake.scenarios.registry import get_scenario, scenarios_of
@@ -115,6 +116,8 @@ class SequenceConfig:
     limits : {"ideal", "irb4600"} or a limits mapping
         Actuator limits of every stage (docs/limits.md): stage 1's simulated moves (diagram driver), stage 2's
         and stage 3's planned moves, limited feedback and saturating drives. Give longer stage durations.
+    integration : str or Integration
+        How stages 2 and 3 are integrated (the MIMO runs' ``integration`` option; docs/performance.md).
 
     """
 
@@ -133,6 +136,8 @@ class SequenceConfig:
     plots: bool = True
     max_search_time: float = 120.0
     limits: str | LimitsSpec = "ideal"
+    #: Stages 2 and 3's integration (the MIMO runs' ``integration`` option; docs/performance.md).
+    integration: str | Integration = "continuous"
 
     def __post_init__(self):
         check_choice("features", self.features, FEATURES)
@@ -141,6 +146,7 @@ class SequenceConfig:
         check_choice("field", self.field, ("dissertation", "two_minima", "random"))
         averaging_frames(1, self.max_average_frames)  # validates the cap
         resolve_limits(self.limits)  # LimitsError names what is wrong
+        resolve_integration(self.integration)  # ConfigError names what is wrong
         self.durations  # validates them
 
     @property

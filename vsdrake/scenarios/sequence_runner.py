@@ -217,6 +217,7 @@ class StageRunner:
             duration=self.durations["stage2_duration"],
             scene=scene,
             limits=c.limits,
+            integration=c.integration,
             **noise,
         )
         dut, series, wall = simulate_visual(scenario, features=c.features)
@@ -259,6 +260,7 @@ class StageRunner:
             duration=self.durations["stage3_duration"],
             q_V_deg=np.rad2deg(q_V).tolist(),
             limits=c.limits,
+            integration=c.integration,
         )
         dut, series, wall = simulate_tool(scenario, features=c.features)
         m = stage3_metrics(dut, series, scenario, wall, q_V=q_V, features=c.features)
