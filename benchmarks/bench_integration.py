@@ -5,8 +5,9 @@ unless ``--duration``), every setting of :data:`VARIANTS` (an ``integration:`` o
 :class:`vsdrake.diagrams.simulation.Integration`) is run side by side in one process and compared with the
 tight continuous reference (``integration: reference``, RK5 at accuracy 1e-9, steps <= 1 ms):
 
-* real-time factor (simulated / wall time of the advance, best of ``--repeat``) and derivative evaluations
-  per simulated second;
+* real-time factor: simulated time / the CPU time of the advance (``time.process_time``, best of ``--repeat``;
+  the host is shared by several jobs, and CPU time is far less sensitive to the load than wall time, which is
+  recorded too) and derivative evaluations per simulated second;
 * the difference of ``final_position_error_mm``, ``settling_time_s`` and ``final_feature_error_px`` from the
   reference's, and the largest joint deviation from the reference's trajectory over the run (deg);
 * the ceiling: the inner loop alone (``build_inner_loop``, the same plant and inner-controller set-up and the
@@ -70,25 +71,32 @@ SETTLING_TOL_S = 0.001
 
 
 class _Capture:
-    """The last simulator ``simulate_logged`` made (its integrator's statistics)."""
+    """The last simulator ``simulate_logged`` made (its integrator's statistics) and the CPU time of its advance."""
 
     def __enter__(self):
-        self.simulator = None
-        self._make = simulation.make_simulator
+        self.simulator, self.cpu = None, None
+        self._make, self._advance = simulation.make_simulator, simulation.advance_recorded
 
         def make(*a, **k):
             self.simulator = self._make(*a, **k)
             return self.simulator
 
-        simulation.make_simulator = make
+        def advance(*a, **k):
+            cpu0 = time.process_time()
+            try:
+                return self._advance(*a, **k)
+            finally:
+                self.cpu = time.process_time() - cpu0
+
+        simulation.make_simulator, simulation.advance_recorded = make, advance
         return self
 
     def __exit__(self, *exc):
-        simulation.make_simulator = self._make
+        simulation.make_simulator, simulation.advance_recorded = self._make, self._advance
 
 
 def _run(name: str, integration, duration: float | None):
-    """One model-feature run of scenario ``name``: (series, metrics, wall, derivative evaluations)."""
+    """One model-feature run of scenario ``name``: (dut, config, moving joints, metrics, CPU s, derivatives, wall s)."""
     from vsdrake.scenarios.registry import get_scenario
 
     scenario = get_scenario(name)
@@ -101,11 +109,11 @@ def _run(name: str, integration, duration: float | None):
         dut, series, wall, metrics, _ = scenario._simulate(config, "model", None)
     derivs = cap.simulator.get_integrator().get_num_derivative_evaluations()
     moving = "tool_robot.state" if name.startswith("tool") else "camera_robot.state"
-    return dut, config, series[moving][:, :6], metrics, wall, derivs
+    return dut, config, series[moving][:, :6], metrics, cap.cpu, derivs, wall
 
 
 def inner_loop_alone(dut, config, name: str, integration, hold: float | None, repeat: int) -> float:
-    """Best-of-``repeat`` wall time (s) of the inner loop alone over ``config.duration`` (the ceiling)."""
+    """Best-of-``repeat`` CPU time (s) of the inner loop alone over ``config.duration`` (the ceiling)."""
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource, ZeroOrderHold
 
@@ -151,9 +159,9 @@ def inner_loop_alone(dut, config, name: str, integration, hold: float | None, re
         context.SetAccuracy(sim_config.accuracy)
         simulator = simulation.make_simulator(diagram, context, sim_config)
         simulator.Initialize()
-        t0 = time.perf_counter()
+        cpu0 = time.process_time()
         simulator.AdvanceTo(config.duration)
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, time.process_time() - cpu0)
     return best
 
 
@@ -167,21 +175,23 @@ def study(names=SCENARIOS, variants=VARIANTS, repeat: int = 2, duration: float |
             best = None
             n = 1 if integration == REFERENCE else repeat
             for _ in range(n):
-                dut, config, q, metrics, wall, derivs = _run(name, integration, duration)
-                if best is None or wall < best[4]:
-                    best = (dut, config, q, metrics, wall, derivs)
-            dut, config, q, metrics, wall, derivs = best
+                run = _run(name, integration, duration)
+                if best is None or run[4] < best[4]:
+                    best = run
+            dut, config, q, metrics, cpu, derivs, wall = best
             if ref is None:
                 ref = (q, metrics)
             q_ref, m_ref = ref
             k = min(len(q), len(q_ref))
-            alone = inner_loop_alone(dut, config, name, integration, None, repeat)
-            held = inner_loop_alone(dut, config, name, integration, 0.002, repeat)
+            alone = inner_loop_alone(dut, config, name, integration, None, n)
+            held = inner_loop_alone(dut, config, name, integration, 0.002, n)
             T = config.duration
             row = {
                 "sim_s": T,
+                "cpu_s": cpu,
                 "wall_s": wall,
-                "real_time_factor": T / wall,
+                "real_time_factor": T / cpu,
+                "wall_real_time_factor": T / wall,
                 "derivatives_per_sim_s": derivs / T,
                 "final_position_error_mm": metrics["final_position_error_mm"],
                 "settling_time_s": metrics["settling_time_s"],
@@ -192,11 +202,62 @@ def study(names=SCENARIOS, variants=VARIANTS, repeat: int = 2, duration: float |
                 "max_joint_deviation_deg": float(np.rad2deg(np.abs(q[:k] - q_ref[:k]).max())),
                 "inner_loop_alone_real_time_factor": T / alone,
                 "inner_loop_2ms_events_real_time_factor": T / held,
-                "rest_ms_per_sim_s": 1e3 * (wall - held) / T,
+                "inner_loop_2ms_events_ms_per_sim_s": 1e3 * held / T,
+                "rest_ms_per_sim_s": 1e3 * (cpu - held) / T,
             }
             rows[label] = row
             print(_line(name, label, row), flush=True)
         out[name] = rows
+    return out
+
+
+def full_sequence(settings: dict, repeat: int = 1) -> dict:
+    """``full-sequence --features model`` (no recording, no plots) under each setting: real-time factors.
+
+    {label: {sim_s, cpu_s, wall_s, real_time_factor, ...}}: sim_s is stage 1's simulated search time plus stages
+    2 and 3's; cpu_s the whole run's CPU time (search, both MIMO runs, metrics and CSV files), best of ``repeat``;
+    real_time_factor = sim_s / cpu_s.
+    """
+    import tempfile
+
+    from vsdrake.scenarios.sequence import run as run_sequence
+
+    out = {}
+    for label, integration in settings.items():
+        best = None
+        for _ in range(repeat):
+            with tempfile.TemporaryDirectory() as tmp:
+                cpu0 = time.process_time()
+                summary = run_sequence(out=tmp, features="model", record=False, plots=False, integration=integration)
+                summary["cpu_s"] = time.process_time() - cpu0
+                stage = {
+                    k: json.loads((Path(tmp) / k / "metrics.json").read_text())
+                    for k in ("stage1_search", "stage2_camera_adjustment", "stage3_tool")
+                }
+            if best is None or summary["cpu_s"] < best[0]["cpu_s"]:
+                best = (summary, stage)
+        summary, stage = best
+        stage1_sim = stage["stage1_search"].get("diagram", {}).get("sim_time_s", 0.0) or 0.0
+        sims = [stage[k]["sim_time_s"] for k in ("stage2_camera_adjustment", "stage3_tool")]
+        walls = [stage[k]["wall_time_s"] for k in ("stage2_camera_adjustment", "stage3_tool")]  # the advances
+        out[label] = {
+            "sim_s": stage1_sim + sum(sims),
+            "cpu_s": summary["cpu_s"],
+            "wall_s": summary["wall_time_s"],
+            "real_time_factor": (stage1_sim + sum(sims)) / summary["cpu_s"],
+            "wall_real_time_factor": (stage1_sim + sum(sims)) / summary["wall_time_s"],
+            "stages_2_3_wall_real_time_factor": sum(sims) / sum(walls),
+            "stage3_final_position_error_mm": stage["stage3_tool"]["final_position_error_mm"],
+            "stage3_settling_time_s": stage["stage3_tool"]["settling_time_s"],
+        }
+        r = out[label]
+        print(
+            f"full-sequence (model) {label:12s} {r['real_time_factor']:.2f}x overall ({r['sim_s']:.2f} s in "
+            f"{r['cpu_s']:.1f} s CPU, {r['wall_s']:.1f} s wall), stages 2-3 by wall "
+            f"{r['stages_2_3_wall_real_time_factor']:.2f}x, stage 3 final "
+            f"{r['stage3_final_position_error_mm']:.6f} mm, settling {r['stage3_settling_time_s']} s",
+            flush=True,
+        )
     return out
 
 
@@ -269,7 +330,20 @@ def main(argv=None):
     p.add_argument("--duration", type=float, default=None, help="simulated time (default: each scenario's)")
     p.add_argument("--json", type=Path, default=None)
     p.add_argument("--table", type=Path, default=None, help="write the markdown table into this file's markers")
+    p.add_argument(
+        "--full-sequence",
+        nargs="*",
+        default=None,
+        metavar="PRESET",
+        help="also time full-sequence --features model under these presets (default: continuous, discrete)",
+    )
     args = p.parse_args(argv)
+    if args.full_sequence is not None:
+        presets = args.full_sequence or ["continuous", "discrete"]
+        results = {"full_sequence": full_sequence({k: k for k in presets}, args.repeat)}
+        if args.json:
+            args.json.write_text(json.dumps(results, indent=2))
+        return results
     variants = VARIANTS
     if args.variants:
         unknown = set(args.variants) - set(VARIANTS)

@@ -147,3 +147,19 @@ def test_the_discrete_inner_loop_is_the_tustin_recursion_on_the_stepped_double_i
     print(f"\ndiscrete 1 ms: max deviation from T_inner {100 * deviation:.2f} % of the step")
     assert abs(100 * deviation - 4.06) < 0.01
     assert abs(response.max() - (1 + 5 * np.exp(-3))) < 0.002  # T_inner's peak 1 + 5 e^-3 (errata I1)
+
+
+def test_the_default_integration_agrees_with_the_reference_on_a_short_run():
+    """The accuracy-first choice of docs/performance.md on tool-scenario-1's first 0.3 s (it settles at 0.15 s):
+    the default setting's final error within 0.01 mm and its settling time within 1 ms of the reference's (RK5,
+    accuracy 1e-9), as the table requires of a default."""
+    from vsdrake.diagrams.tool_system import ToolScenario
+    from vsdrake.scenarios.mimo import run
+
+    default = ToolScenario.__dataclass_fields__["integration"].default
+    m = {k: run("tool-scenario-1", duration=0.3, integration=k) for k in (default, "reference")}
+    d_final = m[default]["final_position_error_mm"] - m["reference"]["final_position_error_mm"]
+    d_settle = m[default]["settling_time_s"] - m["reference"]["settling_time_s"]
+    print(f"\n{default} vs reference: final error {d_final:+.2e} mm, settling {d_settle:+.4f} s")
+    assert abs(d_final) <= 0.01
+    assert abs(d_settle) <= 0.001
