@@ -59,6 +59,11 @@ def test_the_option_is_validated_in_the_scenarios():
         visual_scenario("visual-scenario-1", integration={"plant_time_step": -1.0})
     with pytest.raises(ConfigError, match="youla_period .* needs limits: ideal"):
         tool_scenario("tool-scenario-1", integration={"youla_period": 1e-3}, limits="irb4600")
+    from vsdrake.scenarios.sequence import SequenceConfig
+
+    assert SequenceConfig(integration="reference").integration == "reference"
+    with pytest.raises(ConfigError, match="integration must be one of"):
+        SequenceConfig(integration="fast")
 
 
 def _stepped_loop(dt: float, youla_period=None, contact_approximation="sap", q_error_deg=20.0):
