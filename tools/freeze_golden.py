@@ -49,7 +49,11 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-GOLDEN = REPO / "tests" / "golden" / "metrics_2026-12-17-limits.json"
+GOLDEN = REPO / "tests" / "golden" / "metrics_2026-12-17-fidelity.json"
+#: The file frozen before the fidelity and speed issues (16, 17): the compiled per-update kernels (numba) moved
+#: numbers only at the rounding level, and every run gained its provenance (reconstruction flags);
+#: ``VSDRAKE_NO_NUMBA=1`` (the NumPy reference paths) must still reproduce it (only new keys may appear).
+BEFORE_FIDELITY = REPO / "tests" / "golden" / "metrics_2026-12-17-limits.json"
 #: The file frozen before the actuator limits (issue 13: ``limits: ideal | irb4600``): with ``--set limits=ideal``
 #: every scenario must still reproduce it (only the limits study's new keys may appear).
 BEFORE_LIMITS = REPO / "tests" / "golden" / "metrics_2026-12-17-kinematic-dls.json"
@@ -139,13 +143,14 @@ def command(name: str) -> list[str]:
     return ["run", name, *EXTRA_ARGS.get(name, [])]
 
 
-def run_raw(name: str, out: Path, extra_args=()) -> dict[str, dict]:
-    """Run scenario ``name`` into ``out`` in a fresh process; return {relative path: metrics.json contents}."""
+def run_raw(name: str, out: Path, extra_args=(), env: dict | None = None) -> dict[str, dict]:
+    """Run scenario ``name`` into ``out`` in a fresh process (``env``: extra environment variables, e.g.
+    ``{"VSDRAKE_NO_NUMBA": "1"}`` for the NumPy reference paths); return {relative path: metrics.json contents}."""
     out = Path(out)
     r = subprocess.run(
         [sys.executable, "-m", "vsdrake", *command(name), *extra_args, "--out", str(out)],
         cwd=REPO,
-        env=child_env(),
+        env={**child_env(), **(env or {})},
         capture_output=True,
         text=True,
     )
@@ -194,7 +199,7 @@ def strip(value, path: str = "", stripped: dict | None = None):
 
 
 def run_scenario_metrics(
-    name: str, stripped: dict | None = None, workdir: Path | None = None, extra_args=()
+    name: str, stripped: dict | None = None, workdir: Path | None = None, extra_args=(), env: dict | None = None
 ) -> dict[str, dict]:
     """Run ``name`` (fresh process, temporary directory); return its stripped metrics by relative path.
 
@@ -202,7 +207,7 @@ def run_scenario_metrics(
     ``vsdrake run`` options (e.g. ``["--set", "tool_layout=dissertation"]``).
     """
     with tempfile.TemporaryDirectory(prefix=f"golden-{name}-", dir=workdir) as tmp:
-        raw = run_raw(name, Path(tmp) / "out", extra_args)
+        raw = run_raw(name, Path(tmp) / "out", extra_args, env)
     return {rel: strip(m, f"{name}/{rel}", stripped) for rel, m in raw.items()}
 
 
@@ -252,7 +257,7 @@ def header(names: list[str], stripped: dict) -> dict:
         _python(
             "import json, platform; from importlib import metadata as m; from vsdrake.sweeps import version as v; "
             "print(json.dumps({'code_version': v.code_version(), 'python': platform.python_version(), "
-            "**{n: v._package_version(n) for n in ('drake', 'numpy', 'scipy', 'control', 'opencv-python-headless')}}))"
+            "**{n: v._package_version(n) for n in ('drake', 'numpy', 'scipy', 'control', 'opencv-python-headless', 'numba')}}))"
         )
     )
     dirty = [

@@ -1,4 +1,12 @@
-"""The fast scenarios still produce exactly the metrics frozen in ``metrics_2026-12-17-limits.json``.
+"""The fast scenarios still produce exactly the metrics frozen in ``metrics_2026-12-17-fidelity.json``.
+
+``metrics_2026-12-17-limits.json`` was frozen before the fidelity and speed issues (16, 17). Since then every
+run writes its provenance (``reconstruction``, ``reconstruction_reason``, ``reconstructions``), the dissertation's
+text no longer holds vsdrake's own goals, ``siso-zeta-opt`` (Fig. 5.23) is new, and the per-update kernels are
+compiled (numba): the numbers moved only at the rounding level (``test_fidelity_and_kernels_moved_numbers_only_at_
+the_rounding_level``), and with ``VSDRAKE_NO_NUMBA=1`` (the NumPy reference paths) the scenarios reproduce the
+limits file to the last digit (``test_numpy_reference_paths_reproduce_the_file_frozen_before_the_kernels``).
+The older comparisons below run on the reference paths too.
 
 ``metrics_2026-12-17-kinematic-dls.json`` was frozen before the actuator limits (issue 13): with ``--set
 limits=ideal`` the scenarios that move a robot reproduce it to the last digit, only the limits study's keys
@@ -61,6 +69,12 @@ FAST = [
     "visual-scenario-2-printed",
     "camera-search",
 ]
+
+
+#: The environment of a run on the NumPy reference paths (the code the older golden files were frozen with).
+NUMPY_PATHS = {"VSDRAKE_NO_NUMBA": "1"}
+#: The keys every run gained in the fidelity issue (16): its provenance.
+PROVENANCE_KEYS = {"reconstruction", "reconstruction_reason", "reconstructions"}
 
 
 @pytest.fixture(scope="module")
@@ -147,7 +161,10 @@ def test_fast_scenario_metrics_equal_the_golden_file_exactly(name, golden, this_
 def test_dissertation_layout_reproduces_the_metrics_frozen_before_the_layout_change(name, this_repository, tmp_path):
     before = freeze_golden.load_golden(freeze_golden.BEFORE_CONSTELLATION)["scenarios"][name]["metrics"]
     now = freeze_golden.run_scenario_metrics(
-        name, workdir=tmp_path, extra_args=["--set", "tool_layout=dissertation", "--set", "dls_measure=features"]
+        name,
+        workdir=tmp_path,
+        extra_args=["--set", "tool_layout=dissertation", "--set", "dls_measure=features"],
+        env=NUMPY_PATHS,
     )
     changed = [d for d in freeze_golden.diff(before, now, name) if ": new (" not in d]
     assert not changed, "\n".join(changed[:60])
@@ -166,7 +183,9 @@ def test_feature_dls_reading_reproduces_the_metrics_frozen_before_the_kinematic_
     scene's MIMO scenarios reproduce the file frozen before that change to the last digit (only new keys may
     appear)."""
     before = freeze_golden.load_golden(freeze_golden.BEFORE_KINEMATIC_DLS)["scenarios"][name]["metrics"]
-    now = freeze_golden.run_scenario_metrics(name, workdir=tmp_path, extra_args=["--set", "dls_measure=features"])
+    now = freeze_golden.run_scenario_metrics(
+        name, workdir=tmp_path, extra_args=["--set", "dls_measure=features"], env=NUMPY_PATHS
+    )
     changed = [d for d in freeze_golden.diff(before, now, name) if ": new (" not in d]
     assert not changed, "\n".join(changed[:60])
 
@@ -189,17 +208,79 @@ LIMITS_STUDY_KEYS = {
 }
 
 
-def test_ideal_limits_reproduce_the_metrics_frozen_before_the_limits(golden):
-    """docs/limits.md: ``limits: ideal`` (the default) is the dissertation's unlimited model. The current golden
-    file, which the tests above reproduce exactly with the default, holds every value of the file frozen before
-    the limits to the last digit, in every one of the 19 scenarios; only the limits study's keys are new."""
+def test_ideal_limits_reproduce_the_metrics_frozen_before_the_limits():
+    """docs/limits.md: ``limits: ideal`` (the default) is the dissertation's unlimited model. The file frozen
+    right after the limits (then the golden file, which the tests above reproduced exactly with the default)
+    holds every value of the file frozen before the limits to the last digit, in every one of the 19 scenarios;
+    only the limits study's keys are new."""
     before = freeze_golden.load_golden(freeze_golden.BEFORE_LIMITS)["scenarios"]
-    assert set(before) == set(golden["scenarios"])
+    after = freeze_golden.load_golden(freeze_golden.BEFORE_FIDELITY)["scenarios"]
+    assert set(before) == set(after)
     added = set()
     for name, entry in before.items():
-        differences = freeze_golden.diff(entry["metrics"], golden["scenarios"][name]["metrics"], name)
+        differences = freeze_golden.diff(entry["metrics"], after[name]["metrics"], name)
         changed = [d for d in differences if ": new (" not in d]
         assert not changed, "\n".join(changed[:60])
         added |= {d.split(": new (")[0].rsplit("/", 1)[-1] for d in differences}
     assert added <= LIMITS_STUDY_KEYS, sorted(added - LIMITS_STUDY_KEYS)
     assert {"time_to_1mm_s", "peak_torque_fraction", "energy_j"} <= added  # reported for the ideal runs too
+
+
+#: The largest change of any number between the file frozen before the compiled kernels and the golden file, in
+#: the metric's own unit (mm, deg, px, s, ...). The kernels agree with the NumPy paths to 1e-9 per update
+#: (tests/test_compiled_kernels.py); over a closed-loop run that difference is carried to the metrics, most of all
+#: through arccos near 1 (orientation errors of 1e-4 deg): measured at most 5.1e-8 (visual-scenario-2-printed's
+#: final orientation error), 1.7e-9 deg in tool-scenario-2 (docs/errata.md X10).
+ROUNDING_LEVEL = 1e-7
+
+
+def _numbers(a, b, path=""):
+    """(path, a, b) of every pair of numbers at the same key path of two metric trees."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        for k in set(a) & set(b):
+            yield from _numbers(a[k], b[k], f"{path}/{k}")
+    elif isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
+        for i, (x, y) in enumerate(zip(a, b)):
+            yield from _numbers(x, y, f"{path}/{i}")
+    elif isinstance(a, float) and isinstance(b, float):
+        yield path, a, b
+
+
+def test_fidelity_and_kernels_moved_numbers_only_at_the_rounding_level(golden):
+    """From the limits file to the golden file (issues 16, 17): only the provenance keys are new, only the two
+    goals attributed to the dissertation ("(issue 5)") left its text, siso-zeta-opt is a new scenario, and no
+    number moved by more than :data:`ROUNDING_LEVEL`."""
+    before = freeze_golden.load_golden(freeze_golden.BEFORE_FIDELITY)["scenarios"]
+    now = golden["scenarios"]
+    assert set(now) - set(before) == {"siso-zeta-opt"} and set(before) <= set(now)
+    worst = (0.0, "")
+    for name, entry in before.items():
+        for d in freeze_golden.diff(entry["metrics"], now[name]["metrics"], name):
+            key_path = d.split(": ")[0]
+            if ": new (" in d:
+                assert key_path.rsplit("/", 1)[-1] in PROVENANCE_KEYS, d
+            elif "/dissertation_claims/" in key_path:  # the text, not numbers (issue 16, item 6)
+                assert ": only in golden (" not in d or "(issue 5)" in d, d
+            else:
+                assert ": golden=" in d, d
+        for path, a, b in _numbers(entry["metrics"], now[name]["metrics"], name):
+            if not (math.isnan(a) and math.isnan(b)) and abs(a - b) > worst[0]:
+                worst = (abs(a - b), path)
+    assert worst[0] <= ROUNDING_LEVEL, worst
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["tool-scenario-2", "visual-scenario-2"])
+def test_numpy_reference_paths_reproduce_the_file_frozen_before_the_kernels(name, this_repository, tmp_path):
+    """With ``VSDRAKE_NO_NUMBA=1`` a run takes the NumPy paths the limits file was frozen with: every value of
+    that file comes back to the last digit (the kernels' changes above are theirs alone), only the provenance
+    keys are new."""
+    before = freeze_golden.load_golden(freeze_golden.BEFORE_FIDELITY)["scenarios"][name]["metrics"]
+    now = freeze_golden.run_scenario_metrics(name, workdir=tmp_path, env=NUMPY_PATHS)
+    changed = [
+        d
+        for d in freeze_golden.diff(before, now, name)
+        if not (": new (" in d and d.split(": ")[0].rsplit("/", 1)[-1] in PROVENANCE_KEYS)
+        and "/dissertation_claims/" not in d
+    ]
+    assert not changed, "\n".join(changed[:60])

@@ -44,7 +44,7 @@ PRESENTATION_ONLY = frozenset(
 )
 
 #: Distributions whose version changes the numbers a run produces.
-NUMERIC_PACKAGES = ("drake", "numpy", "scipy", "control", "opencv-python-headless")
+NUMERIC_PACKAGES = ("drake", "numpy", "scipy", "control", "opencv-python-headless", "numba")
 
 
 def _package_version(name: str) -> str:
@@ -90,6 +90,9 @@ def hashed_version() -> str:
         h.update(hashlib.sha256(path.read_bytes()).digest())
     for name in NUMERIC_PACKAGES:
         h.update(f"{name}=={_package_version(name)}\n".encode())
+    from vsdrake import jit  # compiled kernels or the NumPy reference paths: equal to ~1e-9, not bit for bit
+
+    h.update(f"jit={jit.ENABLED}\n".encode())
     return f"{_package_version('vsdrake')}+{h.hexdigest()[:12]}"
 
 
