@@ -39,6 +39,7 @@ from vsdrake.systems.linear import add_conditioned_controller, to_linear_system
 
 __all__ = [
     "scaled_inertia",
+    "true_plant_options",
     "controller_model",
     "inner_controller",
     "InnerLoop",
@@ -56,6 +57,19 @@ def scaled_inertia(mass_scale: float, inertia: InertialParameters = IRB4600_INER
         masses=tuple(m * mass_scale for m in inertia.masses),
         moments=tuple(tuple(v * mass_scale for v in I) for I in inertia.moments),
     )
+
+
+def true_plant_options(mass_scale: float = 1.0, rotor_inertia_scale: float = 1.0) -> dict:
+    """The true plant's ``inertia`` and ``actuator`` options of :func:`~vsdrake.diagrams.loading.add_irb4600` (both
+    robots): Table A.1's masses and Table A.4's rotor inertia J_a + J_g, scaled for robustness studies. The
+    controller model keeps Table A.1 / A.4; ``add_inner_loop``'s ``actuator`` only feeds the ActuatorModel's
+    electrical outputs."""
+    if not (np.isfinite(rotor_inertia_scale) and rotor_inertia_scale > 0):
+        raise InvalidArgumentError(f"plant_rotor_inertia_scale must be a positive number; got {rotor_inertia_scale}")
+    actuator = dataclasses.replace(
+        IRB4600_ACTUATOR, J_a=IRB4600_ACTUATOR.J_a * rotor_inertia_scale, J_g=IRB4600_ACTUATOR.J_g * rotor_inertia_scale
+    )
+    return {"inertia": scaled_inertia(mass_scale), "actuator": actuator}
 
 
 def controller_model(
@@ -143,25 +157,13 @@ def add_inner_loop(
     if not (np.isfinite(tau) and tau > 0):
         raise InvalidArgumentError(f"tau must be > 0 s; got {tau}")
     scene = load_scene() if scene is None else scene
-    if not (np.isfinite(plant_rotor_inertia_scale) and plant_rotor_inertia_scale > 0):
-        raise InvalidArgumentError(
-            f"plant_rotor_inertia_scale must be a positive number; got {plant_rotor_inertia_scale}"
-        )
-    # The plant's rotor inertia (Table A.4, scaled for robustness studies); ``actuator`` only feeds the
-    # ActuatorModel's electrical outputs, and the controller model keeps Table A.4.
-    plant_actuator = dataclasses.replace(
-        IRB4600_ACTUATOR,
-        J_a=IRB4600_ACTUATOR.J_a * plant_rotor_inertia_scale,
-        J_g=IRB4600_ACTUATOR.J_g * plant_rotor_inertia_scale,
-    )
     plant, scene_graph, handles = add_cell(
         builder,
         scene,
         time_step=time_step,
         camera_robot_params=plant_camera_robot_params,
         tool_robot_params=plant_tool_robot_params,
-        inertia=scaled_inertia(plant_mass_scale),  # the true plant; the controller keeps its own model
-        actuator=plant_actuator,
+        **true_plant_options(plant_mass_scale, plant_rotor_inertia_scale),
     )
     n = plant.num_positions()
     model = controller_model(scene, mass_scale=controller_mass_scale)

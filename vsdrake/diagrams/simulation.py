@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 from pydrake.systems.framework import DiagramBuilder, EventStatus
@@ -25,6 +26,7 @@ __all__ = [
     "simulator_config",
     "make_simulator",
     "advance_recorded",
+    "logged_root",
     "simulate_logged",
 ]
 
@@ -89,6 +91,24 @@ def advance_recorded(simulator, duration: float, meshcat=None) -> float:
     return wall
 
 
+@dataclass(frozen=True)
+class LoggedRoot:
+    """``system`` inside a root diagram with one ``VectorLogSink`` per output (:func:`logged_root`)."""
+
+    diagram: object
+    logs: dict
+    outputs: tuple
+    log_period: float
+
+
+def logged_root(system, name: str, outputs: Sequence[str], log_period: float = DEFAULT_LOG_PERIOD) -> LoggedRoot:
+    """The root diagram :func:`simulate_logged` runs: ``system`` (added as ``name``) and a log of each output."""
+    builder = DiagramBuilder()
+    sys = builder.AddNamedSystem(name, system)
+    logs = {n: LogVectorOutput(sys.GetOutputPort(n), builder, log_period) for n in outputs}
+    return LoggedRoot(builder.Build(), logs, tuple(outputs), log_period)
+
+
 def simulate_logged(
     system,
     name: str,
@@ -99,17 +119,20 @@ def simulate_logged(
     meshcat=None,
     log_period: float = DEFAULT_LOG_PERIOD,
     initialize: Callable | None = None,
+    root: LoggedRoot | None = None,
 ) -> tuple[dict, float]:
     """Simulate ``system`` (added as ``name``) for ``duration`` s; return (series, wall time s).
 
     ``series`` maps "t" (the sample times of the first output's log) and every name in ``outputs`` to an
     array (samples x size). ``initialize(system, root_context)`` sets initial conditions. The context's
-    accuracy is set to ``config.accuracy`` too (witness isolation uses it).
+    accuracy is set to ``config.accuracy`` too (witness isolation uses it). ``root``: a :func:`logged_root` of
+    ``system`` built before, simulated again from a new context (a sweep worker's reuse; Drake builds a system
+    into one diagram only).
     """
-    builder = DiagramBuilder()
-    sys = builder.AddNamedSystem(name, system)
-    logs = {n: LogVectorOutput(sys.GetOutputPort(n), builder, log_period) for n in outputs}
-    root = builder.Build()
+    built = logged_root(system, name, outputs, log_period) if root is None else root
+    if built.outputs != tuple(outputs) or built.log_period != log_period:
+        raise InvalidArgumentError("root logs other outputs or another period than this simulation asks for")
+    root, logs = built.diagram, built.logs
     context = root.CreateDefaultContext()
     if initialize is not None:
         initialize(system, context)

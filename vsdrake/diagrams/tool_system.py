@@ -65,6 +65,7 @@ __all__ = [
     "ToolScenario",
     "TargetError",
     "build_tool_system",
+    "true_tool_model",
     "set_initial_conditions",
     "simulate_tool",
     "TOOL_LOGGED_OUTPUTS",
@@ -249,6 +250,13 @@ def _target_joints(X_TTe, q_start, params):
         ) from exc
 
 
+def true_tool_model(scenario: ToolScenario, scene: Scene, q_V) -> ToolModel:
+    """The true tool robot's map H: the plant's D-H lengths (``plant_tool_robot_scale``) seen by the true camera
+    (``camera_mount_error``); what the measured features and the view margin use."""
+    true_model = ToolModel.from_scene(scene, q_V=q_V, params=scenario.plant_tool_params)
+    return replace(true_model, X_VC=true_model.X_VC @ mount_error_transform(scenario.camera_mount_error))
+
+
 def build_tool_system(
     scenario: ToolScenario,
     meshcat=None,
@@ -332,8 +340,7 @@ def build_tool_system(
 
     true_params = scenario.plant_tool_params
     E_mount = mount_error_transform(scenario.camera_mount_error)
-    true_model = ToolModel.from_scene(scene, q_V=q_V, params=true_params)
-    true_model = replace(true_model, X_VC=true_model.X_VC @ E_mount)  # the true camera
+    true_model = true_tool_model(scenario, scene, q_V)
     tool_target = scenario.resolved_tool_target(features)
 
     if features == "rendered":
@@ -639,16 +646,29 @@ def simulate_tool(
     features: str = "model",
     log_period: float = DEFAULT_LOG_PERIOD,
     accuracy: float | None = None,
+    system: ToolSystem | None = None,
+    root=None,
+    prepare=None,
 ):
     """Simulate; return (the built :class:`ToolSystem`, series dict of arrays with key 't', wall time s).
 
     ``accuracy`` of the error-controlled RK3 integrator: default 1e-3 with the sampled
     switch (trajectories within 1e-4 deg of a 1e-7 reference; tests/diagrams/test_tool_system.py),
     1e-4 with the continuous switch (its witness isolation needs it).
+
+    ``system``, ``root``, ``prepare``: run a system built before (:class:`vsdrake.diagrams.reuse.BuiltSystems`)
+    instead of building one: its :func:`~vsdrake.diagrams.simulation.logged_root`, and ``prepare(root_context)``
+    called before the initial conditions (the true plant's parameters).
     """
     if accuracy is None:
         accuracy = 1e-4 if scenario.switch == "continuous" else 1e-3
-    dut = build_tool_system(scenario, meshcat, features=features)
+    dut = build_tool_system(scenario, meshcat, features=features) if system is None else system
+
+    def initialize(_diagram, context):
+        if prepare is not None:
+            prepare(context)
+        set_initial_conditions(dut, context)
+
     series, wall = simulate_logged(
         dut.diagram,
         "tool_system",
@@ -657,6 +677,7 @@ def simulate_tool(
         simulator_config(accuracy),
         meshcat=meshcat,
         log_period=log_period,
-        initialize=lambda _diagram, context: set_initial_conditions(dut, context),
+        initialize=initialize,
+        root=root,
     )
     return dut, series, wall

@@ -56,6 +56,7 @@ __all__ = [
     "VisualSystem",
     "VisualScenario",
     "build_visual_system",
+    "true_visual_model",
     "set_initial_conditions",
     "simulate_visual",
     "VISUAL_LOGGED_OUTPUTS",
@@ -174,6 +175,25 @@ class VisualScenario:
             raise InvalidArgumentError(f"feedforward must be true or false; got {self.feedforward!r}")
 
 
+def true_visual_model(scenario: VisualScenario, scene: Scene, q_start, q_target) -> VisualModel:
+    """The true camera robot's map Psi: the plant's D-H lengths (``plant_camera_robot_scale``) and the true
+    camera (``camera_mount_error``); raises InvalidArgumentError unless R1..R3 are all in its view at the target
+    pose (and at ``q_start`` with ``require_start_in_view``)."""
+    true_model = VisualModel.from_scene(
+        scene, params=scenario.plant_camera_params, literal_projection=scenario.literal_projection
+    )
+    true_model = replace(true_model, X_EC=true_model.X_EC @ mount_error_transform(scenario.camera_mount_error))
+    checks = (("start", q_start), ("target", q_target)) if scenario.require_start_in_view else (("target", q_target),)
+    for label, q in checks if not scenario.literal_projection else ():
+        vis = true_model.camera.visible(points_in_camera_visual(q, true_model))
+        if not np.all(vis):
+            raise InvalidArgumentError(
+                f"reference markers R1..R3 not all in view at the {label} pose (visible: {vis.tolist()})"
+                "; phi cannot estimate the camera pose"
+            )
+    return true_model
+
+
 def build_visual_system(
     scenario: VisualScenario,
     meshcat=None,
@@ -234,8 +254,6 @@ def build_visual_system(
     scene = scenario.scene or load_scene()
     model = VisualModel.from_scene(scene, literal_projection=scenario.literal_projection)
     true_params = scenario.plant_camera_params
-    true_model = VisualModel.from_scene(scene, params=true_params, literal_projection=scenario.literal_projection)
-    true_model = replace(true_model, X_EC=true_model.X_EC @ mount_error_transform(scenario.camera_mount_error))
     if features == "model" and (scenario.image_noise_sigma is not None or scenario.average_frames != 1):
         raise InvalidArgumentError("image_noise_sigma and average_frames apply to features='rendered' only")
     q_bar = scene.q_V_nominal() if scenario.q_target_deg is None else np.deg2rad(np.asarray(scenario.q_target_deg))
@@ -244,14 +262,7 @@ def build_visual_system(
         if scenario.q_start_deg is None
         else np.deg2rad(np.asarray(scenario.q_start_deg, float))
     )
-    checks = (("start", q0), ("target", q_bar)) if scenario.require_start_in_view else (("target", q_bar),)
-    for label, q in checks if not scenario.literal_projection else ():
-        vis = true_model.camera.visible(points_in_camera_visual(q, true_model))
-        if not np.all(vis):
-            raise InvalidArgumentError(
-                f"reference markers R1..R3 not all in view at the {label} pose (visible: {vis.tolist()})"
-                "; phi cannot estimate the camera pose"
-            )
+    true_model = true_visual_model(scenario, scene, q0, q_bar)
     q_T = scene.q_T_target() if scenario.q_T_deg is None else np.deg2rad(np.asarray(scenario.q_T_deg, float))
     if features == "rendered":
         rig_camera = rig_camera_for(camera, model)
@@ -439,10 +450,22 @@ def simulate_visual(
     features: str = "model",
     log_period: float = DEFAULT_LOG_PERIOD,
     accuracy: float = 1e-3,
+    system: VisualSystem | None = None,
+    root=None,
+    prepare=None,
     **build_options,
 ):
-    """Simulate; return (the built :class:`VisualSystem`, series dict of arrays with key 't', wall time s)."""
-    dut = build_visual_system(scenario, meshcat, features=features, **build_options)
+    """Simulate; return (the built :class:`VisualSystem`, series dict of arrays with key 't', wall time s).
+
+    ``system``, ``root``, ``prepare``: run a system built before, as :func:`~vsdrake.diagrams.tool_system.simulate_tool`.
+    """
+    dut = build_visual_system(scenario, meshcat, features=features, **build_options) if system is None else system
+
+    def initialize(_diagram, context):
+        if prepare is not None:
+            prepare(context)
+        set_initial_conditions(dut, context)
+
     series, wall = simulate_logged(
         dut.diagram,
         "visual_system",
@@ -451,6 +474,7 @@ def simulate_visual(
         simulator_config(accuracy),
         meshcat=meshcat,
         log_period=log_period,
-        initialize=lambda _diagram, context: set_initial_conditions(dut, context),
+        initialize=initialize,
+        root=root,
     )
     return dut, series, wall

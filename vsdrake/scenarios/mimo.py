@@ -10,6 +10,7 @@ fields plus the feature source and how the start and the scene are given (:data:
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import inspect
 import typing
@@ -95,10 +96,31 @@ VisualOptions = _options(
 )
 
 
+#: (path, mtime, size) -> Scene: each scene file parsed once per version (a sweep configures every task twice, ~20 ms
+#: of YAML each time); callers get a copy.
+_SCENES: dict = {}
+
+
+def _load_scene(path) -> Scene:
+    """``load_scene(path)``, the file parsed once while it is unchanged; a deep copy (a Scene is mutable)."""
+    path = Path(path)
+    try:
+        stat = path.stat()
+    except OSError:
+        return load_scene(path)  # its own error
+    key = (str(path.resolve()), stat.st_mtime_ns, stat.st_size)
+    if key not in _SCENES:
+        if len(_SCENES) > 16:
+            _SCENES.clear()
+        _SCENES[key] = load_scene(path)
+    return copy.deepcopy(_SCENES[key])
+
+
 def _scene(options) -> Scene:
     if options.scene is not None:
         return options.scene
-    return load_scene(Path(DEFAULT_SCENE_PATH).with_name(options.scene_file)) if options.scene_file else load_scene()
+    path = Path(DEFAULT_SCENE_PATH)
+    return _load_scene(path.with_name(options.scene_file) if options.scene_file else path)
 
 
 class _MimoRun(Scenario):
@@ -123,10 +145,12 @@ class _MimoRun(Scenario):
     def judged(self, metrics: dict) -> dict:
         return derived_metrics(metrics)
 
-    def run(self, config=None, *, out=None, meshcat=None):
+    def run(self, config=None, *, out=None, meshcat=None, systems=None):
+        """Simulate ``config``; ``systems``: a :class:`~vsdrake.diagrams.reuse.BuiltSystems` that builds the diagram
+        once for runs that differ only in the true plant (a sweep worker's)."""
         options = self.configure() if config is None else config
         scenario = self.diagram_config(options)
-        dut, series, wall, metrics, plot = self._simulate(scenario, options.features, meshcat)
+        dut, series, wall, metrics, plot = self._simulate(scenario, options.features, meshcat, systems)
         metrics.update(scenario=self.name, features=options.features, dissertation_claims=self.dissertation)
         if self.name.endswith("-printed"):
             _printed_flags(self.name, metrics, dut)
@@ -190,8 +214,9 @@ class ToolRun(_MimoRun):
         """The tool's end-effector positions (world = V-bar), every 10th sample."""
         return tool_poses(series["tool_robot.state"][::10, :6], dut.scene.X_VT, dut.plant_tool_params)[:, :3, 3]
 
-    def _simulate(self, scenario, features, meshcat):
-        dut, series, wall = simulate_tool(scenario, meshcat=meshcat, features=features)
+    def _simulate(self, scenario, features, meshcat, systems=None):
+        simulate = simulate_tool if systems is None else systems.simulate_tool
+        dut, series, wall = simulate(scenario, meshcat=meshcat, features=features)
         metrics = tool_metrics(dut, series, scenario, wall)
         return dut, series, wall, metrics, lambda d: plot_tool_run(d, series, dut, scenario, self.name)
 
@@ -217,8 +242,9 @@ class VisualRun(_MimoRun):
         """The camera centre's positions (world = V-bar), every 10th sample."""
         return np.array([camera_pose(q, dut.visual_model)[:3, 3] for q in series["camera_robot.state"][::10, :6]])
 
-    def _simulate(self, scenario, features, meshcat):
-        dut, series, wall = simulate_visual(scenario, meshcat=meshcat, features=features)
+    def _simulate(self, scenario, features, meshcat, systems=None):
+        simulate = simulate_visual if systems is None else systems.simulate_visual
+        dut, series, wall = simulate(scenario, meshcat=meshcat, features=features)
         metrics = visual_metrics(dut, series, scenario, wall)
         return dut, series, wall, metrics, lambda d: plot_visual_run(d, series, dut, scenario, self.name)
 

@@ -21,17 +21,19 @@ import functools
 import hashlib
 import importlib
 import inspect
+import os
 import typing
 from dataclasses import dataclass
 from pathlib import Path
 
 from vsdrake.config import ConfigError, convert_value
+from vsdrake.diagrams.reuse import BuiltSystems
 from vsdrake.errors import InvalidTypeError
 from vsdrake.plain import to_plain
 from vsdrake.scenarios.registry import catalog, get_scenario
 from vsdrake.sweeps.version import code_version
 
-__all__ = ["Target", "get_target", "sweepable_scenarios"]
+__all__ = ["Target", "get_target", "sweepable_scenarios", "built_systems"]
 
 #: A python target's keywords that are not options.
 _NOT_OPTIONS = {"out", "meshcat"}
@@ -139,14 +141,37 @@ class Target:
             get_scenario(self.scenario).warm_up()
 
     def run(self, kwargs: dict) -> dict:
-        """Simulate once with plain ``kwargs``; return the scenario's metrics dict."""
+        """Simulate once with plain ``kwargs``; return the scenario's metrics dict.
+
+        A scenario whose ``run`` takes ``systems`` (the tool and visual kinds) gets this process's
+        :func:`built_systems`: its diagram is built once for the tasks that differ only in the true plant.
+        """
         if not self.is_python:
             scenario = get_scenario(self.scenario)
-            return scenario.run(self.config(kwargs), out=None).metrics
+            config = self.config(kwargs)
+            systems = built_systems()
+            if systems is not None and "systems" in inspect.signature(scenario.run).parameters:
+                return scenario.run(config, out=None, systems=systems).metrics
+            return scenario.run(config, out=None).metrics
         metrics = _python_function(self.scenario)(**self.convert(kwargs))
         if not isinstance(metrics, dict):
             raise InvalidTypeError(f"{self.scenario} returned {type(metrics).__name__}, not a metrics dict")
         return metrics
+
+
+#: This process's built diagrams (a sweep worker's), see :func:`built_systems`.
+_BUILT = None
+
+
+def built_systems():
+    """The :class:`~vsdrake.diagrams.reuse.BuiltSystems` of this process, or None when ``VSDRAKE_SWEEP_REUSE=0``
+    (every task builds its diagram afresh: the benchmark's comparison; the rows are the same)."""
+    global _BUILT
+    if os.environ.get("VSDRAKE_SWEEP_REUSE", "1").strip() == "0":
+        return None
+    if _BUILT is None:
+        _BUILT = BuiltSystems()
+    return _BUILT
 
 
 def sweepable_scenarios() -> dict[str, str]:
