@@ -63,7 +63,11 @@ def _check(simulate_fresh, simulate_reused, scenarios):
 
 def test_tool_runs_equal_fresh_builds():
     systems = BuiltSystems()
-    scenarios = [tool_scenario("tool-scenario-1", duration=DURATION, **p) for p in TOOL_PLANTS]
+    # the last one also simulates for another time (duration is not part of the build)
+    scenarios = [
+        tool_scenario("tool-scenario-1", duration=DURATION if i < len(TOOL_PLANTS) - 1 else 0.6 * DURATION, **p)
+        for i, p in enumerate(TOOL_PLANTS)
+    ]
     _check(lambda s: simulate_tool(s), lambda s: systems.simulate_tool(s), scenarios)
     assert (systems.builds, systems.reuses) == (1, len(TOOL_PLANTS) - 1)
 
@@ -102,6 +106,7 @@ def test_what_is_not_a_plant_parameter_builds_again():
     assert structure_key(a, "model") == structure_key(
         tool_scenario("tool-scenario-1", duration=DURATION, plant_tool_robot_scale={"L2": 0.5}), "model"
     )
+    assert structure_key(a, "model") == structure_key(tool_scenario("tool-scenario-1", duration=1.0), "model")
     for change in ({"zeta": 2.0}, {"tau_in": 0.02}, {"d_q_deg": [0.0] * 6}):
         assert structure_key(tool_scenario("tool-scenario-1", duration=DURATION, **change), "model") != structure_key(
             a, "model"

@@ -5,7 +5,7 @@ A robustness study's tasks change the true robot (sections 7.1.2, 7.2.2): ``plan
 these are *parameters* of the MultibodyPlant's context, not of its topology: the ``FixedOffsetFrame`` poses the
 URDF's joint origins and ``ee`` frame become, the ``RigidBody`` spatial inertias, the ``JointActuator`` rotor
 inertias and gear ratios, and the joints' damping. So :class:`BuiltSystems` builds a tool or visual system once
-per configuration *without* those fields and, for each run,
+per configuration *without* those fields (nor ``duration``, which only the simulation reads) and, for each run,
 
 - writes the true robots' parameters into the run's new context. The values are read from each true robot
   parsed alone (``add_irb4600`` with the same lengths and :func:`~vsdrake.diagrams.inner_loop.true_plant_options`:
@@ -47,18 +47,20 @@ from vsdrake.kinematics import IRB4600
 from vsdrake.models.scene import load_scene
 from vsdrake.plain import to_plain
 
-__all__ = ["BuiltSystems", "PLANT_FIELDS", "plant_parameters", "set_plant_parameters", "structure_key"]
+__all__ = ["BuiltSystems", "PLANT_FIELDS", "RUN_FIELDS", "plant_parameters", "set_plant_parameters", "structure_key"]
 
 #: The scenario fields that only change the true plant's parameters (and the true feature map).
 PLANT_FIELDS = ("plant_tool_robot_scale", "plant_camera_robot_scale", "plant_mass_scale", "plant_rotor_inertia_scale")
+#: The scenario fields the simulation reads but the build does not.
+RUN_FIELDS = ("duration",)
 
 
 def structure_key(scenario, features: str) -> str:
-    """What a built system depends on besides the true plant: the scenario without :data:`PLANT_FIELDS`."""
+    """What a built system depends on: the scenario without :data:`PLANT_FIELDS` and :data:`RUN_FIELDS`."""
     plain = {
         f.name: to_plain(getattr(scenario, f.name), json=True)
         for f in dataclasses.fields(scenario)
-        if f.name not in PLANT_FIELDS
+        if f.name not in PLANT_FIELDS + RUN_FIELDS
     }
     return json.dumps([type(scenario).__name__, features, plain], sort_keys=True, default=repr)
 
