@@ -476,6 +476,7 @@ def main(argv=None):
     p.add_argument("--repeat", type=int, default=1, help="alternate the configurations this many times")
     p.add_argument("--reuse", choices=("on", "off", "both"), default="on", help="built-diagram reuse on the workers")
     p.add_argument("--phases", type=int, default=0, help="also time the first N tasks by phase in this process")
+    p.add_argument("--phases-only", action="store_true", help="only the --phases timing (no cluster)")
     p.add_argument("--scaling", default=None, help="comma-separated sweep sizes of cheap tasks, e.g. 100,1000,10000")
     p.add_argument("--plot", type=Path, default=None, help="draw the scaling figure here from the JSON files given")
     p.add_argument("files", nargs="*", type=Path, help="with --plot: JSON results of earlier runs")
@@ -518,6 +519,15 @@ def main(argv=None):
                 sweep_path = scratch / sweep_path.name
                 sweep_path.write_text(yaml.safe_dump(data, sort_keys=False))
                 label += f", duration {args.duration:g} s"
+        if args.phases_only:
+            result = {"sweep": label, "short": args.short or label, "cores": os.cpu_count(), "loadavg_before": load0}
+            result["phases"] = phases(sweep_path, studies, args.phases or 3)
+            result["loadavg_after"] = os.getloadavg()
+            print(f"sweep: {label}; load average {load0[0]:.2f} before, {result['loadavg_after'][0]:.2f} after")
+            print_phases(result["phases"])
+            if args.json is not None:
+                args.json.write_text(json.dumps(result, indent=1))
+            return result
         modes = {"on": [True], "off": [False], "both": [False, True]}[args.reuse]
         runs = {}
         for _ in range(args.repeat):
