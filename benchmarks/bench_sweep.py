@@ -26,7 +26,7 @@ Reported:
 ``--reuse on|off|both``: the workers reuse built diagrams across tasks that differ only in the true plant
 (:mod:`vsdrake.diagrams.reuse`; ``VSDRAKE_SWEEP_REUSE=0`` is "off", every task builds afresh); ``both`` alternates
 the two as peers. ``--phases N``: in this process, the first N tasks of the sweep run fresh and reused alternately,
-timed by phase (configuration, diagram build, simulation, metrics, the rest), the simulation's own start-up
+their CPU time split by phase (configuration, diagram build, simulation, metrics, the rest), the fixed part
 (a 2 ms run) measured with them. ``--duration`` also overrides a ``--sweep`` file's ``base.duration``.
 
 ``--scaling N1,N2,...``: sweeps of N cheap tasks (``python:vsdrake_sweep_fixtures:flaky``, y = x^2, no sleep)
@@ -217,7 +217,7 @@ def _summary(ms: list[dict]) -> dict:
 
 # -- where a task's time goes (in this process) ----------------------------------------------------------------
 def phases(sweep_path: Path, studies, n: int) -> dict:
-    """Time the first ``n`` tasks of the sweep in this process, fresh builds and reuse alternating, by phase."""
+    """CPU time of the first ``n`` tasks of the sweep in this process, fresh builds and reuse alternating, by phase."""
     import vsdrake.scenarios.mimo as mimo
     from vsdrake.diagrams import reuse, simulation, tool_system, visual_system
     from vsdrake.sweeps import targets
@@ -225,6 +225,7 @@ def phases(sweep_path: Path, studies, n: int) -> dict:
 
     _, tasks = plan(sweep_path, studies=studies)
     tasks = tasks[:n]
+    clock = time.process_time  # this process's CPU time: what a task costs a core of its own, load aside
     timers: dict[str, float] = {}
     saved = []
 
@@ -233,11 +234,11 @@ def phases(sweep_path: Path, studies, n: int) -> dict:
         saved.append((owner, name, f))
 
         def timed(*a, **k):
-            t0 = time.perf_counter()
+            t0 = clock()
             try:
                 return f(*a, **k)
             finally:
-                timers[label] = timers.get(label, 0.0) + time.perf_counter() - t0
+                timers[label] = timers.get(label, 0.0) + clock() - t0
 
         setattr(owner, name, timed)
 
@@ -262,16 +263,16 @@ def phases(sweep_path: Path, studies, n: int) -> dict:
             for mode, flag in (("fresh", "0"), ("reuse", "1")):
                 timers.clear()
                 with _env(**{REUSE_ENV: flag}):
-                    t0 = time.perf_counter()
+                    t0 = clock()
                     targets.get_target(task.scenario).run(task.kwargs)
-                    total = time.perf_counter() - t0
+                    total = clock() - t0
                 out[mode].append({"total": total, **timers})
         floor = {}
         for mode, flag in (("fresh", "0"), ("reuse", "1")):  # the same task simulated for 2 ms: the fixed part
             with _env(**{REUSE_ENV: flag}):
-                t0 = time.perf_counter()
+                t0 = clock()
                 targets.get_target(tasks[0].scenario).run({**tasks[0].kwargs, "duration": 0.002})
-                floor[mode] = time.perf_counter() - t0
+                floor[mode] = clock() - t0
         out["builds"], out["reuses"] = targets._BUILT.builds, targets._BUILT.reuses
     finally:
         for owner, name, f in reversed(saved):
@@ -289,7 +290,7 @@ def phases(sweep_path: Path, studies, n: int) -> dict:
 
 
 def print_phases(result: dict) -> None:
-    print(f"  phases (in this process, mean of {result['tasks']} tasks; fresh and reuse alternating):")
+    print(f"  phases (CPU time in this process, mean of {result['tasks']} tasks; fresh and reuse alternating):")
     for mode, m in result["summary"].items():
         parts = ", ".join(f"{k} {v * 1e3:.0f} ms" for k, v in m.items() if k not in ("total", "run_2ms_total"))
         print(
@@ -458,7 +459,7 @@ def plot(path: Path, files: list[Path]) -> None:
             bottom = [a + b for a, b in zip(bottom, v)]
     if bars:
         ax.set_xticks(range(len(bars)), [b[0] for b in bars], fontsize=7)
-    ax.set(ylabel="s per task (one process)")
+    ax.set(ylabel="CPU s per task (one process)")
     ax.set_title("where a task's time goes")
     ax.legend(fontsize=7)
     fig.savefig(path, dpi=110)
