@@ -177,7 +177,13 @@ def measure(
     dispatch = _dispatch_gaps(df) / per_worker_tasks if per_worker_tasks else float("nan")
     metrics = sorted(c for c in df.columns if c.startswith("metric.") and "real_time_factor" not in c)
     return {
-        "rows": {r["task_key"]: [repr(r[c]) for c in metrics] for r in df.to_dict("records")},
+        # the metrics by swept values (not task key: the key holds the code version, which an edit changes)
+        "rows": {
+            json.dumps({c: repr(r[c]) for c in sorted(df.columns) if c.startswith("param.")}): [
+                repr(r[c]) for c in metrics
+            ]
+            for r in df.to_dict("records")
+        },
         "task_cpu_mean_s": float(df["cpu_time_s"].mean()),
         "dispatch_overhead_per_task_s": dispatch,
         "dispatch_overhead_fraction": dispatch / (task_time / n),
