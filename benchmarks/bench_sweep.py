@@ -259,7 +259,7 @@ def phases(sweep_path: Path, studies, n: int) -> dict:
     wrap(reuse.BuiltSystems, "_robot_parameters", "plant parameters (reuse)")
     for name in ("true_tool_model", "true_visual_model"):
         wrap(reuse, name, "true model (reuse)")
-    out = {"tasks": len(tasks), "fresh": [], "reuse": []}
+    out = {"tasks": len(tasks), "clock": "cpu", "fresh": [], "reuse": []}
     try:
         targets._BUILT = reuse.BuiltSystems()
         for mode, flag in (("fresh", "0"), ("reuse", "1")):  # warm both paths (the reuse one builds once)
@@ -434,15 +434,17 @@ def plot(path: Path, files: list[Path]) -> None:
     ax.legend(fontsize=8)
 
     ax = axes[1]
-    labels, values, colours = [], [], []
+    labels, values, colours, per_core = [], [], [], []
     for r in results:
         for key, s in r.get("summary", {}).items():
             name = r.get("short", r["sweep"])
             labels.append(f"{name}\n{s['workers']} w, {'reuse' if s['reuse'] else 'fresh'}")
             values.append(s["runs_per_min"] / s["workers"])
+            per_core.append(60.0 / (s["task_cpu_mean_s"] + s["dispatch_overhead_per_task_s"]))
             colours.append("tab:green" if s["reuse"] else "tab:grey")
     if values:
-        ax.bar(range(len(values)), values, color=colours)
+        ax.bar(range(len(values)), values, color=colours, label="measured (wall time; shared machine)")
+        ax.plot(range(len(values)), per_core, "kD", label="with a core each: 60 / (task CPU + dispatch)")
         ax.set_xticks(range(len(values)), labels, fontsize=7, rotation=30, ha="right")
     ax.axhline(GOAL_PER_WORKER, color="tab:red", ls="--", label=f"goal {GOAL_PER_WORKER:.1f} runs/min per worker")
     ax.set(ylabel="runs/min per worker")
@@ -454,7 +456,7 @@ def plot(path: Path, files: list[Path]) -> None:
     bars = []
     for r in results:
         ph = r.get("phases")
-        if ph:
+        if ph and ph.get("clock") == "cpu":
             for mode in ("fresh", "reuse"):
                 bars.append((f"{r.get('short', r['sweep'])}\n{mode}", ph["summary"][mode]))
     bottom = [0.0] * len(bars)
