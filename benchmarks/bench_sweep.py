@@ -469,7 +469,7 @@ def plot(path: Path, files: list[Path]) -> None:
         ax.set_xticks(range(len(bars)), [b[0] for b in bars], fontsize=7)
     ax.set(ylabel="CPU s per task (one process)")
     ax.set_title("where a task's time goes")
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="center right")
     fig.savefig(path, dpi=110)
     print(f"wrote {path}")
 
