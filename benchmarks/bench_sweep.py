@@ -73,10 +73,10 @@ GOAL_PER_WORKER = 10_000 / 60.0 / 4  # issue 17: 10,000 runs in one hour on 4 wo
 
 def _reuse_counts():
     """On a worker: (diagram builds, reuses) of its BuiltSystems (None when reuse is off)."""
-    from vsdrake.sweeps import targets
+    from vsdrake.scenarios import mimo
 
-    built = targets._BUILT
-    return None if built is None else (built.builds, built.reuses)
+    built = mimo.BUILT_SYSTEMS
+    return (built.builds, built.reuses)
 
 
 class _env:
@@ -166,11 +166,7 @@ def measure(
         quiet.close()
         client.close()
         cluster.close()
-    builds = (
-        sum(after[w][0] - before[w][0] for w in after if after[w] and before.get(w))
-        if reuse and all(after.values())
-        else None
-    )
+    builds = sum(after[w][0] - before[w][0] for w in after if w in before) if reuse else None
     task_time = float(df["wall_time_s"].sum())
     n = len(df)
     per_worker_tasks = n - df["worker"].nunique()
@@ -261,7 +257,7 @@ def phases(sweep_path: Path, studies, n: int) -> dict:
         wrap(reuse, name, "true model (reuse)")
     out = {"tasks": len(tasks), "clock": "cpu", "fresh": [], "reuse": []}
     try:
-        targets._BUILT = reuse.BuiltSystems()
+        built, mimo.BUILT_SYSTEMS = mimo.BUILT_SYSTEMS, reuse.BuiltSystems()
         for mode, flag in (("fresh", "0"), ("reuse", "1")):  # warm both paths (the reuse one builds once)
             with _env(**{REUSE_ENV: flag}):
                 targets.get_target(tasks[0].scenario).run(tasks[0].kwargs)
@@ -279,11 +275,11 @@ def phases(sweep_path: Path, studies, n: int) -> dict:
                 t0 = clock()
                 targets.get_target(tasks[0].scenario).run({**tasks[0].kwargs, "duration": 0.002})
                 floor[mode] = clock() - t0
-        out["builds"], out["reuses"] = targets._BUILT.builds, targets._BUILT.reuses
+        out["builds"], out["reuses"] = mimo.BUILT_SYSTEMS.builds, mimo.BUILT_SYSTEMS.reuses
     finally:
         for owner, name, f in reversed(saved):
             setattr(owner, name, f)
-        targets._BUILT = None
+        mimo.BUILT_SYSTEMS = built
     summary = {}
     for mode in ("fresh", "reuse"):
         keys = sorted({k for r in out[mode] for k in r})

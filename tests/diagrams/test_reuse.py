@@ -14,6 +14,7 @@ from vsdrake.diagrams.reuse import BuiltSystems, structure_key
 from vsdrake.diagrams.tool_system import build_tool_system, simulate_tool
 from vsdrake.diagrams.visual_system import simulate_visual
 from vsdrake.kinematics import IRB4600
+from vsdrake.scenarios import mimo
 from vsdrake.scenarios.mimo import tool_scenario, visual_scenario
 from vsdrake.scenarios.registry import get_scenario
 from vsdrake.sweeps import targets
@@ -117,13 +118,14 @@ def test_what_is_not_a_plant_parameter_builds_again():
 def test_the_sweep_worker_reuses_and_can_be_told_not_to(monkeypatch):
     target = targets.get_target("tool-scenario-1")
     systems = BuiltSystems()
-    monkeypatch.setattr(targets, "_BUILT", systems)
+    monkeypatch.setattr(mimo, "BUILT_SYSTEMS", systems)
+    monkeypatch.delenv(targets.REUSE_ENV, raising=False)
     kw = {"duration": DURATION, "features": "model"}
     a = target.run({**kw, "plant_tool_robot_scale": {"L2": 0.8}})
     b = target.run({**kw, "plant_tool_robot_scale": {"L2": 1.1}})
     assert (systems.builds, systems.reuses) == (1, 1)
-    monkeypatch.setenv("VSDRAKE_SWEEP_REUSE", "0")
-    assert targets.built_systems() is None
+    monkeypatch.setenv(targets.REUSE_ENV, "0")
+    assert not targets.reuse_built_diagrams()
     fresh = target.run({**kw, "plant_tool_robot_scale": {"L2": 1.1}})
     assert (systems.builds, systems.reuses) == (1, 1)
     timing = {"real_time_factor", "wall_time_s"}
@@ -133,4 +135,4 @@ def test_the_sweep_worker_reuses_and_can_be_told_not_to(monkeypatch):
 
 @pytest.mark.parametrize("name", ["tool-scenario-1", "visual-scenario-1"])
 def test_the_scenarios_take_the_built_systems(name):
-    assert "systems" in inspect.signature(get_scenario(name).run).parameters
+    assert "reuse" in inspect.signature(get_scenario(name).run).parameters

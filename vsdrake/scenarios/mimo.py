@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from vsdrake.config import ConfigError, check_choice
+from vsdrake.diagrams.reuse import BuiltSystems
 from vsdrake.diagrams.tool_system import ToolScenario, simulate_tool
 from vsdrake.diagrams.video import annotate_recording
 from vsdrake.diagrams.visual_system import VisualScenario, simulate_visual
@@ -96,6 +97,10 @@ VisualOptions = _options(
 )
 
 
+#: This process's built tool and visual diagrams, reused by ``run(..., reuse=True)`` (a sweep worker's) across runs
+#: that differ only in the true plant (vsdrake.diagrams.reuse).
+BUILT_SYSTEMS = BuiltSystems()
+
 #: (path, mtime, size) -> Scene: each scene file parsed once per version (a sweep configures every task twice, ~20 ms
 #: of YAML each time); callers get a copy.
 _SCENES: dict = {}
@@ -145,9 +150,10 @@ class _MimoRun(Scenario):
     def judged(self, metrics: dict) -> dict:
         return derived_metrics(metrics)
 
-    def run(self, config=None, *, out=None, meshcat=None, systems=None):
-        """Simulate ``config``; ``systems``: a :class:`~vsdrake.diagrams.reuse.BuiltSystems` that builds the diagram
-        once for runs that differ only in the true plant (a sweep worker's)."""
+    def run(self, config=None, *, out=None, meshcat=None, reuse=False):
+        """Simulate ``config``; ``reuse``: run a diagram of :data:`BUILT_SYSTEMS`, built once for the runs that differ
+        only in the true plant (a sweep worker's; the results are a fresh build's)."""
+        systems = BUILT_SYSTEMS if reuse else None
         options = self.configure() if config is None else config
         scenario = self.diagram_config(options)
         dut, series, wall, metrics, plot = self._simulate(scenario, options.features, meshcat, systems)

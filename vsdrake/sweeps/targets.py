@@ -27,13 +27,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from vsdrake.config import ConfigError, convert_value
-from vsdrake.diagrams.reuse import BuiltSystems
 from vsdrake.errors import InvalidTypeError
 from vsdrake.plain import to_plain
 from vsdrake.scenarios.registry import catalog, get_scenario
 from vsdrake.sweeps.version import code_version
 
-__all__ = ["Target", "get_target", "sweepable_scenarios", "built_systems"]
+__all__ = ["Target", "get_target", "sweepable_scenarios", "reuse_built_diagrams", "REUSE_ENV"]
 
 #: A python target's keywords that are not options.
 _NOT_OPTIONS = {"out", "meshcat"}
@@ -143,15 +142,15 @@ class Target:
     def run(self, kwargs: dict) -> dict:
         """Simulate once with plain ``kwargs``; return the scenario's metrics dict.
 
-        A scenario whose ``run`` takes ``systems`` (the tool and visual kinds) gets this process's
-        :func:`built_systems`: its diagram is built once for the tasks that differ only in the true plant.
+        A scenario whose ``run`` takes ``reuse`` (the tool and visual kinds) runs with ``reuse=True`` unless
+        :func:`reuse_built_diagrams` says no: its diagram is built once per worker process for the tasks that differ
+        only in the true plant (:mod:`vsdrake.diagrams.reuse`).
         """
         if not self.is_python:
             scenario = get_scenario(self.scenario)
             config = self.config(kwargs)
-            systems = built_systems()
-            if systems is not None and "systems" in inspect.signature(scenario.run).parameters:
-                return scenario.run(config, out=None, systems=systems).metrics
+            if reuse_built_diagrams() and "reuse" in inspect.signature(scenario.run).parameters:
+                return scenario.run(config, out=None, reuse=True).metrics
             return scenario.run(config, out=None).metrics
         metrics = _python_function(self.scenario)(**self.convert(kwargs))
         if not isinstance(metrics, dict):
@@ -159,19 +158,13 @@ class Target:
         return metrics
 
 
-#: This process's built diagrams (a sweep worker's), see :func:`built_systems`.
-_BUILT = None
+#: Set to 0 on the workers to build every task's diagram afresh (the benchmark's peer; the rows are the same).
+REUSE_ENV = "VSDRAKE_SWEEP_REUSE"
 
 
-def built_systems():
-    """The :class:`~vsdrake.diagrams.reuse.BuiltSystems` of this process, or None when ``VSDRAKE_SWEEP_REUSE=0``
-    (every task builds its diagram afresh: the benchmark's comparison; the rows are the same)."""
-    global _BUILT
-    if os.environ.get("VSDRAKE_SWEEP_REUSE", "1").strip() == "0":
-        return None
-    if _BUILT is None:
-        _BUILT = BuiltSystems()
-    return _BUILT
+def reuse_built_diagrams() -> bool:
+    """False when ``VSDRAKE_SWEEP_REUSE=0``: the sweep's tasks then build their diagrams afresh."""
+    return os.environ.get(REUSE_ENV, "1").strip() != "0"
 
 
 def sweepable_scenarios() -> dict[str, str]:
