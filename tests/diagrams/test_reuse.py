@@ -136,3 +136,13 @@ def test_the_sweep_worker_reuses_and_can_be_told_not_to(monkeypatch):
 @pytest.mark.parametrize("name", ["tool-scenario-1", "visual-scenario-1"])
 def test_the_scenarios_take_the_built_systems(name):
     assert "reuse" in inspect.signature(get_scenario(name).run).parameters
+
+
+def test_a_second_thread_builds_afresh():
+    """While one run holds the built system (its true map points at that run's model), another gets a fresh build."""
+    systems = BuiltSystems()
+    scenario = tool_scenario("tool-scenario-1", duration=0.01)
+    systems.simulate_tool(scenario)
+    with systems._lock:
+        systems.simulate_tool(scenario)
+    assert (systems.builds, systems.reuses) == (1, 0)

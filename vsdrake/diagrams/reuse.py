@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import threading
 from collections import OrderedDict
 
 from pydrake.multibody.plant import MultibodyPlant
@@ -125,7 +126,7 @@ class BuiltSystems:
 
     ``simulate_tool`` / ``simulate_visual`` take and return what :func:`~vsdrake.diagrams.tool_system.simulate_tool`
     / :func:`~vsdrake.diagrams.visual_system.simulate_visual` do (with their default log period and accuracy); a run
-    that cannot reuse (rendered features, Meshcat) is a fresh build. At most ``max_systems`` built systems are
+    that cannot reuse (rendered features, Meshcat, a run while another thread's runs) is a fresh build. At most ``max_systems`` built systems are
     kept (least recently used first out). ``builds`` / ``reuses`` count what happened.
     """
 
@@ -135,6 +136,9 @@ class BuiltSystems:
         self._parameters: dict[str, list] = {}
         self.builds = 0
         self.reuses = 0
+        # a run points the built system's true map at its own model: one run at a time (a worker with several
+        # threads builds afresh for the others)
+        self._lock = threading.Lock()
 
     def clear(self) -> None:
         self._systems.clear()
@@ -181,8 +185,14 @@ class BuiltSystems:
 
     def simulate_tool(self, scenario: ToolScenario, *, features: str = "model", meshcat=None):
         """:func:`~vsdrake.diagrams.tool_system.simulate_tool`, reusing a built system when it can."""
-        if features != "model" or meshcat is not None:
+        if features != "model" or meshcat is not None or not self._lock.acquire(blocking=False):
             return fresh_simulate_tool(scenario, meshcat=meshcat, features=features)
+        try:
+            return self._simulate_tool(scenario, features)
+        finally:
+            self._lock.release()
+
+    def _simulate_tool(self, scenario, features):
         entry = self._entry(
             structure_key(scenario, features),
             lambda: build_tool_system(scenario, features=features),
@@ -205,8 +215,14 @@ class BuiltSystems:
 
     def simulate_visual(self, scenario: VisualScenario, *, features: str = "model", meshcat=None):
         """:func:`~vsdrake.diagrams.visual_system.simulate_visual`, reusing a built system when it can."""
-        if features != "model" or meshcat is not None:
+        if features != "model" or meshcat is not None or not self._lock.acquire(blocking=False):
             return fresh_simulate_visual(scenario, meshcat=meshcat, features=features)
+        try:
+            return self._simulate_visual(scenario, features)
+        finally:
+            self._lock.release()
+
+    def _simulate_visual(self, scenario, features):
         entry = self._entry(
             structure_key(scenario, features),
             lambda: build_visual_system(scenario, features=features),
