@@ -21,6 +21,7 @@ import functools
 import hashlib
 import importlib
 import inspect
+import os
 import typing
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,7 +32,7 @@ from vsdrake.plain import to_plain
 from vsdrake.scenarios.registry import catalog, get_scenario
 from vsdrake.sweeps.version import code_version
 
-__all__ = ["Target", "get_target", "sweepable_scenarios"]
+__all__ = ["Target", "get_target", "sweepable_scenarios", "reuse_built_diagrams", "REUSE_ENV"]
 
 #: A python target's keywords that are not options.
 _NOT_OPTIONS = {"out", "meshcat"}
@@ -139,14 +140,31 @@ class Target:
             get_scenario(self.scenario).warm_up()
 
     def run(self, kwargs: dict) -> dict:
-        """Simulate once with plain ``kwargs``; return the scenario's metrics dict."""
+        """Simulate once with plain ``kwargs``; return the scenario's metrics dict.
+
+        A scenario whose ``run`` takes ``reuse`` (the tool and visual kinds) runs with ``reuse=True`` unless
+        :func:`reuse_built_diagrams` says no: its diagram is built once per worker process for the tasks that differ
+        only in the true plant (:mod:`vsdrake.diagrams.reuse`).
+        """
         if not self.is_python:
             scenario = get_scenario(self.scenario)
-            return scenario.run(self.config(kwargs), out=None).metrics
+            config = self.config(kwargs)
+            if reuse_built_diagrams() and "reuse" in inspect.signature(scenario.run).parameters:
+                return scenario.run(config, out=None, reuse=True).metrics
+            return scenario.run(config, out=None).metrics
         metrics = _python_function(self.scenario)(**self.convert(kwargs))
         if not isinstance(metrics, dict):
             raise InvalidTypeError(f"{self.scenario} returned {type(metrics).__name__}, not a metrics dict")
         return metrics
+
+
+#: Set to 0 on the workers to build every task's diagram afresh (the benchmark's peer; the rows are the same).
+REUSE_ENV = "VSDRAKE_SWEEP_REUSE"
+
+
+def reuse_built_diagrams() -> bool:
+    """False when ``VSDRAKE_SWEEP_REUSE=0``: the sweep's tasks then build their diagrams afresh."""
+    return os.environ.get(REUSE_ENV, "1").strip() != "0"
 
 
 def sweepable_scenarios() -> dict[str, str]:
