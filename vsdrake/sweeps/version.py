@@ -25,6 +25,7 @@ import subprocess
 from importlib import metadata
 from pathlib import Path
 
+from vsdrake import jit
 from vsdrake.resources import data_dir
 
 __all__ = ["code_version", "ENV_OVERRIDE", "git_describe", "source_files", "PRESENTATION_ONLY", "NUMERIC_PACKAGES"]
@@ -90,8 +91,7 @@ def hashed_version() -> str:
         h.update(hashlib.sha256(path.read_bytes()).digest())
     for name in NUMERIC_PACKAGES:
         h.update(f"{name}=={_package_version(name)}\n".encode())
-    from vsdrake import jit  # compiled kernels or the NumPy reference paths: equal to ~1e-9, not bit for bit
-
+    # compiled kernels or the NumPy reference paths: equal to ~1e-9, not bit for bit
     h.update(f"jit={jit.ENABLED}\n".encode())
     return f"{_package_version('vsdrake')}+{h.hexdigest()[:12]}"
 
