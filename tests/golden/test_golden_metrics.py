@@ -166,7 +166,10 @@ def test_dissertation_layout_reproduces_the_metrics_frozen_before_the_layout_cha
         extra_args=["--set", "tool_layout=dissertation", "--set", "dls_measure=features"],
         env=NUMPY_PATHS,
     )
-    changed = [d for d in freeze_golden.diff(before, now, name) if ": new (" not in d]
+    # (the dissertation's text lost vsdrake's own "(issue 5)" goals in issue 16: text, not numbers)
+    changed = [
+        d for d in freeze_golden.diff(before, now, name) if ": new (" not in d and "/dissertation_claims/" not in d
+    ]
     assert not changed, "\n".join(changed[:60])
 
 
@@ -186,7 +189,10 @@ def test_feature_dls_reading_reproduces_the_metrics_frozen_before_the_kinematic_
     now = freeze_golden.run_scenario_metrics(
         name, workdir=tmp_path, extra_args=["--set", "dls_measure=features"], env=NUMPY_PATHS
     )
-    changed = [d for d in freeze_golden.diff(before, now, name) if ": new (" not in d]
+    # (the dissertation's text lost vsdrake's own "(issue 5)" goals in issue 16: text, not numbers)
+    changed = [
+        d for d in freeze_golden.diff(before, now, name) if ": new (" not in d and "/dissertation_claims/" not in d
+    ]
     assert not changed, "\n".join(changed[:60])
 
 

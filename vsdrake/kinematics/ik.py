@@ -357,7 +357,7 @@ _NO_PREV.flags.writeable = False
 
 def _inverse_kinematics_reference(X_0E, q_prev=None, params: RobotParameters = IRB4600) -> np.ndarray:
     """:func:`inverse_kinematics` on Python floats (the path without numba, and the one that raises)."""
-    X = np.asarray(X_0E, dtype=float) if not isinstance(X_0E, np.ndarray) else X_0E
+    X = X_0E if isinstance(X_0E, np.ndarray) else float_array(X_0E, InvalidPoseError, "pose (shape (4, 4))")
     if X.shape != (4, 4):
         _validate_pose(X)
         raise InvalidPoseError(f"inverse_kinematics takes one pose of shape (4, 4); got {X.shape}")
