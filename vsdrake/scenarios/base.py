@@ -82,7 +82,7 @@ class Reconstruction:
     """A choice vsdrake made *to match the text* where the text does not determine it (docs/errata.md ``id``).
 
     It applies to a run whose configured option values include ``when`` (``{}``: every run of the entry), e.g.
-    ``siso-tool-case2``'s L_VT = 1.0 m (S4): a run with ``--set L_VT=4.2`` is not the reconstruction. The run's
+    ``siso-tool-case2``'s L_VT = 1.0 m (S4): a run with ``--set L_VT=1.1`` is not the reconstruction. The run's
     ``metrics.json`` then says ``reconstruction: true`` with each applicable ``reason`` (one line).
     """
 
