@@ -73,6 +73,18 @@ def test_tool_runs_equal_fresh_builds():
     assert (systems.builds, systems.reuses) == (1, len(TOOL_PLANTS) - 1)
 
 
+def test_limited_runs_log_the_peak_voltage_and_equal_fresh_builds():
+    """With actuator limits a run also logs the drives' peak voltage; the reused root must log it too (it logged
+    only the ideal outputs, and a limited sweep task failed with "root logs other outputs")."""
+    systems = BuiltSystems()
+    scenarios = [
+        tool_scenario("tool-scenario-1", duration=0.2 * DURATION, limits="irb4600", **p) for p in TOOL_PLANTS[:2]
+    ]
+    _check(lambda s: simulate_tool(s), lambda s: systems.simulate_tool(s), scenarios)
+    assert (systems.builds, systems.reuses) == (1, 1)
+    assert "peak_voltage" in systems.simulate_tool(scenarios[0])[1]
+
+
 def test_visual_runs_equal_fresh_builds():
     systems = BuiltSystems()
     scenarios = [visual_scenario("visual-scenario-1", duration=DURATION, **p) for p in VISUAL_PLANTS]

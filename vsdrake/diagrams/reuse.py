@@ -35,13 +35,13 @@ from vsdrake.diagrams.inner_loop import true_plant_options
 from vsdrake.diagrams.loading import add_irb4600
 from vsdrake.diagrams.scene import CAMERA_ROBOT, TOOL_ROBOT
 from vsdrake.diagrams.simulation import DEFAULT_LOG_PERIOD, logged_root
-from vsdrake.diagrams.tool_system import TOOL_LOGGED_OUTPUTS, ToolScenario, build_tool_system, true_tool_model
+from vsdrake.diagrams.tool_system import ToolScenario, build_tool_system, tool_logged_outputs, true_tool_model
 from vsdrake.diagrams.tool_system import simulate_tool as fresh_simulate_tool
 from vsdrake.diagrams.visual_system import (
-    VISUAL_LOGGED_OUTPUTS,
     VisualScenario,
     build_visual_system,
     true_visual_model,
+    visual_logged_outputs,
 )
 from vsdrake.diagrams.visual_system import simulate_visual as fresh_simulate_visual
 from vsdrake.kinematics import IRB4600
@@ -152,7 +152,7 @@ class BuiltSystems:
             self._parameters[key] = plant_parameters(params, mass_scale, rotor_inertia_scale)
         return self._parameters[key]
 
-    def _entry(self, key, build, name, outputs, true_model) -> _Entry:
+    def _entry(self, key, build, name, logged_outputs, true_model) -> _Entry:
         entry = self._systems.get(key)
         if entry is not None:
             self._systems.move_to_end(key)
@@ -161,7 +161,8 @@ class BuiltSystems:
         system = build()
         old = getattr(system, true_model)
         maps = [s for s in _subsystems(system.diagram) if getattr(s, "_model", None) is old]
-        entry = _Entry(system, logged_root(system.diagram, name, outputs, DEFAULT_LOG_PERIOD), maps)
+        # the same outputs simulate_tool / simulate_visual log for this system (peak_voltage with limits)
+        entry = _Entry(system, logged_root(system.diagram, name, logged_outputs(system), DEFAULT_LOG_PERIOD), maps)
         self._systems[key] = entry
         while len(self._systems) > self.max_systems:
             self._systems.popitem(last=False)
@@ -197,7 +198,7 @@ class BuiltSystems:
             structure_key(scenario, features),
             lambda: build_tool_system(scenario, features=features),
             "tool_system",
-            TOOL_LOGGED_OUTPUTS,
+            tool_logged_outputs,
             "true_tool_model",
         )
         built = entry.system
@@ -227,7 +228,7 @@ class BuiltSystems:
             structure_key(scenario, features),
             lambda: build_visual_system(scenario, features=features),
             "visual_system",
-            VISUAL_LOGGED_OUTPUTS,
+            visual_logged_outputs,
             "true_visual_model",
         )
         built = entry.system

@@ -69,6 +69,7 @@ __all__ = [
     "set_initial_conditions",
     "simulate_tool",
     "TOOL_LOGGED_OUTPUTS",
+    "tool_logged_outputs",
 ]
 
 
@@ -664,6 +665,12 @@ TOOL_LOGGED_OUTPUTS = (
 )
 
 
+def tool_logged_outputs(dut) -> tuple[str, ...]:
+    """The outputs a run of the built :class:`ToolSystem` ``dut`` logs: :data:`TOOL_LOGGED_OUTPUTS`, and the drives'
+    running peak voltage when it has actuator limits."""
+    return TOOL_LOGGED_OUTPUTS + (("peak_voltage",) if dut.diagram.HasOutputPort("peak_voltage") else ())
+
+
 def simulate_tool(
     scenario: ToolScenario,
     *,
@@ -700,7 +707,7 @@ def simulate_tool(
     series, wall = simulate_logged(
         dut.diagram,
         "tool_system",
-        TOOL_LOGGED_OUTPUTS + (("peak_voltage",) if dut.diagram.HasOutputPort("peak_voltage") else ()),
+        tool_logged_outputs(dut),
         scenario.duration,
         setting.simulator_config(accuracy),
         meshcat=meshcat,

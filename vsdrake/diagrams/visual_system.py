@@ -60,6 +60,7 @@ __all__ = [
     "set_initial_conditions",
     "simulate_visual",
     "VISUAL_LOGGED_OUTPUTS",
+    "visual_logged_outputs",
 ]
 
 
@@ -467,6 +468,12 @@ VISUAL_LOGGED_OUTPUTS = (
 )
 
 
+def visual_logged_outputs(dut) -> tuple[str, ...]:
+    """The outputs a run of the built :class:`VisualSystem` ``dut`` logs: :data:`VISUAL_LOGGED_OUTPUTS`, and the
+    drives' running peak voltage when it has actuator limits."""
+    return VISUAL_LOGGED_OUTPUTS + (("peak_voltage",) if dut.diagram.HasOutputPort("peak_voltage") else ())
+
+
 def simulate_visual(
     scenario: VisualScenario,
     *,
@@ -498,7 +505,7 @@ def simulate_visual(
     series, wall = simulate_logged(
         dut.diagram,
         "visual_system",
-        VISUAL_LOGGED_OUTPUTS + (("peak_voltage",) if dut.diagram.HasOutputPort("peak_voltage") else ()),
+        visual_logged_outputs(dut),
         scenario.duration,
         setting.simulator_config(accuracy),
         meshcat=meshcat,
