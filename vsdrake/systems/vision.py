@@ -411,6 +411,18 @@ class FeaturesFromImages(LeafSystem):
         output.SetFromVector(self._detection.Eval(context).valid.astype(float))
 
 
+def _declare_stereo_image_outputs(system: LeafSystem, camera) -> None:
+    """``left_rgb_image`` / ``right_rgb_image`` outputs of ``camera``'s size, computed by ``system._calc_image(context,
+    output, lens)`` from all its inputs (the rig's image outputs, as the RgbdSensor pair's)."""
+    for lens, name in enumerate(("left", "right")):
+        system.DeclareAbstractOutputPort(
+            f"{name}_rgb_image",
+            lambda: _image_value(camera),
+            lambda context, output, lens=lens: system._calc_image(context, output, lens),
+            prerequisites_of_calc={system.all_input_ports_ticket()},
+        )
+
+
 class SupersampledStereoWindows(LeafSystem):
     """The stereo pair with pixel-area integration in windows around the predicted markers.
 
@@ -478,13 +490,7 @@ class SupersampledStereoWindows(LeafSystem):
             self.DeclareAbstractInputPort(f"{s}_rgb_image", _image_value(camera)) for s in ("left", "right")
         ]
         self._predicted_port = self.DeclareVectorInputPort("predicted_features", 3 * self._n)
-        for lens, name in enumerate(("left", "right")):
-            self.DeclareAbstractOutputPort(
-                f"{name}_rgb_image",
-                lambda: _image_value(camera),
-                lambda context, output, lens=lens: self._calc_image(context, output, lens),
-                prerequisites_of_calc={self.all_input_ports_ticket()},
-            )
+        _declare_stereo_image_outputs(self, camera)
 
     @property
     def samples_per_pixel(self) -> int:
@@ -618,13 +624,7 @@ class WindowedStereoRender(LeafSystem):
             value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(None), calc=self._calc_regions),
             prerequisites_of_calc={self.input_port_ticket(self._predicted_port.get_index())},
         )
-        for lens, name in enumerate(("left", "right")):
-            self.DeclareAbstractOutputPort(
-                f"{name}_rgb_image",
-                lambda: _image_value(camera),
-                lambda context, output, lens=lens: self._calc_image(context, output, lens),
-                prerequisites_of_calc={self.all_input_ports_ticket()},
-            )
+        _declare_stereo_image_outputs(self, camera)
 
     def regions(self, predicted):
         """Per lens, the (keep, render) rectangles for ``predicted``; None: the full frame."""
