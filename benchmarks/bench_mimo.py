@@ -102,8 +102,10 @@ def _kernels(enabled: bool):
 def per_update_costs(n: int = 300, repeat: int = 3) -> dict:
     """Per-update us of the tool loop's Python work, compiled kernels vs NumPy reference, in one run (issue 17):
 
-    * ``controller_math``: hbar (no refinement) + J_H + singularity measure + SVD/DLS + filter step;
-    * ``controller_update``: the AdaptiveYoulaController's forced update (the above + ports and state);
+    * ``controller_math``: hbar (no refinement) + J_H + singularity measure + SVD/DLS + filter step, one kernel
+      call each (``controller_math_one_call_us``: the same in the update's one call, ``tool_update_kernel``);
+    * ``controller_update``: the AdaptiveYoulaController's forced update (the above + ports and state;
+      ``controller_update_stepwise_us``: the same without the one-call kernel);
     * ``switch_and_maps``: what a 2 ms update makes the analytic map and the sampled switch do: the
       switch's sample (view margin of the true markers) and its output (the measured features H(q));
     * ``ik_single``: inverse_kinematics with q_prev (Table 3.2 selection), next to py-opw-kinematics'
@@ -142,6 +144,13 @@ def per_update_costs(n: int = 300, repeat: int = 3) -> dict:
 
             math_only()
             out[f"controller_math_{label}_us"] = _cpu_us(math_only, n, repeat)
+            if enabled:  # the same math in the update's one compiled call (what the controller runs)
+                from vsdrake.control.kernels import tool_update_kernel
+
+                args = (f, np.ones(model.n_points), f_des, q_target, x, *dut._fused[0], *dut._fused[1])
+                args = args + (*dut._fused[2], np.zeros(6), False)
+                tool_update_kernel(*args)
+                out["controller_math_one_call_us"] = _cpu_us(lambda: tool_update_kernel(*args), n, repeat)
             ctx = dut.CreateDefaultContext()
             dut.GetInputPort("image_features").FixValue(ctx, f)
             dut.GetInputPort("desired_features").FixValue(ctx, f_des)
@@ -150,6 +159,12 @@ def per_update_costs(n: int = 300, repeat: int = 3) -> dict:
             out[f"controller_update_{label}_us"] = _cpu_us(
                 lambda: dut.CalcForcedDiscreteVariableUpdate(ctx, state), n, repeat
             )
+            if enabled:  # the same update without the one-call kernel (control.kernels.tool_update_kernel)
+                fused, dut._fused = dut._fused, None
+                out["controller_update_stepwise_us"] = _cpu_us(
+                    lambda: dut.CalcForcedDiscreteVariableUpdate(ctx, state), n, repeat
+                )
+                dut._fused = fused
             # the switch and the measured map, as wired in diagrams/tool_system.py (model features)
             b = DiagramBuilder()
             measured = b.AddSystem(CameraAndToolMap(model))
@@ -185,6 +200,7 @@ def per_update_costs(n: int = 300, repeat: int = 3) -> dict:
             out[f"ik_single_qprev_{label}_us"] = _cpu_us(
                 lambda: [inverse_kinematics(X, qp) for X, qp in pairs], 1, repeat
             ) / len(pairs)
+    out.update(python_floors(n, repeat))
     try:
         import py_opw_kinematics as opw
         from scipy.spatial.transform import RigidTransform
@@ -202,6 +218,65 @@ def per_update_costs(n: int = 300, repeat: int = 3) -> dict:
     except ImportError as exc:  # the bench extra is not installed
         out["opw_note"] = f"py-opw-kinematics not importable ({exc})"
     return out
+
+
+def python_floors(n: int = 300, repeat: int = 3) -> dict:
+    """The floor of a Python LeafSystem in the loop, measured like the costs above (CPU us, best of ``repeat``):
+
+    * ``callback_floor_us``: one output evaluation of a LeafSystem whose callback only reads its input and
+      copies it out (Drake -> Python -> Drake), after a new input (so nothing is cached);
+    * ``update_floor_us``: a forced discrete update of a LeafSystem that only reads three inputs and two state
+      groups and writes seven groups, what the controller's update does around its one compiled call.
+
+    The switch + maps path of a 2 ms update makes four such callbacks (the switch's sample, the view margin, the
+    switch's output, the measured map's output); ``switch_and_maps_floor_us`` is four callback floors.
+    """
+    from pydrake.systems.framework import BasicVector, LeafSystem
+
+    class Copy(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self.u = self.DeclareVectorInputPort("u", 6)
+            self.DeclareVectorOutputPort("y", BasicVector(6), lambda c, o: o.SetFromVector(self.u.Eval(c)))
+
+    class Update(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self.ins = [self.DeclareVectorInputPort(f"u{i}", 9) for i in range(3)]
+            self.groups = [self.DeclareDiscreteState(6) for _ in range(7)]
+            self.DeclareForcedDiscreteUpdateEvent(self._update)
+
+        def _update(self, context, state):
+            for p in self.ins:
+                p.Eval(context)
+            a = context.get_discrete_state(self.groups[0]).get_value()
+            context.get_discrete_state(self.groups[1]).get_value()
+            for g in self.groups:
+                state.set_value(g, a)
+
+    copy = Copy()
+    ctx = copy.CreateDefaultContext()
+    values = [np.zeros(6), np.ones(6)]
+    k = [0]
+
+    def fix():
+        k[0] ^= 1
+        copy.u.FixValue(ctx, values[k[0]])
+
+    port = copy.GetOutputPort("y")
+
+    def fix_and_eval():
+        fix()
+        port.Eval(ctx)
+
+    callback = _cpu_us(fix_and_eval, n, repeat) - _cpu_us(fix, n, repeat)
+    upd = Update()
+    uctx = upd.CreateDefaultContext()
+    for p in upd.ins:
+        p.FixValue(uctx, np.zeros(9))
+    state = upd.AllocateDiscreteVariables()
+    update = _cpu_us(lambda: upd.CalcForcedDiscreteVariableUpdate(uctx, state), n, repeat)
+    return {"callback_floor_us": callback, "update_floor_us": update, "switch_and_maps_floor_us": 4 * callback}
 
 
 def jit_warmup_s() -> dict:
@@ -247,6 +322,8 @@ class _Profiler:
         ("vsdrake.systems.maps", "_FeatureMap", "_calc_image_features"),
         ("vsdrake.systems.maps", "_FeatureMap", "_calc_view_margin"),
         ("vsdrake.systems.maps", "_FeatureMap", "_calc_features_valid"),
+        ("vsdrake.systems.maps", "CameraAndToolMap", "_calc_view_margin"),
+        ("vsdrake.systems.inner_loop", "ActuatorModel", "_calc"),
         ("vsdrake.systems.vision", "FeaturesFromImages", "_calc_detection"),
         ("vsdrake.systems.vision", "SupersampledStereoWindows", "_calc_image"),
         ("vsdrake.systems.vision", "WindowedStereoRender", "_calc_image"),
@@ -312,8 +389,11 @@ def scenario_ratio(features: str, duration: float, repeat: int, profile: bool = 
 
         advance = simulation.advance_recorded
 
+        sims = []
+
         def timed_advance(*a, **k):  # count only what runs during the timed advance (wall_time_s)
             prof.seconds.clear()
+            sims.append(a[0])
             return advance(*a, **k)
 
         simulation.advance_recorded = timed_advance
@@ -326,7 +406,39 @@ def scenario_ratio(features: str, duration: float, repeat: int, profile: bool = 
         out["profile_wall_s"] = wall
         out["profile_python_s"] = {k: round(v, 4) for k, v in sorted(prof.seconds.items(), key=lambda kv: -kv[1])}
         out["profile_drake_and_dispatch_s"] = wall - prof.seconds.get("_python_total", 0.0)
+        out.update(_derivative_split(sims[-1], out["profile_drake_and_dispatch_s"]))
     return out
+
+
+def _derivative_split(simulator, drake_s: float, n: int = 300) -> dict:
+    """Split the run's Drake time into the integrator's derivative evaluations (their count times the cost of
+    one at the final state, each after a new continuous state so nothing is cached) and the rest (event
+    dispatch, output and cache bookkeeping, the integrator's own algebra)."""
+    root = simulator.get_system()
+    context = simulator.get_context()
+    integrator = simulator.get_integrator()
+    count = integrator.get_num_derivative_evaluations()
+    x = context.get_continuous_state_vector().CopyToVector()
+    derivatives = root.AllocateTimeDerivatives()
+    xs = [x, x * (1 + 1e-12)]
+    k = [0]
+
+    def set_state():
+        k[0] ^= 1
+        context.SetContinuousState(xs[k[0]])
+
+    def evaluate():
+        set_state()
+        root.CalcTimeDerivatives(context, derivatives)
+
+    one = (_cpu_us(evaluate, n, 3) - _cpu_us(set_state, n, 3)) * 1e-6
+    return {
+        "derivative_evaluations": count,
+        "steps": integrator.get_num_steps_taken(),
+        "derivative_us": one * 1e6,
+        "derivatives_s": count * one,
+        "dispatch_and_rest_s": drake_s - count * one,
+    }
 
 
 def _loop_frame_setup(supersample: int):
@@ -564,6 +676,18 @@ def main(argv=None):
         c, r = pu[f"{key}_compiled_us"], pu[f"{key}_reference_us"]
         goal = f"  goal <= {goals[key]:g} us: {'met' if c <= goals[key] else 'NOT met'}" if key in goals else ""
         print(f"    {key:22s} {c:8.1f}  (reference {r:8.1f}, {r / c:5.1f}x){goal}")
+    print(
+        f"    controller math in the update's one compiled call {pu['controller_math_one_call_us']:8.1f}"
+        f"  goal <= 50 us: {'met' if pu['controller_math_one_call_us'] <= 50 else 'NOT met'}"
+    )
+    print(
+        f"    controller update without the one-call kernel {pu['controller_update_stepwise_us']:8.1f};"
+        f" floor of a Python update with its ports and states {pu['update_floor_us']:.1f}"
+    )
+    print(
+        f"    floor of one Python output callback {pu['callback_floor_us']:.1f}; switch + maps make 4:"
+        f" {pu['switch_and_maps_floor_us']:.1f} us before any arithmetic"
+    )
     if "opw_inverse_single_current_us" in pu:
         o = pu["opw_inverse_single_current_us"]
         c = pu["ik_single_qprev_compiled_us"]
@@ -593,6 +717,12 @@ def main(argv=None):
             print(
                 f"    profile: wall {r['profile_wall_s']:.3f} s, Drake + dispatch {r['profile_drake_and_dispatch_s']:.3f} s,"
                 f" Python {r['profile_python_s']}"
+            )
+        if "derivative_us" in r:
+            print(
+                f"    Drake: {r['derivative_evaluations']} derivative evaluations in {r['steps']} steps x"
+                f" {r['derivative_us']:.1f} us = {r['derivatives_s']:.3f} s; dispatch and the rest"
+                f" {r['dispatch_and_rest_s']:.3f} s"
             )
     if args.json:
         args.json.write_text(json.dumps(res, indent=2))

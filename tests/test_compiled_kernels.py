@@ -196,6 +196,45 @@ def test_controller_updates_match_with_the_kernels_off(tool_model, scene):
     np.testing.assert_allclose(runs[0], runs[1], atol=TOL, rtol=0)
 
 
+@pytest.mark.parametrize(
+    "options",
+    [{}, {"feedback_points": (0, 1)}, {"dls_measure": "features"}, {"limited": True}],
+    ids=["default", "two-markers-fed-back", "features-measure", "limited"],
+)
+def test_one_call_update_equals_the_step_by_step_update(tool_model, scene, options):
+    """tool_update_kernel (one compiled call per update) gives the same bits as the step-by-step compiled path,
+    including updates with a lost marker and with features that cannot be estimated (counted, estimate kept)."""
+    q_target = scene.q_T_target()
+    q = q_target + np.deg2rad([1.0, -0.5, 0.5, 1.0, 0.5, 3.0])
+    bad = h_map(q, tool_model)
+    bad[1] = bad[0] + 5.0  # u_r > u_l: a negative disparity, hbar raises
+    runs, failures = [], []
+    for fused in (True, False):
+        dut = AdaptiveYoulaController(tool_model, q_initial=q_target, **options)
+        assert dut._fused is not None
+        if not fused:
+            dut._fused = None
+        ctx = dut.CreateDefaultContext()
+        dut.GetInputPort("desired_features").FixValue(ctx, h_map(q_target, tool_model))
+        if options.get("limited"):
+            dut.GetInputPort("reference_correction").FixValue(ctx, np.deg2rad([0.1, -0.2, 0.0, 0.05, 0.0, 0.3]))
+        state = dut.AllocateDiscreteVariables()
+        rows = []
+        for k in range(12):  # the tool moving toward the target; a lost marker at 4, bad features at 7
+            valid = np.array([1.0, 0.0 if k == 4 else 1.0, 1.0])
+            f = bad if k == 7 else h_map(q + (q_target - q) * k / 12, tool_model)
+            dut.GetInputPort("features_valid").FixValue(ctx, valid)
+            dut.GetInputPort("image_features").FixValue(ctx, f)
+            ctx.SetTime(0.002 * k)
+            dut.CalcForcedDiscreteVariableUpdate(ctx, state)
+            ctx.SetDiscreteState(state)
+            rows.append(np.concatenate([state.get_vector(i).value() for i in range(state.num_groups())]))
+        runs.append(np.array(rows))
+        failures.append(dut.estimation_failures)
+    np.testing.assert_array_equal(runs[0], runs[1])
+    assert failures == [1, 1]
+
+
 def test_no_numba_environment_variable_selects_the_reference_paths():
     env = dict(os.environ, VSDRAKE_NO_NUMBA="1")
     out = subprocess.run(

@@ -14,8 +14,15 @@ import numpy as np
 
 from vsdrake.jit import njit
 from vsdrake.kinematics import kernels as kk
+from vsdrake.maps import kernels as mk
 
-__all__ = ["smooth_damping_kernel", "dls_gain_kernel", "filter_step_kernel", "features_lost_kernel"]
+__all__ = [
+    "smooth_damping_kernel",
+    "dls_gain_kernel",
+    "filter_step_kernel",
+    "features_lost_kernel",
+    "tool_update_kernel",
+]
 
 
 @njit
@@ -88,3 +95,66 @@ def features_lost_kernel(features, valid):
         if not math.isfinite(v):
             return True
     return False
+
+
+@njit
+def tool_update_kernel(
+    f,
+    valid,
+    desired,
+    q_prev,
+    x,
+    X_TC,
+    X_CT,
+    markers,
+    cam,
+    geo,
+    dh,
+    limits,
+    weights,
+    rank,
+    kinematic,
+    length,
+    lambda_max,
+    delta,
+    sigma_th,
+    sigma_scale,
+    guard,
+    A,
+    B,
+    C,
+    D,
+    correction,
+    has_correction,
+):
+    """One whole update of the tool controller (Fig. 6.3) in one call: the kernels above and in
+    :mod:`vsdrake.maps.kernels`, in the order ``AdaptiveYoulaController`` calls them one by one.
+
+    hbar without refinement (eqs. 3.158-3.164, three markers), J_H (its rows times ``weights``: the fed-back
+    markers), eq. (6.34)'s measure (the arm's singularity measure if ``kinematic``, else J's own), SVD + DLS
+    (eqs. 6.30-6.34) and the filter step. Returns (q_estimate, q_feedback, x+, lost, sigma_min, measure,
+    lambda, status); status 0: done, else the caller runs the step-by-step path (which raises or counts the
+    failed estimate exactly as before). With ``lost`` the estimate is kept and the filter gets zero input.
+    """
+    n = D.shape[0]
+    if features_lost_kernel(f, valid):
+        y, x_next = filter_step_kernel(A, B, C, D, x, np.zeros((n, 1)), np.zeros(1), True, correction, has_correction)
+        return q_prev.copy(), y, x_next, True, 0.0, 0.0, 0.0, 0
+    q_est, status = mk.hbar_kernel(f, q_prev, True, X_TC, markers, cam, geo, limits)
+    if status != 0:
+        return q_prev.copy(), np.zeros(n), x.copy(), False, 0.0, 0.0, 0.0, 1
+    J, ok = mk.h_jacobian_kernel(q_est, geo, dh, X_CT, markers, cam)
+    if not ok:
+        return q_prev.copy(), np.zeros(n), x.copy(), False, 0.0, 0.0, 0.0, 2
+    for i in range(J.shape[0]):
+        for j in range(J.shape[1]):
+            J[i, j] = weights[i] * J[i, j]
+    measure = kk.singularity_measure_kernel(q_est, dh, length) if kinematic else 0.0
+    J_pinv, sigma_min, measure, lam, ok = dls_gain_kernel(
+        J, rank, lambda_max, delta, sigma_th, sigma_scale, kinematic, measure, guard
+    )
+    if not ok:
+        return q_prev.copy(), np.zeros(n), x.copy(), False, 0.0, 0.0, 0.0, 3
+    error = desired - f
+    y, x_next = filter_step_kernel(A, B, C, D, x, J_pinv, error, False, correction, has_correction)
+    return q_est, y, x_next, False, sigma_min, measure, lam, 0

@@ -22,6 +22,8 @@ __all__ = [
     "tool_points_kernel",
     "project_kernel",
     "view_margin_kernel",
+    "tool_features_kernel",
+    "tool_view_margin_kernel",
     "h_jacobian_kernel",
     "hbar_kernel",
     "HBAR_BAD_DISPARITY",
@@ -67,6 +69,21 @@ def project_kernel(p_C, cam):
         out[3 * n + 1] = f_u * (X - half_b) * inv_z + c_u
         out[3 * n + 2] = f_v * Y * inv_z + c_v
     return out
+
+
+@njit
+def tool_features_kernel(q, geo, X_CT, markers, cam):
+    """H(q) with markers behind the camera as NaN (``h_map(..., allow_behind=True)``): tool_points_kernel then
+    project_kernel in one call. Returns (features (3k,), whether q is finite)."""
+    p_C, finite = tool_points_kernel(q, geo, X_CT, markers)
+    return project_kernel(p_C, cam), finite
+
+
+@njit
+def tool_view_margin_kernel(q, geo, X_CT, markers, cam):
+    """:func:`view_margin_kernel` of the tool markers at q in one call; (margin, whether q is finite)."""
+    p_C, finite = tool_points_kernel(q, geo, X_CT, markers)
+    return view_margin_kernel(p_C, cam), finite
 
 
 @njit

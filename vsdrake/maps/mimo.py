@@ -418,9 +418,9 @@ def tool_view_margin(q_T, model: ToolModel) -> float:
     """:meth:`StereoCamera.view_margin` of the tool markers at q_T (px; < 0 when any is out of view)."""
     if jit.ENABLED and _one_pose(q_T):
         geo, _, _, X_CT, _, markers, cam = model.kernel_arrays
-        p_C, finite = kernels.tool_points_kernel(q_T, geo, X_CT, markers)
+        margin, finite = kernels.tool_view_margin_kernel(q_T, geo, X_CT, markers, cam)
         if finite:
-            return kernels.view_margin_kernel(p_C, cam)
+            return margin
     return model.camera.view_margin(tool_points_in_camera(q_T, model))
 
 
@@ -428,9 +428,14 @@ def h_map(q_T, model: ToolModel, *, allow_behind: bool = False) -> np.ndarray:
     """H: q_T -> p_I, the stacked stereo features of the tool markers, shape (..., 3k) (eqs. 3.151-3.154)."""
     if jit.ENABLED and _one_pose(q_T):
         geo, _, _, X_CT, _, markers, cam = model.kernel_arrays
-        p_C, finite = kernels.tool_points_kernel(q_T, geo, X_CT, markers)
-        if finite and (allow_behind or bool(np.all(p_C[:, 2] > 0))):
-            return kernels.project_kernel(p_C, cam)
+        if allow_behind:  # one call (a marker behind the camera is NaN)
+            f, finite = kernels.tool_features_kernel(q_T, geo, X_CT, markers, cam)
+            if finite:
+                return f
+        else:
+            p_C, finite = kernels.tool_points_kernel(q_T, geo, X_CT, markers)
+            if finite and bool(np.all(p_C[:, 2] > 0)):
+                return kernels.project_kernel(p_C, cam)
     p_C = tool_points_in_camera(q_T, model)
     f = model.camera.project(p_C, allow_behind=allow_behind)
     return f.reshape(f.shape[:-2] + (-1,))

@@ -5,12 +5,17 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from vsdrake.control.adaptive import AdaptiveYoulaLaw, check_dls_measure, features_lost
+from vsdrake import jit
+from vsdrake.control.adaptive import FEATURE_GUARD, AdaptiveYoulaLaw, check_dls_measure, features_lost
+from vsdrake.control.kernels import tool_update_kernel
 from vsdrake.errors import InvalidArgumentError, InvalidTypeError
 from vsdrake.kinematics import singularity_measure
 from vsdrake.maps.mimo import ToolModel, VisualModel, h_jacobian, hbar, phi, psi_jacobian
 
 __all__ = ["AdaptiveYoulaController"]
+
+_NO_CORRECTION = np.zeros(6)
+_NO_CORRECTION.flags.writeable = False
 
 
 class AdaptiveYoulaController(LeafSystem):
@@ -77,6 +82,7 @@ class AdaptiveYoulaController(LeafSystem):
     ):
         super().__init__()
         check_dls_measure(dls_measure)
+        self._weights = np.ones(3 * model.n_points)  # the rows of J fed back (1) or not (0)
         if isinstance(model, ToolModel):
             self._rank = model.observable_rank
             self._estimate_fn = lambda f, q_prev: hbar(f, model, q_prev, refine=refine)
@@ -112,6 +118,7 @@ class AdaptiveYoulaController(LeafSystem):
             w = np.zeros(3 * model.n_points)
             for i in self.feedback_points:
                 w[3 * i : 3 * i + 3] = 1.0
+            self._weights = w
             self._jacobian_fn = lambda q: w[:, None] * jacobian(q)
             self._rank = min(
                 self._rank,
@@ -167,12 +174,31 @@ class AdaptiveYoulaController(LeafSystem):
             self.DeclareStateOutputPort(name, self._groups[name])
         #: number of failed estimates (estimate kept from the previous update)
         self.estimation_failures = 0
+        #: the constants of the one-call compiled update (tool_update_kernel), where it applies: the tool
+        #: model with three markers, no refinement, the features' estimate, valid DLS options
+        self._fused = None
+        if (
+            isinstance(model, ToolModel)
+            and model.observable_rank == 6
+            and not refine
+            and estimate == "features"
+            and self.law._kernel_options is not None
+        ):
+            geo, dh, limits, X_CT, X_TC, markers, cam = model.kernel_arrays
+            lam_max, delta, sigma_th, scale = self.law._kernel_options
+            self._fused = (
+                (X_TC, X_CT, markers, cam, geo, dh, limits, self._weights, int(self._rank)),
+                (dls_measure == "kinematic", float(params.L2 + params.L4), lam_max, delta, sigma_th, scale),
+                (FEATURE_GUARD, self.law.A, self.law.B, self.law.C, self.law.D),
+            )
 
     def _update_controller(self, context, discrete_state):
         g = self._groups
         f = self._features_port.Eval(context)
         valid = self._valid_port.Eval(context)
         q_prev = context.get_discrete_state(g["q_estimate"]).get_value()
+        if self._fused is not None and jit.ENABLED and self._update_fused(context, discrete_state, f, valid, q_prev):
+            return
         lost = features_lost(f, valid)
         if self._estimate == "encoders":
             q_est = np.array(self._q_port.Eval(context), float)
@@ -207,6 +233,36 @@ class AdaptiveYoulaController(LeafSystem):
         discrete_state.set_value(g["q_feedback"], y)
         discrete_state.set_value(g["q_estimate"], q_est)
         discrete_state.set_value(g["features_lost"], [float(lost)])
+
+    def _update_fused(self, context, discrete_state, f, valid, q_prev) -> bool:
+        """The update in one compiled call (control.kernels.tool_update_kernel: the same kernels in the same
+        order as the step-by-step path below, so the same numbers); False where that kernel declines."""
+        g = self._groups
+        maps, dls, law = self._fused
+        x = context.get_discrete_state(g["filter"]).get_value()
+        has = self._limited
+        correction = np.asarray(self._correction_port.Eval(context), float) if has else _NO_CORRECTION
+        if not (f.dtype == valid.dtype == q_prev.dtype == x.dtype == np.float64 and f.shape == (maps[2].size,)):
+            return False
+        q_est, y, x_next, lost, sigma_min, measure, lam, status = tool_update_kernel(
+            f, valid, self._desired_port.Eval(context), q_prev, x, *maps, *dls, *law, correction, has
+        )
+        if status != 0:
+            return False
+        if has:
+            y_prev = context.get_discrete_state(g["q_feedback"]).get_value()
+            discrete_state.set_value(
+                g["feedback_segment"], np.r_[y_prev, (y - y_prev) / self.period, context.get_time()]
+            )
+        if not lost:
+            discrete_state.set_value(g["sigma_min"], [sigma_min])
+            discrete_state.set_value(g["damping"], [lam])
+            discrete_state.set_value(g["singularity_measure"], [measure])
+        discrete_state.set_value(g["filter"], x_next)
+        discrete_state.set_value(g["q_feedback"], y)
+        discrete_state.set_value(g["q_estimate"], q_est)
+        discrete_state.set_value(g["features_lost"], [float(lost)])
+        return True
 
     def _calc_ramped_feedback(self, context, output):
         seg = context.get_discrete_state(self._groups["feedback_segment"]).get_value()

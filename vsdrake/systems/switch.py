@@ -215,9 +215,13 @@ class BumplessSwitch(LeafSystem):
         self._switch(context, state, np.asarray(self._offset(context)))
 
     def _on_sample(self, context, state):
-        o = np.asarray(self._offset(context))
-        if not (self._switch_witness(context) >= 0 and self._switch(context, state, o)):
-            self._set_offset(state, self._decay * o)
+        # The sampled realisation's states are both discrete: read them once (this runs at every sample).
+        xd = context.get_discrete_state()
+        o = xd.get_value(self._offset_index)
+        m = self._margin_port.Eval(context)[0]
+        due = (m if xd.get_value(self._active_index)[0] == ESTIMATED else -m) >= 0  # _switch_witness >= 0
+        if not (due and self._switch(context, state, np.asarray(o))):
+            state.set_value(self._offset_index, self._decay * o)
 
     # --- dynamics and outputs ----------------------------------------------------
     def DoCalcTimeDerivatives(self, context, derivatives):
@@ -226,7 +230,12 @@ class BumplessSwitch(LeafSystem):
             derivatives.get_mutable_vector().SetFromVector(-o / self.time_constant)
 
     def _calc_image_features(self, context, output):
-        output.SetFromVector(self._source(context, self._active(context)) + self._offset(context))
+        if self.period is None:
+            output.SetFromVector(self._source(context, self._active(context)) + self._offset(context))
+            return
+        xd = context.get_discrete_state()  # sampled: the same sum, with the two states read at once
+        port = self._meas_port if xd.get_value(self._active_index)[0] == MEASURED else self._est_port
+        output.SetFromVector(port.Eval(context) + xd.get_value(self._offset_index))
 
     def _calc_transfer_offset(self, context, output):
         output.SetFromVector(self._offset(context))
