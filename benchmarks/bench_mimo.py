@@ -103,7 +103,7 @@ def per_update_costs(n: int = 300, repeat: int = 3) -> dict:
     """Per-update us of the tool loop's Python work, compiled kernels vs NumPy reference, in one run (issue 17):
 
     * ``controller_math``: hbar (no refinement) + J_H + singularity measure + SVD/DLS + filter step, one kernel
-      call each (``controller_math_one_call_us``: the same in the update's one call, ``tool_update_kernel``);
+      call each (``controller_math_one_call_us``: the same in the update's one call, ``controller_update_kernel``);
     * ``controller_update``: the AdaptiveYoulaController's forced update (the above + ports and state;
       ``controller_update_stepwise_us``: the same without the one-call kernel);
     * ``switch_and_maps``: what a 2 ms update makes the analytic map and the sampled switch do: the
@@ -145,12 +145,13 @@ def per_update_costs(n: int = 300, repeat: int = 3) -> dict:
             math_only()
             out[f"controller_math_{label}_us"] = _cpu_us(math_only, n, repeat)
             if enabled:  # the same math in the update's one compiled call (what the controller runs)
-                from vsdrake.control.kernels import tool_update_kernel
+                from vsdrake.control.kernels import controller_update_kernel
 
-                args = (f, np.ones(model.n_points), f_des, q_target, x, *dut._fused[0], *dut._fused[1])
+                visual, *arrays = dut._fused[0]
+                args = (visual, f, np.ones(model.n_points), f_des, q_target, x, *arrays, *dut._fused[1])
                 args = args + (*dut._fused[2], np.zeros(6), False)
-                tool_update_kernel(*args)
-                out["controller_math_one_call_us"] = _cpu_us(lambda: tool_update_kernel(*args), n, repeat)
+                controller_update_kernel(*args)
+                out["controller_math_one_call_us"] = _cpu_us(lambda: controller_update_kernel(*args), n, repeat)
             ctx = dut.CreateDefaultContext()
             dut.GetInputPort("image_features").FixValue(ctx, f)
             dut.GetInputPort("desired_features").FixValue(ctx, f_des)
@@ -159,7 +160,7 @@ def per_update_costs(n: int = 300, repeat: int = 3) -> dict:
             out[f"controller_update_{label}_us"] = _cpu_us(
                 lambda: dut.CalcForcedDiscreteVariableUpdate(ctx, state), n, repeat
             )
-            if enabled:  # the same update without the one-call kernel (control.kernels.tool_update_kernel)
+            if enabled:  # the same update without the one-call kernel (control.kernels.controller_update_kernel)
                 fused, dut._fused = dut._fused, None
                 out["controller_update_stepwise_us"] = _cpu_us(
                     lambda: dut.CalcForcedDiscreteVariableUpdate(ctx, state), n, repeat

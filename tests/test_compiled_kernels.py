@@ -25,7 +25,20 @@ from vsdrake.kinematics import (
 )
 from vsdrake.kinematics import kernels as kk
 from vsdrake.kinematics.ik import _inverse_kinematics_reference
-from vsdrake.maps.mimo import ToolModel, h_jacobian, h_map, hbar, tool_points_in_camera, tool_view_margin
+from vsdrake.camera.stereo import PointBehindCameraError
+from vsdrake.maps.mimo import (
+    ToolModel,
+    VisualModel,
+    h_jacobian,
+    h_map,
+    hbar,
+    phi,
+    points_in_camera_visual,
+    psi,
+    psi_jacobian,
+    tool_points_in_camera,
+    tool_view_margin,
+)
 from vsdrake.models.scene import load_scene
 from vsdrake.systems.adaptive import AdaptiveYoulaController
 
@@ -42,6 +55,11 @@ def scene():
 @pytest.fixture(scope="module")
 def tool_model(scene):
     return ToolModel.from_scene(scene)
+
+
+@pytest.fixture(scope="module")
+def visual_model(scene):
+    return VisualModel.from_scene(scene)
 
 
 def _reference(fn, *args, **kwargs):
@@ -134,6 +152,41 @@ def test_hbar_matches_the_reference_and_inverts_h(tool_model, scene):
                 np.testing.assert_allclose(fast, q, atol=1e-8)
 
 
+def test_visual_maps_and_phi_match_the_reference(visual_model, scene):
+    assert visual_model.compiled
+    rng = np.random.default_rng(11)
+    q_V = scene.q_V_nominal()
+    for _ in range(50):
+        q = q_V + rng.normal(0, 0.1, 6)
+        for fn, kw in (
+            (psi, {"allow_behind": True}),
+            (psi_jacobian, {}),
+            (points_in_camera_visual, {}),
+        ):
+            np.testing.assert_allclose(fn(q, visual_model, **kw), _reference(fn, q, visual_model, **kw), atol=TOL, rtol=0)
+        f = psi(q, visual_model)
+        for prior in (None, q + rng.normal(0, 0.02, 6)):
+            fast = phi(f, visual_model, prior, refine=False)
+            np.testing.assert_allclose(fast, _reference(phi, f, visual_model, prior, refine=False), atol=TOL, rtol=0)
+            if prior is not None:
+                np.testing.assert_allclose(fast, q, atol=1e-8)  # phi inverts Psi
+
+
+def test_visual_bad_inputs_still_raise_the_specific_errors(visual_model, scene):
+    q_V = scene.q_V_nominal()
+    f = psi(q_V, visual_model)
+    bad = f.copy()
+    bad[1] = bad[0] + 1.0  # negative disparity
+    with pytest.raises(ValueError, match="disparity"):
+        phi(bad, visual_model, q_V, refine=False)
+    away = q_V + np.array([np.pi, 0, 0, 0, 0, 0])  # the camera turned away from R1..R3
+    assert np.isnan(psi(away, visual_model, allow_behind=True)).any()
+    with pytest.raises(PointBehindCameraError):
+        psi(away, visual_model)
+    with pytest.raises(PointBehindCameraError):
+        psi_jacobian(away, visual_model)
+
+
 def test_bad_inputs_still_raise_the_specific_errors(tool_model, scene):
     f = h_map(scene.q_T_target(), tool_model)
     bad = f.copy()
@@ -196,33 +249,35 @@ def test_controller_updates_match_with_the_kernels_off(tool_model, scene):
     np.testing.assert_allclose(runs[0], runs[1], atol=TOL, rtol=0)
 
 
+@pytest.mark.parametrize("which", ["tool", "visual"])
 @pytest.mark.parametrize(
     "options",
     [{}, {"feedback_points": (0, 1)}, {"dls_measure": "features"}, {"limited": True}],
     ids=["default", "two-markers-fed-back", "features-measure", "limited"],
 )
-def test_one_call_update_equals_the_step_by_step_update(tool_model, scene, options):
-    """tool_update_kernel (one compiled call per update) gives the same bits as the step-by-step compiled path,
+def test_one_call_update_equals_the_step_by_step_update(tool_model, visual_model, scene, options, which):
+    """controller_update_kernel (one compiled call per update) gives the same bits as the step-by-step compiled path,
     including updates with a lost marker and with features that cannot be estimated (counted, estimate kept)."""
-    q_target = scene.q_T_target()
+    model, fmap = (tool_model, h_map) if which == "tool" else (visual_model, psi)
+    q_target = scene.q_T_target() if which == "tool" else scene.q_V_nominal()
     q = q_target + np.deg2rad([1.0, -0.5, 0.5, 1.0, 0.5, 3.0])
-    bad = h_map(q, tool_model)
-    bad[1] = bad[0] + 5.0  # u_r > u_l: a negative disparity, hbar raises
+    bad = fmap(q, model)
+    bad[1] = bad[0] + 5.0  # u_r > u_l: a negative disparity, the estimate raises
     runs, failures = [], []
     for fused in (True, False):
-        dut = AdaptiveYoulaController(tool_model, q_initial=q_target, **options)
+        dut = AdaptiveYoulaController(model, q_initial=q_target, **options)
         assert dut._fused is not None
         if not fused:
             dut._fused = None
         ctx = dut.CreateDefaultContext()
-        dut.GetInputPort("desired_features").FixValue(ctx, h_map(q_target, tool_model))
+        dut.GetInputPort("desired_features").FixValue(ctx, fmap(q_target, model))
         if options.get("limited"):
             dut.GetInputPort("reference_correction").FixValue(ctx, np.deg2rad([0.1, -0.2, 0.0, 0.05, 0.0, 0.3]))
         state = dut.AllocateDiscreteVariables()
         rows = []
         for k in range(12):  # the tool moving toward the target; a lost marker at 4, bad features at 7
             valid = np.array([1.0, 0.0 if k == 4 else 1.0, 1.0])
-            f = bad if k == 7 else h_map(q + (q_target - q) * k / 12, tool_model)
+            f = bad if k == 7 else fmap(q + (q_target - q) * k / 12, model)
             dut.GetInputPort("features_valid").FixValue(ctx, valid)
             dut.GetInputPort("image_features").FixValue(ctx, f)
             ctx.SetTime(0.002 * k)

@@ -21,7 +21,7 @@ __all__ = [
     "dls_gain_kernel",
     "filter_step_kernel",
     "features_lost_kernel",
-    "tool_update_kernel",
+    "controller_update_kernel",
 ]
 
 
@@ -98,15 +98,16 @@ def features_lost_kernel(features, valid):
 
 
 @njit
-def tool_update_kernel(
+def controller_update_kernel(
+    visual,
     f,
     valid,
     desired,
     q_prev,
     x,
-    X_TC,
-    X_CT,
-    markers,
+    X_estimate,
+    X_jacobian,
+    points,
     cam,
     geo,
     dh,
@@ -127,23 +128,31 @@ def tool_update_kernel(
     correction,
     has_correction,
 ):
-    """One whole update of the tool controller (Fig. 6.3) in one call: the kernels above and in
+    """One whole update of the adaptive controller (Figs. 6.3 / 6.7) in one call: the kernels above and in
     :mod:`vsdrake.maps.kernels`, in the order ``AdaptiveYoulaController`` calls them one by one.
 
-    hbar without refinement (eqs. 3.158-3.164, three markers), J_H (its rows times ``weights``: the fed-back
-    markers), eq. (6.34)'s measure (the arm's singularity measure if ``kinematic``, else J's own), SVD + DLS
-    (eqs. 6.30-6.34) and the filter step. Returns (q_estimate, q_feedback, x+, lost, sigma_min, measure,
-    lambda, status); status 0: done, else the caller runs the step-by-step path (which raises or counts the
-    failed estimate exactly as before). With ``lost`` the estimate is kept and the filter gets zero input.
+    The estimate without refinement: hbar (eqs. 3.158-3.164; ``X_estimate`` = X_TC, ``points`` the tool markers)
+    or, with ``visual``, phi (eqs. 3.134-3.140; X_CE, R1..R3); the Jacobian J_H (``X_jacobian`` = X_CT) or J_Psi
+    (X_EC), its rows times ``weights`` (the fed-back markers); eq. (6.34)'s measure (the arm's singularity measure
+    if ``kinematic``, else J's own); SVD + DLS (eqs. 6.30-6.34) and the filter step. Returns (q_estimate,
+    q_feedback, x+, lost, sigma_min, measure, lambda, status); status 0: done, else the caller runs the
+    step-by-step path (which raises or counts the failed estimate exactly as before). With ``lost`` the estimate
+    is kept and the filter gets zero input.
     """
     n = D.shape[0]
     if features_lost_kernel(f, valid):
         y, x_next = filter_step_kernel(A, B, C, D, x, np.zeros((n, 1)), np.zeros(1), True, correction, has_correction)
         return q_prev.copy(), y, x_next, True, 0.0, 0.0, 0.0, 0
-    q_est, status = mk.hbar_kernel(f, q_prev, True, X_TC, markers, cam, geo, limits)
+    if visual:
+        q_est, status = mk.phi_kernel(f, q_prev, True, X_estimate, points, cam, geo, limits)
+    else:
+        q_est, status = mk.hbar_kernel(f, q_prev, True, X_estimate, points, cam, geo, limits)
     if status != 0:
         return q_prev.copy(), np.zeros(n), x.copy(), False, 0.0, 0.0, 0.0, 1
-    J, ok = mk.h_jacobian_kernel(q_est, geo, dh, X_CT, markers, cam)
+    if visual:
+        J, ok = mk.psi_jacobian_kernel(q_est, geo, dh, X_jacobian, points, cam)
+    else:
+        J, ok = mk.h_jacobian_kernel(q_est, geo, dh, X_jacobian, points, cam)
     if not ok:
         return q_prev.copy(), np.zeros(n), x.copy(), False, 0.0, 0.0, 0.0, 2
     for i in range(J.shape[0]):

@@ -149,6 +149,22 @@ class VisualModel:
     def n_points(self) -> int:
         return int(np.asarray(self.p_VR).shape[0])
 
+    @cached_property
+    def kernel_arrays(self):
+        """(geo, dh, limits, X_EC, X_CE, p_VR, cam): the constants the compiled maps read (maps.kernels)."""
+        geo, dh, limits = robot_arrays(self.params)
+        X_EC = np.ascontiguousarray(np.asarray(self.X_EC, float))
+        X_CE = np.ascontiguousarray(_inv(X_EC))
+        p_VR = np.ascontiguousarray(np.asarray(self.p_VR, float))
+        for a in (X_EC, X_CE, p_VR):
+            a.flags.writeable = False
+        return geo, dh, limits, X_EC, X_CE, p_VR, kernels.camera_array(self.camera)
+
+    @property
+    def compiled(self) -> bool:
+        """The compiled maps apply: numba on, the reference scene's three markers, the physical projection."""
+        return jit.ENABLED and not self.literal_projection and self.n_points == 3
+
 
 def camera_pose(q_V, model: VisualModel) -> np.ndarray:
     """X_VC(q_V) = X_VE(q_V) X_EC, shape (..., 4, 4)."""
@@ -157,12 +173,22 @@ def camera_pose(q_V, model: VisualModel) -> np.ndarray:
 
 def points_in_camera_visual(q_V, model: VisualModel) -> np.ndarray:
     """P_R^{Vc} of eqs. (3.121)-(3.123), shape (..., n, 3)."""
+    if model.compiled and _one_pose(q_V):
+        geo, _, _, X_EC, _, p_VR, _ = model.kernel_arrays
+        p_C, finite = kernels.visual_points_kernel(q_V, geo, X_EC, p_VR)
+        if finite:
+            return p_C
     X_CV = _inv(camera_pose(q_V, model))
     return np.einsum("...ij,nj->...ni", X_CV[..., :3, :3], np.asarray(model.p_VR)) + X_CV[..., None, :3, 3]
 
 
 def psi(q_V, model: VisualModel, *, allow_behind: bool = False) -> np.ndarray:
     """Psi: q_V -> p_R, the stacked stereo features of R1..R3, shape (..., 9) (eqs. 3.125-3.129)."""
+    if model.compiled and _one_pose(q_V):
+        geo, _, _, X_EC, _, p_VR, cam = model.kernel_arrays
+        f, finite = kernels.psi_kernel(q_V, geo, X_EC, p_VR, cam)
+        if finite and (allow_behind or not np.isnan(f).any()):
+            return f
     p_C = points_in_camera_visual(q_V, model)
     f = (
         model.camera.project_literal(p_C)
@@ -174,6 +200,11 @@ def psi(q_V, model: VisualModel, *, allow_behind: bool = False) -> np.ndarray:
 
 def psi_jacobian(q_V, model: VisualModel) -> np.ndarray:
     """J_Psi = dPsi/dq_V, shape (..., 9, 6)."""
+    if model.compiled and _one_pose(q_V):
+        geo, dh, _, X_EC, _, p_VR, cam = model.kernel_arrays
+        J, ok = kernels.psi_jacobian_kernel(q_V, geo, dh, X_EC, p_VR, cam)
+        if ok:
+            return J
     q_V = validate_q(q_V)
     X_VE = forward_kinematics(q_V, model.params)
     J = geometric_jacobian(q_V, model.params)
@@ -288,6 +319,16 @@ def phi(features, model: VisualModel, q_prev=None, *, refine: bool = True, itera
     ------
     FeatureError, InvalidDisparityError, UnreachablePoseError
     """
+    if not refine and model.compiled:
+        f = features
+        if type(f) is np.ndarray and f.shape == (3 * model.n_points,) and f.dtype == np.float64:
+            if q_prev is None or _one_pose(q_prev):
+                geo, _, limits, _, X_CE, p_VR, cam = model.kernel_arrays
+                q, status = kernels.phi_kernel(
+                    f, _NO_PRIOR if q_prev is None else q_prev, q_prev is not None, X_CE, p_VR, cam, geo, limits
+                )
+                if status == 0:
+                    return q
     f = _features(features, model.n_points).ravel()
     X_VC, _ = camera_pose_from_features(f, model)
     X_VE = X_VC @ _inv(model.X_EC)
@@ -538,7 +579,7 @@ def hbar(features, model: ToolModel, q_prior=None, *, refine: bool = True, itera
     ------
     FeatureError, InvalidDisparityError, UnreachablePoseError
     """
-    if jit.ENABLED and not refine and model.observable_rank == 6:
+    if jit.ENABLED and not refine and model.observable_rank == 6 and model.n_points == 3:
         f = features
         if type(f) is np.ndarray and f.shape == (3 * model.n_points,) and f.dtype == np.float64:
             if q_prior is None or _one_pose(q_prior):

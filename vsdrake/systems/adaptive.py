@@ -7,7 +7,7 @@ from pydrake.systems.framework import LeafSystem
 
 from vsdrake import jit
 from vsdrake.control.adaptive import FEATURE_GUARD, AdaptiveYoulaLaw, check_dls_measure, features_lost
-from vsdrake.control.kernels import tool_update_kernel
+from vsdrake.control.kernels import controller_update_kernel
 from vsdrake.errors import InvalidArgumentError, InvalidTypeError
 from vsdrake.kinematics import singularity_measure
 from vsdrake.maps.mimo import ToolModel, VisualModel, h_jacobian, hbar, phi, psi_jacobian
@@ -174,20 +174,23 @@ class AdaptiveYoulaController(LeafSystem):
             self.DeclareStateOutputPort(name, self._groups[name])
         #: number of failed estimates (estimate kept from the previous update)
         self.estimation_failures = 0
-        #: the constants of the one-call compiled update (tool_update_kernel), where it applies: the tool
-        #: model with three markers, no refinement, the features' estimate, valid DLS options
+        #: the constants of the one-call compiled update (controller_update_kernel), where it applies: three
+        #: markers, the physical projection, no refinement, the features' estimate, valid DLS options
         self._fused = None
+        tool = isinstance(model, ToolModel)
         if (
-            isinstance(model, ToolModel)
-            and model.observable_rank == 6
+            model.n_points == 3
+            and (model.observable_rank == 6 if tool else not model.literal_projection)
             and not refine
             and estimate == "features"
             and self.law._kernel_options is not None
         ):
-            geo, dh, limits, X_CT, X_TC, markers, cam = model.kernel_arrays
+            geo, dh, limits, X_a, X_b, points, cam = model.kernel_arrays
+            # the tool's arrays are (..., X_CT, X_TC, ...), the visual's (..., X_EC, X_CE, ...): the estimate
+            # reads X_TC / X_CE, the Jacobian X_CT / X_EC
             lam_max, delta, sigma_th, scale = self.law._kernel_options
             self._fused = (
-                (X_TC, X_CT, markers, cam, geo, dh, limits, self._weights, int(self._rank)),
+                (not tool, X_b, X_a, points, cam, geo, dh, limits, self._weights, int(self._rank)),
                 (dls_measure == "kinematic", float(params.L2 + params.L4), lam_max, delta, sigma_th, scale),
                 (FEATURE_GUARD, self.law.A, self.law.B, self.law.C, self.law.D),
             )
@@ -235,17 +238,18 @@ class AdaptiveYoulaController(LeafSystem):
         discrete_state.set_value(g["features_lost"], [float(lost)])
 
     def _update_fused(self, context, discrete_state, f, valid, q_prev) -> bool:
-        """The update in one compiled call (control.kernels.tool_update_kernel: the same kernels in the same
+        """The update in one compiled call (control.kernels.controller_update_kernel: the same kernels in the same
         order as the step-by-step path below, so the same numbers); False where that kernel declines."""
         g = self._groups
         maps, dls, law = self._fused
         x = context.get_discrete_state(g["filter"]).get_value()
         has = self._limited
         correction = np.asarray(self._correction_port.Eval(context), float) if has else _NO_CORRECTION
-        if not (f.dtype == valid.dtype == q_prev.dtype == x.dtype == np.float64 and f.shape == (maps[2].size,)):
+        if not (f.dtype == valid.dtype == q_prev.dtype == x.dtype == np.float64 and f.shape == (maps[3].size,)):
             return False
-        q_est, y, x_next, lost, sigma_min, measure, lam, status = tool_update_kernel(
-            f, valid, self._desired_port.Eval(context), q_prev, x, *maps, *dls, *law, correction, has
+        visual, *arrays = maps
+        q_est, y, x_next, lost, sigma_min, measure, lam, status = controller_update_kernel(
+            visual, f, valid, self._desired_port.Eval(context), q_prev, x, *arrays, *dls, *law, correction, has
         )
         if status != 0:
             return False
