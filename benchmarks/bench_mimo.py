@@ -4,7 +4,7 @@ Measured side by side in one run:
 
 * ``AdaptiveYoulaController`` update (us): the 6x6 tool case (hbar + J_H + SVD/DLS + filter)
   and the 9x6 visual case (phi + J_Psi + ...), with the estimate, Jacobian and law timed apart;
-* ``tool-scenario-1`` sim time / wall time in model mode (the default 2 ms controller, and a
+* ``tool-scenario-1`` and ``visual-scenario-1`` sim time / wall time in model mode (the default 2 ms controller, and a
   100 Hz controller + camera, the ZED 2's fastest frame rate), and in rendered mode at 960 x 540
   (60 fps frames, the ZED 2 at HD720);
 * where the time goes: Python time inside each LeafSystem callback, the rest is Drake (C++
@@ -369,13 +369,15 @@ class _Profiler:
             setattr(cls, meth, f)
 
 
-def scenario_ratio(features: str, duration: float, repeat: int, profile: bool = False, **overrides) -> dict:
-    """Best-of-``repeat`` sim/wall of tool-scenario-1 (run(): diagram + loggers + metrics, simulation timed)."""
+def scenario_ratio(
+    features: str, duration: float, repeat: int, profile: bool = False, name: str = "tool-scenario-1", **overrides
+) -> dict:
+    """Best-of-``repeat`` sim/wall of ``name`` (run(): diagram + loggers + metrics, simulation timed)."""
     from vsdrake.scenarios.mimo import run
 
     best = None
     for _ in range(repeat):
-        m = run("tool-scenario-1", duration=duration, features=features, **overrides)
+        m = run(name, duration=duration, features=features, **overrides)
         if best is None or m["wall_time_s"] < best["wall_time_s"]:
             best = m
     out = {
@@ -400,7 +402,7 @@ def scenario_ratio(features: str, duration: float, repeat: int, profile: bool = 
         simulation.advance_recorded = timed_advance
         try:
             with _Profiler() as prof:
-                m = run("tool-scenario-1", duration=duration, features=features, **overrides)
+                m = run(name, duration=duration, features=features, **overrides)
         finally:
             simulation.advance_recorded = advance
         wall = m["wall_time_s"]
@@ -661,6 +663,11 @@ def main(argv=None):
     with _kernels(False):  # the NumPy reference paths (the code before issue 17), same run
         res["tool_scenario_1_model_2ms_reference"] = scenario_ratio("model", args.duration, args.repeat, profile=True)
     res["tool_scenario_1_model_2ms"] = scenario_ratio("model", args.duration, args.repeat, profile=True)
+    with _kernels(False):
+        res["visual_scenario_1_model_2ms_reference"] = scenario_ratio(
+            "model", args.duration, args.repeat, name="visual-scenario-1"
+        )
+    res["visual_scenario_1_model_2ms"] = scenario_ratio("model", args.duration, args.repeat, name="visual-scenario-1")
     res["tool_scenario_1_model_100Hz"] = scenario_ratio(
         "model", args.duration, args.repeat, controller_period=0.01, camera_fps=100.0
     )
@@ -704,6 +711,8 @@ def main(argv=None):
     for k in (
         "tool_scenario_1_model_2ms_reference",
         "tool_scenario_1_model_2ms",
+        "visual_scenario_1_model_2ms_reference",
+        "visual_scenario_1_model_2ms",
         "tool_scenario_1_model_100Hz",
         "tool_scenario_1_rendered_960x540_60fps",
     ):

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from vsdrake import jit
+from vsdrake.camera.stereo import PointBehindCameraError
 from vsdrake.control.adaptive import AdaptiveYoulaLaw, dls_inverse, features_lost
 from vsdrake.kinematics import (
     IRB4600,
@@ -25,7 +26,6 @@ from vsdrake.kinematics import (
 )
 from vsdrake.kinematics import kernels as kk
 from vsdrake.kinematics.ik import _inverse_kinematics_reference
-from vsdrake.camera.stereo import PointBehindCameraError
 from vsdrake.maps.mimo import (
     ToolModel,
     VisualModel,
@@ -163,7 +163,9 @@ def test_visual_maps_and_phi_match_the_reference(visual_model, scene):
             (psi_jacobian, {}),
             (points_in_camera_visual, {}),
         ):
-            np.testing.assert_allclose(fn(q, visual_model, **kw), _reference(fn, q, visual_model, **kw), atol=TOL, rtol=0)
+            np.testing.assert_allclose(
+                fn(q, visual_model, **kw), _reference(fn, q, visual_model, **kw), atol=TOL, rtol=0
+            )
         f = psi(q, visual_model)
         for prior in (None, q + rng.normal(0, 0.02, 6)):
             fast = phi(f, visual_model, prior, refine=False)
