@@ -294,7 +294,8 @@ def _configure_run(p: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="override a scenario field, e.g. --set controller_mass_scale=0.8",
+        help="override a scenario field, or an entry of one as the sweeps name it, e.g. --set zeta=1.2, "
+        "--set plant_camera_robot_scale.L4=0.6, --set d_q_deg[1]=0.5",
     )
     p.add_argument(
         "--check",
@@ -316,7 +317,9 @@ def _configure_run(p: argparse.ArgumentParser) -> None:
 def scenario_options(args) -> dict:
     """The scenario options of ``vsdrake run``'s flags: ``--scenario-file``, overridden by ``--set`` and the shorthand
     flags (a shorthand and a ``--set`` of the same option must agree); a shorthand the scenario does not take is
-    refused by its flag's name."""
+    refused by its flag's name. A ``--set`` option path (``plant_camera_robot_scale.L4=0.6``) is set into its
+    option (:meth:`~vsdrake.scenarios.base.Scenario.resolve`, the sweeps' resolution), so the result holds plain
+    options only."""
     from_file = {}
     if args.scenario_file is not None:
         path = Path(args.scenario_file)
@@ -355,7 +358,8 @@ def scenario_options(args) -> dict:
                 f"{key}: {short_repr(from_file[key])}",
                 file=sys.stderr,
             )
-    return {**from_file, **options}
+    # option paths (plant_camera_robot_scale.L4=0.6) set into their options, as a sweep does
+    return get_scenario(args.name).resolve({**from_file, **options})
 
 
 def check_video(video, scenario) -> None:

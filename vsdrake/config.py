@@ -10,10 +10,16 @@ Every YAML text vsdrake reads (scene, scenario and sweep files, ``--set`` values
 nodes once its aliases are expanded, no recursive alias: a "billion laughs" is refused before it is built),
 with YAML 1.2's floats (``1e-9`` is a number, not YAML 1.1's string). Numbers must be finite, and the
 options named in :data:`vsdrake.bounds.OPTION_BOUNDS` must lie within their bounds.
+
+An option *path* names an option (``zeta``), an entry of a mapping option (``plant_tool_robot_scale.L2``,
+``scene.camera.position``) or an element of a list option (``d_q_deg[1]``): :func:`parse_option_path` reads it
+and :func:`apply_option_paths` sets it onto a run's options. The sweeps' parameter names and ``vsdrake run
+--set`` keys are both option paths, resolved here (one parser, one set of messages).
 """
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 import re
@@ -32,10 +38,12 @@ __all__ = [
     "MAX_YAML_BYTES",
     "MAX_YAML_NODES",
     "OutOfBoundsError",
+    "apply_option_paths",
     "check_choice",
     "convert_value",
     "from_dict",
     "load_yaml",
+    "parse_option_path",
     "parse_yaml",
     "read_yaml_file",
     "short_repr",
@@ -280,3 +288,64 @@ def load_yaml(cls, path):
         return from_dict(cls, data)
     except ConfigError as e:
         raise ConfigError(f"{path}: {e}") from e
+
+
+# -- option paths: option(.key | [index])* ---------------------------------------------------------------------
+_PATH_RE = re.compile(r"^[A-Za-z_]\w*(\.[A-Za-z_]\w*|\[\d+\])*$")
+_TOKEN_RE = re.compile(r"\.([A-Za-z_]\w*)|\[(\d+)\]")
+
+
+def parse_option_path(path, what: str = "parameter name") -> tuple[str, list]:
+    """``"scene.camera.position[2]"`` -> ("scene", ["camera", "position", 2]); ``what`` names the path in the error
+    (e.g. "parameter name" in a sweep file, "--set key" on the command line)."""
+    if not isinstance(path, str) or not _PATH_RE.match(path):
+        raise ConfigError(
+            f"{what} {short_repr(path)} is not option(.key | [index])*, e.g. zeta, plant_tool_robot_scale.L2, "
+            "d_q_deg[1]"
+        )
+    root = re.match(r"[A-Za-z_]\w*", path).group(0)
+    rest = [m.group(1) if m.group(1) is not None else int(m.group(2)) for m in _TOKEN_RE.finditer(path[len(root) :])]
+    return root, rest
+
+
+def _set_nested(container, steps: list, value, where: str):
+    node = container
+    for i, step in enumerate(steps):
+        last = i == len(steps) - 1
+        if isinstance(step, int):
+            if not isinstance(node, list):
+                raise ConfigError(f"{where}: [{step}] indexes a {type(node).__name__}, not a list")
+            if not 0 <= step < len(node):
+                raise ConfigError(f"{where}: index {step} is out of range for a list of {len(node)}")
+        else:
+            if node is None:
+                raise ConfigError(f"{where}: .{step} reaches into an option that is None")
+            if not isinstance(node, dict):
+                raise ConfigError(f"{where}: .{step} reaches into a {type(node).__name__}, not a mapping")
+        if last:
+            node[step] = value
+        else:
+            if isinstance(step, str) and step not in node:
+                node[step] = {}
+            node = node[step]
+
+
+def apply_option_paths(options: dict, values: dict, default, where) -> dict:
+    """A deep copy of plain ``options`` with ``values`` ({option path: value}) set in order.
+
+    A path into an option that ``options`` does not give starts from ``default(root, options_so_far)``, the
+    option's plain current value (None: an empty mapping); ``where(path)`` labels the errors. What the path
+    reaches is the scenario's to check (e.g. ``plant_tool_robot_scale.L9``: the run's configuration lists the
+    valid lengths).
+    """
+    out = copy.deepcopy(options)
+    for path, value in values.items():
+        root, steps = parse_option_path(path)
+        if not steps:
+            out[root] = value
+            continue
+        if root not in out:
+            start = default(root, out)
+            out[root] = {} if start is None else start
+        _set_nested(out, [root, *steps], value, where(path))
+    return out

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar
 
-from vsdrake.config import ConfigError, from_dict
+from vsdrake.config import ConfigError, apply_option_paths, from_dict, parse_option_path
 from vsdrake.errors import InvalidArgumentError
 from vsdrake.plain import to_plain
 
@@ -216,9 +216,36 @@ class Scenario(ABC):
     def option_names(self) -> list[str]:
         return sorted(self.options())
 
-    def merged(self, overrides: dict | None = None) -> dict:
-        """The defaults with ``overrides`` applied (an exclusive group's override replaces its default)."""
+    def resolve(self, overrides: dict | None = None) -> dict:
+        """``overrides`` with their option paths (``plant_camera_robot_scale.L4``, ``d_q_deg[1]``, the sweeps'
+        parameter names) set into the options they reach: plain options only, nothing else changed.
+
+        A path's option starts from the override of the whole option if there is one, else from its value in this
+        run (:func:`vsdrake.config.apply_option_paths`, the sweeps' resolution); an unknown option is a
+        ConfigError listing the valid ones, and what the path reaches is checked by :meth:`configure`.
+        """
         overrides = dict(overrides or {})
+        paths = {k: v for k, v in overrides.items() if not (isinstance(k, str) and k.isidentifier())}
+        if not paths:
+            return overrides
+        roots = {p: parse_option_path(p, "option path")[0] for p in paths}
+        unknown = sorted({r for r in roots.values()} - set(self.options()))
+        if unknown:
+            given = sorted(p for p, r in roots.items() if r in unknown)
+            raise ConfigError(
+                f"{self.name}: unknown option(s) {unknown} (in {given}); valid options are {self.option_names}"
+            )
+        plain = {k: v for k, v in overrides.items() if k not in paths}
+        return apply_option_paths(plain, paths, self._current, lambda path: f"{self.name}: {path}")
+
+    def _current(self, name: str, overrides: dict):
+        """The plain value option ``name`` has in a run with ``overrides`` (where an option path starts)."""
+        return to_plain(getattr(self.configure(overrides), name))
+
+    def merged(self, overrides: dict | None = None) -> dict:
+        """The defaults with ``overrides`` applied (an exclusive group's override replaces its default; option
+        paths are set into their options first: :meth:`resolve`)."""
+        overrides = self.resolve(overrides)
         unknown = sorted(set(overrides) - set(self.options()) - set(self.fixed))
         if unknown:
             raise ConfigError(f"{self.name}: unknown option(s) {unknown}; valid options are {self.option_names}")
@@ -256,7 +283,7 @@ class Scenario(ABC):
     def given(self, overrides: dict | None) -> dict:
         """The ``overrides`` that differ from this entry's defaults, as plain values."""
         base = to_plain(self.configure())
-        return {k: v for k, v in to_plain(dict(overrides or {})).items() if v is not None and base.get(k) != v}
+        return {k: v for k, v in to_plain(self.resolve(overrides)).items() if v is not None and base.get(k) != v}
 
     def claims_for(self, overrides: dict | None = None) -> list[Claim]:
         """The claims that apply to a run with ``overrides``: those whose ``when`` equals what differs from the defaults."""

@@ -14,7 +14,7 @@ import functools
 import importlib
 from importlib import resources
 
-from vsdrake.config import ConfigError, parse_yaml, short_repr
+from vsdrake.config import ConfigError, parse_option_path, parse_yaml, short_repr
 from vsdrake.scenarios.base import Claim, Reconstruction, Scenario
 
 __all__ = [
@@ -117,15 +117,17 @@ MAX_SET_CHARS = 10_000
 
 def parse_set(items) -> dict:
     """``["key=value", ...]`` -> {key: value as YAML} (:func:`vsdrake.config.parse_yaml`: bounded, YAML 1.2
-    floats). A key given twice must have the same value both times."""
+    floats). A key is an option or an option path (``plant_camera_robot_scale.L4``, ``d_q_deg[1]``: the sweeps'
+    parameter names, :func:`vsdrake.config.parse_option_path`), which :meth:`Scenario.resolve
+    <vsdrake.scenarios.base.Scenario.resolve>` sets into its option. A key given twice must have the same value
+    both times."""
     out = {}
     for item in items or []:
         if "=" not in item:
             raise ConfigError(f"--set takes key=value; got {short_repr(item)}")
         key, text = item.split("=", 1)
         key = key.strip()
-        if not key.isidentifier():
-            raise ConfigError(f"--set {short_repr(key)}=...: the key must be an option name such as zeta or duration")
+        parse_option_path(key, "--set key")  # an option or a path into one, as in the sweeps
         if len(text) > MAX_SET_CHARS:
             raise ConfigError(f"--set {key}: a value of {len(text)} characters exceeds the limit of {MAX_SET_CHARS}")
         value = parse_yaml(text, f"--set {key}")

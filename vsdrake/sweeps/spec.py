@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from vsdrake.config import ConfigError, read_yaml_file
+from vsdrake.config import ConfigError, apply_option_paths, parse_option_path, read_yaml_file
 from vsdrake.config import from_dict as _typed
 from vsdrake.plain import to_plain
 from vsdrake.resources import data_dir
@@ -394,46 +394,13 @@ def task_hash(scenario: str, kwargs: dict, metrics, code_version: str) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:24]
 
 
-_PATH_RE = re.compile(r"^[A-Za-z_]\w*(\.[A-Za-z_]\w*|\[\d+\])*$")
-_TOKEN_RE = re.compile(r"\.([A-Za-z_]\w*)|\[(\d+)\]")
-
-
-def parse_path(path: str) -> tuple[str, list]:
-    """``"scene.camera.position[2]"`` -> ("scene", ["camera", "position", 2])."""
-    if not _PATH_RE.match(path):
-        raise ConfigError(
-            f"parameter name {path!r} is not option(.key | [index])*, e.g. zeta, plant_tool_robot_scale.L2, d_q_deg[1]"
-        )
-    root = re.match(r"[A-Za-z_]\w*", path).group(0)
-    rest = [m.group(1) if m.group(1) is not None else int(m.group(2)) for m in _TOKEN_RE.finditer(path[len(root) :])]
-    return root, rest
-
-
-def _set_nested(container, steps: list, value, where: str):
-    node = container
-    for i, step in enumerate(steps):
-        last = i == len(steps) - 1
-        if isinstance(step, int):
-            if not isinstance(node, list):
-                raise ConfigError(f"{where}: [{step}] indexes a {type(node).__name__}, not a list")
-            if not 0 <= step < len(node):
-                raise ConfigError(f"{where}: index {step} is out of range for a list of {len(node)}")
-        else:
-            if node is None:
-                raise ConfigError(f"{where}: .{step} reaches into an option that is None")
-            if not isinstance(node, dict):
-                raise ConfigError(f"{where}: .{step} reaches into a {type(node).__name__}, not a mapping")
-        if last:
-            node[step] = value
-        else:
-            if isinstance(step, str) and step not in node:
-                node[step] = {}
-            node = node[step]
+#: A parameter name is an option path (:func:`vsdrake.config.parse_option_path`, shared with ``vsdrake run --set``).
+parse_path = parse_option_path
 
 
 def _apply(target: Target, kwargs: dict, params: dict, specs: dict, where: str) -> dict:
-    """Plain kwargs with the swept ``params`` applied onto ``kwargs``."""
-    out = copy.deepcopy(kwargs)
+    """Plain kwargs with the swept ``params`` applied onto ``kwargs`` (:func:`vsdrake.config.apply_option_paths`)."""
+    values = {}
     for path, x in params.items():
         spec = specs.get(path)
         value = x
@@ -441,15 +408,8 @@ def _apply(target: Target, kwargs: dict, params: dict, specs: dict, where: str) 
             if isinstance(x, bool) or not isinstance(x, (int, float)):
                 raise ConfigError(f"{where}: {path} has times, so its values must be numbers; got {x!r}")
             value = [float(np.round(x * t, 12)) for t in spec.times]
-        root, steps = parse_path(path)
-        if not steps:
-            out[root] = value
-            continue
-        if root not in out:
-            default = target.default(root, out)
-            out[root] = {} if default is None else default
-        _set_nested(out, [root, *steps], value, f"{where}: {path}")
-    return out
+        values[path] = value
+    return apply_option_paths(kwargs, values, target.default, lambda path: f"{where}: {path}")
 
 
 def _draw_seed(entropy: list[int]) -> int:
