@@ -19,6 +19,7 @@ metrics:
   - steady_state_error_x_pct
   - final_feature_error_px
   - stable
+  - converged
 studies:
   - name: table-7.1-direction
     parameters:
@@ -30,7 +31,7 @@ studies:
     scenario: visual-scenario-1
     base: {duration: 3.0}
     metrics: [settling_time_s, overshoot_pct, final_position_error_mm, final_orientation_error_deg,
-              final_feature_error_px, stable]
+              final_feature_error_px, stable, converged]
     parameters:
       d_q_deg: {grid: {start: 0, stop: 5, step: 0.5}, times: [1, 1, 1, 1, 1, 1]}
 report:

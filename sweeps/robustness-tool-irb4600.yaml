@@ -20,6 +20,7 @@ metrics:
 - overshoot_pct
 - features_out_of_view_s
 - stable
+- converged
 - time_to_1mm_s
 - time_to_0_5px_s
 - peak_torque_fraction

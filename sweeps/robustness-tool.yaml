@@ -23,6 +23,7 @@ metrics:
   - overshoot_pct
   - features_out_of_view_s
   - stable
+  - converged
 studies:
   - name: L2
     description: Fig. 7.4 (L2), the dissertation's 1-D study

@@ -21,6 +21,7 @@ metrics:
   - overshoot_pct
   - features_out_of_view_s
   - stable
+  - converged
 studies:
   - name: L2
     description: Fig. 7.9-style (L2)

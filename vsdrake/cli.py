@@ -414,7 +414,15 @@ def run_scenario(
             print(f"--video {video}: this run produced no motion to film; no video written", file=sys.stderr)
             video = None
     metrics = result.metrics
-    keys = ("settling_time_s", "overshoot_pct", "steady_state_error", "stable", "wall_time_s", "sim_time_s")
+    keys = (
+        "settling_time_s",
+        "overshoot_pct",
+        "steady_state_error",
+        "stable",
+        "converged",
+        "wall_time_s",
+        "sim_time_s",
+    )
     print(
         f"{name}: "
         + ", ".join(

@@ -27,6 +27,10 @@ __all__ = [
     "derived_metrics",
     "limit_metrics",
     "LIMIT_KEYS",
+    "STEADY_STATE_THRESHOLD_PCT",
+    "TOOL_STEADY_STATE_METRICS",
+    "VISUAL_STEADY_STATE_METRICS",
+    "is_converged",
 ]
 
 #: The metrics of the limits study (the headline's ideal | irb4600 columns, full-sequence's stage summaries).
@@ -41,6 +45,32 @@ LIMIT_KEYS = (
     "peak_voltage_fraction",
     "energy_j",
 )
+
+#: Sections 7.1.2 and 7.2.2: "A threshold of 1% steady-state error is adopted to define an acceptable output
+#: variation" (the tool's X position, Fig. 7.4; the visual loop's v1 and v3, Figs. 7.9-7.10): the robustness
+#: sweeps' success criterion (sweeps/robustness-*.yaml) and the tolerance of ``converged``.
+STEADY_STATE_THRESHOLD_PCT = 1.0
+#: The dissertation's steady-state measures (% of the target value) that ``converged`` holds to the threshold.
+TOOL_STEADY_STATE_METRICS = ("steady_state_error_x_pct",)
+VISUAL_STEADY_STATE_METRICS = ("v1_ss_pct", "v3_ss_pct")
+CONVERGED_NOTE = (
+    "converged: stable, every marker in the camera's view at the end (markers_in_view_at_end) and the "
+    "dissertation's steady-state error within its 1 % threshold (sections 7.1.2, 7.2.2; the robustness sweeps' "
+    "success criterion): {measures}. stable alone only says the run stayed bounded and finite"
+)
+
+
+def is_converged(metrics: dict, measures) -> bool:
+    """``converged`` of a run's ``metrics``: ``stable``, ``markers_in_view_at_end`` and every steady-state measure
+    (``measures``, % of the target value) at most :data:`STEADY_STATE_THRESHOLD_PCT` (a NaN or None never is).
+
+    A bounded run can end far from its target: with the true L2 or L4 at <= 70 % the visual loop loses a marker and
+    stops about 1.1 m off, ``stable`` yet not converged (docs/sweeps.md, "Horizon and convergence rule").
+    """
+    values = [metrics.get(k) for k in measures]
+    within = all(v is not None and np.isfinite(v) and v <= STEADY_STATE_THRESHOLD_PCT for v in values)
+    return bool(metrics["stable"] and metrics["markers_in_view_at_end"] and within)
+
 
 #: The bands of the limits study (issue: "time to reach the 1 mm / 0.5 px band").
 POSITION_BAND_MM = 1.0
@@ -211,7 +241,7 @@ def tool_metrics(dut, series, scenario: ToolScenario, wall: float) -> dict:
         for s in dut.switch.switch_log
     ]
     observability = tool_observability(dut.q_T_target, dut.tool_model, tip=(0.0, 0.0, scene.tool.length))
-    return {
+    m = {
         "scenario": scenario.__class__.__name__,
         "settling_time_s": settle,
         "settling_definition": "position error norm stays within 2% of the initial distance to the target",
@@ -263,6 +293,8 @@ def tool_metrics(dut, series, scenario: ToolScenario, wall: float) -> dict:
         "final_feature_error_px": float(feat_err[-1]),
         "features_out_of_view_s": float(np.sum(dt[margin < 0])),
         "min_view_margin_px": float(margin.min()),
+        # the true tool markers inside the true camera's image in the last sample (features_out_of_view_s' test)
+        "markers_in_view_at_end": bool(margin[-1] >= 0),
         "unobservable_joints": [f"q{j + 1}" for j in dut.unobservable_joints],
         "final_joint_error_deg": q_err_final.tolist(),
         "max_q_ref_step_deg_per_log_sample": float(dq_ref_step),
@@ -296,6 +328,18 @@ def tool_metrics(dut, series, scenario: ToolScenario, wall: float) -> dict:
             "q_target_deg": np.rad2deg(dut.q_T_target).tolist(),
         },
     }
+    return _with_converged(m, TOOL_STEADY_STATE_METRICS)
+
+
+def _with_converged(m: dict, measures) -> dict:
+    """``m`` with ``converged`` and its note right after ``stable``."""
+    out = {}
+    for k, v in m.items():
+        out[k] = v
+        if k == "stable":
+            out["converged"] = is_converged(m, measures)
+            out["converged_note"] = CONVERGED_NOTE.format(measures=" and ".join(f"{x} <= 1" for x in measures))
+    return out
 
 
 def _projected_overshoot_pct(p, p_target) -> float:
@@ -334,7 +378,7 @@ def visual_metrics(dut, series, scenario, wall) -> dict:
         [np.abs(psi(q[k], true_vis, allow_behind=True) - series["desired_features"][k]).max() for k in last]
     )
     rendered = getattr(dut, "features", "model") == "rendered"
-    return {
+    m = {
         "final_true_feature_error_px": float(true_err[-1]),
         "max_true_feature_error_last_0_5_s_px": float(true_err.max()),
         "true_feature_error_note": "max over the 9 coordinates of psi(true joints) - target features: the "
@@ -363,6 +407,8 @@ def visual_metrics(dut, series, scenario, wall) -> dict:
         "v3_ss_pct": float(abs(e[-1, 2, 2]) / abs(series["desired_features"][-1, 8]) * 100.0),
         "features_out_of_view_s": float(np.sum(dt[np.any(valid < 0.5, axis=1)])),
         "markers_in_view_fraction": float(np.all(seen, axis=1).mean()),
+        # R1..R3 all valid in the last sample (features_out_of_view_s' test: what the loop measured)
+        "markers_in_view_at_end": bool(np.all(valid[-1] >= 0.5)),
         "literal_projection": bool(getattr(scenario, "literal_projection", False)),
         "final_joint_error_deg": q_err.tolist(),
         "feedforward": bool(scenario.feedforward),
@@ -378,6 +424,7 @@ def visual_metrics(dut, series, scenario, wall) -> dict:
         "sim_time_s": float(scenario.duration),
         "real_time_factor": float(scenario.duration / wall) if wall > 0 else None,
     }
+    return _with_converged(m, VISUAL_STEADY_STATE_METRICS)
 
 
 def _move_metrics(dut):

@@ -8,7 +8,13 @@ import numpy as np
 
 from vsdrake.control.metrics import is_stable, settling_time
 from vsdrake.kinematics import forward_kinematics
-from vsdrake.scenarios.mimo_metrics import tool_metrics, visual_metrics
+from vsdrake.scenarios.mimo_metrics import (
+    TOOL_STEADY_STATE_METRICS,
+    VISUAL_STEADY_STATE_METRICS,
+    is_converged,
+    tool_metrics,
+    visual_metrics,
+)
 from vsdrake.scenarios.mimo_plots import plot_visual_run
 from vsdrake.scenarios.output import save_figure
 from vsdrake.scenarios.plots import joint_error_figure
@@ -83,6 +89,7 @@ def stage2_metrics(dut, series, scenario, wall, *, loc, q_target, X_VC, look_at,
     X = forward_kinematics(q, dut.plant_camera_params) @ dut.visual_model.X_EC
     m["stable_including_unseen_start"] = m["stable"]
     m["stable"] = bool(is_stable(q) and t_seen is not None and np.all(np.isfinite(e[after])))
+    m["converged"] = is_converged(m, VISUAL_STEADY_STATE_METRICS)  # with the stage's own stable
     m["settling_time_feature_definition_s"] = m["settling_time_s"]
     m["settling_time_s"] = settling_time(t, dq, 0.0, dq[0])
     m["settling_definition"] = (
@@ -178,6 +185,7 @@ def stage3_metrics(dut, series, scenario, wall, *, q_V, features) -> dict:
         and t_first is not None
         and np.all(np.isfinite(f[after]))
     )
+    m["converged"] = is_converged(m, TOOL_STEADY_STATE_METRICS)  # with the stage's own stable
     m["first_finite_features_s"] = t_first
     m.update(stage="tool manipulation", features=features, scenario="full-sequence stage 3 (tool-scenario-1)")
     m["handover"] = {
