@@ -75,6 +75,10 @@ FAST = [
 NUMPY_PATHS = {"VSDRAKE_NO_NUMBA": "1"}
 #: The keys every run gained in the fidelity issue (16): its provenance.
 PROVENANCE_KEYS = {"reconstruction", "reconstruction_reason", "reconstructions"}
+#: The keys every tool and visual run (and full-sequence's stages 2 and 3) gained after the fidelity file: whether
+#: it ended at its target (``converged``, ``converged_note``, ``markers_in_view_at_end``; no value moved). Like the
+#: provenance keys they may be new against the files frozen before them.
+CONVERGED_KEYS = {"converged", "converged_note", "markers_in_view_at_end"}
 
 
 @pytest.fixture(scope="module")
@@ -253,7 +257,8 @@ def _numbers(a, b, path=""):
 
 
 def test_fidelity_and_kernels_moved_numbers_only_at_the_rounding_level(golden):
-    """From the limits file to the golden file (issues 16, 17): only the provenance keys are new, only the two
+    """From the limits file to the golden file (issues 16, 17): only the provenance keys (and the later
+    :data:`CONVERGED_KEYS`) are new, only the two
     goals attributed to the dissertation ("(issue 5)") left its text, siso-zeta-opt is a new scenario, and no
     number moved by more than :data:`ROUNDING_LEVEL`."""
     before = freeze_golden.load_golden(freeze_golden.BEFORE_FIDELITY)["scenarios"]
@@ -264,7 +269,7 @@ def test_fidelity_and_kernels_moved_numbers_only_at_the_rounding_level(golden):
         for d in freeze_golden.diff(entry["metrics"], now[name]["metrics"], name):
             key_path = d.split(": ")[0]
             if ": new (" in d:
-                assert key_path.rsplit("/", 1)[-1] in PROVENANCE_KEYS, d
+                assert key_path.rsplit("/", 1)[-1] in PROVENANCE_KEYS | CONVERGED_KEYS, d
             elif "/dissertation_claims/" in key_path:  # the text, not numbers (issue 16, item 6)
                 assert ": only in golden (" not in d or "(issue 5)" in d, d
             else:
@@ -280,13 +285,13 @@ def test_fidelity_and_kernels_moved_numbers_only_at_the_rounding_level(golden):
 def test_numpy_reference_paths_reproduce_the_file_frozen_before_the_kernels(name, this_repository, tmp_path):
     """With ``VSDRAKE_NO_NUMBA=1`` a run takes the NumPy paths the limits file was frozen with: every value of
     that file comes back to the last digit (the kernels' changes above are theirs alone), only the provenance
-    keys are new."""
+    keys (and the later :data:`CONVERGED_KEYS`) are new."""
     before = freeze_golden.load_golden(freeze_golden.BEFORE_FIDELITY)["scenarios"][name]["metrics"]
     now = freeze_golden.run_scenario_metrics(name, workdir=tmp_path, env=NUMPY_PATHS)
     changed = [
         d
         for d in freeze_golden.diff(before, now, name)
-        if not (": new (" in d and d.split(": ")[0].rsplit("/", 1)[-1] in PROVENANCE_KEYS)
+        if not (": new (" in d and d.split(": ")[0].rsplit("/", 1)[-1] in PROVENANCE_KEYS | CONVERGED_KEYS)
         and "/dissertation_claims/" not in d
     ]
     assert not changed, "\n".join(changed[:60])
