@@ -65,7 +65,7 @@ def is_converged(metrics: dict, measures) -> bool:
     (``measures``, % of the target value) at most :data:`STEADY_STATE_THRESHOLD_PCT` (a NaN or None never is).
 
     A bounded run can end far from its target: with the true L2 or L4 at <= 70 % the visual loop loses a marker and
-    stops about 1.1 m off, ``stable`` yet not converged (docs/sweeps.md, "Horizon and convergence rule").
+    stops 1.0-1.1 m off, ``stable`` yet not converged (docs/sweeps.md, "Shipped sweeps").
     """
     values = [metrics.get(k) for k in measures]
     within = all(v is not None and np.isfinite(v) and v <= STEADY_STATE_THRESHOLD_PCT for v in values)
