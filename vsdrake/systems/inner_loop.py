@@ -118,8 +118,11 @@ class ActuatorModel(LeafSystem):
         self._actuator = actuator
         self._u_port = self.DeclareVectorInputPort("actuation", n)
         self._state_port = self.DeclareVectorInputPort("state", 2 * n)
-        for name, k in (("voltage", 0), ("current", 1), ("electrical_power", 2)):
-            self.DeclareVectorOutputPort(name, BasicVector(n), lambda c, o, k=k: self._calc(c, o, k))
+        inputs = {self.input_port_ticket(p.get_index()) for p in (self._u_port, self._state_port)}
+        for name, k in (("voltage", 0), ("current", 1), ("electrical_power", 2)):  # functions of the inputs alone
+            self.DeclareVectorOutputPort(
+                name, BasicVector(n), lambda c, o, k=k: self._calc(c, o, k), prerequisites_of_calc=inputs
+            )
 
     def _calc(self, context, output, k):
         q_dot = self._state_port.Eval(context)[self._n :]

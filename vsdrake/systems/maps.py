@@ -29,9 +29,18 @@ class _FeatureMap(LeafSystem):
         super().__init__()
         self._n = n_points
         self._q_port = self.DeclareVectorInputPort(name="q", size=6)
-        self.DeclareVectorOutputPort("image_features", BasicVector(3 * n_points), self._calc_image_features)
-        self.DeclareVectorOutputPort("features_valid", BasicVector(n_points), self._calc_features_valid)
-        self.DeclareVectorOutputPort("view_margin", BasicVector(1), self._calc_view_margin)
+        # The outputs are functions of q alone: only a new q invalidates them (not every time or state change of
+        # the diagram, which all-sources outputs subscribe to).
+        q_only = {self.input_port_ticket(self._q_port.get_index())}
+        self.DeclareVectorOutputPort(
+            "image_features", BasicVector(3 * n_points), self._calc_image_features, prerequisites_of_calc=q_only
+        )
+        self.DeclareVectorOutputPort(
+            "features_valid", BasicVector(n_points), self._calc_features_valid, prerequisites_of_calc=q_only
+        )
+        self.DeclareVectorOutputPort(
+            "view_margin", BasicVector(1), self._calc_view_margin, prerequisites_of_calc=q_only
+        )
 
     def _points(self, q):  # pragma: no cover - overridden
         raise NotImplementedError
