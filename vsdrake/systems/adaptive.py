@@ -82,7 +82,6 @@ class AdaptiveYoulaController(LeafSystem):
     ):
         super().__init__()
         check_dls_measure(dls_measure)
-        self._weights = np.ones(3 * model.n_points)  # the rows of J fed back (1) or not (0)
         if isinstance(model, ToolModel):
             self._rank = model.observable_rank
             self._estimate_fn = lambda f, q_prev: hbar(f, model, q_prev, refine=refine)
@@ -93,6 +92,7 @@ class AdaptiveYoulaController(LeafSystem):
             jacobian = lambda q: psi_jacobian(q, model)  # noqa: E731
         else:
             raise InvalidTypeError(f"model must be a ToolModel or a VisualModel; got {type(model).__name__}")
+        self._weights = np.ones(3 * model.n_points)  # the rows of J fed back (1) or not (0)
         params = model.params
         self._measure_fn = (
             (lambda q: float(singularity_measure(q, params))) if dls_measure == "kinematic" else (lambda q: None)
