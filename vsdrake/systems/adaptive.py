@@ -223,19 +223,8 @@ class AdaptiveYoulaController(LeafSystem):
             )
         correction = self._correction_port.Eval(context) if self._limited else None
         y, x_next = self.law.advance(x, J_pinv, error, correction)
-        if self._limited:  # the ramp to y over this period, and the conditioning (control/antiwindup.py)
-            y_prev = context.get_discrete_state(g["q_feedback"]).get_value()
-            discrete_state.set_value(
-                g["feedback_segment"], np.r_[y_prev, (y - y_prev) / self.period, context.get_time()]
-            )
-        if not lost:
-            discrete_state.set_value(g["sigma_min"], [sigma_min])
-            discrete_state.set_value(g["damping"], [lam])
-            discrete_state.set_value(g["singularity_measure"], [measure])
-        discrete_state.set_value(g["filter"], x_next)
-        discrete_state.set_value(g["q_feedback"], y)
-        discrete_state.set_value(g["q_estimate"], q_est)
-        discrete_state.set_value(g["features_lost"], [float(lost)])
+        terms = None if lost else (sigma_min, lam, measure)
+        self._write(context, discrete_state, y, x_next, q_est, lost, terms)
 
     def _update_fused(self, context, discrete_state, f, valid, q_prev) -> bool:
         """The update in one compiled call (control.kernels.controller_update_kernel: the same kernels in the same
@@ -253,12 +242,20 @@ class AdaptiveYoulaController(LeafSystem):
         )
         if status != 0:
             return False
-        if has:
+        self._write(context, discrete_state, y, x_next, q_est, lost, None if lost else (sigma_min, lam, measure))
+        return True
+
+    def _write(self, context, discrete_state, y, x_next, q_est, lost, terms) -> None:
+        """The update's new state; ``terms`` (sigma_min, lambda, measure), None when the features were lost (the
+        last values are kept)."""
+        g = self._groups
+        if self._limited:  # the ramp to y over this period, and the conditioning (control/antiwindup.py)
             y_prev = context.get_discrete_state(g["q_feedback"]).get_value()
             discrete_state.set_value(
                 g["feedback_segment"], np.r_[y_prev, (y - y_prev) / self.period, context.get_time()]
             )
-        if not lost:
+        if terms is not None:
+            sigma_min, lam, measure = terms
             discrete_state.set_value(g["sigma_min"], [sigma_min])
             discrete_state.set_value(g["damping"], [lam])
             discrete_state.set_value(g["singularity_measure"], [measure])
@@ -266,7 +263,6 @@ class AdaptiveYoulaController(LeafSystem):
         discrete_state.set_value(g["q_feedback"], y)
         discrete_state.set_value(g["q_estimate"], q_est)
         discrete_state.set_value(g["features_lost"], [float(lost)])
-        return True
 
     def _calc_ramped_feedback(self, context, output):
         seg = context.get_discrete_state(self._groups["feedback_segment"]).get_value()
