@@ -49,7 +49,11 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-GOLDEN = REPO / "tests" / "golden" / "metrics_2026-12-17-fidelity.json"
+GOLDEN = REPO / "tests" / "golden" / "metrics_2026-12-17-speed.json"
+#: The file frozen before the rest of the speed issue (17) and the converged metric: the compiled visual maps and
+#: phi moved the visual runs' numbers (and full-sequence's stage 2) at the rounding level only; the tool runs did not
+#: move; every MIMO run gained ``converged``, ``converged_note`` and ``markers_in_view_at_end``.
+BEFORE_SPEED = REPO / "tests" / "golden" / "metrics_2026-12-17-fidelity.json"
 #: The file frozen before the fidelity and speed issues (16, 17): the compiled per-update kernels (numba) moved
 #: numbers only at the rounding level, and every run gained its provenance (reconstruction flags);
 #: ``VSDRAKE_NO_NUMBA=1`` (the NumPy reference paths) must still reproduce it (only new keys may appear).

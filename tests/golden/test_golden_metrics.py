@@ -280,6 +280,34 @@ def test_fidelity_and_kernels_moved_numbers_only_at_the_rounding_level(golden):
     assert worst[0] <= ROUNDING_LEVEL, worst
 
 
+#: The scenarios the compiled visual maps and phi (issue 17) run through: the visual loops, and full-sequence's stage 2
+#: (the camera adjustment). Their numbers may move at the rounding level; every other scenario's may not move at all.
+VISUAL_KERNEL_SCENARIOS = {"visual-scenario-1", "visual-scenario-2", "full-sequence"}
+
+
+def test_speed_issue_moved_only_the_visual_runs_and_only_at_the_rounding_level(golden):
+    """From the file frozen before (the fidelity file) to the golden file: the one-call controller update is bit-equal
+    to the step-by-step one (tests/test_compiled_kernels.py), so no tool run moved in any digit; the compiled visual
+    maps and phi agree with the NumPy paths to 1e-9 per update, so the visual runs moved by at most
+    :data:`ROUNDING_LEVEL`; and the only new keys are :data:`CONVERGED_KEYS` (in every MIMO run)."""
+    before = freeze_golden.load_golden(freeze_golden.BEFORE_SPEED)["scenarios"]
+    now = golden["scenarios"]
+    assert set(now) == set(before)
+    moved, worst = set(), (0.0, "")
+    for name, entry in before.items():
+        for d in freeze_golden.diff(entry["metrics"], now[name]["metrics"], name):
+            if ": new (" in d:
+                assert d.split(": ")[0].rsplit("/", 1)[-1] in CONVERGED_KEYS, d
+            else:
+                assert ": golden=" in d, d
+                moved.add(name)
+        for path, a, b in _numbers(entry["metrics"], now[name]["metrics"], name):
+            if not (math.isnan(a) and math.isnan(b)) and abs(a - b) > worst[0]:
+                worst = (abs(a - b), path)
+    assert moved <= VISUAL_KERNEL_SCENARIOS, sorted(moved - VISUAL_KERNEL_SCENARIOS)
+    assert worst[0] <= ROUNDING_LEVEL, worst
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["tool-scenario-2", "visual-scenario-2"])
 def test_numpy_reference_paths_reproduce_the_file_frozen_before_the_kernels(name, this_repository, tmp_path):
