@@ -410,7 +410,7 @@ def plot(path: Path, files: list[Path]) -> None:
     import matplotlib.pyplot as plt
 
     results = [json.loads(Path(f).read_text()) for f in files]
-    fig, axes = plt.subplots(1, 3, figsize=(16, 4.8), layout="constrained")
+    fig, axes = plt.subplots(1, 3, figsize=(16, 6.0), layout="constrained")
     ax = axes[0]
     for r in results:
         runs = r.get("scaling")
@@ -434,14 +434,14 @@ def plot(path: Path, files: list[Path]) -> None:
     for r in results:
         for key, s in r.get("summary", {}).items():
             name = r.get("short", r["sweep"])
-            labels.append(f"{name}\n{s['workers']} w, {'reuse' if s['reuse'] else 'fresh'}")
+            labels.append(f"{name}, {s['workers']} w, {'reuse' if s['reuse'] else 'fresh'}")
             values.append(s["runs_per_min"] / s["workers"])
             per_core.append(60.0 / (s["task_cpu_mean_s"] + s["dispatch_overhead_per_task_s"]))
             colours.append("tab:green" if s["reuse"] else "tab:grey")
     if values:
         ax.bar(range(len(values)), values, color=colours, label="measured (wall time; shared machine)")
         ax.plot(range(len(values)), per_core, "kD", label="with a core each: 60 / (task CPU + dispatch)")
-        ax.set_xticks(range(len(values)), labels, fontsize=7, rotation=30, ha="right")
+        ax.set_xticks(range(len(values)), labels, fontsize=6, rotation=90)
     ax.axhline(GOAL_PER_WORKER, color="tab:red", ls="--", label=f"goal {GOAL_PER_WORKER:.1f} runs/min per worker")
     ax.set(ylabel="runs/min per worker")
     ax.set_title("robustness tasks: runs/min per worker")
