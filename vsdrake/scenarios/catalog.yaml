@@ -152,13 +152,13 @@ visual-scenario-1:
     option feedforward=False for the feedback-only variant.'
   dissertation: &visual_text
     settling_time_s: < 2 with feedforward, < 3 feedback only (section 7.2)
-    final_feature_error_px: 'feedforward+feedback: all nine <= 0.5 px; feedback only: R3 unmatched (local minimum,
-      section 7.2.1)'
+    final_feature_error_px: 'feedforward+feedback: all nine coordinates matched (no pixel values printed); feedback
+      only: R3 unmatched (local minimum, section 7.2.1)'
   defaults:
     q_start_offset_deg: [10.0, -5.0, 5.0, 10.0, -10.0, 10.0]
   claims:
     - {metric: settling_time_s, op: "<", bound: 2.0, text: "< 2 s with feedforward (section 7.2)"}
-    - {metric: final_feature_error_px, op: "<=", bound: 0.5, text: "all nine coordinates matched (Figs. 7.9-7.10 captions)"}
+    - {metric: final_feature_error_px, op: "<=", bound: 0.5, text: "all nine coordinates matched (Figs. 7.6 and 7.8 captions)"}
     - {metric: max_true_feature_error_last_0_5_s_px, op: "<=", bound: 0.5, when: {features: rendered},
        text: "all nine <= 0.5 px, held over the last 0.5 s", source: goal}
     # docs/errata.md X12: the printed result comes back when only R1 and R2 are fed back
@@ -179,7 +179,7 @@ visual-scenario-2:
   reconstructions: *x12_reconstruction
   claims:
     - {metric: settling_time_s, op: "<", bound: 2.0, text: "< 2 s with feedforward (section 7.2)"}
-    - {metric: final_feature_error_px, op: "<=", bound: 0.5, text: "all nine coordinates matched (Figs. 7.9-7.10 captions)"}
+    - {metric: final_feature_error_px, op: "<=", bound: 0.5, text: "all nine coordinates matched (Figs. 7.6 and 7.8 captions)"}
     - {metric: settling_time_s, op: "<", bound: 3.0, when: {feedforward: false},
        text: "< 3 s feedback only (section 7.2)"}
     - {metric: final_feature_error_px_R3, op: ">", bound: 0.5, when: {feedforward: false},

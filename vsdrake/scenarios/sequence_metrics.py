@@ -150,7 +150,9 @@ def stage2_metrics(dut, series, scenario, wall, *, loc, q_target, X_VC, look_at,
             bool(np.all(valid[-1])), "R1..R3 detected in the final frame", bool(np.all(valid[-1]))
         ),
         "stable": _check(m["stable"], "bounded joints, finite features once seen", m["stable"]),
-        "final_feature_error_px": _check(final_err, "all nine <= 0.5 px (section 7.2)", final_err <= 0.5),
+        "final_feature_error_px": _check(
+            final_err, "all nine matched (section 7.2; vsdrake's bound: <= 0.5 px)", final_err <= 0.5
+        ),
     }
     return m
 
