@@ -289,15 +289,19 @@ def test_speed_issue_moved_only_the_visual_runs_and_only_at_the_rounding_level(g
     """From the file frozen before (the fidelity file) to the golden file: the one-call controller update is bit-equal
     to the step-by-step one (tests/test_compiled_kernels.py), so no tool run moved in any digit; the compiled visual
     maps and phi agree with the NumPy paths to 1e-9 per update, so the visual runs moved by at most
-    :data:`ROUNDING_LEVEL`; and the only new keys are :data:`CONVERGED_KEYS` (in every MIMO run)."""
+    :data:`ROUNDING_LEVEL`; the only new keys are :data:`CONVERGED_KEYS` (in every MIMO run); the only changed
+    texts are the visual scenarios' "all nine matched" (docs/errata.md R5)."""
     before = freeze_golden.load_golden(freeze_golden.BEFORE_SPEED)["scenarios"]
     now = golden["scenarios"]
     assert set(now) == set(before)
     moved, worst = set(), (0.0, "")
     for name, entry in before.items():
         for d in freeze_golden.diff(entry["metrics"], now[name]["metrics"], name):
+            key_path = d.split(": ")[0]
             if ": new (" in d:
-                assert d.split(": ")[0].rsplit("/", 1)[-1] in CONVERGED_KEYS, d
+                assert key_path.rsplit("/", 1)[-1] in CONVERGED_KEYS, d
+            elif "/dissertation_claims/" in key_path or key_path.endswith("/claim"):  # texts (errata R5)
+                assert name.startswith("visual-scenario") or name == "full-sequence", d
             else:
                 assert ": golden=" in d, d
                 moved.add(name)
