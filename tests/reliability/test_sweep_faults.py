@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 from types import SimpleNamespace
 
+import dask
 import pyarrow.parquet as pq
 import pytest
 
@@ -155,25 +156,100 @@ def test_hung_task_times_out(tmp_path, client):
         "task_timeout_s": 3,
     }
     sweep = write(tmp_path, "hung", data)
-    client.wait_for_workers(2, timeout=60)
+    client.wait_for_workers(2, timeout=600)  # a hang cap: returns as soon as both are up
     pids = set(client.run(os.getpid).values())
     stream = io.StringIO()
-    result = in_thread(lambda: run_sweep(sweep, tmp_path / "out", client=client, progress="none", stream=stream))
+    # The hung worker's restart takes over 4 s after the scheduler drops it (the nanny waits 4 s for the hung
+    # process to close, then kills it and starts a new one). A LocalCluster closes the nanny of a worker that is not
+    # back within distributed.deploy.lost-worker-timeout (15 s; on a loaded machine the restart took longer, and the
+    # worker never came back): with 1 s here, that happens on every run unless the sweep keeps lost workers.
+    with dask.config.set({"distributed.deploy.lost-worker-timeout": "1s"}):
+        result = in_thread(
+            lambda: run_sweep(sweep, tmp_path / "out", client=client, progress="none", stream=stream), cap_s=600
+        )
     assert (result.ran, result.ok, result.failed) == (6, 5, 1), stream.getvalue()
     (failure,) = result.failures
     assert failure["params"]["x"] == 1.0 and failure["error_type"] == TASK_TIMEOUT
-    assert "the task ran longer than the task timeout of 3 s" in failure["error_message"]
-    assert "its worker process was restarted" in failure["error_message"]
+    message = failure["error_message"]
+    assert "the task ran longer than the task timeout of 3 s" in message
+    if "its worker process was restarted" not in message:
+        # a machine so loaded that the new process did not register within the runner's restart wait: the row
+        # says the restart is pending (never that it is done), and the nanny still brings the worker back
+        assert "the restart of its worker process is still pending" in message, message
+        client.wait_for_workers(2, timeout=600)
     tasks = load_and_expand(sweep)
     df = check_rows(tmp_path / "out", tasks)
     assert (df["status"] == "ok").sum() == 5  # the tasks queued on the restarted worker ran elsewhere, not failed
-    client.wait_for_workers(2, timeout=60)
-    assert len(pids & set(client.run(os.getpid).values())) == 1  # that one worker process was replaced
+    # no waiting: a row that says restarted was written once the new process was up
+    now = set(client.run(os.getpid).values())
+    assert len(now) == 2 and len(pids & now) == 1, (pids, now)  # that one worker process was replaced
     # a timeout is a failure: the report counts it, --retry-failed runs it again
     assert write_report(tmp_path / "out").failed == 1
     (again,) = _pending(tmp_path / "out", tasks, retry_failed=True)
     assert again.params["x"] == 1.0
     assert _pending(tmp_path / "out", tasks, retry_failed=False) == []
+
+
+class FakeRestartClient:
+    """scheduler_info answers from ``views`` in turn (the last one repeats); restart_workers returns ``status``."""
+
+    def __init__(self, views, status="OK", error=None):
+        self.views, self.status, self.error, self.asked = list(views), status, error, []
+
+    def scheduler_info(self, n_workers=-1):
+        view = self.views.pop(0) if len(self.views) > 1 else self.views[0]
+        return {"workers": {a: {"nanny": n, "status": s} for a, (n, s) in view.items()}}
+
+    def restart_workers(self, workers, timeout=None, raise_for_error=True):
+        self.asked.append((workers, timeout, raise_for_error))
+        if self.error is not None:
+            raise self.error
+        return {w: self.status for w in workers}
+
+
+def test_restart_is_claimed_only_once_the_new_process_is_up_unit():
+    old, other, new = "tcp://h:1", "tcp://h:2", "tcp://h:3"
+    before = {old: ("tcp://n:1", "running"), other: ("tcp://n:2", "running")}
+    # the scheduler said OK while the old worker was still listed (and then gone before the new one registered)
+    views = [before, before, {other: before[other]}, {other: before[other], new: ("tcp://n:1", "running")}]
+    fake = FakeRestartClient(views)
+    assert runner._restart_worker(fake, old, 30.0) == f"its worker process was restarted (now {new})"
+    assert fake.asked == [([old], 30.0, False)]
+    # not back within the wait: pending, with the nanny named; never "was restarted"
+    fake = FakeRestartClient([before, {other: before[other]}], status="timed out")
+    message = runner._restart_worker(fake, old, 0.3)
+    assert message.startswith("the restart of its worker process is still pending: its nanny tcp://n:1 had not")
+    assert "(restart: timed out)" in message and "was restarted" not in message
+    # a worker from another nanny joining does not count
+    fake = FakeRestartClient([before, {other: before[other], new: ("tcp://n:9", "running")}])
+    assert "still pending" in runner._restart_worker(fake, old, 0.3)
+    # the old process still registered, a worker that left already, a scheduler that refuses
+    fake = FakeRestartClient([before], status="timed out")
+    assert runner._restart_worker(fake, old, 0.3).startswith("its worker could not be restarted (still registered")
+    fake = FakeRestartClient([{other: before[other]}])
+    assert runner._restart_worker(fake, old, 0.3) == "its worker could not be restarted (it had left the cluster)"
+    assert fake.asked == []
+    fake = FakeRestartClient([{old: (None, "running")}], status="removed")  # an older distributed removes it
+    assert runner._restart_worker(fake, old, 0.3) == (
+        "its worker runs without a nanny and cannot be restarted (restart: removed)"
+    )
+    fake = FakeRestartClient([before], error=ValueError("Restarting workers requires a nanny"))
+    assert runner._restart_worker(fake, old, 0.3) == (
+        "its worker could not be restarted (ValueError: Restarting workers requires a nanny)"
+    )
+
+
+def test_sweeps_keep_lost_workers_unit():
+    key = "distributed.deploy.lost-worker-timeout"
+    with dask.config.set({key: "2s"}):
+        with runner._keep_lost_workers():
+            assert dask.config.get(key) == f"{runner._LOST_WORKER_TIMEOUT_S:g}s"
+            with runner._keep_lost_workers():  # a second sweep in this process
+                pass
+            assert dask.config.get(key) == f"{runner._LOST_WORKER_TIMEOUT_S:g}s"  # the first one still runs
+        assert dask.config.get(key) == "2s"
+        with dask.config.set({key: "2h"}), runner._keep_lost_workers():
+            assert dask.config.get(key) == "2h"  # a longer one is kept
 
 
 # -- 7. damaged output ----------------------------------------------------------------------------------------

@@ -69,6 +69,13 @@ CONNECT_TIMEOUT_S = 10.0
 #: The longest --connect-timeout, in seconds (an hour: a scheduler that does not answer in that time is not up).
 MAX_CONNECT_TIMEOUT_S = 3600.0
 _WORKER_WAIT_S = 120.0
+#: Seconds a task timeout waits for the hung task's worker process to be restarted before saying it is pending.
+_RESTART_WAIT_S = 120.0
+#: Seconds a LocalCluster of this process waits for a lost worker (one killed, or restarted for a task timeout) to
+#: come back before closing its nanny for good (``distributed.deploy.lost-worker-timeout``, default 15 s), while a
+#: sweep runs: a restart on a loaded machine can take longer than 15 s, and a closed nanny never brings the worker
+#: back (the cluster would shrink for good; with one worker, the sweep would wait forever).
+_LOST_WORKER_TIMEOUT_S = 3600.0
 
 
 def default_workers() -> int:
@@ -373,6 +380,42 @@ def _connect(scheduler, workers, retries, timeout):
     return client, cluster
 
 
+_LOST_WORKER_KEY = "distributed.deploy.lost-worker-timeout"
+_lost_worker_lock = threading.Lock()
+_lost_worker_users: list = []  # one entry per sweep running in this process; the first holds the value to restore
+
+
+@contextlib.contextmanager
+def _keep_lost_workers():
+    """While the block runs, a LocalCluster in this process waits at least ``_LOST_WORKER_TIMEOUT_S`` for a lost
+    worker to come back before closing its nanny (the embedded cluster, or the caller's ``client=`` one).
+
+    ``SpecCluster`` reads ``distributed.deploy.lost-worker-timeout`` when the scheduler reports a worker removed, and
+    closes that worker's nanny if no worker of that name is back by then; with the default 15 s, a nanny restarting a
+    worker (after a task timeout, or a worker that died) on a loaded machine is closed before its new process
+    registers, and the cluster stays a worker short. The setting is process-wide: concurrent sweeps share it, and
+    the last one to finish restores the value before the first began (a larger one is left as it is).
+    """
+    import dask
+    from dask.utils import parse_timedelta
+
+    with _lost_worker_lock:
+        if not _lost_worker_users:
+            before = dask.config.get(_LOST_WORKER_KEY, "15s")
+            _lost_worker_users.append(before)
+            if parse_timedelta(before, "s") < _LOST_WORKER_TIMEOUT_S:
+                dask.config.set({_LOST_WORKER_KEY: f"{_LOST_WORKER_TIMEOUT_S:g}s"})
+        else:
+            _lost_worker_users.append(None)
+    try:
+        yield
+    finally:
+        with _lost_worker_lock:
+            saved = _lost_worker_users.pop()  # the last one out pops the first one's entry
+            if not _lost_worker_users:
+                dask.config.set({_LOST_WORKER_KEY: saved})
+
+
 def _dashboard(client) -> str | None:
     try:
         import bokeh  # noqa: F401
@@ -606,57 +649,58 @@ def run_sweep(
             print(f"all {len(tasks)} task(s) already done in {out}", file=stream, flush=True)
             result.elapsed_s = time.monotonic() - t_start
             return result
-        own_client = client is None
-        cluster = None
-        if own_client:
-            client, cluster = _connect(scheduler, workers, sweep.retries, connect_timeout)
-        result.scheduler = client.scheduler.address if client.scheduler else None
-        try:
-            result.dashboard = _dashboard(client)
-            if result.dashboard:
-                print(f"Dask dashboard: {result.dashboard}", file=stream, flush=True)
-            if cluster is not None:
-                client.register_plugin(_worker_plugin())
-            if code_version is None:
-                mismatched = {w: v for w, v in client.run(_worker_versions, scenarios).items() if v != versions}
-                if mismatched:
-                    # The sources may have changed while the cluster started: hash them again, and
-                    # re-plan if this client now agrees with the workers (nothing has run yet).
-                    hashed_version.cache_clear()
-                    fresh = {s: get_target(s).code_version() for s in scenarios}
-                    if fresh != versions:
-                        versions = fresh
-                        sweep, tasks = plan(sweep, studies=studies)
-                        damaged = store.damaged_rows(out, [t.key for t in tasks])
-                        pending = _pending(out, tasks, retry_failed, damaged)
-                        files = _SweepFiles(out, sweep, tasks, versions, previous, text, damaged, stream)
-                        result.total = len(tasks)
-                        mismatched = {w: v for w, v in mismatched.items() if v != versions}
-                if mismatched:
-                    raise SweepError(
-                        f"worker(s) run other vsdrake code than this client ({versions}): {mismatched}; "
-                        "install the same vsdrake (and models/) on every worker (docs/sweeps.md)"
-                    )
-            warm = client.run(_warm_up, scenarios)
-            result.workers = len(warm)
-            print(f"{len(warm)} worker(s) ready (scheduler {result.scheduler})", file=stream, flush=True)
-            result.skipped = len(tasks) - len(pending)
-            pending = pending[:limit]
-            if result.skipped:
-                print(
-                    f"{result.skipped} of {len(tasks)} task(s) already done in {out}; running {len(pending)}",
-                    file=stream,
-                    flush=True,
-                )
-            _Run(client, pending, versions, out, result, progress, stream, files, task_timeout).run()
-        finally:
-            result.elapsed_s = time.monotonic() - t_start
+        with _keep_lost_workers():
+            own_client = client is None
+            cluster = None
             if own_client:
-                with contextlib.suppress(Exception):
-                    client.close(timeout=10)
+                client, cluster = _connect(scheduler, workers, sweep.retries, connect_timeout)
+            result.scheduler = client.scheduler.address if client.scheduler else None
+            try:
+                result.dashboard = _dashboard(client)
+                if result.dashboard:
+                    print(f"Dask dashboard: {result.dashboard}", file=stream, flush=True)
                 if cluster is not None:
+                    client.register_plugin(_worker_plugin())
+                if code_version is None:
+                    mismatched = {w: v for w, v in client.run(_worker_versions, scenarios).items() if v != versions}
+                    if mismatched:
+                        # The sources may have changed while the cluster started: hash them again, and
+                        # re-plan if this client now agrees with the workers (nothing has run yet).
+                        hashed_version.cache_clear()
+                        fresh = {s: get_target(s).code_version() for s in scenarios}
+                        if fresh != versions:
+                            versions = fresh
+                            sweep, tasks = plan(sweep, studies=studies)
+                            damaged = store.damaged_rows(out, [t.key for t in tasks])
+                            pending = _pending(out, tasks, retry_failed, damaged)
+                            files = _SweepFiles(out, sweep, tasks, versions, previous, text, damaged, stream)
+                            result.total = len(tasks)
+                            mismatched = {w: v for w, v in mismatched.items() if v != versions}
+                    if mismatched:
+                        raise SweepError(
+                            f"worker(s) run other vsdrake code than this client ({versions}): {mismatched}; "
+                            "install the same vsdrake (and models/) on every worker (docs/sweeps.md)"
+                        )
+                warm = client.run(_warm_up, scenarios)
+                result.workers = len(warm)
+                print(f"{len(warm)} worker(s) ready (scheduler {result.scheduler})", file=stream, flush=True)
+                result.skipped = len(tasks) - len(pending)
+                pending = pending[:limit]
+                if result.skipped:
+                    print(
+                        f"{result.skipped} of {len(tasks)} task(s) already done in {out}; running {len(pending)}",
+                        file=stream,
+                        flush=True,
+                    )
+                _Run(client, pending, versions, out, result, progress, stream, files, task_timeout).run()
+            finally:
+                result.elapsed_s = time.monotonic() - t_start
+                if own_client:
                     with contextlib.suppress(Exception):
-                        cluster.close(timeout=10)
+                        client.close(timeout=10)
+                    if cluster is not None:
+                        with contextlib.suppress(Exception):
+                            cluster.close(timeout=10)
     return result
 
 
@@ -847,13 +891,7 @@ class _Run:
         del self.inflight[key]
         with contextlib.suppress(Exception):
             self.client.cancel([fut], force=True)
-        restarted = "its worker process was restarted"
-        try:
-            status = self.client.restart_workers([address], raise_for_error=False)
-            if status.get(address) not in (None, "OK"):
-                restarted = f"restarting its worker: {status.get(address)}"
-        except Exception as e:  # noqa: BLE001 - the worker is gone already, or the scheduler refuses
-            restarted = f"its worker could not be restarted ({type(e).__name__}: {e})"
+        restarted = _restart_worker(self.client, address, _RESTART_WAIT_S)
         self.restarted.add(address)
         message = (
             f"the task ran longer than the task timeout of {self.task_timeout:g} s (still running after "
@@ -861,6 +899,60 @@ class _Run:
         )
         print(f"warning: task {task.key} {task.params}: {message}", file=self.stream, flush=True)
         self.record(task, _failure_row(task, self.versions[task.scenario], TASK_TIMEOUT, message))
+
+
+def _workers(client) -> dict:
+    """Worker address -> the scheduler's identity of it, fetched now."""
+    return dict(client.scheduler_info(n_workers=-1).get("workers", {}))
+
+
+def _restart_worker(client, address: str, wait_s: float) -> str:
+    """Restart the worker process at ``address`` (a hung task's thread cannot be stopped) and say what happened.
+
+    ``Client.restart_workers`` asks the worker's nanny to kill its process and start a new one, and waits (up to
+    ``wait_s``) until the scheduler has as many workers as before; that count may be reached before the new process
+    registers (the old worker not yet removed, or another joining), so the claim that the process was restarted is
+    made only once a worker from the same nanny, under a new address, is running and the old address is gone. A
+    restart that has not got there within ``wait_s`` is reported as still pending (the nanny goes on starting the
+    process, and the run keeps its workers, :func:`_keep_lost_workers`), never as done.
+    """
+    t0 = time.monotonic()
+    try:
+        info = _workers(client).get(address)
+    except Exception as e:  # noqa: BLE001 - the scheduler does not answer
+        return f"its worker could not be restarted ({type(e).__name__}: {e})"
+    if info is None:
+        return "its worker could not be restarted (it had left the cluster)"
+    nanny = info.get("nanny")
+    try:
+        status = client.restart_workers([address], timeout=wait_s, raise_for_error=False).get(address)
+    except Exception as e:  # noqa: BLE001 - the worker is gone already, or the scheduler refuses (no nanny)
+        return f"its worker could not be restarted ({type(e).__name__}: {e})"
+    if nanny is None:
+        return f"its worker runs without a nanny and cannot be restarted (restart: {status})"
+    while True:
+        try:
+            workers = _workers(client)
+        except Exception:  # noqa: BLE001 - the scheduler busy: look again
+            workers = None
+        if workers is not None:
+            new = sorted(
+                a
+                for a, w in workers.items()
+                if a != address and w.get("nanny") == nanny and w.get("status") == "running"
+            )
+            if new and address not in workers:
+                return f"its worker process was restarted (now {new[0]})"
+        if time.monotonic() - t0 >= wait_s:
+            break
+        time.sleep(0.2)
+    waited = time.monotonic() - t0
+    if workers is not None and address in workers:
+        return f"its worker could not be restarted (still registered after {waited:.0f} s; restart: {status})"
+    return (
+        f"the restart of its worker process is still pending: its nanny {nanny} had not brought up a new worker "
+        f"after {waited:.0f} s (restart: {status}); the sweep goes on with the other workers"
+    )
 
 
 def _group(task: Task):
