@@ -19,7 +19,9 @@ from vsdrake.scenarios import mimo
 
 
 def _run(tmp_path, name, **kw):
-    return mimo.run(name, out=tmp_path / name, **kw)
+    """The run's metrics; nothing written (the tests here read only the metrics, which are the same: the plots
+    alone cost about 4 s of a model-feature run's 5 s)."""
+    return mimo.run(name, **kw)
 
 
 def test_frame_prediction_restores_the_continuous_loop(tmp_path):
