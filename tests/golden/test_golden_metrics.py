@@ -71,6 +71,10 @@ FAST = [
 ]
 
 
+#: The tests run each scenario without its plots (``--no-plots``: about 4 s of a tool scenario's 9 s): the files
+#: were frozen with them, and any metric a plot changed would show up here as a difference.
+NO_PLOTS = ["--no-plots"]
+
 #: The environment of a run on the NumPy reference paths (the code the older golden files were frozen with).
 NUMPY_PATHS = {"VSDRAKE_NO_NUMBA": "1"}
 #: The keys every run gained in the fidelity issue (16): its provenance.
@@ -146,7 +150,7 @@ def test_golden_file_is_in_the_scripts_canonical_form(golden):
 def test_fast_scenario_metrics_equal_the_golden_file_exactly(name, golden, this_repository, tmp_path):
     entry = golden["scenarios"][name]
     assert entry["command"] == "vsdrake " + " ".join(freeze_golden.command(name))
-    now = freeze_golden.run_scenario_metrics(name, workdir=tmp_path)
+    now = freeze_golden.run_scenario_metrics(name, workdir=tmp_path, extra_args=NO_PLOTS)
     differences = freeze_golden.diff(entry["metrics"], now, name)
     assert not differences, (
         f"{len(differences)} metric(s) of {name} differ from {freeze_golden.GOLDEN.name} (frozen at "
@@ -163,7 +167,7 @@ def test_dissertation_layout_reproduces_the_metrics_frozen_before_the_layout_cha
     now = freeze_golden.run_scenario_metrics(
         name,
         workdir=tmp_path,
-        extra_args=["--set", "tool_layout=dissertation", "--set", "dls_measure=features"],
+        extra_args=["--set", "tool_layout=dissertation", "--set", "dls_measure=features", *NO_PLOTS],
         env=NUMPY_PATHS,
     )
     # (the dissertation's text lost vsdrake's own "(issue 5)" goals in issue 16: text, not numbers)
@@ -187,7 +191,7 @@ def test_feature_dls_reading_reproduces_the_metrics_frozen_before_the_kinematic_
     appear)."""
     before = freeze_golden.load_golden(freeze_golden.BEFORE_KINEMATIC_DLS)["scenarios"][name]["metrics"]
     now = freeze_golden.run_scenario_metrics(
-        name, workdir=tmp_path, extra_args=["--set", "dls_measure=features"], env=NUMPY_PATHS
+        name, workdir=tmp_path, extra_args=["--set", "dls_measure=features", *NO_PLOTS], env=NUMPY_PATHS
     )
     # (the dissertation's text lost vsdrake's own "(issue 5)" goals in issue 16: text, not numbers)
     changed = [
@@ -282,7 +286,7 @@ def test_numpy_reference_paths_reproduce_the_file_frozen_before_the_kernels(name
     that file comes back to the last digit (the kernels' changes above are theirs alone), only the provenance
     keys are new."""
     before = freeze_golden.load_golden(freeze_golden.BEFORE_FIDELITY)["scenarios"][name]["metrics"]
-    now = freeze_golden.run_scenario_metrics(name, workdir=tmp_path, env=NUMPY_PATHS)
+    now = freeze_golden.run_scenario_metrics(name, workdir=tmp_path, extra_args=NO_PLOTS, env=NUMPY_PATHS)
     changed = [
         d
         for d in freeze_golden.diff(before, now, name)
