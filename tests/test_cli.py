@@ -146,7 +146,7 @@ def test_set_duration_is_duration_for_mimo_scenarios(tmp_path):
     from vsdrake.cli import main
 
     out = tmp_path / "t1"
-    assert main(["run", "tool-scenario-1", "--set", "duration=0.1", "--out", str(out)]) == 0
+    assert main(["run", "tool-scenario-1", "--set", "duration=0.1", "--no-plots", "--out", str(out)]) == 0
     assert json.loads((out / "metrics.json").read_text())["sim_time_s"] == pytest.approx(0.1)
 
 
