@@ -204,9 +204,9 @@ def per_update_costs(n: int = 300, repeat: int = 3) -> dict:
     return out
 
 
-def jit_warmup_s() -> dict:
+def jit_warmup_s(cold: bool = True) -> dict:
     """Seconds a fresh process spends in its first controller update (numba: loading or compiling the kernels),
-    with the on-disk cache as it is now, and with an empty cache directory (compiling from scratch)."""
+    with the on-disk cache as it is now, and (``cold``) with an empty cache directory (compiling from scratch)."""
     import subprocess
     import tempfile
 
@@ -227,7 +227,7 @@ def jit_warmup_s() -> dict:
     root = str(Path(__file__).resolve().parents[1])
     out = {}
     with tempfile.TemporaryDirectory() as empty:
-        for label, extra in (("cached", {}), ("cold", {"NUMBA_CACHE_DIR": empty})):
+        for label, extra in (("cached", {}), ("cold", {"NUMBA_CACHE_DIR": empty}))[: 2 if cold else 1]:
             env = dict(os.environ, PYTHONPATH=root, **extra)
             if label == "cold":  # the in-tree cache next to the sources is used first; point numba elsewhere
                 env["NUMBA_CACHE_DIR"] = empty
@@ -533,6 +533,11 @@ def main(argv=None):
     p.add_argument("--render", action="store_true", help="also the rendered camera path (the speed issue)")
     p.add_argument("--render-only", action="store_true", help="only the rendered camera path")
     p.add_argument("--skip-rendered", action="store_true", help="skip the rendered-mode run")
+    p.add_argument(
+        "--skip-cold-jit",
+        action="store_true",
+        help="skip the fresh process that compiles the kernels from an empty cache (about 25 s)",
+    )
     args = p.parse_args(argv)
 
     res = {}
@@ -544,7 +549,7 @@ def main(argv=None):
         return res
     res["controller"] = controller_update_times(args.n, args.repeat)
     res["per_update"] = per_update_costs(args.n, args.repeat)
-    res["jit_warmup"] = jit_warmup_s()
+    res["jit_warmup"] = jit_warmup_s(cold=not args.skip_cold_jit)
     with _kernels(False):  # the NumPy reference paths (the code before issue 17), same run
         res["tool_scenario_1_model_2ms_reference"] = scenario_ratio("model", args.duration, args.repeat, profile=True)
     res["tool_scenario_1_model_2ms"] = scenario_ratio("model", args.duration, args.repeat, profile=True)
@@ -572,9 +577,10 @@ def main(argv=None):
             f" vsdrake / opw = {c / o:.2f}  goal <= 1: {'met' if c <= o else 'NOT met'}"
         )
     w = res["jit_warmup"]
+    cold = f"{w['first_update_s_cold']:.2f} s" if "first_update_s_cold" in w else "(skipped)"
     print(
         f"numba warm-up of a fresh process: import {w['import_s_cached']:.2f} s, first update {w['first_update_s_cached']:.2f}"
-        f" s (cached kernels); {w['first_update_s_cold']:.2f} s compiling from an empty cache"
+        f" s (cached kernels); {cold} compiling from an empty cache"
     )
     for k in (
         "tool_scenario_1_model_2ms_reference",

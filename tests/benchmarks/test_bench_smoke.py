@@ -59,6 +59,7 @@ def test_bench_mimo_runs(tmp_path):
             "0.05",
             "--n",
             "20",
+            "--skip-cold-jit",  # compiling every kernel from an empty cache: about 25 s, a measurement, not a check
             "--json",
             str(out),
         ],
@@ -69,6 +70,7 @@ def test_bench_mimo_runs(tmp_path):
     )
     result = json.loads(out.read_text())
     assert result["controller"]["tool_6x6_update_us"] > 0 and result["controller"]["visual_9x6_update_us"] > 0
+    assert result["jit_warmup"]["first_update_s_cached"] > 0 and "first_update_s_cold" not in result["jit_warmup"]
     for key in ("tool_scenario_1_model_2ms", "tool_scenario_1_model_100Hz", "tool_scenario_1_rendered_960x540_60fps"):
         assert result[key]["sim_per_wall"] > 0
     # the profile accounts for the timed advance: Python callbacks + the rest = the wall time
