@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from vsdrake import jit
+import vsdrake.jit as jit
 from vsdrake.control.adaptive import FEATURE_GUARD, AdaptiveYoulaLaw, check_dls_measure, features_lost
 from vsdrake.control.kernels import controller_update_kernel
 from vsdrake.errors import InvalidArgumentError, InvalidTypeError
