@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
+from vsdrake.control.metrics import trapezoid
 from vsdrake.diagrams.energy import mass_matrix_diagonals, simulate_move_energy, table_4_1
 from vsdrake.search.energy import (
     EnergyModel,
@@ -62,7 +63,6 @@ def test_response_integrals_are_exact(tau_d):
     t = np.linspace(0, 12 * TAU + 12 * tau_d, 400001)
     _, qd, v = unit_response(t, TAU, tau_d)
     Ivv, Iqq = response_integrals(TAU, tau_d)
-    trapezoid = getattr(np, "trapezoid", None) or np.trapz  # numpy < 2 has only trapz
     assert_allclose(Ivv, trapezoid(v**2, t), rtol=1e-3)
     assert_allclose(Iqq, trapezoid(qd**2, t), rtol=1e-6)
     if tau_d == 0:

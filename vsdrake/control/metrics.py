@@ -6,7 +6,11 @@ import numpy as np
 
 from vsdrake.errors import InvalidArgumentError
 
-__all__ = ["settling_time", "overshoot_pct", "steady_state_error", "is_stable", "step_metrics"]
+__all__ = ["settling_time", "overshoot_pct", "steady_state_error", "is_stable", "step_metrics", "trapezoid"]
+
+#: The trapezoidal rule, ``trapezoid(y, x)``: ``numpy.trapezoid`` (NumPy >= 2), or ``numpy.trapz``, its name before
+#: (NumPy 1.26, the lower bound of pyproject.toml); the same function.
+trapezoid = getattr(np, "trapezoid", None) or np.trapz
 
 
 def _validate(t, y):

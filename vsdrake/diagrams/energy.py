@@ -12,7 +12,7 @@ import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LinearSystem, LogVectorOutput
 
-from vsdrake.control.metrics import time_in_band
+from vsdrake.control.metrics import time_in_band, trapezoid
 from vsdrake.diagrams.inner_loop import build_inner_loop, controller_model
 from vsdrake.diagrams.simulation import make_simulator, simulator_config
 from vsdrake.errors import InvalidArgumentError
@@ -123,14 +123,13 @@ def simulate_move_energy(
     for i, qi in enumerate(x[:, :6]):
         plant.SetPositions(c2, np.r_[qi, q_tool])
         g[i] = -plant.CalcGravityGeneralizedForces(c2)[:6]
-    trap = getattr(np, "trapezoid", None) or np.trapz
     _, _, P = motor_electrics(u, x[:, 6:])
     _, _, Pm = motor_electrics(u - g, x[:, 6:])
     _, _, Ph = motor_electrics(np.broadcast_to(g[0], u.shape), np.zeros_like(u))
     return {
-        "total": float(trap(P.sum(1), t)),
-        "motion": float(trap(Pm.sum(1), t)),
-        "hold": float(trap(Ph.sum(1), t)),
+        "total": float(trapezoid(P.sum(1), t)),
+        "motion": float(trapezoid(Pm.sum(1), t)),
+        "hold": float(trapezoid(Ph.sum(1), t)),
         "duration": float(duration),
         "final_error_rad": float(np.abs(x[-1, :6] - q_b).max()),
         "time_to_0_1deg_s": time_in_band(t, np.rad2deg(np.abs(x[:, :6] - q_b)).max(axis=1), 0.1),

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from vsdrake.config import ConfigError
-from vsdrake.control.metrics import settling_time, step_metrics, time_in_band
+from vsdrake.control.metrics import settling_time, step_metrics, time_in_band, trapezoid
 from vsdrake.diagrams.inner_loop import build_inner_loop
 from vsdrake.diagrams.simulation import advance_recorded, make_simulator, simulator_config
 from vsdrake.diagrams.video import annotate_recording
@@ -202,7 +202,6 @@ def step_response(config: InnerLoopStepScenario, *, meshcat=None, scene=None) ->
     _, u = series["actuation"]
     q_dot = np.hstack([x_cam[:, 6:], x_tool[:, 6:]])
     volt, _, power = motor_electrics(u, q_dot)
-    trapezoid = getattr(np, "trapezoid", None) or np.trapz  # numpy < 2 has only trapz
     energy = float(trapezoid(power.sum(axis=1), t))
     ts_T = t_inner_step(t, config.tau)
     metrics = {

@@ -10,7 +10,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from vsdrake.control.metrics import is_stable, overshoot_pct, settling_time, time_in_band
+from vsdrake.control.metrics import is_stable, overshoot_pct, settling_time, time_in_band, trapezoid
 from vsdrake.diagrams.tool_system import ToolScenario
 from vsdrake.kinematics import forward_kinematics
 from vsdrake.maps.mimo import points_in_camera_visual, psi
@@ -92,7 +92,7 @@ def limit_metrics(dut, series, robot: str, scenario, *, position_error_m) -> dic
     u = series["actuation"][:, rows]
     peak_voltage = series["peak_voltage"][-1, rows] if "peak_voltage" in series else None  # with limits: L di/dt
     fractions = limit_fractions(q_dot, u, limits or IRB4600_LIMITS, peak_voltage=peak_voltage)
-    energy = float(np.trapezoid(series["electrical_power"][:, rows].sum(axis=1), t)) if len(t) > 1 else 0.0
+    energy = float(trapezoid(series["electrical_power"][:, rows].sum(axis=1), t)) if len(t) > 1 else 0.0
     feature_error_px = np.abs(series["image_features"] - series["desired_features"][-1]).max(axis=1)
     t_mm = time_in_band(t, np.asarray(position_error_m) * 1e3, POSITION_BAND_MM)
     t_px = time_in_band(t, feature_error_px, FEATURE_BAND_PX)
