@@ -296,17 +296,13 @@ def hbar_kernel(f, q_prev, has_prev, X_TC, markers, cam, geo, limits):
     kk.IK_UNREACHABLE / kk.IK_INVALID_POSE / HBAR_BAD_DISPARITY."""
     if has_prev and not kk.finite_pose(q_prev):
         return np.zeros(6), kk.IK_INVALID_POSE
-    f_u, f_v, c_u, c_v, b = cam[0], cam[1], cam[2], cam[3], cam[4]
+    p_C, good = triangulate_kernel(f, cam)
+    if not good:
+        return np.zeros(6), HBAR_BAD_DISPARITY
     k = markers.shape[0]
     p_T = np.empty((k, 3))
     for n in range(k):
-        u_l, u_r, v = f[3 * n], f[3 * n + 1], f[3 * n + 2]
-        disparity = u_l - u_r
-        if not (disparity > 0 and math.isfinite(u_l + u_r + v)):
-            return np.zeros(6), HBAR_BAD_DISPARITY
-        Z = f_u * b / disparity
-        X = (u_l + u_r - 2 * c_u) * Z / (2 * f_u)
-        Y = (v - c_v) * Z / f_v
+        X, Y, Z = p_C[n, 0], p_C[n, 1], p_C[n, 2]
         for i in range(3):
             p_T[n, i] = X_TC[i, 0] * X + X_TC[i, 1] * Y + X_TC[i, 2] * Z + X_TC[i, 3]
     X_TE = kabsch3_kernel(p_T, markers)
