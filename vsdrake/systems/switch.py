@@ -172,9 +172,13 @@ class BumplessSwitch(LeafSystem):
     def _margin(self, context) -> float:
         return float(self._margin_port.Eval(context)[0])
 
+    @staticmethod
+    def _witness_value(margin: float, active: float) -> float:
+        """+margin while estimating, -margin while measuring: >= 0 when a switch is due."""
+        return margin if active == ESTIMATED else -margin
+
     def _switch_witness(self, context) -> float:
-        m = self._margin(context)
-        return m if self._active(context) == ESTIMATED else -m
+        return self._witness_value(self._margin(context), self._active(context))
 
     def DoGetWitnessFunctions(self, context):
         return [self._witness] if self.period is None else []
@@ -218,8 +222,7 @@ class BumplessSwitch(LeafSystem):
         # The sampled realisation's states are both discrete: read them once (this runs at every sample).
         xd = context.get_discrete_state()
         o = xd.get_value(self._offset_index)
-        m = self._margin_port.Eval(context)[0]
-        due = (m if xd.get_value(self._active_index)[0] == ESTIMATED else -m) >= 0  # _switch_witness >= 0
+        due = self._witness_value(self._margin_port.Eval(context)[0], xd.get_value(self._active_index)[0]) >= 0
         if not (due and self._switch(context, state, np.asarray(o))):
             state.set_value(self._offset_index, self._decay * o)
 
