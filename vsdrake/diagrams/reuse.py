@@ -184,14 +184,19 @@ class BuiltSystems:
 
         return prepare
 
-    def simulate_tool(self, scenario: ToolScenario, *, features: str = "model", meshcat=None):
-        """:func:`~vsdrake.diagrams.tool_system.simulate_tool`, reusing a built system when it can."""
+    def _reusing(self, fresh, reuse, scenario, features, meshcat):
+        """``reuse(scenario, features)`` on a built system, or ``fresh(...)`` where a built one cannot serve
+        (other features, a Meshcat recording, or the built systems busy in another thread)."""
         if features != "model" or meshcat is not None or not self._lock.acquire(blocking=False):
-            return fresh_simulate_tool(scenario, meshcat=meshcat, features=features)
+            return fresh(scenario, meshcat=meshcat, features=features)
         try:
-            return self._simulate_tool(scenario, features)
+            return reuse(scenario, features)
         finally:
             self._lock.release()
+
+    def simulate_tool(self, scenario: ToolScenario, *, features: str = "model", meshcat=None):
+        """:func:`~vsdrake.diagrams.tool_system.simulate_tool`, reusing a built system when it can."""
+        return self._reusing(fresh_simulate_tool, self._simulate_tool, scenario, features, meshcat)
 
     def _simulate_tool(self, scenario, features):
         entry = self._entry(
@@ -216,12 +221,7 @@ class BuiltSystems:
 
     def simulate_visual(self, scenario: VisualScenario, *, features: str = "model", meshcat=None):
         """:func:`~vsdrake.diagrams.visual_system.simulate_visual`, reusing a built system when it can."""
-        if features != "model" or meshcat is not None or not self._lock.acquire(blocking=False):
-            return fresh_simulate_visual(scenario, meshcat=meshcat, features=features)
-        try:
-            return self._simulate_visual(scenario, features)
-        finally:
-            self._lock.release()
+        return self._reusing(fresh_simulate_visual, self._simulate_visual, scenario, features, meshcat)
 
     def _simulate_visual(self, scenario, features):
         entry = self._entry(
